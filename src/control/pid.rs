@@ -124,6 +124,30 @@ impl Pid {
         self.gains = new;
     }
 
+    /// Change only the output limits (e.g. as the feed-forward moves), keeping state.
+    pub fn set_limits(&mut self, out_min: f64, out_max: f64) {
+        self.gains.out_min = out_min;
+        self.gains.out_max = out_max.max(out_min);
+    }
+
+    /// Output without a new measurement: the integrator's contribution alone,
+    /// held where it was (used when the measurement cannot be trusted).
+    pub fn hold(&mut self) -> f64 {
+        let out = self.integral.clamp(self.gains.out_min, self.gains.out_max);
+        self.derivative = 0.0;
+        self.prev_error = None;
+        self.last = PidTerms {
+            error: 0.0,
+            p: 0.0,
+            i: self.integral,
+            d: 0.0,
+            ff: 0.0,
+            output: out,
+            saturated: false,
+        };
+        out
+    }
+
     /// One controller step with error `e[k]` over period `dt_s`; returns `u[k]`.
     pub fn step(&mut self, error: f64, dt_s: f64) -> f64 {
         let e = if error.is_finite() { error } else { 0.0 };

@@ -1,1 +1,3 @@
+//! State estimation from the rover's own sensors.
 
+pub mod odometry;

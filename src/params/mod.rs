@@ -1,1 +1,9 @@
+//! Parameters: the one table that defines every parameter, the store that
+//! holds their values, and the `NAME VALUE` file format.
 
+pub mod file;
+pub mod store;
+pub mod table;
+
+pub use store::{ParamError, ParamStore};
+pub use table::{ParamDef, ParamKind, P, TABLE};

@@ -1,0 +1,273 @@
+//! The velocity loop (the paper's Fig. "Velocity Control System"): measured
+//! rear-axle speed vs the speed reference → PID → BLDC voltage, plus a
+//! feed-forward from the inverse of the static motor map so that the PID
+//! only corrects the error. Voltage becomes duty by dividing by the bus
+//! voltage (the paper's 11 V ≈ 21 % of 48 V).
+
+use super::pid::{Pid, PidGains, PidTerms};
+
+/// Velocity loop configuration (SI units).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct VelocityConfig {
+    pub kp: f64,
+    pub ki: f64,
+    pub kd: f64,
+    pub d_filter_s: f64,
+    /// Largest correction the PID may add or remove (V).
+    pub pid_max_v: f64,
+    pub ff_enable: bool,
+    /// Static motor map: `speed = op_speed + gain·(V − op_v)` in the linear range.
+    pub op_v: f64,
+    pub op_speed_mps: f64,
+    pub gain_mps_per_v: f64,
+    /// Duty range: [0, 1] for a board that cannot reverse, [−1, 1] if it can.
+    pub duty_min: f64,
+    pub duty_max: f64,
+    /// Reference acceleration / deceleration limits (m/s²; 0 = none).
+    pub accel_max_mps2: f64,
+    pub decel_max_mps2: f64,
+    pub speed_max_mps: f64,
+}
+
+/// One step's result.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct VelocityOutput {
+    /// Speed reference after the limits (m/s).
+    pub speed_ref_mps: f64,
+    /// Voltage asked of the motor (V).
+    pub voltage_v: f64,
+    /// BLDC duty in [duty_min, duty_max].
+    pub duty: f64,
+    pub terms: PidTerms,
+}
+
+/// Speed below which a zero reference counts as "stopped".
+const STOPPED_MPS: f64 = 0.05;
+
+#[derive(Debug, Clone)]
+pub struct VelocityLoop {
+    cfg: VelocityConfig,
+    pid: Pid,
+    shaped_ref_mps: Option<f64>,
+    last: VelocityOutput,
+}
+
+impl VelocityLoop {
+    pub fn new(cfg: VelocityConfig) -> Self {
+        let gains = PidGains::new(cfg.kp, cfg.ki, cfg.kd)
+            .with_d_filter(cfg.d_filter_s)
+            .with_limits(-cfg.pid_max_v, cfg.pid_max_v);
+        VelocityLoop {
+            cfg,
+            pid: Pid::new(gains),
+            shaped_ref_mps: None,
+            last: VelocityOutput::default(),
+        }
+    }
+
+    pub fn config(&self) -> &VelocityConfig {
+        &self.cfg
+    }
+
+    /// New configuration without a kick (bumpless gain change).
+    pub fn set_config(&mut self, cfg: VelocityConfig) {
+        let g = *self.pid.gains();
+        self.pid.set_gains(PidGains {
+            kp: cfg.kp,
+            ki: cfg.ki,
+            kd: cfg.kd,
+            d_filter_s: cfg.d_filter_s,
+            ..g
+        });
+        self.cfg = cfg;
+    }
+
+    pub fn last(&self) -> &VelocityOutput {
+        &self.last
+    }
+
+    pub fn reset(&mut self) {
+        self.pid.reset();
+        self.shaped_ref_mps = None;
+        self.last = VelocityOutput::default();
+    }
+
+    /// Inverse of the static motor map: the voltage that holds `speed_mps`.
+    pub fn feed_forward_v(&self, speed_mps: f64) -> f64 {
+        if !self.cfg.ff_enable || speed_mps == 0.0 {
+            return 0.0;
+        }
+        let mag = speed_mps.abs();
+        let v = (self.cfg.op_v + (mag - self.cfg.op_speed_mps) / self.cfg.gain_mps_per_v).max(0.0);
+        if speed_mps > 0.0 {
+            v
+        } else if self.cfg.duty_min < 0.0 {
+            -v
+        } else {
+            0.0
+        }
+    }
+
+    /// One loop step: returns the duty to send to the motor board.
+    pub fn step(
+        &mut self,
+        speed_ref_mps: f64,
+        measured_mps: f64,
+        bus_v: f64,
+        dt_s: f64,
+    ) -> VelocityOutput {
+        let c = self.cfg;
+        let lowest = if c.duty_min < 0.0 {
+            -c.speed_max_mps
+        } else {
+            0.0
+        };
+        let target = if speed_ref_mps.is_finite() {
+            speed_ref_mps.clamp(lowest, c.speed_max_mps)
+        } else {
+            0.0
+        };
+        // Shape the reference with the acceleration limits.
+        let prev = self
+            .shaped_ref_mps
+            .unwrap_or(measured_mps.clamp(lowest, c.speed_max_mps));
+        let delta = target - prev;
+        let speeding_up = target.abs() > prev.abs() && target.signum() * prev.signum() >= 0.0;
+        let limit = if speeding_up {
+            c.accel_max_mps2
+        } else {
+            c.decel_max_mps2
+        };
+        let shaped = if limit > 0.0 {
+            prev + delta.clamp(-limit * dt_s, limit * dt_s)
+        } else {
+            target
+        };
+        self.shaped_ref_mps = Some(shaped);
+
+        let bus = if bus_v.is_finite() && bus_v > 1.0 {
+            bus_v
+        } else {
+            1.0
+        };
+        if shaped == 0.0 && measured_mps.abs() < STOPPED_MPS {
+            // Stopped and asked to stay stopped: no creeping integrator.
+            self.pid.reset();
+            self.last = VelocityOutput {
+                speed_ref_mps: 0.0,
+                ..Default::default()
+            };
+            return self.last;
+        }
+        let ff = self.feed_forward_v(shaped);
+        // Anti-windup on the total: the PID may only use what the duty range leaves.
+        let lo = (c.duty_min * bus - ff).max(-c.pid_max_v);
+        let hi = (c.duty_max * bus - ff).min(c.pid_max_v);
+        self.pid.set_limits(lo.min(hi), hi);
+        let measured = if measured_mps.is_finite() {
+            measured_mps
+        } else {
+            shaped
+        };
+        let correction = self.pid.step(shaped - measured, dt_s);
+        let voltage = ff + correction;
+        let duty = (voltage / bus).clamp(c.duty_min, c.duty_max);
+        let mut terms = *self.pid.last();
+        terms.ff = ff;
+        terms.output = voltage;
+        self.last = VelocityOutput {
+            speed_ref_mps: shaped,
+            voltage_v: voltage,
+            duty,
+            terms,
+        };
+        self.last
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn cfg() -> VelocityConfig {
+        VelocityConfig {
+            kp: 10.0,
+            ki: 5.0,
+            kd: 0.0,
+            d_filter_s: 0.0,
+            pid_max_v: 30.0,
+            ff_enable: true,
+            op_v: 11.0,
+            op_speed_mps: 1.0,
+            gain_mps_per_v: 0.3,
+            duty_min: 0.0,
+            duty_max: 1.0,
+            accel_max_mps2: 0.0,
+            decel_max_mps2: 0.0,
+            speed_max_mps: 4.0,
+        }
+    }
+
+    #[test]
+    fn feed_forward_inverts_the_motor_map() {
+        let l = VelocityLoop::new(cfg());
+        assert!((l.feed_forward_v(1.0) - 11.0).abs() < 1e-12);
+        // 2 m/s: 11 + 1/0.3 = 14.333 V
+        assert!((l.feed_forward_v(2.0) - 14.333_333_333).abs() < 1e-6);
+        assert_eq!(l.feed_forward_v(0.0), 0.0);
+        assert_eq!(l.feed_forward_v(-1.0), 0.0, "no reverse when duty_min = 0");
+        let mut c = cfg();
+        c.duty_min = -1.0;
+        assert!((VelocityLoop::new(c).feed_forward_v(-1.0) + 11.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn at_operating_point_duty_is_21_percent() {
+        let mut l = VelocityLoop::new(cfg());
+        let out = l.step(1.0, 1.0, 48.0, 0.05);
+        // 11 V / 48 V = 0.229 (the paper rounds to 21 %).
+        assert!((out.duty - 11.0 / 48.0).abs() < 1e-12);
+        assert_eq!(out.terms.p, 0.0);
+    }
+
+    #[test]
+    fn pid_adds_to_feed_forward() {
+        let mut l = VelocityLoop::new(cfg());
+        let out = l.step(1.0, 0.5, 48.0, 0.05);
+        // P = 10·0.5, I = 5·0.05/2·0.5
+        let want = 11.0 + 5.0 + 0.0625;
+        assert!((out.voltage_v - want).abs() < 1e-12, "{}", out.voltage_v);
+    }
+
+    #[test]
+    fn acceleration_limit_shapes_reference() {
+        let mut c = cfg();
+        c.accel_max_mps2 = 1.0;
+        let mut l = VelocityLoop::new(c);
+        let out = l.step(3.0, 1.0, 48.0, 0.1);
+        assert!((out.speed_ref_mps - 1.1).abs() < 1e-12);
+        let out = l.step(3.0, 1.0, 48.0, 0.1);
+        assert!((out.speed_ref_mps - 1.2).abs() < 1e-12);
+    }
+
+    #[test]
+    fn duty_saturation_does_not_wind_up() {
+        let mut l = VelocityLoop::new(cfg());
+        for _ in 0..500 {
+            let out = l.step(4.0, 0.0, 48.0, 0.05);
+            assert!(out.duty <= 1.0);
+        }
+        // The integrator stays within what the duty range leaves above the feed-forward.
+        let ff = l.feed_forward_v(4.0);
+        assert!(l.pid.integral() <= 48.0 - ff + 1e-9);
+    }
+
+    #[test]
+    fn stopped_means_zero_duty() {
+        let mut l = VelocityLoop::new(cfg());
+        let out = l.step(0.0, 0.0, 48.0, 0.05);
+        assert_eq!(out.duty, 0.0);
+        let out = l.step(f64::NAN, 0.0, 48.0, 0.05);
+        assert_eq!(out.duty, 0.0);
+    }
+}

@@ -1,0 +1,236 @@
+//! The `NAME VALUE` parameter file format that MAVProxy's `param load` and
+//! Mission Planner read: one parameter per line, separated by whitespace or
+//! a comma, `#` starts a comment.
+
+use super::table::{self, ParamKind, TABLE};
+use std::fmt::Write as _;
+use thiserror::Error;
+
+/// A problem on one line of a parameter file.
+#[derive(Debug, Clone, Error, PartialEq)]
+pub enum ParmLineError {
+    #[error("line {line}: expected `NAME VALUE`, got {text:?}")]
+    Syntax { line: usize, text: String },
+    #[error("line {line}: unknown parameter {name}")]
+    Unknown { line: usize, name: String },
+    #[error("line {line}: {name} = {value:?} is not a number")]
+    NotANumber {
+        line: usize,
+        name: String,
+        value: String,
+    },
+    #[error("line {line}: {name} = {value} is outside [{min}, {max}]")]
+    OutOfRange {
+        line: usize,
+        name: String,
+        value: f64,
+        min: f64,
+        max: f64,
+    },
+    #[error("line {line}: {name} must be an integer, got {value}")]
+    NotInteger {
+        line: usize,
+        name: String,
+        value: f64,
+    },
+    #[error("line {line}: {name} is read-only")]
+    ReadOnly { line: usize, name: String },
+}
+
+/// One parsed, validated assignment.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ParmEntry {
+    pub line: usize,
+    pub index: usize,
+    pub value: f64,
+}
+
+/// Check a value against a parameter's definition.
+pub fn validate(index: usize, value: f64) -> Result<f64, ValueError> {
+    let def = TABLE.get(index).ok_or(ValueError::Unknown)?;
+    if !value.is_finite() {
+        return Err(ValueError::NotFinite);
+    }
+    if value < def.min || value > def.max {
+        return Err(ValueError::OutOfRange {
+            min: def.min,
+            max: def.max,
+        });
+    }
+    if def.kind == ParamKind::Int && value.fract() != 0.0 {
+        return Err(ValueError::NotInteger);
+    }
+    Ok(value)
+}
+
+/// Why a value was refused.
+#[derive(Debug, Clone, Copy, Error, PartialEq)]
+pub enum ValueError {
+    #[error("unknown parameter")]
+    Unknown,
+    #[error("value is not a finite number")]
+    NotFinite,
+    #[error("value outside [{min}, {max}]")]
+    OutOfRange { min: f64, max: f64 },
+    #[error("value must be an integer")]
+    NotInteger,
+    #[error("parameter is read-only")]
+    ReadOnly,
+}
+
+/// Parse a parameter file. Returns every valid entry and every problem
+/// (with its line number); the caller decides whether problems are fatal.
+/// Read-only parameters are accepted only if `allow_read_only` (the
+/// persisted state file carries them; user files may not change them).
+pub fn parse(text: &str, allow_read_only: bool) -> (Vec<ParmEntry>, Vec<ParmLineError>) {
+    let mut entries = Vec::new();
+    let mut errors = Vec::new();
+    for (i, raw) in text.lines().enumerate() {
+        let line = i + 1;
+        let body = raw.split('#').next().unwrap_or("").trim();
+        if body.is_empty() {
+            continue;
+        }
+        let mut parts = body
+            .split(|c: char| c == ',' || c.is_whitespace())
+            .filter(|s| !s.is_empty());
+        let (name, value_text) = match (parts.next(), parts.next()) {
+            (Some(n), Some(v)) => (n, v),
+            _ => {
+                errors.push(ParmLineError::Syntax {
+                    line,
+                    text: raw.to_string(),
+                });
+                continue;
+            }
+        };
+        let Some(index) = table::find(name) else {
+            errors.push(ParmLineError::Unknown {
+                line,
+                name: name.to_string(),
+            });
+            continue;
+        };
+        let def = &TABLE[index];
+        let value: f64 = match value_text.parse() {
+            Ok(v) => v,
+            Err(_) => {
+                errors.push(ParmLineError::NotANumber {
+                    line,
+                    name: name.into(),
+                    value: value_text.into(),
+                });
+                continue;
+            }
+        };
+        if def.read_only && !allow_read_only {
+            errors.push(ParmLineError::ReadOnly {
+                line,
+                name: name.into(),
+            });
+            continue;
+        }
+        match validate(index, value) {
+            Ok(v) => entries.push(ParmEntry {
+                line,
+                index,
+                value: v,
+            }),
+            Err(ValueError::NotInteger) => errors.push(ParmLineError::NotInteger {
+                line,
+                name: name.into(),
+                value,
+            }),
+            Err(_) => errors.push(ParmLineError::OutOfRange {
+                line,
+                name: name.into(),
+                value,
+                min: def.min,
+                max: def.max,
+            }),
+        }
+    }
+    (entries, errors)
+}
+
+/// Format a value the way it is written to files: integers without a
+/// fraction, reals with enough digits to round-trip an f32.
+pub fn format_value(kind: ParamKind, value: f64) -> String {
+    match kind {
+        ParamKind::Int => format!("{}", value as i64),
+        ParamKind::Float => {
+            let v = value as f32;
+            format!("{v}")
+        }
+    }
+}
+
+/// Write values (indexed like the table) as a `.parm` file.
+pub fn render(values: &[f64]) -> String {
+    let mut out = String::with_capacity(TABLE.len() * 24);
+    for (def, v) in TABLE.iter().zip(values) {
+        let _ = writeln!(out, "{:<16} {}", def.name, format_value(def.kind, *v));
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::params::P;
+
+    #[test]
+    fn parses_mavproxy_format() {
+        let text = "# comment\nVEL_KP 12.5\nCRUISE_SPEED,1.5\n\nSYSID_THISMAV   3 # trailing\n";
+        let (entries, errors) = parse(text, false);
+        assert!(errors.is_empty(), "{errors:?}");
+        assert_eq!(entries.len(), 3);
+        assert_eq!(
+            entries[0],
+            ParmEntry {
+                line: 2,
+                index: P::VEL_KP as usize,
+                value: 12.5
+            }
+        );
+        assert_eq!(entries[2].line, 5);
+    }
+
+    #[test]
+    fn reports_each_bad_line() {
+        let text = "VEL_KP\nNOPE 1\nVEL_KI abc\nVEL_KP 1e9\nSYSID_THISMAV 1.5\nFORMAT_VERSION 1\nVEL_KD nan\n";
+        let (entries, errors) = parse(text, false);
+        assert!(entries.is_empty());
+        assert_eq!(errors.len(), 7);
+        assert!(matches!(errors[0], ParmLineError::Syntax { line: 1, .. }));
+        assert!(matches!(errors[1], ParmLineError::Unknown { line: 2, .. }));
+        assert!(matches!(
+            errors[2],
+            ParmLineError::NotANumber { line: 3, .. }
+        ));
+        assert!(matches!(
+            errors[3],
+            ParmLineError::OutOfRange { line: 4, .. }
+        ));
+        assert!(matches!(
+            errors[4],
+            ParmLineError::NotInteger { line: 5, .. }
+        ));
+        assert!(matches!(errors[5], ParmLineError::ReadOnly { line: 6, .. }));
+        assert!(matches!(
+            errors[6],
+            ParmLineError::OutOfRange { line: 7, .. }
+        ));
+    }
+
+    #[test]
+    fn render_round_trips_defaults() {
+        let defaults: Vec<f64> = TABLE.iter().map(|d| d.default).collect();
+        let (entries, errors) = parse(&render(&defaults), true);
+        assert!(errors.is_empty(), "{errors:?}");
+        assert_eq!(entries.len(), TABLE.len());
+        for e in entries {
+            assert!((e.value - defaults[e.index]).abs() <= 1e-6 * defaults[e.index].abs().max(1.0));
+        }
+    }
+}

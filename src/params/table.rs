@@ -1,0 +1,176 @@
+//! The one parameter table. Names reuse ArduPilot Rover's where the meaning
+//! is the same, so ground-station users recognise them; values are in the
+//! units listed (SI unless a unit such as `deg` or `g` says otherwise —
+//! those are converted once, where the configuration is built).
+
+/// Storage class of a parameter, as seen on MAVLink.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ParamKind {
+    /// A real number (MAVLink REAL32).
+    Float,
+    /// An integer (MAVLink INT32), e.g. an option or an enable flag.
+    Int,
+}
+
+/// One parameter's definition.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ParamDef {
+    pub name: &'static str,
+    pub kind: ParamKind,
+    pub default: f64,
+    pub min: f64,
+    pub max: f64,
+    pub units: &'static str,
+    pub description: &'static str,
+    /// Cannot be set over MAVLink or from a file.
+    pub read_only: bool,
+    /// Takes effect only after a restart.
+    pub reboot_required: bool,
+}
+
+macro_rules! param_table {
+    ($( $name:ident : $kind:ident = $default:expr, [$min:expr, $max:expr], $units:expr, $flags:expr, $desc:expr; )*) => {
+        /// Index of every parameter in [`TABLE`]; `P::NAME as usize` is its MAVLink index.
+        #[allow(non_camel_case_types, clippy::upper_case_acronyms)]
+        #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+        #[repr(u16)]
+        pub enum P { $($name,)* }
+
+        /// Every parameter, in index order.
+        pub static TABLE: &[ParamDef] = &[
+            $(ParamDef {
+                name: stringify!($name),
+                kind: ParamKind::$kind,
+                default: $default as f64,
+                min: $min as f64,
+                max: $max as f64,
+                units: $units,
+                description: $desc,
+                read_only: ($flags & RO) != 0,
+                reboot_required: ($flags & REBOOT) != 0,
+            },)*
+        ];
+    };
+}
+
+const RO: u8 = 1;
+const REBOOT: u8 = 2;
+const NONE: u8 = 0;
+
+param_table! {
+    // --- identity -------------------------------------------------------
+    SYSID_THISMAV: Int = 1, [1, 255], "", NONE, "MAVLink system id of this vehicle";
+    SYSID_MYGCS: Int = 255, [1, 255], "", NONE, "System id of the ground station whose heartbeat counts for the GCS failsafe and, with SYSID_ENFORCE, the only one obeyed";
+    SYSID_ENFORCE: Int = 0, [0, 1], "", NONE, "1: accept commands only from SYSID_MYGCS";
+    FORMAT_VERSION: Int = 1, [1, 1], "", RO, "Parameter store format version";
+    // --- loop timing ----------------------------------------------------
+    LOOP_PERIOD: Float = 0.05, [0.005, 0.2], "s", REBOOT, "Control loop period T (the paper's 0.05 s)";
+    // --- velocity loop (paper's PID) -----------------------------------
+    VEL_KP: Float = 18.5, [0, 200], "V/(m/s)", NONE, "Velocity loop proportional gain";
+    VEL_KI: Float = 12.0, [0, 500], "V/m", NONE, "Velocity loop integral gain";
+    VEL_KD: Float = 0.5, [0, 50], "V·s²/m", NONE, "Velocity loop derivative gain";
+    VEL_FILT: Float = 0.0, [0, 1], "s", NONE, "Velocity loop derivative filter time constant (0: pure backward difference)";
+    VEL_FF_ENABLE: Int = 1, [0, 1], "", NONE, "Feed-forward from the inverse static motor map";
+    VEL_OP_V: Float = 11.0, [0, 48], "V", NONE, "Motor voltage at the operating point (paper: 11 V = 21 % of 48 V)";
+    VEL_OP_SPEED: Float = 1.0, [0, 10], "m/s", NONE, "Speed at the operating point";
+    VEL_GAIN: Float = 0.3, [0.01, 10], "(m/s)/V", NONE, "Static gain of the motor map around the operating point";
+    VEL_PID_MAX: Float = 30.0, [0, 48], "V", NONE, "Largest voltage correction the velocity PID may add or remove";
+    VEL_DUTY_MIN: Float = 0.0, [-1, 0], "", NONE, "Lowest BLDC duty: 0 if the board cannot reverse, −1 if it can";
+    VEL_DUTY_MAX: Float = 1.0, [0, 1], "", NONE, "Highest BLDC duty";
+    VEL_ACCEL_MAX: Float = 2.0, [0, 20], "m/s/s", NONE, "Speed reference acceleration limit (0: none)";
+    VEL_DECEL_MAX: Float = 3.0, [0, 20], "m/s/s", NONE, "Speed reference deceleration limit (0: none)";
+    VEL_SPEED_MAX: Float = 4.0, [0.1, 10], "m/s", NONE, "Highest speed any mode may ask for (the motor's linear range)";
+    BATT_NOMINAL_V: Float = 48.0, [1, 100], "V", NONE, "Bus voltage assumed when the board does not report one";
+    // --- steering-angle loop --------------------------------------------
+    STR_KP: Float = 4.0, [0, 100], "1/rad", NONE, "Steering loop proportional gain (actuator command per rad of error)";
+    STR_KI: Float = 0.5, [0, 100], "1/(rad·s)", NONE, "Steering loop integral gain";
+    STR_KD: Float = 0.0, [0, 10], "s/rad", NONE, "Steering loop derivative gain";
+    STR_FILT: Float = 0.0, [0, 1], "s", NONE, "Steering loop derivative filter time constant";
+    STR_MAX_DEG: Float = 30.0, [1, 60], "deg", NONE, "Largest steering angle the loops may ask for (must not exceed the mechanical stop)";
+    STR_STOP_DEG: Float = 35.0, [1, 80], "deg", NONE, "Mechanical steering stop";
+    // --- curvature (trajectory) loop -----------------------------------
+    CRV_KP: Float = 0.3, [0, 10], "rad·m", NONE, "Curvature loop proportional gain (steering rad per 1/m of error)";
+    CRV_KI: Float = 0.6, [0, 50], "rad·m/s", NONE, "Curvature loop integral gain";
+    CRV_KD: Float = 0.0, [0, 10], "rad·m·s", NONE, "Curvature loop derivative gain";
+    CRV_FILT: Float = 0.0, [0, 1], "s", NONE, "Curvature loop derivative filter time constant";
+    CRV_FF_ENABLE: Int = 1, [0, 1], "", NONE, "Geometric feed-forward atan(L·κ) from the curvature reference";
+    CRV_MIN_SPEED: Float = 0.3, [0.01, 5], "m/s", NONE, "Below this speed the measured curvature is not trusted: feed-forward only";
+    TURN_MAX_G: Float = 0.3, [0.05, 2], "g", NONE, "Lateral acceleration limit (curvature is limited to a/v²)";
+    // --- vehicle geometry and sensors -----------------------------------
+    VEH_WHEELBASE: Float = 1.0, [0.1, 5], "m", NONE, "Wheelbase L: front wheel to rear axle";
+    VEH_TRACK: Float = 0.7, [0.1, 3], "m", NONE, "Rear track d: distance between the rear wheels";
+    WHL_RADIUS: Float = 0.15, [0.01, 1], "m", NONE, "Rear wheel radius r";
+    ENC_CPR: Float = 2048, [1, 1000000], "counts/rev", NONE, "Encoder counts per rear-wheel revolution";
+    // --- navigation -----------------------------------------------------
+    CRUISE_SPEED: Float = 2.0, [0, 10], "m/s", NONE, "Default speed in AUTO, GUIDED and RTL";
+    WP_SPEED: Float = 0.0, [0, 10], "m/s", NONE, "Waypoint speed (0: use CRUISE_SPEED)";
+    RTL_SPEED: Float = 0.0, [0, 10], "m/s", NONE, "Return speed (0: use WP_SPEED or CRUISE_SPEED)";
+    WP_RADIUS: Float = 1.0, [0.1, 100], "m", NONE, "Waypoint acceptance radius";
+    NAV_LOOKAHEAD: Float = 1.5, [0.2, 20], "m", NONE, "Minimum look-ahead distance of the path follower";
+    NAV_LOOK_TIME: Float = 0.6, [0, 5], "s", NONE, "Look-ahead time: look-ahead grows by speed × this";
+    // --- failsafes ------------------------------------------------------
+    FS_GCS_ENABLE: Int = 0, [0, 2], "", NONE, "GCS failsafe: 0 off, 1 on, 2 on but continue in AUTO";
+    FS_GCS_TIMEOUT: Float = 5.0, [1, 120], "s", NONE, "GCS heartbeat loss timeout";
+    FS_ACTION: Int = 2, [0, 5], "", NONE, "Failsafe action: 0 none, 1 RTL, 2 HOLD, 5 disarm";
+    FS_THR_TIMEOUT: Float = 1.5, [0.2, 30], "s", NONE, "Operator input (MANUAL_CONTROL / RC override) loss timeout in MANUAL and STEERING";
+    // --- simulator (SITL plant) -----------------------------------------
+    SIM_DC_GAIN: Float = 0.3, [0.01, 10], "(m/s)/V", REBOOT, "Plant DC gain (paper gives none: 0.3 → K ≈ 0.2357)";
+    SIM_ZERO: Float = 2.8, [0.01, 100], "1/s", REBOOT, "Plant zero z of (s+z)";
+    SIM_POLE1: Float = 0.44, [0.01, 100], "1/s", REBOOT, "Plant pole p1 of (s+p1)";
+    SIM_POLE2: Float = 5.0, [0.01, 100], "1/s", REBOOT, "Plant pole p2 of (s+p2)";
+    SIM_DELAY: Float = 0.3, [0, 2], "s", REBOOT, "Plant dead time";
+    SIM_OP_V: Float = 11.0, [0, 48], "V", REBOOT, "Operating-point voltage of the static motor map";
+    SIM_OP_SPEED: Float = 1.0, [0, 10], "m/s", REBOOT, "Operating-point speed of the static motor map";
+    SIM_LIN_V: Float = 10.0, [0, 48], "V", REBOOT, "Width of the linear range above the operating point";
+    SIM_SPEED_MAX: Float = 5.0, [0.1, 20], "m/s", REBOOT, "Speed the saturating motor approaches";
+    SIM_BATT_V: Float = 48.0, [1, 100], "V", REBOOT, "Bus voltage";
+    SIM_STR_RATE: Float = 120.0, [1, 1000], "deg/s", REBOOT, "Steering motor top rate at full command";
+    SIM_STR_TAU: Float = 0.05, [0, 1], "s", REBOOT, "Steering motor time constant";
+    SIM_STR_STOP: Float = 35.0, [1, 80], "deg", REBOOT, "Mechanical steering stop";
+    SIM_WHEELBASE: Float = 1.0, [0.1, 5], "m", REBOOT, "Simulated wheelbase";
+    SIM_TRACK: Float = 0.7, [0.1, 3], "m", REBOOT, "Simulated rear track";
+    SIM_WHL_RADIUS: Float = 0.15, [0.01, 1], "m", REBOOT, "Simulated rear wheel radius";
+    SIM_ENC_CPR: Float = 2048, [1, 1000000], "counts/rev", REBOOT, "Simulated encoder counts per revolution";
+    SIM_SPEED_NOISE: Float = 0.0, [0, 1], "m/s", REBOOT, "Standard deviation of speed disturbance noise";
+    SIM_SLIP: Float = 0.0, [0, 0.5], "", REBOOT, "Fraction of rear-wheel slip (encoders under-read by up to this)";
+    SIM_SEED: Int = 1, [0, 2147483647], "", REBOOT, "Random seed of the simulator";
+    SIM_STEP: Float = 0.005, [0.0005, 0.05], "s", REBOOT, "Simulator integration step";
+}
+
+impl P {
+    /// The definition of this parameter.
+    pub fn def(self) -> &'static ParamDef {
+        &TABLE[self as usize]
+    }
+}
+
+/// Look a parameter up by name (exact, case-sensitive, as MAVLink does).
+pub fn find(name: &str) -> Option<usize> {
+    TABLE.iter().position(|d| d.name == name)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn table_is_consistent() {
+        let mut names = std::collections::HashSet::new();
+        for d in TABLE {
+            assert!(d.name.len() <= 16, "{} longer than 16", d.name);
+            assert!(names.insert(d.name), "duplicate {}", d.name);
+            assert!(
+                d.min <= d.default && d.default <= d.max,
+                "{} default out of range",
+                d.name
+            );
+            if d.kind == ParamKind::Int {
+                assert_eq!(d.default.fract(), 0.0, "{}", d.name);
+            }
+            assert!(!d.description.is_empty());
+        }
+        assert_eq!(P::SYSID_THISMAV.def().name, "SYSID_THISMAV");
+        assert_eq!(find("VEL_KP"), Some(P::VEL_KP as usize));
+        assert_eq!(find("NOPE"), None);
+    }
+}

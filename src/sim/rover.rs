@@ -1,0 +1,316 @@
+//! The whole simulated rover: velocity plant → front-wheel speed; steering
+//! actuator → front-wheel angle; tricycle kinematics → rear-axle speed, yaw
+//! rate and pose; free rear wheels → quantised encoder counts.
+//!
+//! Kinematics of a tricycle whose single front wheel is steered and driven,
+//! with the reference point at the rear-axle midpoint: the front wheel rolls
+//! at `v_f` along its own heading, so `Vx = v_f cos δ` and
+//! `ω = v_f sin δ / L` (positive counter-clockwise for a left steer δ > 0),
+//! and the rear wheels roll at `Vx ∓ ω d/2`.
+
+use super::motor::{MotorMap, VelocityPlant};
+use super::steering::SteeringActuator;
+use crate::control::lti::LtiError;
+use crate::params::{ParamStore, P};
+use rand::rngs::SmallRng;
+use rand::SeedableRng;
+use rand_distr::{Distribution, Normal};
+
+/// Model constants (SI); built from the `SIM_*` parameters.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SimConfig {
+    pub map: MotorMap,
+    pub zero: f64,
+    pub pole1: f64,
+    pub pole2: f64,
+    pub delay_s: f64,
+    pub bus_v: f64,
+    pub steer_rate_rps: f64,
+    pub steer_tau_s: f64,
+    pub steer_stop_rad: f64,
+    pub wheelbase_m: f64,
+    pub track_m: f64,
+    pub wheel_radius_m: f64,
+    pub counts_per_rev: f64,
+    /// Standard deviation of a white speed disturbance on the front wheel (m/s).
+    pub speed_noise_mps: f64,
+    /// Rear-wheel slip fraction: the encoders under-read by this share.
+    pub slip: f64,
+    pub seed: u64,
+    /// Integration step (s).
+    pub step_s: f64,
+}
+
+impl Default for SimConfig {
+    fn default() -> Self {
+        SimConfig::from_params(&ParamStore::new())
+    }
+}
+
+impl SimConfig {
+    pub fn from_params(p: &ParamStore) -> Self {
+        SimConfig {
+            map: MotorMap {
+                op_v: p.get(P::SIM_OP_V),
+                op_speed_mps: p.get(P::SIM_OP_SPEED),
+                gain_mps_per_v: p.get(P::SIM_DC_GAIN),
+                linear_span_v: p.get(P::SIM_LIN_V),
+                speed_max_mps: p.get(P::SIM_SPEED_MAX),
+            },
+            zero: p.get(P::SIM_ZERO),
+            pole1: p.get(P::SIM_POLE1),
+            pole2: p.get(P::SIM_POLE2),
+            delay_s: p.get(P::SIM_DELAY),
+            bus_v: p.get(P::SIM_BATT_V),
+            steer_rate_rps: p.get(P::SIM_STR_RATE).to_radians(),
+            steer_tau_s: p.get(P::SIM_STR_TAU),
+            steer_stop_rad: p.get(P::SIM_STR_STOP).to_radians(),
+            wheelbase_m: p.get(P::SIM_WHEELBASE),
+            track_m: p.get(P::SIM_TRACK),
+            wheel_radius_m: p.get(P::SIM_WHL_RADIUS),
+            counts_per_rev: p.get(P::SIM_ENC_CPR),
+            speed_noise_mps: p.get(P::SIM_SPEED_NOISE),
+            slip: p.get(P::SIM_SLIP),
+            seed: p.get(P::SIM_SEED) as u64,
+            step_s: p.get(P::SIM_STEP),
+        }
+    }
+}
+
+/// What the autopilot commands.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct Actuation {
+    /// BLDC duty in [−1, 1].
+    pub duty: f64,
+    /// Steering motor command in [−1, 1].
+    pub steer_cmd: f64,
+}
+
+/// What the motor board would report.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct SensorSample {
+    /// Simulated time (s).
+    pub time_s: f64,
+    pub left_counts: i32,
+    pub right_counts: i32,
+    pub steer_angle_rad: f64,
+    pub bus_voltage_v: f64,
+}
+
+/// Ground truth, for tests and metrics.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct Truth {
+    pub north_m: f64,
+    pub east_m: f64,
+    /// Clockwise from North (rad).
+    pub yaw_rad: f64,
+    pub front_speed_mps: f64,
+    pub speed_mps: f64,
+    pub yaw_rate_ccw_rps: f64,
+    pub steer_rad: f64,
+}
+
+#[derive(Debug, Clone)]
+pub struct RoverSim {
+    cfg: SimConfig,
+    plant: VelocityPlant,
+    steering: SteeringActuator,
+    truth: Truth,
+    time_s: f64,
+    /// Exact rolled distance of each rear wheel (m), before quantisation.
+    left_m: f64,
+    right_m: f64,
+    rng: SmallRng,
+    noise: Option<Normal<f64>>,
+}
+
+impl RoverSim {
+    pub fn new(cfg: SimConfig) -> Result<Self, LtiError> {
+        let plant = VelocityPlant::new(
+            cfg.map,
+            cfg.zero,
+            cfg.pole1,
+            cfg.pole2,
+            cfg.delay_s,
+            cfg.step_s,
+        )?;
+        let noise = if cfg.speed_noise_mps > 0.0 {
+            Normal::new(0.0, cfg.speed_noise_mps).ok()
+        } else {
+            None
+        };
+        Ok(RoverSim {
+            cfg,
+            plant,
+            steering: SteeringActuator::new(
+                cfg.steer_rate_rps,
+                cfg.steer_tau_s,
+                cfg.steer_stop_rad,
+            ),
+            truth: Truth::default(),
+            time_s: 0.0,
+            left_m: 0.0,
+            right_m: 0.0,
+            rng: SmallRng::seed_from_u64(cfg.seed),
+            noise,
+        })
+    }
+
+    pub fn config(&self) -> &SimConfig {
+        &self.cfg
+    }
+
+    pub fn truth(&self) -> &Truth {
+        &self.truth
+    }
+
+    pub fn time_s(&self) -> f64 {
+        self.time_s
+    }
+
+    /// Start at a steady speed, driving straight (for step experiments).
+    pub fn settle_at_speed(&mut self, voltage_v: f64) {
+        self.plant.settle_at(voltage_v);
+        self.truth.front_speed_mps = self.plant.speed_mps();
+        self.truth.speed_mps = self.plant.speed_mps();
+    }
+
+    /// Place the rover (for starting at home).
+    pub fn set_pose(&mut self, north_m: f64, east_m: f64, yaw_rad: f64) {
+        self.truth.north_m = north_m;
+        self.truth.east_m = east_m;
+        self.truth.yaw_rad = yaw_rad;
+    }
+
+    fn counts(&self, distance_m: f64) -> i32 {
+        let per_count = std::f64::consts::TAU * self.cfg.wheel_radius_m / self.cfg.counts_per_rev;
+        let c = (distance_m * (1.0 - self.cfg.slip) / per_count).floor();
+        // A 32-bit hardware counter wraps; so does ours.
+        (c.rem_euclid(4_294_967_296.0) as u64 as u32) as i32
+    }
+
+    /// The current sensor readings.
+    pub fn sample(&self) -> SensorSample {
+        SensorSample {
+            time_s: self.time_s,
+            left_counts: self.counts(self.left_m),
+            right_counts: self.counts(self.right_m),
+            steer_angle_rad: self.steering.angle_rad(),
+            bus_voltage_v: self.cfg.bus_v,
+        }
+    }
+
+    /// Hold `act` for `dt_s` (integrated in steps of at most `step_s`) and
+    /// return the sensor readings at the end.
+    pub fn step(&mut self, act: &Actuation, dt_s: f64) -> SensorSample {
+        let duty = if act.duty.is_finite() {
+            act.duty.clamp(-1.0, 1.0)
+        } else {
+            0.0
+        };
+        let voltage = duty * self.cfg.bus_v;
+        let mut remaining = dt_s.max(0.0);
+        while remaining > 1e-12 {
+            // The plant is discretised at exactly step_s; a shorter final slice
+            // still advances it a full step (the autopilot period is a multiple).
+            let h = self.cfg.step_s.min(remaining);
+            remaining -= h;
+            let mut v_f = self.plant.step(voltage);
+            if let Some(n) = self.noise {
+                v_f += n.sample(&mut self.rng);
+            }
+            let delta = self.steering.step(act.steer_cmd, h);
+            let vx = v_f * delta.cos();
+            let omega = v_f * delta.sin() / self.cfg.wheelbase_m;
+            let t = &mut self.truth;
+            let yaw_mid = t.yaw_rad - 0.5 * omega * h;
+            t.north_m += vx * h * yaw_mid.cos();
+            t.east_m += vx * h * yaw_mid.sin();
+            t.yaw_rad = crate::estimation::odometry::wrap_pi(t.yaw_rad - omega * h);
+            t.front_speed_mps = v_f;
+            t.speed_mps = vx;
+            t.yaw_rate_ccw_rps = omega;
+            t.steer_rad = delta;
+            self.left_m += (vx - omega * self.cfg.track_m / 2.0) * h;
+            self.right_m += (vx + omega * self.cfg.track_m / 2.0) * h;
+            self.time_s += h;
+        }
+        self.sample()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn straight_run_counts_match_distance() {
+        let mut sim = RoverSim::new(SimConfig::default()).unwrap();
+        sim.settle_at_speed(11.0);
+        let act = Actuation {
+            duty: 11.0 / 48.0,
+            steer_cmd: 0.0,
+        };
+        for _ in 0..200 {
+            sim.step(&act, 0.05);
+        }
+        // 10 s at 1 m/s: 10 m; one count = 2π·0.15/2048 m.
+        let s = sim.sample();
+        let per_count = std::f64::consts::TAU * 0.15 / 2048.0;
+        assert!((s.left_counts as f64 * per_count - 10.0).abs() < 1e-3);
+        assert_eq!(s.left_counts, s.right_counts);
+        assert!((sim.truth().north_m - 10.0).abs() < 1e-6);
+        assert!((sim.time_s() - 10.0).abs() < 1e-9);
+    }
+
+    #[test]
+    fn steady_turn_has_tricycle_curvature() {
+        let mut sim = RoverSim::new(SimConfig::default()).unwrap();
+        sim.settle_at_speed(11.0);
+        // Steer left until ~0.2 rad, then hold.
+        while sim.truth().steer_rad < 0.2 {
+            sim.step(
+                &Actuation {
+                    duty: 11.0 / 48.0,
+                    steer_cmd: 0.2,
+                },
+                0.005,
+            );
+        }
+        sim.step(
+            &Actuation {
+                duty: 11.0 / 48.0,
+                steer_cmd: 0.0,
+            },
+            1.0,
+        );
+        let t = *sim.truth();
+        let kappa = t.yaw_rate_ccw_rps / t.speed_mps;
+        assert!((kappa - t.steer_rad.tan() / 1.0).abs() < 1e-9);
+        assert!(kappa > 0.0, "left steer gives a counter-clockwise turn");
+    }
+
+    #[test]
+    fn same_seed_same_run() {
+        let mut cfg = SimConfig::default();
+        cfg.speed_noise_mps = 0.05;
+        let run = |cfg: SimConfig| {
+            let mut sim = RoverSim::new(cfg).unwrap();
+            let mut out = Vec::new();
+            for k in 0..100 {
+                out.push(sim.step(
+                    &Actuation {
+                        duty: 0.3,
+                        steer_cmd: if k < 50 { 0.3 } else { -0.3 },
+                    },
+                    0.05,
+                ));
+            }
+            out
+        };
+        assert_eq!(run(cfg), run(cfg));
+        let mut other = cfg;
+        other.seed = 2;
+        assert_ne!(run(cfg), run(other));
+    }
+}

@@ -1,0 +1,73 @@
+//! The steering actuator: a motor whose rate follows the command through a
+//! first-order lag, up to a top rate, with hard mechanical stops and an
+//! angle sensor.
+
+#[derive(Debug, Clone)]
+pub struct SteeringActuator {
+    /// Top steering rate at full command (rad/s).
+    pub max_rate_rps: f64,
+    /// Motor time constant (s).
+    pub tau_s: f64,
+    /// Mechanical stop (rad).
+    pub stop_rad: f64,
+    angle_rad: f64,
+    rate_rps: f64,
+}
+
+impl SteeringActuator {
+    pub fn new(max_rate_rps: f64, tau_s: f64, stop_rad: f64) -> Self {
+        SteeringActuator {
+            max_rate_rps,
+            tau_s,
+            stop_rad,
+            angle_rad: 0.0,
+            rate_rps: 0.0,
+        }
+    }
+
+    pub fn angle_rad(&self) -> f64 {
+        self.angle_rad
+    }
+
+    /// Advance by `dt_s` with command `cmd` in [−1, 1].
+    pub fn step(&mut self, cmd: f64, dt_s: f64) -> f64 {
+        let cmd = if cmd.is_finite() {
+            cmd.clamp(-1.0, 1.0)
+        } else {
+            0.0
+        };
+        let target = cmd * self.max_rate_rps;
+        if self.tau_s > 0.0 {
+            self.rate_rps += (target - self.rate_rps) * (dt_s / self.tau_s).min(1.0);
+        } else {
+            self.rate_rps = target;
+        }
+        self.angle_rad += self.rate_rps * dt_s;
+        if self.angle_rad.abs() >= self.stop_rad {
+            self.angle_rad = self.angle_rad.clamp(-self.stop_rad, self.stop_rad);
+            self.rate_rps = 0.0;
+        }
+        self.angle_rad
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn rate_limited_with_stops() {
+        let mut a = SteeringActuator::new(2.0, 0.0, 0.6);
+        for _ in 0..10 {
+            a.step(0.5, 0.01);
+        }
+        // 0.5 · 2 rad/s · 0.1 s
+        assert!((a.angle_rad() - 0.1).abs() < 1e-12);
+        for _ in 0..1000 {
+            a.step(1.0, 0.01);
+        }
+        assert_eq!(a.angle_rad(), 0.6);
+        a.step(-1.0, 0.01);
+        assert!(a.angle_rad() < 0.6);
+    }
+}
