@@ -6,7 +6,10 @@
 //! `control`, `estimation`, `sim` ← `navigation` ← `mission` ← `vehicle` ←
 //! `gcs` ← `app` → `io`.
 
+pub mod app;
 pub mod control;
 pub mod estimation;
+pub mod navigation;
 pub mod params;
 pub mod sim;
+pub mod vehicle;

@@ -1,0 +1,4 @@
+//! Wiring: headless scenarios, SITL and the rover run mode.
+
+pub mod plot;
+pub mod scenario;

@@ -1,0 +1,136 @@
+//! Time-series figures like the paper's closed-loop plot, drawn with plotters.
+
+use super::scenario::Sample;
+use plotters::prelude::*;
+use std::path::Path;
+
+/// Which signals to draw.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum PlotKind {
+    Speed,
+    Curvature,
+}
+
+/// Draw reference vs measurement (top) and actuator command (bottom) as SVG.
+pub fn plot_svg(
+    path: &Path,
+    samples: &[Sample],
+    kind: PlotKind,
+    title: &str,
+) -> Result<(), String> {
+    let root = SVGBackend::new(path, (900, 600)).into_drawing_area();
+    root.fill(&WHITE).map_err(|e| e.to_string())?;
+    let (top, bottom) = root.split_vertically(400);
+    let t_max = samples.last().map(|s| s.time_s).unwrap_or(1.0).max(1e-3);
+    let (refs, meas, truth, act, y_label, act_label): (
+        Vec<(f64, f64)>,
+        Vec<(f64, f64)>,
+        Vec<(f64, f64)>,
+        Vec<(f64, f64)>,
+        &str,
+        &str,
+    ) = match kind {
+        PlotKind::Speed => (
+            samples
+                .iter()
+                .map(|s| (s.time_s, s.speed_ref_mps))
+                .collect(),
+            samples.iter().map(|s| (s.time_s, s.speed_mps)).collect(),
+            samples
+                .iter()
+                .map(|s| (s.time_s, s.true_speed_mps))
+                .collect(),
+            samples.iter().map(|s| (s.time_s, s.duty)).collect(),
+            "speed (m/s)",
+            "duty",
+        ),
+        PlotKind::Curvature => (
+            samples
+                .iter()
+                .map(|s| (s.time_s, s.curvature_ref_1pm))
+                .collect(),
+            samples
+                .iter()
+                .filter(|s| s.curvature_1pm.is_finite())
+                .map(|s| (s.time_s, s.curvature_1pm))
+                .collect(),
+            samples
+                .iter()
+                .map(|s| (s.time_s, s.true_curvature_1pm))
+                .collect(),
+            samples.iter().map(|s| (s.time_s, s.steer_rad)).collect(),
+            "curvature (1/m)",
+            "steering angle (rad)",
+        ),
+    };
+    let range = |pts: &[&[(f64, f64)]]| {
+        let mut lo = f64::INFINITY;
+        let mut hi = f64::NEG_INFINITY;
+        for set in pts {
+            for (_, y) in set.iter() {
+                if y.is_finite() {
+                    lo = lo.min(*y);
+                    hi = hi.max(*y);
+                }
+            }
+        }
+        if !lo.is_finite() {
+            (0.0, 1.0)
+        } else {
+            let pad = ((hi - lo) * 0.1).max(1e-3);
+            (lo - pad, hi + pad)
+        }
+    };
+    let (lo, hi) = range(&[&refs, &meas, &truth]);
+    let mut chart = ChartBuilder::on(&top)
+        .caption(title, ("sans-serif", 22))
+        .margin(10)
+        .x_label_area_size(30)
+        .y_label_area_size(60)
+        .build_cartesian_2d(0.0..t_max, lo..hi)
+        .map_err(|e| e.to_string())?;
+    chart
+        .configure_mesh()
+        .y_desc(y_label)
+        .draw()
+        .map_err(|e| e.to_string())?;
+    chart
+        .draw_series(LineSeries::new(refs, &RED))
+        .map_err(|e| e.to_string())?
+        .label("reference")
+        .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], RED));
+    chart
+        .draw_series(LineSeries::new(meas, &BLUE))
+        .map_err(|e| e.to_string())?
+        .label("measured (odometry)")
+        .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLUE));
+    chart
+        .draw_series(LineSeries::new(truth, &GREEN))
+        .map_err(|e| e.to_string())?
+        .label("true")
+        .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], GREEN));
+    chart
+        .configure_series_labels()
+        .background_style(WHITE)
+        .border_style(BLACK)
+        .draw()
+        .map_err(|e| e.to_string())?;
+    let (alo, ahi) = range(&[&act]);
+    let mut chart2 = ChartBuilder::on(&bottom)
+        .margin(10)
+        .x_label_area_size(30)
+        .y_label_area_size(60)
+        .build_cartesian_2d(0.0..t_max, alo..ahi)
+        .map_err(|e| e.to_string())?;
+    chart2
+        .configure_mesh()
+        .x_desc("time (s)")
+        .y_desc(act_label)
+        .draw()
+        .map_err(|e| e.to_string())?;
+    chart2
+        .draw_series(LineSeries::new(act, &BLACK))
+        .map_err(|e| e.to_string())?;
+    root.present().map_err(|e| e.to_string())?;
+    Ok(())
+}

@@ -1,0 +1,307 @@
+//! Closed-loop scenarios without MAVLink: the full cascade against the
+//! simulator in lockstep, much faster than real time.
+
+use crate::control::metrics::{step_metrics, StepMetrics};
+use crate::params::{ParamStore, P};
+use crate::sim::{Actuation, RoverSim, SimConfig};
+use crate::vehicle::{Cascade, CascadeConfig, Demand};
+use serde::Serialize;
+use std::fmt::Write as _;
+use thiserror::Error;
+
+#[derive(Debug, Error)]
+pub enum ScenarioError {
+    #[error("simulator: {0}")]
+    Sim(#[from] crate::control::lti::LtiError),
+    #[error("{0}")]
+    Invalid(String),
+}
+
+/// One row of a scenario's time series.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
+pub struct Sample {
+    pub time_s: f64,
+    pub speed_ref_mps: f64,
+    pub speed_mps: f64,
+    pub true_speed_mps: f64,
+    pub curvature_ref_1pm: f64,
+    /// Measured curvature (NaN when too slow to tell).
+    pub curvature_1pm: f64,
+    pub true_curvature_1pm: f64,
+    pub steer_ref_rad: f64,
+    pub steer_rad: f64,
+    pub duty: f64,
+    pub steer_cmd: f64,
+}
+
+pub const CSV_HEADER: &str = "time_s,speed_ref_mps,speed_mps,true_speed_mps,curvature_ref_1pm,curvature_1pm,true_curvature_1pm,steer_ref_rad,steer_rad,duty,steer_cmd";
+
+/// Render samples as CSV.
+pub fn to_csv(samples: &[Sample]) -> String {
+    let mut out = String::with_capacity(samples.len() * 96 + 128);
+    out.push_str(CSV_HEADER);
+    out.push('\n');
+    for s in samples {
+        let _ = writeln!(
+            out,
+            "{:.4},{:.5},{:.5},{:.5},{:.5},{:.5},{:.5},{:.5},{:.5},{:.5},{:.5}",
+            s.time_s,
+            s.speed_ref_mps,
+            s.speed_mps,
+            s.true_speed_mps,
+            s.curvature_ref_1pm,
+            s.curvature_1pm,
+            s.true_curvature_1pm,
+            s.steer_ref_rad,
+            s.steer_rad,
+            s.duty,
+            s.steer_cmd
+        );
+    }
+    out
+}
+
+/// A lockstep rig: simulator + cascade at the loop period.
+pub struct Rig {
+    pub sim: RoverSim,
+    pub cascade: Cascade,
+    pub period_s: f64,
+    act: Actuation,
+}
+
+impl Rig {
+    pub fn new(params: &ParamStore) -> Result<Self, ScenarioError> {
+        let period_s = params.get(P::LOOP_PERIOD);
+        let sim = RoverSim::new(SimConfig::from_params(params))?;
+        let cascade = Cascade::new(CascadeConfig::from_params(params));
+        Ok(Rig {
+            sim,
+            cascade,
+            period_s,
+            act: Actuation::default(),
+        })
+    }
+
+    /// One loop period: the plant runs with the last command, then the
+    /// autopilot reads the sensors and computes the next command (so the
+    /// command computed at tick k acts during period k+1, as on the rover).
+    pub fn tick(&mut self, demand: Demand) -> Sample {
+        let sensors = self.sim.step(&self.act, self.period_s);
+        let out = self.cascade.tick(&sensors, demand);
+        self.act = out.actuation;
+        let odo = self.cascade.state();
+        let t = self.sim.truth();
+        Sample {
+            time_s: sensors.time_s,
+            speed_ref_mps: out.velocity.speed_ref_mps,
+            speed_mps: odo.speed_mps,
+            true_speed_mps: t.speed_mps,
+            curvature_ref_1pm: out.curvature.curvature_ref_1pm,
+            curvature_1pm: odo.curvature_1pm.unwrap_or(f64::NAN),
+            true_curvature_1pm: if t.speed_mps.abs() > 1e-3 {
+                t.yaw_rate_ccw_rps / t.speed_mps
+            } else {
+                0.0
+            },
+            steer_ref_rad: out.steering.steer_ref_rad,
+            steer_rad: sensors.steer_angle_rad,
+            duty: out.actuation.duty,
+            steer_cmd: out.actuation.steer_cmd,
+        }
+    }
+}
+
+/// Result of a velocity step.
+#[derive(Debug, Clone, Serialize)]
+pub struct StepReport {
+    pub from_mps: f64,
+    pub to_mps: f64,
+    pub rise_time_s: Option<f64>,
+    pub overshoot_pct: f64,
+    pub settling_time_s: Option<f64>,
+    pub steady_state_error: f64,
+    pub sim_time_s: f64,
+    #[serde(skip)]
+    pub samples: Vec<Sample>,
+}
+
+/// Warm-up before the step, so the loop starts from its own steady state.
+const WARMUP_S: f64 = 15.0;
+
+/// Velocity step `from → to` through the full velocity loop. The reference
+/// acceleration limit is off unless `accel_limit_mps2` is given, so the
+/// figures are the loop's own.
+pub fn velocity_step(
+    params: &ParamStore,
+    from_mps: f64,
+    to_mps: f64,
+    duration_s: f64,
+    accel_limit_mps2: Option<f64>,
+) -> Result<StepReport, ScenarioError> {
+    if !(from_mps.is_finite() && to_mps.is_finite() && duration_s > 0.0 && duration_s.is_finite()) {
+        return Err(ScenarioError::Invalid(
+            "speeds and duration must be finite, duration positive".into(),
+        ));
+    }
+    let max = params.get(P::VEL_SPEED_MAX);
+    if from_mps.abs() > max || to_mps.abs() > max {
+        return Err(ScenarioError::Invalid(format!(
+            "speeds must be within ±VEL_SPEED_MAX = {max} m/s"
+        )));
+    }
+    let mut p = params.clone();
+    let a = accel_limit_mps2.unwrap_or(0.0);
+    p.set(P::VEL_ACCEL_MAX, a)
+        .map_err(|e| ScenarioError::Invalid(format!("accel limit: {e}")))?;
+    p.set(P::VEL_DECEL_MAX, a)
+        .map_err(|e| ScenarioError::Invalid(format!("accel limit: {e}")))?;
+    let mut rig = Rig::new(&p)?;
+    let demand = |v| Demand::Track {
+        speed_mps: v,
+        curvature_1pm: 0.0,
+    };
+    let warm = (WARMUP_S / rig.period_s).round() as usize;
+    for _ in 0..warm {
+        rig.tick(demand(from_mps));
+    }
+    let t0 = rig.sim.time_s();
+    let n = (duration_s / rig.period_s).round() as usize;
+    let mut samples = Vec::with_capacity(n);
+    for _ in 0..n {
+        let mut s = rig.tick(demand(to_mps));
+        s.time_s -= t0;
+        samples.push(s);
+    }
+    let y: Vec<f64> = samples.iter().map(|s| s.speed_mps).collect();
+    // Samples start one period after the step.
+    let mut y0 = vec![from_mps];
+    y0.extend_from_slice(&y);
+    let m: StepMetrics = step_metrics(&y0, rig.period_s, from_mps, to_mps);
+    Ok(StepReport {
+        from_mps,
+        to_mps,
+        rise_time_s: m.rise_time_s,
+        overshoot_pct: m.overshoot_pct,
+        settling_time_s: m.settling_time_s,
+        steady_state_error: m.steady_state_error,
+        sim_time_s: rig.sim.time_s(),
+        samples,
+    })
+}
+
+/// Result of a curvature step.
+#[derive(Debug, Clone, Serialize)]
+pub struct CurvatureReport {
+    pub speed_mps: f64,
+    pub curvature_1pm: f64,
+    /// Curvature reference after the rover's limits (1/m).
+    pub curvature_ref_1pm: f64,
+    /// Mean |κ_ref − κ| over the last 20 % of the run (1/m), true curvature.
+    pub tracking_error_1pm: f64,
+    /// RMS of the same (1/m).
+    pub rms_error_1pm: f64,
+    /// Time until the true curvature stays within 5 % of the reference step (s).
+    pub settling_time_s: Option<f64>,
+    pub sim_time_s: f64,
+    #[serde(skip)]
+    pub samples: Vec<Sample>,
+}
+
+/// Drive straight at `speed_mps`, then step the curvature reference.
+pub fn curvature_step(
+    params: &ParamStore,
+    speed_mps: f64,
+    curvature_1pm: f64,
+    duration_s: f64,
+) -> Result<CurvatureReport, ScenarioError> {
+    if !(speed_mps.is_finite()
+        && curvature_1pm.is_finite()
+        && duration_s > 0.0
+        && duration_s.is_finite())
+    {
+        return Err(ScenarioError::Invalid(
+            "speed, curvature and duration must be finite".into(),
+        ));
+    }
+    if speed_mps <= 0.0 || speed_mps > params.get(P::VEL_SPEED_MAX) {
+        return Err(ScenarioError::Invalid(
+            "speed must be in (0, VEL_SPEED_MAX]".into(),
+        ));
+    }
+    let mut rig = Rig::new(params)?;
+    for _ in 0..(WARMUP_S / rig.period_s).round() as usize {
+        rig.tick(Demand::Track {
+            speed_mps,
+            curvature_1pm: 0.0,
+        });
+    }
+    let t0 = rig.sim.time_s();
+    let n = (duration_s / rig.period_s).round() as usize;
+    let mut samples = Vec::with_capacity(n);
+    for _ in 0..n {
+        let mut s = rig.tick(Demand::Track {
+            speed_mps,
+            curvature_1pm,
+        });
+        s.time_s -= t0;
+        samples.push(s);
+    }
+    let k_ref = samples.last().map(|s| s.curvature_ref_1pm).unwrap_or(0.0);
+    let tail = &samples[samples.len() - (samples.len() / 5).max(1)..];
+    let errs: Vec<f64> = tail.iter().map(|s| k_ref - s.true_curvature_1pm).collect();
+    let mean_abs = errs.iter().map(|e| e.abs()).sum::<f64>() / errs.len() as f64;
+    let rms = (errs.iter().map(|e| e * e).sum::<f64>() / errs.len() as f64).sqrt();
+    let band = 0.05 * k_ref.abs().max(1e-6);
+    let settling_time_s = match samples
+        .iter()
+        .rposition(|s| (s.true_curvature_1pm - k_ref).abs() > band)
+    {
+        None => Some(0.0),
+        Some(i) if i + 1 < samples.len() => Some(samples[i + 1].time_s),
+        Some(_) => None,
+    };
+    Ok(CurvatureReport {
+        speed_mps,
+        curvature_1pm,
+        curvature_ref_1pm: k_ref,
+        tracking_error_1pm: mean_abs,
+        rms_error_1pm: rms,
+        settling_time_s,
+        sim_time_s: rig.sim.time_s(),
+        samples,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn velocity_step_tracks() {
+        let r = velocity_step(&ParamStore::new(), 1.0, 2.0, 10.0, None).unwrap();
+        assert!(r.steady_state_error.abs() < 0.02, "{r:?}");
+        assert!(r.rise_time_s.is_some());
+    }
+
+    #[test]
+    fn curvature_step_tracks() {
+        let r = curvature_step(&ParamStore::new(), 2.0, 0.2, 10.0).unwrap();
+        assert!((r.curvature_ref_1pm - 0.2).abs() < 1e-12);
+        assert!(r.tracking_error_1pm < 0.01, "{r:?}");
+        assert!(r.settling_time_s.is_some());
+    }
+
+    #[test]
+    fn deterministic() {
+        let a = velocity_step(&ParamStore::new(), 1.0, 2.0, 3.0, None).unwrap();
+        let b = velocity_step(&ParamStore::new(), 1.0, 2.0, 3.0, None).unwrap();
+        assert_eq!(a.samples, b.samples);
+    }
+
+    #[test]
+    fn rejects_bad_requests() {
+        assert!(velocity_step(&ParamStore::new(), 1.0, 50.0, 10.0, None).is_err());
+        assert!(curvature_step(&ParamStore::new(), 0.0, 0.2, 10.0).is_err());
+        assert!(velocity_step(&ParamStore::new(), f64::NAN, 1.0, 10.0, None).is_err());
+    }
+}

@@ -1,0 +1,3 @@
+//! Navigation: geodesy around home, and (with missions) the path follower.
+
+pub mod geo;

@@ -1,0 +1,501 @@
+//! The autopilot: one synchronous `step(now, sensors)` per loop tick that
+//! runs odometry, the mode's logic and the control cascade, plus the
+//! operations a ground station may ask for (arm, set mode, set a parameter,
+//! set home, change speed). No clock, socket or thread: the caller passes
+//! the time and the sensor sample, and performs the effects it returns.
+
+use super::cascade::{Cascade, CascadeConfig, CascadeOutput, Demand};
+use super::modes::Mode;
+use crate::navigation::geo::GeoPoint;
+use crate::params::file::ValueError;
+use crate::params::{ParamStore, P};
+use crate::sim::{Actuation, SensorSample};
+use std::collections::VecDeque;
+
+/// Severity of a status message (MAVLink's MAV_SEVERITY numbering).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
+pub enum Severity {
+    Emergency = 0,
+    Alert = 1,
+    Critical = 2,
+    Error = 3,
+    Warning = 4,
+    Notice = 5,
+    Info = 6,
+    Debug = 7,
+}
+
+/// Something the vehicle wants to tell the operator.
+#[derive(Debug, Clone, PartialEq)]
+pub struct StatusText {
+    pub severity: Severity,
+    pub text: String,
+}
+
+/// Why an operation was refused (the text goes to the operator).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Refusal(pub String);
+
+impl std::fmt::Display for Refusal {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(&self.0)
+    }
+}
+
+/// The magic number in COMPONENT_ARM_DISARM param2 that forces arming/disarming.
+pub const FORCE_ARM_MAGIC: f32 = 21196.0;
+
+/// Operator stick input, normalised.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct OperatorInput {
+    /// Throttle in [−1, 1] (positive forward).
+    pub throttle: f64,
+    /// Steering in [−1, 1] (positive left, counter-clockwise).
+    pub steering: f64,
+    /// When it arrived (s).
+    pub time_s: f64,
+}
+
+/// Motor-board link health as the autopilot sees it.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct BoardHealth {
+    pub connected: bool,
+    /// Time of the last sensor sample (s).
+    pub last_sample_s: Option<f64>,
+    pub bus_voltage_v: Option<f64>,
+}
+
+/// A telemetry snapshot of everything the ground station shows.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Snapshot {
+    pub time_s: f64,
+    pub mode: Mode,
+    pub armed: bool,
+    pub position: GeoPoint,
+    pub north_m: f64,
+    pub east_m: f64,
+    pub yaw_rad: f64,
+    pub yaw_rate_ccw_rps: f64,
+    pub speed_mps: f64,
+    pub steer_rad: f64,
+    pub home: Option<GeoPoint>,
+    pub origin: GeoPoint,
+    pub board: BoardHealth,
+    pub output: CascadeOutput,
+    pub left_distance_m: f64,
+    pub right_distance_m: f64,
+}
+
+/// Sensor data older than this counts as stale (s).
+const STALE_SAMPLE_S: f64 = 0.5;
+
+pub struct Autopilot {
+    params: ParamStore,
+    cfg_generation: u64,
+    cascade: Cascade,
+    mode: Mode,
+    armed: bool,
+    origin: GeoPoint,
+    home: Option<GeoPoint>,
+    operator: Option<OperatorInput>,
+    /// DO_CHANGE_SPEED override for the autonomous modes (m/s).
+    speed_override_mps: Option<f64>,
+    board: BoardHealth,
+    last_steer_rad: f64,
+    time_s: f64,
+    last_step_s: Option<f64>,
+    texts: VecDeque<StatusText>,
+    params_dirty: bool,
+    /// Bumped on every mode or arming change, so links send a heartbeat at once.
+    state_generation: u64,
+}
+
+impl Autopilot {
+    /// A fresh autopilot at `origin` (the home position at boot).
+    pub fn new(params: ParamStore, origin: GeoPoint, initial_yaw_rad: f64) -> Self {
+        let cascade_cfg = CascadeConfig::from_params(&params);
+        let mut cascade = Cascade::new(cascade_cfg);
+        cascade.odometry.set_pose(0.0, 0.0, initial_yaw_rad);
+        Autopilot {
+            cfg_generation: params.generation(),
+            params,
+            cascade,
+            mode: Mode::Manual,
+            armed: false,
+            origin,
+            home: Some(origin),
+            operator: None,
+            speed_override_mps: None,
+            board: BoardHealth::default(),
+            last_steer_rad: 0.0,
+            time_s: 0.0,
+            last_step_s: None,
+            texts: VecDeque::new(),
+            params_dirty: false,
+            state_generation: 0,
+        }
+    }
+
+    pub fn params(&self) -> &ParamStore {
+        &self.params
+    }
+
+    pub fn mode(&self) -> Mode {
+        self.mode
+    }
+
+    pub fn armed(&self) -> bool {
+        self.armed
+    }
+
+    pub fn home(&self) -> Option<GeoPoint> {
+        self.home
+    }
+
+    pub fn state_generation(&self) -> u64 {
+        self.state_generation
+    }
+
+    pub fn speed_override_mps(&self) -> Option<f64> {
+        self.speed_override_mps
+    }
+
+    pub fn cascade(&self) -> &Cascade {
+        &self.cascade
+    }
+
+    /// Queue a status message for the operator.
+    pub fn say(&mut self, severity: Severity, text: impl Into<String>) {
+        if self.texts.len() >= 64 {
+            self.texts.pop_front();
+        }
+        self.texts.push_back(StatusText {
+            severity,
+            text: text.into(),
+        });
+    }
+
+    /// Take the queued status messages.
+    pub fn drain_texts(&mut self) -> impl Iterator<Item = StatusText> + '_ {
+        self.texts.drain(..)
+    }
+
+    /// True once after parameters changed: the caller persists them.
+    pub fn take_params_dirty(&mut self) -> bool {
+        std::mem::take(&mut self.params_dirty)
+    }
+
+    // ----- parameters -----------------------------------------------------
+
+    /// Set a parameter by index; the running loops pick it up at once,
+    /// without a kick.
+    pub fn set_param(&mut self, index: usize, value: f64) -> Result<f64, ValueError> {
+        let v = self.params.set_index(index, value)?;
+        self.apply_params();
+        self.params_dirty = true;
+        Ok(v)
+    }
+
+    fn apply_params(&mut self) {
+        if self.params.generation() != self.cfg_generation {
+            self.cfg_generation = self.params.generation();
+            self.cascade
+                .set_config(CascadeConfig::from_params(&self.params));
+        }
+    }
+
+    // ----- arming and modes ----------------------------------------------
+
+    /// Reasons arming would be refused now (empty: ready).
+    pub fn prearm_failures(&self) -> Vec<String> {
+        let mut out = Vec::new();
+        if !self.board_healthy() {
+            out.push("motor board not connected or unhealthy".to_string());
+        }
+        let p = &self.params;
+        if p.get(P::STR_MAX_DEG) > p.get(P::STR_STOP_DEG) {
+            out.push("STR_MAX_DEG beyond the mechanical stop STR_STOP_DEG".to_string());
+        }
+        if p.get(P::VEL_FF_ENABLE) == 0.0 && p.get(P::VEL_KP) == 0.0 && p.get(P::VEL_KI) == 0.0 {
+            out.push("velocity loop has neither feed-forward nor feedback".to_string());
+        }
+        if p.get(P::CRV_FF_ENABLE) == 0.0 && p.get(P::CRV_KP) == 0.0 && p.get(P::CRV_KI) == 0.0 {
+            out.push("curvature loop has neither feed-forward nor feedback".to_string());
+        }
+        if p.get(P::STR_KP) == 0.0 && p.get(P::STR_KI) == 0.0 {
+            out.push("steering loop has no gain".to_string());
+        }
+        if self.home.is_none() {
+            out.push("home not set".to_string());
+        }
+        out
+    }
+
+    pub fn board_healthy(&self) -> bool {
+        match self.board.last_sample_s {
+            Some(t) => self.board.connected && self.time_s - t <= STALE_SAMPLE_S,
+            None => false,
+        }
+    }
+
+    pub fn arm(&mut self, force: bool) -> Result<(), Refusal> {
+        if self.armed {
+            return Ok(());
+        }
+        if !force {
+            if let Some(reason) = self.prearm_failures().into_iter().next() {
+                let msg = format!("PreArm: {reason}");
+                self.say(Severity::Critical, msg.clone());
+                return Err(Refusal(msg));
+            }
+        }
+        self.armed = true;
+        self.state_generation += 1;
+        self.cascade
+            .control(Demand::Off, self.last_steer_rad, None, 0.0);
+        self.say(Severity::Info, "Arming motors");
+        Ok(())
+    }
+
+    pub fn disarm(&mut self, _force: bool) -> Result<(), Refusal> {
+        if !self.armed {
+            return Ok(());
+        }
+        self.armed = false;
+        self.state_generation += 1;
+        self.say(Severity::Info, "Disarming motors");
+        Ok(())
+    }
+
+    pub fn set_mode(&mut self, mode: Mode) -> Result<(), Refusal> {
+        if mode == self.mode {
+            return Ok(());
+        }
+        if mode.is_autonomous() {
+            let msg = format!(
+                "Mode change to {} refused: navigation is not available yet",
+                mode.name()
+            );
+            self.say(Severity::Warning, msg.clone());
+            return Err(Refusal(msg));
+        }
+        self.mode = mode;
+        self.state_generation += 1;
+        self.say(Severity::Info, format!("Mode {}", mode.name()));
+        Ok(())
+    }
+
+    // ----- operator and navigation inputs --------------------------------
+
+    pub fn operator_input(&mut self, throttle: f64, steering: f64) {
+        let clean = |v: f64| {
+            if v.is_finite() {
+                v.clamp(-1.0, 1.0)
+            } else {
+                0.0
+            }
+        };
+        self.operator = Some(OperatorInput {
+            throttle: clean(throttle),
+            steering: clean(steering),
+            time_s: self.time_s,
+        });
+    }
+
+    /// DO_CHANGE_SPEED: the speed the autonomous modes drive at.
+    pub fn change_speed(&mut self, speed_mps: f64) -> Result<(), Refusal> {
+        let max = self.params.get(P::VEL_SPEED_MAX);
+        if !speed_mps.is_finite() || speed_mps < 0.0 {
+            return Err(Refusal(format!(
+                "Change speed refused: {speed_mps} is not a valid speed"
+            )));
+        }
+        let v = speed_mps.min(max);
+        self.speed_override_mps = Some(v);
+        self.say(Severity::Info, format!("Speed set to {v:.2} m/s"));
+        Ok(())
+    }
+
+    pub fn set_home(&mut self, home: GeoPoint) -> Result<(), Refusal> {
+        if !home.is_valid() {
+            return Err(Refusal("Set home refused: invalid position".into()));
+        }
+        self.home = Some(home);
+        self.say(Severity::Info, "Home position set");
+        Ok(())
+    }
+
+    /// Current position as a geographic point.
+    pub fn position(&self) -> GeoPoint {
+        let s = self.cascade.state();
+        self.origin.offset(s.north_m, s.east_m)
+    }
+
+    // ----- the loop ------------------------------------------------------
+
+    /// One loop tick at time `now_s`, with the board's latest sample if a
+    /// fresh one arrived. Returns what to send to the motor board.
+    pub fn step(&mut self, now_s: f64, sample: Option<&SensorSample>) -> Actuation {
+        self.time_s = now_s;
+        let dt = match self.last_step_s {
+            Some(t) if now_s > t => now_s - t,
+            _ => self.params.get(P::LOOP_PERIOD),
+        };
+        self.last_step_s = Some(now_s);
+        self.apply_params();
+        if let Some(s) = sample {
+            let since = self
+                .board
+                .last_sample_s
+                .map(|t| (now_s - t).max(0.0))
+                .unwrap_or(0.0);
+            self.board.connected = true;
+            self.board.last_sample_s = Some(now_s);
+            self.board.bus_voltage_v = Some(s.bus_voltage_v);
+            self.last_steer_rad = s.steer_angle_rad;
+            self.cascade.sense(s, if since > 0.0 { since } else { dt });
+        }
+        let healthy = self.board_healthy();
+        let demand = if !self.armed || !healthy {
+            Demand::Off
+        } else {
+            self.demand()
+        };
+        let out = self
+            .cascade
+            .control(demand, self.last_steer_rad, self.board.bus_voltage_v, dt);
+        out.actuation
+    }
+
+    /// The mode's demand on the cascade.
+    fn demand(&mut self) -> Demand {
+        let timeout = self.params.get(P::FS_THR_TIMEOUT);
+        let op = self.operator.filter(|o| self.time_s - o.time_s <= timeout);
+        match self.mode {
+            Mode::Manual => match op {
+                Some(o) => Demand::Direct {
+                    duty: o.throttle,
+                    steer_cmd: o.steering,
+                },
+                None => Demand::Off,
+            },
+            Mode::Steering => match op {
+                Some(o) => {
+                    let max_speed = self.params.get(P::CRUISE_SPEED).max(0.1);
+                    let speed = o.throttle * max_speed;
+                    let k_max = self.cascade.config().curvature.max_curvature(speed);
+                    Demand::Track {
+                        speed_mps: speed,
+                        curvature_1pm: o.steering * k_max,
+                    }
+                }
+                None => Demand::Track {
+                    speed_mps: 0.0,
+                    curvature_1pm: 0.0,
+                },
+            },
+            Mode::Hold => Demand::Track {
+                speed_mps: 0.0,
+                curvature_1pm: 0.0,
+            },
+            Mode::Auto | Mode::Rtl | Mode::Guided => Demand::Track {
+                speed_mps: 0.0,
+                curvature_1pm: 0.0,
+            },
+        }
+    }
+
+    /// Board disconnected (the link layer noticed).
+    pub fn board_lost(&mut self) {
+        self.board.connected = false;
+    }
+
+    pub fn snapshot(&self) -> Snapshot {
+        let s = self.cascade.state();
+        Snapshot {
+            time_s: self.time_s,
+            mode: self.mode,
+            armed: self.armed,
+            position: self.position(),
+            north_m: s.north_m,
+            east_m: s.east_m,
+            yaw_rad: s.yaw_rad,
+            yaw_rate_ccw_rps: s.yaw_rate_ccw_rps,
+            speed_mps: s.speed_mps,
+            steer_rad: self.last_steer_rad,
+            home: self.home,
+            origin: self.origin,
+            board: self.board,
+            output: *self.cascade.last(),
+            left_distance_m: s.left_distance_m,
+            right_distance_m: s.right_distance_m,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn sample(t: f64) -> SensorSample {
+        SensorSample {
+            time_s: t,
+            left_counts: 0,
+            right_counts: 0,
+            steer_angle_rad: 0.0,
+            bus_voltage_v: 48.0,
+        }
+    }
+
+    #[test]
+    fn refuses_to_arm_without_board() {
+        let mut ap = Autopilot::new(ParamStore::new(), GeoPoint::new(0.0, 0.0, 0.0), 0.0);
+        ap.step(0.0, None);
+        let err = ap.arm(false).unwrap_err();
+        assert!(err.0.starts_with("PreArm: motor board"), "{err}");
+        assert!(!ap.armed());
+        // Forced arming overrides.
+        ap.arm(true).unwrap();
+        assert!(ap.armed());
+    }
+
+    #[test]
+    fn arms_with_board_and_drives_in_manual() {
+        let mut ap = Autopilot::new(ParamStore::new(), GeoPoint::new(0.0, 0.0, 0.0), 0.0);
+        ap.step(0.0, Some(&sample(0.0)));
+        ap.arm(false).unwrap();
+        ap.operator_input(0.5, 0.25);
+        let act = ap.step(0.05, Some(&sample(0.05)));
+        assert_eq!(
+            act,
+            Actuation {
+                duty: 0.5,
+                steer_cmd: 0.25
+            }
+        );
+        // Stale operator input stops the motors.
+        let act = ap.step(5.0, Some(&sample(5.0)));
+        assert_eq!(act.duty, 0.0);
+    }
+
+    #[test]
+    fn stale_board_stops_motors() {
+        let mut ap = Autopilot::new(ParamStore::new(), GeoPoint::new(0.0, 0.0, 0.0), 0.0);
+        ap.step(0.0, Some(&sample(0.0)));
+        ap.arm(false).unwrap();
+        ap.operator_input(0.5, 0.0);
+        assert_eq!(ap.step(0.05, Some(&sample(0.05))).duty, 0.5);
+        ap.operator_input(0.5, 0.0);
+        assert_eq!(ap.step(0.7, None).duty, 0.0);
+        assert!(!ap.board_healthy());
+    }
+
+    #[test]
+    fn param_change_reaches_the_loop() {
+        let mut ap = Autopilot::new(ParamStore::new(), GeoPoint::new(0.0, 0.0, 0.0), 0.0);
+        ap.set_param(P::VEL_KP as usize, 3.0).unwrap();
+        assert_eq!(ap.cascade().config().velocity.kp, 3.0);
+        assert!(ap.take_params_dirty());
+        assert!(ap.set_param(P::VEL_KP as usize, f64::NAN).is_err());
+    }
+}

@@ -1,0 +1,10 @@
+//! The autopilot proper: the control cascade, modes, arming and failsafes,
+//! stepped by the caller with an explicit time.
+
+pub mod autopilot;
+pub mod cascade;
+pub mod modes;
+
+pub use autopilot::{Autopilot, Refusal, Severity, Snapshot, StatusText};
+pub use cascade::{Cascade, CascadeConfig, CascadeOutput, Demand};
+pub use modes::Mode;
