@@ -6,6 +6,7 @@
 //! `control`, `estimation`, `sim` ← `navigation` ← `mission` ← `vehicle` ←
 //! `gcs` ← `app` → `io`.
 
+pub mod board;
 pub mod control;
 pub mod estimation;
 pub mod params;
