@@ -1177,6 +1177,45 @@ mod tests {
         assert_eq!(t.last_cmd_seq, 7);
     }
 
+    /// The protocol document shows the same bytes as these tests.
+    #[test]
+    fn document_examples_match_golden_vectors() {
+        let doc = include_str!("../../docs/motor-board-protocol.md");
+        let hex = |b: &[u8]| {
+            b.iter()
+                .map(|x| format!("{x:02X}"))
+                .collect::<Vec<_>>()
+                .join(" ")
+        };
+        let hello_ack_body = body_of(HELLO_ACK_WIRE);
+        for (name, bytes, prefix) in [
+            ("Hello body", HELLO_BODY, "body: "),
+            ("Hello wire", HELLO_WIRE, "wire: "),
+            ("Drive body", DRIVE_BODY, "body: "),
+            ("Drive wire", DRIVE_WIRE, "wire: "),
+            ("HelloAck body", hello_ack_body.as_slice(), "body: "),
+            ("HelloAck wire", HELLO_ACK_WIRE, "wire: "),
+            ("Telemetry body", TELEMETRY_BODY, "body: "),
+            ("Telemetry wire", TELEMETRY_WIRE, "wire: "),
+        ] {
+            let line = format!("{prefix}{}\n", hex(bytes));
+            assert!(
+                doc.contains(&line),
+                "{name} missing from the document: {line}"
+            );
+        }
+        for (crc, body) in [
+            (0x4B43, HELLO_BODY),
+            (0x5488, DRIVE_BODY),
+            (0x9C39, hello_ack_body.as_slice()),
+            (0xE2B0, TELEMETRY_BODY),
+        ] {
+            assert_eq!(crc16(&body[..body.len() - 2]), crc);
+            assert!(doc.contains(&format!("CRC {crc:#06X}").replace("0X", "0x")));
+        }
+        assert!(doc.contains("0x29B1"));
+    }
+
     #[test]
     fn payload_lengths_match_table() {
         let cases: Vec<(u8, usize, Vec<u8>)> = vec![
