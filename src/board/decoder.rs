@@ -462,15 +462,26 @@ mod tests {
         /// its own delimiter, which ends whatever garbage came before.
         #[test]
         fn frames_survive_garbage(
-            items in proptest::collection::vec((garbage(), strategies::from_board()), 1..12),
+            items in proptest::collection::vec(
+                (garbage(), strategies::from_board(), any::<bool>()),
+                1..12,
+            ),
             tail in garbage(),
             chunk in 1usize..64,
         ) {
             let mut stream = Vec::new();
             let mut sent = Vec::new();
-            for (i, (g, m)) in items.iter().enumerate() {
-                stream.extend_from_slice(g);
-                stream.extend(encode(m, i as u16));
+            for (i, (g, m, lead)) in items.iter().enumerate() {
+                let wire = encode(m, i as u16);
+                if *lead {
+                    stream.extend_from_slice(g);
+                    stream.extend(wire);
+                } else {
+                    // No garbage and no leading delimiter: the frame follows
+                    // the previous frame's trailing delimiter, or starts the
+                    // stream.
+                    stream.extend_from_slice(&wire[1..]);
+                }
                 sent.push((i as u16, *m));
             }
             stream.extend_from_slice(&tail);
