@@ -7,8 +7,10 @@
 //! `gcs` ← `app` → `io`.
 
 pub mod app;
+pub mod board;
 pub mod control;
 pub mod estimation;
+pub mod gcs;
 pub mod navigation;
 pub mod params;
 pub mod sim;

@@ -1,0 +1,4 @@
+//! MAVLink protocols as sans-IO state machines.
+
+pub mod frame;
+pub mod streams;
