@@ -2,7 +2,7 @@
 //! CRC-checked frames out. It resynchronises after garbage by scanning for
 //! the next start byte, keeps a bounded buffer, and counts what it drops.
 
-use mavlink::ardupilotmega::MavMessage;
+use mavlink::dialects::ardupilotmega::MavMessage;
 use mavlink::{MavHeader, MavlinkVersion, Message};
 
 const STX_V1: u8 = 0xFE;
@@ -68,7 +68,10 @@ pub struct FrameParser {
 
 impl FrameParser {
     pub fn new() -> Self {
-        FrameParser { buf: Vec::with_capacity(2 * MAX_FRAME), stats: ParserStats::default() }
+        FrameParser {
+            buf: Vec::with_capacity(2 * MAX_FRAME),
+            stats: ParserStats::default(),
+        }
     }
 
     /// Feed bytes; complete frames are appended to `out`.
@@ -83,7 +86,10 @@ impl FrameParser {
         let mut start = 0;
         loop {
             // Find the next start byte.
-            let Some(off) = self.buf[start..].iter().position(|b| *b == STX_V1 || *b == STX_V2) else {
+            let Some(off) = self.buf[start..]
+                .iter()
+                .position(|b| *b == STX_V1 || *b == STX_V2)
+            else {
                 self.stats.bytes_discarded += (self.buf.len() - start) as u64;
                 start = self.buf.len();
                 break;
@@ -112,12 +118,24 @@ impl FrameParser {
             match check(frame, v2, hdr, len) {
                 Check::Ok(msgid) => {
                     let header = if v2 {
-                        MavHeader { sequence: frame[4], system_id: frame[5] as u32, component_id: frame[6] }
+                        MavHeader {
+                            sequence: frame[4],
+                            system_id: frame[5] as u32,
+                            component_id: frame[6],
+                        }
                     } else {
-                        MavHeader { sequence: frame[2], system_id: frame[3] as u32, component_id: frame[4] }
+                        MavHeader {
+                            sequence: frame[2],
+                            system_id: frame[3] as u32,
+                            component_id: frame[4],
+                        }
                     };
                     out.push(Frame {
-                        version: if v2 { MavlinkVersion::V2 } else { MavlinkVersion::V1 },
+                        version: if v2 {
+                            MavlinkVersion::V2
+                        } else {
+                            MavlinkVersion::V1
+                        },
                         header,
                         msgid,
                         raw: frame.to_vec(),
@@ -187,7 +205,7 @@ pub fn encode(header: MavHeader, msg: &MavMessage) -> Vec<u8> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use mavlink::ardupilotmega::*;
+    use mavlink::dialects::ardupilotmega::*;
 
     fn hb() -> MavMessage {
         MavMessage::HEARTBEAT(HEARTBEAT_DATA {
@@ -202,17 +220,28 @@ mod tests {
 
     #[test]
     fn golden_heartbeat_frame() {
-        let h = MavHeader { system_id: 1, component_id: 1, sequence: 0 };
+        let h = MavHeader {
+            system_id: 1,
+            component_id: 1,
+            sequence: 0,
+        };
         let bytes = encode(h, &hb());
         // STX, len 9, flags 0 0, seq 0, sys 1, comp 1, msgid 0 0 0,
         // custom_mode 4 (LE u32), type 10, autopilot 3, base_mode 1, status 3, version 3.
-        assert_eq!(&bytes[..19], &[0xFD, 9, 0, 0, 0, 1, 1, 0, 0, 0, 4, 0, 0, 0, 10, 3, 1, 3, 3]);
+        assert_eq!(
+            &bytes[..19],
+            &[0xFD, 9, 0, 0, 0, 1, 1, 0, 0, 0, 4, 0, 0, 0, 10, 3, 1, 3, 3]
+        );
         assert_eq!(bytes.len(), 21);
     }
 
     #[test]
     fn resyncs_after_garbage_and_rejects_bad_crc() {
-        let h = MavHeader { system_id: 1, component_id: 1, sequence: 7 };
+        let h = MavHeader {
+            system_id: 1,
+            component_id: 1,
+            sequence: 7,
+        };
         let good = encode(h, &hb());
         let mut bad = good.clone();
         bad[12] ^= 0xFF;
@@ -220,6 +249,9 @@ mod tests {
         stream.extend_from_slice(&bad);
         stream.extend_from_slice(&[1, 2, 3]);
         stream.extend_from_slice(&good);
+        // A false start byte may claim a long frame; once enough bytes have
+        // arrived to disprove it, the parser rescans and finds the good frame.
+        stream.extend_from_slice(&[0u8; 300]);
         let mut p = FrameParser::new();
         let mut out = Vec::new();
         // Byte by byte, to exercise partial frames.
@@ -235,7 +267,14 @@ mod tests {
     #[test]
     fn v1_frames_decode() {
         let mut raw = mavlink::MAVLinkV1MessageRaw::new();
-        raw.serialize_message(MavHeader { system_id: 255, component_id: 190, sequence: 1 }, &hb());
+        raw.serialize_message(
+            MavHeader {
+                system_id: 255,
+                component_id: 190,
+                sequence: 1,
+            },
+            &hb(),
+        );
         let mut p = FrameParser::new();
         let mut out = Vec::new();
         p.push(raw.raw_bytes(), &mut out);

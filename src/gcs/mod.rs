@@ -1,4 +1,9 @@
 //! MAVLink protocols as sans-IO state machines.
 
 pub mod frame;
+pub mod server;
+pub mod telemetry;
+
+/// The MAVLink dialect used everywhere (ardupilotmega includes common).
+pub use mavlink::dialects::ardupilotmega as mav;
 pub mod streams;

@@ -48,7 +48,12 @@ impl Streams {
         Streams {
             streams: DEFAULT_STREAMS
                 .iter()
-                .map(|(id, s)| Stream { msgid: *id, default_s: *s, interval_s: *s, next_s: 0.0 })
+                .map(|(id, s)| Stream {
+                    msgid: *id,
+                    default_s: *s,
+                    interval_s: *s,
+                    next_s: 0.0,
+                })
                 .collect(),
         }
     }

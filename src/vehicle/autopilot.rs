@@ -108,6 +108,7 @@ pub struct Autopilot {
     params_dirty: bool,
     /// Bumped on every mode or arming change, so links send a heartbeat at once.
     state_generation: u64,
+    last_gcs_heartbeat_s: Option<f64>,
 }
 
 impl Autopilot {
@@ -133,6 +134,7 @@ impl Autopilot {
             texts: VecDeque::new(),
             params_dirty: false,
             state_generation: 0,
+            last_gcs_heartbeat_s: None,
         }
     }
 
@@ -300,6 +302,18 @@ impl Autopilot {
             steering: clean(steering),
             time_s: self.time_s,
         });
+    }
+
+    /// Operator input arrived within FS_THR_TIMEOUT.
+    pub fn operator_input_fresh(&self) -> bool {
+        let timeout = self.params.get(P::FS_THR_TIMEOUT);
+        self.operator
+            .is_some_and(|o| self.time_s - o.time_s <= timeout)
+    }
+
+    /// A heartbeat from the ground station arrived (feeds the GCS failsafe).
+    pub fn gcs_heartbeat(&mut self, now_s: f64) {
+        self.last_gcs_heartbeat_s = Some(now_s);
     }
 
     /// DO_CHANGE_SPEED: the speed the autonomous modes drive at.

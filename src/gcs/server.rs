@@ -1,0 +1,905 @@
+#![allow(deprecated)]
+
+//! The vehicle's MAVLink side as a sans-IO state machine: frames from links
+//! go in with the time, the autopilot is driven through its operations, and
+//! encoded frames come out addressed to links. It also routes: a message
+//! for another system or component is forwarded, not acted on.
+
+use super::frame::{encode, Frame};
+use super::mav::*;
+use super::streams::{data_stream_group, Streams};
+use super::telemetry as tm;
+use crate::navigation::geo::GeoPoint;
+use crate::params::{ParamKind, P, TABLE};
+use crate::vehicle::autopilot::FORCE_ARM_MAGIC;
+use crate::vehicle::{Autopilot, Mode, Severity};
+use mavlink::MavHeader;
+use std::collections::HashMap;
+
+/// Index of a link (TCP client, UDP peer, serial port) in the I/O layer.
+pub type LinkId = usize;
+
+/// Where an outgoing frame goes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Dest {
+    All,
+    Link(LinkId),
+    AllExcept(LinkId),
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct Outgoing {
+    pub dest: Dest,
+    pub bytes: Vec<u8>,
+}
+
+/// Requests the I/O layer must carry out.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Effect {
+    /// Restart the autopilot from its persisted state.
+    Reboot,
+}
+
+/// Our component id: the autopilot.
+pub const COMPONENT_ID: u8 = 1;
+
+pub struct GcsServer {
+    seq: u8,
+    streams: Streams,
+    last_state_generation: Option<u64>,
+    next_heartbeat_s: f64,
+    /// Where each (system, component) was last heard from.
+    routes: HashMap<(u8, u8), LinkId>,
+    unix_epoch_us: u64,
+    statustext_id: u16,
+    /// Last time a GCS heartbeat arrived (s).
+    pub last_gcs_heartbeat_s: Option<f64>,
+    due: Vec<u32>,
+}
+
+fn name_of(id: &mavlink::types::CharArray<16>) -> String {
+    id.to_str().unwrap_or("").trim_end_matches('\0').to_string()
+}
+
+/// Parameter value as it goes on the wire (ArduPilot's C-cast encoding for integers).
+fn param_value_msg(index: usize, value: f64) -> MavMessage {
+    let def = &TABLE[index];
+    MavMessage::PARAM_VALUE(PARAM_VALUE_DATA {
+        param_value: value as f32,
+        param_count: TABLE.len() as u16,
+        param_index: index as u16,
+        param_id: def.name.into(),
+        param_type: match def.kind {
+            ParamKind::Float => MavParamType::MAV_PARAM_TYPE_REAL32,
+            ParamKind::Int => MavParamType::MAV_PARAM_TYPE_INT32,
+        },
+    })
+}
+
+/// Arguments of COMMAND_LONG and COMMAND_INT in one shape.
+#[derive(Debug, Clone, Copy)]
+struct CmdArgs {
+    p: [f32; 4],
+    /// Latitude or x (degrees for global frames).
+    x: f64,
+    /// Longitude or y.
+    y: f64,
+    z: f32,
+}
+
+impl GcsServer {
+    pub fn new(unix_epoch_us: u64) -> Self {
+        GcsServer {
+            seq: 0,
+            streams: Streams::new(),
+            last_state_generation: None,
+            next_heartbeat_s: 0.0,
+            routes: HashMap::new(),
+            unix_epoch_us,
+            statustext_id: 0,
+            last_gcs_heartbeat_s: None,
+            due: Vec::with_capacity(16),
+        }
+    }
+
+    fn header(&mut self, ap: &Autopilot) -> MavHeader {
+        let h = MavHeader {
+            system_id: ap.params().get(P::SYSID_THISMAV) as u32,
+            component_id: COMPONENT_ID,
+            sequence: self.seq,
+        };
+        self.seq = self.seq.wrapping_add(1);
+        h
+    }
+
+    fn send(&mut self, ap: &Autopilot, dest: Dest, msg: &MavMessage, out: &mut Vec<Outgoing>) {
+        let h = self.header(ap);
+        out.push(Outgoing {
+            dest,
+            bytes: encode(h, msg),
+        });
+    }
+
+    fn system_status(ap: &Autopilot) -> MavState {
+        if ap.armed() {
+            MavState::MAV_STATE_ACTIVE
+        } else {
+            MavState::MAV_STATE_STANDBY
+        }
+    }
+
+    fn heartbeat(&mut self, ap: &Autopilot, out: &mut Vec<Outgoing>) {
+        let msg = tm::heartbeat(&ap.snapshot(), Self::system_status(ap));
+        self.send(ap, Dest::All, &msg, out);
+    }
+
+    fn current_mode(&mut self, ap: &Autopilot, dest: Dest, out: &mut Vec<Outgoing>) {
+        let m = ap.mode();
+        let msg = MavMessage::CURRENT_MODE(CURRENT_MODE_DATA {
+            custom_mode: m.custom_mode(),
+            intended_custom_mode: m.custom_mode(),
+            standard_mode: standard_mode(m),
+        });
+        self.send(ap, dest, &msg, out);
+    }
+
+    /// Send a status text on every link (split into chunks above 50 characters).
+    pub fn statustext(
+        &mut self,
+        ap: &Autopilot,
+        severity: Severity,
+        text: &str,
+        out: &mut Vec<Outgoing>,
+    ) {
+        let sev = match severity {
+            Severity::Emergency => MavSeverity::MAV_SEVERITY_EMERGENCY,
+            Severity::Alert => MavSeverity::MAV_SEVERITY_ALERT,
+            Severity::Critical => MavSeverity::MAV_SEVERITY_CRITICAL,
+            Severity::Error => MavSeverity::MAV_SEVERITY_ERROR,
+            Severity::Warning => MavSeverity::MAV_SEVERITY_WARNING,
+            Severity::Notice => MavSeverity::MAV_SEVERITY_NOTICE,
+            Severity::Info => MavSeverity::MAV_SEVERITY_INFO,
+            Severity::Debug => MavSeverity::MAV_SEVERITY_DEBUG,
+        };
+        let bytes = text.as_bytes();
+        let chunks: Vec<&[u8]> = if bytes.is_empty() {
+            vec![&[][..]]
+        } else {
+            bytes.chunks(50).collect()
+        };
+        let id = if chunks.len() > 1 {
+            self.statustext_id = self.statustext_id.wrapping_add(1).max(1);
+            self.statustext_id
+        } else {
+            0
+        };
+        for (i, c) in chunks.iter().enumerate() {
+            let mut buf = [0u8; 50];
+            buf[..c.len()].copy_from_slice(c);
+            let msg = MavMessage::STATUSTEXT(STATUSTEXT_DATA {
+                severity: sev,
+                text: buf.into(),
+                id,
+                chunk_seq: i as u8,
+            });
+            self.send(ap, Dest::All, &msg, out);
+        }
+    }
+
+    /// Periodic work: heartbeats, streams, status texts. Call once per tick.
+    pub fn tick(&mut self, now_s: f64, ap: &mut Autopilot, out: &mut Vec<Outgoing>) {
+        let texts: Vec<_> = ap.drain_texts().collect();
+        for t in texts {
+            tracing::info!(target: "statustext", severity = ?t.severity, "{}", t.text);
+            self.statustext(ap, t.severity, &t.text, out);
+        }
+        let generation = ap.state_generation();
+        if self.last_state_generation != Some(generation) {
+            if self.last_state_generation.is_some() {
+                self.current_mode(ap, Dest::All, out);
+            }
+            self.last_state_generation = Some(generation);
+            self.heartbeat(ap, out);
+            self.next_heartbeat_s = now_s + 1.0;
+        } else if now_s + 1e-9 >= self.next_heartbeat_s {
+            self.heartbeat(ap, out);
+            self.next_heartbeat_s = (self.next_heartbeat_s + 1.0).max(now_s + 0.5);
+        }
+        let mut due = std::mem::take(&mut self.due);
+        due.clear();
+        self.streams.due(now_s, &mut due);
+        for id in &due {
+            self.send_message(*id, 0, Dest::All, ap, out);
+        }
+        self.due = due;
+    }
+
+    /// Send one message by id (a stream or a REQUEST_MESSAGE). Returns
+    /// false if we cannot produce it.
+    fn send_message(
+        &mut self,
+        msgid: u32,
+        index: u32,
+        dest: Dest,
+        ap: &Autopilot,
+        out: &mut Vec<Outgoing>,
+    ) -> bool {
+        let s = ap.snapshot();
+        let msgs: Vec<MavMessage> = match msgid {
+            0 => vec![tm::heartbeat(&s, Self::system_status(ap))],
+            1 => vec![self.sys_status(ap)],
+            2 => vec![tm::system_time(&s, self.unix_epoch_us)],
+            24 => vec![tm::gps_raw_int(&s)],
+            30 => vec![tm::attitude(&s)],
+            32 => vec![tm::local_position_ned(&s)],
+            33 => vec![tm::global_position_int(&s)],
+            36 => vec![tm::servo_output_raw(&s)],
+            42 => vec![MavMessage::MISSION_CURRENT(MISSION_CURRENT_DATA {
+                seq: 0,
+                total: 0,
+                ..Default::default()
+            })],
+            62 => vec![MavMessage::NAV_CONTROLLER_OUTPUT(
+                NAV_CONTROLLER_OUTPUT_DATA::default(),
+            )],
+            74 => vec![tm::vfr_hud(&s)],
+            147 => vec![tm::battery_status(&s)],
+            148 => vec![autopilot_version()],
+            194 => tm::pid_tuning(&s).to_vec(),
+            242 => match tm::home_position(&s) {
+                Some(m) => vec![m],
+                None => return false,
+            },
+            435 => return self.available_modes(index, dest, ap, out),
+            436 => {
+                self.current_mode(ap, dest, out);
+                return true;
+            }
+            9000 => vec![tm::wheel_distance(&s)],
+            _ => return false,
+        };
+        for m in &msgs {
+            self.send(ap, dest, m, out);
+        }
+        true
+    }
+
+    fn available_modes(
+        &mut self,
+        index: u32,
+        dest: Dest,
+        ap: &Autopilot,
+        out: &mut Vec<Outgoing>,
+    ) -> bool {
+        let n = Mode::ALL.len() as u32;
+        if index > n {
+            return false;
+        }
+        for (i, m) in Mode::ALL.iter().enumerate() {
+            let i = i as u32 + 1;
+            if index != 0 && index != i {
+                continue;
+            }
+            let mut properties = MavModeProperty::empty();
+            if m.is_autonomous() {
+                properties |= MavModeProperty::MAV_MODE_PROPERTY_AUTO_MODE;
+            }
+            let msg = MavMessage::AVAILABLE_MODES(AVAILABLE_MODES_DATA {
+                custom_mode: m.custom_mode(),
+                properties,
+                number_modes: n as u8,
+                mode_index: i as u8,
+                standard_mode: standard_mode(*m),
+                mode_name: m.name().into(),
+            });
+            self.send(ap, dest, &msg, out);
+        }
+        true
+    }
+
+    fn sys_status(&self, ap: &Autopilot) -> MavMessage {
+        use MavSysStatusSensor as S;
+        let snap = ap.snapshot();
+        let board = ap.board_healthy();
+        let present = S::MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS
+            | S::MAV_SYS_STATUS_AHRS
+            | S::MAV_SYS_STATUS_SENSOR_YAW_POSITION
+            | S::MAV_SYS_STATUS_SENSOR_BATTERY
+            | S::MAV_SYS_STATUS_SENSOR_RC_RECEIVER
+            | S::MAV_SYS_STATUS_PREARM_CHECK;
+        let mut health = S::empty();
+        if board {
+            health |= S::MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS
+                | S::MAV_SYS_STATUS_AHRS
+                | S::MAV_SYS_STATUS_SENSOR_YAW_POSITION;
+        }
+        if snap.board.bus_voltage_v.is_some() && board {
+            health |= S::MAV_SYS_STATUS_SENSOR_BATTERY;
+        }
+        if ap.operator_input_fresh() {
+            health |= S::MAV_SYS_STATUS_SENSOR_RC_RECEIVER;
+        }
+        if ap.armed() || ap.prearm_failures().is_empty() {
+            health |= S::MAV_SYS_STATUS_PREARM_CHECK;
+        }
+        MavMessage::SYS_STATUS(SYS_STATUS_DATA {
+            onboard_control_sensors_present: present,
+            onboard_control_sensors_enabled: present,
+            onboard_control_sensors_health: health,
+            load: 0,
+            voltage_battery: snap
+                .board
+                .bus_voltage_v
+                .map(|v| (v * 1000.0).clamp(0.0, 65534.0) as u16)
+                .unwrap_or(u16::MAX),
+            current_battery: -1,
+            battery_remaining: -1,
+            ..Default::default()
+        })
+    }
+
+    /// Decide where a frame goes: returns true if we should act on it.
+    /// Forwarding (router behaviour) is appended to `out`.
+    pub fn route(
+        &mut self,
+        link: LinkId,
+        frame: &Frame,
+        msg: Option<&MavMessage>,
+        our_sysid: u8,
+        out: &mut Vec<Outgoing>,
+    ) -> bool {
+        let src = (frame.header.system_id as u8, frame.header.component_id);
+        if src.0 != our_sysid {
+            self.routes.insert(src, link);
+        }
+        let (ts, tc) = frame.target(msg);
+        let ts = ts.unwrap_or(0);
+        let tc = tc.unwrap_or(0);
+        let for_us = (ts == 0 || ts == our_sysid) && (tc == 0 || tc == COMPONENT_ID || ts == 0);
+        let broadcast = ts == 0;
+        if broadcast || !for_us {
+            // Forward to the link where the target lives, or to all others if unknown.
+            let dest = match self.routes.get(&(ts, tc)) {
+                Some(l) if !broadcast && *l != link => Some(Dest::Link(*l)),
+                Some(_) if !broadcast => None,
+                _ => {
+                    if ts == our_sysid && tc != COMPONENT_ID && tc != 0 {
+                        // Another component of our own system, location unknown.
+                        Some(Dest::AllExcept(link))
+                    } else if broadcast || ts != our_sysid {
+                        Some(Dest::AllExcept(link))
+                    } else {
+                        None
+                    }
+                }
+            };
+            if let Some(d) = dest {
+                out.push(Outgoing {
+                    dest: d,
+                    bytes: frame.raw.clone(),
+                });
+            }
+        }
+        for_us
+    }
+
+    /// Act on one message addressed to us (or broadcast).
+    pub fn handle(
+        &mut self,
+        now_s: f64,
+        link: LinkId,
+        header: MavHeader,
+        msg: &MavMessage,
+        ap: &mut Autopilot,
+        out: &mut Vec<Outgoing>,
+        effects: &mut Vec<Effect>,
+    ) {
+        let reply = Dest::Link(link);
+        match msg {
+            MavMessage::HEARTBEAT(hb) => {
+                if hb.mavtype == MavType::MAV_TYPE_GCS {
+                    let want = ap.params().get(P::SYSID_MYGCS) as u32;
+                    if header.system_id == want || ap.params().get(P::SYSID_ENFORCE) == 0.0 {
+                        self.last_gcs_heartbeat_s = Some(now_s);
+                        ap.gcs_heartbeat(now_s);
+                    }
+                }
+            }
+            MavMessage::PARAM_REQUEST_LIST(_) => {
+                for i in 0..TABLE.len() {
+                    let v = ap.params().values()[i];
+                    self.send(ap, reply, &param_value_msg(i, v), out);
+                }
+            }
+            MavMessage::PARAM_REQUEST_READ(r) => {
+                let index = if r.param_index >= 0 {
+                    Some(r.param_index as usize).filter(|i| *i < TABLE.len())
+                } else {
+                    crate::params::table::find(&name_of(&r.param_id))
+                };
+                match index {
+                    Some(i) => {
+                        let v = ap.params().values()[i];
+                        self.send(ap, reply, &param_value_msg(i, v), out);
+                    }
+                    None => self.param_error(
+                        ap,
+                        reply,
+                        header,
+                        &name_of(&r.param_id),
+                        r.param_index,
+                        MavParamError::MAV_PARAM_ERROR_DOES_NOT_EXIST,
+                        out,
+                    ),
+                }
+            }
+            MavMessage::PARAM_SET(s) => self.param_set(ap, reply, header, s, out),
+            MavMessage::COMMAND_LONG(c) => {
+                let args = CmdArgs {
+                    p: [c.param1, c.param2, c.param3, c.param4],
+                    x: c.param5 as f64,
+                    y: c.param6 as f64,
+                    z: c.param7,
+                };
+                let result = self.command(now_s, link, c.command, args, false, ap, out, effects);
+                self.ack(ap, reply, header, c.command, result, out);
+            }
+            MavMessage::COMMAND_INT(c) => {
+                let global = !matches!(
+                    c.frame,
+                    MavFrame::MAV_FRAME_LOCAL_NED
+                        | MavFrame::MAV_FRAME_LOCAL_ENU
+                        | MavFrame::MAV_FRAME_BODY_NED
+                        | MavFrame::MAV_FRAME_LOCAL_OFFSET_NED
+                        | MavFrame::MAV_FRAME_BODY_OFFSET_NED
+                );
+                let (x, y) = if global {
+                    (c.x as f64 * 1e-7, c.y as f64 * 1e-7)
+                } else {
+                    (c.x as f64, c.y as f64)
+                };
+                let args = CmdArgs {
+                    p: [c.param1, c.param2, c.param3, c.param4],
+                    x,
+                    y,
+                    z: c.z,
+                };
+                let result = self.command(now_s, link, c.command, args, true, ap, out, effects);
+                self.ack(ap, reply, header, c.command, result, out);
+            }
+            MavMessage::SET_MODE(m) => match Mode::from_custom_mode(m.custom_mode) {
+                Some(mode) => {
+                    let _ = ap.set_mode(mode);
+                }
+                None => ap.say(Severity::Warning, format!("Unknown mode {}", m.custom_mode)),
+            },
+            MavMessage::MANUAL_CONTROL(m) => {
+                let axis = |v: i16| {
+                    if v == i16::MAX {
+                        None
+                    } else {
+                        Some(v as f64 / 1000.0)
+                    }
+                };
+                // MAVLink: y is steering (positive right), z is thrust in [−1000, 1000].
+                let throttle = axis(m.z).unwrap_or(0.0);
+                let steer = -axis(m.y).unwrap_or(0.0);
+                ap.operator_input(throttle, steer);
+            }
+            MavMessage::RC_CHANNELS_OVERRIDE(rc) => {
+                let norm = |pwm: u16| {
+                    if pwm == 0 || pwm == u16::MAX {
+                        None
+                    } else {
+                        Some((pwm as f64 - 1500.0) / 500.0)
+                    }
+                };
+                if let (Some(steer), Some(thr)) = (norm(rc.chan1_raw), norm(rc.chan3_raw)) {
+                    ap.operator_input(thr, -steer);
+                }
+            }
+            MavMessage::REQUEST_DATA_STREAM(r) => {
+                let group = data_stream_group(r.req_stream_id as u8);
+                let rate = if r.start_stop == 0 {
+                    0.0
+                } else {
+                    r.req_message_rate as f64
+                };
+                self.streams.set_rate_hz(group, rate, now_s);
+            }
+            MavMessage::TIMESYNC(t) => {
+                if t.tc1 == 0 {
+                    let m = MavMessage::TIMESYNC(TIMESYNC_DATA {
+                        tc1: (now_s * 1e9) as i64 + 1,
+                        ts1: t.ts1,
+                        target_system: header.system_id as u8,
+                        target_component: header.component_id,
+                    });
+                    self.send(ap, reply, &m, out);
+                }
+            }
+            MavMessage::FILE_TRANSFER_PROTOCOL(f) => self.ftp_nak(ap, reply, header, f, out),
+            _ => {}
+        }
+    }
+
+    /// We do not serve files: answer every MAVLink FTP request with a NAK
+    /// (FileNotFound for opens, UnknownCommand otherwise) so that ground
+    /// stations fall back to the parameter protocol at once.
+    fn ftp_nak(
+        &mut self,
+        ap: &Autopilot,
+        dest: Dest,
+        header: MavHeader,
+        f: &FILE_TRANSFER_PROTOCOL_DATA,
+        out: &mut Vec<Outgoing>,
+    ) {
+        let p = &f.payload;
+        let seq = u16::from_le_bytes([p[0], p[1]]);
+        let opcode = p[3];
+        let mut payload = [0u8; 251];
+        payload[0..2].copy_from_slice(&seq.wrapping_add(1).to_le_bytes());
+        payload[2] = p[2];
+        let (reply_op, err) = match opcode {
+            // TerminateSession, ResetSessions: nothing to do, acknowledge.
+            1 | 2 => (128u8, None),
+            // OpenFileRO, OpenFileWO, CreateFile, ListDirectory.
+            3 | 4 | 6 | 11 => (129, Some(10u8)),
+            _ => (129, Some(7u8)),
+        };
+        payload[3] = reply_op;
+        payload[5] = opcode;
+        if let Some(e) = err {
+            payload[4] = 1;
+            payload[12] = e;
+        }
+        let msg = MavMessage::FILE_TRANSFER_PROTOCOL(FILE_TRANSFER_PROTOCOL_DATA {
+            target_network: 0,
+            target_system: header.system_id as u8,
+            target_component: header.component_id,
+            payload,
+        });
+        self.send(ap, dest, &msg, out);
+    }
+
+    fn param_error(
+        &mut self,
+        ap: &Autopilot,
+        dest: Dest,
+        header: MavHeader,
+        name: &str,
+        index: i16,
+        error: MavParamError,
+        out: &mut Vec<Outgoing>,
+    ) {
+        let msg = MavMessage::PARAM_ERROR(PARAM_ERROR_DATA {
+            param_index: index,
+            target_system: header.system_id as u8,
+            target_component: header.component_id,
+            param_id: name.into(),
+            error,
+        });
+        self.send(ap, dest, &msg, out);
+    }
+
+    fn param_set(
+        &mut self,
+        ap: &mut Autopilot,
+        reply: Dest,
+        header: MavHeader,
+        s: &PARAM_SET_DATA,
+        out: &mut Vec<Outgoing>,
+    ) {
+        use crate::params::file::ValueError;
+        let name = name_of(&s.param_id);
+        let Some(index) = crate::params::table::find(&name) else {
+            ap.say(Severity::Warning, format!("Param {name} does not exist"));
+            self.param_error(
+                ap,
+                reply,
+                header,
+                &name,
+                -1,
+                MavParamError::MAV_PARAM_ERROR_DOES_NOT_EXIST,
+                out,
+            );
+            return;
+        };
+        match ap.set_param(index, s.param_value as f64) {
+            Ok(v) => {
+                // Every link learns the new value.
+                self.send(ap, Dest::All, &param_value_msg(index, v), out);
+            }
+            Err(e) => {
+                let def = &TABLE[index];
+                let error = match e {
+                    ValueError::ReadOnly => MavParamError::MAV_PARAM_ERROR_READ_ONLY,
+                    ValueError::NotInteger => MavParamError::MAV_PARAM_ERROR_TYPE_MISMATCH,
+                    _ => MavParamError::MAV_PARAM_ERROR_VALUE_OUT_OF_RANGE,
+                };
+                let text = match e {
+                    ValueError::OutOfRange { min, max } => format!(
+                        "Param {name} = {} refused: outside [{min}, {max}]",
+                        s.param_value
+                    ),
+                    other => format!("Param {name} = {} refused: {other}", s.param_value),
+                };
+                ap.say(Severity::Warning, text);
+                let current = ap.params().values()[index];
+                self.param_error(ap, reply, header, def.name, index as i16, error, out);
+                self.send(ap, reply, &param_value_msg(index, current), out);
+            }
+        }
+    }
+
+    fn ack(
+        &mut self,
+        ap: &Autopilot,
+        dest: Dest,
+        header: MavHeader,
+        command: MavCmd,
+        result: MavResult,
+        out: &mut Vec<Outgoing>,
+    ) {
+        let msg = MavMessage::COMMAND_ACK(COMMAND_ACK_DATA {
+            command,
+            result,
+            progress: 0,
+            result_param2: 0,
+            target_system: header.system_id as u8,
+            target_component: header.component_id,
+        });
+        self.send(ap, dest, &msg, out);
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    fn command(
+        &mut self,
+        now_s: f64,
+        link: LinkId,
+        cmd: MavCmd,
+        a: CmdArgs,
+        _is_int: bool,
+        ap: &mut Autopilot,
+        out: &mut Vec<Outgoing>,
+        effects: &mut Vec<Effect>,
+    ) -> MavResult {
+        use MavCmd::*;
+        use MavResult::*;
+        let reply = Dest::Link(link);
+        let refused = |ap: &mut Autopilot, r: crate::vehicle::Refusal| {
+            // The refusal text is already queued by the autopilot where it has one.
+            tracing::debug!("refused: {r}");
+            let _ = ap;
+            MAV_RESULT_DENIED
+        };
+        match cmd {
+            MAV_CMD_COMPONENT_ARM_DISARM => {
+                let force = (a.p[1] - FORCE_ARM_MAGIC).abs() < 0.5;
+                if a.p[0] == 1.0 {
+                    match ap.arm(force) {
+                        Ok(()) => MAV_RESULT_ACCEPTED,
+                        Err(_) => MAV_RESULT_FAILED,
+                    }
+                } else if a.p[0] == 0.0 {
+                    match ap.disarm(force) {
+                        Ok(()) => MAV_RESULT_ACCEPTED,
+                        Err(_) => MAV_RESULT_FAILED,
+                    }
+                } else {
+                    ap.say(
+                        Severity::Warning,
+                        format!("Arm/disarm refused: param1 {} is neither 0 nor 1", a.p[0]),
+                    );
+                    MAV_RESULT_DENIED
+                }
+            }
+            MAV_CMD_DO_SET_MODE => {
+                let custom = a.p[1];
+                if !custom.is_finite() || custom < 0.0 {
+                    ap.say(
+                        Severity::Warning,
+                        "Mode change refused: invalid mode number",
+                    );
+                    return MAV_RESULT_DENIED;
+                }
+                match Mode::from_custom_mode(custom as u32) {
+                    Some(m) => match ap.set_mode(m) {
+                        Ok(()) => MAV_RESULT_ACCEPTED,
+                        Err(r) => refused(ap, r),
+                    },
+                    None => {
+                        ap.say(
+                            Severity::Warning,
+                            format!("Mode change refused: unknown mode {}", custom as u32),
+                        );
+                        MAV_RESULT_DENIED
+                    }
+                }
+            }
+            MAV_CMD_DO_SET_STANDARD_MODE => {
+                let m = match a.p[0] as u32 {
+                    1 => Some(Mode::Hold),
+                    5 => Some(Mode::Rtl),
+                    6 => Some(Mode::Auto),
+                    _ => None,
+                };
+                match m {
+                    Some(m) => match ap.set_mode(m) {
+                        Ok(()) => MAV_RESULT_ACCEPTED,
+                        Err(r) => refused(ap, r),
+                    },
+                    None => {
+                        ap.say(
+                            Severity::Warning,
+                            format!("Standard mode {} is not supported", a.p[0]),
+                        );
+                        MAV_RESULT_UNSUPPORTED
+                    }
+                }
+            }
+            MAV_CMD_NAV_RETURN_TO_LAUNCH => match ap.set_mode(Mode::Rtl) {
+                Ok(()) => MAV_RESULT_ACCEPTED,
+                Err(r) => refused(ap, r),
+            },
+            MAV_CMD_MISSION_START => match ap.set_mode(Mode::Auto) {
+                Ok(()) => MAV_RESULT_ACCEPTED,
+                Err(r) => refused(ap, r),
+            },
+            MAV_CMD_REQUEST_MESSAGE => {
+                let id = a.p[0];
+                if !id.is_finite() || id < 0.0 {
+                    return MAV_RESULT_DENIED;
+                }
+                if self.send_message(id as u32, a.p[1].max(0.0) as u32, reply, ap, out) {
+                    MAV_RESULT_ACCEPTED
+                } else {
+                    MAV_RESULT_UNSUPPORTED
+                }
+            }
+            MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES => {
+                self.send(ap, reply, &autopilot_version(), out);
+                MAV_RESULT_ACCEPTED
+            }
+            MAV_CMD_SET_MESSAGE_INTERVAL => {
+                let id = a.p[0];
+                if id.is_finite()
+                    && id >= 0.0
+                    && self
+                        .streams
+                        .set_interval_us(id as u32, a.p[1] as f64, now_s)
+                {
+                    MAV_RESULT_ACCEPTED
+                } else {
+                    ap.say(
+                        Severity::Warning,
+                        format!("Message {} cannot be streamed", a.p[0]),
+                    );
+                    MAV_RESULT_DENIED
+                }
+            }
+            MAV_CMD_GET_MESSAGE_INTERVAL => {
+                let id = a.p[0].max(0.0) as u32;
+                let msg = MavMessage::MESSAGE_INTERVAL(MESSAGE_INTERVAL_DATA {
+                    interval_us: self.streams.interval_us(id),
+                    message_id: id as u16,
+                });
+                self.send(ap, reply, &msg, out);
+                MAV_RESULT_ACCEPTED
+            }
+            MAV_CMD_DO_CHANGE_SPEED => {
+                let speed = a.p[1] as f64;
+                if speed == -1.0 {
+                    return MAV_RESULT_ACCEPTED;
+                }
+                match ap.change_speed(speed) {
+                    Ok(()) => MAV_RESULT_ACCEPTED,
+                    Err(r) => {
+                        ap.say(Severity::Warning, r.0.clone());
+                        MAV_RESULT_DENIED
+                    }
+                }
+            }
+            MAV_CMD_DO_SET_HOME => {
+                let home = if a.p[0] == 1.0 {
+                    ap.position()
+                } else {
+                    GeoPoint::new(a.x, a.y, a.z as f64)
+                };
+                if home.lat_deg == 0.0 && home.lon_deg == 0.0 && a.p[0] != 1.0 {
+                    ap.say(Severity::Warning, "Set home refused: no position given");
+                    return MAV_RESULT_DENIED;
+                }
+                match ap.set_home(home) {
+                    Ok(()) => {
+                        if let Some(m) = tm::home_position(&ap.snapshot()) {
+                            self.send(ap, Dest::All, &m, out);
+                        }
+                        MAV_RESULT_ACCEPTED
+                    }
+                    Err(r) => {
+                        ap.say(Severity::Warning, r.0.clone());
+                        MAV_RESULT_DENIED
+                    }
+                }
+            }
+            MAV_CMD_GET_HOME_POSITION => {
+                if self.send_message(242, 0, reply, ap, out) {
+                    MAV_RESULT_ACCEPTED
+                } else {
+                    MAV_RESULT_FAILED
+                }
+            }
+            MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN => {
+                let action = a.p[0] as i32;
+                if action == 0 {
+                    return MAV_RESULT_ACCEPTED;
+                }
+                if action != 1 {
+                    ap.say(
+                        Severity::Warning,
+                        "Only an autopilot reboot (param1 = 1) is supported",
+                    );
+                    return MAV_RESULT_UNSUPPORTED;
+                }
+                if ap.armed() {
+                    ap.say(Severity::Warning, "Reboot refused: vehicle is armed");
+                    return MAV_RESULT_DENIED;
+                }
+                ap.say(Severity::Notice, "Rebooting");
+                effects.push(Effect::Reboot);
+                MAV_RESULT_ACCEPTED
+            }
+            MAV_CMD_RUN_PREARM_CHECKS => {
+                let failures = ap.prearm_failures();
+                if failures.is_empty() {
+                    ap.say(Severity::Info, "PreArm: all checks passed");
+                } else {
+                    for f in failures {
+                        ap.say(Severity::Critical, format!("PreArm: {f}"));
+                    }
+                }
+                MAV_RESULT_ACCEPTED
+            }
+            other => {
+                ap.say(
+                    Severity::Warning,
+                    format!("Command {other:?} is not supported"),
+                );
+                MAV_RESULT_UNSUPPORTED
+            }
+        }
+    }
+}
+
+fn standard_mode(m: Mode) -> MavStandardMode {
+    match m {
+        Mode::Hold => MavStandardMode::MAV_STANDARD_MODE_POSITION_HOLD,
+        Mode::Rtl => MavStandardMode::MAV_STANDARD_MODE_SAFE_RECOVERY,
+        Mode::Auto => MavStandardMode::MAV_STANDARD_MODE_MISSION,
+        _ => MavStandardMode::MAV_STANDARD_MODE_NON_STANDARD,
+    }
+}
+
+/// AUTOPILOT_VERSION with the capabilities we really have.
+pub fn autopilot_version() -> MavMessage {
+    use MavProtocolCapability as C;
+    let v = env!("CARGO_PKG_VERSION")
+        .split('.')
+        .map(|p| p.parse::<u32>().unwrap_or(0))
+        .collect::<Vec<_>>();
+    let ver = |i: usize| v.get(i).copied().unwrap_or(0);
+    MavMessage::AUTOPILOT_VERSION(AUTOPILOT_VERSION_DATA {
+        capabilities: C::MAV_PROTOCOL_CAPABILITY_MISSION_INT
+            | C::MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT
+            | C::MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_C_CAST
+            | C::MAV_PROTOCOL_CAPABILITY_COMMAND_INT
+            | C::MAV_PROTOCOL_CAPABILITY_MAVLINK2
+            | C::MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_GLOBAL_INT
+            | C::MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED,
+        uid: 0x7472_696b_6570_696c,
+        // ArduPilot's layout: major << 24 | minor << 16 | patch << 8 | type (255 = official).
+        flight_sw_version: (ver(0) << 24) | (ver(1) << 16) | (ver(2) << 8) | 255,
+        ..Default::default()
+    })
+}

@@ -1,0 +1,228 @@
+//! Builders for the telemetry messages, converting the vehicle's SI state
+//! into MAVLink's units (1e7 degrees, millimetres, centidegrees, PWM µs).
+
+use super::mav::*;
+use crate::vehicle::{Mode, Snapshot};
+
+fn time_boot_ms(s: &Snapshot) -> u32 {
+    (s.time_s * 1000.0).max(0.0) as u32
+}
+
+fn deg_e7(deg: f64) -> i32 {
+    (deg * 1e7).round().clamp(i32::MIN as f64, i32::MAX as f64) as i32
+}
+
+fn heading_deg(yaw_rad: f64) -> f64 {
+    yaw_rad.to_degrees().rem_euclid(360.0)
+}
+
+pub fn base_mode(mode: Mode, armed: bool) -> MavModeFlag {
+    let mut f = MavModeFlag::MAV_MODE_FLAG_CUSTOM_MODE_ENABLED;
+    match mode {
+        Mode::Manual => f |= MavModeFlag::MAV_MODE_FLAG_MANUAL_INPUT_ENABLED,
+        Mode::Steering => {
+            f |= MavModeFlag::MAV_MODE_FLAG_MANUAL_INPUT_ENABLED
+                | MavModeFlag::MAV_MODE_FLAG_STABILIZE_ENABLED
+        }
+        Mode::Hold => f |= MavModeFlag::MAV_MODE_FLAG_STABILIZE_ENABLED,
+        Mode::Auto => {
+            f |= MavModeFlag::MAV_MODE_FLAG_AUTO_ENABLED
+                | MavModeFlag::MAV_MODE_FLAG_GUIDED_ENABLED
+                | MavModeFlag::MAV_MODE_FLAG_STABILIZE_ENABLED
+        }
+        Mode::Rtl | Mode::Guided => {
+            f |= MavModeFlag::MAV_MODE_FLAG_GUIDED_ENABLED
+                | MavModeFlag::MAV_MODE_FLAG_STABILIZE_ENABLED
+        }
+    }
+    if armed {
+        f |= MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED;
+    }
+    f
+}
+
+pub fn heartbeat(s: &Snapshot, status: MavState) -> MavMessage {
+    MavMessage::HEARTBEAT(HEARTBEAT_DATA {
+        custom_mode: s.mode.custom_mode(),
+        mavtype: MavType::MAV_TYPE_GROUND_ROVER,
+        autopilot: MavAutopilot::MAV_AUTOPILOT_ARDUPILOTMEGA,
+        base_mode: base_mode(s.mode, s.armed),
+        system_status: status,
+        mavlink_version: 3,
+    })
+}
+
+pub fn global_position_int(s: &Snapshot) -> MavMessage {
+    let (vn, ve) = (s.speed_mps * s.yaw_rad.cos(), s.speed_mps * s.yaw_rad.sin());
+    let rel = 0.0;
+    MavMessage::GLOBAL_POSITION_INT(GLOBAL_POSITION_INT_DATA {
+        time_boot_ms: time_boot_ms(s),
+        lat: deg_e7(s.position.lat_deg),
+        lon: deg_e7(s.position.lon_deg),
+        alt: (s.position.alt_m * 1000.0) as i32,
+        relative_alt: rel as i32,
+        vx: (vn * 100.0).round().clamp(-32767.0, 32767.0) as i16,
+        vy: (ve * 100.0).round().clamp(-32767.0, 32767.0) as i16,
+        vz: 0,
+        hdg: ((heading_deg(s.yaw_rad) * 100.0).round() as u32 % 36000) as u16,
+    })
+}
+
+pub fn local_position_ned(s: &Snapshot) -> MavMessage {
+    MavMessage::LOCAL_POSITION_NED(LOCAL_POSITION_NED_DATA {
+        time_boot_ms: time_boot_ms(s),
+        x: s.north_m as f32,
+        y: s.east_m as f32,
+        z: 0.0,
+        vx: (s.speed_mps * s.yaw_rad.cos()) as f32,
+        vy: (s.speed_mps * s.yaw_rad.sin()) as f32,
+        vz: 0.0,
+    })
+}
+
+pub fn attitude(s: &Snapshot) -> MavMessage {
+    MavMessage::ATTITUDE(ATTITUDE_DATA {
+        time_boot_ms: time_boot_ms(s),
+        roll: 0.0,
+        pitch: 0.0,
+        yaw: s.yaw_rad as f32,
+        rollspeed: 0.0,
+        pitchspeed: 0.0,
+        // NED z points down: a counter-clockwise turn is a negative yaw rate.
+        yawspeed: (-s.yaw_rate_ccw_rps) as f32,
+    })
+}
+
+pub fn vfr_hud(s: &Snapshot) -> MavMessage {
+    MavMessage::VFR_HUD(VFR_HUD_DATA {
+        airspeed: s.speed_mps as f32,
+        groundspeed: s.speed_mps.abs() as f32,
+        alt: s.position.alt_m as f32,
+        climb: 0.0,
+        heading: heading_deg(s.yaw_rad).round() as i16 % 360,
+        throttle: (s.output.actuation.duty.abs() * 100.0).round().min(100.0) as u16,
+    })
+}
+
+/// Steering on servo 1 (PWM above 1500 steers right, as ArduPilot Rover),
+/// throttle on servo 3 (1500 stopped, 2000 full forward).
+pub fn servo_output_raw(s: &Snapshot) -> MavMessage {
+    let a = s.output.actuation;
+    let pwm = |v: f64| (1500.0 + 500.0 * v.clamp(-1.0, 1.0)).round() as u16;
+    MavMessage::SERVO_OUTPUT_RAW(SERVO_OUTPUT_RAW_DATA {
+        time_usec: ((s.time_s * 1e6) as u64 & 0xFFFF_FFFF) as u32,
+        servo1_raw: pwm(-a.steer_cmd),
+        servo3_raw: pwm(a.duty),
+        ..Default::default()
+    })
+}
+
+pub fn wheel_distance(s: &Snapshot) -> MavMessage {
+    let mut distance = [0.0f64; 16];
+    distance[0] = s.left_distance_m;
+    distance[1] = s.right_distance_m;
+    MavMessage::WHEEL_DISTANCE(WHEEL_DISTANCE_DATA {
+        time_usec: (s.time_s * 1e6) as u64,
+        distance,
+        count: 2,
+    })
+}
+
+pub fn home_position(s: &Snapshot) -> Option<MavMessage> {
+    let h = s.home?;
+    let (n, e) = s.origin.ne_to(&h);
+    Some(MavMessage::HOME_POSITION(HOME_POSITION_DATA {
+        latitude: deg_e7(h.lat_deg),
+        longitude: deg_e7(h.lon_deg),
+        altitude: (h.alt_m * 1000.0) as i32,
+        x: n as f32,
+        y: e as f32,
+        z: 0.0,
+        q: [1.0, 0.0, 0.0, 0.0],
+        time_usec: (s.time_s * 1e6) as u64,
+        ..Default::default()
+    }))
+}
+
+pub fn system_time(s: &Snapshot, unix_epoch_us: u64) -> MavMessage {
+    MavMessage::SYSTEM_TIME(SYSTEM_TIME_DATA {
+        time_unix_usec: unix_epoch_us + (s.time_s * 1e6) as u64,
+        time_boot_ms: time_boot_ms(s),
+    })
+}
+
+pub fn battery_status(s: &Snapshot) -> MavMessage {
+    let mut voltages = [u16::MAX; 10];
+    if let Some(v) = s.board.bus_voltage_v {
+        voltages[0] = (v * 1000.0).round().clamp(0.0, 65534.0) as u16;
+    }
+    MavMessage::BATTERY_STATUS(BATTERY_STATUS_DATA {
+        current_consumed: -1,
+        energy_consumed: -1,
+        temperature: i16::MAX,
+        voltages,
+        current_battery: -1,
+        id: 0,
+        battery_function: MavBatteryFunction::MAV_BATTERY_FUNCTION_ALL,
+        mavtype: MavBatteryType::MAV_BATTERY_TYPE_LION,
+        battery_remaining: -1,
+        ..Default::default()
+    })
+}
+
+/// GPS_RAW_INT with the odometry position: ground stations wait for a fix
+/// before they offer missions, and the position here is as good as a fix.
+pub fn gps_raw_int(s: &Snapshot) -> MavMessage {
+    MavMessage::GPS_RAW_INT(GPS_RAW_INT_DATA {
+        time_usec: (s.time_s * 1e6) as u64,
+        lat: deg_e7(s.position.lat_deg),
+        lon: deg_e7(s.position.lon_deg),
+        alt: (s.position.alt_m * 1000.0) as i32,
+        eph: 100,
+        epv: 100,
+        vel: (s.speed_mps.abs() * 100.0) as u16,
+        cog: ((heading_deg(s.yaw_rad) * 100.0).round() as u32 % 36000) as u16,
+        fix_type: GpsFixType::GPS_FIX_TYPE_3D_FIX,
+        satellites_visible: 10,
+        ..Default::default()
+    })
+}
+
+/// PID_TUNING for the three loops. Axis ids: velocity → ACCZ (ArduPilot
+/// Rover reports its speed controller there), steering angle → STEER,
+/// curvature → YAW.
+pub fn pid_tuning(s: &Snapshot) -> [MavMessage; 3] {
+    let o = &s.output;
+    let mk = |axis, desired: f64, achieved: f64, t: &crate::control::pid::PidTerms| {
+        MavMessage::PID_TUNING(PID_TUNING_DATA {
+            desired: desired as f32,
+            achieved: achieved as f32,
+            FF: t.ff as f32,
+            P: t.p as f32,
+            I: t.i as f32,
+            D: t.d as f32,
+            axis,
+            ..Default::default()
+        })
+    };
+    [
+        mk(
+            PidTuningAxis::PID_TUNING_ACCZ,
+            o.velocity.speed_ref_mps,
+            s.speed_mps,
+            &o.velocity.terms,
+        ),
+        mk(
+            PidTuningAxis::PID_TUNING_STEER,
+            o.steering.steer_ref_rad,
+            s.steer_rad,
+            &o.steering.terms,
+        ),
+        mk(
+            PidTuningAxis::PID_TUNING_YAW,
+            o.curvature.curvature_ref_1pm,
+            o.curvature.curvature_ref_1pm - o.curvature.terms.error,
+            &o.curvature.terms,
+        ),
+    ]
+}

@@ -1,0 +1,389 @@
+//! MAVLink links as tokio tasks. Each link parses its bytes into frames
+//! and sends them to the core through one channel; the core sends encoded
+//! frames back through a bounded per-link queue (a slow client loses
+//! telemetry, it never stalls the control loop).
+
+use crate::gcs::frame::{Frame, FrameParser};
+use crate::gcs::server::LinkId;
+use std::net::SocketAddr;
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::Arc;
+use thiserror::Error;
+use tokio::io::{AsyncReadExt, AsyncWriteExt};
+use tokio::net::{TcpListener, TcpStream, UdpSocket};
+use tokio::sync::mpsc;
+
+/// A link given on the command line.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum LinkSpec {
+    /// TCP server: `tcpin:HOST:PORT`.
+    TcpIn(String),
+    /// TCP client: `tcp:HOST:PORT` / `tcpout:HOST:PORT`.
+    TcpOut(String),
+    /// UDP sending to a ground station that listens: `udpout:HOST:PORT` / `udp:HOST:PORT`.
+    UdpOut(String),
+    /// UDP listening for a ground station: `udpin:HOST:PORT`.
+    UdpIn(String),
+    /// Serial port (telemetry radio): `serial:DEVICE:BAUD`.
+    Serial(String, u32),
+}
+
+#[derive(Debug, Error, PartialEq)]
+pub enum LinkSpecError {
+    #[error("link {0:?}: expected KIND:HOST:PORT with KIND one of tcpin, tcp, tcpout, udpin, udpout, udp, serial")]
+    Syntax(String),
+    #[error("link {0:?}: bad baud rate")]
+    Baud(String),
+}
+
+impl std::str::FromStr for LinkSpec {
+    type Err = LinkSpecError;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        let (kind, rest) = s
+            .split_once(':')
+            .ok_or_else(|| LinkSpecError::Syntax(s.into()))?;
+        let addr_ok = |a: &str| {
+            a.rsplit_once(':')
+                .is_some_and(|(h, p)| !h.is_empty() && p.parse::<u16>().is_ok())
+        };
+        match kind {
+            "tcpin" if addr_ok(rest) => Ok(LinkSpec::TcpIn(rest.into())),
+            "tcp" | "tcpout" if addr_ok(rest) => Ok(LinkSpec::TcpOut(rest.into())),
+            "udpout" | "udp" if addr_ok(rest) => Ok(LinkSpec::UdpOut(rest.into())),
+            "udpin" if addr_ok(rest) => Ok(LinkSpec::UdpIn(rest.into())),
+            "serial" => {
+                let (dev, baud) = match rest.rsplit_once(':') {
+                    Some((d, b)) if !d.is_empty() => (
+                        d,
+                        b.parse::<u32>()
+                            .map_err(|_| LinkSpecError::Baud(s.into()))?,
+                    ),
+                    _ => (rest, 57600),
+                };
+                if dev.is_empty() {
+                    return Err(LinkSpecError::Syntax(s.into()));
+                }
+                Ok(LinkSpec::Serial(dev.into(), baud))
+            }
+            _ => Err(LinkSpecError::Syntax(s.into())),
+        }
+    }
+}
+
+impl std::fmt::Display for LinkSpec {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            LinkSpec::TcpIn(a) => write!(f, "tcpin:{a}"),
+            LinkSpec::TcpOut(a) => write!(f, "tcp:{a}"),
+            LinkSpec::UdpOut(a) => write!(f, "udpout:{a}"),
+            LinkSpec::UdpIn(a) => write!(f, "udpin:{a}"),
+            LinkSpec::Serial(d, b) => write!(f, "serial:{d}:{b}"),
+        }
+    }
+}
+
+/// What links tell the core.
+pub enum LinkEvent {
+    Up {
+        link: LinkId,
+        tx: mpsc::Sender<Arc<Vec<u8>>>,
+        name: String,
+    },
+    Frames {
+        link: LinkId,
+        frames: Vec<Frame>,
+    },
+    Down {
+        link: LinkId,
+    },
+}
+
+/// Frames a client may have queued before we drop telemetry for it.
+const OUT_QUEUE: usize = 4096;
+
+static NEXT_LINK: AtomicUsize = AtomicUsize::new(0);
+
+fn next_link_id() -> LinkId {
+    NEXT_LINK.fetch_add(1, Ordering::Relaxed)
+}
+
+/// Start a link; errors binding/opening are returned at once.
+pub async fn start(spec: &LinkSpec, events: mpsc::Sender<LinkEvent>) -> std::io::Result<()> {
+    match spec {
+        LinkSpec::TcpIn(addr) => {
+            let listener = TcpListener::bind(addr).await?;
+            tokio::spawn(tcp_accept_loop(listener, events));
+        }
+        LinkSpec::TcpOut(addr) => {
+            let addr = addr.clone();
+            tokio::spawn(async move {
+                // Keep reconnecting: a ground station may come and go.
+                loop {
+                    if let Ok(stream) = TcpStream::connect(&addr).await {
+                        let _ = stream.set_nodelay(true);
+                        serve_tcp(stream, format!("tcp:{addr}"), events.clone()).await;
+                    }
+                    if events.is_closed() {
+                        break;
+                    }
+                    tokio::time::sleep(std::time::Duration::from_secs(1)).await;
+                }
+            });
+        }
+        LinkSpec::UdpOut(addr) => {
+            let target: SocketAddr = tokio::net::lookup_host(addr.as_str())
+                .await?
+                .next()
+                .ok_or_else(|| {
+                    std::io::Error::new(
+                        std::io::ErrorKind::NotFound,
+                        format!("cannot resolve {addr}"),
+                    )
+                })?;
+            let bind: SocketAddr = if target.is_ipv4() {
+                "0.0.0.0:0"
+            } else {
+                "[::]:0"
+            }
+            .parse()
+            .map_err(std::io::Error::other)?;
+            let sock = UdpSocket::bind(bind).await?;
+            tokio::spawn(serve_udp(
+                sock,
+                Some(target),
+                format!("udpout:{addr}"),
+                events,
+            ));
+        }
+        LinkSpec::UdpIn(addr) => {
+            let sock = UdpSocket::bind(addr.as_str()).await?;
+            tokio::spawn(serve_udp(sock, None, format!("udpin:{addr}"), events));
+        }
+        LinkSpec::Serial(dev, baud) => {
+            let port = serialport::new(dev.as_str(), *baud)
+                .timeout(std::time::Duration::from_millis(50))
+                .open()
+                .map_err(std::io::Error::other)?;
+            serve_serial(port, format!("serial:{dev}:{baud}"), events);
+        }
+    }
+    Ok(())
+}
+
+async fn tcp_accept_loop(listener: TcpListener, events: mpsc::Sender<LinkEvent>) {
+    loop {
+        match listener.accept().await {
+            Ok((stream, peer)) => {
+                let _ = stream.set_nodelay(true);
+                let ev = events.clone();
+                tokio::spawn(
+                    async move { serve_tcp(stream, format!("tcp client {peer}"), ev).await },
+                );
+            }
+            Err(e) => {
+                tracing::warn!("accept failed: {e}");
+                tokio::time::sleep(std::time::Duration::from_millis(100)).await;
+            }
+        }
+        if events.is_closed() {
+            break;
+        }
+    }
+}
+
+async fn serve_tcp(stream: TcpStream, name: String, events: mpsc::Sender<LinkEvent>) {
+    let link = next_link_id();
+    let (tx, mut rx) = mpsc::channel::<Arc<Vec<u8>>>(OUT_QUEUE);
+    if events
+        .send(LinkEvent::Up {
+            link,
+            tx,
+            name: name.clone(),
+        })
+        .await
+        .is_err()
+    {
+        return;
+    }
+    tracing::info!("link {link} up: {name}");
+    let (mut rd, mut wr) = stream.into_split();
+    let writer = tokio::spawn(async move {
+        while let Some(bytes) = rx.recv().await {
+            if wr.write_all(&bytes).await.is_err() {
+                break;
+            }
+        }
+    });
+    let mut parser = FrameParser::new();
+    let mut buf = vec![0u8; 4096];
+    loop {
+        match rd.read(&mut buf).await {
+            Ok(0) | Err(_) => break,
+            Ok(n) => {
+                let mut frames = Vec::new();
+                parser.push(&buf[..n], &mut frames);
+                if !frames.is_empty()
+                    && events
+                        .send(LinkEvent::Frames { link, frames })
+                        .await
+                        .is_err()
+                {
+                    break;
+                }
+            }
+        }
+    }
+    writer.abort();
+    let _ = events.send(LinkEvent::Down { link }).await;
+    tracing::info!("link {link} down: {name}");
+}
+
+async fn serve_udp(
+    sock: UdpSocket,
+    target: Option<SocketAddr>,
+    name: String,
+    events: mpsc::Sender<LinkEvent>,
+) {
+    let link = next_link_id();
+    let (tx, mut rx) = mpsc::channel::<Arc<Vec<u8>>>(OUT_QUEUE);
+    if events
+        .send(LinkEvent::Up {
+            link,
+            tx,
+            name: name.clone(),
+        })
+        .await
+        .is_err()
+    {
+        return;
+    }
+    tracing::info!("link {link} up: {name}");
+    let sock = Arc::new(sock);
+    // Replies go to whoever spoke to us last (as ArduPilot does), else to the target.
+    let peer = Arc::new(std::sync::Mutex::new(target));
+    let (s2, p2) = (sock.clone(), peer.clone());
+    tokio::spawn(async move {
+        while let Some(bytes) = rx.recv().await {
+            let dest = p2.lock().ok().and_then(|g| *g);
+            if let Some(d) = dest {
+                // A ground station that is not listening yet is not an error.
+                let _ = s2.send_to(&bytes, d).await;
+            }
+        }
+    });
+    let mut parser = FrameParser::new();
+    let mut buf = vec![0u8; 65536];
+    loop {
+        match sock.recv_from(&mut buf).await {
+            Ok((n, from)) => {
+                if let Ok(mut g) = peer.lock() {
+                    *g = Some(from);
+                }
+                let mut frames = Vec::new();
+                parser.push(&buf[..n], &mut frames);
+                if !frames.is_empty()
+                    && events
+                        .send(LinkEvent::Frames { link, frames })
+                        .await
+                        .is_err()
+                {
+                    break;
+                }
+            }
+            Err(e) => {
+                // ICMP port-unreachable from an absent listener shows up here; carry on.
+                tracing::trace!("udp {name}: {e}");
+                tokio::time::sleep(std::time::Duration::from_millis(10)).await;
+                if events.is_closed() {
+                    break;
+                }
+            }
+        }
+    }
+}
+
+fn serve_serial(
+    port: Box<dyn serialport::SerialPort>,
+    name: String,
+    events: mpsc::Sender<LinkEvent>,
+) {
+    let link = next_link_id();
+    let (tx, mut rx) = mpsc::channel::<Arc<Vec<u8>>>(OUT_QUEUE);
+    let mut writer = match port.try_clone() {
+        Ok(w) => w,
+        Err(e) => {
+            tracing::error!("{name}: cannot clone port: {e}");
+            return;
+        }
+    };
+    let mut reader = port;
+    let ev = events.clone();
+    let n2 = name.clone();
+    std::thread::spawn(move || {
+        if ev
+            .blocking_send(LinkEvent::Up {
+                link,
+                tx,
+                name: n2.clone(),
+            })
+            .is_err()
+        {
+            return;
+        }
+        let mut parser = FrameParser::new();
+        let mut buf = [0u8; 1024];
+        loop {
+            match reader.read(&mut buf) {
+                Ok(0) => continue,
+                Ok(n) => {
+                    let mut frames = Vec::new();
+                    parser.push(&buf[..n], &mut frames);
+                    if !frames.is_empty()
+                        && ev
+                            .blocking_send(LinkEvent::Frames { link, frames })
+                            .is_err()
+                    {
+                        break;
+                    }
+                }
+                Err(e) if e.kind() == std::io::ErrorKind::TimedOut => continue,
+                Err(e) => {
+                    tracing::warn!("{n2}: {e}");
+                    break;
+                }
+            }
+        }
+        let _ = ev.blocking_send(LinkEvent::Down { link });
+    });
+    std::thread::spawn(move || {
+        while let Some(bytes) = rx.blocking_recv() {
+            if writer.write_all(&bytes).is_err() {
+                break;
+            }
+        }
+    });
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn parses_link_specs() {
+        assert_eq!(
+            "tcpin:0.0.0.0:5760".parse(),
+            Ok(LinkSpec::TcpIn("0.0.0.0:5760".into()))
+        );
+        assert_eq!(
+            "udpout:127.0.0.1:14550".parse(),
+            Ok(LinkSpec::UdpOut("127.0.0.1:14550".into()))
+        );
+        assert_eq!(
+            "serial:/dev/ttyAMA0:57600".parse(),
+            Ok(LinkSpec::Serial("/dev/ttyAMA0".into(), 57600))
+        );
+        assert!("bogus:1:2".parse::<LinkSpec>().is_err());
+        assert!("tcpin:nohost".parse::<LinkSpec>().is_err());
+        assert!("serial:/dev/x:fast".parse::<LinkSpec>().is_err());
+    }
+}
