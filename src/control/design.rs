@@ -1458,7 +1458,7 @@ mod tests {
         // G(s) = 1/(s+1), T = 0.1: G(z) = (1−p)/(z−p), p = e^{−0.1}. With
         // Kp = k the closed-loop pole is p − k(1−p) and
         // y[n] = k/(1+k) (1 − pc^n); steady-state error 1/(1+k).
-        let (k, t) = (2.0, 0.1);
+        let (k, t): (f64, f64) = (2.0, 0.1);
         let plant = tf(&[1.0], &[1.0, 1.0], 0.0);
         let gains = PidGains::new(k, 0.0, 0.0);
         let p = (-t).exp();
