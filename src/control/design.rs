@@ -994,7 +994,7 @@ fn lin_grid(lo: f64, hi: f64, n: usize) -> Vec<f64> {
 
 fn feasible_nominal(c: &Candidate, rise_target_s: f64) -> bool {
     c.eval.stable
-        && c.gains.kd >= 0.0
+        && c.gains.kd >= -1e-12 * c.gains.kp.abs()
         && c.eval.metrics.settling_time_s.is_some()
         && c.eval
             .metrics
