@@ -29,6 +29,80 @@ enum Command {
     /// Parameter files.
     #[command(subcommand)]
     Params(ParamsCommand),
+    /// Design velocity-loop PID gains by the paper's frequency-domain method.
+    Design(DesignArgs),
+    /// Software in the loop: the autopilot against the simulator, serving MAVLink.
+    Sitl(SitlArgs),
+    /// The autopilot on the rover, driving the motor board.
+    Run(RunArgs),
+}
+
+#[derive(Args)]
+struct DesignArgs {
+    /// Plant model: `paper` (the identified G(s) with DC gain --dc-gain).
+    #[arg(long, default_value = "paper")]
+    plant: String,
+    /// DC gain of the paper plant ((m/s)/V); the paper gives none.
+    #[arg(long, default_value_t = 0.3)]
+    dc_gain: f64,
+    /// Desired 10–90 % rise time (s).
+    #[arg(long, default_value_t = 0.5)]
+    rise_time: f64,
+    /// Gain-crossover frequency (rad/s); searched if absent.
+    #[arg(long)]
+    crossover: Option<f64>,
+    /// Controller phase θ at the crossover (deg); the paper's "phase lag of 5°" is −5.
+    #[arg(long, default_value_t = trikepilot::control::design::DEFAULT_PHASE_DEG, allow_hyphen_values = true)]
+    phase: f64,
+    /// Controller sample time (s).
+    #[arg(long, default_value_t = 0.05)]
+    sample_time: f64,
+    /// Integral gain; searched if absent.
+    #[arg(long)]
+    ki: Option<f64>,
+    /// The paper's literal choice: θ = −5°, crossover 1.8/rise-time.
+    #[arg(long)]
+    paper_literal: bool,
+    /// Print one JSON object.
+    #[arg(long)]
+    json: bool,
+}
+
+#[derive(Args)]
+struct SitlArgs {
+    /// Instance number: adds 10·N to the ports; the system id defaults to N+1.
+    #[arg(long, default_value_t = 0)]
+    instance: u16,
+    /// Simulated seconds per wall second, or MAX to run as fast as possible.
+    #[arg(long, default_value = "1")]
+    speedup: String,
+    /// Start position and heading: LAT,LON,ALT,HEADING.
+    #[arg(long, allow_hyphen_values = true)]
+    home: Option<trikepilot::app::sitl::Home>,
+    /// Where parameters, the mission and other state persist (default: ./trikepilot-state/N).
+    #[arg(long)]
+    state_dir: Option<PathBuf>,
+    /// Parameter file applied when the state is fresh.
+    #[arg(long)]
+    defaults: Option<PathBuf>,
+    /// Extra MAVLink links (tcpin:H:P, tcp:H:P, udpin:H:P, udpout:H:P, serial:DEV:BAUD).
+    #[arg(long = "link")]
+    links: Vec<trikepilot::io::links::LinkSpec>,
+    /// Start from the default parameters, discarding the persisted ones.
+    #[arg(long)]
+    wipe: bool,
+}
+
+#[derive(Args)]
+struct RunArgs {
+    /// Motor board serial port, PORT[:BAUD].
+    #[arg(long)]
+    board: String,
+    /// MAVLink links.
+    #[arg(long = "link")]
+    links: Vec<trikepilot::io::links::LinkSpec>,
+    #[arg(long)]
+    state_dir: Option<PathBuf>,
 }
 
 #[derive(Subcommand)]
@@ -176,6 +250,72 @@ fn main() -> Result<()> {
                 println!("  tracking error (RMS)    {:.5} 1/m", r.rms_error_1pm);
                 println!("  settling time (5 %)     {}", opt(r.settling_time_s));
             }
+        }
+        Command::Design(a) => {
+            use trikepilot::control::design::{design, DesignOptions};
+            use trikepilot::control::lti::TransferFunction;
+            if a.plant != "paper" {
+                bail!("--plant {:?}: only `paper` is available (model files come with identification)", a.plant);
+            }
+            let mut opts = if a.paper_literal {
+                DesignOptions::paper_literal()
+            } else {
+                DesignOptions::default()
+            };
+            opts.plant = TransferFunction::paper_velocity_plant(a.dc_gain);
+            opts.rise_time_s = a.rise_time;
+            opts.sample_s = a.sample_time;
+            if !a.paper_literal {
+                opts.phase_deg = a.phase;
+                opts.crossover_rad_s = a.crossover;
+            }
+            opts.ki = a.ki;
+            let report = design(&opts)?;
+            if a.json {
+                println!("{}", serde_json::to_string(&report)?);
+            } else {
+                print!("{}", report.to_text());
+            }
+        }
+        Command::Sitl(a) => {
+            let speedup = match a.speedup.to_ascii_uppercase().as_str() {
+                "MAX" => None,
+                s => match s.parse::<f64>() {
+                    Ok(x) if x.is_finite() && x > 0.0 => Some(x),
+                    _ => bail!(
+                        "--speedup {:?}: expected a positive number or MAX",
+                        a.speedup
+                    ),
+                },
+            };
+            let opts = trikepilot::app::sitl::SitlOptions {
+                instance: a.instance,
+                speedup,
+                home: a.home.unwrap_or_default(),
+                state_dir: a.state_dir.unwrap_or_else(|| {
+                    PathBuf::from("trikepilot-state").join(a.instance.to_string())
+                }),
+                defaults: a.defaults,
+                links: a.links,
+                wipe: a.wipe,
+            };
+            let rt = tokio::runtime::Builder::new_multi_thread()
+                .worker_threads(2)
+                .enable_all()
+                .build()?;
+            rt.block_on(async {
+                tokio::select! {
+                    r = trikepilot::app::sitl::run(opts) => r.map_err(anyhow::Error::from),
+                    _ = tokio::signal::ctrl_c() => { tracing::info!("stopping"); Ok(()) }
+                }
+            })?;
+        }
+        Command::Run(a) => {
+            let _ = (&a.links, &a.state_dir);
+            bail!(
+                "run --board {}: the motor-board driver is not built yet; use `trikepilot sitl`",
+                a.board
+            );
         }
         Command::Params(ParamsCommand::Check { file }) => {
             let text = std::fs::read_to_string(&file)

@@ -2,6 +2,7 @@
 //! curvature, steering), linear-system tools and the frequency-domain design.
 
 pub mod curvature;
+pub mod design;
 pub mod lti;
 pub mod metrics;
 pub mod pid;

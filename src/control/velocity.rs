@@ -15,7 +15,7 @@ pub struct VelocityConfig {
     pub d_filter_s: f64,
     /// Largest correction the PID may add or remove (V).
     pub pid_max_v: f64,
-    pub ff_enable: bool,
+    pub ff: FeedForward,
     /// Static motor map: `speed = op_speed + gain·(V − op_v)` in the linear range.
     pub op_v: f64,
     pub op_speed_mps: f64,
@@ -27,6 +27,32 @@ pub struct VelocityConfig {
     pub accel_max_mps2: f64,
     pub decel_max_mps2: f64,
     pub speed_max_mps: f64,
+}
+
+/// What the feed-forward from the inverse static motor map supplies.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum FeedForward {
+    /// Nothing: the PID does it all.
+    Off,
+    /// Only the voltage where the motor map leaves zero speed (its dead
+    /// zone, `op_v − op_speed/gain`): the plant the PID sees is then the
+    /// linear one it was designed for, at every speed, so the designed step
+    /// response holds from standstill to the top of the linear range.
+    DeadZone,
+    /// The full inverse map `op_v + (v − op_speed)/gain`: the PID only
+    /// corrects the error, but feed-forward and feedback both react to a
+    /// reference step, so gains designed for pure feedback overshoot.
+    Full,
+}
+
+impl FeedForward {
+    pub fn from_param(v: f64) -> Self {
+        match v as i64 {
+            0 => FeedForward::Off,
+            2 => FeedForward::Full,
+            _ => FeedForward::DeadZone,
+        }
+    }
 }
 
 /// One step's result.
@@ -94,11 +120,17 @@ impl VelocityLoop {
 
     /// Inverse of the static motor map: the voltage that holds `speed_mps`.
     pub fn feed_forward_v(&self, speed_mps: f64) -> f64 {
-        if !self.cfg.ff_enable || speed_mps == 0.0 {
+        if speed_mps == 0.0 {
             return 0.0;
         }
+        let c = &self.cfg;
+        let dead_zone_v = (c.op_v - c.op_speed_mps / c.gain_mps_per_v).max(0.0);
         let mag = speed_mps.abs();
-        let v = (self.cfg.op_v + (mag - self.cfg.op_speed_mps) / self.cfg.gain_mps_per_v).max(0.0);
+        let v = match c.ff {
+            FeedForward::Off => return 0.0,
+            FeedForward::DeadZone => dead_zone_v,
+            FeedForward::Full => (c.op_v + (mag - c.op_speed_mps) / c.gain_mps_per_v).max(0.0),
+        };
         if speed_mps > 0.0 {
             v
         } else if self.cfg.duty_min < 0.0 {
@@ -196,7 +228,7 @@ mod tests {
             kd: 0.0,
             d_filter_s: 0.0,
             pid_max_v: 30.0,
-            ff_enable: true,
+            ff: FeedForward::Full,
             op_v: 11.0,
             op_speed_mps: 1.0,
             gain_mps_per_v: 0.3,
@@ -219,6 +251,18 @@ mod tests {
         let mut c = cfg();
         c.duty_min = -1.0;
         assert!((VelocityLoop::new(c).feed_forward_v(-1.0) + 11.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn dead_zone_feed_forward() {
+        let mut c = cfg();
+        c.ff = FeedForward::DeadZone;
+        let l = VelocityLoop::new(c);
+        // 11 − 1/0.3 = 7.667 V, whatever the speed.
+        assert!((l.feed_forward_v(1.0) - 7.666_666_667).abs() < 1e-6);
+        assert!((l.feed_forward_v(3.0) - 7.666_666_667).abs() < 1e-6);
+        c.ff = FeedForward::Off;
+        assert_eq!(VelocityLoop::new(c).feed_forward_v(2.0), 0.0);
     }
 
     #[test]

@@ -66,11 +66,11 @@ param_table! {
     // --- loop timing ----------------------------------------------------
     LOOP_PERIOD: Float = 0.05, [0.005, 0.2], "s", REBOOT, "Control loop period T (the paper's 0.05 s)";
     // --- velocity loop (paper's PID) -----------------------------------
-    VEL_KP: Float = 18.5, [0, 200], "V/(m/s)", NONE, "Velocity loop proportional gain";
-    VEL_KI: Float = 12.0, [0, 500], "V/m", NONE, "Velocity loop integral gain";
-    VEL_KD: Float = 0.5, [0, 50], "V·s²/m", NONE, "Velocity loop derivative gain";
+    VEL_KP: Float = 13.0, [0, 200], "V/(m/s)", NONE, "Velocity loop proportional gain";
+    VEL_KI: Float = 5.72, [0, 500], "V/m", NONE, "Velocity loop integral gain";
+    VEL_KD: Float = 0.35, [0, 50], "V·s²/m", NONE, "Velocity loop derivative gain";
     VEL_FILT: Float = 0.0, [0, 1], "s", NONE, "Velocity loop derivative filter time constant (0: pure backward difference)";
-    VEL_FF_ENABLE: Int = 1, [0, 1], "", NONE, "Feed-forward from the inverse static motor map";
+    VEL_FF_ENABLE: Int = 1, [0, 2], "", NONE, "Feed-forward from the inverse static motor map: 0 off, 1 dead-zone voltage only (keeps the designed response), 2 full inverse map";
     VEL_OP_V: Float = 11.0, [0, 48], "V", NONE, "Motor voltage at the operating point (paper: 11 V = 21 % of 48 V)";
     VEL_OP_SPEED: Float = 1.0, [0, 10], "m/s", NONE, "Speed at the operating point";
     VEL_GAIN: Float = 0.3, [0.01, 10], "(m/s)/V", NONE, "Static gain of the motor map around the operating point";

@@ -5,7 +5,7 @@
 
 use crate::control::curvature::{CurvatureConfig, CurvatureLoop, CurvatureOutput};
 use crate::control::steering::{SteeringConfig, SteeringLoop, SteeringOutput};
-use crate::control::velocity::{VelocityConfig, VelocityLoop, VelocityOutput};
+use crate::control::velocity::{FeedForward, VelocityConfig, VelocityLoop, VelocityOutput};
 use crate::estimation::odometry::{Odometry, OdometryConfig, OdometryState};
 use crate::params::{ParamStore, P};
 use crate::sim::{Actuation, SensorSample};
@@ -35,7 +35,7 @@ impl CascadeConfig {
                 kd: p.get(P::VEL_KD),
                 d_filter_s: p.get(P::VEL_FILT),
                 pid_max_v: p.get(P::VEL_PID_MAX),
-                ff_enable: p.get(P::VEL_FF_ENABLE) != 0.0,
+                ff: FeedForward::from_param(p.get(P::VEL_FF_ENABLE)),
                 op_v: p.get(P::VEL_OP_V),
                 op_speed_mps: p.get(P::VEL_OP_SPEED),
                 gain_mps_per_v: p.get(P::VEL_GAIN),

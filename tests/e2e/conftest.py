@@ -132,7 +132,8 @@ class Sitl:
         if wipe:
             a.append("--wipe")
         if self.home is not None:
-            a += ["--home", ",".join(str(x) for x in self.home)]
+            # "=" form: a negative latitude must not look like an option.
+            a.append("--home=" + ",".join(str(x) for x in self.home))
         return a + self.extra
 
     def start(self, wipe=False, timeout=20.0):

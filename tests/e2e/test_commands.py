@@ -137,7 +137,8 @@ def test_change_speed_sane_accepted(vehicle, transport):
 
 
 @pytest.mark.parametrize("transport", TRANSPORTS)
-@pytest.mark.parametrize("speed", [-1.0, math.nan], ids=["negative", "nan"])
+# (−1 itself is MAVLink's "no change", so the negative speed here is −2.5.)
+@pytest.mark.parametrize("speed", [-2.5, math.nan], ids=["negative", "nan"])
 def test_change_speed_bad_refused(vehicle, transport, speed):
     a, m0 = ack_for(vehicle, transport, mavlink.MAV_CMD_DO_CHANGE_SPEED, 1, speed, -1, settle=0.1)
     assert a.result != mavlink.MAV_RESULT_ACCEPTED, f"DO_CHANGE_SPEED {speed} accepted"
