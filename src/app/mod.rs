@@ -2,4 +2,5 @@
 
 pub mod plot;
 pub mod scenario;
+pub mod service;
 pub mod sitl;

@@ -2,18 +2,14 @@
 //! the wall clock (or faster), serving MAVLink the way ArduPilot's SITL
 //! does: a TCP server on 5760+10·N and UDP to 14550+10·N.
 
-use crate::gcs::frame::Frame;
-use crate::gcs::server::{Dest, Effect, GcsServer, LinkId, Outgoing};
+use super::service::{load_state, Pacer, Service, StateError};
+use crate::gcs::server::Effect;
 use crate::io::links::{self, LinkEvent, LinkSpec};
-use crate::io::persist::Persister;
 use crate::navigation::geo::GeoPoint;
-use crate::params::{file, ParamStore, P};
+use crate::params::{ParamStore, P};
 use crate::sim::{Actuation, RoverSim, SimConfig};
 use crate::vehicle::Autopilot;
-use std::collections::HashMap;
-use std::path::{Path, PathBuf};
-use std::sync::Arc;
-use std::time::{Duration, Instant};
+use std::path::PathBuf;
 use thiserror::Error;
 use tokio::sync::mpsc;
 
@@ -26,8 +22,8 @@ pub enum SitlError {
         spec: String,
         source: std::io::Error,
     },
-    #[error("state: {0}")]
-    State(#[from] crate::params::ParamError),
+    #[error(transparent)]
+    State(#[from] StateError),
     #[error("simulator: {0}")]
     Sim(#[from] crate::control::lti::LtiError),
 }
@@ -84,47 +80,6 @@ pub struct SitlOptions {
     pub defaults: Option<PathBuf>,
     pub links: Vec<LinkSpec>,
     pub wipe: bool,
-}
-
-pub const PARAMS_FILE: &str = "params.parm";
-
-/// Load the persisted parameters, or build fresh ones from the defaults
-/// file. Returns the store and a description of where it came from.
-pub fn load_state(
-    dir: &Path,
-    defaults: Option<&Path>,
-    wipe: bool,
-    default_sysid: u8,
-) -> Result<(ParamStore, String), SitlError> {
-    let path = dir.join(PARAMS_FILE);
-    if !wipe {
-        if let Some((store, warnings)) = ParamStore::load(&path)? {
-            for w in warnings {
-                tracing::warn!("{}: {w}", path.display());
-            }
-            return Ok((store, format!("{}", path.display())));
-        }
-    }
-    let mut store = ParamStore::new();
-    if default_sysid != 1 {
-        let _ = store.set(P::SYSID_THISMAV, default_sysid as f64);
-    }
-    let mut source = "built-in defaults".to_string();
-    if let Some(d) = defaults {
-        let text = std::fs::read_to_string(d)
-            .map_err(|e| SitlError::Config(format!("cannot read {}: {e}", d.display())))?;
-        let errors = store.apply_text(&text);
-        if !errors.is_empty() {
-            let list: Vec<String> = errors
-                .iter()
-                .map(|e| format!("{}: {e}", d.display()))
-                .collect();
-            return Err(SitlError::Config(list.join("\n")));
-        }
-        source = format!("defaults {}", d.display());
-    }
-    store.save(&path)?;
-    Ok((store, source))
 }
 
 /// The simulated world plus the autopilot running on it.
@@ -205,132 +160,27 @@ pub async fn run(opts: SitlOptions) -> Result<(), SitlError> {
             .map(|s| format!("{s}×"))
             .unwrap_or_else(|| "max".into())
     );
-    let persister = Persister::spawn();
-    let params_path = opts.state_dir.join(PARAMS_FILE);
-    let unix_us = std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .map(|d| d.as_micros() as u64)
-        .unwrap_or(0);
     let mut world = World::boot(params, opts.home)?;
-    let mut gcs = GcsServer::new(unix_us);
-    let mut link_tx: HashMap<LinkId, mpsc::Sender<Arc<Vec<u8>>>> = HashMap::new();
-    let mut out: Vec<Outgoing> = Vec::with_capacity(64);
-    let mut effects = Vec::new();
-    let mut inbox: Vec<(LinkId, Frame)> = Vec::new();
-    let mut wall_origin = Instant::now();
-    let mut sim_origin = 0.0;
+    let mut svc = Service::new(opts.state_dir.clone());
+    let mut pacer = Pacer::new(opts.speedup);
     let mut sim_clock = 0.0; // simulated seconds since start (continuous across reboots)
     loop {
-        // Pace: the next tick is due when wall time catches up with simulated time.
-        if let Some(x) = opts.speedup {
-            let due =
-                wall_origin + Duration::from_secs_f64(((sim_clock - sim_origin) / x).max(0.0));
-            let now = Instant::now();
-            if due > now {
-                // Serve links while waiting.
-                let deadline = tokio::time::Instant::from_std(due);
-                loop {
-                    tokio::select! {
-                        _ = tokio::time::sleep_until(deadline) => break,
-                        ev = ev_rx.recv() => match ev {
-                            Some(e) => take_event(e, &mut link_tx, &mut inbox),
-                            None => break,
-                        },
-                    }
-                }
-            } else if now.duration_since(due) > Duration::from_millis(500) {
-                // Far behind (e.g. the machine stalled): do not try to catch up in a burst.
-                wall_origin = now;
-                sim_origin = sim_clock;
-            }
-        } else {
-            tokio::task::yield_now().await;
-        }
-        while let Ok(e) = ev_rx.try_recv() {
-            take_event(e, &mut link_tx, &mut inbox);
-        }
+        pacer.wait(sim_clock, &mut ev_rx, &mut svc).await;
+        svc.drain_events(&mut ev_rx);
         // Messages first, so commands act on this tick.
-        let our_sysid = world.ap.params().get(P::SYSID_THISMAV) as u8;
-        for (link, frame) in inbox.drain(..) {
-            let msg = frame.decode();
-            if gcs.route(link, &frame, msg.as_ref(), our_sysid, &mut out) {
-                if let Some(m) = msg {
-                    gcs.handle(
-                        world.time_s,
-                        link,
-                        frame.header,
-                        &m,
-                        &mut world.ap,
-                        &mut out,
-                        &mut effects,
-                    );
-                }
-            }
-        }
+        svc.process_inbox(world.time_s, &mut world.ap);
         world.step();
         sim_clock += world.period_s;
-        gcs.tick(world.time_s, &mut world.ap, &mut out);
-        dispatch(&mut out, &link_tx);
-        if world.ap.take_params_dirty() {
-            persister.write(
-                params_path.clone(),
-                file::render(world.ap.params().values()).into_bytes(),
-            );
-        }
-        for e in effects.drain(..) {
+        svc.after_step(world.time_s, &mut world.ap);
+        for e in svc.take_effects() {
             match e {
                 Effect::Reboot => {
-                    persister.write(
-                        params_path.clone(),
-                        file::render(world.ap.params().values()).into_bytes(),
-                    );
-                    persister.flush();
+                    svc.save_now(&world.ap);
                     tracing::info!("rebooting the autopilot from {}", opts.state_dir.display());
                     let (params, _) = load_state(&opts.state_dir, None, false, sysid)?;
                     world = World::boot(params, opts.home)?;
-                    gcs = GcsServer::new(unix_us + (sim_clock * 1e6) as u64);
+                    svc.reset_gcs();
                 }
-            }
-        }
-    }
-}
-
-fn take_event(
-    e: LinkEvent,
-    link_tx: &mut HashMap<LinkId, mpsc::Sender<Arc<Vec<u8>>>>,
-    inbox: &mut Vec<(LinkId, Frame)>,
-) {
-    match e {
-        LinkEvent::Up { link, tx, .. } => {
-            link_tx.insert(link, tx);
-        }
-        LinkEvent::Down { link } => {
-            link_tx.remove(&link);
-        }
-        LinkEvent::Frames { link, frames } => {
-            // Bound the backlog: under a flood, the oldest frames go first.
-            const MAX_BACKLOG: usize = 20_000;
-            inbox.extend(frames.into_iter().map(|f| (link, f)));
-            if inbox.len() > MAX_BACKLOG {
-                let excess = inbox.len() - MAX_BACKLOG;
-                inbox.drain(..excess);
-            }
-        }
-    }
-}
-
-fn dispatch(out: &mut Vec<Outgoing>, link_tx: &HashMap<LinkId, mpsc::Sender<Arc<Vec<u8>>>>) {
-    for o in out.drain(..) {
-        let bytes = Arc::new(o.bytes);
-        for (id, tx) in link_tx {
-            let send = match o.dest {
-                Dest::All => true,
-                Dest::Link(l) => l == *id,
-                Dest::AllExcept(l) => l != *id,
-            };
-            if send {
-                // A full queue means a slow client: it loses this frame.
-                let _ = tx.try_send(bytes.clone());
             }
         }
     }
