@@ -29,6 +29,9 @@ enum Command {
     /// Parameter files.
     #[command(subcommand)]
     Params(ParamsCommand),
+    /// Mission files.
+    #[command(subcommand)]
+    Mission(MissionCommand),
     /// Design velocity-loop PID gains by the paper's frequency-domain method.
     Design(DesignArgs),
     /// Software in the loop: the autopilot against the simulator, serving MAVLink.
@@ -111,6 +114,23 @@ enum SimCommand {
     Step(StepArgs),
     /// A curvature step through the curvature and steering loops.
     Curvature(CurvatureArgs),
+    /// Drive a mission file headless in lockstep and report tracking figures.
+    Mission(MissionArgs),
+}
+
+#[derive(Args)]
+struct MissionArgs {
+    /// Mission file (QGC WPL 110).
+    file: PathBuf,
+    /// Parameter file applied over the defaults.
+    #[arg(long)]
+    params: Option<PathBuf>,
+    /// Give up after this much simulated time (s).
+    #[arg(long, default_value_t = 7200.0)]
+    max_time: f64,
+    /// Print one JSON object.
+    #[arg(long)]
+    json: bool,
 }
 
 #[derive(Args)]
@@ -156,6 +176,12 @@ struct CurvatureArgs {
 }
 
 #[derive(Subcommand)]
+enum MissionCommand {
+    /// Validate a QGC WPL 110 mission file, with line-numbered errors.
+    Check { file: PathBuf },
+}
+
+#[derive(Subcommand)]
 enum ParamsCommand {
     /// Validate a `NAME VALUE` parameter file.
     Check { file: PathBuf },
@@ -175,6 +201,19 @@ fn load_params(path: Option<&PathBuf>) -> Result<ParamStore> {
         }
     }
     Ok(store)
+}
+
+fn read_mission(path: &PathBuf) -> Result<Vec<trikepilot::mission::MissionItem>> {
+    let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+    match trikepilot::mission::wpl::parse(&text) {
+        Ok(items) => Ok(items),
+        Err(errors) => {
+            for e in &errors {
+                eprintln!("{}: {e}", path.display());
+            }
+            bail!("{}: {} error(s)", path.display(), errors.len())
+        }
+    }
 }
 
 fn opt(v: Option<f64>) -> String {
@@ -316,6 +355,23 @@ fn main() -> Result<()> {
                 "run --board {}: the motor-board driver is not built yet; use `trikepilot sitl`",
                 a.board
             );
+        }
+        Command::Sim(SimCommand::Mission(a)) => {
+            let p = load_params(a.params.as_ref())?;
+            let items = read_mission(&a.file)?;
+            let r = scenario::run_mission(&p, items, a.max_time)?;
+            if a.json {
+                println!("{}", serde_json::to_string(&r)?);
+            } else {
+                println!("mission {}: {}", a.file.display(), if r.completed { "completed" } else { "NOT completed" });
+                println!("  simulated time       {:.1} s ({:.0}× real time)", r.sim_time_s, r.speedup);
+                println!("  cross-track (straight parts) RMS {:.3} m, max {:.3} m", r.rms_xtrack_m, r.max_xtrack_m);
+                println!("  worst waypoint miss  {:.3} m over {} waypoints", r.max_wp_miss_m, r.waypoints);
+            }
+        }
+        Command::Mission(MissionCommand::Check { file }) => {
+            let items = read_mission(&file)?;
+            println!("{}: {} item(s) after home, all valid", file.display(), items.len().saturating_sub(1));
         }
         Command::Params(ParamsCommand::Check { file }) => {
             let text = std::fs::read_to_string(&file)

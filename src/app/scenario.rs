@@ -305,3 +305,129 @@ mod tests {
         assert!(velocity_step(&ParamStore::new(), f64::NAN, 1.0, 10.0, None).is_err());
     }
 }
+
+/// Result of a headless mission run.
+#[derive(Debug, Clone, Serialize)]
+pub struct MissionReport {
+    pub completed: bool,
+    pub sim_time_s: f64,
+    pub wall_time_s: f64,
+    pub speedup: f64,
+    /// RMS cross-track error of the true position on the straight parts
+    /// (the middle half of each leg between consecutive waypoints) (m).
+    pub rms_xtrack_m: f64,
+    pub max_xtrack_m: f64,
+    /// Largest closest-approach distance to any waypoint (m).
+    pub max_wp_miss_m: f64,
+    /// Closest approach to each waypoint, in mission order (m).
+    pub wp_miss_m: Vec<f64>,
+    /// Waypoints reached, in the order the vehicle reported them.
+    pub reached: Vec<usize>,
+    pub waypoints: usize,
+}
+
+/// Drive a mission headless in lockstep: the full autopilot (odometry,
+/// loops, navigation, mission logic) against the simulator.
+pub fn run_mission(
+    params: &ParamStore,
+    items: Vec<crate::mission::MissionItem>,
+    max_sim_s: f64,
+) -> Result<MissionReport, ScenarioError> {
+    use crate::mission::Command;
+    use crate::navigation::geo::GeoPoint;
+    use crate::vehicle::{Autopilot, Mode};
+    if items.len() < 2 {
+        return Err(ScenarioError::Invalid("the mission has no items after home".into()));
+    }
+    let home = GeoPoint::new(items[0].lat_deg(), items[0].lon_deg(), items[0].z as f64);
+    let period = params.get(P::LOOP_PERIOD);
+    let mut sim = RoverSim::new(SimConfig::from_params(params))?;
+    // Start facing the first waypoint, as a user would place the rover.
+    let first = items.iter().skip(1).find(|i| i.kind() == Some(Command::Waypoint) && (i.x != 0 || i.y != 0));
+    let yaw = first
+        .map(|w| {
+            let (n, e) = home.ne_to(&GeoPoint::new(w.lat_deg(), w.lon_deg(), 0.0));
+            e.atan2(n)
+        })
+        .unwrap_or(0.0);
+    sim.set_pose(0.0, 0.0, yaw);
+    let mut ap = Autopilot::new(params.clone(), home, yaw);
+    ap.load_mission(items.clone());
+    let mut act = Actuation::default();
+    let started = std::time::Instant::now();
+    // Waypoint positions (local N, E) in mission order.
+    let wps: Vec<(usize, (f64, f64))> = items
+        .iter()
+        .enumerate()
+        .skip(1)
+        .filter(|(_, i)| i.kind().is_some_and(|c| c.has_position() && c != Command::DoSetHome) && (i.x != 0 || i.y != 0))
+        .map(|(k, i)| (k, home.ne_to(&GeoPoint::new(i.lat_deg(), i.lon_deg(), 0.0))))
+        .collect();
+    let mut miss = vec![f64::INFINITY; wps.len()];
+    let mut sq = 0.0;
+    let mut n_sq = 0usize;
+    let mut max_x: f64 = 0.0;
+    let mut reached = Vec::new();
+    let mut t = 0.0;
+    let mut armed = false;
+    let mut completed = false;
+    while t < max_sim_s {
+        let sample = sim.step(&act, period);
+        t += period;
+        act = ap.step(t, Some(&sample));
+        if !armed {
+            ap.arm(false).map_err(|r| ScenarioError::Invalid(r.0))?;
+            ap.set_mode(Mode::Auto).map_err(|r| ScenarioError::Invalid(r.0))?;
+            armed = true;
+        }
+        for e in ap.drain_nav_events() {
+            match e {
+                crate::vehicle::nav::NavEvent::Reached(n) => reached.push(n),
+                crate::vehicle::nav::NavEvent::Complete => completed = true,
+                _ => {}
+            }
+        }
+        let _ = ap.drain_texts().count();
+        let tr = *sim.truth();
+        for (k, (_, w)) in wps.iter().enumerate() {
+            let d = (tr.north_m - w.0).hypot(tr.east_m - w.1);
+            miss[k] = miss[k].min(d);
+        }
+        // Cross-track against the leg being driven (previous waypoint → current target).
+        let cur = ap.mission_current();
+        if let Some(pos) = wps.iter().position(|(k, _)| *k == cur) {
+            if pos > 0 {
+                let a = wps[pos - 1].1;
+                let b = wps[pos].1;
+                let (dn, de) = (b.0 - a.0, b.1 - a.1);
+                let len = dn.hypot(de);
+                if len > 1e-6 {
+                    let (rn, re) = (tr.north_m - a.0, tr.east_m - a.1);
+                    let along = (rn * dn + re * de) / len;
+                    let x = (rn * de - re * dn) / len;
+                    if along > 0.25 * len && along < 0.75 * len {
+                        sq += x * x;
+                        n_sq += 1;
+                        max_x = max_x.max(x.abs());
+                    }
+                }
+            }
+        }
+        if completed && tr.speed_mps.abs() < 0.02 {
+            break;
+        }
+    }
+    let wall = started.elapsed().as_secs_f64();
+    Ok(MissionReport {
+        completed,
+        sim_time_s: t,
+        wall_time_s: wall,
+        speedup: if wall > 0.0 { t / wall } else { f64::INFINITY },
+        rms_xtrack_m: if n_sq > 0 { (sq / n_sq as f64).sqrt() } else { 0.0 },
+        max_xtrack_m: max_x,
+        max_wp_miss_m: miss.iter().cloned().fold(0.0, f64::max),
+        wp_miss_m: miss,
+        reached,
+        waypoints: wps.len(),
+    })
+}

@@ -1,3 +1,5 @@
 //! Navigation: geodesy around home, and (with missions) the path follower.
 
+pub mod follower;
 pub mod geo;
+pub mod path;

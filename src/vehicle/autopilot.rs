@@ -6,6 +6,9 @@
 
 use super::cascade::{Cascade, CascadeConfig, CascadeOutput, Demand};
 use super::modes::Mode;
+use super::nav::{GuidedTarget, NavEvent, Navigator, Pose, GUIDED_VELOCITY_TIMEOUT_S};
+use crate::mission::MissionItem;
+use crate::navigation::follower::FollowerConfig;
 use crate::navigation::geo::GeoPoint;
 use crate::params::file::ValueError;
 use crate::params::{ParamStore, P};
@@ -109,12 +112,28 @@ pub struct Autopilot {
     /// Bumped on every mode or arming change, so links send a heartbeat at once.
     state_generation: u64,
     last_gcs_heartbeat_s: Option<f64>,
+    nav: Navigator,
+    mission_dirty: bool,
+    nav_events: Vec<NavEvent>,
+}
+
+fn follower_config(p: &ParamStore, c: &CascadeConfig) -> FollowerConfig {
+    FollowerConfig {
+        lookahead_min_m: p.get(P::NAV_LOOKAHEAD),
+        look_time_s: p.get(P::NAV_LOOK_TIME),
+        max_lat_accel_mps2: c.curvature.max_lat_accel_mps2,
+        max_curvature_1pm: c.curvature.max_curvature(0.0),
+        stop_time_s: p.get(P::NAV_STOP_TIME),
+        preview_s: p.get(P::NAV_PREVIEW),
+        wp_radius_m: p.get(P::WP_RADIUS),
+    }
 }
 
 impl Autopilot {
     /// A fresh autopilot at `origin` (the home position at boot).
     pub fn new(params: ParamStore, origin: GeoPoint, initial_yaw_rad: f64) -> Self {
         let cascade_cfg = CascadeConfig::from_params(&params);
+        let nav = Navigator::new(origin, follower_config(&params, &cascade_cfg));
         let mut cascade = Cascade::new(cascade_cfg);
         cascade.odometry.set_pose(0.0, 0.0, initial_yaw_rad);
         Autopilot {
@@ -135,6 +154,9 @@ impl Autopilot {
             params_dirty: false,
             state_generation: 0,
             last_gcs_heartbeat_s: None,
+            nav,
+            mission_dirty: false,
+            nav_events: Vec::new(),
         }
     }
 
@@ -270,21 +292,157 @@ impl Autopilot {
     }
 
     pub fn set_mode(&mut self, mode: Mode) -> Result<(), Refusal> {
-        if mode == self.mode {
+        if mode == self.mode && !(mode == Mode::Auto && self.nav.mission_complete()) {
             return Ok(());
         }
-        if mode.is_autonomous() {
-            let msg = format!(
-                "Mode change to {} refused: navigation is not available yet",
-                mode.name()
-            );
-            self.say(Severity::Warning, msg.clone());
-            return Err(Refusal(msg));
+        let pose = self.pose();
+        match mode {
+            Mode::Auto => {
+                if !self.nav.has_mission() {
+                    return Err(self.refuse("Mode change to AUTO refused: no mission"));
+                }
+                let from = if self.nav.mission_complete() { 1 } else { 0 };
+                self.nav.start_auto(self.time_s, &pose, from);
+            }
+            Mode::Rtl => {
+                if self.home.is_none() {
+                    return Err(self.refuse("Mode change to RTL refused: home not set"));
+                }
+                self.nav.start_rtl(&pose);
+            }
+            Mode::Guided => self.nav.start_guided(&pose),
+            _ => self.nav.stop(),
         }
         self.mode = mode;
         self.state_generation += 1;
         self.say(Severity::Info, format!("Mode {}", mode.name()));
         Ok(())
+    }
+
+    fn refuse(&mut self, msg: &str) -> Refusal {
+        self.say(Severity::Warning, msg.to_string());
+        Refusal(msg.to_string())
+    }
+
+    // ----- missions and navigation targets ------------------------------
+
+    pub fn mission(&self) -> &[MissionItem] {
+        &self.nav.mission
+    }
+
+    /// Install a complete, validated mission (item 0 = home).
+    pub fn set_mission(&mut self, items: Vec<MissionItem>) {
+        let pose = self.pose();
+        self.nav.set_mission(items, self.time_s, &pose);
+        self.mission_dirty = true;
+        if self.mode == Mode::Auto && !self.nav.has_mission() {
+            let _ = self.set_mode(Mode::Hold);
+        }
+    }
+
+    /// Load a mission at start-up (not marked for saving).
+    pub fn load_mission(&mut self, items: Vec<MissionItem>) {
+        let pose = self.pose();
+        self.nav.set_mission(items, self.time_s, &pose);
+    }
+
+    pub fn take_mission_dirty(&mut self) -> bool {
+        std::mem::take(&mut self.mission_dirty)
+    }
+
+    pub fn mission_current(&self) -> usize {
+        self.nav.current_seq()
+    }
+
+    pub fn mission_complete(&self) -> bool {
+        self.nav.mission_complete()
+    }
+
+    pub fn mission_running(&self) -> bool {
+        self.mode == Mode::Auto && self.nav.auto_active()
+    }
+
+    pub fn set_mission_current(&mut self, seq: usize) -> Result<(), Refusal> {
+        if seq == 0 || seq >= self.nav.mission.len() {
+            return Err(self.refuse(&format!("Set current refused: no mission item {seq}")));
+        }
+        let pose = self.pose();
+        self.nav.set_current(seq, self.time_s, &pose);
+        Ok(())
+    }
+
+    /// MISSION_START: AUTO from `first` (0 = from the start).
+    pub fn mission_start(&mut self, first: usize) -> Result<(), Refusal> {
+        if !self.nav.has_mission() {
+            return Err(self.refuse("Mission start refused: no mission"));
+        }
+        if self.mode != Mode::Auto {
+            self.set_mode(Mode::Auto)?;
+        }
+        let pose = self.pose();
+        self.nav.start_auto(self.time_s, &pose, first.max(1));
+        Ok(())
+    }
+
+    pub fn drain_nav_events(&mut self) -> Vec<NavEvent> {
+        std::mem::take(&mut self.nav_events)
+    }
+
+    pub fn nav_output(&self) -> &crate::navigation::follower::NavOutput {
+        &self.nav.last_output
+    }
+
+    /// GUIDED position target (SET_POSITION_TARGET_*, DO_REPOSITION, MISSION_ITEM_INT current = 2).
+    pub fn guided_goto(&mut self, target: GeoPoint) -> Result<(), Refusal> {
+        if !target.is_valid() {
+            return Err(self.refuse("Guided target refused: invalid position"));
+        }
+        if self.mode != Mode::Guided {
+            return Err(self.refuse("Guided target refused: not in GUIDED"));
+        }
+        let pose = self.pose();
+        self.nav.set_guided(GuidedTarget::Position(target), &pose);
+        Ok(())
+    }
+
+    /// GUIDED velocity target (North, East m/s); lapses after 3 s without a refresh.
+    pub fn guided_velocity(&mut self, north_mps: f64, east_mps: f64) -> Result<(), Refusal> {
+        if !(north_mps.is_finite() && east_mps.is_finite()) {
+            return Err(self.refuse("Guided velocity refused: not a number"));
+        }
+        if self.mode != Mode::Guided {
+            return Err(self.refuse("Guided target refused: not in GUIDED"));
+        }
+        let pose = self.pose();
+        let max = self.params.get(P::VEL_SPEED_MAX);
+        let s = north_mps.hypot(east_mps);
+        let k = if s > max { max / s } else { 1.0 };
+        self.nav.set_guided(
+            GuidedTarget::Velocity { north_mps: north_mps * k, east_mps: east_mps * k, until_s: self.time_s + GUIDED_VELOCITY_TIMEOUT_S },
+            &pose,
+        );
+        Ok(())
+    }
+
+    fn pose(&self) -> Pose {
+        let s = self.cascade.state();
+        Pose {
+            pos: (s.east_m, s.north_m),
+            heading_ccw: crate::navigation::path::wrap(std::f64::consts::FRAC_PI_2 - s.yaw_rad),
+            speed_mps: s.speed_mps,
+            geo: self.position(),
+        }
+    }
+
+    fn cruise_speed(&self) -> f64 {
+        let p = &self.params;
+        self.speed_override_mps.unwrap_or_else(|| {
+            if p.get(P::WP_SPEED) > 0.0 {
+                p.get(P::WP_SPEED)
+            } else {
+                p.get(P::CRUISE_SPEED)
+            }
+        })
     }
 
     // ----- operator and navigation inputs --------------------------------
@@ -412,10 +570,33 @@ impl Autopilot {
                 speed_mps: 0.0,
                 curvature_1pm: 0.0,
             },
-            Mode::Auto | Mode::Rtl | Mode::Guided => Demand::Track {
-                speed_mps: 0.0,
-                curvature_1pm: 0.0,
-            },
+            Mode::Auto | Mode::Rtl | Mode::Guided => {
+                let pose = self.pose();
+                let cruise = self.cruise_speed();
+                let rtl = if self.params.get(P::RTL_SPEED) > 0.0 { self.params.get(P::RTL_SPEED) } else { cruise };
+                let (speed, curvature) =
+                    self.nav.update(self.time_s, &pose, self.home, cruise, rtl, self.params.get(P::WP_RADIUS));
+                self.after_nav();
+                Demand::Track { speed_mps: speed, curvature_1pm: curvature }
+            }
+        }
+    }
+
+    /// Carry out what navigation asked for, and tell the operator.
+    fn after_nav(&mut self) {
+        for v in std::mem::take(&mut self.nav.speed_events) {
+            let _ = self.change_speed(v);
+        }
+        for h in std::mem::take(&mut self.nav.home_events) {
+            let _ = self.set_home(h);
+        }
+        for e in std::mem::take(&mut self.nav.events) {
+            match e {
+                NavEvent::Reached(n) => self.say(Severity::Info, format!("Reached waypoint #{n}")),
+                NavEvent::Complete => self.say(Severity::Info, "Mission complete"),
+                NavEvent::Current(_) => {}
+            }
+            self.nav_events.push(e);
         }
     }
 

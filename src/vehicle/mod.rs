@@ -4,6 +4,7 @@
 pub mod autopilot;
 pub mod cascade;
 pub mod modes;
+pub mod nav;
 
 pub use autopilot::{Autopilot, Refusal, Severity, Snapshot, StatusText};
 pub use cascade::{Cascade, CascadeConfig, CascadeOutput, Demand};

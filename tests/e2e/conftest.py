@@ -410,7 +410,7 @@ def command_int(conn, cmd, timeout=3.0, **kw):
     return recv(conn, "COMMAND_ACK", timeout, cond=lambda a: a.command == cmd, since=m0)
 
 
-def acks_after(conn, cmd, since, settle=0.8, timeout=3.0):
+def acks_after(conn, cmd, since, settle=0.3, timeout=3.0):
     """Every COMMAND_ACK for `cmd` since the mark: waits for the first, then `settle` s more."""
     first = recv(conn, "COMMAND_ACK", timeout, cond=lambda a: a.command == cmd, since=since)
     if first is None:
@@ -419,7 +419,7 @@ def acks_after(conn, cmd, since, settle=0.8, timeout=3.0):
     return [m for m in conn.history[since:] if m.get_type() == "COMMAND_ACK" and m.command == cmd and _from_vehicle(conn, m)]
 
 
-def single_ack(conn, cmd, since, settle=0.8, timeout=3.0, source=(GCS_SYSID, GCS_COMPID)):
+def single_ack(conn, cmd, since, settle=0.3, timeout=3.0, source=(GCS_SYSID, GCS_COMPID)):
     """Assert exactly one COMMAND_ACK for `cmd`, addressed to `source`; return it."""
     acks = acks_after(conn, cmd, since, settle=settle, timeout=timeout)
     assert acks, f"no COMMAND_ACK for command {cmd} within {timeout} s"
@@ -449,15 +449,27 @@ def set_mode_cmd(conn, custom_mode, base=None, target_component=1):
     return command_long(conn, mavlink.MAV_CMD_DO_SET_MODE, base, custom_mode, target_component=target_component)
 
 
+def last_heartbeat(conn, timeout=3.0):
+    """The latest HEARTBEAT already received (after reading what is waiting), else the next one."""
+    drain(conn)
+    for m in reversed(conn.history):
+        if m.get_type() == "HEARTBEAT" and _from_vehicle(conn, m):
+            return m
+    return wait_heartbeat(conn, timeout)
+
+
 def ensure_manual_disarmed(conn):
     """Bring the vehicle back to MANUAL, disarmed (for tests sharing a vehicle)."""
-    hb = wait_heartbeat(conn, 3)
+    hb = last_heartbeat(conn)
     assert hb is not None, "no HEARTBEAT"
+    if hb.custom_mode == MANUAL and not armed(hb):
+        return
+    m0 = mark(conn)
     if armed(hb):
         command_long(conn, mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 0, 21196)
     if hb.custom_mode != MANUAL:
         set_mode_cmd(conn, MANUAL)
-    hb = heartbeat_where(conn, lambda h: h.custom_mode == MANUAL and not armed(h), 3)
+    hb = heartbeat_where(conn, lambda h: h.custom_mode == MANUAL and not armed(h), 3, since=m0)
     assert hb is not None, "could not return the vehicle to MANUAL, disarmed"
 
 

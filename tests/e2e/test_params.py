@@ -289,5 +289,6 @@ def test_defaults_file(sitl_factory, tmp_path):
     # A value set over MAVLink is stored and wins over the defaults file on the next start.
     c = s.connect()
     _set_cruise(c, 1.5)
+    time.sleep(0.5)  # what is tested here is precedence, not saving under SIGTERM (test above)
     s.restart()
     assert _cruise(s) == pytest.approx(1.5), "stored CRUISE_SPEED lost to the --defaults file on restart"

@@ -1,0 +1,313 @@
+//! The path follower: tracks the straight leg from the previous waypoint to
+//! the next, with circular fillets at corners the rover can drive at speed,
+//! and outputs a curvature reference for the curvature loop and a speed
+//! reference for the velocity loop.
+//!
+//! Why not plain pure pursuit: pure pursuit aims at a point on the path and
+//! so cuts corners by a look-ahead-dependent amount and leaves a lateral
+//! transient after every corner. Here the corner is planned as an arc of
+//! known radius (chosen so it passes within the acceptance radius and is
+//! drivable under the lateral-acceleration and steering limits); the path's
+//! own curvature is fed forward (previewed by the steering lag), and a
+//! second-order law corrects lateral and heading errors:
+//! `κ = κ_path − k_h · wrap(θ_err − θ_approach(e))`, with the approach angle
+//! `θ_approach = −60° · (2/π) · atan(k_y e)` so that far from the path the
+//! rover heads for it at a bounded angle instead of circling. For small
+//! errors this is `e'' + 2ζω e' + ω² e = 0` in distance travelled, with the
+//! spatial frequency set from the look-ahead distance.
+
+use super::path::{fillet, norm, wrap, Segment, Vec2};
+use std::f64::consts::PI;
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FollowerConfig {
+    /// Minimum look-ahead distance (m): sets the correction's spatial bandwidth.
+    pub lookahead_min_m: f64,
+    /// Look-ahead grows by speed × this (s).
+    pub look_time_s: f64,
+    /// Lateral acceleration limit (m/s²).
+    pub max_lat_accel_mps2: f64,
+    /// Largest curvature the steering allows (1/m).
+    pub max_curvature_1pm: f64,
+    /// Speed falls by 1 m/s per this many metres before a stop or slow corner
+    /// (the distance-domain slope of coasting: a rover without brakes slows
+    /// as `dv/dx = −1/τ`).
+    pub stop_time_s: f64,
+    /// Curvature feed-forward preview (s): compensates the steering lag.
+    pub preview_s: f64,
+    /// Default acceptance radius (m).
+    pub wp_radius_m: f64,
+}
+
+/// One navigation step's output.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct NavOutput {
+    pub speed_mps: f64,
+    pub curvature_1pm: f64,
+    /// Cross-track error, positive left of the path (m).
+    pub xtrack_m: f64,
+    pub dist_to_wp_m: f64,
+    /// Bearing to the waypoint, clockwise from North (deg).
+    pub target_bearing_deg: f64,
+    /// Heading the follower currently wants, clockwise from North (deg).
+    pub nav_bearing_deg: f64,
+    /// The waypoint was reached (acceptance radius or passed its perpendicular line).
+    pub reached: bool,
+    /// The rover has come to rest at a stop target.
+    pub settled: bool,
+}
+
+/// A leg to follow: from `from` to `to` (local x East, y North), maybe
+/// turning smoothly onto `to → next`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Leg {
+    pub from: Vec2,
+    pub to: Vec2,
+    pub next: Option<Vec2>,
+    pub radius_m: f64,
+    pub stop: bool,
+}
+
+#[derive(Debug, Clone)]
+pub struct Follower {
+    cfg: FollowerConfig,
+    leg: Option<Leg>,
+    segments: Vec<Segment>,
+    seg_idx: usize,
+    /// Arc carried over from the previous corner (we may still be on it).
+    carry: Option<Segment>,
+    reached_once: bool,
+}
+
+impl Follower {
+    pub fn new(cfg: FollowerConfig) -> Self {
+        Follower { cfg, leg: None, segments: Vec::new(), seg_idx: 0, carry: None, reached_once: false }
+    }
+
+    pub fn set_config(&mut self, cfg: FollowerConfig) {
+        self.cfg = cfg;
+    }
+
+    pub fn leg(&self) -> Option<&Leg> {
+        self.leg.as_ref()
+    }
+
+    pub fn clear(&mut self) {
+        self.leg = None;
+        self.segments.clear();
+        self.carry = None;
+    }
+
+    /// Fillet radius preferred at cruise speed `v`.
+    fn preferred_radius(&self, v: f64) -> f64 {
+        let geometric = 1.15 / self.cfg.max_curvature_1pm.max(1e-3);
+        let lateral = v * v / self.cfg.max_lat_accel_mps2.max(0.1);
+        geometric.max(lateral)
+    }
+
+    /// Start following a new leg. If the previous leg ended in a fillet
+    /// towards this one, the fillet is kept at the front of the path.
+    pub fn set_leg(&mut self, leg: Leg, cruise_mps: f64) {
+        let carry = match (&self.leg, self.segments.last()) {
+            (Some(old), Some(arc @ Segment::Arc { .. })) if old.next.is_some() && old.to == leg.from => Some(*arc),
+            _ => None,
+        };
+        let mut segs = Vec::new();
+        let mut start = leg.from;
+        if let Some(arc) = carry {
+            segs.push(arc);
+            start = arc.end();
+        }
+        let mut end = leg.to;
+        let mut entry_arc = None;
+        if let (Some(next), false) = (leg.next, leg.stop) {
+            if let Some(f) = fillet(leg.from, leg.to, next, self.preferred_radius(cruise_mps), 0.9 * leg.radius_m) {
+                end = f.entry;
+                entry_arc = Some(f.arc);
+            }
+        }
+        if norm((end.0 - start.0, end.1 - start.1)) > 1e-6 {
+            segs.push(Segment::Line { a: start, b: end });
+        }
+        if let Some(a) = entry_arc {
+            segs.push(a);
+        }
+        if segs.is_empty() {
+            segs.push(Segment::Line { a: leg.from, b: leg.to });
+        }
+        self.segments = segs;
+        self.seg_idx = 0;
+        self.carry = carry;
+        self.leg = Some(leg);
+        self.reached_once = false;
+    }
+
+    /// Remaining path length from the projection on segment `i` at `along`.
+    fn remaining(&self, i: usize, along: f64) -> f64 {
+        let mut r = self.segments[i].length() - along;
+        for s in &self.segments[i + 1..] {
+            r += s.length();
+        }
+        r
+    }
+
+    /// One step: position (x East, y North), heading (CCW from East), speed.
+    pub fn update(&mut self, pos: Vec2, heading_ccw: f64, speed_mps: f64, cruise_mps: f64) -> NavOutput {
+        let Some(leg) = self.leg.clone() else {
+            return NavOutput::default();
+        };
+        // Advance through segments whose end we have passed.
+        while self.seg_idx + 1 < self.segments.len() {
+            let p = self.segments[self.seg_idx].project(pos);
+            if p.along_raw_m >= self.segments[self.seg_idx].length() - 1e-9 {
+                self.seg_idx += 1;
+            } else {
+                break;
+            }
+        }
+        let seg = self.segments[self.seg_idx];
+        let proj = seg.project(pos);
+        let v_abs = speed_mps.abs();
+        let ld = self.cfg.lookahead_min_m.max(v_abs * self.cfg.look_time_s);
+
+        // Curvature feed-forward, previewed along the path.
+        let preview = proj.along_m + v_abs * self.cfg.preview_s;
+        let mut k_ff = seg.curvature();
+        if preview > seg.length() {
+            if let Some(nxt) = self.segments.get(self.seg_idx + 1) {
+                k_ff = nxt.curvature();
+            }
+        }
+        let to_wp = (leg.to.0 - pos.0, leg.to.1 - pos.1);
+        let dist_wp = norm(to_wp);
+        let beyond_end = self.seg_idx + 1 == self.segments.len() && proj.along_raw_m > seg.length();
+        // Past the end of a stop leg: steer by the leg's heading only.
+        let e = if beyond_end && leg.stop { 0.0 } else { proj.left_m };
+        let k_h = 2.0 / ld;
+        let zeta = 0.8;
+        let c = k_h / (4.0 * zeta * zeta);
+        let chi_inf = PI / 3.0;
+        let k_y = c * PI / (2.0 * chi_inf);
+        let approach = -chi_inf * (2.0 / PI) * (k_y * e).atan();
+        let theta_err = wrap(heading_ccw - proj.heading_rad);
+        let mut kappa = k_ff - k_h * wrap(theta_err - approach);
+        // Facing away from the path: turn hard towards it.
+        if wrap(theta_err - approach).abs() > PI / 2.0 {
+            kappa = -wrap(theta_err - approach).signum() * self.cfg.max_curvature_1pm;
+        }
+        let kappa = kappa.clamp(-self.cfg.max_curvature_1pm, self.cfg.max_curvature_1pm);
+
+        // Speed plan.
+        let tau = self.cfg.stop_time_s.max(0.1);
+        let mut v = cruise_mps.max(0.0);
+        let mut dist_ahead = seg.length() - proj.along_m;
+        for (k, s) in self.segments.iter().enumerate().skip(self.seg_idx) {
+            if let Segment::Arc { radius, .. } = s {
+                let v_arc = (self.cfg.max_lat_accel_mps2 * radius).sqrt();
+                let d = if k == self.seg_idx { 0.0 } else { dist_ahead };
+                v = v.min(v_arc + d / tau);
+            }
+            if k > self.seg_idx {
+                dist_ahead += s.length();
+            }
+        }
+        let remaining = if beyond_end { 0.0 } else { self.remaining(self.seg_idx, proj.along_m) };
+        let mut settled = false;
+        if leg.stop {
+            // Aim to stop on the point: speed proportional to the distance left.
+            let d_stop = if beyond_end { 0.0 } else { remaining.min(dist_wp.max(remaining * 0.0)) };
+            v = v.min(d_stop / tau);
+            if d_stop < 0.05 {
+                v = 0.0;
+                settled = v_abs < 0.05;
+            }
+        }
+        // Reached: inside the acceptance radius, or past the perpendicular line through the waypoint.
+        let leg_vec = (leg.to.0 - leg.from.0, leg.to.1 - leg.from.1);
+        let leg_len = norm(leg_vec);
+        let passed = leg_len > 1e-6 && {
+            let rel = (pos.0 - leg.from.0, pos.1 - leg.from.1);
+            (rel.0 * leg_vec.0 + rel.1 * leg_vec.1) / leg_len >= leg_len
+        };
+        let reached = dist_wp <= leg.radius_m || passed;
+        self.reached_once |= reached;
+        let bearing = |dx: f64, dy: f64| (dx.atan2(dy).to_degrees()).rem_euclid(360.0);
+        let want = proj.heading_rad + approach;
+        NavOutput {
+            speed_mps: v,
+            curvature_1pm: kappa,
+            xtrack_m: proj.left_m,
+            dist_to_wp_m: dist_wp,
+            target_bearing_deg: bearing(to_wp.0, to_wp.1),
+            nav_bearing_deg: bearing(want.cos(), want.sin()),
+            reached,
+            settled,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn cfg() -> FollowerConfig {
+        FollowerConfig {
+            lookahead_min_m: 1.5,
+            look_time_s: 0.6,
+            max_lat_accel_mps2: 2.94,
+            max_curvature_1pm: 0.577,
+            stop_time_s: 2.5,
+            preview_s: 0.3,
+            wp_radius_m: 1.0,
+        }
+    }
+
+    /// Kinematic unicycle driven by the follower (perfect loops).
+    fn drive(f: &mut Follower, mut p: Vec2, mut h: f64, steps: usize) -> (Vec2, f64, Vec<f64>) {
+        let dt = 0.05;
+        let mut xs = Vec::new();
+        for _ in 0..steps {
+            let out = f.update(p, h, 2.0, 2.0);
+            xs.push(out.xtrack_m);
+            p = (p.0 + 2.0 * h.cos() * dt, p.1 + 2.0 * h.sin() * dt);
+            h = wrap(h + 2.0 * out.curvature_1pm * dt);
+        }
+        (p, h, xs)
+    }
+
+    #[test]
+    fn converges_onto_a_straight_leg() {
+        let mut f = Follower::new(cfg());
+        f.set_leg(Leg { from: (0.0, 0.0), to: (100.0, 0.0), next: None, radius_m: 1.0, stop: false }, 2.0);
+        let (_, _, xs) = drive(&mut f, (0.0, 3.0), 0.0, 400);
+        assert!(xs[0] > 2.9);
+        assert!(xs.last().unwrap().abs() < 0.01, "{}", xs.last().unwrap());
+        // Never overshoots far to the other side.
+        assert!(xs.iter().cloned().fold(f64::INFINITY, f64::min) > -0.3);
+    }
+
+    #[test]
+    fn far_and_backwards_start_still_converges() {
+        let mut f = Follower::new(cfg());
+        f.set_leg(Leg { from: (0.0, 0.0), to: (200.0, 0.0), next: None, radius_m: 1.0, stop: false }, 2.0);
+        let (_, h, xs) = drive(&mut f, (0.0, 30.0), PI, 2000);
+        assert!(xs.last().unwrap().abs() < 0.05, "{}", xs.last().unwrap());
+        assert!(wrap(h).abs() < 0.05);
+    }
+
+    #[test]
+    fn corner_fillet_and_stop_speed() {
+        let mut f = Follower::new(cfg());
+        f.set_leg(Leg { from: (0.0, 0.0), to: (20.0, 0.0), next: Some((20.0, 20.0)), radius_m: 1.0, stop: false }, 2.0);
+        assert_eq!(f.segments.len(), 2);
+        let out = f.update((5.0, 0.0), 0.0, 2.0, 2.0);
+        assert_eq!(out.speed_mps, 2.0);
+        assert!(!out.reached);
+        let out = f.update((19.5, 0.3), 0.0, 2.0, 2.0);
+        assert!(out.reached);
+        let mut f = Follower::new(cfg());
+        f.set_leg(Leg { from: (0.0, 0.0), to: (20.0, 0.0), next: None, radius_m: 1.0, stop: true }, 2.0);
+        // 5 m before the stop: at most 5/2.5 = 2 m/s; 1 m before: 0.4 m/s.
+        assert!((f.update((19.0, 0.0), 0.0, 1.0, 2.0).speed_mps - 0.4).abs() < 1e-9);
+    }
+}

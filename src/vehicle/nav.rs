@@ -1,0 +1,305 @@
+//! The autonomous modes' navigation: AUTO runs the mission through the
+//! sequencer, RTL drives home, GUIDED drives to ground-station targets; all
+//! three feed the path follower, whose speed and curvature references go to
+//! the control cascade.
+
+use crate::mission::{MissionItem, NavTarget, Sequencer, SequencerEvent};
+use crate::navigation::follower::{Follower, FollowerConfig, Leg, NavOutput};
+use crate::navigation::geo::GeoPoint;
+use crate::navigation::path::Vec2;
+
+/// What GUIDED was told to do.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum GuidedTarget {
+    Position(GeoPoint),
+    /// Velocity North/East (m/s), valid until `until_s`.
+    Velocity { north_mps: f64, east_mps: f64, until_s: f64 },
+}
+
+/// How long a GUIDED velocity target lasts without a refresh (s).
+pub const GUIDED_VELOCITY_TIMEOUT_S: f64 = 3.0;
+
+/// Things the ground station should hear about.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum NavEvent {
+    Current(usize),
+    Reached(usize),
+    Complete,
+}
+
+/// The rover's pose as navigation needs it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Pose {
+    /// Local position: x East, y North (m).
+    pub pos: Vec2,
+    /// Heading counter-clockwise from East (rad).
+    pub heading_ccw: f64,
+    pub speed_mps: f64,
+    pub geo: GeoPoint,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Active {
+    None,
+    Auto,
+    Rtl,
+    Guided,
+}
+
+pub struct Navigator {
+    pub mission: Vec<MissionItem>,
+    pub seq: Sequencer,
+    follower: Follower,
+    origin: GeoPoint,
+    active: Active,
+    /// The target the follower is on (seq for AUTO), to notice changes.
+    leg_key: Option<(usize, i64, i64)>,
+    last_point: Option<Vec2>,
+    pub guided: Option<GuidedTarget>,
+    pub last_output: NavOutput,
+    pub events: Vec<NavEvent>,
+    /// A DO_CHANGE_SPEED from the mission.
+    pub speed_events: Vec<f64>,
+    pub home_events: Vec<GeoPoint>,
+    mission_complete: bool,
+}
+
+impl Navigator {
+    pub fn new(origin: GeoPoint, cfg: FollowerConfig) -> Self {
+        Navigator {
+            mission: Vec::new(),
+            seq: Sequencer::new(),
+            follower: Follower::new(cfg),
+            origin,
+            active: Active::None,
+            leg_key: None,
+            last_point: None,
+            guided: None,
+            last_output: NavOutput::default(),
+            events: Vec::new(),
+            speed_events: Vec::new(),
+            home_events: Vec::new(),
+            mission_complete: false,
+        }
+    }
+
+    pub fn set_config(&mut self, cfg: FollowerConfig) {
+        self.follower.set_config(cfg);
+    }
+
+    /// Local x East, y North of a geographic point.
+    pub fn local(&self, p: &GeoPoint) -> Vec2 {
+        let (n, e) = self.origin.ne_to(p);
+        (e, n)
+    }
+
+    /// A mission has at least one item after home.
+    pub fn has_mission(&self) -> bool {
+        self.mission.len() > 1
+    }
+
+    pub fn mission_complete(&self) -> bool {
+        self.mission_complete
+    }
+
+    /// Whether AUTO is currently executing the mission.
+    pub fn auto_active(&self) -> bool {
+        self.active == Active::Auto && !self.mission_complete
+    }
+
+    pub fn current_seq(&self) -> usize {
+        self.seq.current()
+    }
+
+    /// Replace the mission (already validated). If AUTO is running it restarts at item 1.
+    pub fn set_mission(&mut self, items: Vec<MissionItem>, now_s: f64, pose: &Pose) {
+        self.mission = items;
+        self.mission_complete = false;
+        self.seq = Sequencer::new();
+        self.leg_key = None;
+        if self.active == Active::Auto {
+            self.start_auto(now_s, pose, 1);
+        }
+    }
+
+    pub fn stop(&mut self) {
+        self.active = Active::None;
+        self.follower.clear();
+        self.leg_key = None;
+    }
+
+    pub fn start_auto(&mut self, now_s: f64, pose: &Pose, from: usize) {
+        self.active = Active::Auto;
+        self.mission_complete = false;
+        self.leg_key = None;
+        self.last_point = Some(pose.pos);
+        let from = if from == 0 { self.seq.current().max(1) } else { from };
+        let ev = self.seq.start(&self.mission, from, now_s, (pose.geo.lat_deg, pose.geo.lon_deg));
+        self.take_seq_events(ev, pose);
+    }
+
+    pub fn start_rtl(&mut self, pose: &Pose) {
+        self.active = Active::Rtl;
+        self.leg_key = None;
+        self.last_point = Some(pose.pos);
+    }
+
+    pub fn start_guided(&mut self, pose: &Pose) {
+        self.active = Active::Guided;
+        self.leg_key = None;
+        self.last_point = Some(pose.pos);
+        self.guided = None;
+    }
+
+    /// MISSION_SET_CURRENT: run from `seq` (AUTO) or point there for later.
+    pub fn set_current(&mut self, seq: usize, now_s: f64, pose: &Pose) {
+        if self.active == Active::Auto {
+            self.start_auto(now_s, pose, seq.max(1));
+        } else {
+            self.seq.set_current_idle(seq.max(1));
+            self.mission_complete = false;
+            self.events.push(NavEvent::Current(seq.max(1)));
+        }
+    }
+
+    pub fn set_guided(&mut self, target: GuidedTarget, pose: &Pose) {
+        self.guided = Some(target);
+        self.leg_key = None;
+        self.last_point = Some(pose.pos);
+    }
+
+    fn take_seq_events(&mut self, ev: Vec<SequencerEvent>, pose: &Pose) {
+        for e in ev {
+            match e {
+                SequencerEvent::Current(n) => self.events.push(NavEvent::Current(n)),
+                SequencerEvent::Reached(n) => {
+                    self.events.push(NavEvent::Reached(n));
+                    // The next leg starts from the waypoint just reached.
+                    if let Some(it) = self.mission.get(n) {
+                        if it.kind().is_some_and(|c| c.has_position()) && !(it.x == 0 && it.y == 0) {
+                            self.last_point = Some(self.local(&GeoPoint::new(it.lat_deg(), it.lon_deg(), 0.0)));
+                        } else {
+                            self.last_point = Some(pose.pos);
+                        }
+                    }
+                }
+                SequencerEvent::Complete => {
+                    self.mission_complete = true;
+                    self.events.push(NavEvent::Complete);
+                }
+                SequencerEvent::ChangeSpeed(v) => self.speed_events.push(v),
+                SequencerEvent::SetHome { use_current, lat_deg, lon_deg, alt_m } => {
+                    self.home_events.push(if use_current { pose.geo } else { GeoPoint::new(lat_deg, lon_deg, alt_m) })
+                }
+            }
+        }
+    }
+
+    fn follow(&mut self, key: (usize, i64, i64), leg: Leg, pose: &Pose, cruise: f64) -> NavOutput {
+        if self.leg_key != Some(key) {
+            self.follower.set_leg(leg, cruise);
+            self.leg_key = Some(key);
+        }
+        self.follower.update(pose.pos, pose.heading_ccw, pose.speed_mps, cruise)
+    }
+
+    fn stop_output(&mut self) -> NavOutput {
+        NavOutput { speed_mps: 0.0, curvature_1pm: 0.0, settled: true, ..Default::default() }
+    }
+
+    /// One navigation step; returns (speed, curvature) references.
+    pub fn update(&mut self, now_s: f64, pose: &Pose, home: Option<GeoPoint>, cruise: f64, rtl_speed: f64, wp_radius: f64) -> (f64, f64) {
+        let out = match self.active {
+            Active::None => NavOutput::default(),
+            Active::Rtl => match home {
+                Some(h) => {
+                    let to = self.local(&h);
+                    let from = self.last_point.unwrap_or(pose.pos);
+                    let key = (usize::MAX, (to.0 * 1000.0) as i64, (to.1 * 1000.0) as i64);
+                    self.follow(key, Leg { from, to, next: None, radius_m: wp_radius, stop: true }, pose, rtl_speed)
+                }
+                None => self.stop_output(),
+            },
+            Active::Guided => match self.guided {
+                Some(GuidedTarget::Position(p)) => {
+                    let to = self.local(&p);
+                    let from = self.last_point.unwrap_or(pose.pos);
+                    let key = (usize::MAX - 1, (to.0 * 1000.0) as i64, (to.1 * 1000.0) as i64);
+                    self.follow(key, Leg { from, to, next: None, radius_m: wp_radius, stop: true }, pose, cruise)
+                }
+                Some(GuidedTarget::Velocity { north_mps, east_mps, until_s }) if now_s <= until_s => {
+                    let speed = north_mps.hypot(east_mps);
+                    let want = north_mps.atan2(east_mps);
+                    let err = crate::navigation::path::wrap(want - pose.heading_ccw);
+                    let k = (2.0 * err / 1.5_f64.max(speed)).clamp(-10.0, 10.0);
+                    NavOutput { speed_mps: speed, curvature_1pm: k, ..Default::default() }
+                }
+                _ => self.stop_output(),
+            },
+            Active::Auto => self.auto_step(now_s, pose, home, cruise, wp_radius),
+        };
+        self.last_output = out;
+        (out.speed_mps, out.curvature_1pm)
+    }
+
+    fn auto_step(&mut self, now_s: f64, pose: &Pose, home: Option<GeoPoint>, cruise: f64, wp_radius: f64) -> NavOutput {
+        let here = (pose.geo.lat_deg, pose.geo.lon_deg);
+        let target = self.seq.target(&self.mission);
+        if self.mission_complete || matches!(target, Some(NavTarget::Hold { .. }) | None) {
+            // Come to rest on the point just reached, if the last leg was a stop.
+            let out = match self.follower.leg() {
+                Some(leg) if leg.stop => {
+                    let mut o = self.follower.update(pose.pos, pose.heading_ccw, pose.speed_mps, cruise);
+                    o.reached = false;
+                    o
+                }
+                _ => self.stop_output(),
+            };
+            if !self.mission_complete {
+                let ev = self.seq.update(&self.mission, now_s, out.dist_to_wp_m, here);
+                self.take_seq_events(ev, pose);
+            }
+            return out;
+        }
+        let dist = self.last_output.dist_to_wp_m;
+        let out = match target {
+            None | Some(NavTarget::Hold { .. }) => self.stop_output(),
+            Some(t @ NavTarget::Goto { .. }) | Some(t @ NavTarget::Home { .. }) => {
+                let (seq, to_geo, radius, stop) = match t {
+                    NavTarget::Goto { seq, lat_deg, lon_deg, radius_m, stop } => {
+                        (seq, Some(GeoPoint::new(lat_deg, lon_deg, 0.0)), radius_m.unwrap_or(wp_radius), stop)
+                    }
+                    NavTarget::Home { seq } => (seq, home, wp_radius, true),
+                    NavTarget::Hold { seq } => (seq, None, wp_radius, true),
+                };
+                let Some(to_geo) = to_geo else {
+                    return self.stop_output();
+                };
+                let to = self.local(&to_geo);
+                let next = if stop {
+                    None
+                } else {
+                    self.seq.peek_next(&self.mission).and_then(|n| {
+                        let it = self.mission[n];
+                        if it.x == 0 && it.y == 0 {
+                            None
+                        } else {
+                            Some(self.local(&GeoPoint::new(it.lat_deg(), it.lon_deg(), 0.0)))
+                        }
+                    })
+                };
+                let from = self.last_point.unwrap_or(pose.pos);
+                let key = (seq, (to.0 * 1000.0) as i64, (to.1 * 1000.0) as i64);
+                let out = self.follow(key, Leg { from, to, next, radius_m: radius, stop }, pose, cruise);
+                if out.reached && (!stop || out.settled || out.dist_to_wp_m <= radius) {
+                    let ev = self.seq.arrived(&self.mission, now_s, here);
+                    self.take_seq_events(ev, pose);
+                }
+                out
+            }
+        };
+        let ev = self.seq.update(&self.mission, now_s, dist, here);
+        self.take_seq_events(ev, pose);
+        out
+    }
+}
