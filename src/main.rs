@@ -91,9 +91,12 @@ struct SitlArgs {
     /// Extra MAVLink links (tcpin:H:P, tcp:H:P, udpin:H:P, udpout:H:P, serial:DEV:BAUD).
     #[arg(long = "link")]
     links: Vec<trikepilot::io::links::LinkSpec>,
-    /// Start from the default parameters, discarding the persisted ones.
+    /// Start from the default parameters, discarding the persisted ones (and the stored mission).
     #[arg(long)]
     wipe: bool,
+    /// Load this mission file (QGC WPL 110) at start, replacing the stored one.
+    #[arg(long)]
+    mission: Option<PathBuf>,
 }
 
 #[derive(Args)]
@@ -204,7 +207,8 @@ fn load_params(path: Option<&PathBuf>) -> Result<ParamStore> {
 }
 
 fn read_mission(path: &PathBuf) -> Result<Vec<trikepilot::mission::MissionItem>> {
-    let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+    let text =
+        std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
     match trikepilot::mission::wpl::parse(&text) {
         Ok(items) => Ok(items),
         Err(errors) => {
@@ -337,17 +341,13 @@ fn main() -> Result<()> {
                 defaults: a.defaults,
                 links: a.links,
                 wipe: a.wipe,
+                mission: a.mission,
             };
             let rt = tokio::runtime::Builder::new_multi_thread()
                 .worker_threads(2)
                 .enable_all()
                 .build()?;
-            rt.block_on(async {
-                tokio::select! {
-                    r = trikepilot::app::sitl::run(opts) => r.map_err(anyhow::Error::from),
-                    _ = tokio::signal::ctrl_c() => { tracing::info!("stopping"); Ok(()) }
-                }
-            })?;
+            rt.block_on(trikepilot::app::sitl::run(opts))?;
         }
         Command::Run(a) => {
             let _ = (&a.links, &a.state_dir);
@@ -363,15 +363,36 @@ fn main() -> Result<()> {
             if a.json {
                 println!("{}", serde_json::to_string(&r)?);
             } else {
-                println!("mission {}: {}", a.file.display(), if r.completed { "completed" } else { "NOT completed" });
-                println!("  simulated time       {:.1} s ({:.0}× real time)", r.sim_time_s, r.speedup);
-                println!("  cross-track (straight parts) RMS {:.3} m, max {:.3} m", r.rms_xtrack_m, r.max_xtrack_m);
-                println!("  worst waypoint miss  {:.3} m over {} waypoints", r.max_wp_miss_m, r.waypoints);
+                println!(
+                    "mission {}: {}",
+                    a.file.display(),
+                    if r.completed {
+                        "completed"
+                    } else {
+                        "NOT completed"
+                    }
+                );
+                println!(
+                    "  simulated time       {:.1} s ({:.0}× real time)",
+                    r.sim_time_s, r.speedup
+                );
+                println!(
+                    "  cross-track (straight parts) RMS {:.3} m, max {:.3} m",
+                    r.rms_xtrack_m, r.max_xtrack_m
+                );
+                println!(
+                    "  worst waypoint miss  {:.3} m over {} waypoints",
+                    r.max_wp_miss_m, r.waypoints
+                );
             }
         }
         Command::Mission(MissionCommand::Check { file }) => {
             let items = read_mission(&file)?;
-            println!("{}: {} item(s) after home, all valid", file.display(), items.len().saturating_sub(1));
+            println!(
+                "{}: {} item(s) after home, all valid",
+                file.display(),
+                items.len().saturating_sub(1)
+            );
         }
         Command::Params(ParamsCommand::Check { file }) => {
             let text = std::fs::read_to_string(&file)

@@ -3,4 +3,5 @@
 pub mod plot;
 pub mod scenario;
 pub mod service;
+pub mod shutdown;
 pub mod sitl;

@@ -337,13 +337,18 @@ pub fn run_mission(
     use crate::navigation::geo::GeoPoint;
     use crate::vehicle::{Autopilot, Mode};
     if items.len() < 2 {
-        return Err(ScenarioError::Invalid("the mission has no items after home".into()));
+        return Err(ScenarioError::Invalid(
+            "the mission has no items after home".into(),
+        ));
     }
     let home = GeoPoint::new(items[0].lat_deg(), items[0].lon_deg(), items[0].z as f64);
     let period = params.get(P::LOOP_PERIOD);
     let mut sim = RoverSim::new(SimConfig::from_params(params))?;
     // Start facing the first waypoint, as a user would place the rover.
-    let first = items.iter().skip(1).find(|i| i.kind() == Some(Command::Waypoint) && (i.x != 0 || i.y != 0));
+    let first = items
+        .iter()
+        .skip(1)
+        .find(|i| i.kind() == Some(Command::Waypoint) && (i.x != 0 || i.y != 0));
     let yaw = first
         .map(|w| {
             let (n, e) = home.ne_to(&GeoPoint::new(w.lat_deg(), w.lon_deg(), 0.0));
@@ -360,7 +365,11 @@ pub fn run_mission(
         .iter()
         .enumerate()
         .skip(1)
-        .filter(|(_, i)| i.kind().is_some_and(|c| c.has_position() && c != Command::DoSetHome) && (i.x != 0 || i.y != 0))
+        .filter(|(_, i)| {
+            i.kind()
+                .is_some_and(|c| c.has_position() && c != Command::DoSetHome)
+                && (i.x != 0 || i.y != 0)
+        })
         .map(|(k, i)| (k, home.ne_to(&GeoPoint::new(i.lat_deg(), i.lon_deg(), 0.0))))
         .collect();
     let mut miss = vec![f64::INFINITY; wps.len()];
@@ -377,7 +386,8 @@ pub fn run_mission(
         act = ap.step(t, Some(&sample));
         if !armed {
             ap.arm(false).map_err(|r| ScenarioError::Invalid(r.0))?;
-            ap.set_mode(Mode::Auto).map_err(|r| ScenarioError::Invalid(r.0))?;
+            ap.set_mode(Mode::Auto)
+                .map_err(|r| ScenarioError::Invalid(r.0))?;
             armed = true;
         }
         for e in ap.drain_nav_events() {
@@ -423,7 +433,11 @@ pub fn run_mission(
         sim_time_s: t,
         wall_time_s: wall,
         speedup: if wall > 0.0 { t / wall } else { f64::INFINITY },
-        rms_xtrack_m: if n_sq > 0 { (sq / n_sq as f64).sqrt() } else { 0.0 },
+        rms_xtrack_m: if n_sq > 0 {
+            (sq / n_sq as f64).sqrt()
+        } else {
+            0.0
+        },
         max_xtrack_m: max_x,
         max_wp_miss_m: miss.iter().cloned().fold(0.0, f64::max),
         wp_miss_m: miss,

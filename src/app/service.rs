@@ -6,6 +6,7 @@ use crate::gcs::frame::Frame;
 use crate::gcs::server::{Dest, Effect, GcsServer, LinkId, Outgoing};
 use crate::io::links::LinkEvent;
 use crate::io::persist::Persister;
+use crate::mission::{wpl, MissionItem};
 use crate::params::{file, ParamStore, P};
 use crate::vehicle::Autopilot;
 use std::collections::HashMap;
@@ -24,6 +25,45 @@ pub enum StateError {
 }
 
 pub const PARAMS_FILE: &str = "params.parm";
+/// The stored mission, in QGC WPL 110 (full 1e-7° precision).
+pub const MISSION_FILE: &str = "mission.waypoints";
+
+/// Load the stored mission, if any. A file that does not parse is kept
+/// aside as `mission.waypoints.bad` (never overwritten silently) and the
+/// vehicle starts without a mission.
+pub fn load_mission(dir: &Path) -> Option<Vec<MissionItem>> {
+    let path = dir.join(MISSION_FILE);
+    let text = match std::fs::read_to_string(&path) {
+        Ok(t) => t,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return None,
+        Err(e) => {
+            tracing::error!(
+                "cannot read {}: {e}; starting without a mission",
+                path.display()
+            );
+            return None;
+        }
+    };
+    match wpl::parse(&text) {
+        Ok(items) => Some(items),
+        Err(errors) => {
+            for e in &errors {
+                tracing::error!("{}: {e}", path.display());
+            }
+            let bad = dir.join(format!("{MISSION_FILE}.bad"));
+            match std::fs::rename(&path, &bad) {
+                Ok(()) => tracing::error!(
+                    "stored mission is invalid: kept as {}; starting without a mission",
+                    bad.display()
+                ),
+                Err(e) => {
+                    tracing::error!("stored mission is invalid and cannot be moved aside: {e}")
+                }
+            }
+            None
+        }
+    }
+}
 
 /// Load the persisted parameters, or build fresh ones from the defaults
 /// file. Returns the store and a description of where it came from.
@@ -81,35 +121,42 @@ impl Pacer {
         }
     }
 
-    /// Wait until the wall clock reaches simulated time `sim_s`.
+    /// Wait until the wall clock reaches simulated time `sim_s`, or until a
+    /// link event arrives first (returned, so that the caller can answer
+    /// messages at once instead of at the next tick: a mission upload is one
+    /// round trip per item). `None` means the tick is due.
     pub async fn wait(
         &mut self,
         sim_s: f64,
         events: &mut mpsc::Receiver<LinkEvent>,
-        svc: &mut Service,
-    ) {
+    ) -> Option<LinkEvent> {
         let Some(x) = self.speedup else {
             tokio::task::yield_now().await;
-            return;
+            return None;
         };
         let due =
             self.wall_origin + Duration::from_secs_f64(((sim_s - self.sim_origin) / x).max(0.0));
         let now = Instant::now();
         if due > now {
             let deadline = tokio::time::Instant::from_std(due);
-            loop {
-                tokio::select! {
-                    _ = tokio::time::sleep_until(deadline) => break,
-                    ev = events.recv() => match ev {
-                        Some(e) => svc.take_event(e),
-                        None => break,
-                    },
-                }
+            tokio::select! {
+                _ = tokio::time::sleep_until(deadline) => None,
+                ev = events.recv() => match ev {
+                    Some(e) => Some(e),
+                    None => {
+                        // Every link task is gone: just keep time.
+                        tokio::time::sleep_until(deadline).await;
+                        None
+                    }
+                },
             }
-        } else if now.duration_since(due) > Duration::from_millis(500) {
-            // Far behind (the machine stalled): do not catch up in a burst.
-            self.wall_origin = now;
-            self.sim_origin = sim_s;
+        } else {
+            if now.duration_since(due) > Duration::from_millis(500) {
+                // Far behind (the machine stalled): do not catch up in a burst.
+                self.wall_origin = now;
+                self.sim_origin = sim_s;
+            }
+            None
         }
     }
 }
@@ -189,7 +236,10 @@ impl Service {
                 .gcs
                 .route(*link, frame, msg.as_ref(), our_sysid, &mut self.out)
             {
-                if let Some(m) = msg {
+                if let Some(w) = crate::gcs::mission::WireItem::parse(frame) {
+                    self.gcs
+                        .handle_mission_item(now_s, *link, frame.header, &w, ap, &mut self.out);
+                } else if let Some(m) = msg {
                     self.gcs.handle(
                         now_s,
                         *link,
@@ -216,6 +266,27 @@ impl Service {
                 file::render(ap.params().values()).into_bytes(),
             );
         }
+        if ap.take_mission_dirty() {
+            self.save_mission(ap);
+        }
+    }
+
+    fn save_mission(&self, ap: &Autopilot) {
+        let path = self.state_dir.join(MISSION_FILE);
+        if ap.mission().len() <= 1 {
+            // No mission: an empty file would not parse back, so remove it.
+            self.persister.remove(path);
+        } else {
+            self.persister
+                .write(path, wpl::render(ap.mission(), 0).into_bytes());
+        }
+    }
+
+    /// Answer what arrived between ticks: handle it at the current time and
+    /// send the replies now (telemetry still goes out with the tick).
+    pub fn respond(&mut self, now_s: f64, ap: &mut Autopilot) {
+        self.process_inbox(now_s, ap);
+        self.dispatch();
     }
 
     pub fn take_effects(&mut self) -> Vec<Effect> {
@@ -228,6 +299,7 @@ impl Service {
             self.state_dir.join(PARAMS_FILE),
             file::render(ap.params().values()).into_bytes(),
         );
+        self.save_mission(ap);
         self.persister.flush();
     }
 

@@ -2,7 +2,8 @@
 //! the wall clock (or faster), serving MAVLink the way ArduPilot's SITL
 //! does: a TCP server on 5760+10·N and UDP to 14550+10·N.
 
-use super::service::{load_state, Pacer, Service, StateError};
+use super::service::{load_mission, load_state, Pacer, Service, StateError};
+use super::shutdown::Shutdown;
 use crate::gcs::server::Effect;
 use crate::io::links::{self, LinkEvent, LinkSpec};
 use crate::navigation::geo::GeoPoint;
@@ -80,6 +81,8 @@ pub struct SitlOptions {
     pub defaults: Option<PathBuf>,
     pub links: Vec<LinkSpec>,
     pub wipe: bool,
+    /// A mission file loaded at start (replaces the stored mission).
+    pub mission: Option<PathBuf>,
 }
 
 /// The simulated world plus the autopilot running on it.
@@ -134,6 +137,25 @@ pub async fn run(opts: SitlOptions) -> Result<(), SitlError> {
         ))
     })?;
     let (params, source) = load_state(&opts.state_dir, opts.defaults.as_deref(), opts.wipe, sysid)?;
+    let start_mission = match &opts.mission {
+        Some(f) => {
+            let text = std::fs::read_to_string(f)
+                .map_err(|e| SitlError::Config(format!("cannot read {}: {e}", f.display())))?;
+            let items = crate::mission::wpl::parse(&text).map_err(|errs| {
+                SitlError::Config(
+                    errs.iter()
+                        .map(|e| format!("{}: {e}", f.display()))
+                        .collect::<Vec<_>>()
+                        .join("\n"),
+                )
+            })?;
+            Some(items)
+        }
+        None => None,
+    };
+    if opts.wipe {
+        let _ = std::fs::remove_file(opts.state_dir.join(super::service::MISSION_FILE));
+    }
     let mut specs = vec![
         LinkSpec::TcpIn(format!("127.0.0.1:{tcp_port}")),
         LinkSpec::UdpOut(format!("127.0.0.1:{udp_port}")),
@@ -161,11 +183,46 @@ pub async fn run(opts: SitlOptions) -> Result<(), SitlError> {
             .unwrap_or_else(|| "max".into())
     );
     let mut world = World::boot(params, opts.home)?;
+    match start_mission {
+        Some(items) => {
+            tracing::info!(
+                "mission: {} items from {}",
+                items.len().saturating_sub(1),
+                opts.mission
+                    .as_ref()
+                    .map(|p| p.display().to_string())
+                    .unwrap_or_default()
+            );
+            world.ap.set_mission(items);
+        }
+        None => {
+            if let Some(items) = load_mission(&opts.state_dir) {
+                tracing::info!(
+                    "mission: {} items from the state dir",
+                    items.len().saturating_sub(1)
+                );
+                world.ap.load_mission(items);
+            }
+        }
+    }
+    let shutdown = Shutdown::listen();
     let mut svc = Service::new(opts.state_dir.clone());
     let mut pacer = Pacer::new(opts.speedup);
     let mut sim_clock = 0.0; // simulated seconds since start (continuous across reboots)
     loop {
-        pacer.wait(sim_clock, &mut ev_rx, &mut svc).await;
+        if shutdown.requested() {
+            tracing::info!("stopping: saving state");
+            svc.save_now(&world.ap);
+            return Ok(());
+        }
+        while let Some(ev) = pacer.wait(sim_clock, &mut ev_rx).await {
+            svc.take_event(ev);
+            svc.drain_events(&mut ev_rx);
+            svc.respond(world.time_s, &mut world.ap);
+            if shutdown.requested() {
+                break;
+            }
+        }
         svc.drain_events(&mut ev_rx);
         // Messages first, so commands act on this tick.
         svc.process_inbox(world.time_s, &mut world.ap);
@@ -179,6 +236,9 @@ pub async fn run(opts: SitlOptions) -> Result<(), SitlError> {
                     tracing::info!("rebooting the autopilot from {}", opts.state_dir.display());
                     let (params, _) = load_state(&opts.state_dir, None, false, sysid)?;
                     world = World::boot(params, opts.home)?;
+                    if let Some(items) = load_mission(&opts.state_dir) {
+                        world.ap.load_mission(items);
+                    }
                     svc.reset_gcs();
                 }
             }

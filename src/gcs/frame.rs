@@ -45,6 +45,14 @@ impl Frame {
     pub fn target(&self, msg: Option<&MavMessage>) -> (Option<u8>, Option<u8>) {
         match msg {
             Some(m) => (m.target_system_id(), m.target_component_id()),
+            // MISSION_ITEM / MISSION_ITEM_INT carry their target at bytes 32–33.
+            None if self.msgid == 39 || self.msgid == 73 => {
+                let p = self.payload();
+                (
+                    Some(p.get(32).copied().unwrap_or(0)),
+                    Some(p.get(33).copied().unwrap_or(0)),
+                )
+            }
             None => (None, None),
         }
     }

@@ -1,6 +1,8 @@
 //! MAVLink protocols as sans-IO state machines.
 
 pub mod frame;
+pub mod guided;
+pub mod mission;
 pub mod server;
 pub mod telemetry;
 

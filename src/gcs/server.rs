@@ -55,6 +55,7 @@ pub struct GcsServer {
     /// Last time a GCS heartbeat arrived (s).
     pub last_gcs_heartbeat_s: Option<f64>,
     due: Vec<u32>,
+    pub(super) mission: super::mission::MissionService,
 }
 
 fn name_of(id: &mavlink::types::CharArray<16>) -> String {
@@ -99,6 +100,7 @@ impl GcsServer {
             statustext_id: 0,
             last_gcs_heartbeat_s: None,
             due: Vec::with_capacity(16),
+            mission: Default::default(),
         }
     }
 
@@ -112,7 +114,13 @@ impl GcsServer {
         h
     }
 
-    fn send(&mut self, ap: &Autopilot, dest: Dest, msg: &MavMessage, out: &mut Vec<Outgoing>) {
+    pub(super) fn send(
+        &mut self,
+        ap: &Autopilot,
+        dest: Dest,
+        msg: &MavMessage,
+        out: &mut Vec<Outgoing>,
+    ) {
         let h = self.header(ap);
         out.push(Outgoing {
             dest,
@@ -205,6 +213,7 @@ impl GcsServer {
             self.heartbeat(ap, out);
             self.next_heartbeat_s = (self.next_heartbeat_s + 1.0).max(now_s + 0.5);
         }
+        self.mission_tick(now_s, ap, out);
         let mut due = std::mem::take(&mut self.due);
         due.clear();
         self.streams.due(now_s, &mut due);
@@ -234,14 +243,8 @@ impl GcsServer {
             32 => vec![tm::local_position_ned(&s)],
             33 => vec![tm::global_position_int(&s)],
             36 => vec![tm::servo_output_raw(&s)],
-            42 => vec![MavMessage::MISSION_CURRENT(MISSION_CURRENT_DATA {
-                seq: 0,
-                total: 0,
-                ..Default::default()
-            })],
-            62 => vec![MavMessage::NAV_CONTROLLER_OUTPUT(
-                NAV_CONTROLLER_OUTPUT_DATA::default(),
-            )],
+            42 => vec![Self::mission_current_msg(ap)],
+            62 => vec![tm::nav_controller_output(ap.nav_output())],
             74 => vec![tm::vfr_hud(&s)],
             147 => vec![tm::battery_status(&s)],
             148 => vec![autopilot_version()],
@@ -519,6 +522,25 @@ impl GcsServer {
                 }
             }
             MavMessage::FILE_TRANSFER_PROTOCOL(f) => self.ftp_nak(ap, reply, header, f, out),
+            MavMessage::MISSION_COUNT(m) => self.mission_count(now_s, link, header, m, ap, out),
+            MavMessage::MISSION_REQUEST_LIST(m) => {
+                self.mission_request_list(link, header, m.mission_type, ap, out)
+            }
+            MavMessage::MISSION_REQUEST_INT(m) => {
+                self.mission_request(link, header, m.seq, m.mission_type, true, ap, out)
+            }
+            MavMessage::MISSION_REQUEST(m) => {
+                self.mission_request(link, header, m.seq, m.mission_type, false, ap, out)
+            }
+            MavMessage::MISSION_CLEAR_ALL(m) => {
+                self.mission_clear_all(link, header, m.mission_type, ap, out)
+            }
+            MavMessage::MISSION_SET_CURRENT(m) => {
+                self.mission_set_current(m.seq, ap, out);
+            }
+            MavMessage::MISSION_ACK(m) => self.mission_ack_in(header, m),
+            MavMessage::SET_POSITION_TARGET_GLOBAL_INT(t) => self.position_target_global(t, ap),
+            MavMessage::SET_POSITION_TARGET_LOCAL_NED(t) => self.position_target_local(t, ap),
             _ => {}
         }
     }
@@ -742,10 +764,53 @@ impl GcsServer {
                 Ok(()) => MAV_RESULT_ACCEPTED,
                 Err(r) => refused(ap, r),
             },
-            MAV_CMD_MISSION_START => match ap.set_mode(Mode::Auto) {
-                Ok(()) => MAV_RESULT_ACCEPTED,
-                Err(r) => refused(ap, r),
-            },
+            MAV_CMD_MISSION_START => {
+                let first = if a.p[0].is_finite() && a.p[0] > 0.0 {
+                    a.p[0] as usize
+                } else {
+                    0
+                };
+                match ap.mission_start(first) {
+                    Ok(()) => MAV_RESULT_ACCEPTED,
+                    Err(r) => refused(ap, r),
+                }
+            }
+            MAV_CMD_DO_SET_MISSION_CURRENT => {
+                let seq = a.p[0];
+                if !seq.is_finite() || seq < 0.0 || seq > u16::MAX as f32 {
+                    return MAV_RESULT_DENIED;
+                }
+                if self.mission_set_current(seq as u16, ap, out) {
+                    MAV_RESULT_ACCEPTED
+                } else {
+                    MAV_RESULT_DENIED
+                }
+            }
+            MAV_CMD_DO_REPOSITION => {
+                // ArduPilot Rover: allowed in GUIDED, or with the change-mode flag.
+                let change_mode = a.p[1].is_finite() && (a.p[1] as u32) & 1 != 0;
+                if ap.mode() != Mode::Guided && !change_mode {
+                    ap.say(Severity::Warning, "Reposition refused: not in GUIDED");
+                    return MAV_RESULT_DENIED;
+                }
+                let target = GeoPoint::new(a.x, a.y, a.z as f64);
+                if !target.is_valid() || (a.x == 0.0 && a.y == 0.0) {
+                    ap.say(Severity::Warning, "Reposition refused: invalid position");
+                    return MAV_RESULT_DENIED;
+                }
+                if ap.mode() != Mode::Guided {
+                    if let Err(r) = ap.set_mode(Mode::Guided) {
+                        return refused(ap, r);
+                    }
+                }
+                if a.p[0].is_finite() && a.p[0] > 0.0 {
+                    let _ = ap.change_speed(a.p[0] as f64);
+                }
+                match ap.guided_goto(target) {
+                    Ok(()) => MAV_RESULT_ACCEPTED,
+                    Err(r) => refused(ap, r),
+                }
+            }
             MAV_CMD_REQUEST_MESSAGE => {
                 let id = a.p[0];
                 if !id.is_finite() || id < 0.0 {

@@ -226,3 +226,37 @@ pub fn pid_tuning(s: &Snapshot) -> [MavMessage; 3] {
         ),
     ]
 }
+
+/// NAV_CONTROLLER_OUTPUT from the path follower (bearings in degrees clockwise from North).
+pub fn nav_controller_output(n: &crate::navigation::follower::NavOutput) -> MavMessage {
+    let deg = |b: f64| {
+        let b = b.rem_euclid(360.0);
+        (if b > 180.0 { b - 360.0 } else { b }).round() as i16
+    };
+    MavMessage::NAV_CONTROLLER_OUTPUT(NAV_CONTROLLER_OUTPUT_DATA {
+        nav_roll: 0.0,
+        nav_pitch: 0.0,
+        alt_error: 0.0,
+        aspd_error: 0.0,
+        xtrack_error: if n.xtrack_m.is_finite() {
+            n.xtrack_m as f32
+        } else {
+            0.0
+        },
+        nav_bearing: if n.nav_bearing_deg.is_finite() {
+            deg(n.nav_bearing_deg)
+        } else {
+            0
+        },
+        target_bearing: if n.target_bearing_deg.is_finite() {
+            deg(n.target_bearing_deg)
+        } else {
+            0
+        },
+        wp_dist: if n.dist_to_wp_m.is_finite() {
+            n.dist_to_wp_m.clamp(0.0, 65535.0) as u16
+        } else {
+            0
+        },
+    })
+}

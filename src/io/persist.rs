@@ -8,13 +8,27 @@ use std::path::PathBuf;
 use std::sync::mpsc;
 
 enum Job {
-    Write(PathBuf, Vec<u8>),
+    /// Write the bytes, or remove the file if None.
+    Write(PathBuf, Option<Vec<u8>>),
     Flush(mpsc::Sender<()>),
 }
 
 /// Handle to the writer thread.
 pub struct Persister {
     tx: mpsc::Sender<Job>,
+}
+
+fn apply(path: &std::path::Path, bytes: Option<&[u8]>) {
+    let r = match bytes {
+        Some(b) => atomic_write(path, b),
+        None => match std::fs::remove_file(path) {
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(()),
+            r => r,
+        },
+    };
+    if let Err(e) = r {
+        tracing::error!("cannot save {}: {e}", path.display());
+    }
 }
 
 impl Persister {
@@ -24,7 +38,7 @@ impl Persister {
             .name("persist".into())
             .spawn(move || {
                 while let Ok(first) = rx.recv() {
-                    let mut pending: HashMap<PathBuf, Vec<u8>> = HashMap::new();
+                    let mut pending: HashMap<PathBuf, Option<Vec<u8>>> = HashMap::new();
                     let mut flushes = Vec::new();
                     let mut job = Some(first);
                     while let Some(j) = job.take().or_else(|| rx.try_recv().ok()) {
@@ -36,9 +50,7 @@ impl Persister {
                         }
                     }
                     for (path, bytes) in pending {
-                        if let Err(e) = atomic_write(&path, &bytes) {
-                            tracing::error!("cannot save {}: {e}", path.display());
-                        }
+                        apply(&path, bytes.as_deref());
                     }
                     for f in flushes {
                         let _ = f.send(());
@@ -52,12 +64,19 @@ impl Persister {
 
     /// Queue a crash-safe write of `bytes` to `path`.
     pub fn write(&self, path: PathBuf, bytes: Vec<u8>) {
+        self.queue(path, Some(bytes));
+    }
+
+    /// Queue the removal of `path` (ordered with writes to it).
+    pub fn remove(&self, path: PathBuf) {
+        self.queue(path, None);
+    }
+
+    fn queue(&self, path: PathBuf, bytes: Option<Vec<u8>>) {
         if let Err(mpsc::SendError(Job::Write(path, bytes))) = self.tx.send(Job::Write(path, bytes))
         {
             // The thread is gone: write in place rather than lose data.
-            if let Err(e) = atomic_write(&path, &bytes) {
-                tracing::error!("cannot save {}: {e}", path.display());
-            }
+            apply(&path, bytes.as_deref());
         }
     }
 

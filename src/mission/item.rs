@@ -62,13 +62,20 @@ impl Command {
     pub fn is_nav(self) -> bool {
         matches!(
             self,
-            Command::Waypoint | Command::LoiterUnlimited | Command::LoiterTime | Command::ReturnToLaunch | Command::NavDelay
+            Command::Waypoint
+                | Command::LoiterUnlimited
+                | Command::LoiterTime
+                | Command::ReturnToLaunch
+                | Command::NavDelay
         )
     }
 
     /// Commands whose x/y are a position.
     pub fn has_position(self) -> bool {
-        matches!(self, Command::Waypoint | Command::LoiterUnlimited | Command::LoiterTime | Command::DoSetHome)
+        matches!(
+            self,
+            Command::Waypoint | Command::LoiterUnlimited | Command::LoiterTime | Command::DoSetHome
+        )
     }
 }
 
@@ -139,7 +146,14 @@ impl MissionItem {
             if self.y.unsigned_abs() > 1_800_000_000 {
                 return Err(ItemError::InvalidY);
             }
-        } else if !matches!(self.frame, FRAME_MISSION | FRAME_GLOBAL | FRAME_GLOBAL_RELATIVE_ALT | FRAME_GLOBAL_INT | FRAME_GLOBAL_RELATIVE_ALT_INT) {
+        } else if !matches!(
+            self.frame,
+            FRAME_MISSION
+                | FRAME_GLOBAL
+                | FRAME_GLOBAL_RELATIVE_ALT
+                | FRAME_GLOBAL_INT
+                | FRAME_GLOBAL_RELATIVE_ALT_INT
+        ) {
             return Err(ItemError::UnsupportedFrame(self.frame));
         }
         let p = self.params;
@@ -225,8 +239,23 @@ mod tests {
         let mut bad = wp;
         bad.frame = 1; // local NED
         assert_eq!(bad.validate(2), Err(ItemError::UnsupportedFrame(1)));
-        let jump = MissionItem { command: 177, frame: FRAME_MISSION, params: [1.0, 2.0, 0.0, 0.0], x: 0, y: 0, z: 0.0, autocontinue: true };
+        let jump = MissionItem {
+            command: 177,
+            frame: FRAME_MISSION,
+            params: [1.0, 2.0, 0.0, 0.0],
+            x: 0,
+            y: 0,
+            z: 0.0,
+            autocontinue: true,
+        };
         assert!(jump.validate(3).is_ok());
-        assert_eq!(MissionItem { params: [5.0, 2.0, 0.0, 0.0], ..jump }.validate(3), Err(ItemError::InvalidParam(1)));
+        assert_eq!(
+            MissionItem {
+                params: [5.0, 2.0, 0.0, 0.0],
+                ..jump
+            }
+            .validate(3),
+            Err(ItemError::InvalidParam(1))
+        );
     }
 }

@@ -18,7 +18,13 @@ use super::item::{Command, MissionItem};
 pub enum NavTarget {
     /// Drive to a point (degrees). `stop` means come to rest there
     /// (hold time, loiter, or the end of the mission).
-    Goto { seq: usize, lat_deg: f64, lon_deg: f64, radius_m: Option<f64>, stop: bool },
+    Goto {
+        seq: usize,
+        lat_deg: f64,
+        lon_deg: f64,
+        radius_m: Option<f64>,
+        stop: bool,
+    },
     /// Drive home.
     Home { seq: usize },
     /// Stay where you are.
@@ -41,7 +47,12 @@ pub enum SequencerEvent {
     /// A navigation item was reached (MISSION_ITEM_REACHED, "Reached waypoint #n").
     Reached(usize),
     ChangeSpeed(f64),
-    SetHome { use_current: bool, lat_deg: f64, lon_deg: f64, alt_m: f64 },
+    SetHome {
+        use_current: bool,
+        lat_deg: f64,
+        lon_deg: f64,
+        alt_m: f64,
+    },
     /// The mission ran out of items ("Mission complete").
     Complete,
 }
@@ -115,20 +126,39 @@ impl Sequencer {
     fn reset_jumps(&mut self, items: &[MissionItem]) {
         self.jumps_left = items
             .iter()
-            .map(|it| if it.kind() == Some(Command::DoJump) { it.params[1] as i32 } else { 0 })
+            .map(|it| {
+                if it.kind() == Some(Command::DoJump) {
+                    it.params[1] as i32
+                } else {
+                    0
+                }
+            })
             .collect();
     }
 
     /// Start (or restart) at `from` (≥ 1), running DO items before the first
     /// navigation item. `here` is the vehicle's position (degrees).
-    pub fn start(&mut self, items: &[MissionItem], from: usize, now_s: f64, here: (f64, f64)) -> Vec<SequencerEvent> {
+    pub fn start(
+        &mut self,
+        items: &[MissionItem],
+        from: usize,
+        now_s: f64,
+        here: (f64, f64),
+    ) -> Vec<SequencerEvent> {
         let mut ev = Vec::new();
-        if items.len() != self.jumps_left.len() || self.phase == Phase::Complete || self.phase == Phase::Idle {
+        if items.len() != self.jumps_left.len()
+            || self.phase == Phase::Complete
+            || self.phase == Phase::Idle
+        {
             self.reset_jumps(items);
         }
         let from = from.max(1);
         // DO items before the first navigation item run now.
-        let first_nav = (from..items.len()).find(|i| items[*i].kind().is_some_and(|c| c.is_nav() || c == Command::DoJump));
+        let first_nav = (from..items.len()).find(|i| {
+            items[*i]
+                .kind()
+                .is_some_and(|c| c.is_nav() || c == Command::DoJump)
+        });
         self.do_cursor = from;
         self.do_end = first_nav.unwrap_or(items.len());
         self.condition = None;
@@ -139,7 +169,14 @@ impl Sequencer {
     }
 
     /// Find the next navigation item at or after `i` (taking DO_JUMPs) and start it.
-    fn enter_nav_from(&mut self, items: &[MissionItem], i: usize, now_s: f64, here: (f64, f64), ev: &mut Vec<SequencerEvent>) {
+    fn enter_nav_from(
+        &mut self,
+        items: &[MissionItem],
+        i: usize,
+        now_s: f64,
+        here: (f64, f64),
+        ev: &mut Vec<SequencerEvent>,
+    ) {
         match self.find_nav(items, i, true) {
             Some(n) => {
                 self.current = n;
@@ -151,12 +188,18 @@ impl Sequencer {
                     self.here = Some(here);
                 }
                 if it.kind() == Some(Command::NavDelay) {
-                    self.phase = Phase::Holding { until_s: Some(now_s + it.params[0].max(0.0) as f64) };
+                    self.phase = Phase::Holding {
+                        until_s: Some(now_s + it.params[0].max(0.0) as f64),
+                    };
                 }
                 ev.push(SequencerEvent::Current(n));
                 self.do_cursor = n + 1;
                 self.do_end = (n + 1..items.len())
-                    .find(|k| items[*k].kind().is_some_and(|c| c.is_nav() || c == Command::DoJump))
+                    .find(|k| {
+                        items[*k]
+                            .kind()
+                            .is_some_and(|c| c.is_nav() || c == Command::DoJump)
+                    })
                     .unwrap_or(items.len());
                 self.condition = None;
                 // Conditions count from the start of the navigation item.
@@ -224,12 +267,26 @@ impl Sequencer {
                         let next_is_waypoint = self
                             .peek_next(items)
                             .is_some_and(|n| items[n].kind() == Some(Command::Waypoint));
-                        let radius = if it.params[1] > 0.0 { Some(it.params[1] as f64) } else { None };
-                        Some(NavTarget::Goto { seq, lat_deg: lat, lon_deg: lon, radius_m: radius, stop: it.params[0] > 0.0 || !next_is_waypoint })
+                        let radius = if it.params[1] > 0.0 {
+                            Some(it.params[1] as f64)
+                        } else {
+                            None
+                        };
+                        Some(NavTarget::Goto {
+                            seq,
+                            lat_deg: lat,
+                            lon_deg: lon,
+                            radius_m: radius,
+                            stop: it.params[0] > 0.0 || !next_is_waypoint,
+                        })
                     }
-                    Command::LoiterTime | Command::LoiterUnlimited => {
-                        Some(NavTarget::Goto { seq, lat_deg: lat, lon_deg: lon, radius_m: None, stop: true })
-                    }
+                    Command::LoiterTime | Command::LoiterUnlimited => Some(NavTarget::Goto {
+                        seq,
+                        lat_deg: lat,
+                        lon_deg: lon,
+                        radius_m: None,
+                        stop: true,
+                    }),
                     Command::ReturnToLaunch => Some(NavTarget::Home { seq }),
                     _ => Some(NavTarget::Hold { seq }),
                 }
@@ -238,12 +295,19 @@ impl Sequencer {
     }
 
     /// The vehicle arrived at the current target.
-    pub fn arrived(&mut self, items: &[MissionItem], now_s: f64, here: (f64, f64)) -> Vec<SequencerEvent> {
+    pub fn arrived(
+        &mut self,
+        items: &[MissionItem],
+        now_s: f64,
+        here: (f64, f64),
+    ) -> Vec<SequencerEvent> {
         let mut ev = Vec::new();
         if self.phase != Phase::Approach {
             return ev;
         }
-        let Some(it) = items.get(self.current) else { return ev };
+        let Some(it) = items.get(self.current) else {
+            return ev;
+        };
         ev.push(SequencerEvent::Reached(self.current));
         let hold = match it.kind() {
             Some(Command::Waypoint) | Some(Command::LoiterTime) => it.params[0].max(0.0) as f64,
@@ -251,21 +315,39 @@ impl Sequencer {
             _ => 0.0,
         };
         if hold > 0.0 {
-            self.phase = Phase::Holding { until_s: if hold.is_finite() { Some(now_s + hold) } else { None } };
+            self.phase = Phase::Holding {
+                until_s: if hold.is_finite() {
+                    Some(now_s + hold)
+                } else {
+                    None
+                },
+            };
         } else {
             self.finish_drops_and_advance(items, now_s, here, &mut ev);
         }
         ev
     }
 
-    fn finish_drops_and_advance(&mut self, items: &[MissionItem], now_s: f64, here: (f64, f64), ev: &mut Vec<SequencerEvent>) {
+    fn finish_drops_and_advance(
+        &mut self,
+        items: &[MissionItem],
+        now_s: f64,
+        here: (f64, f64),
+        ev: &mut Vec<SequencerEvent>,
+    ) {
         let next = self.current + 1;
         self.enter_nav_from(items, next, now_s, here, ev);
     }
 
     /// Timers and conditions; `dist_to_next_m` is the distance to the
     /// current waypoint (for CONDITION_DISTANCE).
-    pub fn update(&mut self, items: &[MissionItem], now_s: f64, dist_to_target_m: f64, here: (f64, f64)) -> Vec<SequencerEvent> {
+    pub fn update(
+        &mut self,
+        items: &[MissionItem],
+        now_s: f64,
+        dist_to_target_m: f64,
+        here: (f64, f64),
+    ) -> Vec<SequencerEvent> {
         let mut ev = Vec::new();
         if !self.is_running() {
             return ev;
@@ -282,7 +364,13 @@ impl Sequencer {
         ev
     }
 
-    fn run_do_items(&mut self, items: &[MissionItem], now_s: f64, dist_m: f64, ev: &mut Vec<SequencerEvent>) {
+    fn run_do_items(
+        &mut self,
+        items: &[MissionItem],
+        now_s: f64,
+        dist_m: f64,
+        ev: &mut Vec<SequencerEvent>,
+    ) {
         while self.do_cursor < self.do_end && self.do_cursor < items.len() {
             if let Some(c) = self.condition {
                 let met = match c {
@@ -308,8 +396,12 @@ impl Sequencer {
                     lon_deg: it.lon_deg(),
                     alt_m: it.z as f64,
                 }),
-                Some(Command::ConditionDelay) => self.condition = Some(Condition::Until(now_s + it.params[0].max(0.0) as f64)),
-                Some(Command::ConditionDistance) => self.condition = Some(Condition::Within(it.params[0].max(0.0) as f64)),
+                Some(Command::ConditionDelay) => {
+                    self.condition = Some(Condition::Until(now_s + it.params[0].max(0.0) as f64))
+                }
+                Some(Command::ConditionDistance) => {
+                    self.condition = Some(Condition::Within(it.params[0].max(0.0) as f64))
+                }
                 _ => {}
             }
         }
@@ -322,7 +414,15 @@ mod tests {
     use crate::mission::item::FRAME_MISSION;
 
     fn cmd(command: u16, p1: f32, p2: f32) -> MissionItem {
-        MissionItem { command, frame: FRAME_MISSION, params: [p1, p2, 0.0, 0.0], x: 0, y: 0, z: 0.0, autocontinue: true }
+        MissionItem {
+            command,
+            frame: FRAME_MISSION,
+            params: [p1, p2, 0.0, 0.0],
+            x: 0,
+            y: 0,
+            z: 0.0,
+            autocontinue: true,
+        }
     }
 
     fn wp(lat: f64) -> MissionItem {
@@ -335,12 +435,35 @@ mod tests {
         let mut s = Sequencer::new();
         let ev = s.start(&items, 1, 0.0, (0.0, 0.0));
         // The DO item after waypoint 1 runs as the drive to it starts.
-        assert_eq!(ev, vec![SequencerEvent::Current(1), SequencerEvent::ChangeSpeed(1.5)]);
-        assert!(matches!(s.target(&items), Some(NavTarget::Goto { seq: 1, stop: false, .. })));
-        assert_eq!(s.arrived(&items, 1.0, (0.0, 0.0)), vec![SequencerEvent::Reached(1), SequencerEvent::Current(3)]);
+        assert_eq!(
+            ev,
+            vec![SequencerEvent::Current(1), SequencerEvent::ChangeSpeed(1.5)]
+        );
+        assert!(matches!(
+            s.target(&items),
+            Some(NavTarget::Goto {
+                seq: 1,
+                stop: false,
+                ..
+            })
+        ));
+        assert_eq!(
+            s.arrived(&items, 1.0, (0.0, 0.0)),
+            vec![SequencerEvent::Reached(1), SequencerEvent::Current(3)]
+        );
         // The last waypoint is a stop.
-        assert!(matches!(s.target(&items), Some(NavTarget::Goto { seq: 3, stop: true, .. })));
-        assert_eq!(s.arrived(&items, 2.0, (0.0, 0.0)), vec![SequencerEvent::Reached(3), SequencerEvent::Complete]);
+        assert!(matches!(
+            s.target(&items),
+            Some(NavTarget::Goto {
+                seq: 3,
+                stop: true,
+                ..
+            })
+        ));
+        assert_eq!(
+            s.arrived(&items, 2.0, (0.0, 0.0)),
+            vec![SequencerEvent::Reached(3), SequencerEvent::Complete]
+        );
         assert!(s.is_complete());
     }
 
@@ -367,13 +490,25 @@ mod tests {
         w.params[0] = 5.0;
         let items = vec![wp(0.0), w, cmd(112, 3.0, 0.0), cmd(178, 0.0, 2.5), wp(2.0)];
         let mut s = Sequencer::new();
-        assert_eq!(s.start(&items, 1, 0.0, (0.0, 0.0)), vec![SequencerEvent::Current(1)]);
-        assert!(s.update(&items, 1.0, 50.0, (0.0, 0.0)).is_empty(), "condition delay holds the speed change");
-        assert_eq!(s.update(&items, 3.5, 50.0, (0.0, 0.0)), vec![SequencerEvent::ChangeSpeed(2.5)]);
+        assert_eq!(
+            s.start(&items, 1, 0.0, (0.0, 0.0)),
+            vec![SequencerEvent::Current(1)]
+        );
+        assert!(
+            s.update(&items, 1.0, 50.0, (0.0, 0.0)).is_empty(),
+            "condition delay holds the speed change"
+        );
+        assert_eq!(
+            s.update(&items, 3.5, 50.0, (0.0, 0.0)),
+            vec![SequencerEvent::ChangeSpeed(2.5)]
+        );
         s.arrived(&items, 4.0, (0.0, 0.0));
         assert!(matches!(s.target(&items), Some(NavTarget::Hold { seq: 1 })));
         assert!(s.update(&items, 8.0, 0.0, (0.0, 0.0)).is_empty());
-        assert_eq!(s.update(&items, 9.1, 0.0, (0.0, 0.0)), vec![SequencerEvent::Current(4)]);
+        assert_eq!(
+            s.update(&items, 9.1, 0.0, (0.0, 0.0)),
+            vec![SequencerEvent::Current(4)]
+        );
     }
 
     #[test]
@@ -385,12 +520,16 @@ mod tests {
         let mut s = Sequencer::new();
         s.start(&items, 1, 0.0, (12.5, 45.0));
         match s.target(&items) {
-            Some(NavTarget::Goto { lat_deg, lon_deg, .. }) => assert_eq!((lat_deg, lon_deg), (12.5, 45.0)),
+            Some(NavTarget::Goto {
+                lat_deg, lon_deg, ..
+            }) => assert_eq!((lat_deg, lon_deg), (12.5, 45.0)),
             other => panic!("{other:?}"),
         }
         // A DO_JUMP loop with no navigation item cannot spin for ever.
         let items = vec![wp(0.0), cmd(177, 1.0, -1.0)];
         let mut s = Sequencer::new();
-        assert!(s.start(&items, 1, 0.0, (0.0, 0.0)).contains(&SequencerEvent::Complete));
+        assert!(s
+            .start(&items, 1, 0.0, (0.0, 0.0))
+            .contains(&SequencerEvent::Complete));
     }
 }

@@ -15,9 +15,18 @@ pub enum WplError {
     #[error("line {line}: expected 12 fields, found {found}")]
     Fields { line: usize, found: usize },
     #[error("line {line}: field {field} ({name}) is not a number: {text:?}")]
-    Number { line: usize, field: usize, name: &'static str, text: String },
+    Number {
+        line: usize,
+        field: usize,
+        name: &'static str,
+        text: String,
+    },
     #[error("line {line}: sequence number {found}, expected {expected}")]
-    Sequence { line: usize, found: i64, expected: usize },
+    Sequence {
+        line: usize,
+        found: i64,
+        expected: usize,
+    },
     #[error("line {line}: {reason}")]
     Item { line: usize, reason: String },
     #[error("the file has no items (not even home)")]
@@ -26,13 +35,29 @@ pub enum WplError {
     TooMany(usize),
 }
 
-const NAMES: [&str; 12] = ["seq", "current", "frame", "command", "param1", "param2", "param3", "param4", "x", "y", "z", "autocontinue"];
+const NAMES: [&str; 12] = [
+    "seq",
+    "current",
+    "frame",
+    "command",
+    "param1",
+    "param2",
+    "param3",
+    "param4",
+    "x",
+    "y",
+    "z",
+    "autocontinue",
+];
 
 /// Parse a WPL file. Every item is validated with its line number.
 pub fn parse(text: &str) -> Result<Vec<MissionItem>, Vec<WplError>> {
     let mut errors = Vec::new();
     let mut items = Vec::new();
-    let mut lines = text.lines().enumerate().filter(|(_, l)| !l.trim().is_empty());
+    let mut lines = text
+        .lines()
+        .enumerate()
+        .filter(|(_, l)| !l.trim().is_empty());
     match lines.next() {
         Some((_, l)) if l.trim().starts_with("QGC WPL 110") => {}
         _ => return Err(vec![WplError::Header]),
@@ -42,7 +67,10 @@ pub fn parse(text: &str) -> Result<Vec<MissionItem>, Vec<WplError>> {
         let line = i + 1;
         let fields: Vec<&str> = raw.split_whitespace().collect();
         if fields.len() != 12 {
-            errors.push(WplError::Fields { line, found: fields.len() });
+            errors.push(WplError::Fields {
+                line,
+                found: fields.len(),
+            });
             continue;
         }
         let mut nums = [0f64; 12];
@@ -51,7 +79,12 @@ pub fn parse(text: &str) -> Result<Vec<MissionItem>, Vec<WplError>> {
             match f.parse::<f64>() {
                 Ok(v) => nums[k] = v,
                 Err(_) => {
-                    errors.push(WplError::Number { line, field: k + 1, name: NAMES[k], text: f.to_string() });
+                    errors.push(WplError::Number {
+                        line,
+                        field: k + 1,
+                        name: NAMES[k],
+                        text: f.to_string(),
+                    });
                     ok = false;
                     break;
                 }
@@ -60,15 +93,28 @@ pub fn parse(text: &str) -> Result<Vec<MissionItem>, Vec<WplError>> {
         if !ok {
             continue;
         }
-        let expected = parsed.len() + errors.iter().filter(|e| !matches!(e, WplError::Sequence { .. })).count();
+        let expected = parsed.len()
+            + errors
+                .iter()
+                .filter(|e| !matches!(e, WplError::Sequence { .. }))
+                .count();
         if nums[0] as i64 != expected as i64 || nums[0].fract() != 0.0 {
-            errors.push(WplError::Sequence { line, found: nums[0] as i64, expected });
+            errors.push(WplError::Sequence {
+                line,
+                found: nums[0] as i64,
+                expected,
+            });
         }
         let deg_to_e7 = |d: f64| (d * 1e7).round().clamp(i32::MIN as f64, i32::MAX as f64) as i32;
         let item = MissionItem {
             command: nums[3].clamp(0.0, u16::MAX as f64) as u16,
             frame: nums[2].clamp(0.0, u8::MAX as f64) as u8,
-            params: [nums[4] as f32, nums[5] as f32, nums[6] as f32, nums[7] as f32],
+            params: [
+                nums[4] as f32,
+                nums[5] as f32,
+                nums[6] as f32,
+                nums[7] as f32,
+            ],
             x: deg_to_e7(nums[8]),
             y: deg_to_e7(nums[9]),
             z: nums[10] as f32,
@@ -87,7 +133,10 @@ pub fn parse(text: &str) -> Result<Vec<MissionItem>, Vec<WplError>> {
         // Home (item 0) is a position with any frame; the rest is validated fully.
         if idx > 0 {
             if let Err(e) = item.validate(count) {
-                errors.push(WplError::Item { line, reason: e.to_string() });
+                errors.push(WplError::Item {
+                    line,
+                    reason: e.to_string(),
+                });
             }
         }
         items.push(item);
@@ -99,9 +148,15 @@ pub fn parse(text: &str) -> Result<Vec<MissionItem>, Vec<WplError>> {
     }
 }
 
-/// Format a float as MAVProxy writes it (`%.6f` for lat/lon, `%.6f` params).
-fn f(v: f64) -> String {
-    format!("{v:.6}")
+/// Parameters and altitude: the shortest text that reads back to the same f32.
+fn f(v: f32) -> String {
+    format!("{v}")
+}
+
+/// Latitude/longitude: 7 decimals, exactly the 1e-7° the protocol carries
+/// (MAVProxy writes 6, which would lose up to 5 cm).
+fn deg(v: f64) -> String {
+    format!("{v:.7}")
 }
 
 /// Render items (item 0 = home) as a WPL file.
@@ -116,13 +171,13 @@ pub fn render(items: &[MissionItem], current: usize) -> String {
             u8::from(i == current),
             frame,
             it.command,
-            f(it.params[0] as f64),
-            f(it.params[1] as f64),
-            f(it.params[2] as f64),
-            f(it.params[3] as f64),
-            f(it.lat_deg()),
-            f(it.lon_deg()),
-            f(it.z as f64),
+            f(it.params[0]),
+            f(it.params[1]),
+            f(it.params[2]),
+            f(it.params[3]),
+            deg(it.lat_deg()),
+            deg(it.lon_deg()),
+            f(it.z),
             u8::from(it.autocontinue)
         );
     }
@@ -143,16 +198,33 @@ mod tests {
         assert_eq!(items[2].command, 178);
         let text = render(&items, 0);
         assert_eq!(parse(&text).unwrap(), items);
-        assert!(text.contains("22.319180\t87.309100"));
+        assert!(text.contains("22.3191800\t87.3091000"), "{text}");
     }
 
     #[test]
     fn line_numbered_errors() {
         let text = "QGC WPL 110\n0\t1\t0\t16\t0\t0\t0\t0\t22.3\t87.3\t40\t1\n1\t0\t3\t22\t0\t0\t0\t0\t22.3\t87.3\t0\t1\n2\t0\t3\t16\t0\tabc\t0\t0\t22.3\t87.3\t0\t1\n3\t0\t3\t16\n";
         let errs = parse(text).unwrap_err();
-        assert!(matches!(errs[0], WplError::Number { line: 4, field: 6, .. }), "{errs:?}");
-        assert!(matches!(errs[1], WplError::Fields { line: 5, found: 4 }), "{errs:?}");
-        assert!(errs.iter().any(|e| matches!(e, WplError::Item { line: 3, .. })), "{errs:?}");
+        assert!(
+            matches!(
+                errs[0],
+                WplError::Number {
+                    line: 4,
+                    field: 6,
+                    ..
+                }
+            ),
+            "{errs:?}"
+        );
+        assert!(
+            matches!(errs[1], WplError::Fields { line: 5, found: 4 }),
+            "{errs:?}"
+        );
+        assert!(
+            errs.iter()
+                .any(|e| matches!(e, WplError::Item { line: 3, .. })),
+            "{errs:?}"
+        );
         assert_eq!(parse("hello"), Err(vec![WplError::Header]));
     }
 }

@@ -81,7 +81,14 @@ pub struct Follower {
 
 impl Follower {
     pub fn new(cfg: FollowerConfig) -> Self {
-        Follower { cfg, leg: None, segments: Vec::new(), seg_idx: 0, carry: None, reached_once: false }
+        Follower {
+            cfg,
+            leg: None,
+            segments: Vec::new(),
+            seg_idx: 0,
+            carry: None,
+            reached_once: false,
+        }
     }
 
     pub fn set_config(&mut self, cfg: FollowerConfig) {
@@ -109,7 +116,11 @@ impl Follower {
     /// towards this one, the fillet is kept at the front of the path.
     pub fn set_leg(&mut self, leg: Leg, cruise_mps: f64) {
         let carry = match (&self.leg, self.segments.last()) {
-            (Some(old), Some(arc @ Segment::Arc { .. })) if old.next.is_some() && old.to == leg.from => Some(*arc),
+            (Some(old), Some(arc @ Segment::Arc { .. }))
+                if old.next.is_some() && old.to == leg.from =>
+            {
+                Some(*arc)
+            }
             _ => None,
         };
         let mut segs = Vec::new();
@@ -121,7 +132,13 @@ impl Follower {
         let mut end = leg.to;
         let mut entry_arc = None;
         if let (Some(next), false) = (leg.next, leg.stop) {
-            if let Some(f) = fillet(leg.from, leg.to, next, self.preferred_radius(cruise_mps), 0.9 * leg.radius_m) {
+            if let Some(f) = fillet(
+                leg.from,
+                leg.to,
+                next,
+                self.preferred_radius(cruise_mps),
+                0.9 * leg.radius_m,
+            ) {
                 end = f.entry;
                 entry_arc = Some(f.arc);
             }
@@ -133,7 +150,10 @@ impl Follower {
             segs.push(a);
         }
         if segs.is_empty() {
-            segs.push(Segment::Line { a: leg.from, b: leg.to });
+            segs.push(Segment::Line {
+                a: leg.from,
+                b: leg.to,
+            });
         }
         self.segments = segs;
         self.seg_idx = 0;
@@ -152,7 +172,13 @@ impl Follower {
     }
 
     /// One step: position (x East, y North), heading (CCW from East), speed.
-    pub fn update(&mut self, pos: Vec2, heading_ccw: f64, speed_mps: f64, cruise_mps: f64) -> NavOutput {
+    pub fn update(
+        &mut self,
+        pos: Vec2,
+        heading_ccw: f64,
+        speed_mps: f64,
+        cruise_mps: f64,
+    ) -> NavOutput {
         let Some(leg) = self.leg.clone() else {
             return NavOutput::default();
         };
@@ -182,7 +208,11 @@ impl Follower {
         let dist_wp = norm(to_wp);
         let beyond_end = self.seg_idx + 1 == self.segments.len() && proj.along_raw_m > seg.length();
         // Past the end of a stop leg: steer by the leg's heading only.
-        let e = if beyond_end && leg.stop { 0.0 } else { proj.left_m };
+        let e = if beyond_end && leg.stop {
+            0.0
+        } else {
+            proj.left_m
+        };
         let k_h = 2.0 / ld;
         let zeta = 0.8;
         let c = k_h / (4.0 * zeta * zeta);
@@ -211,11 +241,19 @@ impl Follower {
                 dist_ahead += s.length();
             }
         }
-        let remaining = if beyond_end { 0.0 } else { self.remaining(self.seg_idx, proj.along_m) };
+        let remaining = if beyond_end {
+            0.0
+        } else {
+            self.remaining(self.seg_idx, proj.along_m)
+        };
         let mut settled = false;
         if leg.stop {
             // Aim to stop on the point: speed proportional to the distance left.
-            let d_stop = if beyond_end { 0.0 } else { remaining.min(dist_wp.max(remaining * 0.0)) };
+            let d_stop = if beyond_end {
+                0.0
+            } else {
+                remaining.min(dist_wp.max(remaining * 0.0))
+            };
             v = v.min(d_stop / tau);
             if d_stop < 0.05 {
                 v = 0.0;
@@ -278,7 +316,16 @@ mod tests {
     #[test]
     fn converges_onto_a_straight_leg() {
         let mut f = Follower::new(cfg());
-        f.set_leg(Leg { from: (0.0, 0.0), to: (100.0, 0.0), next: None, radius_m: 1.0, stop: false }, 2.0);
+        f.set_leg(
+            Leg {
+                from: (0.0, 0.0),
+                to: (100.0, 0.0),
+                next: None,
+                radius_m: 1.0,
+                stop: false,
+            },
+            2.0,
+        );
         let (_, _, xs) = drive(&mut f, (0.0, 3.0), 0.0, 400);
         assert!(xs[0] > 2.9);
         assert!(xs.last().unwrap().abs() < 0.01, "{}", xs.last().unwrap());
@@ -289,7 +336,16 @@ mod tests {
     #[test]
     fn far_and_backwards_start_still_converges() {
         let mut f = Follower::new(cfg());
-        f.set_leg(Leg { from: (0.0, 0.0), to: (200.0, 0.0), next: None, radius_m: 1.0, stop: false }, 2.0);
+        f.set_leg(
+            Leg {
+                from: (0.0, 0.0),
+                to: (200.0, 0.0),
+                next: None,
+                radius_m: 1.0,
+                stop: false,
+            },
+            2.0,
+        );
         let (_, h, xs) = drive(&mut f, (0.0, 30.0), PI, 2000);
         assert!(xs.last().unwrap().abs() < 0.05, "{}", xs.last().unwrap());
         assert!(wrap(h).abs() < 0.05);
@@ -298,7 +354,16 @@ mod tests {
     #[test]
     fn corner_fillet_and_stop_speed() {
         let mut f = Follower::new(cfg());
-        f.set_leg(Leg { from: (0.0, 0.0), to: (20.0, 0.0), next: Some((20.0, 20.0)), radius_m: 1.0, stop: false }, 2.0);
+        f.set_leg(
+            Leg {
+                from: (0.0, 0.0),
+                to: (20.0, 0.0),
+                next: Some((20.0, 20.0)),
+                radius_m: 1.0,
+                stop: false,
+            },
+            2.0,
+        );
         assert_eq!(f.segments.len(), 2);
         let out = f.update((5.0, 0.0), 0.0, 2.0, 2.0);
         assert_eq!(out.speed_mps, 2.0);
@@ -306,7 +371,16 @@ mod tests {
         let out = f.update((19.5, 0.3), 0.0, 2.0, 2.0);
         assert!(out.reached);
         let mut f = Follower::new(cfg());
-        f.set_leg(Leg { from: (0.0, 0.0), to: (20.0, 0.0), next: None, radius_m: 1.0, stop: true }, 2.0);
+        f.set_leg(
+            Leg {
+                from: (0.0, 0.0),
+                to: (20.0, 0.0),
+                next: None,
+                radius_m: 1.0,
+                stop: true,
+            },
+            2.0,
+        );
         // 5 m before the stop: at most 5/2.5 = 2 m/s; 1 m before: 0.4 m/s.
         assert!((f.update((19.0, 0.0), 0.0, 1.0, 2.0).speed_mps - 0.4).abs() < 1e-9);
     }

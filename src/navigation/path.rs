@@ -33,10 +33,18 @@ pub fn wrap(a: f64) -> f64 {
 /// A path piece.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Segment {
-    Line { a: Vec2, b: Vec2 },
+    Line {
+        a: Vec2,
+        b: Vec2,
+    },
     /// Arc around `center` of `radius`, starting at angle `start` (of the
     /// radius vector), sweeping `sweep` rad (positive counter-clockwise).
-    Arc { center: Vec2, radius: f64, start: f64, sweep: f64 },
+    Arc {
+        center: Vec2,
+        radius: f64,
+        start: f64,
+        sweep: f64,
+    },
 }
 
 /// Where a point is relative to a segment.
@@ -84,7 +92,12 @@ impl Segment {
                 }
                 add(a, scale(sub(b, a), s / len))
             }
-            Segment::Arc { center, radius, start, sweep } => {
+            Segment::Arc {
+                center,
+                radius,
+                start,
+                sweep,
+            } => {
                 let ang = start + sweep.signum() * s / radius;
                 add(center, (radius * ang.cos(), radius * ang.sin()))
             }
@@ -96,7 +109,11 @@ impl Segment {
             Segment::Line { a, b } => {
                 let d = sub(b, a);
                 let len = norm(d);
-                let t = if len > 1e-12 { scale(d, 1.0 / len) } else { (1.0, 0.0) };
+                let t = if len > 1e-12 {
+                    scale(d, 1.0 / len)
+                } else {
+                    (1.0, 0.0)
+                };
                 let raw = dot(sub(p, a), t);
                 let along = raw.clamp(0.0, len);
                 let nearest = add(a, scale(t, along));
@@ -109,7 +126,12 @@ impl Segment {
                     distance_m: norm(sub(p, nearest)),
                 }
             }
-            Segment::Arc { center, radius, start, sweep } => {
+            Segment::Arc {
+                center,
+                radius,
+                start,
+                sweep,
+            } => {
                 let r = sub(p, center);
                 let dir = sweep.signum();
                 let ang = r.1.atan2(r.0);
@@ -128,7 +150,11 @@ impl Segment {
                 Projection {
                     along_m: along,
                     along_raw_m: raw,
-                    left_m: if dir > 0.0 { radius - dist_c } else { dist_c - radius },
+                    left_m: if dir > 0.0 {
+                        radius - dist_c
+                    } else {
+                        dist_c - radius
+                    },
                     heading_rad: wrap(at + dir * PI / 2.0),
                     curvature_1pm: dir / radius,
                     distance_m: norm(sub(p, nearest)),
@@ -154,7 +180,13 @@ pub struct Fillet {
 /// arc passes within `max_miss_m` of the corner and fits on both legs
 /// (uses at most half of each). `None` for a straight-through corner or
 /// when no useful fillet fits.
-pub fn fillet(prev: Vec2, corner: Vec2, next: Vec2, preferred_m: f64, max_miss_m: f64) -> Option<Fillet> {
+pub fn fillet(
+    prev: Vec2,
+    corner: Vec2,
+    next: Vec2,
+    preferred_m: f64,
+    max_miss_m: f64,
+) -> Option<Fillet> {
     let d1 = sub(corner, prev);
     let d2 = sub(next, corner);
     let (l1, l2) = (norm(d1), norm(d2));
@@ -185,7 +217,12 @@ pub fn fillet(prev: Vec2, corner: Vec2, next: Vec2, preferred_m: f64, max_miss_m
     let center = add(entry, scale(left1, r * dir));
     let rs = sub(entry, center);
     Some(Fillet {
-        arc: Segment::Arc { center, radius: r, start: rs.1.atan2(rs.0), sweep: turn },
+        arc: Segment::Arc {
+            center,
+            radius: r,
+            start: rs.1.atan2(rs.0),
+            sweep: turn,
+        },
         entry,
         exit,
         radius: r,
@@ -199,7 +236,10 @@ mod tests {
 
     #[test]
     fn line_projection() {
-        let s = Segment::Line { a: (0.0, 0.0), b: (10.0, 0.0) };
+        let s = Segment::Line {
+            a: (0.0, 0.0),
+            b: (10.0, 0.0),
+        };
         let p = s.project((3.0, 2.0));
         assert_eq!(p.along_m, 3.0);
         assert_eq!(p.left_m, 2.0, "y>0 is left of an eastbound leg");
@@ -217,7 +257,10 @@ mod tests {
         assert!((f.arc.curvature() - 0.5).abs() < 1e-12);
         assert!((f.arc.length() - PI).abs() < 1e-12);
         let end = f.arc.end();
-        assert!((end.0 - 10.0).abs() < 1e-9 && (end.1 - 2.0).abs() < 1e-9, "{end:?}");
+        assert!(
+            (end.0 - 10.0).abs() < 1e-9 && (end.1 - 2.0).abs() < 1e-9,
+            "{end:?}"
+        );
         // The miss limit shrinks the radius.
         let f = fillet((0.0, 0.0), (10.0, 0.0), (10.0, 10.0), 2.0, 0.5).unwrap();
         assert!((f.corner_miss_m - 0.5).abs() < 1e-9);
@@ -236,6 +279,11 @@ mod tests {
             Segment::Arc { center, .. } => center,
             _ => unreachable!(),
         };
-        assert!(f.arc.project(((mid.0 + c.0) / 2.0, (mid.1 + c.1) / 2.0)).left_m > 0.0);
+        assert!(
+            f.arc
+                .project(((mid.0 + c.0) / 2.0, (mid.1 + c.1) / 2.0))
+                .left_m
+                > 0.0
+        );
     }
 }

@@ -418,7 +418,11 @@ impl Autopilot {
         let s = north_mps.hypot(east_mps);
         let k = if s > max { max / s } else { 1.0 };
         self.nav.set_guided(
-            GuidedTarget::Velocity { north_mps: north_mps * k, east_mps: east_mps * k, until_s: self.time_s + GUIDED_VELOCITY_TIMEOUT_S },
+            GuidedTarget::Velocity {
+                north_mps: north_mps * k,
+                east_mps: east_mps * k,
+                until_s: self.time_s + GUIDED_VELOCITY_TIMEOUT_S,
+            },
             &pose,
         );
         Ok(())
@@ -573,11 +577,24 @@ impl Autopilot {
             Mode::Auto | Mode::Rtl | Mode::Guided => {
                 let pose = self.pose();
                 let cruise = self.cruise_speed();
-                let rtl = if self.params.get(P::RTL_SPEED) > 0.0 { self.params.get(P::RTL_SPEED) } else { cruise };
-                let (speed, curvature) =
-                    self.nav.update(self.time_s, &pose, self.home, cruise, rtl, self.params.get(P::WP_RADIUS));
+                let rtl = if self.params.get(P::RTL_SPEED) > 0.0 {
+                    self.params.get(P::RTL_SPEED)
+                } else {
+                    cruise
+                };
+                let (speed, curvature) = self.nav.update(
+                    self.time_s,
+                    &pose,
+                    self.home,
+                    cruise,
+                    rtl,
+                    self.params.get(P::WP_RADIUS),
+                );
                 self.after_nav();
-                Demand::Track { speed_mps: speed, curvature_1pm: curvature }
+                Demand::Track {
+                    speed_mps: speed,
+                    curvature_1pm: curvature,
+                }
             }
         }
     }

@@ -13,7 +13,11 @@ use crate::navigation::path::Vec2;
 pub enum GuidedTarget {
     Position(GeoPoint),
     /// Velocity North/East (m/s), valid until `until_s`.
-    Velocity { north_mps: f64, east_mps: f64, until_s: f64 },
+    Velocity {
+        north_mps: f64,
+        east_mps: f64,
+        until_s: f64,
+    },
 }
 
 /// How long a GUIDED velocity target lasts without a refresh (s).
@@ -133,8 +137,17 @@ impl Navigator {
         self.mission_complete = false;
         self.leg_key = None;
         self.last_point = Some(pose.pos);
-        let from = if from == 0 { self.seq.current().max(1) } else { from };
-        let ev = self.seq.start(&self.mission, from, now_s, (pose.geo.lat_deg, pose.geo.lon_deg));
+        let from = if from == 0 {
+            self.seq.current().max(1)
+        } else {
+            from
+        };
+        let ev = self.seq.start(
+            &self.mission,
+            from,
+            now_s,
+            (pose.geo.lat_deg, pose.geo.lon_deg),
+        );
         self.take_seq_events(ev, pose);
     }
 
@@ -176,8 +189,10 @@ impl Navigator {
                     self.events.push(NavEvent::Reached(n));
                     // The next leg starts from the waypoint just reached.
                     if let Some(it) = self.mission.get(n) {
-                        if it.kind().is_some_and(|c| c.has_position()) && !(it.x == 0 && it.y == 0) {
-                            self.last_point = Some(self.local(&GeoPoint::new(it.lat_deg(), it.lon_deg(), 0.0)));
+                        if it.kind().is_some_and(|c| c.has_position()) && !(it.x == 0 && it.y == 0)
+                        {
+                            self.last_point =
+                                Some(self.local(&GeoPoint::new(it.lat_deg(), it.lon_deg(), 0.0)));
                         } else {
                             self.last_point = Some(pose.pos);
                         }
@@ -188,9 +203,16 @@ impl Navigator {
                     self.events.push(NavEvent::Complete);
                 }
                 SequencerEvent::ChangeSpeed(v) => self.speed_events.push(v),
-                SequencerEvent::SetHome { use_current, lat_deg, lon_deg, alt_m } => {
-                    self.home_events.push(if use_current { pose.geo } else { GeoPoint::new(lat_deg, lon_deg, alt_m) })
-                }
+                SequencerEvent::SetHome {
+                    use_current,
+                    lat_deg,
+                    lon_deg,
+                    alt_m,
+                } => self.home_events.push(if use_current {
+                    pose.geo
+                } else {
+                    GeoPoint::new(lat_deg, lon_deg, alt_m)
+                }),
             }
         }
     }
@@ -200,15 +222,29 @@ impl Navigator {
             self.follower.set_leg(leg, cruise);
             self.leg_key = Some(key);
         }
-        self.follower.update(pose.pos, pose.heading_ccw, pose.speed_mps, cruise)
+        self.follower
+            .update(pose.pos, pose.heading_ccw, pose.speed_mps, cruise)
     }
 
     fn stop_output(&mut self) -> NavOutput {
-        NavOutput { speed_mps: 0.0, curvature_1pm: 0.0, settled: true, ..Default::default() }
+        NavOutput {
+            speed_mps: 0.0,
+            curvature_1pm: 0.0,
+            settled: true,
+            ..Default::default()
+        }
     }
 
     /// One navigation step; returns (speed, curvature) references.
-    pub fn update(&mut self, now_s: f64, pose: &Pose, home: Option<GeoPoint>, cruise: f64, rtl_speed: f64, wp_radius: f64) -> (f64, f64) {
+    pub fn update(
+        &mut self,
+        now_s: f64,
+        pose: &Pose,
+        home: Option<GeoPoint>,
+        cruise: f64,
+        rtl_speed: f64,
+        wp_radius: f64,
+    ) -> (f64, f64) {
         let out = match self.active {
             Active::None => NavOutput::default(),
             Active::Rtl => match home {
@@ -216,7 +252,18 @@ impl Navigator {
                     let to = self.local(&h);
                     let from = self.last_point.unwrap_or(pose.pos);
                     let key = (usize::MAX, (to.0 * 1000.0) as i64, (to.1 * 1000.0) as i64);
-                    self.follow(key, Leg { from, to, next: None, radius_m: wp_radius, stop: true }, pose, rtl_speed)
+                    self.follow(
+                        key,
+                        Leg {
+                            from,
+                            to,
+                            next: None,
+                            radius_m: wp_radius,
+                            stop: true,
+                        },
+                        pose,
+                        rtl_speed,
+                    )
                 }
                 None => self.stop_output(),
             },
@@ -224,15 +271,38 @@ impl Navigator {
                 Some(GuidedTarget::Position(p)) => {
                     let to = self.local(&p);
                     let from = self.last_point.unwrap_or(pose.pos);
-                    let key = (usize::MAX - 1, (to.0 * 1000.0) as i64, (to.1 * 1000.0) as i64);
-                    self.follow(key, Leg { from, to, next: None, radius_m: wp_radius, stop: true }, pose, cruise)
+                    let key = (
+                        usize::MAX - 1,
+                        (to.0 * 1000.0) as i64,
+                        (to.1 * 1000.0) as i64,
+                    );
+                    self.follow(
+                        key,
+                        Leg {
+                            from,
+                            to,
+                            next: None,
+                            radius_m: wp_radius,
+                            stop: true,
+                        },
+                        pose,
+                        cruise,
+                    )
                 }
-                Some(GuidedTarget::Velocity { north_mps, east_mps, until_s }) if now_s <= until_s => {
+                Some(GuidedTarget::Velocity {
+                    north_mps,
+                    east_mps,
+                    until_s,
+                }) if now_s <= until_s => {
                     let speed = north_mps.hypot(east_mps);
                     let want = north_mps.atan2(east_mps);
                     let err = crate::navigation::path::wrap(want - pose.heading_ccw);
                     let k = (2.0 * err / 1.5_f64.max(speed)).clamp(-10.0, 10.0);
-                    NavOutput { speed_mps: speed, curvature_1pm: k, ..Default::default() }
+                    NavOutput {
+                        speed_mps: speed,
+                        curvature_1pm: k,
+                        ..Default::default()
+                    }
                 }
                 _ => self.stop_output(),
             },
@@ -242,21 +312,32 @@ impl Navigator {
         (out.speed_mps, out.curvature_1pm)
     }
 
-    fn auto_step(&mut self, now_s: f64, pose: &Pose, home: Option<GeoPoint>, cruise: f64, wp_radius: f64) -> NavOutput {
+    fn auto_step(
+        &mut self,
+        now_s: f64,
+        pose: &Pose,
+        home: Option<GeoPoint>,
+        cruise: f64,
+        wp_radius: f64,
+    ) -> NavOutput {
         let here = (pose.geo.lat_deg, pose.geo.lon_deg);
         let target = self.seq.target(&self.mission);
         if self.mission_complete || matches!(target, Some(NavTarget::Hold { .. }) | None) {
             // Come to rest on the point just reached, if the last leg was a stop.
             let out = match self.follower.leg() {
                 Some(leg) if leg.stop => {
-                    let mut o = self.follower.update(pose.pos, pose.heading_ccw, pose.speed_mps, cruise);
+                    let mut o =
+                        self.follower
+                            .update(pose.pos, pose.heading_ccw, pose.speed_mps, cruise);
                     o.reached = false;
                     o
                 }
                 _ => self.stop_output(),
             };
             if !self.mission_complete {
-                let ev = self.seq.update(&self.mission, now_s, out.dist_to_wp_m, here);
+                let ev = self
+                    .seq
+                    .update(&self.mission, now_s, out.dist_to_wp_m, here);
                 self.take_seq_events(ev, pose);
             }
             return out;
@@ -266,9 +347,18 @@ impl Navigator {
             None | Some(NavTarget::Hold { .. }) => self.stop_output(),
             Some(t @ NavTarget::Goto { .. }) | Some(t @ NavTarget::Home { .. }) => {
                 let (seq, to_geo, radius, stop) = match t {
-                    NavTarget::Goto { seq, lat_deg, lon_deg, radius_m, stop } => {
-                        (seq, Some(GeoPoint::new(lat_deg, lon_deg, 0.0)), radius_m.unwrap_or(wp_radius), stop)
-                    }
+                    NavTarget::Goto {
+                        seq,
+                        lat_deg,
+                        lon_deg,
+                        radius_m,
+                        stop,
+                    } => (
+                        seq,
+                        Some(GeoPoint::new(lat_deg, lon_deg, 0.0)),
+                        radius_m.unwrap_or(wp_radius),
+                        stop,
+                    ),
                     NavTarget::Home { seq } => (seq, home, wp_radius, true),
                     NavTarget::Hold { seq } => (seq, None, wp_radius, true),
                 };
@@ -290,7 +380,18 @@ impl Navigator {
                 };
                 let from = self.last_point.unwrap_or(pose.pos);
                 let key = (seq, (to.0 * 1000.0) as i64, (to.1 * 1000.0) as i64);
-                let out = self.follow(key, Leg { from, to, next, radius_m: radius, stop }, pose, cruise);
+                let out = self.follow(
+                    key,
+                    Leg {
+                        from,
+                        to,
+                        next,
+                        radius_m: radius,
+                        stop,
+                    },
+                    pose,
+                    cruise,
+                );
                 if out.reached && (!stop || out.settled || out.dist_to_wp_m <= radius) {
                     let ev = self.seq.arrived(&self.mission, now_s, here);
                     self.take_seq_events(ev, pose);
