@@ -188,6 +188,10 @@ enum MissionCommand {
 enum ParamsCommand {
     /// Validate a `NAME VALUE` parameter file.
     Check { file: PathBuf },
+    /// Print every parameter at its default, documented (as params/defaults.parm).
+    Defaults,
+    /// Print the parameter reference as Markdown (as docs/parameters.md).
+    Doc,
 }
 
 fn load_params(path: Option<&PathBuf>) -> Result<ParamStore> {
@@ -394,6 +398,8 @@ fn main() -> Result<()> {
                 items.len().saturating_sub(1)
             );
         }
+        Command::Params(ParamsCommand::Defaults) => print!("{}", params::file::render_documented()),
+        Command::Params(ParamsCommand::Doc) => print!("{}", params::file::render_markdown()),
         Command::Params(ParamsCommand::Check { file }) => {
             let text = std::fs::read_to_string(&file)
                 .with_context(|| format!("reading {}", file.display()))?;

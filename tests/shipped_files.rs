@@ -1,0 +1,122 @@
+//! The files shipped in the repository are what the code says they are:
+//! generated parameter files match the table, every mission parses and
+//! drives to completion in the simulator, and example parameters load.
+
+use std::path::{Path, PathBuf};
+use trikepilot::app::scenario::run_mission;
+use trikepilot::mission::wpl;
+use trikepilot::params::{file, ParamStore, P};
+
+fn repo(p: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join(p)
+}
+
+fn read(p: &str) -> String {
+    std::fs::read_to_string(repo(p)).unwrap_or_else(|e| panic!("{p}: {e}"))
+}
+
+fn missions() -> Vec<PathBuf> {
+    let mut v: Vec<PathBuf> = std::fs::read_dir(repo("missions"))
+        .expect("missions/")
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.extension().is_some_and(|x| x == "waypoints"))
+        .collect();
+    v.sort();
+    v
+}
+
+#[test]
+fn defaults_file_and_parameter_doc_match_the_table() {
+    assert_eq!(
+        read("params/defaults.parm"),
+        file::render_documented(),
+        "params/defaults.parm is stale: regenerate with `trikepilot params defaults > params/defaults.parm`"
+    );
+    assert_eq!(
+        read("docs/parameters.md"),
+        file::render_markdown(),
+        "docs/parameters.md is stale: regenerate with `trikepilot params doc > docs/parameters.md`"
+    );
+    let mut store = ParamStore::new();
+    assert!(store.apply_text(&read("params/defaults.parm")).is_empty());
+    assert_eq!(store.values(), ParamStore::new().values());
+}
+
+#[test]
+fn example_rover_parameters_load() {
+    let mut store = ParamStore::new();
+    let errors = store.apply_text(&read("params/example-rover.parm"));
+    assert!(errors.is_empty(), "{errors:?}");
+    assert_eq!(store.get(P::VEH_WHEELBASE), 1.2);
+}
+
+#[test]
+fn there_are_at_least_five_missions_and_all_parse() {
+    let all = missions();
+    assert!(all.len() >= 5, "{all:?}");
+    for m in all {
+        let text = std::fs::read_to_string(&m).expect("readable");
+        let items = wpl::parse(&text).unwrap_or_else(|e| panic!("{}: {e:?}", m.display()));
+        assert!(items.len() >= 3, "{}", m.display());
+        // Rendering and parsing again gives the same items.
+        assert_eq!(
+            wpl::parse(&wpl::render(&items, 0)).expect("re-parse"),
+            items
+        );
+    }
+}
+
+#[test]
+fn every_mission_completes_in_the_simulator_reaching_every_waypoint() {
+    let p = ParamStore::new();
+    for m in missions() {
+        let items = wpl::parse(&std::fs::read_to_string(&m).expect("readable")).expect("parses");
+        let r = run_mission(&p, items, 2000.0).expect("runs");
+        assert!(r.completed, "{}: not completed: {r:?}", m.display());
+        assert!(
+            r.max_wp_miss_m < p.get(P::WP_RADIUS),
+            "{}: a waypoint missed by {:.2} m",
+            m.display(),
+            r.max_wp_miss_m
+        );
+        assert!(r.max_xtrack_m < 2.0, "{}: {r:?}", m.display());
+    }
+}
+
+/// The target: on the 20 m square at 2 m/s, RMS cross-track error on
+/// the straight parts under 0.05 m and every waypoint within WP_RADIUS.
+#[test]
+fn square_meets_the_tracking_target_and_is_deterministic() {
+    let p = ParamStore::new();
+    assert_eq!(p.get(P::CRUISE_SPEED), 2.0);
+    let items = wpl::parse(&read("missions/square_20m.waypoints")).expect("parses");
+    let a = run_mission(&p, items.clone(), 600.0).expect("runs");
+    assert!(a.completed);
+    assert!(
+        a.rms_xtrack_m < 0.05,
+        "RMS cross-track {:.4} m",
+        a.rms_xtrack_m
+    );
+    assert!(a.max_wp_miss_m < 1.0, "worst miss {:.3} m", a.max_wp_miss_m);
+    assert_eq!(a.reached, vec![1, 2, 3, 4]);
+    let b = run_mission(&p, items, 600.0).expect("runs");
+    assert_eq!(
+        (
+            a.sim_time_s,
+            a.rms_xtrack_m,
+            a.max_xtrack_m,
+            a.wp_miss_m.clone()
+        ),
+        (b.sim_time_s, b.rms_xtrack_m, b.max_xtrack_m, b.wp_miss_m)
+    );
+}
+
+#[test]
+fn jumps_repeat_as_counted() {
+    let p = ParamStore::new();
+    let items = wpl::parse(&read("missions/jumps_and_speeds.waypoints")).expect("parses");
+    let r = run_mission(&p, items, 2000.0).expect("runs");
+    assert!(r.completed);
+    // The file jumps back to item 2 twice: the loop's waypoints are reached three times.
+    assert_eq!(r.reached, vec![2, 3, 5, 6, 2, 3, 5, 6, 2, 3, 5, 6, 9]);
+}
