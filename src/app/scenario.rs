@@ -380,6 +380,9 @@ pub fn run_mission(
     let mut t = 0.0;
     let mut armed = false;
     let mut completed = false;
+    // Where the leg being driven starts: home, then each waypoint as it is
+    // reached (so that legs after a DO_JUMP are measured as driven).
+    let mut leg_start = (0.0, 0.0);
     while t < max_sim_s {
         let sample = sim.step(&act, period);
         t += period;
@@ -392,7 +395,12 @@ pub fn run_mission(
         }
         for e in ap.drain_nav_events() {
             match e {
-                crate::vehicle::nav::NavEvent::Reached(n) => reached.push(n),
+                crate::vehicle::nav::NavEvent::Reached(n) => {
+                    reached.push(n);
+                    if let Some((_, w)) = wps.iter().find(|(k, _)| *k == n) {
+                        leg_start = *w;
+                    }
+                }
                 crate::vehicle::nav::NavEvent::Complete => completed = true,
                 _ => {}
             }
@@ -403,11 +411,11 @@ pub fn run_mission(
             let d = (tr.north_m - w.0).hypot(tr.east_m - w.1);
             miss[k] = miss[k].min(d);
         }
-        // Cross-track against the leg being driven (previous waypoint → current target).
+        // Cross-track against the leg being driven (last waypoint reached → current target).
         let cur = ap.mission_current();
         if let Some(pos) = wps.iter().position(|(k, _)| *k == cur) {
-            if pos > 0 {
-                let a = wps[pos - 1].1;
+            {
+                let a = leg_start;
                 let b = wps[pos].1;
                 let (dn, de) = (b.0 - a.0, b.1 - a.1);
                 let len = dn.hypot(de);
