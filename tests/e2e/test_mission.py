@@ -507,3 +507,57 @@ def test_do_change_speed_is_tracked(sitl_factory):
             assert abs(mean - speed) <= 0.1, f"DO_CHANGE_SPEED {speed}: mean speed {mean:.3f} m/s ({speeds})"
     finally:
         s.stop()
+
+
+def test_item_out_of_sequence_without_upload(vehicle):
+    ack, _ = upload(vehicle, square())
+    assert ack.type == R.MAV_MISSION_ACCEPTED
+    m0 = mark(vehicle)
+    send_item(vehicle, waypoint(2, HOME[0] + 0.0001, HOME[1]))  # no MISSION_COUNT first
+    ack = mission_ack(vehicle, m0)
+    assert ack is not None and ack.type == R.MAV_MISSION_INVALID_SEQUENCE, f"{ack}"
+    same_items(download(vehicle), square())
+
+
+def test_guided_velocity_lapses_and_nav_controller_output(sitl_factory):
+    s, c = drive_sitl(sitl_factory)
+    try:
+        arm(c)
+        assert set_mode_cmd(c, GUIDED).result == mavlink.MAV_RESULT_ACCEPTED
+        mask = 0b110111000111  # velocity only
+        deadline = time.monotonic() + 4.0 / SPEEDUP
+        while time.monotonic() < deadline:  # refreshed for 4 s: 1 m/s North
+            c.mav.set_position_target_local_ned_send(0, c.target_system, 1, mavlink.MAV_FRAME_LOCAL_NED, mask,
+                                                     0, 0, 0, 1.0, 0, 0, 0, 0, 0, 0, 0)
+            pump(c, 0.5 / SPEEDUP)
+        hud = recv(c, "VFR_HUD", 2.0)
+        assert hud.groundspeed > 0.7, f"velocity target not followed: {hud.groundspeed}"
+        m0 = mark(c)
+        # No refresh: the target lapses after 3 s, then the rover (no brakes,
+        # no reverse by default) coasts down with the plant's slow pole.
+        pump(c, 3.5 / SPEEDUP)
+        assert set(m.custom_mode for m in c.history[m0:] if m.get_type() == "HEARTBEAT") == {GUIDED}
+        pump(c, 8.0 / SPEEDUP)
+        hud = recv(c, "VFR_HUD", 2.0)
+        assert hud.groundspeed < 0.1, f"velocity target did not lapse: {hud.groundspeed}"
+        # A position target far away, then NAV_CONTROLLER_OUTPUT reports it.
+        home = position(c)
+        target = (home[0] + 30 / 111_320.0, home[1])
+        c.mav.set_position_target_global_int_send(0, c.target_system, 1, mavlink.MAV_FRAME_GLOBAL_INT,
+                                                  0b110111111000, int(target[0] * 1e7), int(target[1] * 1e7), 0,
+                                                  0, 0, 0, 0, 0, 0, 0, 0)
+        pump(c, 1.0)
+        nco = recv(c, "NAV_CONTROLLER_OUTPUT", 2.0)
+        assert nco is not None
+        assert abs(nco.wp_dist - dist_m(position(c), target)) < 3.0, f"{nco}"
+        assert abs(((nco.target_bearing + 180) % 360) - 180) < 15, f"bearing to a point North: {nco.target_bearing}"
+        # DO_CHANGE_SPEED works in GUIDED too.
+        ack = command_long(c, mavlink.MAV_CMD_DO_CHANGE_SPEED, 1, 1.2, -1, 0)
+        assert ack.result == mavlink.MAV_RESULT_ACCEPTED
+        pump(c, 4.0 / SPEEDUP)
+        m1 = mark(c)
+        pump(c, 3.0 / SPEEDUP)
+        speeds = [m.groundspeed for m in c.history[m1:] if m.get_type() == "VFR_HUD"]
+        assert speeds and abs(sum(speeds) / len(speeds) - 1.2) <= 0.1, f"{speeds}"
+    finally:
+        s.stop()
