@@ -129,7 +129,9 @@ impl GcsServer {
     }
 
     fn system_status(ap: &Autopilot) -> MavState {
-        if ap.armed() {
+        if !ap.failsafes_active().is_empty() {
+            MavState::MAV_STATE_CRITICAL
+        } else if ap.armed() {
             MavState::MAV_STATE_ACTIVE
         } else {
             MavState::MAV_STATE_STANDBY

@@ -115,6 +115,15 @@ param_table! {
     FS_GCS_TIMEOUT: Float = 5.0, [1, 120], "s", NONE, "GCS heartbeat loss timeout";
     FS_ACTION: Int = 2, [0, 5], "", NONE, "Failsafe action: 0 none, 1 RTL, 2 HOLD, 5 disarm";
     FS_THR_TIMEOUT: Float = 1.5, [0.2, 30], "s", NONE, "Operator input (MANUAL_CONTROL / RC override) loss timeout in MANUAL and STEERING";
+    FS_CRASH_CHECK: Int = 1, [0, 1], "", NONE, "Stall check: 1 switches to HOLD when throttle is commanded but the rover does not move";
+    FS_CRASH_TIME: Float = 3.0, [0.5, 30], "s", NONE, "How long throttle without motion counts as a stall";
+    FS_ENC_ENABLE: Int = 1, [0, 1], "", NONE, "Encoder checks: a wheel not counting, impossible speeds, left/right disagreement the steering does not explain";
+    ENC_MAX_SPEED: Float = 10.0, [1, 100], "m/s", NONE, "Fastest believable wheel speed; faster counts as an encoder fault";
+    BATT_LOW_VOLT: Float = 0.0, [0, 100], "V", NONE, "Low battery threshold on the bus voltage (0: off)";
+    BATT_CRT_VOLT: Float = 0.0, [0, 100], "V", NONE, "Critical battery threshold on the bus voltage (0: off)";
+    BATT_FS_LOW_ACT: Int = 1, [0, 5], "", NONE, "Low battery action: 0 none, 1 RTL, 2 HOLD, 5 disarm";
+    BATT_FS_CRT_ACT: Int = 2, [0, 5], "", NONE, "Critical battery action: 0 none, 1 RTL, 2 HOLD, 5 disarm";
+    BATT_LOW_TIMER: Float = 10.0, [0, 120], "s", NONE, "How long the voltage must stay below a threshold to trigger";
     // --- simulator (SITL plant) -----------------------------------------
     SIM_DC_GAIN: Float = 0.3, [0.01, 10], "(m/s)/V", REBOOT, "Plant DC gain (paper gives none: 0.3 → K ≈ 0.2357)";
     SIM_ZERO: Float = 2.8, [0.01, 100], "1/s", REBOOT, "Plant zero z of (s+z)";

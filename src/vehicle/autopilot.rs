@@ -13,6 +13,10 @@ use crate::navigation::geo::GeoPoint;
 use crate::params::file::ValueError;
 use crate::params::{ParamStore, P};
 use crate::sim::{Actuation, SensorSample};
+use crate::vehicle::failsafe::{
+    Action as FsAction, Config as FsConfig, Event as FsEvent, Failsafes, Inputs as FsInputs,
+    Kind as FsKind,
+};
 use std::collections::VecDeque;
 
 /// Severity of a status message (MAVLink's MAV_SEVERITY numbering).
@@ -115,6 +119,27 @@ pub struct Autopilot {
     nav: Navigator,
     mission_dirty: bool,
     nav_events: Vec<NavEvent>,
+    failsafes: Failsafes,
+}
+
+fn failsafe_config(p: &ParamStore) -> FsConfig {
+    FsConfig {
+        gcs_enable: p.get(P::FS_GCS_ENABLE) as u8,
+        gcs_timeout_s: p.get(P::FS_GCS_TIMEOUT),
+        action: FsAction::from_param(p.get(P::FS_ACTION)),
+        encoder_enable: p.get(P::FS_ENC_ENABLE) != 0.0,
+        encoder_max_speed_mps: p.get(P::ENC_MAX_SPEED),
+        stall_enable: p.get(P::FS_CRASH_CHECK) != 0.0,
+        stall_time_s: p.get(P::FS_CRASH_TIME),
+        batt_low_v: p.get(P::BATT_LOW_VOLT),
+        batt_crit_v: p.get(P::BATT_CRT_VOLT),
+        batt_low_action: FsAction::from_param(p.get(P::BATT_FS_LOW_ACT)),
+        batt_crit_action: FsAction::from_param(p.get(P::BATT_FS_CRT_ACT)),
+        batt_time_s: p.get(P::BATT_LOW_TIMER),
+        operator_timeout_s: p.get(P::FS_THR_TIMEOUT),
+        track_m: p.get(P::VEH_TRACK),
+        wheelbase_m: p.get(P::VEH_WHEELBASE),
+    }
 }
 
 fn follower_config(p: &ParamStore, c: &CascadeConfig) -> FollowerConfig {
@@ -157,6 +182,7 @@ impl Autopilot {
             nav,
             mission_dirty: false,
             nav_events: Vec::new(),
+            failsafes: Failsafes::new(),
         }
     }
 
@@ -252,7 +278,21 @@ impl Autopilot {
         if self.home.is_none() {
             out.push("home not set".to_string());
         }
+        if self.failsafes.is_active(FsKind::Encoder) {
+            out.push("encoder fault".to_string());
+        }
+        if self.failsafes.is_active(FsKind::BatteryCritical) {
+            out.push("battery critical".to_string());
+        }
+        if self.mode == Mode::Auto && !self.nav.has_mission() {
+            out.push("AUTO with no mission".to_string());
+        }
         out
+    }
+
+    /// Failsafes currently active (for SYS_STATUS / system_status).
+    pub fn failsafes_active(&self) -> &[FsKind] {
+        self.failsafes.active()
     }
 
     pub fn board_healthy(&self) -> bool {
@@ -274,6 +314,7 @@ impl Autopilot {
             }
         }
         self.armed = true;
+        self.failsafes.on_arm();
         self.state_generation += 1;
         self.cascade
             .control(Demand::Off, self.last_steer_rad, None, 0.0);
@@ -531,7 +572,8 @@ impl Autopilot {
             self.last_steer_rad = s.steer_angle_rad;
             self.cascade.sense(s, if since > 0.0 { since } else { dt });
         }
-        let healthy = self.board_healthy();
+        self.check_failsafes(sample.is_some());
+        let healthy = self.board_healthy() && !self.failsafes.is_active(FsKind::Encoder);
         let demand = if !self.armed || !healthy {
             Demand::Off
         } else {
@@ -541,6 +583,60 @@ impl Autopilot {
             .cascade
             .control(demand, self.last_steer_rad, self.board.bus_voltage_v, dt);
         out.actuation
+    }
+
+    fn check_failsafes(&mut self, fresh_sample: bool) {
+        let cfg = failsafe_config(&self.params);
+        let st = *self.cascade.state();
+        let inputs = FsInputs {
+            now_s: self.time_s,
+            armed: self.armed,
+            mode: self.mode,
+            last_gcs_heartbeat_s: self.last_gcs_heartbeat_s,
+            last_operator_s: self.operator.map(|o| o.time_s),
+            fresh_sample,
+            left_mps: st.left_mps,
+            right_mps: st.right_mps,
+            steer_rad: self.last_steer_rad,
+            duty_cmd: self.cascade.last().actuation.duty,
+            bus_voltage_v: self.board.bus_voltage_v,
+        };
+        for e in self.failsafes.update(&cfg, &inputs) {
+            match e {
+                FsEvent::Triggered {
+                    kind,
+                    action,
+                    detail,
+                } => {
+                    self.say(
+                        Severity::Critical,
+                        format!("Failsafe: {}: {detail}", kind.name()),
+                    );
+                    self.state_generation += 1;
+                    if !self.armed {
+                        continue;
+                    }
+                    match action {
+                        FsAction::None => {}
+                        FsAction::Rtl => {
+                            if self.set_mode(Mode::Rtl).is_err() {
+                                let _ = self.set_mode(Mode::Hold);
+                            }
+                        }
+                        FsAction::Hold => {
+                            let _ = self.set_mode(Mode::Hold);
+                        }
+                        FsAction::Disarm => {
+                            let _ = self.disarm(true);
+                        }
+                    }
+                }
+                FsEvent::Cleared { kind } => {
+                    self.say(Severity::Info, format!("Failsafe cleared: {}", kind.name()));
+                    self.state_generation += 1;
+                }
+            }
+        }
     }
 
     /// The mode's demand on the cascade.

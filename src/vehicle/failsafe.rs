@@ -1,0 +1,633 @@
+//! Failsafe monitors, as plain state machines fed once per tick. Each one
+//! watches one thing (GCS heartbeats, encoders, stall, battery, operator
+//! input), raises an event on trigger and on recovery, and says what the
+//! autopilot should do; the autopilot carries the action out and reports it.
+//! Board loss is handled by the autopilot itself (motors off at once), since
+//! without the board there is nothing to monitor.
+
+use crate::vehicle::Mode;
+
+/// What a failsafe asks for, with ArduPilot Rover's action numbers
+/// (`FS_ACTION`, `BATT_FS_*_ACT`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Action {
+    None,
+    Rtl,
+    Hold,
+    Disarm,
+}
+
+impl Action {
+    pub fn from_param(v: f64) -> Action {
+        match v as i64 {
+            1 => Action::Rtl,
+            2 => Action::Hold,
+            5 => Action::Disarm,
+            _ => Action::None,
+        }
+    }
+}
+
+/// Which failsafe.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum Kind {
+    Gcs,
+    /// A wheel encoder fault; the text says which.
+    Encoder,
+    Stall,
+    BatteryLow,
+    BatteryCritical,
+    OperatorInput,
+}
+
+impl Kind {
+    pub fn name(self) -> &'static str {
+        match self {
+            Kind::Gcs => "GCS link lost",
+            Kind::Encoder => "Encoder fault",
+            Kind::Stall => "Stall",
+            Kind::BatteryLow => "Battery low",
+            Kind::BatteryCritical => "Battery critical",
+            Kind::OperatorInput => "Operator input lost",
+        }
+    }
+}
+
+/// A failsafe changed state.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Event {
+    Triggered {
+        kind: Kind,
+        action: Action,
+        detail: String,
+    },
+    Cleared {
+        kind: Kind,
+    },
+}
+
+/// Monitor settings, from parameters.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Config {
+    /// 0 off, 1 on, 2 on but continue in AUTO.
+    pub gcs_enable: u8,
+    pub gcs_timeout_s: f64,
+    pub action: Action,
+    pub encoder_enable: bool,
+    /// Fastest believable wheel speed (m/s).
+    pub encoder_max_speed_mps: f64,
+    pub stall_enable: bool,
+    pub stall_time_s: f64,
+    pub batt_low_v: f64,
+    pub batt_crit_v: f64,
+    pub batt_low_action: Action,
+    pub batt_crit_action: Action,
+    pub batt_time_s: f64,
+    pub operator_timeout_s: f64,
+    pub track_m: f64,
+    pub wheelbase_m: f64,
+}
+
+/// What the monitors look at, each tick.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Inputs {
+    pub now_s: f64,
+    pub armed: bool,
+    pub mode: Mode,
+    pub last_gcs_heartbeat_s: Option<f64>,
+    /// Time of the last operator input (MANUAL_CONTROL / RC override).
+    pub last_operator_s: Option<f64>,
+    /// A fresh encoder sample arrived this tick.
+    pub fresh_sample: bool,
+    pub left_mps: f64,
+    pub right_mps: f64,
+    pub steer_rad: f64,
+    /// Duty commanded on the previous tick, in [−1, 1].
+    pub duty_cmd: f64,
+    pub bus_voltage_v: Option<f64>,
+}
+
+/// How long a condition must hold before it counts.
+const ENCODER_CONFIRM_S: f64 = 0.5;
+/// A wheel counts as stopped below this, moving above `MOVING` (m/s).
+const STOPPED_MPS: f64 = 0.02;
+const MOVING_MPS: f64 = 0.3;
+/// Duty above which a stall is suspected.
+const STALL_DUTY: f64 = 0.15;
+
+#[derive(Debug, Clone, Default)]
+pub struct Failsafes {
+    active: Vec<Kind>,
+    gcs_seen: bool,
+    encoder_since: Option<(f64, String)>,
+    stall_since: Option<f64>,
+    low_since: Option<f64>,
+    crit_since: Option<f64>,
+    batt_ok_since: Option<f64>,
+    operator_seen_armed: bool,
+}
+
+impl Failsafes {
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    pub fn is_active(&self, k: Kind) -> bool {
+        self.active.contains(&k)
+    }
+
+    pub fn any_active(&self) -> bool {
+        !self.active.is_empty()
+    }
+
+    pub fn active(&self) -> &[Kind] {
+        &self.active
+    }
+
+    fn set(&mut self, k: Kind, on: bool, action: Action, detail: String, out: &mut Vec<Event>) {
+        let was = self.is_active(k);
+        if on && !was {
+            self.active.push(k);
+            out.push(Event::Triggered {
+                kind: k,
+                action,
+                detail,
+            });
+        } else if !on && was {
+            self.active.retain(|x| *x != k);
+            out.push(Event::Cleared { kind: k });
+        }
+    }
+
+    /// Forget per-drive state (on arming).
+    pub fn on_arm(&mut self) {
+        self.operator_seen_armed = false;
+        self.stall_since = None;
+        self.active.retain(|k| {
+            matches!(
+                k,
+                Kind::Encoder | Kind::BatteryLow | Kind::BatteryCritical | Kind::Gcs
+            )
+        });
+    }
+
+    /// One tick. Returns what changed.
+    pub fn update(&mut self, cfg: &Config, i: &Inputs) -> Vec<Event> {
+        let mut ev = Vec::new();
+        self.gcs(cfg, i, &mut ev);
+        self.encoders(cfg, i, &mut ev);
+        self.stall(cfg, i, &mut ev);
+        self.battery(cfg, i, &mut ev);
+        self.operator(cfg, i, &mut ev);
+        ev
+    }
+
+    fn gcs(&mut self, cfg: &Config, i: &Inputs, ev: &mut Vec<Event>) {
+        if i.last_gcs_heartbeat_s.is_some() {
+            // The failsafe arms itself only once a GCS has been heard.
+            self.gcs_seen = true;
+        }
+        let lost = cfg.gcs_enable != 0
+            && self.gcs_seen
+            && i.last_gcs_heartbeat_s
+                .is_some_and(|t| i.now_s - t > cfg.gcs_timeout_s);
+        let action = if cfg.gcs_enable == 2 && i.mode == Mode::Auto {
+            Action::None
+        } else {
+            cfg.action
+        };
+        let detail = format!("no heartbeat for {:.0} s", cfg.gcs_timeout_s);
+        self.set(Kind::Gcs, lost, action, detail, ev);
+    }
+
+    fn encoders(&mut self, cfg: &Config, i: &Inputs, ev: &mut Vec<Event>) {
+        if !cfg.encoder_enable {
+            self.encoder_since = None;
+            self.set(Kind::Encoder, false, Action::Hold, String::new(), ev);
+            return;
+        }
+        if !i.fresh_sample {
+            return;
+        }
+        let (l, r) = (i.left_mps, i.right_mps);
+        let fault = if !l.is_finite()
+            || !r.is_finite()
+            || l.abs() > cfg.encoder_max_speed_mps
+            || r.abs() > cfg.encoder_max_speed_mps
+        {
+            Some(format!(
+                "impossible wheel speed (left {l:.1} m/s, right {r:.1} m/s)"
+            ))
+        } else if l.abs() < STOPPED_MPS && r.abs() > MOVING_MPS {
+            Some("left wheel encoder not counting".to_string())
+        } else if r.abs() < STOPPED_MPS && l.abs() > MOVING_MPS {
+            Some("right wheel encoder not counting".to_string())
+        } else {
+            // Left/right difference the steering angle does not explain:
+            // V_R − V_L = ω d with ω = Vx tan δ / L (CCW positive, δ left positive).
+            let vx = 0.5 * (l + r);
+            let expected = vx * i.steer_rad.tan() * cfg.track_m / cfg.wheelbase_m.max(0.1);
+            let diff = r - l;
+            let tol = 0.3 + 0.3 * vx.abs();
+            if (diff - expected).abs() > tol && vx.abs() > MOVING_MPS {
+                Some(format!(
+                    "wheels disagree (left {l:.2} m/s, right {r:.2} m/s at {:.0}° steering)",
+                    i.steer_rad.to_degrees()
+                ))
+            } else {
+                None
+            }
+        };
+        match fault {
+            Some(d) => {
+                let since = match &self.encoder_since {
+                    Some((t, _)) => *t,
+                    None => i.now_s,
+                };
+                self.encoder_since = Some((since, d.clone()));
+                // An impossible speed counts at once; the others must persist.
+                let confirmed = d.starts_with("impossible") || i.now_s - since >= ENCODER_CONFIRM_S;
+                if confirmed {
+                    self.set(Kind::Encoder, true, Action::Hold, d, ev);
+                }
+            }
+            None => {
+                self.encoder_since = None;
+                // Recovery needs the vehicle at rest or both wheels agreeing again;
+                // it is latched while armed so a flickering fault cannot restart a drive.
+                if !i.armed {
+                    self.set(Kind::Encoder, false, Action::Hold, String::new(), ev);
+                }
+            }
+        }
+    }
+
+    fn stall(&mut self, cfg: &Config, i: &Inputs, ev: &mut Vec<Event>) {
+        let stalled_now = cfg.stall_enable
+            && i.armed
+            && i.duty_cmd.abs() > STALL_DUTY
+            && (0.5 * (i.left_mps + i.right_mps)).abs() < 0.05;
+        if stalled_now {
+            let since = *self.stall_since.get_or_insert(i.now_s);
+            if i.now_s - since >= cfg.stall_time_s {
+                let d = format!(
+                    "throttle {:.0} % but no motion for {:.1} s",
+                    i.duty_cmd.abs() * 100.0,
+                    cfg.stall_time_s
+                );
+                self.set(Kind::Stall, true, Action::Hold, d, ev);
+            }
+        } else {
+            self.stall_since = None;
+            // Cleared once the vehicle is no longer being driven into the obstacle.
+            if i.duty_cmd.abs() <= STALL_DUTY || !i.armed {
+                self.set(Kind::Stall, false, Action::Hold, String::new(), ev);
+            }
+        }
+    }
+
+    fn battery(&mut self, cfg: &Config, i: &Inputs, ev: &mut Vec<Event>) {
+        let Some(v) = i.bus_voltage_v else {
+            return;
+        };
+        let below = |limit: f64| limit > 0.0 && v < limit;
+        let track = |since: &mut Option<f64>, on: bool| -> bool {
+            if on {
+                let s = *since.get_or_insert(i.now_s);
+                i.now_s - s >= cfg.batt_time_s
+            } else {
+                *since = None;
+                false
+            }
+        };
+        let low = track(&mut self.low_since, below(cfg.batt_low_v));
+        let crit = track(&mut self.crit_since, below(cfg.batt_crit_v));
+        if low {
+            self.set(
+                Kind::BatteryLow,
+                true,
+                cfg.batt_low_action,
+                format!("{v:.1} V below {:.1} V", cfg.batt_low_v),
+                ev,
+            );
+        }
+        if crit {
+            self.set(
+                Kind::BatteryCritical,
+                true,
+                cfg.batt_crit_action,
+                format!("{v:.1} V below {:.1} V", cfg.batt_crit_v),
+                ev,
+            );
+        }
+        // Recovery with hysteresis: 0.5 V above the low threshold for the same time.
+        let ok = cfg.batt_low_v <= 0.0 || v > cfg.batt_low_v + 0.5;
+        if ok {
+            let s = *self.batt_ok_since.get_or_insert(i.now_s);
+            if i.now_s - s >= cfg.batt_time_s {
+                self.set(
+                    Kind::BatteryCritical,
+                    false,
+                    Action::None,
+                    String::new(),
+                    ev,
+                );
+                self.set(Kind::BatteryLow, false, Action::None, String::new(), ev);
+            }
+        } else {
+            self.batt_ok_since = None;
+        }
+    }
+
+    fn operator(&mut self, cfg: &Config, i: &Inputs, ev: &mut Vec<Event>) {
+        let manual = matches!(i.mode, Mode::Manual | Mode::Steering);
+        if !i.armed || !manual {
+            self.operator_seen_armed = false;
+            self.set(Kind::OperatorInput, false, Action::Hold, String::new(), ev);
+            return;
+        }
+        let fresh = i
+            .last_operator_s
+            .is_some_and(|t| i.now_s - t <= cfg.operator_timeout_s);
+        if fresh {
+            self.operator_seen_armed = true;
+        }
+        // Only input that was there and went away counts (without any, the
+        // manual modes leave the motor off anyway).
+        let lost = (self.operator_seen_armed || self.is_active(Kind::OperatorInput)) && !fresh;
+        let d = format!(
+            "no MANUAL_CONTROL / RC override for {:.1} s",
+            cfg.operator_timeout_s
+        );
+        self.set(Kind::OperatorInput, lost, Action::Hold, d, ev);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn cfg() -> Config {
+        Config {
+            gcs_enable: 1,
+            gcs_timeout_s: 5.0,
+            action: Action::Rtl,
+            encoder_enable: true,
+            encoder_max_speed_mps: 10.0,
+            stall_enable: true,
+            stall_time_s: 2.0,
+            batt_low_v: 40.0,
+            batt_crit_v: 36.0,
+            batt_low_action: Action::Rtl,
+            batt_crit_action: Action::Hold,
+            batt_time_s: 2.0,
+            operator_timeout_s: 1.5,
+            track_m: 0.7,
+            wheelbase_m: 1.0,
+        }
+    }
+
+    fn inputs(t: f64) -> Inputs {
+        Inputs {
+            now_s: t,
+            armed: true,
+            mode: Mode::Auto,
+            last_gcs_heartbeat_s: Some(0.0),
+            last_operator_s: None,
+            fresh_sample: true,
+            left_mps: 1.0,
+            right_mps: 1.0,
+            steer_rad: 0.0,
+            duty_cmd: 0.3,
+            bus_voltage_v: Some(48.0),
+        }
+    }
+
+    fn run(
+        f: &mut Failsafes,
+        c: &Config,
+        from: f64,
+        to: f64,
+        mut make: impl FnMut(f64) -> Inputs,
+    ) -> Vec<Event> {
+        let mut all = Vec::new();
+        let mut t = from;
+        while t <= to + 1e-9 {
+            all.extend(f.update(c, &make(t)));
+            t += 0.05;
+        }
+        all
+    }
+
+    #[test]
+    fn gcs_loss_triggers_after_timeout_only_once_a_gcs_was_seen() {
+        let c = cfg();
+        let mut f = Failsafes::new();
+        let ev = run(&mut f, &c, 0.0, 4.9, |t| Inputs {
+            last_gcs_heartbeat_s: None,
+            ..inputs(t)
+        });
+        assert!(ev.is_empty(), "never heard a GCS: {ev:?}");
+        let ev = run(&mut f, &c, 0.0, 4.95, inputs);
+        assert!(ev.is_empty());
+        let ev = run(&mut f, &c, 5.0, 5.2, inputs);
+        assert_eq!(ev.len(), 1);
+        assert!(matches!(
+            ev[0],
+            Event::Triggered {
+                kind: Kind::Gcs,
+                action: Action::Rtl,
+                ..
+            }
+        ));
+        let ev = f.update(
+            &c,
+            &Inputs {
+                last_gcs_heartbeat_s: Some(5.25),
+                ..inputs(5.25)
+            },
+        );
+        assert_eq!(ev, vec![Event::Cleared { kind: Kind::Gcs }]);
+        // Option 2 continues in AUTO.
+        let c2 = Config { gcs_enable: 2, ..c };
+        let mut f = Failsafes::new();
+        let ev = run(&mut f, &c2, 0.0, 6.0, inputs);
+        assert!(matches!(
+            ev[0],
+            Event::Triggered {
+                kind: Kind::Gcs,
+                action: Action::None,
+                ..
+            }
+        ));
+    }
+
+    #[test]
+    fn encoder_faults_are_named() {
+        let c = cfg();
+        let mut f = Failsafes::new();
+        let ev = run(&mut f, &c, 0.0, 0.4, |t| Inputs {
+            left_mps: 0.0,
+            ..inputs(t)
+        });
+        assert!(ev.is_empty(), "must persist 0.5 s first: {ev:?}");
+        let ev = run(&mut f, &c, 0.45, 0.6, |t| Inputs {
+            left_mps: 0.0,
+            ..inputs(t)
+        });
+        match &ev[..] {
+            [Event::Triggered {
+                kind: Kind::Encoder,
+                detail,
+                ..
+            }] => assert!(detail.contains("left"), "{detail}"),
+            other => panic!("{other:?}"),
+        }
+        let mut f = Failsafes::new();
+        let ev = f.update(
+            &c,
+            &Inputs {
+                right_mps: 250.0,
+                ..inputs(0.0)
+            },
+        );
+        assert!(
+            matches!(&ev[..], [Event::Triggered { kind: Kind::Encoder, detail, .. }] if detail.contains("impossible"))
+        );
+        // A turn explains a difference: at 20° left, 1 m/s, V_R − V_L = tan(20°)·0.7 ≈ 0.255 m/s.
+        let mut f = Failsafes::new();
+        let d = 20f64.to_radians();
+        let ev = run(&mut f, &c, 0.0, 2.0, |t| Inputs {
+            left_mps: 1.0 - 0.1274,
+            right_mps: 1.0 + 0.1274,
+            steer_rad: d,
+            ..inputs(t)
+        });
+        assert!(ev.is_empty(), "{ev:?}");
+        // The same difference steering right is a fault.
+        let ev = run(&mut f, &c, 0.0, 2.0, |t| Inputs {
+            left_mps: 1.0 - 0.3,
+            right_mps: 1.0 + 0.3,
+            steer_rad: -d,
+            ..inputs(t)
+        });
+        assert!(
+            matches!(&ev[..], [Event::Triggered { kind: Kind::Encoder, detail, .. }] if detail.contains("disagree")),
+            "{ev:?}"
+        );
+    }
+
+    #[test]
+    fn stall_needs_throttle_without_motion_for_the_time() {
+        let c = cfg();
+        let mut f = Failsafes::new();
+        let stalled = |t| Inputs {
+            left_mps: 0.0,
+            right_mps: 0.0,
+            duty_cmd: 0.5,
+            ..inputs(t)
+        };
+        assert!(run(&mut f, &c, 0.0, 1.9, stalled).is_empty());
+        let ev = run(&mut f, &c, 1.95, 2.1, stalled);
+        assert!(
+            matches!(
+                &ev[..],
+                [Event::Triggered {
+                    kind: Kind::Stall,
+                    action: Action::Hold,
+                    ..
+                }]
+            ),
+            "{ev:?}"
+        );
+        // Throttle released: cleared.
+        let ev = f.update(
+            &c,
+            &Inputs {
+                duty_cmd: 0.0,
+                left_mps: 0.0,
+                right_mps: 0.0,
+                ..inputs(2.2)
+            },
+        );
+        assert_eq!(ev, vec![Event::Cleared { kind: Kind::Stall }]);
+    }
+
+    #[test]
+    fn battery_has_two_thresholds_with_their_actions() {
+        let c = cfg();
+        let mut f = Failsafes::new();
+        let ev = run(&mut f, &c, 0.0, 2.1, |t| Inputs {
+            bus_voltage_v: Some(38.0),
+            ..inputs(t)
+        });
+        assert!(
+            matches!(
+                &ev[..],
+                [Event::Triggered {
+                    kind: Kind::BatteryLow,
+                    action: Action::Rtl,
+                    ..
+                }]
+            ),
+            "{ev:?}"
+        );
+        let ev = run(&mut f, &c, 2.15, 4.5, |t| Inputs {
+            bus_voltage_v: Some(35.0),
+            ..inputs(t)
+        });
+        assert!(
+            matches!(
+                &ev[..],
+                [Event::Triggered {
+                    kind: Kind::BatteryCritical,
+                    action: Action::Hold,
+                    ..
+                }]
+            ),
+            "{ev:?}"
+        );
+        // A short dip does not count.
+        let mut f = Failsafes::new();
+        assert!(run(&mut f, &c, 0.0, 1.0, |t| Inputs {
+            bus_voltage_v: Some(30.0),
+            ..inputs(t)
+        })
+        .is_empty());
+    }
+
+    #[test]
+    fn operator_input_loss_in_manual_modes() {
+        let c = cfg();
+        let mut f = Failsafes::new();
+        let manual = |t: f64, last: Option<f64>| Inputs {
+            mode: Mode::Manual,
+            last_operator_s: last,
+            last_gcs_heartbeat_s: Some(t),
+            ..inputs(t)
+        };
+        // Never any input: nothing (the motor is off anyway).
+        assert!(run(&mut f, &c, 0.0, 5.0, |t| manual(t, None)).is_empty());
+        assert!(run(&mut f, &c, 5.0, 6.0, |t| manual(t, Some(t))).is_empty());
+        let ev = run(&mut f, &c, 6.05, 7.6, |t| manual(t, Some(6.0)));
+        assert!(
+            matches!(
+                &ev[..],
+                [Event::Triggered {
+                    kind: Kind::OperatorInput,
+                    action: Action::Hold,
+                    ..
+                }]
+            ),
+            "{ev:?}"
+        );
+        // Not in AUTO.
+        let mut f = Failsafes::new();
+        assert!(run(&mut f, &c, 0.0, 5.0, |t| Inputs {
+            last_operator_s: Some(0.0),
+            last_gcs_heartbeat_s: Some(t),
+            ..inputs(t)
+        })
+        .is_empty());
+    }
+}
