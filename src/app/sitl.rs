@@ -112,6 +112,11 @@ impl World {
     }
 
     fn step(&mut self) {
+        // Live simulator settings (fault injection, battery).
+        let p = self.ap.params();
+        self.sim
+            .set_faults(crate::sim::SimFaults::from_bits(p.get(P::SIM_FAULT) as u32));
+        self.sim.set_bus_voltage(p.get(P::SIM_BATT_V));
         let sample = self.sim.step(&self.act, self.period_s);
         self.time_s += self.period_s;
         self.act = self.ap.step(self.time_s, Some(&sample));

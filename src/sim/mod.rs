@@ -8,5 +8,5 @@ pub mod rover;
 pub mod steering;
 
 pub use motor::{MotorMap, VelocityPlant};
-pub use rover::{Actuation, RoverSim, SensorSample, SimConfig, Truth};
+pub use rover::{Actuation, RoverSim, SensorSample, SimConfig, SimFaults, Truth};
 pub use steering::SteeringActuator;

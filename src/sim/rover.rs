@@ -110,6 +110,30 @@ pub struct Truth {
     pub steer_rad: f64,
 }
 
+/// Injected faults (SIM_FAULT bits), for testing the failsafes.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct SimFaults {
+    /// Bit 0: the left encoder stops counting.
+    pub left_encoder_stuck: bool,
+    /// Bit 1: the right encoder stops counting.
+    pub right_encoder_stuck: bool,
+    /// Bit 2: the right encoder jumps by a large count every sample.
+    pub encoder_glitch: bool,
+    /// Bit 3: the rover is blocked (an obstacle): the wheels do not turn.
+    pub blocked: bool,
+}
+
+impl SimFaults {
+    pub fn from_bits(bits: u32) -> Self {
+        SimFaults {
+            left_encoder_stuck: bits & 1 != 0,
+            right_encoder_stuck: bits & 2 != 0,
+            encoder_glitch: bits & 4 != 0,
+            blocked: bits & 8 != 0,
+        }
+    }
+}
+
 #[derive(Debug, Clone)]
 pub struct RoverSim {
     cfg: SimConfig,
@@ -122,6 +146,10 @@ pub struct RoverSim {
     right_m: f64,
     rng: SmallRng,
     noise: Option<Normal<f64>>,
+    faults: SimFaults,
+    /// Counts frozen when an encoder got stuck.
+    frozen: (Option<i32>, Option<i32>),
+    glitch_counts: i32,
 }
 
 impl RoverSim {
@@ -153,6 +181,9 @@ impl RoverSim {
             right_m: 0.0,
             rng: SmallRng::seed_from_u64(cfg.seed),
             noise,
+            faults: SimFaults::default(),
+            frozen: (None, None),
+            glitch_counts: 0,
         })
     }
 
@@ -189,12 +220,40 @@ impl RoverSim {
         (c.rem_euclid(4_294_967_296.0) as u64 as u32) as i32
     }
 
+    /// Inject (or clear) faults.
+    pub fn set_faults(&mut self, f: SimFaults) {
+        if f.left_encoder_stuck && self.frozen.0.is_none() {
+            self.frozen.0 = Some(self.counts(self.left_m));
+        }
+        if !f.left_encoder_stuck {
+            self.frozen.0 = None;
+        }
+        if f.right_encoder_stuck && self.frozen.1.is_none() {
+            self.frozen.1 = Some(self.counts(self.right_m));
+        }
+        if !f.right_encoder_stuck {
+            self.frozen.1 = None;
+        }
+        self.faults = f;
+    }
+
+    /// Change the bus voltage (a draining battery).
+    pub fn set_bus_voltage(&mut self, v: f64) {
+        if v.is_finite() && v > 0.0 {
+            self.cfg.bus_v = v;
+        }
+    }
+
     /// The current sensor readings.
     pub fn sample(&self) -> SensorSample {
         SensorSample {
             time_s: self.time_s,
-            left_counts: self.counts(self.left_m),
-            right_counts: self.counts(self.right_m),
+            left_counts: self.frozen.0.unwrap_or_else(|| self.counts(self.left_m)),
+            right_counts: self
+                .frozen
+                .1
+                .unwrap_or_else(|| self.counts(self.right_m))
+                .wrapping_add(self.glitch_counts),
             steer_angle_rad: self.steering.angle_rad(),
             bus_voltage_v: self.cfg.bus_v,
         }
@@ -219,6 +278,11 @@ impl RoverSim {
             if let Some(n) = self.noise {
                 v_f += n.sample(&mut self.rng);
             }
+            if self.faults.blocked {
+                // Against an obstacle the motor stalls: hold the plant at rest.
+                self.plant.settle_at(0.0);
+                v_f = 0.0;
+            }
             let delta = self.steering.step(act.steer_cmd, h);
             let vx = v_f * delta.cos();
             let omega = v_f * delta.sin() / self.cfg.wheelbase_m;
@@ -234,6 +298,9 @@ impl RoverSim {
             self.left_m += (vx - omega * self.cfg.track_m / 2.0) * h;
             self.right_m += (vx + omega * self.cfg.track_m / 2.0) * h;
             self.time_s += h;
+        }
+        if self.faults.encoder_glitch {
+            self.glitch_counts = self.glitch_counts.wrapping_add(100_000);
         }
         self.sample()
     }
