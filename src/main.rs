@@ -88,9 +88,9 @@ struct SitlArgs {
     /// Parameter file applied when the state is fresh.
     #[arg(long)]
     defaults: Option<PathBuf>,
-    /// Extra MAVLink links (tcpin:H:P, tcp:H:P, udpin:H:P, udpout:H:P, serial:DEV:BAUD).
+    /// Extra MAVLink links (tcpin:H:P, tcp:H:P, udpin:H:P, udpout:H:P, serial:DEV:BAUD); append `,trusted` to exempt a link from message signing.
     #[arg(long = "link")]
-    links: Vec<trikepilot::io::links::LinkSpec>,
+    links: Vec<trikepilot::io::links::LinkArg>,
     /// Start from the default parameters, discarding the persisted ones (and the stored mission).
     #[arg(long)]
     wipe: bool,
@@ -106,7 +106,7 @@ struct RunArgs {
     board: String,
     /// MAVLink links.
     #[arg(long = "link")]
-    links: Vec<trikepilot::io::links::LinkSpec>,
+    links: Vec<trikepilot::io::links::LinkArg>,
     #[arg(long)]
     state_dir: Option<PathBuf>,
 }

@@ -4,12 +4,14 @@
 
 use crate::gcs::frame::Frame;
 use crate::gcs::server::{Dest, Effect, GcsServer, LinkId, Outgoing};
+use crate::gcs::signing::{Signing, SigningKey};
 use crate::io::links::LinkEvent;
 use crate::io::persist::Persister;
 use crate::mission::{wpl, MissionItem};
 use crate::params::{file, ParamStore, P};
 use crate::vehicle::Autopilot;
 use std::collections::HashMap;
+use std::collections::HashSet;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
@@ -27,6 +29,25 @@ pub enum StateError {
 pub const PARAMS_FILE: &str = "params.parm";
 /// The stored mission, in QGC WPL 110 (full 1e-7° precision).
 pub const MISSION_FILE: &str = "mission.waypoints";
+/// The MAVLink signing key and last timestamp.
+pub const SIGNING_FILE: &str = "signing.key";
+/// How often the signing timestamp is saved while running (s of vehicle time).
+const SIGNING_SAVE_S: f64 = 30.0;
+
+/// Load the signing key, if one is installed.
+pub fn load_signing(dir: &Path) -> Result<Option<SigningKey>, StateError> {
+    let path = dir.join(SIGNING_FILE);
+    match std::fs::read_to_string(&path) {
+        Ok(t) => SigningKey::parse(&t)
+            .map(Some)
+            .map_err(|e| StateError::Config(format!("{}: {e}", path.display()))),
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(None),
+        Err(e) => Err(StateError::Config(format!(
+            "cannot read {}: {e}",
+            path.display()
+        ))),
+    }
+}
 
 /// Load the stored mission, if any. A file that does not parse is kept
 /// aside as `mission.waypoints.bad` (never overwritten silently) and the
@@ -173,6 +194,10 @@ pub struct Service {
     state_dir: PathBuf,
     unix_epoch_us: u64,
     started: Instant,
+    trusted: HashSet<LinkId>,
+    next_signing_save_s: f64,
+    /// Frames dropped by signing checks (logged in batches).
+    signing_drops_logged: u64,
 }
 
 impl Service {
@@ -191,22 +216,44 @@ impl Service {
             state_dir,
             unix_epoch_us,
             started: Instant::now(),
+            trusted: HashSet::new(),
+            next_signing_save_s: SIGNING_SAVE_S,
+            signing_drops_logged: 0,
         }
+    }
+
+    /// Install the persisted signing key (at start).
+    pub fn set_signing(&mut self, key: Option<SigningKey>) {
+        let now = self.gcs.signing_now(0.0);
+        self.gcs.signing = Signing::new(key.map(|mut k| {
+            // Never reuse a timestamp: continue from the later of the saved one and the clock.
+            k.timestamp = k.timestamp.max(now);
+            k
+        }));
     }
 
     /// A fresh GCS state machine after an autopilot reboot.
     pub fn reset_gcs(&mut self) {
         let elapsed = self.started.elapsed().as_micros() as u64;
+        let signing = std::mem::take(&mut self.gcs.signing);
         self.gcs = GcsServer::new(self.unix_epoch_us + elapsed);
+        self.gcs.signing = signing;
+        self.next_signing_save_s = SIGNING_SAVE_S;
     }
 
     pub fn take_event(&mut self, e: LinkEvent) {
         match e {
-            LinkEvent::Up { link, tx, .. } => {
+            LinkEvent::Up {
+                link, tx, trusted, ..
+            } => {
                 self.link_tx.insert(link, tx);
+                if trusted {
+                    self.trusted.insert(link);
+                }
             }
             LinkEvent::Down { link } => {
                 self.link_tx.remove(&link);
+                self.trusted.remove(&link);
             }
             LinkEvent::Frames { link, frames } => {
                 // Bound the backlog: under a flood, the oldest frames go first.
@@ -231,6 +278,15 @@ impl Service {
         let our_sysid = ap.params().get(P::SYSID_THISMAV) as u8;
         let inbox = std::mem::take(&mut self.inbox);
         for (link, frame) in &inbox {
+            if let Err(why) = self.gcs.signing.check(frame, self.trusted.contains(link)) {
+                tracing::debug!(
+                    "link {link}: dropped message {} from {}/{}: {why:?}",
+                    frame.msgid,
+                    frame.header.system_id,
+                    frame.header.component_id
+                );
+                continue;
+            }
             let msg = frame.decode();
             if self
                 .gcs
@@ -269,6 +325,37 @@ impl Service {
         if ap.take_mission_dirty() {
             self.save_mission(ap);
         }
+        let rejected = self.gcs.signing.rejected;
+        if rejected >= self.signing_drops_logged + 100
+            || (rejected > self.signing_drops_logged && self.signing_drops_logged == 0)
+        {
+            tracing::warn!(
+                "signing: {rejected} unsigned, badly signed or replayed message(s) dropped so far"
+            );
+            self.signing_drops_logged = rejected;
+        }
+        if self.gcs.signing.take_dirty()
+            || (self.gcs.signing.enabled() && now_s >= self.next_signing_save_s)
+        {
+            self.next_signing_save_s = now_s + SIGNING_SAVE_S;
+            self.save_signing();
+        }
+    }
+
+    fn save_signing(&self) {
+        let path = self.state_dir.join(SIGNING_FILE);
+        match self.gcs.signing.key() {
+            // A little ahead of the last timestamp used, so that after a crash
+            // the restarted vehicle never reuses one.
+            Some(k) => {
+                let ahead = SigningKey {
+                    timestamp: k.timestamp + (SIGNING_SAVE_S * 1e5) as u64,
+                    ..*k
+                };
+                self.persister.write(path, ahead.render().into_bytes());
+            }
+            None => self.persister.remove(path),
+        }
     }
 
     fn save_mission(&self, ap: &Autopilot) {
@@ -300,6 +387,9 @@ impl Service {
             file::render(ap.params().values()).into_bytes(),
         );
         self.save_mission(ap);
+        if self.gcs.signing.enabled() {
+            self.save_signing();
+        }
         self.persister.flush();
     }
 

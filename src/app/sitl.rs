@@ -5,7 +5,7 @@
 use super::service::{load_mission, load_state, Pacer, Service, StateError};
 use super::shutdown::Shutdown;
 use crate::gcs::server::Effect;
-use crate::io::links::{self, LinkEvent, LinkSpec};
+use crate::io::links::{self, LinkArg, LinkEvent, LinkSpec};
 use crate::navigation::geo::GeoPoint;
 use crate::params::{ParamStore, P};
 use crate::sim::{Actuation, RoverSim, SimConfig};
@@ -79,7 +79,7 @@ pub struct SitlOptions {
     pub home: Home,
     pub state_dir: PathBuf,
     pub defaults: Option<PathBuf>,
-    pub links: Vec<LinkSpec>,
+    pub links: Vec<LinkArg>,
     pub wipe: bool,
     /// A mission file loaded at start (replaces the stored mission).
     pub mission: Option<PathBuf>,
@@ -161,14 +161,14 @@ pub async fn run(opts: SitlOptions) -> Result<(), SitlError> {
     if opts.wipe {
         let _ = std::fs::remove_file(opts.state_dir.join(super::service::MISSION_FILE));
     }
-    let mut specs = vec![
-        LinkSpec::TcpIn(format!("127.0.0.1:{tcp_port}")),
-        LinkSpec::UdpOut(format!("127.0.0.1:{udp_port}")),
+    let mut specs: Vec<LinkArg> = vec![
+        LinkSpec::TcpIn(format!("127.0.0.1:{tcp_port}")).into(),
+        LinkSpec::UdpOut(format!("127.0.0.1:{udp_port}")).into(),
     ];
     specs.extend(opts.links.iter().cloned());
     let (ev_tx, mut ev_rx) = mpsc::channel::<LinkEvent>(1024);
     for s in &specs {
-        links::start(s, ev_tx.clone())
+        links::start_arg(s, ev_tx.clone())
             .await
             .map_err(|e| SitlError::Link {
                 spec: s.to_string(),
@@ -212,6 +212,14 @@ pub async fn run(opts: SitlOptions) -> Result<(), SitlError> {
     }
     let shutdown = Shutdown::listen();
     let mut svc = Service::new(opts.state_dir.clone());
+    let signing = super::service::load_signing(&opts.state_dir)?;
+    if signing.is_some() {
+        tracing::info!(
+            "MAVLink signing: on (key in {})",
+            opts.state_dir.join(super::service::SIGNING_FILE).display()
+        );
+    }
+    svc.set_signing(signing);
     let mut pacer = Pacer::new(opts.speedup);
     let mut sim_clock = 0.0; // simulated seconds since start (continuous across reboots)
     loop {

@@ -4,6 +4,7 @@ pub mod frame;
 pub mod guided;
 pub mod mission;
 pub mod server;
+pub mod signing;
 pub mod telemetry;
 
 /// The MAVLink dialect used everywhere (ardupilotmega includes common).

@@ -5,7 +5,7 @@
 //! encoded frames come out addressed to links. It also routes: a message
 //! for another system or component is forwarded, not acted on.
 
-use super::frame::{encode, Frame};
+use super::frame::Frame;
 use super::mav::*;
 use super::streams::{data_stream_group, Streams};
 use super::telemetry as tm;
@@ -56,6 +56,8 @@ pub struct GcsServer {
     pub last_gcs_heartbeat_s: Option<f64>,
     due: Vec<u32>,
     pub(super) mission: super::mission::MissionService,
+    /// MAVLink 2 signing: checks incoming frames (by the service) and signs ours.
+    pub signing: super::signing::Signing,
 }
 
 fn name_of(id: &mavlink::types::CharArray<16>) -> String {
@@ -101,6 +103,7 @@ impl GcsServer {
             last_gcs_heartbeat_s: None,
             due: Vec::with_capacity(16),
             mission: Default::default(),
+            signing: Default::default(),
         }
     }
 
@@ -124,7 +127,7 @@ impl GcsServer {
         let h = self.header(ap);
         out.push(Outgoing {
             dest,
-            bytes: encode(h, msg),
+            bytes: self.signing.encode(h, msg),
         });
     }
 
@@ -196,8 +199,15 @@ impl GcsServer {
         }
     }
 
+    /// The signing clock at vehicle time `now_s` (10 µs units since 2015).
+    pub fn signing_now(&self, now_s: f64) -> u64 {
+        super::signing::timestamp_from_unix_us(self.unix_epoch_us + (now_s.max(0.0) * 1e6) as u64)
+    }
+
     /// Periodic work: heartbeats, streams, status texts. Call once per tick.
     pub fn tick(&mut self, now_s: f64, ap: &mut Autopilot, out: &mut Vec<Outgoing>) {
+        let stamp = self.signing_now(now_s);
+        self.signing.tick(stamp);
         let texts: Vec<_> = ap.drain_texts().collect();
         for t in texts {
             tracing::info!(target: "statustext", severity = ?t.severity, "{}", t.text);
@@ -541,6 +551,20 @@ impl GcsServer {
                 self.mission_set_current(m.seq, ap, out);
             }
             MavMessage::MISSION_ACK(m) => self.mission_ack_in(header, m),
+            MavMessage::SETUP_SIGNING(m) => {
+                if ap.armed() {
+                    ap.say(Severity::Warning, "Signing setup refused: vehicle is armed");
+                } else {
+                    let now = self.signing_now(now_s);
+                    self.signing
+                        .set_key(Some(m.secret_key), m.initial_timestamp, now);
+                    if self.signing.enabled() {
+                        ap.say(Severity::Notice, "Signing enabled");
+                    } else {
+                        ap.say(Severity::Notice, "Signing disabled");
+                    }
+                }
+            }
             MavMessage::SET_POSITION_TARGET_GLOBAL_INT(t) => self.position_target_global(t, ap),
             MavMessage::SET_POSITION_TARGET_LOCAL_NED(t) => self.position_target_local(t, ap),
             _ => {}

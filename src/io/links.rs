@@ -88,6 +88,8 @@ pub enum LinkEvent {
         link: LinkId,
         tx: mpsc::Sender<Arc<Vec<u8>>>,
         name: String,
+        /// Exempt from message signing (a wired console), from `--link SPEC,trusted`.
+        trusted: bool,
     },
     Frames {
         link: LinkId,
@@ -105,6 +107,70 @@ static NEXT_LINK: AtomicUsize = AtomicUsize::new(0);
 
 fn next_link_id() -> LinkId {
     NEXT_LINK.fetch_add(1, Ordering::Relaxed)
+}
+
+/// A `--link` argument: a spec, optionally followed by `,trusted`.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct LinkArg {
+    pub spec: LinkSpec,
+    pub trusted: bool,
+}
+
+impl std::str::FromStr for LinkArg {
+    type Err = LinkSpecError;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        match s.strip_suffix(",trusted") {
+            Some(rest) => Ok(LinkArg {
+                spec: rest.parse()?,
+                trusted: true,
+            }),
+            None => Ok(LinkArg {
+                spec: s.parse()?,
+                trusted: false,
+            }),
+        }
+    }
+}
+
+impl std::fmt::Display for LinkArg {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "{}{}",
+            self.spec,
+            if self.trusted { ",trusted" } else { "" }
+        )
+    }
+}
+
+impl From<LinkSpec> for LinkArg {
+    fn from(spec: LinkSpec) -> Self {
+        LinkArg {
+            spec,
+            trusted: false,
+        }
+    }
+}
+
+/// Start a link from a `--link` argument: a trusted link's events are
+/// marked so on their way to the core.
+pub async fn start_arg(arg: &LinkArg, events: mpsc::Sender<LinkEvent>) -> std::io::Result<()> {
+    if !arg.trusted {
+        return start(&arg.spec, events).await;
+    }
+    let (tx, mut rx) = mpsc::channel::<LinkEvent>(256);
+    start(&arg.spec, tx).await?;
+    tokio::spawn(async move {
+        while let Some(mut e) = rx.recv().await {
+            if let LinkEvent::Up { trusted, .. } = &mut e {
+                *trusted = true;
+            }
+            if events.send(e).await.is_err() {
+                break;
+            }
+        }
+    });
+    Ok(())
 }
 
 /// Start a link; errors binding/opening are returned at once.
@@ -199,6 +265,7 @@ async fn serve_tcp(stream: TcpStream, name: String, events: mpsc::Sender<LinkEve
             link,
             tx,
             name: name.clone(),
+            trusted: false,
         })
         .await
         .is_err()
@@ -251,6 +318,7 @@ async fn serve_udp(
             link,
             tx,
             name: name.clone(),
+            trusted: false,
         })
         .await
         .is_err()
@@ -325,6 +393,7 @@ fn serve_serial(
                 link,
                 tx,
                 name: n2.clone(),
+                trusted: false,
             })
             .is_err()
         {
