@@ -1,5 +1,6 @@
 //! Wiring: headless scenarios, SITL and the rover run mode.
 
+pub mod board;
 pub mod plot;
 pub mod scenario;
 pub mod service;

@@ -7,7 +7,8 @@ use crate::gcs::server::Effect;
 use crate::io::links::{self, LinkEvent, LinkSpec};
 use crate::navigation::geo::GeoPoint;
 use crate::params::{ParamStore, P};
-use crate::sim::{Actuation, RoverSim, SimConfig};
+use crate::board::{BoardLink, LinkConfig, SimBoard, SimBoardConfig};
+use crate::sim::{RoverSim, SimConfig};
 use crate::vehicle::Autopilot;
 use std::path::PathBuf;
 use thiserror::Error;
@@ -82,11 +83,13 @@ pub struct SitlOptions {
     pub wipe: bool,
 }
 
-/// The simulated world plus the autopilot running on it.
+/// The simulated world plus the autopilot running on it. The autopilot
+/// talks to the simulated motor board through the board protocol, in
+/// memory: `BoardLink` ↔ bytes ↔ `SimBoard`, in lockstep every tick.
 struct World {
     ap: Autopilot,
-    sim: RoverSim,
-    act: Actuation,
+    board: SimBoard,
+    link: BoardLink,
     period_s: f64,
     /// Simulated time since the last (re)boot.
     time_s: f64,
@@ -98,20 +101,32 @@ impl World {
         let mut sim = RoverSim::new(SimConfig::from_params(&params))?;
         let yaw = home.heading_deg.to_radians();
         sim.set_pose(0.0, 0.0, yaw);
+        let board = SimBoard::new(sim, SimBoardConfig::from_params(&params));
+        let link = BoardLink::new(LinkConfig::for_loop_period(period_s));
         let ap = Autopilot::new(params, home.point, yaw);
         Ok(World {
             ap,
-            sim,
-            act: Actuation::default(),
+            board,
+            link,
             period_s,
             time_s: 0.0,
         })
     }
 
     fn step(&mut self) {
-        let sample = self.sim.step(&self.act, self.period_s);
+        // The command of the previous tick reaches the board, the board
+        // runs one period, its telemetry reaches the link.
+        if let Some(bytes) = self.link.poll_transmit(self.time_s) {
+            self.board.on_bytes(&bytes);
+        }
+        self.board.advance_to(self.time_s + self.period_s);
         self.time_s += self.period_s;
-        self.act = self.ap.step(self.time_s, Some(&sample));
+        self.link.on_bytes(self.time_s, &self.board.take_output());
+        self.ap
+            .board_status(super::board::board_status(&self.link, self.time_s));
+        let sample = self.link.take_sample();
+        let act = self.ap.step(self.time_s, sample.as_ref());
+        self.link.set_drive(act.duty, act.steer_cmd, self.ap.armed());
     }
 }
 

@@ -10,8 +10,12 @@
 pub mod cobs;
 pub mod crc;
 pub mod decoder;
+pub mod link;
 pub mod protocol;
+pub mod sim_board;
 
+pub use link::{BoardInfo, BoardLink, LinkConfig, LinkState, LinkStats, LostReason};
+pub use sim_board::{FaultInjection, SimBoard, SimBoardConfig, SimBoardStats};
 pub use decoder::{Decoded, DecoderStats, FrameDecoder, Frames, FromBoardDecoder, ToBoardDecoder};
 pub use protocol::{
     decode_body, encode, encode_into, encode_raw_into, i16_to_unit, msg_type, payload_len,

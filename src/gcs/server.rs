@@ -334,6 +334,8 @@ impl GcsServer {
                 .unwrap_or(u16::MAX),
             current_battery: -1,
             battery_remaining: -1,
+            errors_comm: snap.board.errors_comm,
+            drop_rate_comm: snap.board.drop_rate_comm,
             ..Default::default()
         })
     }

@@ -63,6 +63,28 @@ pub struct BoardHealth {
     /// Time of the last sensor sample (s).
     pub last_sample_s: Option<f64>,
     pub bus_voltage_v: Option<f64>,
+    /// Receive errors on the board link (SYS_STATUS errors_comm).
+    pub errors_comm: u16,
+    /// Recent share of board frames lost, in c% (SYS_STATUS drop_rate_comm).
+    pub drop_rate_comm: u16,
+}
+
+/// The motor-board link's view of the board, passed in every tick by the
+/// code that owns the link ([`Autopilot::board_status`]).
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct BoardStatus {
+    /// Connected, telemetry fresh, no fault.
+    pub healthy: bool,
+    /// Why not, for the operator (e.g. "lost: telemetry stale").
+    pub problem: Option<String>,
+    /// The board's identity once connected (e.g. "id 0x51540001, fw 1.0.0").
+    pub identity: Option<String>,
+    /// Encoder counts per revolution the board reports.
+    pub encoder_cpr: Option<u16>,
+    /// Receive errors (CRC, framing, malformed) since start.
+    pub errors_comm: u64,
+    /// Recent share of frames lost or corrupted (0 … 1).
+    pub drop_rate: f64,
 }
 
 /// A telemetry snapshot of everything the ground station shows.
@@ -101,6 +123,8 @@ pub struct Autopilot {
     /// DO_CHANGE_SPEED override for the autonomous modes (m/s).
     speed_override_mps: Option<f64>,
     board: BoardHealth,
+    /// The board link's last report; `None` until the first one.
+    board_link: Option<BoardStatus>,
     last_steer_rad: f64,
     time_s: f64,
     last_step_s: Option<f64>,
@@ -128,6 +152,7 @@ impl Autopilot {
             operator: None,
             speed_override_mps: None,
             board: BoardHealth::default(),
+            board_link: None,
             last_steer_rad: 0.0,
             time_s: 0.0,
             last_step_s: None,
@@ -211,10 +236,25 @@ impl Autopilot {
     /// Reasons arming would be refused now (empty: ready).
     pub fn prearm_failures(&self) -> Vec<String> {
         let mut out = Vec::new();
-        if !self.board_healthy() {
-            out.push("motor board not connected or unhealthy".to_string());
-        }
         let p = &self.params;
+        match &self.board_link {
+            Some(b) if !b.healthy => out.push(format!(
+                "motor board {}",
+                b.problem.as_deref().unwrap_or("unhealthy")
+            )),
+            _ if !self.board_healthy() => {
+                out.push("motor board not connected or unhealthy".to_string())
+            }
+            _ => {}
+        }
+        if let Some(cpr) = self.board_link.as_ref().and_then(|b| b.encoder_cpr) {
+            if (f64::from(cpr) - p.get(P::ENC_CPR)).abs() > 0.5 {
+                out.push(format!(
+                    "motor board counts {cpr} per revolution but ENC_CPR is {}",
+                    p.get(P::ENC_CPR)
+                ));
+            }
+        }
         if p.get(P::STR_MAX_DEG) > p.get(P::STR_STOP_DEG) {
             out.push("STR_MAX_DEG beyond the mechanical stop STR_STOP_DEG".to_string());
         }
@@ -234,10 +274,32 @@ impl Autopilot {
     }
 
     pub fn board_healthy(&self) -> bool {
+        let link_ok = self.board_link.as_ref().is_none_or(|b| b.healthy);
         match self.board.last_sample_s {
-            Some(t) => self.board.connected && self.time_s - t <= STALE_SAMPLE_S,
+            Some(t) => link_ok && self.board.connected && self.time_s - t <= STALE_SAMPLE_S,
             None => false,
         }
+    }
+
+    /// The board link's report for this tick. Reports the board lost
+    /// (STATUSTEXT, HOLD if armed) and back (STATUSTEXT) on transitions,
+    /// and keeps the link counters for SYS_STATUS.
+    pub fn board_status(&mut self, status: BoardStatus) {
+        let was_healthy = self.board_link.as_ref().is_some_and(|b| b.healthy);
+        if status.healthy && !was_healthy {
+            let id = status.identity.as_deref().unwrap_or("unknown board");
+            self.say(Severity::Info, format!("Motor board connected: {id}"));
+        } else if !status.healthy && was_healthy {
+            let why = status.problem.as_deref().unwrap_or("unhealthy");
+            self.say(Severity::Critical, format!("Motor board lost: {why}"));
+            self.board_lost();
+            if self.armed && self.mode != Mode::Hold {
+                let _ = self.set_mode(Mode::Hold);
+            }
+        }
+        self.board.errors_comm = status.errors_comm.min(u64::from(u16::MAX)) as u16;
+        self.board.drop_rate_comm = (status.drop_rate * 10_000.0).round().clamp(0.0, 10_000.0) as u16;
+        self.board_link = Some(status);
     }
 
     pub fn arm(&mut self, force: bool) -> Result<(), Refusal> {

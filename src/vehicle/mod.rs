@@ -5,6 +5,6 @@ pub mod autopilot;
 pub mod cascade;
 pub mod modes;
 
-pub use autopilot::{Autopilot, Refusal, Severity, Snapshot, StatusText};
+pub use autopilot::{Autopilot, BoardStatus, Refusal, Severity, Snapshot, StatusText};
 pub use cascade::{Cascade, CascadeConfig, CascadeOutput, Demand};
 pub use modes::Mode;
