@@ -2,12 +2,13 @@
 //! the wall clock (or faster), serving MAVLink the way ArduPilot's SITL
 //! does: a TCP server on 5760+10·N and UDP to 14550+10·N.
 
+use super::board::{control_tick, BoardPipe};
 use super::service::{load_state, Pacer, Service, StateError};
+use crate::board::{BoardLink, LinkConfig, SimBoard, SimBoardConfig};
 use crate::gcs::server::Effect;
 use crate::io::links::{self, LinkEvent, LinkSpec};
 use crate::navigation::geo::GeoPoint;
 use crate::params::{ParamStore, P};
-use crate::board::{BoardLink, LinkConfig, SimBoard, SimBoardConfig};
 use crate::sim::{RoverSim, SimConfig};
 use crate::vehicle::Autopilot;
 use std::path::PathBuf;
@@ -88,8 +89,7 @@ pub struct SitlOptions {
 /// memory: `BoardLink` ↔ bytes ↔ `SimBoard`, in lockstep every tick.
 struct World {
     ap: Autopilot,
-    board: SimBoard,
-    link: BoardLink,
+    board: BoardPipe,
     period_s: f64,
     /// Simulated time since the last (re)boot.
     time_s: f64,
@@ -101,13 +101,14 @@ impl World {
         let mut sim = RoverSim::new(SimConfig::from_params(&params))?;
         let yaw = home.heading_deg.to_radians();
         sim.set_pose(0.0, 0.0, yaw);
-        let board = SimBoard::new(sim, SimBoardConfig::from_params(&params));
-        let link = BoardLink::new(LinkConfig::for_loop_period(period_s));
+        let board = BoardPipe::new(
+            BoardLink::new(LinkConfig::for_loop_period(period_s)),
+            SimBoard::new(sim, SimBoardConfig::from_params(&params)),
+        );
         let ap = Autopilot::new(params, home.point, yaw);
         Ok(World {
             ap,
             board,
-            link,
             period_s,
             time_s: 0.0,
         })
@@ -116,17 +117,9 @@ impl World {
     fn step(&mut self) {
         // The command of the previous tick reaches the board, the board
         // runs one period, its telemetry reaches the link.
-        if let Some(bytes) = self.link.poll_transmit(self.time_s) {
-            self.board.on_bytes(&bytes);
-        }
-        self.board.advance_to(self.time_s + self.period_s);
+        self.board.exchange(self.time_s, self.period_s);
         self.time_s += self.period_s;
-        self.link.on_bytes(self.time_s, &self.board.take_output());
-        self.ap
-            .board_status(super::board::board_status(&self.link, self.time_s));
-        let sample = self.link.take_sample();
-        let act = self.ap.step(self.time_s, sample.as_ref());
-        self.link.set_drive(act.duty, act.steer_cmd, self.ap.armed());
+        control_tick(&mut self.ap, &mut self.board.link, self.time_s);
     }
 }
 

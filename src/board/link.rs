@@ -42,6 +42,9 @@ pub struct LinkConfig {
     /// Telemetry older than this is stale; `None`: the documented
     /// `max(3 / rate, 100 ms)` for the rate in force.
     pub stale_s: Option<f64>,
+    /// Interval between Pings while connected, for the round-trip time (s);
+    /// `None`: no Pings.
+    pub ping_interval_s: Option<f64>,
 }
 
 impl Default for LinkConfig {
@@ -55,6 +58,7 @@ impl Default for LinkConfig {
             drive_interval_s: None,
             arm_retry_s: 0.1,
             stale_s: None,
+            ping_interval_s: Some(1.0),
         }
     }
 }
@@ -212,10 +216,14 @@ pub struct LinkStats {
     /// `last_cmd_seq` (a round trip plus up to one telemetry period).
     pub latency_p50_s: Option<f64>,
     pub latency_max_s: Option<f64>,
+    /// Median and largest Ping → Pong round trip over the recent window (s).
+    pub rtt_p50_s: Option<f64>,
+    pub rtt_max_s: Option<f64>,
     /// Age of the latest Telemetry (s).
     pub telemetry_age_s: Option<f64>,
-    /// Share of frames lost or corrupted on reception over the last few
-    /// seconds (0 … 1).
+    /// Share of the board's frames that did not arrive intact (lost on the
+    /// line or rejected by the CRC, from the sequence gaps) over the last
+    /// few seconds (0 … 1).
     pub drop_rate: f64,
 }
 
@@ -265,7 +273,9 @@ pub struct BoardLink {
     last_arm_s: Option<f64>,
     last_clear_s: Option<f64>,
     last_echo_seq: Option<u16>,
+    last_ping_s: Option<f64>,
     latency: VecDeque<f64>,
+    rtt: VecDeque<f64>,
     buckets: VecDeque<DropBucket>,
     bucket_base: (u64, u64),
     stats: LinkStats,
@@ -303,7 +313,9 @@ impl BoardLink {
             last_arm_s: None,
             last_clear_s: None,
             last_echo_seq: None,
+            last_ping_s: None,
             latency: VecDeque::with_capacity(LATENCY_WINDOW),
+            rtt: VecDeque::with_capacity(LATENCY_WINDOW),
             buckets: VecDeque::with_capacity(DROP_BUCKETS + 1),
             bucket_base: (0, 0),
             stats: LinkStats::default(),
@@ -361,6 +373,11 @@ impl BoardLink {
         self.fresh.take()
     }
 
+    /// A sample is waiting for [`BoardLink::take_sample`].
+    pub fn has_sample(&self) -> bool {
+        self.fresh.is_some()
+    }
+
     /// The drive command of this tick. It is sent (at the next
     /// `poll_transmit`) with duty 0 and disarmed whenever the link is not
     /// healthy.
@@ -396,12 +413,8 @@ impl BoardLink {
     pub fn stats(&self, now_s: f64) -> LinkStats {
         let mut s = self.stats;
         s.decoder = *self.decoder.stats();
-        if !self.latency.is_empty() {
-            let mut v: Vec<f64> = self.latency.iter().copied().collect();
-            v.sort_by(|a, b| a.total_cmp(b));
-            s.latency_p50_s = v.get(v.len() / 2).copied();
-            s.latency_max_s = v.last().copied();
-        }
+        (s.latency_p50_s, s.latency_max_s) = median_max(&self.latency);
+        (s.rtt_p50_s, s.rtt_max_s) = median_max(&self.rtt);
         s.telemetry_age_s = match (&self.telem, self.last_telem_s) {
             (Some(_), Some(t)) => Some((now_s - t).max(0.0)),
             _ => None,
@@ -482,6 +495,12 @@ impl BoardLink {
                     }
                 }
                 self.maybe_drive(now_s, Some(&info), &mut out);
+                if let Some(every) = self.cfg.ping_interval_s {
+                    if self.last_ping_s.is_none_or(|t| now_s - t >= every - 1e-9) {
+                        self.last_ping_s = Some(now_s);
+                        self.send(now_s, &ToBoard::Ping, &mut out);
+                    }
+                }
             }
             LinkState::Lost { .. } => self.maybe_drive(now_s, None, &mut out),
         }
@@ -573,7 +592,13 @@ impl BoardLink {
                     self.start_handshake();
                 }
             }
-            FromBoard::Pong(_) => {}
+            FromBoard::Pong(p) => {
+                if let Some((seq, sent_s)) = self.sent[usize::from(p.ping_seq & 0xFF)] {
+                    if seq == p.ping_seq && now_s >= sent_s {
+                        push_window(&mut self.rtt, now_s - sent_s);
+                    }
+                }
+            }
         }
     }
 
@@ -604,6 +629,7 @@ impl BoardLink {
         self.last_arm_s = None;
         self.last_clear_s = None;
         self.last_drive_s = None;
+        self.last_ping_s = None;
         self.drive_dirty = true;
     }
 
@@ -641,10 +667,7 @@ impl BoardLink {
             self.last_echo_seq = Some(t.last_cmd_seq);
             if let Some((seq, sent_s)) = self.sent[usize::from(t.last_cmd_seq & 0xFF)] {
                 if seq == t.last_cmd_seq && now_s >= sent_s {
-                    if self.latency.len() == LATENCY_WINDOW {
-                        self.latency.pop_front();
-                    }
-                    self.latency.push_back(now_s - sent_s);
+                    push_window(&mut self.latency, now_s - sent_s);
                 }
             }
         }
@@ -665,11 +688,10 @@ impl BoardLink {
     }
 
     fn good_bad(&self) -> (u64, u64) {
+        // Sequence gaps count the frames lost on the line and those the CRC
+        // rejected (whose sequence number is missing too).
         let d = self.decoder.stats();
-        (
-            d.frames_ok,
-            d.seq_gaps + d.crc_errors + d.framing_errors + d.malformed,
-        )
+        (d.frames_ok, d.seq_gaps)
     }
 
     fn roll_drop_window(&mut self, now_s: f64) {
@@ -702,4 +724,17 @@ impl BoardLink {
             b as f64 / (g + b) as f64
         }
     }
+}
+
+fn push_window(w: &mut VecDeque<f64>, v: f64) {
+    if w.len() == LATENCY_WINDOW {
+        w.pop_front();
+    }
+    w.push_back(v);
+}
+
+fn median_max(w: &VecDeque<f64>) -> (Option<f64>, Option<f64>) {
+    let mut v: Vec<f64> = w.iter().copied().collect();
+    v.sort_by(|a, b| a.total_cmp(b));
+    (v.get(v.len() / 2).copied(), v.last().copied())
 }

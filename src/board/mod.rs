@@ -14,9 +14,8 @@ pub mod link;
 pub mod protocol;
 pub mod sim_board;
 
-pub use link::{BoardInfo, BoardLink, LinkConfig, LinkState, LinkStats, LostReason};
-pub use sim_board::{FaultInjection, SimBoard, SimBoardConfig, SimBoardStats};
 pub use decoder::{Decoded, DecoderStats, FrameDecoder, Frames, FromBoardDecoder, ToBoardDecoder};
+pub use link::{BoardInfo, BoardLink, LinkConfig, LinkState, LinkStats, LostReason};
 pub use protocol::{
     decode_body, encode, encode_into, encode_raw_into, i16_to_unit, msg_type, payload_len,
     unit_to_i16, Capabilities, DecodeError, Drive, EncodeError, FaultFlags, FirmwareVersion,
@@ -25,3 +24,4 @@ pub use protocol::{
     HEADER_LEN, HELLO_RETRY_MS, MAX_BODY_LEN, MAX_CMD_TIMEOUT_MS, MAX_ENCODED_LEN, MAX_PAYLOAD_LEN,
     MAX_WIRE_LEN, MIN_CMD_TIMEOUT_MS, PROTOCOL_VERSION,
 };
+pub use sim_board::{FaultInjection, SimBoard, SimBoardConfig, SimBoardStats};

@@ -201,6 +201,26 @@ impl SimBoard {
         self.faults
     }
 
+    /// Duty applied to the motor now (0 while disarmed).
+    pub fn duty_applied(&self) -> f64 {
+        self.duty_applied
+    }
+
+    /// Command timeout in force (s).
+    pub fn cmd_timeout_s(&self) -> f64 {
+        self.cmd_timeout_us as f64 / 1e6
+    }
+
+    /// Telemetry period in force (s).
+    pub fn telemetry_period_s(&self) -> f64 {
+        self.telem_period_us as f64 / 1e6
+    }
+
+    /// Board time of the last valid Drive (or of the accepted Hello) (s).
+    pub fn last_drive_s(&self) -> f64 {
+        self.last_drive_us as f64 / 1e6
+    }
+
     pub fn stats(&self) -> SimBoardStats {
         let mut s = self.stats;
         s.decoder = *self.decoder.stats();

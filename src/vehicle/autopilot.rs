@@ -312,15 +312,23 @@ impl Autopilot {
             let id = status.identity.as_deref().unwrap_or("unknown board");
             self.say(Severity::Info, format!("Motor board connected: {id}"));
         } else if !status.healthy && was_healthy {
+            // The board's watchdog has cut (or will cut) the motor; the link
+            // sends duty 0. The vehicle holds and disarms, so that it only
+            // moves again after the operator arms it with the board back.
             let why = status.problem.as_deref().unwrap_or("unhealthy");
-            self.say(Severity::Critical, format!("Motor board lost: {why}"));
+            self.say(
+                Severity::Critical,
+                format!("Motor board {why}; HOLD, disarmed"),
+            );
             self.board_lost();
-            if self.armed && self.mode != Mode::Hold {
+            if self.mode != Mode::Hold {
                 let _ = self.set_mode(Mode::Hold);
             }
+            let _ = self.disarm(true);
         }
         self.board.errors_comm = status.errors_comm.min(u64::from(u16::MAX)) as u16;
-        self.board.drop_rate_comm = (status.drop_rate * 10_000.0).round().clamp(0.0, 10_000.0) as u16;
+        self.board.drop_rate_comm =
+            (status.drop_rate * 10_000.0).round().clamp(0.0, 10_000.0) as u16;
         self.board_link = Some(status);
     }
 

@@ -1,0 +1,414 @@
+//! The motor-board driver (`BoardLink`) against the simulated board
+//! (`SimBoard`) over an in-memory byte pipe, in lockstep: handshake, Hello
+//! retries, stale telemetry, the board's command watchdog, cable pull and
+//! replug, board restart, version mismatch, line errors and latency; and
+//! the autopilot's reaction (HOLD, disarm, refusal to arm, recovery).
+
+use trikepilot::app::board::{control_tick, BoardPipe};
+use trikepilot::board::{
+    BoardLink, FaultInjection, LinkConfig, LinkState, LostReason, SimBoard, SimBoardConfig,
+    ToBoard, ToBoardDecoder,
+};
+use trikepilot::navigation::geo::GeoPoint;
+use trikepilot::params::ParamStore;
+use trikepilot::sim::{RoverSim, SimConfig};
+use trikepilot::vehicle::{Autopilot, Mode};
+
+const PERIOD: f64 = 0.05;
+
+fn sim_board(cfg: SimBoardConfig) -> SimBoard {
+    let params = ParamStore::new();
+    let sim = RoverSim::new(SimConfig::from_params(&params)).expect("simulator");
+    SimBoard::new(sim, cfg)
+}
+
+fn pipe_with(cfg: SimBoardConfig) -> BoardPipe {
+    BoardPipe::new(
+        BoardLink::new(LinkConfig::for_loop_period(PERIOD)),
+        sim_board(cfg),
+    )
+}
+
+/// The autopilot, its link and a simulated board, stepped in lockstep.
+struct Rig {
+    ap: Autopilot,
+    pipe: BoardPipe,
+    t: f64,
+    texts: Vec<String>,
+}
+
+impl Rig {
+    fn new(cfg: SimBoardConfig) -> Self {
+        Rig {
+            ap: Autopilot::new(ParamStore::new(), GeoPoint::new(22.3, 87.3, 40.0), 0.0),
+            pipe: pipe_with(cfg),
+            t: 0.0,
+            texts: Vec::new(),
+        }
+    }
+
+    fn tick(&mut self) {
+        self.pipe.exchange(self.t, PERIOD);
+        self.t += PERIOD;
+        control_tick(&mut self.ap, &mut self.pipe.link, self.t);
+        self.texts.extend(self.ap.drain_texts().map(|s| s.text));
+    }
+
+    /// Run for `secs`, refreshing the operator's sticks every tick.
+    fn drive(&mut self, secs: f64, throttle: f64) {
+        let n = (secs / PERIOD).round() as usize;
+        for _ in 0..n {
+            self.ap.operator_input(throttle, 0.0);
+            self.tick();
+        }
+    }
+
+    fn until(&mut self, max_s: f64, mut cond: impl FnMut(&Rig) -> bool) -> Option<f64> {
+        let start = self.t;
+        while self.t - start < max_s {
+            self.ap.operator_input(0.3, 0.0);
+            self.tick();
+            if cond(self) {
+                return Some(self.t - start);
+            }
+        }
+        None
+    }
+
+    fn said(&self, needle: &str) -> bool {
+        self.texts.iter().any(|t| t.contains(needle))
+    }
+}
+
+/// Decode what the link sends during `f`.
+fn sent_by_link(link: &mut BoardLink, times: impl Iterator<Item = f64>) -> Vec<(f64, ToBoard)> {
+    let mut dec = ToBoardDecoder::new();
+    let mut out = Vec::new();
+    for t in times {
+        if let Some(bytes) = link.poll_transmit(t) {
+            for item in dec.push(&bytes) {
+                let (_, msg) = item.expect("the link sends valid frames");
+                out.push((t, msg));
+            }
+        }
+    }
+    out
+}
+
+#[test]
+fn handshake_connects_and_becomes_healthy() {
+    let mut p = pipe_with(SimBoardConfig::default());
+    let mut t = 0.0;
+    let mut healthy_at = None;
+    for _ in 0..10 {
+        p.exchange(t, PERIOD);
+        t += PERIOD;
+        p.link.set_drive(0.0, 0.0, false);
+        if p.link.healthy() && healthy_at.is_none() {
+            healthy_at = Some(t);
+        }
+    }
+    // Hello → HelloAck in the first period; BOARD_RESET cleared in the second.
+    let at = healthy_at.expect("never healthy");
+    assert!(at <= 3.0 * PERIOD + 1e-9, "healthy only at {at} s");
+    let info = p.link.board_info().expect("connected");
+    assert_eq!(info.encoder_cpr, 2048);
+    assert_eq!(info.cmd_timeout_ms, 250);
+    assert_eq!(info.telemetry_rate_hz, 40);
+    assert!(p.board.configured());
+    assert!((p.board.cmd_timeout_s() - 0.25).abs() < 1e-9);
+    assert!(p.board.fault_flags().is_empty());
+    assert!(p.link.take_sample().is_some());
+    let s = p.link.stats(t);
+    assert_eq!(s.handshakes, 1);
+    assert_eq!(s.losses, 0);
+    assert_eq!(s.receive_errors(), 0);
+}
+
+#[test]
+fn hello_is_retried_every_200_ms_and_nothing_else_is_sent() {
+    let mut link = BoardLink::new(LinkConfig::default());
+    link.set_drive(0.5, 0.0, true);
+    let sent = sent_by_link(&mut link, (0..100).map(|i| f64::from(i) * 0.01));
+    let hellos: Vec<f64> = sent
+        .iter()
+        .filter(|(_, m)| matches!(m, ToBoard::Hello(_)))
+        .map(|(t, _)| *t)
+        .collect();
+    assert_eq!(
+        sent.len(),
+        hellos.len(),
+        "only Hello before a HelloAck: {sent:?}"
+    );
+    assert_eq!(hellos.len(), 5, "{hellos:?}");
+    for w in hellos.windows(2) {
+        assert!((w[1] - w[0] - 0.2).abs() < 1e-6, "{hellos:?}");
+    }
+    assert_eq!(*link.state(), LinkState::Connecting);
+    assert!(!link.healthy());
+    assert!(link.problem().is_some_and(|p| p.contains("not connected")));
+}
+
+#[test]
+fn stale_telemetry_is_a_fault_and_drive_goes_to_zero() {
+    let mut r = Rig::new(SimBoardConfig::default());
+    r.tick();
+    r.tick();
+    r.ap.arm(false).expect("arms with a healthy board");
+    r.drive(1.0, 0.5);
+    assert!(r.pipe.board.duty_applied() > 0.4);
+    let mut f = r.pipe.board.faults_injected();
+    f.stall_telemetry = true;
+    r.pipe.board.set_faults(f);
+    let lost_after = r
+        .until(1.0, |r| !r.pipe.link.healthy())
+        .expect("stale telemetry not detected");
+    // max(3 / 40 Hz, 100 ms) plus one tick of granularity.
+    assert!(lost_after <= 0.1 + 2.0 * PERIOD + 1e-9, "{lost_after}");
+    assert!(matches!(
+        r.pipe.link.state(),
+        LinkState::Lost {
+            reason: LostReason::TelemetryStale,
+            ..
+        }
+    ));
+    assert!(r.said("Motor board lost: telemetry stale"), "{:?}", r.texts);
+    assert_eq!(r.ap.mode(), Mode::Hold);
+    assert!(!r.ap.armed());
+    // The board still hears us: the link now commands duty 0, disarmed.
+    r.drive(0.2, 0.5);
+    assert_eq!(r.pipe.board.duty_applied(), 0.0);
+    assert!(!r.pipe.board.armed());
+    let sent = sent_by_link(
+        &mut r.pipe.link,
+        (0..20).map(|i| 10.0 + f64::from(i) * 0.01),
+    );
+    assert!(sent.iter().all(|(_, m)| match m {
+        ToBoard::Drive(d) => d.duty == 0.0 && !d.armed,
+        _ => true,
+    }));
+}
+
+#[test]
+fn cable_pull_cuts_the_motor_within_one_timeout_holds_and_recovers() {
+    let mut r = Rig::new(SimBoardConfig::default());
+    r.tick();
+    r.tick();
+    r.ap.arm(false).expect("arm");
+    r.drive(3.0, 0.5);
+    assert!(r.pipe.board.armed());
+    assert!(r.pipe.board.duty_applied() > 0.4);
+    let speed_before = r.pipe.board.sim().truth().speed_mps;
+    assert!(speed_before > 0.3, "{speed_before}");
+
+    // Pull the cable.
+    let pulled_at = r.t;
+    let timeout = r.pipe.board.cmd_timeout_s();
+    r.pipe.board.set_faults(FaultInjection {
+        disconnected: true,
+        ..FaultInjection::default()
+    });
+    let mut cut_at = None;
+    for _ in 0..40 {
+        r.drive(PERIOD, 0.5);
+        if cut_at.is_none() && r.pipe.board.duty_applied() == 0.0 {
+            // The board's own clock is the link's here (epoch 0).
+            cut_at = Some(r.pipe.board.time_s());
+        }
+    }
+    let cut_at = cut_at.expect("the board never cut the motor");
+    assert!(
+        cut_at - pulled_at <= timeout + 0.01,
+        "motor cut {:.3} s after the pull, timeout {timeout} s",
+        cut_at - pulled_at
+    );
+    assert!(!r.pipe.board.armed());
+    assert!(r.pipe.board.stats().watchdog_trips >= 1);
+    assert!(r.said("Motor board lost"), "{:?}", r.texts);
+    assert_eq!(r.ap.mode(), Mode::Hold);
+    assert!(!r.ap.armed());
+    let refusal =
+        r.ap.arm(false)
+            .expect_err("must refuse to arm without the board");
+    assert!(refusal.0.contains("motor board"), "{refusal}");
+    // The link went back to the handshake after a second of silence.
+    r.drive(1.0, 0.0);
+    assert_eq!(*r.pipe.link.state(), LinkState::Connecting);
+
+    // Plug it back in.
+    r.texts.clear();
+    r.pipe.board.set_faults(FaultInjection::default());
+    let back = r
+        .until(1.0, |r| r.pipe.link.healthy())
+        .expect("no recovery after replug");
+    assert!(back <= 0.5, "healthy {back} s after the replug");
+    r.tick();
+    assert!(r.said("Motor board connected"), "{:?}", r.texts);
+    // Recovery leaves the vehicle disarmed in HOLD until the operator acts.
+    assert_eq!(r.ap.mode(), Mode::Hold);
+    assert!(!r.ap.armed());
+    assert!(
+        r.pipe.board.fault_flags().is_empty(),
+        "WATCHDOG_TRIPPED cleared"
+    );
+    r.ap.set_mode(Mode::Manual).expect("manual");
+    r.ap.arm(false).expect("arms again with the board back");
+    r.drive(1.0, 0.5);
+    assert!(r.pipe.board.armed());
+    assert!(r.pipe.board.duty_applied() > 0.4);
+    let s = r.pipe.link.stats(r.t);
+    assert_eq!(s.losses, 1);
+    assert_eq!(s.handshakes, 2);
+}
+
+#[test]
+fn one_way_failure_is_caught_by_the_board_watchdog() {
+    // Telemetry keeps flowing but nothing reaches the board: the board trips
+    // its watchdog and reports it; the link treats that as a loss.
+    let mut r = Rig::new(SimBoardConfig::default());
+    r.tick();
+    r.tick();
+    r.ap.arm(false).expect("arm");
+    r.drive(1.0, 0.5);
+    let mut lost = false;
+    for _ in 0..20 {
+        // Throw away what the link sends; the board runs on.
+        let _ = r.pipe.link.poll_transmit(r.t);
+        r.pipe.exchange(r.t, PERIOD);
+        r.t += PERIOD;
+        control_tick(&mut r.ap, &mut r.pipe.link, r.t);
+        r.texts.extend(r.ap.drain_texts().map(|s| s.text));
+        if matches!(
+            r.pipe.link.state(),
+            LinkState::Connecting
+                | LinkState::Lost {
+                    reason: LostReason::WatchdogTripped,
+                    ..
+                }
+        ) {
+            lost = true;
+        }
+    }
+    assert!(lost, "state {:?}", r.pipe.link.state());
+    assert!(r.said("Motor board"), "{:?}", r.texts);
+    assert!(!r.ap.armed());
+    assert_eq!(r.pipe.board.duty_applied(), 0.0);
+    assert!(r.pipe.link.stats(r.t).losses >= 1);
+}
+
+#[test]
+fn board_restart_is_detected_and_encoder_counts_stay_continuous() {
+    let mut r = Rig::new(SimBoardConfig::default());
+    r.tick();
+    r.tick();
+    r.ap.arm(false).expect("arm");
+    r.drive(2.0, 0.5);
+    let before = r.ap.snapshot().left_distance_m;
+    assert!(before > 0.5, "{before}");
+    // The board browns out and comes back: counters and clock restart at 0.
+    let t = r.t;
+    r.pipe
+        .replace_board(sim_board(SimBoardConfig::default()), t);
+    r.until(1.0, |r| !r.pipe.link.healthy())
+        .expect("restart not noticed");
+    assert!(!r.ap.armed());
+    r.until(1.0, |r| r.pipe.link.healthy())
+        .expect("no re-handshake after the restart");
+    let after = r.ap.snapshot().left_distance_m;
+    // The odometry did not see the counters drop back to zero.
+    assert!(
+        (after - before).abs() < 0.2,
+        "distance jumped from {before} to {after}"
+    );
+    assert_eq!(r.pipe.link.stats(r.t).handshakes, 2);
+}
+
+#[test]
+fn version_mismatch_is_fatal_and_sends_no_drive() {
+    let mut p = pipe_with(SimBoardConfig {
+        protocol_version: 2,
+        ..SimBoardConfig::default()
+    });
+    let mut t = 0.0;
+    for _ in 0..60 {
+        p.link.set_drive(0.5, 0.0, true);
+        p.exchange(t, PERIOD);
+        t += PERIOD;
+    }
+    match p.link.state() {
+        LinkState::Incompatible { board_version, .. } => assert_eq!(*board_version, 2),
+        s => panic!("state {s:?}"),
+    }
+    assert!(p.link.problem().is_some_and(|s| s.contains("version")));
+    assert!(!p.board.configured());
+    // Only Hellos (one per second after the mismatch): the board Nacks
+    // nothing because it was sent nothing else.
+    assert_eq!(p.board.stats().nacks_sent, 0);
+    let sent = sent_by_link(&mut p.link, (0..300).map(|i| t + f64::from(i) * 0.01));
+    assert!(sent.iter().all(|(_, m)| matches!(m, ToBoard::Hello(_))));
+    assert!(sent.len() <= 3, "{}", sent.len());
+}
+
+#[test]
+fn line_errors_are_counted_and_tolerated() {
+    let mut r = Rig::new(SimBoardConfig {
+        faults: FaultInjection {
+            drop: 0.02,
+            corrupt: 0.002,
+            ..FaultInjection::default()
+        },
+        seed: 7,
+        ..SimBoardConfig::default()
+    });
+    r.until(2.0, |r| r.pipe.link.healthy()).expect("connects");
+    r.ap.arm(false).expect("arm");
+    r.drive(30.0, 0.4);
+    let s = r.pipe.link.stats(r.t);
+    assert!(s.decoder.crc_errors > 0, "{s:?}");
+    assert!(s.decoder.seq_gaps > s.decoder.crc_errors, "{s:?}");
+    assert!(s.receive_errors() >= s.decoder.crc_errors);
+    assert!(s.drop_rate > 0.02 && s.drop_rate < 0.2, "{}", s.drop_rate);
+    assert_eq!(s.losses, 0, "{s:?}");
+    assert!(r.ap.armed());
+    let snap = r.ap.snapshot();
+    assert!(snap.board.errors_comm > 0);
+    assert!(
+        snap.board.drop_rate_comm > 200,
+        "{}",
+        snap.board.drop_rate_comm
+    );
+}
+
+#[test]
+fn latency_and_round_trip_are_measured() {
+    let mut r = Rig::new(SimBoardConfig::default());
+    r.drive(5.0, 0.0);
+    let s = r.pipe.link.stats(r.t);
+    // In lockstep a command goes out at the start of a period and its echo
+    // comes back at the end of it.
+    let p50 = s.latency_p50_s.expect("command age");
+    assert!((p50 - PERIOD).abs() < 1e-6, "{p50}");
+    let rtt = s.rtt_p50_s.expect("round trip");
+    assert!((rtt - PERIOD).abs() < 1e-6, "{rtt}");
+    assert!(s.telemetry_age_s.is_some_and(|a| a < PERIOD));
+}
+
+#[test]
+fn lockstep_is_deterministic() {
+    let run = || {
+        let mut r = Rig::new(SimBoardConfig {
+            faults: FaultInjection {
+                drop: 0.05,
+                corrupt: 0.001,
+                ..FaultInjection::default()
+            },
+            ..SimBoardConfig::default()
+        });
+        r.until(2.0, |r| r.pipe.link.healthy()).expect("connects");
+        r.ap.arm(false).expect("arm");
+        r.drive(10.0, 0.5);
+        let s = r.ap.snapshot();
+        (s.north_m, s.east_m, s.speed_mps, r.pipe.link.stats(r.t))
+    };
+    assert_eq!(run(), run());
+}
