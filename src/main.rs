@@ -38,6 +38,8 @@ enum Command {
     Sitl(SitlArgs),
     /// The autopilot on the rover, driving the motor board.
     Run(RunArgs),
+    /// The simulated motor board on a pseudo-terminal, for `run --board`.
+    SimBoard(SimBoardArgs),
 }
 
 #[derive(Args)]
@@ -98,14 +100,52 @@ struct SitlArgs {
 
 #[derive(Args)]
 struct RunArgs {
-    /// Motor board serial port, PORT[:BAUD].
+    /// Motor board serial port, PORT[:BAUD] (default 115200 baud).
     #[arg(long)]
-    board: String,
+    board: trikepilot::io::board_port::PortSpec,
     /// MAVLink links.
     #[arg(long = "link")]
     links: Vec<trikepilot::io::links::LinkSpec>,
+    /// Where parameters and other state persist (default: ./trikepilot-state/run).
     #[arg(long)]
     state_dir: Option<PathBuf>,
+    /// Odometry origin and initial heading: LAT,LON,ALT,HEADING.
+    #[arg(long, allow_hyphen_values = true)]
+    home: Option<trikepilot::app::sitl::Home>,
+}
+
+#[derive(Args)]
+struct SimBoardArgs {
+    /// Serve on a pseudo-terminal (the only transport) and print its path.
+    #[arg(long)]
+    pty: bool,
+    /// Instance number: offsets the board id and the random seed.
+    #[arg(long, default_value_t = 0)]
+    instance: u16,
+    /// Parameter file for the simulator (SIM_* parameters).
+    #[arg(long)]
+    params: Option<PathBuf>,
+    /// Fraction of frames lost, each direction.
+    #[arg(long)]
+    drop: Option<f64>,
+    /// Probability that a byte is corrupted, each direction.
+    #[arg(long)]
+    corrupt: Option<f64>,
+    /// Stop sending telemetry this many seconds after start.
+    #[arg(long)]
+    stall_after: Option<f64>,
+    /// ... for this long (default: for good).
+    #[arg(long)]
+    stall_for: Option<f64>,
+    /// Pull the cable this many seconds after start.
+    #[arg(long)]
+    disconnect_after: Option<f64>,
+    /// ... for this long (default: for good).
+    #[arg(long)]
+    disconnect_for: Option<f64>,
+    /// Also reachable under this path (a symbolic link to the terminal).
+    #[arg(long)]
+    symlink: Option<PathBuf>,
 }
 
 #[derive(Subcommand)]
@@ -350,11 +390,41 @@ fn main() -> Result<()> {
             })?;
         }
         Command::Run(a) => {
-            let _ = (&a.links, &a.state_dir);
-            bail!(
-                "run --board {}: the motor-board driver is not built yet; use `trikepilot sitl`",
-                a.board
-            );
+            let opts = trikepilot::app::run::RunOptions {
+                board: a.board,
+                links: a.links,
+                state_dir: a
+                    .state_dir
+                    .unwrap_or_else(|| PathBuf::from("trikepilot-state").join("run")),
+                home: a.home.unwrap_or_default(),
+            };
+            let rt = tokio::runtime::Builder::new_multi_thread()
+                .worker_threads(2)
+                .enable_all()
+                .build()?;
+            rt.block_on(trikepilot::app::run::run(opts))?;
+        }
+        Command::SimBoard(a) => {
+            use trikepilot::app::board_sim::{self, BoardSimOptions, Window};
+            if !a.pty {
+                bail!("sim-board: only --pty is supported");
+            }
+            let p = load_params(a.params.as_ref())?;
+            let opts = BoardSimOptions {
+                instance: a.instance,
+                drop: a.drop,
+                corrupt: a.corrupt,
+                stall: Window {
+                    after_s: a.stall_after,
+                    for_s: a.stall_for,
+                },
+                disconnect: Window {
+                    after_s: a.disconnect_after,
+                    for_s: a.disconnect_for,
+                },
+                symlink: a.symlink,
+            };
+            board_sim::run(&opts, &p, &mut std::io::stdout())?;
         }
         Command::Sim(SimCommand::Mission(a)) => {
             let p = load_params(a.params.as_ref())?;

@@ -1,7 +1,9 @@
 //! Wiring: headless scenarios, SITL and the rover run mode.
 
 pub mod board;
+pub mod board_sim;
 pub mod plot;
 pub mod scenario;
+pub mod run;
 pub mod service;
 pub mod sitl;

@@ -105,6 +105,8 @@ pub struct SimBoardStats {
     pub bytes_corrupted: u64,
     pub watchdog_trips: u64,
     pub nacks_sent: u64,
+    /// Hellos accepted (sessions opened).
+    pub handshakes: u64,
 }
 
 /// The board side of the protocol around a [`RoverSim`].
@@ -339,6 +341,7 @@ impl SimBoard {
                     self.cmd_timeout_us = u64::from(timeout) * 1000;
                     self.telem_period_us = 1_000_000 / u64::from(rate);
                     self.configured = true;
+                    self.stats.handshakes += 1;
                     self.last_drive_us = self.now_us;
                     self.next_telem_us = self.now_us + self.telem_period_us;
                     self.send_hello_ack(timeout, rate);

@@ -2,4 +2,5 @@
 //! UDP, serial), crash-safe persistence off the control loop, and pacing.
 
 pub mod links;
+pub mod board_port;
 pub mod persist;

@@ -1,0 +1,250 @@
+//! The motor board's serial port at the edge: two threads (the port is
+//! blocking I/O) that feed the core through channels. The reader opens the
+//! port, passes every chunk of received bytes on with its arrival time, and
+//! when the port fails (cable pulled, adapter unplugged, the peer of a
+//! pseudo-terminal gone) reports it closed and keeps trying to reopen it.
+//! The writer writes what the core sends; bytes sent while the port is
+//! closed are lost, as on a pulled cable.
+
+use std::io::{Read, Write};
+use std::sync::mpsc as std_mpsc;
+use std::time::{Duration, Instant};
+use thiserror::Error;
+use tokio::sync::mpsc;
+
+/// Default baud rate of the motor board (protocol document, section 1).
+pub const DEFAULT_BAUD: u32 = 115_200;
+
+/// Interval between attempts to (re)open the port.
+const REOPEN_INTERVAL: Duration = Duration::from_millis(250);
+/// Read timeout: the longest a read blocks, so the reader notices a
+/// closed channel.
+const READ_TIMEOUT: Duration = Duration::from_millis(20);
+
+/// `PORT[:BAUD]` as given to `--board`.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct PortSpec {
+    pub path: String,
+    pub baud: u32,
+}
+
+#[derive(Debug, Error, PartialEq, Eq)]
+pub enum PortSpecError {
+    #[error("board port {0:?}: empty device path")]
+    Empty(String),
+    #[error("board port {0:?}: bad baud rate")]
+    Baud(String),
+}
+
+impl std::str::FromStr for PortSpec {
+    type Err = PortSpecError;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        let (path, baud) = match s.rsplit_once(':') {
+            Some((p, b)) if !b.is_empty() && b.bytes().all(|c| c.is_ascii_digit()) => {
+                let baud = b
+                    .parse::<u32>()
+                    .ok()
+                    .filter(|&v| v > 0)
+                    .ok_or_else(|| PortSpecError::Baud(s.into()))?;
+                (p, baud)
+            }
+            _ => (s, DEFAULT_BAUD),
+        };
+        if path.is_empty() {
+            return Err(PortSpecError::Empty(s.into()));
+        }
+        Ok(PortSpec {
+            path: path.into(),
+            baud,
+        })
+    }
+}
+
+impl std::fmt::Display for PortSpec {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{}:{}", self.path, self.baud)
+    }
+}
+
+/// What the port tells the core.
+#[derive(Debug)]
+pub enum PortEvent {
+    /// The port is open (again).
+    Opened,
+    /// Bytes received, with the time the read returned.
+    Bytes { at: Instant, bytes: Vec<u8> },
+    /// The port failed and was closed; reopening is under way.
+    Closed { why: String },
+}
+
+/// The core's handle on the port.
+pub struct BoardPort {
+    pub events: mpsc::Receiver<PortEvent>,
+    tx: mpsc::UnboundedSender<Vec<u8>>,
+}
+
+impl BoardPort {
+    /// Queue bytes for the port (complete frames).
+    pub fn send(&self, bytes: Vec<u8>) {
+        // The writer only stops when the process does.
+        let _ = self.tx.send(bytes);
+    }
+}
+
+/// Start the port threads. Opening failures are not errors: the reader
+/// keeps trying (the board may be plugged in later).
+pub fn spawn(spec: PortSpec) -> BoardPort {
+    let (ev_tx, ev_rx) = mpsc::channel::<PortEvent>(256);
+    let (out_tx, out_rx) = mpsc::unbounded_channel::<Vec<u8>>();
+    let (port_tx, port_rx) = std_mpsc::channel::<Option<Box<dyn serialport::SerialPort>>>();
+    std::thread::Builder::new()
+        .name("board-rx".into())
+        .spawn(move || reader(spec, ev_tx, port_tx))
+        .ok();
+    std::thread::Builder::new()
+        .name("board-tx".into())
+        .spawn(move || writer(out_rx, port_rx))
+        .ok();
+    BoardPort {
+        events: ev_rx,
+        tx: out_tx,
+    }
+}
+
+fn open(spec: &PortSpec) -> serialport::Result<Box<dyn serialport::SerialPort>> {
+    serialport::new(spec.path.as_str(), spec.baud)
+        .data_bits(serialport::DataBits::Eight)
+        .parity(serialport::Parity::None)
+        .stop_bits(serialport::StopBits::One)
+        .flow_control(serialport::FlowControl::None)
+        .timeout(READ_TIMEOUT)
+        .open()
+}
+
+fn reader(
+    spec: PortSpec,
+    events: mpsc::Sender<PortEvent>,
+    to_writer: std_mpsc::Sender<Option<Box<dyn serialport::SerialPort>>>,
+) {
+    let mut warned = false;
+    loop {
+        if events.is_closed() {
+            return;
+        }
+        let mut port = match open(&spec) {
+            Ok(p) => p,
+            Err(e) => {
+                if !warned {
+                    tracing::warn!("motor board port {spec}: {e}; retrying");
+                    warned = true;
+                }
+                std::thread::sleep(REOPEN_INTERVAL);
+                continue;
+            }
+        };
+        warned = false;
+        // Whatever the driver still holds is from before: drop it.
+        let _ = port.clear(serialport::ClearBuffer::All);
+        match port.try_clone() {
+            Ok(w) => {
+                if to_writer.send(Some(w)).is_err() {
+                    return;
+                }
+            }
+            Err(e) => {
+                tracing::warn!("motor board port {spec}: cannot share the port: {e}");
+                std::thread::sleep(REOPEN_INTERVAL);
+                continue;
+            }
+        }
+        tracing::info!("motor board port {spec} open");
+        if events.blocking_send(PortEvent::Opened).is_err() {
+            return;
+        }
+        let mut buf = [0u8; 512];
+        let why = loop {
+            match port.read(&mut buf) {
+                // A read that polls readable and returns nothing: hang-up.
+                Ok(0) => break "end of file (hang-up)".to_string(),
+                Ok(n) => {
+                    let ev = PortEvent::Bytes {
+                        at: Instant::now(),
+                        bytes: buf[..n].to_vec(),
+                    };
+                    if events.blocking_send(ev).is_err() {
+                        return;
+                    }
+                }
+                Err(e) if e.kind() == std::io::ErrorKind::TimedOut => {
+                    if events.is_closed() {
+                        return;
+                    }
+                }
+                Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
+                Err(e) => break e.to_string(),
+            }
+        };
+        drop(port);
+        // The writer lets go of its handle too, so the device can be
+        // reopened (the port is opened exclusively).
+        if to_writer.send(None).is_err() {
+            return;
+        }
+        tracing::warn!("motor board port {spec} closed: {why}");
+        if events.blocking_send(PortEvent::Closed { why }).is_err() {
+            return;
+        }
+        std::thread::sleep(REOPEN_INTERVAL);
+    }
+}
+
+fn writer(
+    mut out: mpsc::UnboundedReceiver<Vec<u8>>,
+    ports: std_mpsc::Receiver<Option<Box<dyn serialport::SerialPort>>>,
+) {
+    let mut port: Option<Box<dyn serialport::SerialPort>> = None;
+    while let Some(bytes) = out.blocking_recv() {
+        // The reader hands over every port it opens, and `None` when the
+        // port failed.
+        while let Ok(p) = ports.try_recv() {
+            port = p;
+        }
+        if let Some(p) = port.as_mut() {
+            if p.write_all(&bytes).and_then(|_| p.flush()).is_err() {
+                // The reader notices too and reopens.
+                port = None;
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn parses_port_specs() {
+        assert_eq!(
+            "/dev/ttyUSB0".parse(),
+            Ok(PortSpec {
+                path: "/dev/ttyUSB0".into(),
+                baud: 115_200
+            })
+        );
+        assert_eq!(
+            "/dev/ttyUSB0:57600".parse(),
+            Ok(PortSpec {
+                path: "/dev/ttyUSB0".into(),
+                baud: 57_600
+            })
+        );
+        assert_eq!(
+            "COM3".parse::<PortSpec>().map(|p| p.path),
+            Ok("COM3".to_string())
+        );
+        assert!("/dev/ttyUSB0:0".parse::<PortSpec>().is_err());
+        assert!("/dev/ttyUSB0:99999999999".parse::<PortSpec>().is_err());
+        assert!(":115200".parse::<PortSpec>().is_err());
+        assert!("".parse::<PortSpec>().is_err());
+    }
+}
