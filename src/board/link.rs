@@ -152,8 +152,9 @@ impl fmt::Display for LostReason {
             LostReason::TelemetryStale => f.write_str("telemetry stale"),
             LostReason::WatchdogTripped => f.write_str("board command watchdog tripped"),
             LostReason::BoardRestarted => f.write_str("board restarted"),
-            LostReason::PortClosed(why) if why.is_empty() => f.write_str("serial port closed"),
-            LostReason::PortClosed(why) => write!(f, "serial port closed ({why})"),
+            // The operating system's reason goes to the log, not to the
+            // operator's short status line.
+            LostReason::PortClosed(_) => f.write_str("serial port closed"),
         }
     }
 }

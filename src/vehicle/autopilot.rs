@@ -316,10 +316,7 @@ impl Autopilot {
             // sends duty 0. The vehicle holds and disarms, so that it only
             // moves again after the operator arms it with the board back.
             let why = status.problem.as_deref().unwrap_or("unhealthy");
-            self.say(
-                Severity::Critical,
-                format!("Motor board {why}; HOLD, disarmed"),
-            );
+            self.say(Severity::Critical, format!("Motor board {why}"));
             self.board_lost();
             if self.mode != Mode::Hold {
                 let _ = self.set_mode(Mode::Hold);
