@@ -61,7 +61,7 @@ class SimBoard:
         for line in self.proc.stdout:
             with self.lock:
                 self.lines.append(line.rstrip("\n"))
-                if not line.startswith("STATUS"):
+                if not line.startswith("STATUS") and not self.log.closed:
                     self.log.write(line.encode())
                     self.log.flush()
 
