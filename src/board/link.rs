@@ -426,12 +426,8 @@ impl BoardLink {
 
     /// Feed received bytes, at time `now_s`.
     pub fn on_bytes(&mut self, now_s: f64, bytes: &[u8]) {
-        let mut frames = Vec::new();
-        for item in self.decoder.push(bytes) {
-            if let Ok((_, msg)) = item {
-                frames.push(msg);
-            }
-        }
+        // Bad frames are only counted (by the decoder).
+        let frames: Vec<FromBoard> = self.decoder.push(bytes).flatten().map(|(_, m)| m).collect();
         for msg in frames {
             self.last_frame_s = Some(now_s);
             self.handle(now_s, msg);

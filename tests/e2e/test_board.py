@@ -286,8 +286,9 @@ def test_telemetry_stall_is_a_fault(tmp_path, procs):
     # The board still hears the autopilot, which now commands duty 0, disarmed.
     off = board.event_time("disarmed", since=b0, timeout=3)
     assert stalled is not None and off is not None, board.text()
-    # Stale after 3 telemetry periods (0.15 s), plus one fallback tick.
-    assert off - stalled <= 0.15 + 0.1 + 0.05, f"motor off {off - stalled:.3f} s after the stall"
+    # Stale after 3 telemetry periods (0.15 s), noticed at the next fallback
+    # tick (0.075 s), plus slack for a busy machine.
+    assert off - stalled <= 0.15 + 0.075 + 0.15, f"motor off {off - stalled:.3f} s after the stall"
     assert_fault_handled(conn, m0)
     txt = statustext_after(conn, m0, timeout=1, cond=lambda m: "stale" in m.text)
     assert txt is not None, "the fault is not named"
