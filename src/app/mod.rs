@@ -6,4 +6,5 @@ pub mod plot;
 pub mod scenario;
 pub mod run;
 pub mod service;
+pub mod shutdown;
 pub mod sitl;

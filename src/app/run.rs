@@ -7,7 +7,8 @@
 //! channels (`io::board_port`, `io::links`).
 
 use super::board::{board_status, control_tick, stats_line};
-use super::service::{load_state, Service, StateError};
+use super::service::{load_mission, load_state, Service, StateError};
+use super::shutdown::Shutdown;
 use super::sitl::Home;
 use crate::board::{BoardLink, LinkConfig, LinkState, MAX_CMD_TIMEOUT_MS};
 use crate::gcs::server::Effect;
@@ -104,6 +105,13 @@ pub async fn run(opts: RunOptions) -> Result<(), RunError> {
     let mut port = board_port::spawn(opts.board.clone());
     let yaw = opts.home.heading_deg.to_radians();
     let mut ap = Autopilot::new(params, opts.home.point, yaw);
+    if let Some(items) = load_mission(&opts.state_dir) {
+        tracing::info!(
+            "mission: {} items from the state dir",
+            items.len().saturating_sub(1)
+        );
+        ap.load_mission(items);
+    }
     let mut link = BoardLink::new(link_config(period));
     let mut svc = Service::new(opts.state_dir.clone());
     let t0 = Instant::now();
@@ -112,8 +120,8 @@ pub async fn run(opts: RunOptions) -> Result<(), RunError> {
     let mut last_tick = 0.0;
     let mut last_state = String::new();
     let mut next_stats = STATS_LOG_S;
-    let mut stop = std::pin::pin!(shutdown_signal());
-    loop {
+    let shutdown = Shutdown::listen();
+    while !shutdown.requested() {
         let wait_s = if link.has_sample() {
             0.5
         } else {
@@ -127,9 +135,14 @@ pub async fn run(opts: RunOptions) -> Result<(), RunError> {
                 Some(PortEvent::Closed { why }) => link.port_closed(secs(Instant::now()), why),
                 None => return Err(RunError::Config("the motor board port stopped".into())),
             },
-            Some(ev) = ev_rx.recv() => svc.take_event(ev),
+            Some(ev) = ev_rx.recv() => {
+                // Answer at once (a mission upload is one round trip per
+                // item); telemetry still goes out with the tick.
+                svc.take_event(ev);
+                svc.drain_events(&mut ev_rx);
+                svc.respond(secs(Instant::now()), &mut ap);
+            }
             _ = tokio::time::sleep_until(tokio::time::Instant::from_std(wake)) => {}
-            _ = &mut stop => break,
         }
         let now = secs(Instant::now());
         let since = now - last_tick;
@@ -148,6 +161,9 @@ pub async fn run(opts: RunOptions) -> Result<(), RunError> {
                         let (params, _) = load_state(&opts.state_dir, None, false, 1)?;
                         period = params.get(P::LOOP_PERIOD);
                         ap = Autopilot::new(params, opts.home.point, yaw);
+                        if let Some(items) = load_mission(&opts.state_dir) {
+                            ap.load_mission(items);
+                        }
                         // A fresh handshake applies the new loop period.
                         link = BoardLink::new(link_config(period));
                         link.port_opened(now);
@@ -194,29 +210,6 @@ pub async fn run(opts: RunOptions) -> Result<(), RunError> {
     tokio::time::sleep(Duration::from_millis(50)).await;
     drop(ev_tx);
     Ok(())
-}
-
-/// Ctrl-C, or SIGTERM where there is one.
-async fn shutdown_signal() {
-    #[cfg(unix)]
-    {
-        use tokio::signal::unix::{signal, SignalKind};
-        match signal(SignalKind::terminate()) {
-            Ok(mut term) => {
-                tokio::select! {
-                    _ = tokio::signal::ctrl_c() => {}
-                    _ = term.recv() => {}
-                }
-            }
-            Err(_) => {
-                let _ = tokio::signal::ctrl_c().await;
-            }
-        }
-    }
-    #[cfg(not(unix))]
-    {
-        let _ = tokio::signal::ctrl_c().await;
-    }
 }
 
 #[cfg(test)]

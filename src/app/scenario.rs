@@ -337,13 +337,18 @@ pub fn run_mission(
     use crate::navigation::geo::GeoPoint;
     use crate::vehicle::{Autopilot, Mode};
     if items.len() < 2 {
-        return Err(ScenarioError::Invalid("the mission has no items after home".into()));
+        return Err(ScenarioError::Invalid(
+            "the mission has no items after home".into(),
+        ));
     }
     let home = GeoPoint::new(items[0].lat_deg(), items[0].lon_deg(), items[0].z as f64);
     let period = params.get(P::LOOP_PERIOD);
     let mut sim = RoverSim::new(SimConfig::from_params(params))?;
     // Start facing the first waypoint, as a user would place the rover.
-    let first = items.iter().skip(1).find(|i| i.kind() == Some(Command::Waypoint) && (i.x != 0 || i.y != 0));
+    let first = items
+        .iter()
+        .skip(1)
+        .find(|i| i.kind() == Some(Command::Waypoint) && (i.x != 0 || i.y != 0));
     let yaw = first
         .map(|w| {
             let (n, e) = home.ne_to(&GeoPoint::new(w.lat_deg(), w.lon_deg(), 0.0));
@@ -360,7 +365,11 @@ pub fn run_mission(
         .iter()
         .enumerate()
         .skip(1)
-        .filter(|(_, i)| i.kind().is_some_and(|c| c.has_position() && c != Command::DoSetHome) && (i.x != 0 || i.y != 0))
+        .filter(|(_, i)| {
+            i.kind()
+                .is_some_and(|c| c.has_position() && c != Command::DoSetHome)
+                && (i.x != 0 || i.y != 0)
+        })
         .map(|(k, i)| (k, home.ne_to(&GeoPoint::new(i.lat_deg(), i.lon_deg(), 0.0))))
         .collect();
     let mut miss = vec![f64::INFINITY; wps.len()];
@@ -371,18 +380,27 @@ pub fn run_mission(
     let mut t = 0.0;
     let mut armed = false;
     let mut completed = false;
+    // Where the leg being driven starts: home, then each waypoint as it is
+    // reached (so that legs after a DO_JUMP are measured as driven).
+    let mut leg_start = (0.0, 0.0);
     while t < max_sim_s {
         let sample = sim.step(&act, period);
         t += period;
         act = ap.step(t, Some(&sample));
         if !armed {
             ap.arm(false).map_err(|r| ScenarioError::Invalid(r.0))?;
-            ap.set_mode(Mode::Auto).map_err(|r| ScenarioError::Invalid(r.0))?;
+            ap.set_mode(Mode::Auto)
+                .map_err(|r| ScenarioError::Invalid(r.0))?;
             armed = true;
         }
         for e in ap.drain_nav_events() {
             match e {
-                crate::vehicle::nav::NavEvent::Reached(n) => reached.push(n),
+                crate::vehicle::nav::NavEvent::Reached(n) => {
+                    reached.push(n);
+                    if let Some((_, w)) = wps.iter().find(|(k, _)| *k == n) {
+                        leg_start = *w;
+                    }
+                }
                 crate::vehicle::nav::NavEvent::Complete => completed = true,
                 _ => {}
             }
@@ -393,11 +411,11 @@ pub fn run_mission(
             let d = (tr.north_m - w.0).hypot(tr.east_m - w.1);
             miss[k] = miss[k].min(d);
         }
-        // Cross-track against the leg being driven (previous waypoint → current target).
+        // Cross-track against the leg being driven (last waypoint reached → current target).
         let cur = ap.mission_current();
         if let Some(pos) = wps.iter().position(|(k, _)| *k == cur) {
-            if pos > 0 {
-                let a = wps[pos - 1].1;
+            {
+                let a = leg_start;
                 let b = wps[pos].1;
                 let (dn, de) = (b.0 - a.0, b.1 - a.1);
                 let len = dn.hypot(de);
@@ -423,7 +441,11 @@ pub fn run_mission(
         sim_time_s: t,
         wall_time_s: wall,
         speedup: if wall > 0.0 { t / wall } else { f64::INFINITY },
-        rms_xtrack_m: if n_sq > 0 { (sq / n_sq as f64).sqrt() } else { 0.0 },
+        rms_xtrack_m: if n_sq > 0 {
+            (sq / n_sq as f64).sqrt()
+        } else {
+            0.0
+        },
         max_xtrack_m: max_x,
         max_wp_miss_m: miss.iter().cloned().fold(0.0, f64::max),
         wp_miss_m: miss,
