@@ -3,8 +3,8 @@
 pub mod board;
 pub mod board_sim;
 pub mod plot;
-pub mod scenario;
 pub mod run;
+pub mod scenario;
 pub mod service;
 pub mod shutdown;
 pub mod sitl;

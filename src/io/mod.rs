@@ -1,6 +1,7 @@
 //! The only asynchronous and operating-system code: MAVLink links (TCP,
-//! UDP, serial), crash-safe persistence off the control loop, and pacing.
+//! UDP, serial), the motor board's serial port, crash-safe persistence off
+//! the control loop, and pacing.
 
-pub mod links;
 pub mod board_port;
+pub mod links;
 pub mod persist;
