@@ -3,11 +3,13 @@ simulated board on a pseudo-terminal, `trikepilot run --board <pty>` drives
 it exactly as on the rover, and pymavlink plays the ground station.
 
 A cable pull (or a stall of the board's telemetry, or the board process
-dying) in the middle of a drive must stop the motor within one command
-timeout, make the vehicle report the fault, hold and refuse to arm, and the
-vehicle must recover once the board is back.
+dying) in the middle of a drive (MANUAL, or an AUTO mission) must stop the
+motor within one command timeout, make the vehicle report the fault, hold,
+disarm and refuse to arm, and the vehicle must recover once the board is
+back (it stays disarmed in HOLD until the operator arms again).
 """
 
+import math
 import re
 import signal
 import socket
@@ -19,7 +21,7 @@ from pathlib import Path
 import pytest
 
 from conftest import (
-    BIN, HOLD, MANUAL, armed, command_long, connect, heartbeat_where, mark, mavlink,
+    AUTO, BIN, HOLD, MANUAL, armed, command_long, connect, heartbeat_where, mark, mavlink,
     port_accepts, pump, recv, set_mode_cmd, statustext_after, wait_heartbeat,
 )
 
@@ -123,11 +125,13 @@ class SimBoard:
 class Rover:
     """One `trikepilot run --board … --link tcpin:…` process."""
 
-    def __init__(self, board_path, state_dir, log_path):
+    def __init__(self, board_path, state_dir, log_path, home=None):
         self.port = free_tcp_port()
         self.log_path = Path(log_path)
         self.args = [str(BIN), "run", "--board", str(board_path),
                      "--link", f"tcpin:127.0.0.1:{self.port}", "--state-dir", str(state_dir)]
+        if home is not None:
+            self.args.append("--home=" + ",".join(str(x) for x in home))
         with open(self.log_path, "ab") as log:
             log.write(("\n===== start: " + " ".join(self.args) + "\n").encode())
             log.flush()
@@ -334,3 +338,81 @@ def test_line_errors_are_counted_and_tolerated(tmp_path, procs):
     assert 0 < s.drop_rate_comm < 2000, s  # c%: some, not most
     hb = heartbeat_where(conn, lambda h: True, timeout=2)
     assert armed(hb)
+
+
+# --- a mission over the serial board ----------------------------------------
+
+HOME = (22.3190, 87.3091, 40.0, 0.0)
+
+
+def offset(north_m, east_m):
+    lat = HOME[0] + north_m / 111_320.0
+    lon = HOME[1] + east_m / (111_320.0 * math.cos(math.radians(HOME[0])))
+    return lat, lon
+
+
+def upload_mission(conn, points, timeout=10.0):
+    """Home plus NAV_WAYPOINTs at `points` (lat, lon); True once MISSION_ACK ACCEPTED."""
+    items = [(HOME[0], HOME[1])] + list(points)
+    m0 = mark(conn)
+    conn.mav.mission_count_send(conn.target_system, 1, len(items), mavlink.MAV_MISSION_TYPE_MISSION)
+    seen = m0
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        conn.recv_match(blocking=True, timeout=0.2)
+        new = conn.history[seen:]
+        seen = len(conn.history)
+        for m in new:
+            t = m.get_type()
+            if t in ("MISSION_REQUEST_INT", "MISSION_REQUEST") and m.seq < len(items):
+                lat, lon = items[m.seq]
+                conn.mav.mission_item_int_send(
+                    conn.target_system, 1, m.seq, mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT,
+                    mavlink.MAV_CMD_NAV_WAYPOINT, 0, 1, 0, 0, 0, 0,
+                    int(round(lat * 1e7)), int(round(lon * 1e7)), 0.0, mavlink.MAV_MISSION_TYPE_MISSION)
+            elif t == "MISSION_ACK" and m.mission_type == mavlink.MAV_MISSION_TYPE_MISSION:
+                return m.type == mavlink.MAV_MISSION_ACCEPTED
+    return False
+
+
+def test_mission_with_a_cable_pull_on_the_way(tmp_path, procs):
+    board = SimBoard(tmp_path / "board.log")
+    procs.append(board)
+    rover = Rover(board.path, tmp_path / "state", tmp_path / "run.log", home=HOME)
+    procs.append(rover)
+    conn = rover.connect()
+    assert upload_mission(conn, [offset(12, 0), offset(24, 8)]), "mission upload failed"
+    assert wait_board_healthy(conn) is not None
+    ack = arm(conn)
+    assert ack is not None and ack.result == mavlink.MAV_RESULT_ACCEPTED, ack
+    m0 = mark(conn)
+    assert set_mode_cmd(conn, AUTO).result == mavlink.MAV_RESULT_ACCEPTED
+    wp1 = recv(conn, "STATUSTEXT", 30, since=m0, cond=lambda m: m.text == "Reached waypoint #1")
+    assert wp1 is not None, "waypoint 1 not reached over the serial board"
+
+    # On the way to waypoint 2: pull the cable.
+    pump(conn, 1.5)
+    m1 = mark(conn)
+    b1 = board.mark()
+    assert board.statuses(max(0, b1 - 20))[-1]["duty"] > 0.05, "not driving when the cable is pulled"
+    board.command("disconnect")
+    pulled = board.event_time("disconnect", since=b1)
+    trip = board.wait_line(r"^EVENT t=([\d.]+) watchdog tripped", since=b1)
+    assert pulled is not None and trip is not None, board.text()
+    assert float(trip.group(1)) - pulled <= TIMEOUT_S + 0.02
+    assert_fault_handled(conn, m1)
+    done = [m for m in conn.history[m0:] if m.get_type() == "STATUSTEXT" and m.text == "Mission complete"]
+    assert not done, "mission completed while the board was away"
+
+    # Plug it back in, re-arm and carry on.
+    m2 = mark(conn)
+    board.command("connect")
+    txt = statustext_after(conn, m2, timeout=6, cond=lambda m: "Motor board connected" in m.text)
+    assert txt is not None
+    ack = arm(conn)
+    assert ack is not None and ack.result == mavlink.MAV_RESULT_ACCEPTED, ack
+    assert set_mode_cmd(conn, AUTO).result == mavlink.MAV_RESULT_ACCEPTED
+    done = recv(conn, "STATUSTEXT", 40, since=m2, cond=lambda m: m.text == "Mission complete")
+    assert done is not None, "mission not completed after the board came back"
+    reached = [m.text for m in conn.history[m2:] if m.get_type() == "STATUSTEXT" and m.text.startswith("Reached")]
+    assert reached == ["Reached waypoint #2"], reached
