@@ -303,9 +303,9 @@ impl Autopilot {
         }
     }
 
-    /// The board link's report for this tick. Reports the board lost
-    /// (STATUSTEXT, HOLD if armed) and back (STATUSTEXT) on transitions,
-    /// and keeps the link counters for SYS_STATUS.
+    /// The board link's report for this tick. On the transitions: the
+    /// board lost (STATUSTEXT, HOLD, disarm) and back (STATUSTEXT; the
+    /// vehicle stays disarmed). Keeps the link counters for SYS_STATUS.
     pub fn board_status(&mut self, status: BoardStatus) {
         let was_healthy = self.board_link.as_ref().is_some_and(|b| b.healthy);
         if status.healthy && !was_healthy {
