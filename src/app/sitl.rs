@@ -2,13 +2,15 @@
 //! the wall clock (or faster), serving MAVLink the way ArduPilot's SITL
 //! does: a TCP server on 5760+10·N and UDP to 14550+10·N.
 
+use super::board::{control_tick, BoardPipe};
 use super::service::{load_mission, load_state, Pacer, Service, StateError};
 use super::shutdown::Shutdown;
+use crate::board::{BoardLink, LinkConfig, SimBoard, SimBoardConfig};
 use crate::gcs::server::Effect;
 use crate::io::links::{self, LinkArg, LinkEvent, LinkSpec};
 use crate::navigation::geo::GeoPoint;
 use crate::params::{ParamStore, P};
-use crate::sim::{Actuation, RoverSim, SimConfig};
+use crate::sim::{RoverSim, SimConfig};
 use crate::vehicle::Autopilot;
 use std::path::PathBuf;
 use thiserror::Error;
@@ -85,11 +87,12 @@ pub struct SitlOptions {
     pub mission: Option<PathBuf>,
 }
 
-/// The simulated world plus the autopilot running on it.
+/// The simulated world plus the autopilot running on it. The autopilot
+/// talks to the simulated motor board through the board protocol, in
+/// memory: `BoardLink` ↔ bytes ↔ `SimBoard`, in lockstep every tick.
 struct World {
     ap: Autopilot,
-    sim: RoverSim,
-    act: Actuation,
+    board: BoardPipe,
     period_s: f64,
     /// Simulated time since the last (re)boot.
     time_s: f64,
@@ -101,11 +104,14 @@ impl World {
         let mut sim = RoverSim::new(SimConfig::from_params(&params))?;
         let yaw = home.heading_deg.to_radians();
         sim.set_pose(0.0, 0.0, yaw);
+        let board = BoardPipe::new(
+            BoardLink::new(LinkConfig::for_loop_period(period_s)),
+            SimBoard::new(sim, SimBoardConfig::from_params(&params)),
+        );
         let ap = Autopilot::new(params, home.point, yaw);
         Ok(World {
             ap,
-            sim,
-            act: Actuation::default(),
+            board,
             period_s,
             time_s: 0.0,
         })
@@ -114,12 +120,14 @@ impl World {
     fn step(&mut self) {
         // Live simulator settings (fault injection, battery).
         let p = self.ap.params();
-        self.sim
-            .set_faults(crate::sim::SimFaults::from_bits(p.get(P::SIM_FAULT) as u32));
-        self.sim.set_bus_voltage(p.get(P::SIM_BATT_V));
-        let sample = self.sim.step(&self.act, self.period_s);
+        let sim = self.board.board.sim_mut();
+        sim.set_faults(crate::sim::SimFaults::from_bits(p.get(P::SIM_FAULT) as u32));
+        sim.set_bus_voltage(p.get(P::SIM_BATT_V));
+        // The command of the previous tick reaches the board, the board
+        // runs one period, its telemetry reaches the link.
+        self.board.exchange(self.time_s, self.period_s);
         self.time_s += self.period_s;
-        self.act = self.ap.step(self.time_s, Some(&sample));
+        control_tick(&mut self.ap, &mut self.board.link, self.time_s);
     }
 }
 

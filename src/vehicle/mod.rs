@@ -7,6 +7,6 @@ pub mod failsafe;
 pub mod modes;
 pub mod nav;
 
-pub use autopilot::{Autopilot, Refusal, Severity, Snapshot, StatusText};
+pub use autopilot::{Autopilot, BoardStatus, Refusal, Severity, Snapshot, StatusText};
 pub use cascade::{Cascade, CascadeConfig, CascadeOutput, Demand};
 pub use modes::Mode;
