@@ -11,6 +11,7 @@ pub mod board;
 pub mod control;
 pub mod estimation;
 pub mod gcs;
+pub mod ident;
 pub mod io;
 pub mod navigation;
 pub mod params;
