@@ -13,6 +13,7 @@ pub mod estimation;
 pub mod gcs;
 pub mod ident;
 pub mod io;
+pub mod mission;
 pub mod navigation;
 pub mod params;
 pub mod sim;
