@@ -12,6 +12,11 @@
 //! * PRBS: `V₀ ± A`, a maximal-length 9-bit pseudo-random binary sequence
 //!   with a clock period of `prbs_clock_s`, its phase set by the seed.
 //!
+//! The sine and the PRBS can be centred `offset_v` above the operating
+//! point (`V₀ + offset + …`), so that a large excitation stays above the
+//! motor's dead zone (at the 11 V operating point the simulated motor stops
+//! below 7.67 V: a symmetric excitation there is linear only up to ±3.3 V).
+//!
 //! Speed measurement ([`SpeedSource`]):
 //! * `Truth` (default): the simulator's true speed at the sample instant plus
 //!   white Gaussian noise of `noise_mps` (seeded) — an ideal speed sensor.
@@ -62,7 +67,9 @@ impl std::str::FromStr for Excitation {
             "ramp" => Ok(Excitation::Ramp),
             "sine" => Ok(Excitation::Sine),
             "prbs" => Ok(Excitation::Prbs),
-            other => Err(format!("unknown excitation {other:?} (step, ramp, sine, prbs)")),
+            other => Err(format!(
+                "unknown excitation {other:?} (step, ramp, sine, prbs)"
+            )),
         }
     }
 }
@@ -91,6 +98,8 @@ pub struct ExperimentOptions {
     pub excitation: Excitation,
     /// Excitation amplitude (V).
     pub amplitude_v: f64,
+    /// Centre of the sine and PRBS excitations above the operating point (V).
+    pub offset_v: f64,
     /// Sine frequency (Hz).
     pub frequency_hz: f64,
     /// PRBS clock period (s).
@@ -116,6 +125,7 @@ impl Default for ExperimentOptions {
         ExperimentOptions {
             excitation: Excitation::Step,
             amplitude_v: 5.0,
+            offset_v: 0.0,
             frequency_hz: 0.125,
             prbs_clock_s: 0.3,
             ramp_s: None,
@@ -151,12 +161,16 @@ impl ExperimentOptions {
             if v.is_finite() && v > 0.0 {
                 Ok(())
             } else {
-                Err(IdentError::Invalid(format!("{name} must be positive and finite, got {v}")))
+                Err(IdentError::Invalid(format!(
+                    "{name} must be positive and finite, got {v}"
+                )))
             }
         };
         pos(self.duration_s, "duration")?;
-        if !(self.amplitude_v.is_finite()) {
-            return Err(IdentError::Invalid("amplitude must be finite".into()));
+        if !(self.amplitude_v.is_finite() && self.offset_v.is_finite()) {
+            return Err(IdentError::Invalid(
+                "amplitude and offset must be finite".into(),
+            ));
         }
         if !(self.start_s.is_finite() && self.start_s >= 0.0 && self.start_s < self.duration_s) {
             return Err(IdentError::Invalid(format!(
@@ -202,8 +216,10 @@ impl ExperimentOptions {
                     .unwrap_or(0.5 * (self.duration_s - self.start_s));
                 v0 + a * (te / ramp).clamp(0.0, 1.0)
             }
-            Excitation::Sine => v0 + a * (std::f64::consts::TAU * self.frequency_hz * te).sin(),
-            Excitation::Prbs => v0 + a * prbs_level,
+            Excitation::Sine => {
+                v0 + self.offset_v + a * (std::f64::consts::TAU * self.frequency_hz * te).sin()
+            }
+            Excitation::Prbs => v0 + self.offset_v + a * prbs_level,
         }
     }
 }
@@ -273,7 +289,13 @@ pub fn run_experiment(opts: &ExperimentOptions) -> Result<ExperimentLog, IdentEr
     let mut meta = BTreeMap::new();
     meta.insert("excitation".into(), opts.excitation.name().into());
     meta.insert("amplitude_v".into(), format!("{}", opts.amplitude_v));
-    meta.insert("operating_point_v".into(), format!("{}", opts.operating_point_v));
+    if opts.offset_v != 0.0 {
+        meta.insert("offset_v".into(), format!("{}", opts.offset_v));
+    }
+    meta.insert(
+        "operating_point_v".into(),
+        format!("{}", opts.operating_point_v),
+    );
     meta.insert("start_s".into(), format!("{}", opts.start_s));
     meta.insert("sample_s".into(), format!("{period}"));
     meta.insert("noise_mps".into(), format!("{}", opts.noise_mps));
@@ -344,7 +366,9 @@ mod tests {
         let b = run_experiment(&opts).unwrap();
         assert_eq!(a, b);
         let levels: Vec<f64> = a.rows[40..].iter().map(|r| r.voltage_v).collect();
-        assert!(levels.iter().all(|v| (v - 8.0).abs() < 1e-9 || (v - 14.0).abs() < 1e-9));
+        assert!(levels
+            .iter()
+            .all(|v| (v - 8.0).abs() < 1e-9 || (v - 14.0).abs() < 1e-9));
         assert!(levels.iter().any(|v| (v - 8.0).abs() < 1e-9));
         assert!(levels.iter().any(|v| (v - 14.0).abs() < 1e-9));
     }

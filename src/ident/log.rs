@@ -102,7 +102,8 @@ impl ExperimentLog {
             }
             out.push('\n');
         }
-        let with_truth = self.rows.iter().all(|r| r.true_speed_mps.is_some()) && !self.rows.is_empty();
+        let with_truth =
+            self.rows.iter().all(|r| r.true_speed_mps.is_some()) && !self.rows.is_empty();
         out.push_str("time_s,voltage_v,speed_mps");
         if with_truth {
             out.push_str(",true_speed_mps");
@@ -217,7 +218,9 @@ impl ExperimentLog {
             ));
         }
         if rows.is_empty() {
-            return Err(IdentError::Log("the log has a header but no samples".into()));
+            return Err(IdentError::Log(
+                "the log has a header but no samples".into(),
+            ));
         }
         Ok(ExperimentLog { meta, rows })
     }
@@ -303,9 +306,10 @@ mod tests {
 
     #[test]
     fn non_uniform_sampling_is_reported() {
-        let log =
-            ExperimentLog::parse("time_s,voltage_v,speed_mps\n0,1,1\n0.05,1,1\n0.2,1,1\n0.25,1,1\n")
-                .unwrap();
+        let log = ExperimentLog::parse(
+            "time_s,voltage_v,speed_mps\n0,1,1\n0.05,1,1\n0.2,1,1\n0.25,1,1\n",
+        )
+        .unwrap();
         assert!(log.sample_s().is_err());
     }
 }

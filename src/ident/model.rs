@@ -110,7 +110,10 @@ pub fn factor(p: &[f64]) -> (Vec<f64>, Vec<ComplexPair>) {
         if r.im.abs() <= 1e-9 * r.norm().max(1.0) {
             real.push(-r.re);
         } else if r.im > 0.0 {
-            pairs.push(ComplexPair { re: -r.re, im: r.im });
+            pairs.push(ComplexPair {
+                re: -r.re,
+                im: r.im,
+            });
         }
     }
     real.sort_by(f64::total_cmp);
@@ -165,7 +168,11 @@ impl ModelFile {
         let Some(ld) = lead_den else {
             return Err(IdentError::Model("the denominator is zero".into()));
         };
-        let ln = self.num.iter().position(|c| *c != 0.0).unwrap_or(self.num.len());
+        let ln = self
+            .num
+            .iter()
+            .position(|c| *c != 0.0)
+            .unwrap_or(self.num.len());
         let den_order = self.den.len() - 1 - ld;
         let num_order = (self.num.len() - ln).saturating_sub(1);
         if ln < self.num.len() && num_order > den_order {
@@ -186,7 +193,8 @@ impl ModelFile {
         };
         if let Some(g) = self.dc_gain {
             let actual = tf.dc_gain();
-            if g.is_finite() && actual.is_finite() && (g - actual).abs() > 1e-3 * g.abs().max(1e-9) {
+            if g.is_finite() && actual.is_finite() && (g - actual).abs() > 1e-3 * g.abs().max(1e-9)
+            {
                 return Err(IdentError::Model(format!(
                     "dc_gain {g} disagrees with num/den (which give {actual})"
                 )));
@@ -240,7 +248,12 @@ mod tests {
         assert!((m.dc_gain.unwrap() - 0.3).abs() < 1e-12);
         let back = ModelFile::from_json(&m.to_json()).unwrap();
         let t2 = back.to_transfer_function().unwrap();
-        for (a, b) in t2.num.iter().chain(&t2.den).zip(tf.num.iter().chain(&tf.den)) {
+        for (a, b) in t2
+            .num
+            .iter()
+            .chain(&t2.den)
+            .zip(tf.num.iter().chain(&tf.den))
+        {
             assert!((a - b).abs() < 1e-12);
         }
         assert_eq!(t2.delay_s, tf.delay_s);

@@ -134,9 +134,19 @@ impl IdentReport {
             "model        {} pole(s), {} zero(s), delay {:.4} s (SRIVC, {} iterations at the chosen delay)\n",
             self.na, self.nb, self.delay_s, self.iterations
         ));
-        s.push_str(&format!("  num        {:?}\n  den        {:?}\n", self.num, self.den));
-        s.push_str(&format!("  DC gain    {:.5} (m/s)/V   K = {:.5}\n", self.dc_gain, self.gain_k));
-        s.push_str(&format!("  zeros      {:?}\n  poles      {:?}\n", round4(&self.zeros), round4(&self.poles)));
+        s.push_str(&format!(
+            "  num        {:?}\n  den        {:?}\n",
+            self.num, self.den
+        ));
+        s.push_str(&format!(
+            "  DC gain    {:.5} (m/s)/V   K = {:.5}\n",
+            self.dc_gain, self.gain_k
+        ));
+        s.push_str(&format!(
+            "  zeros      {:?}\n  poles      {:?}\n",
+            round4(&self.zeros),
+            round4(&self.poles)
+        ));
         for c in &self.complex_zeros {
             s.push_str(&format!("  zero pair  (s+{:.4})² + {:.4}²\n", c.re, c.im));
         }
@@ -206,10 +216,16 @@ pub fn deviations(log: &ExperimentLog) -> Result<Deviations, IdentError> {
 
 /// Response samples `y[0..N)` of a strictly proper `tf` (delay included)
 /// from rest to the zero-order-held input `u` (u before the record is 0).
-pub fn simulate_zoh(tf: &TransferFunction, u: &[f64], sample_s: f64) -> Result<Vec<f64>, IdentError> {
+pub fn simulate_zoh(
+    tf: &TransferFunction,
+    u: &[f64],
+    sample_s: f64,
+) -> Result<Vec<f64>, IdentError> {
     let ss = tf.to_state_space()?;
     if ss.d != 0.0 {
-        return Err(IdentError::Failed("internal: filter must be strictly proper".into()));
+        return Err(IdentError::Failed(
+            "internal: filter must be strictly proper".into(),
+        ));
     }
     let dm = tf.discretize_zoh(sample_s)?;
     let n = dm.phi.nrows();
@@ -272,7 +288,11 @@ fn foh_filter(a: &[f64], y: &[f64], sample_s: f64) -> Vec<Vec<f64>> {
         }
         let top = y[k] - (0..n).map(|j| a[n - 1 - j] * x[j]).sum::<f64>();
         out[n].push(top);
-        let dy = if k + 1 < y.len() { y[k + 1] - y[k] } else { 0.0 };
+        let dy = if k + 1 < y.len() {
+            y[k + 1] - y[k]
+        } else {
+            0.0
+        };
         for i in 0..n {
             let mut acc = g0[i] * y[k] + g1[i] * dy;
             for j in 0..n {
@@ -359,7 +379,11 @@ fn srivc_at(
         let mut uf = Vec::with_capacity(m + 1);
         for i in (0..=m).rev() {
             uf.push(simulate_zoh(
-                &TransferFunction { num: s_power(i), den: den.clone(), delay_s: tau },
+                &TransferFunction {
+                    num: s_power(i),
+                    den: den.clone(),
+                    delay_s: tau,
+                },
                 u,
                 sample_s,
             )?);
@@ -372,7 +396,11 @@ fn srivc_at(
                 let mut v = Vec::with_capacity(n);
                 for i in (0..n).rev() {
                     v.push(simulate_zoh(
-                        &TransferFunction { num: poly_mul(&s_power(i), b), den: den2.clone(), delay_s: tau },
+                        &TransferFunction {
+                            num: poly_mul(&s_power(i), b),
+                            den: den2.clone(),
+                            delay_s: tau,
+                        },
                         u,
                         sample_s,
                     )?);
@@ -410,11 +438,10 @@ fn srivc_at(
         }
         let theta = match mm.clone().lu().solve(&vv) {
             Some(t) if t.iter().all(|v| v.is_finite()) => t,
-            _ => {
-                return Err(IdentError::Failed(
-                    "the instrumental-variable equations are singular (is the input exciting enough?)".into(),
-                ))
-            }
+            _ => return Err(IdentError::Failed(
+                "the instrumental-variable equations are singular (is the input exciting enough?)"
+                    .into(),
+            )),
         };
         let a_new: Vec<f64> = theta.iter().take(n).copied().collect();
         let b_new: Vec<f64> = theta.iter().skip(n).copied().collect();
@@ -433,14 +460,29 @@ fn srivc_at(
     let Some((a, b)) = best else {
         return Err(IdentError::Failed("no iterate".into()));
     };
-    let stable = super::model::poly_roots(&monic(&a)).iter().all(|r| r.re < 0.0);
+    let stable = super::model::poly_roots(&monic(&a))
+        .iter()
+        .all(|r| r.re < 0.0);
     let sse = if stable {
-        let yhat = simulate_zoh(&TransferFunction { num: b.clone(), den: monic(&a), delay_s: tau }, u, sample_s)?;
+        let yhat = simulate_zoh(
+            &TransferFunction {
+                num: b.clone(),
+                den: monic(&a),
+                delay_s: tau,
+            },
+            u,
+            sample_s,
+        )?;
         y.iter().zip(&yhat).map(|(a, b)| (a - b) * (a - b)).sum()
     } else {
         f64::INFINITY
     };
-    Ok(Fit { a, b, sse, iterations })
+    Ok(Fit {
+        a,
+        b,
+        sse,
+        iterations,
+    })
 }
 
 /// NRMSE fit `100·(1 − ‖y−ŷ‖/‖y−ȳ‖)` (%).
@@ -449,8 +491,17 @@ pub fn fit_percent(y: &[f64], yhat: &[f64]) -> f64 {
         return f64::NAN;
     }
     let mean = y.iter().sum::<f64>() / y.len() as f64;
-    let num: f64 = y.iter().zip(yhat).map(|(a, b)| (a - b) * (a - b)).sum::<f64>().sqrt();
-    let den: f64 = y.iter().map(|a| (a - mean) * (a - mean)).sum::<f64>().sqrt();
+    let num: f64 = y
+        .iter()
+        .zip(yhat)
+        .map(|(a, b)| (a - b) * (a - b))
+        .sum::<f64>()
+        .sqrt();
+    let den: f64 = y
+        .iter()
+        .map(|a| (a - mean) * (a - mean))
+        .sum::<f64>()
+        .sqrt();
     if den == 0.0 {
         return f64::NAN;
     }
@@ -483,7 +534,10 @@ pub fn identify(
     progress: &mut dyn FnMut(usize, usize),
 ) -> Result<IdentReport, IdentError> {
     if opts.na == 0 || opts.na > 6 {
-        return Err(IdentError::Invalid(format!("na must be 1..=6, got {}", opts.na)));
+        return Err(IdentError::Invalid(format!(
+            "na must be 1..=6, got {}",
+            opts.na
+        )));
     }
     if opts.nb >= opts.na {
         return Err(IdentError::Invalid(format!(
@@ -492,7 +546,10 @@ pub fn identify(
         )));
     }
     if !(opts.holdout.is_finite() && (0.0..0.9).contains(&opts.holdout)) {
-        return Err(IdentError::Invalid(format!("holdout must be in [0, 0.9), got {}", opts.holdout)));
+        return Err(IdentError::Invalid(format!(
+            "holdout must be in [0, 0.9), got {}",
+            opts.holdout
+        )));
     }
     if !(opts.delay_max_s.is_finite() && opts.delay_max_s >= 0.0 && opts.delay_max_s <= 10.0) {
         return Err(IdentError::Invalid("delay_max must be in [0, 10] s".into()));
@@ -525,7 +582,9 @@ pub fn identify(
         }
         let count = (opts.delay_max_s / step).floor() as usize + 1;
         if count > 2000 {
-            return Err(IdentError::Invalid("delay grid too fine (> 2000 points)".into()));
+            return Err(IdentError::Invalid(
+                "delay grid too fine (> 2000 points)".into(),
+            ));
         }
         let mut best: Option<(f64, Fit)> = None;
         let mut last_err = None;
@@ -581,7 +640,11 @@ pub fn identify(
             _ => (tau0, f0),
         }
     };
-    let tf = TransferFunction { num: fit.b.clone(), den: monic(&fit.a), delay_s: tau };
+    let tf = TransferFunction {
+        num: fit.b.clone(),
+        den: monic(&fit.a),
+        delay_s: tau,
+    };
     let yhat = simulate_zoh(&tf, &d.du, t)?;
     let y = &d.dy;
     let fit_est = fit_percent(&y[..n_est], &yhat[..n_est]);
@@ -590,7 +653,8 @@ pub fn identify(
     let fit_val = if n_val >= 2 {
         let f = fit_percent(&y[n_est..], &yhat[n_est..]);
         let mean = y[n_est..].iter().sum::<f64>() / n_val as f64;
-        let spread = (y[n_est..].iter().map(|v| (v - mean).powi(2)).sum::<f64>() / n_val as f64).sqrt();
+        let spread =
+            (y[n_est..].iter().map(|v| (v - mean).powi(2)).sum::<f64>() / n_val as f64).sqrt();
         if spread < 3.0 * rms {
             warnings.push(format!(
                 "the held-out data barely move (std {spread:.4} m/s vs model error {rms:.4} m/s): its fit % says little; validate on another log"
@@ -673,10 +737,82 @@ mod tests {
         assert!(r.fit_pct.unwrap() > 99.0, "{r:?}");
     }
 
+    /// The validation experiment of the identification: a PRBS of ±4 V
+    /// centred 4 V above the 11 V operating point (11…19 V, inside the
+    /// simulated motor's linear range), 0.2 s clock, 120 s, with white
+    /// measurement noise of 0.01 m/s (about four times the quantisation
+    /// noise of the rear-wheel encoders at 20 Hz).
+    pub(crate) fn noisy_prbs(seed: u64, noise_mps: f64) -> ExperimentLog {
+        run_experiment(&ExperimentOptions {
+            excitation: Excitation::Prbs,
+            amplitude_v: 4.0,
+            offset_v: 4.0,
+            prbs_clock_s: 0.2,
+            duration_s: 120.0,
+            noise_mps,
+            seed,
+            ..Default::default()
+        })
+        .unwrap()
+    }
+
+    fn within(name: &str, got: f64, truth: f64, rel: f64) {
+        let e = (got - truth).abs() / truth;
+        assert!(
+            e <= rel,
+            "{name}: {got:.4} vs {truth} ({:.2} % off)",
+            100.0 * e
+        );
+    }
+
+    #[test]
+    fn noisy_sitl_logs_recover_the_paper_plant_within_5_percent() {
+        for seed in 1..=3 {
+            let log = noisy_prbs(seed, 0.01);
+            let r = identify(&log, &IdentOptions::default(), &mut |_, _| {}).unwrap();
+            assert_eq!((r.poles.len(), r.zeros.len()), (2, 1), "{r:?}");
+            within("pole 1", r.poles[0], 0.44, 0.05);
+            within("pole 2", r.poles[1], 5.0, 0.05);
+            within("zero", r.zeros[0], 2.8, 0.05);
+            within("delay", r.delay_s, 0.3, 0.05);
+            within("DC gain", r.dc_gain, 0.3, 0.05);
+            assert!(r.fit_pct.unwrap() > 90.0, "{r:?}");
+            assert!((r.operating_point_v - 11.0).abs() < 1e-9);
+            assert!((r.operating_speed_mps - 1.0).abs() < 0.01);
+        }
+    }
+
+    #[test]
+    fn a_model_from_one_log_predicts_the_paper_validation_steps() {
+        // Identify on the PRBS, validate on the paper's +5 V step and ramp.
+        let r = identify(
+            &noisy_prbs(4, 0.01),
+            &IdentOptions::default(),
+            &mut |_, _| {},
+        )
+        .unwrap();
+        let tf = r.transfer_function();
+        for (exc, amp) in [(Excitation::Step, 5.0), (Excitation::Ramp, 8.0)] {
+            let log = run_experiment(&ExperimentOptions {
+                excitation: exc,
+                amplitude_v: amp,
+                noise_mps: 0.01,
+                seed: 9,
+                ..Default::default()
+            })
+            .unwrap();
+            let fit = validate(&tf, &log).unwrap();
+            assert!(fit > 95.0, "{exc:?}: fit {fit:.2} %");
+        }
+    }
+
     #[test]
     fn rejects_bad_requests() {
         let log = run_experiment(&ExperimentOptions::default()).unwrap();
-        let bad = IdentOptions { nb: 2, ..Default::default() };
+        let bad = IdentOptions {
+            nb: 2,
+            ..Default::default()
+        };
         assert!(identify(&log, &bad, &mut |_, _| {}).is_err());
         let flat = ExperimentLog::parse("time_s,voltage_v,speed_mps\n0,1,1\n0.05,1,1\n").unwrap();
         assert!(identify(&flat, &IdentOptions::default(), &mut |_, _| {}).is_err());
