@@ -34,6 +34,12 @@ enum Command {
     Mission(MissionCommand),
     /// Design velocity-loop PID gains by the paper's frequency-domain method.
     Design(DesignArgs),
+    /// Identify a continuous-time model with delay from an experiment log (SRIVC).
+    Identify(trikepilot::ident::cli::IdentifyArgs),
+    /// Fourier linearity check of sine-response logs.
+    Linearity(trikepilot::ident::cli::LinearityArgs),
+    /// Identify a model from a log, design the velocity loop, print the parameter lines.
+    Tune(trikepilot::ident::cli::TuneArgs),
     /// Software in the loop: the autopilot against the simulator, serving MAVLink.
     Sitl(SitlArgs),
     /// The autopilot on the rover, driving the motor board.
@@ -69,6 +75,12 @@ struct DesignArgs {
     /// Print one JSON object.
     #[arg(long)]
     json: bool,
+    /// Identified model file (from `identify --model-out`) instead of --plant.
+    #[arg(long)]
+    model: Option<PathBuf>,
+    /// Controller structure: `pid` (the paper's) or `smith-pi` (PI with a Smith predictor).
+    #[arg(long, default_value = "pid")]
+    structure: String,
 }
 
 #[derive(Args)]
@@ -116,6 +128,8 @@ enum SimCommand {
     Curvature(CurvatureArgs),
     /// Drive a mission file headless in lockstep and report tracking figures.
     Mission(MissionArgs),
+    /// Open-loop excitation of the simulated motor, logged for identification.
+    Experiment(trikepilot::ident::cli::ExperimentArgs),
 }
 
 #[derive(Args)]
@@ -150,6 +164,9 @@ struct Common {
     /// Length of the run after the step (s).
     #[arg(long, default_value_t = 10.0)]
     duration: f64,
+    /// Model file whose parameters replace the simulator's plant.
+    #[arg(long)]
+    model: Option<PathBuf>,
 }
 
 #[derive(Args)]
@@ -203,6 +220,13 @@ fn load_params(path: Option<&PathBuf>) -> Result<ParamStore> {
     Ok(store)
 }
 
+fn apply_model(p: &mut ParamStore, model: Option<&PathBuf>) -> Result<()> {
+    if let Some(m) = model {
+        trikepilot::ident::ModelFile::read(m)?.apply_to_sim(p)?;
+    }
+    Ok(())
+}
+
 fn read_mission(path: &PathBuf) -> Result<Vec<trikepilot::mission::MissionItem>> {
     let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
     match trikepilot::mission::wpl::parse(&text) {
@@ -248,7 +272,8 @@ fn main() -> Result<()> {
         .init();
     match cli.command {
         Command::Sim(SimCommand::Step(a)) => {
-            let p = load_params(a.common.params.as_ref())?;
+            let mut p = load_params(a.common.params.as_ref())?;
+            apply_model(&mut p, a.common.model.as_ref())?;
             let r = scenario::velocity_step(&p, a.from, a.to, a.common.duration, a.accel_limit)?;
             write_outputs(
                 &a.common,
@@ -272,7 +297,8 @@ fn main() -> Result<()> {
             }
         }
         Command::Sim(SimCommand::Curvature(a)) => {
-            let p = load_params(a.common.params.as_ref())?;
+            let mut p = load_params(a.common.params.as_ref())?;
+            apply_model(&mut p, a.common.model.as_ref())?;
             let r = scenario::curvature_step(&p, a.speed, a.curvature, a.common.duration)?;
             write_outputs(
                 &a.common,
@@ -293,15 +319,22 @@ fn main() -> Result<()> {
         Command::Design(a) => {
             use trikepilot::control::design::{design, DesignOptions};
             use trikepilot::control::lti::TransferFunction;
-            if a.plant != "paper" {
-                bail!("--plant {:?}: only `paper` is available (model files come with identification)", a.plant);
+            let plant = match &a.model {
+                Some(m) => trikepilot::ident::model::plant_from_model_file(m)?,
+                None if a.plant == "paper" => TransferFunction::paper_velocity_plant(a.dc_gain),
+                None => bail!("--plant {:?}: only `paper` is available (or give --model FILE)", a.plant),
+            };
+            if a.structure != "pid" {
+                let out = trikepilot::ident::cli::design_structure(&a.structure, &plant, a.sample_time, a.json)?;
+                print!("{out}");
+                return Ok(());
             }
             let mut opts = if a.paper_literal {
                 DesignOptions::paper_literal()
             } else {
                 DesignOptions::default()
             };
-            opts.plant = TransferFunction::paper_velocity_plant(a.dc_gain);
+            opts.plant = plant;
             opts.rise_time_s = a.rise_time;
             opts.sample_s = a.sample_time;
             if !a.paper_literal {
@@ -369,6 +402,10 @@ fn main() -> Result<()> {
                 println!("  worst waypoint miss  {:.3} m over {} waypoints", r.max_wp_miss_m, r.waypoints);
             }
         }
+        Command::Sim(SimCommand::Experiment(a)) => trikepilot::ident::cli::experiment(&a, load_params(a.params.as_ref())?)?,
+        Command::Identify(a) => trikepilot::ident::cli::identify(&a)?,
+        Command::Linearity(a) => trikepilot::ident::cli::linearity(&a)?,
+        Command::Tune(a) => trikepilot::ident::cli::tune(&a)?,
         Command::Mission(MissionCommand::Check { file }) => {
             let items = read_mission(&file)?;
             println!("{}: {} item(s) after home, all valid", file.display(), items.len().saturating_sub(1));

@@ -6,5 +6,6 @@ pub mod design;
 pub mod lti;
 pub mod metrics;
 pub mod pid;
+pub mod smith;
 pub mod steering;
 pub mod velocity;

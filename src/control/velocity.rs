@@ -5,6 +5,13 @@
 //! voltage (the paper's 11 V ≈ 21 % of 48 V).
 
 use super::pid::{Pid, PidGains, PidTerms};
+use super::smith::SmithPredictor;
+
+/// The predictor for a configuration (none if off or if its model is invalid).
+fn predictor(cfg: &VelocityConfig) -> Option<SmithPredictor> {
+    let m = cfg.smith?;
+    SmithPredictor::new(&m.transfer_function(), cfg.sample_s).ok()
+}
 
 /// Velocity loop configuration (SI units).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -27,6 +34,10 @@ pub struct VelocityConfig {
     pub accel_max_mps2: f64,
     pub decel_max_mps2: f64,
     pub speed_max_mps: f64,
+    /// Smith-predictor delay compensation around this model (`None`: the plain PID).
+    pub smith: Option<super::smith::SmithModel>,
+    /// Loop period the predictor's model is discretised at (s).
+    pub sample_s: f64,
 }
 
 /// What the feed-forward from the inverse static motor map supplies.
@@ -74,6 +85,7 @@ const STOPPED_MPS: f64 = 0.05;
 pub struct VelocityLoop {
     cfg: VelocityConfig,
     pid: Pid,
+    smith: Option<SmithPredictor>,
     shaped_ref_mps: Option<f64>,
     last: VelocityOutput,
 }
@@ -86,6 +98,7 @@ impl VelocityLoop {
         VelocityLoop {
             cfg,
             pid: Pid::new(gains),
+            smith: predictor(&cfg),
             shaped_ref_mps: None,
             last: VelocityOutput::default(),
         }
@@ -105,6 +118,9 @@ impl VelocityLoop {
             d_filter_s: cfg.d_filter_s,
             ..g
         });
+        if cfg.smith != self.cfg.smith || cfg.sample_s != self.cfg.sample_s {
+            self.smith = predictor(&cfg);
+        }
         self.cfg = cfg;
     }
 
@@ -114,6 +130,9 @@ impl VelocityLoop {
 
     pub fn reset(&mut self) {
         self.pid.reset();
+        if let Some(s) = &mut self.smith {
+            s.clear();
+        }
         self.shaped_ref_mps = None;
         self.last = VelocityOutput::default();
     }
@@ -185,6 +204,9 @@ impl VelocityLoop {
         if shaped == 0.0 && measured_mps.abs() < STOPPED_MPS {
             // Stopped and asked to stay stopped: no creeping integrator.
             self.pid.reset();
+            if let Some(s) = &mut self.smith {
+                s.reset(0.0);
+            }
             self.last = VelocityOutput {
                 speed_ref_mps: 0.0,
                 ..Default::default()
@@ -201,9 +223,15 @@ impl VelocityLoop {
         } else {
             shaped
         };
-        let correction = self.pid.step(shaped - measured, dt_s);
+        // Smith predictor: feed back the speed the plant will have once its
+        // dead time has passed.
+        let predicted = self.smith.as_ref().map(|s| s.correction()).unwrap_or(0.0);
+        let correction = self.pid.step(shaped - measured - predicted, dt_s);
         let voltage = ff + correction;
         let duty = (voltage / bus).clamp(c.duty_min, c.duty_max);
+        if let Some(s) = &mut self.smith {
+            s.advance(duty * bus);
+        }
         let mut terms = *self.pid.last();
         terms.ff = ff;
         terms.output = voltage;
@@ -237,6 +265,8 @@ mod tests {
             accel_max_mps2: 0.0,
             decel_max_mps2: 0.0,
             speed_max_mps: 4.0,
+            smith: None,
+            sample_s: 0.05,
         }
     }
 

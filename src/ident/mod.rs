@@ -8,10 +8,13 @@
 //! input files end in an [`IdentError`] (with the line number where there is
 //! one); nothing panics on outside data.
 
+pub mod cli;
 pub mod experiment;
+pub mod figures;
 pub mod linearity;
 pub mod log;
 pub mod model;
+pub mod plot;
 pub mod schedule;
 pub mod smith;
 pub mod srivc;
@@ -34,6 +37,8 @@ pub enum IdentError {
     Invalid(String),
     #[error("identification failed: {0}")]
     Failed(String),
+    #[error("plot: {0}")]
+    Plot(String),
     #[error("model file: {0}")]
     Model(String),
     #[error("simulator: {0}")]

@@ -230,6 +230,55 @@ impl ModelFile {
     }
 }
 
+impl ModelFile {
+    /// The simulator parameters that reproduce this model: the SITL plant is
+    /// `K (s+z)/((s+p₁)(s+p₂)) e^(−τs)` behind its static map, so only models
+    /// with one real zero and two real poles (all positive) fit it.
+    pub fn sim_params(&self) -> Result<Vec<(crate::params::P, f64)>, IdentError> {
+        use crate::params::P;
+        let tf = self.to_transfer_function()?;
+        let (zeros, cz) = factor(&tf.num);
+        let (poles, cp) = factor(&tf.den);
+        if zeros.len() != 1 || poles.len() != 2 || !cz.is_empty() || !cp.is_empty() {
+            return Err(IdentError::Model(format!(
+                "the simulator takes one real zero and two real poles; this model has {} zero(s) and {} pole(s){}",
+                zeros.len() + 2 * cz.len(),
+                poles.len() + 2 * cp.len(),
+                if cz.is_empty() && cp.is_empty() { "" } else { " (complex)" }
+            )));
+        }
+        if zeros[0] <= 0.0 || poles.iter().any(|p| *p <= 0.0) {
+            return Err(IdentError::Model(
+                "the simulator takes only stable poles and a left-half-plane zero".into(),
+            ));
+        }
+        let mut out = vec![
+            (P::SIM_DC_GAIN, tf.dc_gain()),
+            (P::SIM_ZERO, zeros[0]),
+            (P::SIM_POLE1, poles[0]),
+            (P::SIM_POLE2, poles[1]),
+            (P::SIM_DELAY, tf.delay_s),
+        ];
+        if let Some(v) = self.operating_point_v {
+            out.push((P::SIM_OP_V, v));
+        }
+        if let Some(v) = self.operating_speed_mps {
+            out.push((P::SIM_OP_SPEED, v));
+        }
+        Ok(out)
+    }
+
+    /// Set the simulator parameters of [`Self::sim_params`] in `store`.
+    pub fn apply_to_sim(&self, store: &mut crate::params::ParamStore) -> Result<(), IdentError> {
+        for (p, v) in self.sim_params()? {
+            store
+                .set(p, v)
+                .map_err(|e| IdentError::Model(format!("{} = {v}: {e}", p.def().name)))?;
+        }
+        Ok(())
+    }
+}
+
 /// Read a model file and return its transfer function (for `design --model`).
 pub fn plant_from_model_file(path: &Path) -> Result<TransferFunction, IdentError> {
     ModelFile::read(path)?.to_transfer_function()
@@ -271,6 +320,31 @@ mod tests {
         let (r, c) = factor(&[1.0, 2.0, 5.0]);
         assert!(r.is_empty());
         assert!((c[0].re - 1.0).abs() < 1e-12 && (c[0].im - 2.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn model_drives_the_simulator_parameters() {
+        use crate::params::{ParamStore, P};
+        let m = ModelFile::from_transfer_function(&TransferFunction::from_factors(
+            0.2,
+            &[3.0],
+            &[0.5, 4.0],
+            0.25,
+        ));
+        let mut p = ParamStore::new();
+        m.apply_to_sim(&mut p).unwrap();
+        assert!((p.get(P::SIM_DC_GAIN) - 0.2 * 3.0 / 2.0).abs() < 1e-6);
+        assert!((p.get(P::SIM_ZERO) - 3.0).abs() < 1e-6);
+        assert!((p.get(P::SIM_POLE1) - 0.5).abs() < 1e-6);
+        assert!((p.get(P::SIM_POLE2) - 4.0).abs() < 1e-6);
+        assert!((p.get(P::SIM_DELAY) - 0.25).abs() < 1e-6);
+        let first_order = ModelFile::from_transfer_function(&TransferFunction::from_factors(
+            1.0,
+            &[],
+            &[1.0],
+            0.1,
+        ));
+        assert!(first_order.sim_params().is_err());
     }
 
     #[test]

@@ -81,6 +81,12 @@ param_table! {
     VEL_DECEL_MAX: Float = 3.0, [0, 20], "m/s/s", NONE, "Speed reference deceleration limit (0: none)";
     VEL_SPEED_MAX: Float = 4.0, [0.1, 10], "m/s", NONE, "Highest speed any mode may ask for (the motor's linear range)";
     BATT_NOMINAL_V: Float = 48.0, [1, 100], "V", NONE, "Bus voltage assumed when the board does not report one";
+    VEL_SMITH: Int = 0, [0, 1], "", NONE, "Velocity loop delay compensation: 1 runs a Smith predictor (PI with VEL_KP, VEL_KI around the VEL_SM_* model; VEL_KD unused)";
+    VEL_SM_GAIN: Float = 0.3, [0.01, 10], "(m/s)/V", NONE, "Smith predictor model: DC gain";
+    VEL_SM_ZERO: Float = 2.8, [0.01, 100], "1/s", NONE, "Smith predictor model: zero z of (s+z)";
+    VEL_SM_POLE1: Float = 0.44, [0.01, 100], "1/s", NONE, "Smith predictor model: pole p1 of (s+p1)";
+    VEL_SM_POLE2: Float = 5.0, [0.01, 100], "1/s", NONE, "Smith predictor model: pole p2 of (s+p2)";
+    VEL_SM_DELAY: Float = 0.3, [0, 2], "s", NONE, "Smith predictor model: dead time";
     // --- steering-angle loop --------------------------------------------
     STR_KP: Float = 4.0, [0, 100], "1/rad", NONE, "Steering loop proportional gain (actuator command per rad of error)";
     STR_KI: Float = 0.5, [0, 100], "1/(rad·s)", NONE, "Steering loop integral gain";

@@ -44,6 +44,14 @@ impl CascadeConfig {
                 accel_max_mps2: p.get(P::VEL_ACCEL_MAX),
                 decel_max_mps2: p.get(P::VEL_DECEL_MAX),
                 speed_max_mps: p.get(P::VEL_SPEED_MAX),
+                smith: (p.get(P::VEL_SMITH) != 0.0).then(|| crate::control::smith::SmithModel {
+                    dc_gain_mps_per_v: p.get(P::VEL_SM_GAIN),
+                    zero: p.get(P::VEL_SM_ZERO),
+                    pole1: p.get(P::VEL_SM_POLE1),
+                    pole2: p.get(P::VEL_SM_POLE2),
+                    delay_s: p.get(P::VEL_SM_DELAY),
+                }),
+                sample_s: p.get(P::LOOP_PERIOD),
             },
             curvature: CurvatureConfig {
                 kp: p.get(P::CRV_KP),
