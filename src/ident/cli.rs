@@ -87,7 +87,8 @@ pub struct IdentOpts {
 #[derive(Debug, Args)]
 pub struct IdentifyArgs {
     /// Experiment log (CSV with time_s, voltage_v, speed_mps).
-    pub log: PathBuf,
+    #[arg(value_name = "LOG")]
+    pub log_file: PathBuf,
     #[command(flatten)]
     pub ident: IdentOpts,
     /// Print one JSON object (dc_gain, zeros, poles, delay_s, fit_pct, …).
@@ -127,7 +128,8 @@ pub struct LinearityArgs {
 #[derive(Debug, Args)]
 pub struct TuneArgs {
     /// Experiment log to identify the plant from.
-    pub log: PathBuf,
+    #[arg(value_name = "LOG")]
+    pub log_file: PathBuf,
     #[command(flatten)]
     pub ident: IdentOpts,
     /// Controller structure: `pid` or `smith-pi`.
@@ -270,7 +272,7 @@ fn identify_log(path: &Path, opts: &IdentOpts) -> Result<(ExperimentLog, IdentRe
 
 /// `identify`.
 pub fn identify(a: &IdentifyArgs) -> Result<(), IdentError> {
-    let (log, report) = identify_log(&a.log, &a.ident)?;
+    let (log, report) = identify_log(&a.log_file, &a.ident)?;
     let tf = report.transfer_function();
     let mut vlogs = Vec::new();
     let mut validation = Vec::new();
@@ -286,7 +288,7 @@ pub fn identify(a: &IdentifyArgs) -> Result<(), IdentError> {
         report.model_file().write(out)?;
     }
     if let Some(svg) = &a.plot {
-        figures::identification_svg(svg, &name_of(&a.log), &log, &report, &vlogs)?;
+        figures::identification_svg(svg, &name_of(&a.log_file), &log, &report, &vlogs)?;
     }
     if a.json {
         let j = IdentifyJson {
@@ -402,7 +404,7 @@ fn map_lines(r: &IdentReport) -> String {
 
 /// `tune`: identify → design → parameter lines.
 pub fn tune(a: &TuneArgs) -> Result<(), IdentError> {
-    let (_log, report) = identify_log(&a.log, &a.ident)?;
+    let (_log, report) = identify_log(&a.log_file, &a.ident)?;
     if let Some(out) = &a.model_out {
         report.model_file().write(out)?;
     }

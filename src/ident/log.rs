@@ -74,7 +74,8 @@ impl ExperimentLog {
             .map(|w| w[1].time_s - w[0].time_s)
             .collect();
         dts.sort_by(f64::total_cmp);
-        let t = dts[dts.len() / 2];
+        // Times are written with a few decimals: snap to a microsecond.
+        let t = (dts[dts.len() / 2] * 1e6).round() / 1e6;
         if !(t > 0.0 && t.is_finite()) {
             return Err(IdentError::Log("the sample period is not positive".into()));
         }
