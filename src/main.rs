@@ -40,6 +40,9 @@ enum Command {
     Linearity(trikepilot::ident::cli::LinearityArgs),
     /// Identify a model from a log, design the velocity loop, print the parameter lines.
     Tune(trikepilot::ident::cli::TuneArgs),
+    /// Loop-rate logs.
+    #[command(subcommand)]
+    Log(LogCommand),
     /// Software in the loop: the autopilot against the simulator, serving MAVLink.
     Sitl(SitlArgs),
     /// The autopilot on the rover, driving the motor board.
@@ -190,6 +193,19 @@ struct CurvatureArgs {
     curvature: f64,
     #[command(flatten)]
     common: Common,
+}
+
+#[derive(Subcommand)]
+enum LogCommand {
+    /// Convert a loop log (.tplog) to CSV (stdout, or --out).
+    Export {
+        file: PathBuf,
+        /// CSV output (the only format so far).
+        #[arg(long)]
+        csv: bool,
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
 }
 
 #[derive(Subcommand)]
@@ -406,6 +422,20 @@ fn main() -> Result<()> {
         Command::Identify(a) => trikepilot::ident::cli::identify(&a)?,
         Command::Linearity(a) => trikepilot::ident::cli::linearity(&a)?,
         Command::Tune(a) => trikepilot::ident::cli::tune(&a)?,
+        Command::Log(LogCommand::Export { file, csv: _, out }) => {
+            let text = trikepilot::io::looplog::export_csv(&file)?;
+            match out {
+                Some(o) => std::fs::write(&o, text).with_context(|| format!("writing {}", o.display()))?,
+                None => {
+                    use std::io::Write;
+                    if let Err(e) = std::io::stdout().lock().write_all(text.as_bytes()) {
+                        if e.kind() != std::io::ErrorKind::BrokenPipe {
+                            return Err(e.into());
+                        }
+                    }
+                }
+            }
+        }
         Command::Mission(MissionCommand::Check { file }) => {
             let items = read_mission(&file)?;
             println!("{}: {} item(s) after home, all valid", file.display(), items.len().saturating_sub(1));

@@ -115,6 +115,21 @@ impl World {
     }
 }
 
+/// The loop-rate log in `<state dir>/logs`, if `LOG_LOOP` asks for it.
+fn start_loop_log(state_dir: &std::path::Path, p: &ParamStore) -> Option<crate::io::looplog::LoopLogger> {
+    if p.get(P::LOG_LOOP) == 0.0 {
+        return None;
+    }
+    let max = (p.get(P::LOG_MAX_MB) * 1e6) as u64;
+    match crate::io::looplog::LoopLogger::start(&state_dir.join("logs"), max) {
+        Ok(l) => Some(l),
+        Err(e) => {
+            tracing::warn!("loop log disabled: {e}");
+            None
+        }
+    }
+}
+
 /// Run SITL until the process is stopped.
 pub async fn run(opts: SitlOptions) -> Result<(), SitlError> {
     let offset = 10 * opts.instance as u32;
@@ -160,6 +175,7 @@ pub async fn run(opts: SitlOptions) -> Result<(), SitlError> {
             .map(|s| format!("{s}×"))
             .unwrap_or_else(|| "max".into())
     );
+    let loop_log = start_loop_log(&opts.state_dir, &params);
     let mut world = World::boot(params, opts.home)?;
     let mut svc = Service::new(opts.state_dir.clone());
     let mut pacer = Pacer::new(opts.speedup);
@@ -170,6 +186,9 @@ pub async fn run(opts: SitlOptions) -> Result<(), SitlError> {
         // Messages first, so commands act on this tick.
         svc.process_inbox(world.time_s, &mut world.ap);
         world.step();
+        if let Some(l) = &loop_log {
+            l.log(crate::io::looplog::LoopRecord::from_autopilot(&world.ap));
+        }
         sim_clock += world.period_s;
         svc.after_step(world.time_s, &mut world.ap);
         for e in svc.take_effects() {

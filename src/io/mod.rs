@@ -2,4 +2,5 @@
 //! UDP, serial), crash-safe persistence off the control loop, and pacing.
 
 pub mod links;
+pub mod looplog;
 pub mod persist;
