@@ -42,7 +42,11 @@ fn describe(name: &str, log: &ExperimentLog) -> String {
         .unwrap_or("log");
     let amp = log.meta_f64("amplitude_v");
     let op = log.meta_f64("operating_point_v");
+    let off = log.meta_f64("offset_v").unwrap_or(0.0);
     match (amp, op) {
+        (Some(a), Some(o)) if off != 0.0 => {
+            format!("{exc} ±{a} V around {} V ({name})", o + off)
+        }
         (Some(a), Some(o)) => format!("{exc} {a} V above {o} V ({name})"),
         _ => name.to_string(),
     }
