@@ -4,4 +4,5 @@
 
 pub mod board_port;
 pub mod links;
+pub mod looplog;
 pub mod persist;

@@ -81,6 +81,12 @@ param_table! {
     VEL_DECEL_MAX: Float = 3.0, [0, 20], "m/s/s", NONE, "Speed reference deceleration limit (0: none)";
     VEL_SPEED_MAX: Float = 4.0, [0.1, 10], "m/s", NONE, "Highest speed any mode may ask for (the motor's linear range)";
     BATT_NOMINAL_V: Float = 48.0, [1, 100], "V", NONE, "Bus voltage assumed when the board does not report one";
+    VEL_SMITH: Int = 0, [0, 1], "", NONE, "Velocity loop delay compensation: 1 runs a Smith predictor (PI with VEL_KP, VEL_KI around the VEL_SM_* model; VEL_KD unused)";
+    VEL_SM_GAIN: Float = 0.3, [0.01, 10], "(m/s)/V", NONE, "Smith predictor model: DC gain";
+    VEL_SM_ZERO: Float = 2.8, [0.01, 100], "1/s", NONE, "Smith predictor model: zero z of (s+z)";
+    VEL_SM_POLE1: Float = 0.44, [0.01, 100], "1/s", NONE, "Smith predictor model: pole p1 of (s+p1)";
+    VEL_SM_POLE2: Float = 5.0, [0.01, 100], "1/s", NONE, "Smith predictor model: pole p2 of (s+p2)";
+    VEL_SM_DELAY: Float = 0.3, [0, 2], "s", NONE, "Smith predictor model: dead time";
     // --- steering-angle loop --------------------------------------------
     STR_KP: Float = 4.0, [0, 100], "1/rad", NONE, "Steering loop proportional gain (actuator command per rad of error)";
     STR_KI: Float = 0.5, [0, 100], "1/(rad·s)", NONE, "Steering loop integral gain";
@@ -124,6 +130,9 @@ param_table! {
     BATT_FS_LOW_ACT: Int = 1, [0, 5], "", NONE, "Low battery action: 0 none, 1 RTL, 2 HOLD, 5 disarm";
     BATT_FS_CRT_ACT: Int = 2, [0, 5], "", NONE, "Critical battery action: 0 none, 1 RTL, 2 HOLD, 5 disarm";
     BATT_LOW_TIMER: Float = 10.0, [0, 120], "s", NONE, "How long the voltage must stay below a threshold to trigger";
+    // --- logging ----------------------------------------------------------
+    LOG_LOOP: Int = 1, [0, 1], "", REBOOT, "1: record every control tick to <state dir>/logs (loop-NNNNNN.tplog; `trikepilot log export`)";
+    LOG_MAX_MB: Float = 16.0, [0.1, 1000], "MB", REBOOT, "Size at which the loop log starts a new file (the 8 newest are kept)";
     // --- simulator (SITL plant) -----------------------------------------
     SIM_DC_GAIN: Float = 0.3, [0.01, 10], "(m/s)/V", REBOOT, "Plant DC gain (paper gives none: 0.3 → K ≈ 0.2357)";
     SIM_ZERO: Float = 2.8, [0.01, 100], "1/s", REBOOT, "Plant zero z of (s+z)";
