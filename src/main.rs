@@ -43,6 +43,9 @@ enum Command {
     /// Loop-rate logs.
     #[command(subcommand)]
     Log(LogCommand),
+    /// MAVLink 2 message signing: make, show or remove the vehicle's key, offline.
+    #[command(subcommand)]
+    Signing(SigningCommand),
     /// Software in the loop: the autopilot against the simulator, serving MAVLink.
     Sitl(SitlArgs),
     /// The autopilot on the rover, driving the motor board.
@@ -258,6 +261,31 @@ enum MissionCommand {
 }
 
 #[derive(Subcommand)]
+enum SigningCommand {
+    /// Make a key and install it in the state dir (random, or from a passphrase as MAVProxy's `signing setup` derives it).
+    Generate {
+        #[arg(long)]
+        state_dir: PathBuf,
+        /// Derive the key as SHA-256 of this passphrase (the same key MAVProxy makes from it).
+        #[arg(long)]
+        passphrase: Option<String>,
+        /// Replace an installed key.
+        #[arg(long)]
+        force: bool,
+    },
+    /// Print the installed key (hex) and timestamp.
+    Show {
+        #[arg(long)]
+        state_dir: PathBuf,
+    },
+    /// Remove the key: signing off.
+    Remove {
+        #[arg(long)]
+        state_dir: PathBuf,
+    },
+}
+
+#[derive(Subcommand)]
 enum ParamsCommand {
     /// Validate a `NAME VALUE` parameter file.
     Check { file: PathBuf },
@@ -265,6 +293,85 @@ enum ParamsCommand {
     Defaults,
     /// Print the parameter reference as Markdown (as docs/parameters.md).
     Doc,
+}
+
+fn signing_command(cmd: SigningCommand) -> Result<()> {
+    use trikepilot::app::service::{load_signing, SIGNING_FILE};
+    use trikepilot::gcs::signing::{key_from_passphrase, timestamp_from_unix_us, SigningKey};
+    match cmd {
+        SigningCommand::Generate {
+            state_dir,
+            passphrase,
+            force,
+        } => {
+            if load_signing(&state_dir)?.is_some() && !force {
+                bail!(
+                    "{} already holds a signing key; use --force to replace it",
+                    state_dir.display()
+                );
+            }
+            let key = match passphrase {
+                Some(p) if p.is_empty() => bail!("the passphrase is empty"),
+                Some(p) => key_from_passphrase(&p),
+                None => {
+                    use rand::RngCore;
+                    let mut k = [0u8; 32];
+                    rand::rngs::OsRng.fill_bytes(&mut k);
+                    k
+                }
+            };
+            let now_us = std::time::SystemTime::now()
+                .duration_since(std::time::UNIX_EPOCH)
+                .map(|d| d.as_micros() as u64)
+                .unwrap_or(0);
+            let k = SigningKey {
+                key,
+                timestamp: timestamp_from_unix_us(now_us),
+            };
+            std::fs::create_dir_all(&state_dir)
+                .with_context(|| format!("creating {}", state_dir.display()))?;
+            let path = state_dir.join(SIGNING_FILE);
+            trikepilot::params::store::atomic_write(&path, k.render().as_bytes())
+                .with_context(|| format!("writing {}", path.display()))?;
+            restrict_permissions(&path);
+            println!("signing key installed in {}", path.display());
+            println!(
+                "KEY {}",
+                k.key.iter().map(|b| format!("{b:02x}")).collect::<String>()
+            );
+        }
+        SigningCommand::Show { state_dir } => match load_signing(&state_dir)? {
+            Some(k) => {
+                println!(
+                    "KEY {}",
+                    k.key.iter().map(|b| format!("{b:02x}")).collect::<String>()
+                );
+                println!("TIMESTAMP {}", k.timestamp);
+            }
+            None => println!("no signing key in {}: signing is off", state_dir.display()),
+        },
+        SigningCommand::Remove { state_dir } => {
+            let path = state_dir.join(SIGNING_FILE);
+            match std::fs::remove_file(&path) {
+                Ok(()) => println!("removed {}: signing is off", path.display()),
+                Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
+                    println!("no signing key in {}", state_dir.display())
+                }
+                Err(e) => return Err(e).with_context(|| format!("removing {}", path.display())),
+            }
+        }
+    }
+    Ok(())
+}
+
+/// The key file is a secret: owner read/write only.
+fn restrict_permissions(path: &std::path::Path) {
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::PermissionsExt;
+        let _ = std::fs::set_permissions(path, std::fs::Permissions::from_mode(0o600));
+    }
+    let _ = path;
 }
 
 fn load_params(path: Option<&PathBuf>) -> Result<ParamStore> {
@@ -421,6 +528,7 @@ fn main() -> Result<()> {
                 print!("{}", report.to_text());
             }
         }
+        Command::Signing(cmd) => signing_command(cmd)?,
         Command::Sitl(a) => {
             let speedup = match a.speedup.to_ascii_uppercase().as_str() {
                 "MAX" => None,

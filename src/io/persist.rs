@@ -29,6 +29,12 @@ fn apply(path: &std::path::Path, bytes: Option<&[u8]>) {
     if let Err(e) = r {
         tracing::error!("cannot save {}: {e}", path.display());
     }
+    // Key files are secrets: owner read/write only.
+    #[cfg(unix)]
+    if bytes.is_some() && path.extension().is_some_and(|x| x == "key") {
+        use std::os::unix::fs::PermissionsExt;
+        let _ = std::fs::set_permissions(path, std::fs::Permissions::from_mode(0o600));
+    }
 }
 
 impl Persister {
