@@ -305,6 +305,9 @@ impl GcsServer {
         use MavMissionResult::*;
         let from = (header.system_id as u8, header.component_id);
         let reply = Dest::Link(link);
+        if !self.control_allowed(header, ap) {
+            return;
+        }
         if w.current == 2 {
             self.guided_item(link, from, w, ap, out);
             return;

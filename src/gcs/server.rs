@@ -199,6 +199,13 @@ impl GcsServer {
         }
     }
 
+    /// With SYSID_ENFORCE = 1, only SYSID_MYGCS may control the vehicle
+    /// (ArduPilot's MAV_GCS_SYSID enforcement); anyone may still read it.
+    pub(super) fn control_allowed(&self, header: MavHeader, ap: &Autopilot) -> bool {
+        let p = ap.params();
+        p.get(P::SYSID_ENFORCE) == 0.0 || header.system_id == p.get(P::SYSID_MYGCS) as u32
+    }
+
     /// The signing clock at vehicle time `now_s` (10 µs units since 2015).
     pub fn signing_now(&self, now_s: f64) -> u64 {
         super::signing::timestamp_from_unix_us(self.unix_epoch_us + (now_s.max(0.0) * 1e6) as u64)
@@ -412,6 +419,14 @@ impl GcsServer {
         effects: &mut Vec<Effect>,
     ) {
         let reply = Dest::Link(link);
+        if is_control(msg) && !self.control_allowed(header, ap) {
+            tracing::debug!(
+                "ignored {} from system {}: SYSID_ENFORCE",
+                mavlink::Message::message_name(msg),
+                header.system_id
+            );
+            return;
+        }
         match msg {
             MavMessage::HEARTBEAT(hb) => {
                 if hb.mavtype == MavType::MAV_TYPE_GCS {
@@ -963,6 +978,25 @@ impl GcsServer {
             }
         }
     }
+}
+
+/// Messages that change the vehicle (as opposed to reading it).
+fn is_control(msg: &MavMessage) -> bool {
+    matches!(
+        msg,
+        MavMessage::COMMAND_LONG(_)
+            | MavMessage::COMMAND_INT(_)
+            | MavMessage::SET_MODE(_)
+            | MavMessage::PARAM_SET(_)
+            | MavMessage::MANUAL_CONTROL(_)
+            | MavMessage::RC_CHANNELS_OVERRIDE(_)
+            | MavMessage::MISSION_COUNT(_)
+            | MavMessage::MISSION_CLEAR_ALL(_)
+            | MavMessage::MISSION_SET_CURRENT(_)
+            | MavMessage::SET_POSITION_TARGET_GLOBAL_INT(_)
+            | MavMessage::SET_POSITION_TARGET_LOCAL_NED(_)
+            | MavMessage::SETUP_SIGNING(_)
+    )
 }
 
 fn standard_mode(m: Mode) -> MavStandardMode {
