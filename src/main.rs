@@ -182,6 +182,15 @@ struct CurvatureArgs {
 enum MissionCommand {
     /// Validate a QGC WPL 110 mission file, with line-numbered errors.
     Check { file: PathBuf },
+    /// Convert a QGroundControl .plan (JSON) mission into a QGC WPL 110 file,
+    /// written exactly as MAVProxy's `wp save` writes it.
+    Import {
+        /// The .plan file.
+        file: PathBuf,
+        /// Where to write the mission (default: standard output).
+        #[arg(short, long)]
+        output: Option<PathBuf>,
+    },
 }
 
 #[derive(Subcommand)]
@@ -192,6 +201,69 @@ enum ParamsCommand {
     Defaults,
     /// Print the parameter reference as Markdown (as docs/parameters.md).
     Doc,
+    /// Write every parameter as a `NAME VALUE` .parm file (MAVProxy's
+    /// `param load` reads it): the defaults, or those of a state directory
+    /// or a parameter file applied over the defaults.
+    Export {
+        /// A state directory (its params.parm) or a parameter file.
+        #[arg(long)]
+        from: Option<PathBuf>,
+        /// Where to write (default: standard output).
+        #[arg(short, long)]
+        output: Option<PathBuf>,
+    },
+    /// Print parameter metadata for ground stations: ArduPilot's
+    /// apm.pdef.json layout (as params/metadata.json) or, with
+    /// `--format xml`, its apm.pdef.xml layout (as params/metadata.xml),
+    /// which MAVProxy reads with `param set_xml_filepath`.
+    Metadata {
+        #[arg(long, value_enum, default_value_t = MetadataFormat::Json)]
+        format: MetadataFormat,
+    },
+}
+
+#[derive(Clone, Copy, clap::ValueEnum)]
+enum MetadataFormat {
+    Json,
+    Xml,
+}
+
+fn write_or_print(output: Option<&PathBuf>, text: &str) -> Result<()> {
+    match output {
+        Some(p) => std::fs::write(p, text).with_context(|| format!("writing {}", p.display())),
+        None => {
+            print!("{text}");
+            Ok(())
+        }
+    }
+}
+
+/// The parameters of a state directory or a parameter file, over the defaults.
+fn export_params(from: Option<&PathBuf>) -> Result<ParamStore> {
+    let Some(from) = from else {
+        return Ok(ParamStore::new());
+    };
+    let path = if from.is_dir() {
+        from.join(trikepilot::app::service::PARAMS_FILE)
+    } else {
+        from.clone()
+    };
+    match ParamStore::load(&path)? {
+        Some((store, warnings)) => {
+            for w in &warnings {
+                eprintln!("{}: skipped: {w}", path.display());
+            }
+            Ok(store)
+        }
+        None if from.is_dir() => {
+            eprintln!(
+                "{}: no saved parameters; exporting the defaults",
+                from.display()
+            );
+            Ok(ParamStore::new())
+        }
+        None => bail!("{}: no such file", path.display()),
+    }
 }
 
 fn load_params(path: Option<&PathBuf>) -> Result<ParamStore> {
@@ -398,6 +470,36 @@ fn main() -> Result<()> {
                 items.len().saturating_sub(1)
             );
         }
+        Command::Mission(MissionCommand::Import { file, output }) => {
+            let text = std::fs::read_to_string(&file)
+                .with_context(|| format!("reading {}", file.display()))?;
+            let imported = trikepilot::mission::plan::parse(&text)
+                .with_context(|| format!("importing {}", file.display()))?;
+            for w in &imported.warnings {
+                eprintln!("{}: warning: {w}", file.display());
+            }
+            let wpl = trikepilot::mission::wpl::render_mavproxy(&imported.items, 0);
+            write_or_print(output.as_ref(), &wpl)?;
+            if let Some(o) = &output {
+                eprintln!(
+                    "{}: {} item(s) after home written to {}",
+                    file.display(),
+                    imported.items.len() - 1,
+                    o.display()
+                );
+            }
+        }
+        Command::Params(ParamsCommand::Export { from, output }) => {
+            let store = export_params(from.as_ref())?;
+            write_or_print(
+                output.as_ref(),
+                &params::file::render_export(store.values()),
+            )?;
+        }
+        Command::Params(ParamsCommand::Metadata { format }) => match format {
+            MetadataFormat::Json => print!("{}", params::metadata::render_json()),
+            MetadataFormat::Xml => print!("{}", params::metadata::render_xml()),
+        },
         Command::Params(ParamsCommand::Defaults) => print!("{}", params::file::render_documented()),
         Command::Params(ParamsCommand::Doc) => print!("{}", params::file::render_markdown()),
         Command::Params(ParamsCommand::Check { file }) => {

@@ -26,6 +26,36 @@ fn missions() -> Vec<PathBuf> {
 }
 
 #[test]
+fn parameter_metadata_files_match_the_table() {
+    assert_eq!(
+        read("params/metadata.json"),
+        trikepilot::params::metadata::render_json(),
+        "params/metadata.json is stale: regenerate with `trikepilot params metadata > params/metadata.json`"
+    );
+    assert_eq!(
+        read("params/metadata.xml"),
+        trikepilot::params::metadata::render_xml(),
+        "params/metadata.xml is stale: regenerate with `trikepilot params metadata --format xml > params/metadata.xml`"
+    );
+}
+
+/// The shipped missions are written exactly as MAVProxy's `wp save` writes
+/// them, so reading one and writing it back gives the same bytes.
+#[test]
+fn missions_are_in_mavproxy_format() {
+    for path in missions() {
+        let text = std::fs::read_to_string(&path).expect("readable");
+        let items = wpl::parse(&text).unwrap_or_else(|e| panic!("{}: {e:?}", path.display()));
+        assert_eq!(
+            wpl::render_mavproxy(&items, 0),
+            text,
+            "{} is not byte-for-byte what MAVProxy writes",
+            path.display()
+        );
+    }
+}
+
+#[test]
 fn defaults_file_and_parameter_doc_match_the_table() {
     assert_eq!(
         read("params/defaults.parm"),

@@ -249,6 +249,10 @@ impl GcsServer {
             147 => vec![tm::battery_status(&s)],
             148 => vec![autopilot_version()],
             194 => tm::pid_tuning(&s).to_vec(),
+            245 => vec![MavMessage::EXTENDED_SYS_STATE(EXTENDED_SYS_STATE_DATA {
+                vtol_state: MavVtolState::MAV_VTOL_STATE_UNDEFINED,
+                landed_state: MavLandedState::MAV_LANDED_STATE_ON_GROUND,
+            })],
             242 => match tm::home_position(&s) {
                 Some(m) => vec![m],
                 None => return false,
@@ -310,7 +314,10 @@ impl GcsServer {
             | S::MAV_SYS_STATUS_SENSOR_BATTERY
             | S::MAV_SYS_STATUS_SENSOR_RC_RECEIVER
             | S::MAV_SYS_STATUS_PREARM_CHECK;
-        let mut health = S::empty();
+        // No geofence, so none is breached: ArduPilot reports the fence
+        // healthy when there is none, and MAVProxy announces "fence breach"
+        // for a vehicle that does not.
+        let mut health = S::MAV_SYS_STATUS_GEOFENCE;
         if board {
             health |= S::MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS
                 | S::MAV_SYS_STATUS_AHRS

@@ -16,6 +16,7 @@ pub const DEFAULT_STREAMS: &[(u32, f64)] = &[
     (147, 1.0),  // BATTERY_STATUS
     (194, -1.0), // PID_TUNING: off until asked for
     (242, 5.0),  // HOME_POSITION
+    (245, -1.0), // EXTENDED_SYS_STATE: off until asked for (MAVSDK asks)
     (9000, 0.5), // WHEEL_DISTANCE
 ];
 

@@ -3,6 +3,7 @@
 //! Item 0 is home, as in ArduPilot.
 
 pub mod item;
+pub mod plan;
 pub mod sequencer;
 pub mod wpl;
 

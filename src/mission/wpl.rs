@@ -2,7 +2,13 @@
 //! Mission Planner and QGroundControl:
 //! `QGC WPL 110` then one tab-separated line per item:
 //! `seq current frame command p1 p2 p3 p4 x y z autocontinue`,
-//! with x/y in degrees. Item 0 is home.
+//! with x/y in degrees. Item 0 is home. A line starting with `#` is a
+//! comment (MAVProxy writes an item's comment on the line before it).
+//!
+//! Two writers: [`render_mavproxy`] writes exactly what MAVProxy's
+//! `wp save` writes (every real number with 6 decimals, `%f`), for files
+//! users exchange; [`render`] keeps the full 1e-7° the protocol carries and
+//! the shortest exact parameters, for the state directory.
 
 use super::item::{MissionItem, FRAME_GLOBAL};
 use std::fmt::Write as _;
@@ -57,7 +63,7 @@ pub fn parse(text: &str) -> Result<Vec<MissionItem>, Vec<WplError>> {
     let mut lines = text
         .lines()
         .enumerate()
-        .filter(|(_, l)| !l.trim().is_empty());
+        .filter(|(_, l)| !l.trim().is_empty() && !l.trim_start().starts_with('#'));
     match lines.next() {
         Some((_, l)) if l.trim().starts_with("QGC WPL 110") => {}
         _ => return Err(vec![WplError::Header]),
@@ -106,8 +112,13 @@ pub fn parse(text: &str) -> Result<Vec<MissionItem>, Vec<WplError>> {
             });
         }
         let deg_to_e7 = |d: f64| (d * 1e7).round().clamp(i32::MIN as f64, i32::MAX as f64) as i32;
+        let mut command = nums[3].clamp(0.0, u16::MAX as f64) as u16;
+        if parsed.is_empty() && command == 0 {
+            // Mission Planner writes home as command 0; MAVProxy reads it as a waypoint.
+            command = 16;
+        }
         let item = MissionItem {
-            command: nums[3].clamp(0.0, u16::MAX as f64) as u16,
+            command,
             frame: nums[2].clamp(0.0, u8::MAX as f64) as u8,
             params: [
                 nums[4] as f32,
@@ -184,6 +195,32 @@ pub fn render(items: &[MissionItem], current: usize) -> String {
     out
 }
 
+/// Render items (item 0 = home) exactly as MAVProxy's `wp save` does:
+/// `%u` for the integers, `%f` (6 decimals) for every real number.
+pub fn render_mavproxy(items: &[MissionItem], current: usize) -> String {
+    let mut out = String::from("QGC WPL 110\n");
+    for (i, it) in items.iter().enumerate() {
+        let r = |v: f32| format!("{:.6}", v as f64);
+        let _ = writeln!(
+            out,
+            "{}\t{}\t{}\t{}\t{}\t{}\t{}\t{}\t{:.6}\t{:.6}\t{}\t{}",
+            i,
+            u8::from(i == current),
+            it.frame,
+            it.command,
+            r(it.params[0]),
+            r(it.params[1]),
+            r(it.params[2]),
+            r(it.params[3]),
+            it.lat_deg(),
+            it.lon_deg(),
+            r(it.z),
+            u8::from(it.autocontinue)
+        );
+    }
+    out
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -199,6 +236,21 @@ mod tests {
         let text = render(&items, 0);
         assert_eq!(parse(&text).unwrap(), items);
         assert!(text.contains("22.3191800\t87.3091000"), "{text}");
+    }
+
+    #[test]
+    fn mavproxy_format_round_trips_byte_for_byte() {
+        let text = "QGC WPL 110\n0\t1\t0\t16\t0.000000\t0.000000\t0.000000\t0.000000\t22.319000\t87.309100\t40.000000\t1\n1\t0\t3\t178\t0.000000\t1.500000\t-1.000000\t0.000000\t0.000000\t0.000000\t0.000000\t1\n2\t0\t3\t16\t0.000000\t0.000000\t0.000000\t0.000000\t-33.861234\t151.209876\t0.000000\t1\n";
+        let items = parse(text).unwrap();
+        assert_eq!(render_mavproxy(&items, 0), text);
+    }
+
+    #[test]
+    fn comments_and_mission_planner_home_are_read_as_mavproxy_does() {
+        let text = "QGC WPL 110\n0\t1\t0\t0\t0\t0\t0\t0\t22.3\t87.3\t40\t1\n# the first leg\n1\t0\t3\t16\t0\t0\t0\t0\t22.3001\t87.3\t0\t1\n";
+        let items = parse(text).unwrap();
+        assert_eq!(items.len(), 2);
+        assert_eq!(items[0].command, 16);
     }
 
     #[test]

@@ -174,6 +174,26 @@ pub fn render(values: &[f64]) -> String {
     out
 }
 
+/// Write values as a `.parm` file for users (`trikepilot params export`):
+/// like [`render`], with read-only parameters commented out, since no
+/// file may set them (MAVProxy's `param load` skips unchanged values anyway).
+pub fn render_export(values: &[f64]) -> String {
+    let mut out = String::from(
+        "# trikepilot parameters, written by `trikepilot params export`.\n\
+         # Load with MAVProxy's `param load FILE`, or `trikepilot sitl --defaults FILE`.\n",
+    );
+    for (def, v) in TABLE.iter().zip(values) {
+        let prefix = if def.read_only { "# " } else { "" };
+        let _ = writeln!(
+            out,
+            "{prefix}{:<16} {}",
+            def.name,
+            format_value(def.kind, *v)
+        );
+    }
+    out
+}
+
 /// Every parameter at its default, each preceded by a comment with its
 /// meaning, units, range and flags: the shipped `params/defaults.parm`.
 pub fn render_documented() -> String {
@@ -291,6 +311,18 @@ mod tests {
             errors[6],
             ParmLineError::OutOfRange { line: 7, .. }
         ));
+    }
+
+    #[test]
+    fn export_reads_back_as_a_user_file() {
+        let mut values: Vec<f64> = TABLE.iter().map(|d| d.default).collect();
+        values[P::CRUISE_SPEED as usize] = 1.25;
+        let (entries, errors) = parse(&render_export(&values), false);
+        assert!(errors.is_empty(), "{errors:?}");
+        assert_eq!(entries.len(), TABLE.iter().filter(|d| !d.read_only).count());
+        assert!(entries
+            .iter()
+            .any(|e| e.index == P::CRUISE_SPEED as usize && e.value == 1.25));
     }
 
     #[test]

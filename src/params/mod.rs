@@ -2,6 +2,7 @@
 //! holds their values, and the `NAME VALUE` file format.
 
 pub mod file;
+pub mod metadata;
 pub mod store;
 pub mod table;
 

@@ -115,6 +115,8 @@ param_table! {
     FS_GCS_TIMEOUT: Float = 5.0, [1, 120], "s", NONE, "GCS heartbeat loss timeout";
     FS_ACTION: Int = 2, [0, 5], "", NONE, "Failsafe action: 0 none, 1 RTL, 2 HOLD, 5 disarm";
     FS_THR_TIMEOUT: Float = 1.5, [0.2, 30], "s", NONE, "Operator input (MANUAL_CONTROL / RC override) loss timeout in MANUAL and STEERING";
+    // --- arming ---------------------------------------------------------
+    ARMING_CHECK: Int = 1, [1, 1], "", RO, "Arming checks: 1 all enabled (ArduPilot's meaning; they cannot be disabled)";
     // --- simulator (SITL plant) -----------------------------------------
     SIM_DC_GAIN: Float = 0.3, [0.01, 10], "(m/s)/V", REBOOT, "Plant DC gain (paper gives none: 0.3 → K ≈ 0.2357)";
     SIM_ZERO: Float = 2.8, [0.01, 100], "1/s", REBOOT, "Plant zero z of (s+z)";

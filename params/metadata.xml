@@ -1,0 +1,307 @@
+<?xml version="1.0" encoding="utf-8"?>
+<!-- trikepilot parameters, generated from the parameter table by `trikepilot params metadata` (XML format); a test checks it matches the code -->
+<paramfile>
+<vehicles>
+<parameters name="Rover">
+<param humanName="MAVLink system id of this vehicle" name="Rover:SYSID_THISMAV" documentation="MAVLink system id of this vehicle" user="Standard">
+<field name="Range">1 255</field>
+</param>
+<param humanName="System id of the ground station whose heartbeat counts for the GCS failsafe and, with SYSID_ENFORCE, the only one obeyed" name="Rover:SYSID_MYGCS" documentation="System id of the ground station whose heartbeat counts for the GCS failsafe and, with SYSID_ENFORCE, the only one obeyed" user="Standard">
+<field name="Range">1 255</field>
+</param>
+<param humanName="1: accept commands only from SYSID_MYGCS" name="Rover:SYSID_ENFORCE" documentation="1: accept commands only from SYSID_MYGCS" user="Standard">
+<field name="Range">0 1</field>
+</param>
+<param humanName="Parameter store format version" name="Rover:FORMAT_VERSION" documentation="Parameter store format version" user="Advanced">
+<field name="Range">1 1</field>
+<field name="ReadOnly">True</field>
+</param>
+<param humanName="Control loop period T" name="Rover:LOOP_PERIOD" documentation="Control loop period T (the paper&apos;s 0.05 s)" user="Advanced">
+<field name="Range">0.005 0.2</field>
+<field name="Units">s</field>
+<field name="RebootRequired">True</field>
+</param>
+<param humanName="Velocity loop proportional gain" name="Rover:VEL_KP" documentation="Velocity loop proportional gain" user="Standard">
+<field name="Range">0 200</field>
+<field name="Units">V/(m/s)</field>
+</param>
+<param humanName="Velocity loop integral gain" name="Rover:VEL_KI" documentation="Velocity loop integral gain" user="Standard">
+<field name="Range">0 500</field>
+<field name="Units">V/m</field>
+</param>
+<param humanName="Velocity loop derivative gain" name="Rover:VEL_KD" documentation="Velocity loop derivative gain" user="Standard">
+<field name="Range">0 50</field>
+<field name="Units">V·s²/m</field>
+</param>
+<param humanName="Velocity loop derivative filter time constant" name="Rover:VEL_FILT" documentation="Velocity loop derivative filter time constant (0: pure backward difference)" user="Standard">
+<field name="Range">0 1</field>
+<field name="Units">s</field>
+</param>
+<param humanName="Feed-forward from the inverse static motor map: 0 off, 1 dead-zone voltage only" name="Rover:VEL_FF_ENABLE" documentation="Feed-forward from the inverse static motor map: 0 off, 1 dead-zone voltage only (keeps the designed response), 2 full inverse map" user="Standard">
+<field name="Range">0 2</field>
+</param>
+<param humanName="Motor voltage at the operating point" name="Rover:VEL_OP_V" documentation="Motor voltage at the operating point (paper: 11 V = 21 % of 48 V)" user="Standard">
+<field name="Range">0 48</field>
+<field name="Units">V</field>
+</param>
+<param humanName="Speed at the operating point" name="Rover:VEL_OP_SPEED" documentation="Speed at the operating point" user="Standard">
+<field name="Range">0 10</field>
+<field name="Units">m/s</field>
+</param>
+<param humanName="Static gain of the motor map around the operating point" name="Rover:VEL_GAIN" documentation="Static gain of the motor map around the operating point" user="Standard">
+<field name="Range">0.01 10</field>
+<field name="Units">(m/s)/V</field>
+</param>
+<param humanName="Largest voltage correction the velocity PID may add or remove" name="Rover:VEL_PID_MAX" documentation="Largest voltage correction the velocity PID may add or remove" user="Standard">
+<field name="Range">0 48</field>
+<field name="Units">V</field>
+</param>
+<param humanName="Lowest BLDC duty: 0 if the board cannot reverse, −1 if it can" name="Rover:VEL_DUTY_MIN" documentation="Lowest BLDC duty: 0 if the board cannot reverse, −1 if it can" user="Standard">
+<field name="Range">-1 0</field>
+</param>
+<param humanName="Highest BLDC duty" name="Rover:VEL_DUTY_MAX" documentation="Highest BLDC duty" user="Standard">
+<field name="Range">0 1</field>
+</param>
+<param humanName="Speed reference acceleration limit" name="Rover:VEL_ACCEL_MAX" documentation="Speed reference acceleration limit (0: none)" user="Standard">
+<field name="Range">0 20</field>
+<field name="Units">m/s/s</field>
+</param>
+<param humanName="Speed reference deceleration limit" name="Rover:VEL_DECEL_MAX" documentation="Speed reference deceleration limit (0: none)" user="Standard">
+<field name="Range">0 20</field>
+<field name="Units">m/s/s</field>
+</param>
+<param humanName="Highest speed any mode may ask for" name="Rover:VEL_SPEED_MAX" documentation="Highest speed any mode may ask for (the motor&apos;s linear range)" user="Standard">
+<field name="Range">0.1 10</field>
+<field name="Units">m/s</field>
+</param>
+<param humanName="Bus voltage assumed when the board does not report one" name="Rover:BATT_NOMINAL_V" documentation="Bus voltage assumed when the board does not report one" user="Standard">
+<field name="Range">1 100</field>
+<field name="Units">V</field>
+</param>
+<param humanName="Steering loop proportional gain" name="Rover:STR_KP" documentation="Steering loop proportional gain (actuator command per rad of error)" user="Standard">
+<field name="Range">0 100</field>
+<field name="Units">1/rad</field>
+</param>
+<param humanName="Steering loop integral gain" name="Rover:STR_KI" documentation="Steering loop integral gain" user="Standard">
+<field name="Range">0 100</field>
+<field name="Units">1/(rad·s)</field>
+</param>
+<param humanName="Steering loop derivative gain" name="Rover:STR_KD" documentation="Steering loop derivative gain" user="Standard">
+<field name="Range">0 10</field>
+<field name="Units">s/rad</field>
+</param>
+<param humanName="Steering loop derivative filter time constant" name="Rover:STR_FILT" documentation="Steering loop derivative filter time constant" user="Standard">
+<field name="Range">0 1</field>
+<field name="Units">s</field>
+</param>
+<param humanName="Largest steering angle the loops may ask for" name="Rover:STR_MAX_DEG" documentation="Largest steering angle the loops may ask for (must not exceed the mechanical stop)" user="Standard">
+<field name="Range">1 60</field>
+<field name="Units">deg</field>
+</param>
+<param humanName="Mechanical steering stop" name="Rover:STR_STOP_DEG" documentation="Mechanical steering stop" user="Standard">
+<field name="Range">1 80</field>
+<field name="Units">deg</field>
+</param>
+<param humanName="Curvature loop proportional gain" name="Rover:CRV_KP" documentation="Curvature loop proportional gain (steering rad per 1/m of error)" user="Standard">
+<field name="Range">0 10</field>
+<field name="Units">rad·m</field>
+</param>
+<param humanName="Curvature loop integral gain" name="Rover:CRV_KI" documentation="Curvature loop integral gain" user="Standard">
+<field name="Range">0 50</field>
+<field name="Units">rad·m/s</field>
+</param>
+<param humanName="Curvature loop derivative gain" name="Rover:CRV_KD" documentation="Curvature loop derivative gain" user="Standard">
+<field name="Range">0 10</field>
+<field name="Units">rad·m·s</field>
+</param>
+<param humanName="Curvature loop derivative filter time constant" name="Rover:CRV_FILT" documentation="Curvature loop derivative filter time constant" user="Standard">
+<field name="Range">0 1</field>
+<field name="Units">s</field>
+</param>
+<param humanName="Geometric feed-forward atan(L·κ) from the curvature reference" name="Rover:CRV_FF_ENABLE" documentation="Geometric feed-forward atan(L·κ) from the curvature reference" user="Standard">
+<field name="Range">0 1</field>
+</param>
+<param humanName="Below this speed the measured curvature is not trusted: feed-forward only" name="Rover:CRV_MIN_SPEED" documentation="Below this speed the measured curvature is not trusted: feed-forward only" user="Standard">
+<field name="Range">0.01 5</field>
+<field name="Units">m/s</field>
+</param>
+<param humanName="Lateral acceleration limit" name="Rover:TURN_MAX_G" documentation="Lateral acceleration limit (curvature is limited to a/v²)" user="Standard">
+<field name="Range">0.05 2</field>
+<field name="Units">g</field>
+</param>
+<param humanName="Wheelbase L: front wheel to rear axle" name="Rover:VEH_WHEELBASE" documentation="Wheelbase L: front wheel to rear axle" user="Standard">
+<field name="Range">0.1 5</field>
+<field name="Units">m</field>
+</param>
+<param humanName="Rear track d: distance between the rear wheels" name="Rover:VEH_TRACK" documentation="Rear track d: distance between the rear wheels" user="Standard">
+<field name="Range">0.1 3</field>
+<field name="Units">m</field>
+</param>
+<param humanName="Rear wheel radius r" name="Rover:WHL_RADIUS" documentation="Rear wheel radius r" user="Standard">
+<field name="Range">0.01 1</field>
+<field name="Units">m</field>
+</param>
+<param humanName="Encoder counts per rear-wheel revolution" name="Rover:ENC_CPR" documentation="Encoder counts per rear-wheel revolution" user="Standard">
+<field name="Range">1 1000000</field>
+<field name="Units">counts/rev</field>
+</param>
+<param humanName="Default speed in AUTO, GUIDED and RTL" name="Rover:CRUISE_SPEED" documentation="Default speed in AUTO, GUIDED and RTL" user="Standard">
+<field name="Range">0 10</field>
+<field name="Units">m/s</field>
+</param>
+<param humanName="Waypoint speed" name="Rover:WP_SPEED" documentation="Waypoint speed (0: use CRUISE_SPEED)" user="Standard">
+<field name="Range">0 10</field>
+<field name="Units">m/s</field>
+</param>
+<param humanName="Return speed" name="Rover:RTL_SPEED" documentation="Return speed (0: use WP_SPEED or CRUISE_SPEED)" user="Standard">
+<field name="Range">0 10</field>
+<field name="Units">m/s</field>
+</param>
+<param humanName="Waypoint acceptance radius" name="Rover:WP_RADIUS" documentation="Waypoint acceptance radius" user="Standard">
+<field name="Range">0.1 100</field>
+<field name="Units">m</field>
+</param>
+<param humanName="Minimum look-ahead distance of the path follower" name="Rover:NAV_LOOKAHEAD" documentation="Minimum look-ahead distance of the path follower" user="Standard">
+<field name="Range">0.2 20</field>
+<field name="Units">m</field>
+</param>
+<param humanName="Look-ahead time: look-ahead grows by speed × this" name="Rover:NAV_LOOK_TIME" documentation="Look-ahead time: look-ahead grows by speed × this" user="Standard">
+<field name="Range">0 5</field>
+<field name="Units">s</field>
+</param>
+<param humanName="Stopping slope: speed falls 1 m/s per this many metres before a stop" name="Rover:NAV_STOP_TIME" documentation="Stopping slope: speed falls 1 m/s per this many metres before a stop (a rover without brakes coasts with the motor&apos;s slow time constant)" user="Standard">
+<field name="Range">0.1 20</field>
+<field name="Units">s</field>
+</param>
+<param humanName="Curvature feed-forward preview time" name="Rover:NAV_PREVIEW" documentation="Curvature feed-forward preview time (steering lag compensation)" user="Standard">
+<field name="Range">0 2</field>
+<field name="Units">s</field>
+</param>
+<param humanName="GCS failsafe: 0 off, 1 on, 2 on but continue in AUTO" name="Rover:FS_GCS_ENABLE" documentation="GCS failsafe: 0 off, 1 on, 2 on but continue in AUTO" user="Standard">
+<field name="Range">0 2</field>
+</param>
+<param humanName="GCS heartbeat loss timeout" name="Rover:FS_GCS_TIMEOUT" documentation="GCS heartbeat loss timeout" user="Standard">
+<field name="Range">1 120</field>
+<field name="Units">s</field>
+</param>
+<param humanName="Failsafe action: 0 none, 1 RTL, 2 HOLD, 5 disarm" name="Rover:FS_ACTION" documentation="Failsafe action: 0 none, 1 RTL, 2 HOLD, 5 disarm" user="Standard">
+<field name="Range">0 5</field>
+</param>
+<param humanName="Operator input" name="Rover:FS_THR_TIMEOUT" documentation="Operator input (MANUAL_CONTROL / RC override) loss timeout in MANUAL and STEERING" user="Standard">
+<field name="Range">0.2 30</field>
+<field name="Units">s</field>
+</param>
+<param humanName="Arming checks: 1 all enabled" name="Rover:ARMING_CHECK" documentation="Arming checks: 1 all enabled (ArduPilot&apos;s meaning; they cannot be disabled)" user="Advanced">
+<field name="Range">1 1</field>
+<field name="ReadOnly">True</field>
+</param>
+</parameters>
+</vehicles>
+<libraries>
+<parameters name="SIM_">
+<param humanName="Plant DC gain" name="SIM_DC_GAIN" documentation="Plant DC gain (paper gives none: 0.3 → K ≈ 0.2357)" user="Advanced">
+<field name="Range">0.01 10</field>
+<field name="Units">(m/s)/V</field>
+<field name="RebootRequired">True</field>
+</param>
+<param humanName="Plant zero z of" name="SIM_ZERO" documentation="Plant zero z of (s+z)" user="Advanced">
+<field name="Range">0.01 100</field>
+<field name="Units">1/s</field>
+<field name="RebootRequired">True</field>
+</param>
+<param humanName="Plant pole p1 of" name="SIM_POLE1" documentation="Plant pole p1 of (s+p1)" user="Advanced">
+<field name="Range">0.01 100</field>
+<field name="Units">1/s</field>
+<field name="RebootRequired">True</field>
+</param>
+<param humanName="Plant pole p2 of" name="SIM_POLE2" documentation="Plant pole p2 of (s+p2)" user="Advanced">
+<field name="Range">0.01 100</field>
+<field name="Units">1/s</field>
+<field name="RebootRequired">True</field>
+</param>
+<param humanName="Plant dead time" name="SIM_DELAY" documentation="Plant dead time" user="Advanced">
+<field name="Range">0 2</field>
+<field name="Units">s</field>
+<field name="RebootRequired">True</field>
+</param>
+<param humanName="Operating-point voltage of the static motor map" name="SIM_OP_V" documentation="Operating-point voltage of the static motor map" user="Advanced">
+<field name="Range">0 48</field>
+<field name="Units">V</field>
+<field name="RebootRequired">True</field>
+</param>
+<param humanName="Operating-point speed of the static motor map" name="SIM_OP_SPEED" documentation="Operating-point speed of the static motor map" user="Advanced">
+<field name="Range">0 10</field>
+<field name="Units">m/s</field>
+<field name="RebootRequired">True</field>
+</param>
+<param humanName="Width of the linear range above the operating point" name="SIM_LIN_V" documentation="Width of the linear range above the operating point" user="Advanced">
+<field name="Range">0 48</field>
+<field name="Units">V</field>
+<field name="RebootRequired">True</field>
+</param>
+<param humanName="Speed the saturating motor approaches" name="SIM_SPEED_MAX" documentation="Speed the saturating motor approaches" user="Advanced">
+<field name="Range">0.1 20</field>
+<field name="Units">m/s</field>
+<field name="RebootRequired">True</field>
+</param>
+<param humanName="Bus voltage" name="SIM_BATT_V" documentation="Bus voltage" user="Advanced">
+<field name="Range">1 100</field>
+<field name="Units">V</field>
+<field name="RebootRequired">True</field>
+</param>
+<param humanName="Steering motor top rate at full command" name="SIM_STR_RATE" documentation="Steering motor top rate at full command" user="Advanced">
+<field name="Range">1 1000</field>
+<field name="Units">deg/s</field>
+<field name="RebootRequired">True</field>
+</param>
+<param humanName="Steering motor time constant" name="SIM_STR_TAU" documentation="Steering motor time constant" user="Advanced">
+<field name="Range">0 1</field>
+<field name="Units">s</field>
+<field name="RebootRequired">True</field>
+</param>
+<param humanName="Mechanical steering stop" name="SIM_STR_STOP" documentation="Mechanical steering stop" user="Advanced">
+<field name="Range">1 80</field>
+<field name="Units">deg</field>
+<field name="RebootRequired">True</field>
+</param>
+<param humanName="Simulated wheelbase" name="SIM_WHEELBASE" documentation="Simulated wheelbase" user="Advanced">
+<field name="Range">0.1 5</field>
+<field name="Units">m</field>
+<field name="RebootRequired">True</field>
+</param>
+<param humanName="Simulated rear track" name="SIM_TRACK" documentation="Simulated rear track" user="Advanced">
+<field name="Range">0.1 3</field>
+<field name="Units">m</field>
+<field name="RebootRequired">True</field>
+</param>
+<param humanName="Simulated rear wheel radius" name="SIM_WHL_RADIUS" documentation="Simulated rear wheel radius" user="Advanced">
+<field name="Range">0.01 1</field>
+<field name="Units">m</field>
+<field name="RebootRequired">True</field>
+</param>
+<param humanName="Simulated encoder counts per revolution" name="SIM_ENC_CPR" documentation="Simulated encoder counts per revolution" user="Advanced">
+<field name="Range">1 1000000</field>
+<field name="Units">counts/rev</field>
+<field name="RebootRequired">True</field>
+</param>
+<param humanName="Standard deviation of speed disturbance noise" name="SIM_SPEED_NOISE" documentation="Standard deviation of speed disturbance noise" user="Advanced">
+<field name="Range">0 1</field>
+<field name="Units">m/s</field>
+<field name="RebootRequired">True</field>
+</param>
+<param humanName="Fraction of rear-wheel slip" name="SIM_SLIP" documentation="Fraction of rear-wheel slip (encoders under-read by up to this)" user="Advanced">
+<field name="Range">0 0.5</field>
+<field name="RebootRequired">True</field>
+</param>
+<param humanName="Random seed of the simulator" name="SIM_SEED" documentation="Random seed of the simulator" user="Advanced">
+<field name="Range">0 2147483647</field>
+<field name="RebootRequired">True</field>
+</param>
+<param humanName="Simulator integration step" name="SIM_STEP" documentation="Simulator integration step" user="Advanced">
+<field name="Range">0.0005 0.05</field>
+<field name="Units">s</field>
+<field name="RebootRequired">True</field>
+</param>
+</parameters>
+</libraries>
+</paramfile>
