@@ -8,6 +8,9 @@ speed-up.
 """
 
 import math
+import re
+import subprocess
+import sys
 import time
 
 import pytest
@@ -189,3 +192,24 @@ def test_action_hold_rtl_goto_and_disarm(plugins, vehicle):
     vehicle.mav.command_long_send(vehicle.target_system, 1, mavlink.MAV_CMD_DO_SET_MODE, 0,
                                   mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, MANUAL, 0, 0, 0, 0, 0)
     assert wait_mode(vehicle, MANUAL, timeout=5) is not None
+
+
+def test_the_documented_script_drives_the_mission(sitl_factory, tmp_path):
+    """docs/ground-stations.md's MAVSDK script, run as it is written there."""
+    doc = (REPO / "docs" / "ground-stations.md").read_text()
+    blocks = re.findall(r"```python\n(.*?)```", doc, re.S)
+    assert len(blocks) == 1, "expected one Python block in docs/ground-stations.md"
+    script = tmp_path / "drive.py"
+    script.write_text(blocks[0])
+    s = sitl_factory(INSTANCE + 2, speedup=SPEEDUP)
+    s.start(wipe=True)
+    c = s.connect()
+    r = subprocess.run([sys.executable, str(script), f"tcpout://127.0.0.1:{s.tcp_port}",
+                        str(REPO / "missions" / "square_20m.waypoints")],
+                       capture_output=True, text=True, timeout=60, cwd=str(REPO))
+    assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-2000:]
+    m = re.search(r"mission finished at ([-\d.]+), ([-\d.]+)", r.stdout)
+    assert m, r.stdout[-2000:]
+    assert metres(HOME[0], HOME[1], float(m.group(1)), float(m.group(2))) < 2.5
+    # The script ends in HOLD, disarmed.
+    assert recv(c, "HEARTBEAT", 5, cond=lambda h: not armed(h) and h.custom_mode == HOLD) is not None
