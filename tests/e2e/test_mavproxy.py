@@ -49,6 +49,7 @@ class MavProxy:
         )
         self.started = time.monotonic()
         self.lines = []
+        self.times = []
         self._lock = threading.Lock()
         self._reader = threading.Thread(target=self._read, daemon=True)
         self._reader.start()
@@ -57,6 +58,16 @@ class MavProxy:
         for line in self.proc.stdout:
             with self._lock:
                 self.lines.append(line.rstrip("\n"))
+                self.times.append(time.monotonic())
+
+    def time_of(self, pattern):
+        """When the first line matching `pattern` was printed."""
+        rx = re.compile(pattern)
+        with self._lock:
+            for line, t in zip(self.lines, self.times):
+                if rx.search(line):
+                    return t
+        return None
 
     def mark(self):
         with self._lock:
@@ -148,7 +159,10 @@ def test_full_parameter_fetch_set_and_load(mavproxy, vehicle):
     # It first asks for @PARAM/param.pck over MAVLink FTP; the NAK must send it
     # straight to PARAM_REQUEST_LIST, not through its retries.
     mavproxy.expect(rf"Received {n} parameters", timeout=30)
-    assert time.monotonic() - mavproxy.started < 20, mavproxy.text()
+    # A fetch by the parameter protocol takes well under a second here; the
+    # FTP attempt before it must not add its retries (seconds each).
+    took = mavproxy.time_of(r"Received \d+ parameters") - mavproxy.time_of(r"Detected vehicle")
+    assert took < 5, f"{took:.1f} s from connection to the full parameter list:\n{mavproxy.text()}"
 
     mavproxy.send("param set CRUISE_SPEED 1.5")
     deadline = time.monotonic() + 5
