@@ -133,6 +133,8 @@ param_table! {
     // --- logging ----------------------------------------------------------
     LOG_LOOP: Int = 1, [0, 1], "", REBOOT, "1: record every control tick to <state dir>/logs (loop-NNNNNN.tplog; `trikepilot log export`)";
     LOG_MAX_MB: Float = 16.0, [0.1, 1000], "MB", REBOOT, "Size at which the loop log starts a new file (the 8 newest are kept)";
+    // --- arming ---------------------------------------------------------
+    ARMING_CHECK: Int = 1, [1, 1], "", RO, "Arming checks: 1 all enabled (ArduPilot's meaning; they cannot be disabled)";
     // --- simulator (SITL plant) -----------------------------------------
     SIM_DC_GAIN: Float = 0.3, [0.01, 10], "(m/s)/V", REBOOT, "Plant DC gain (paper gives none: 0.3 → K ≈ 0.2357)";
     SIM_ZERO: Float = 2.8, [0.01, 100], "1/s", REBOOT, "Plant zero z of (s+z)";
