@@ -82,6 +82,11 @@ impl FrameParser {
         }
     }
 
+    /// Bytes held waiting for the rest of a frame (bounded by two frames).
+    pub fn buffered(&self) -> usize {
+        self.buf.len()
+    }
+
     /// Feed bytes; complete frames are appended to `out`.
     pub fn push(&mut self, bytes: &[u8], out: &mut Vec<Frame>) {
         for chunk in bytes.chunks(MAX_FRAME) {

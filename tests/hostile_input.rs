@@ -1,0 +1,220 @@
+//! Property tests: whatever arrives from outside — bytes on a MAVLink link,
+//! CRC-valid frames with arbitrary payloads, parameter files, mission files,
+//! QGroundControl plans — is refused or handled, never a panic, and leaves
+//! the vehicle in a sane state (finite outputs, parameters in range).
+
+use mavlink::Message;
+use proptest::prelude::*;
+use trikepilot::gcs::frame::{Frame, FrameParser};
+use trikepilot::gcs::mav::MavMessage;
+use trikepilot::gcs::mission::WireItem;
+use trikepilot::gcs::server::GcsServer;
+use trikepilot::navigation::geo::GeoPoint;
+use trikepilot::params::{ParamStore, TABLE};
+use trikepilot::sim::{RoverSim, SimConfig};
+use trikepilot::vehicle::Autopilot;
+
+/// Message ids a ground station sends (and some it should not).
+const IDS: &[u32] = &[
+    0, 11, 20, 21, 23, 39, 40, 41, 43, 44, 45, 47, 51, 69, 70, 73, 75, 76, 84, 86, 110, 111, 166,
+    256, 300,
+];
+
+/// A CRC-valid MAVLink 2 frame with the given id and payload bytes.
+fn frame_bytes(msgid: u32, sys: u8, comp: u8, seq: u8, payload: &[u8]) -> Vec<u8> {
+    let len = payload.len().min(255);
+    let mut f = vec![
+        0xFD,
+        len as u8,
+        0,
+        0,
+        seq,
+        sys,
+        comp,
+        msgid as u8,
+        (msgid >> 8) as u8,
+        (msgid >> 16) as u8,
+    ];
+    f.extend_from_slice(&payload[..len]);
+    let extra = MavMessage::extra_crc(msgid);
+    let crc = mavlink::calculate_crc(&f[1..], extra);
+    f.extend_from_slice(&crc.to_le_bytes());
+    f
+}
+
+struct Vehicle {
+    gcs: GcsServer,
+    ap: Autopilot,
+    sim: RoverSim,
+    t: f64,
+}
+
+impl Vehicle {
+    fn new() -> Self {
+        let params = ParamStore::new();
+        let sim = RoverSim::new(SimConfig::from_params(&params)).expect("sim");
+        Vehicle {
+            gcs: GcsServer::new(1_700_000_000_000_000),
+            ap: Autopilot::new(params, GeoPoint::new(22.319, 87.3091, 40.0), 0.0),
+            sim,
+            t: 0.0,
+        }
+    }
+
+    fn feed(&mut self, frames: &[Frame]) {
+        let mut out = Vec::new();
+        let mut effects = Vec::new();
+        for f in frames {
+            let msg = f.decode();
+            if self.gcs.route(0, f, msg.as_ref(), 1, &mut out) {
+                if let Some(w) = WireItem::parse(f) {
+                    self.gcs
+                        .handle_mission_item(self.t, 0, f.header, &w, &mut self.ap, &mut out);
+                } else if let Some(m) = msg {
+                    self.gcs.handle(
+                        self.t,
+                        0,
+                        f.header,
+                        &m,
+                        &mut self.ap,
+                        &mut out,
+                        &mut effects,
+                    );
+                }
+            }
+        }
+        // A few ticks of the loop and telemetry.
+        let mut act = trikepilot::sim::Actuation::default();
+        for _ in 0..4 {
+            let s = self.sim.step(&act, 0.05);
+            self.t += 0.05;
+            act = self.ap.step(self.t, Some(&s));
+            self.gcs.tick(self.t, &mut self.ap, &mut out);
+            assert!(
+                act.duty.is_finite() && act.duty.abs() <= 1.0,
+                "duty {}",
+                act.duty
+            );
+            assert!(
+                act.steer_cmd.is_finite() && act.steer_cmd.abs() <= 1.0,
+                "steer {}",
+                act.steer_cmd
+            );
+        }
+        for (i, def) in TABLE.iter().enumerate() {
+            let v = self.ap.params().values()[i];
+            assert!(
+                v.is_finite() && v >= def.min && v <= def.max,
+                "{} = {v}",
+                def.name
+            );
+        }
+        assert!(self.ap.mission().len() <= trikepilot::mission::MAX_ITEMS);
+    }
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 256, ..ProptestConfig::default() })]
+
+    #[test]
+    fn random_bytes_on_a_link(bytes in proptest::collection::vec(any::<u8>(), 0..2048)) {
+        let mut p = FrameParser::new();
+        let mut frames = Vec::new();
+        p.push(&bytes, &mut frames);
+        let mut v = Vehicle::new();
+        v.feed(&frames);
+    }
+
+    #[test]
+    fn crc_valid_frames_with_arbitrary_payloads(
+        msgs in proptest::collection::vec(
+            (proptest::sample::select(IDS), any::<u8>(), proptest::collection::vec(any::<u8>(), 0..80)),
+            1..40,
+        )
+    ) {
+        let mut stream = Vec::new();
+        for (i, (id, sys, payload)) in msgs.iter().enumerate() {
+            // Mostly addressed to us (target system 1 is the first payload byte in many messages).
+            stream.extend(frame_bytes(*id, *sys, 190, i as u8, payload));
+        }
+        let mut p = FrameParser::new();
+        let mut frames = Vec::new();
+        p.push(&stream, &mut frames);
+        prop_assert_eq!(frames.len(), msgs.len());
+        let mut v = Vehicle::new();
+        v.feed(&frames);
+    }
+
+    #[test]
+    fn absurd_values_in_known_messages(
+        p in proptest::array::uniform7(prop_oneof![Just(f32::NAN), Just(f32::INFINITY), Just(f32::NEG_INFINITY), Just(f32::MAX), Just(-1e30f32), any::<f32>()]),
+        cmd in proptest::sample::select(&[16u16, 20, 176, 178, 179, 192, 224, 300, 400, 511, 512, 246, 520, 21, 22])
+    ) {
+        let mut payload = Vec::new();
+        for x in p { payload.extend_from_slice(&x.to_le_bytes()); }
+        payload.extend_from_slice(&cmd.to_le_bytes());
+        payload.extend_from_slice(&[1, 1, 0]); // target system, component, confirmation
+        let mut v = Vehicle::new();
+        let mut parser = FrameParser::new();
+        let mut frames = Vec::new();
+        parser.push(&frame_bytes(76, 255, 190, 0, &payload), &mut frames); // COMMAND_LONG
+        // PARAM_SET of every parameter to the same absurd value.
+        for def in TABLE.iter().take(80) {
+            let mut ps = p[0].to_le_bytes().to_vec();
+            ps.extend_from_slice(&[1, 1]);
+            let mut name = [0u8; 16];
+            name[..def.name.len()].copy_from_slice(def.name.as_bytes());
+            ps.extend_from_slice(&name);
+            ps.push(9);
+            parser.push(&frame_bytes(23, 255, 190, 1, &ps), &mut frames);
+        }
+        v.feed(&frames);
+    }
+
+    #[test]
+    fn parameter_files_never_panic(text in "\\PC{0,400}") {
+        let _ = trikepilot::params::file::parse(&text, false);
+        let mut s = ParamStore::new();
+        let _ = s.apply_text(&text);
+    }
+
+    #[test]
+    fn mission_files_never_panic(lines in proptest::collection::vec("[-0-9.eE\\t a-z]{0,80}", 0..20)) {
+        let text = format!("QGC WPL 110\n{}", lines.join("\n"));
+        if let Ok(items) = trikepilot::mission::wpl::parse(&text) {
+            // What parses, validates: render and parse again gives the same items.
+            let again = trikepilot::mission::wpl::parse(&trikepilot::mission::wpl::render(&items, 0));
+            prop_assert_eq!(again.ok(), Some(items));
+        }
+    }
+
+    #[test]
+    fn plan_files_never_panic(text in "\\PC{0,300}") {
+        let _ = trikepilot::mission::plan::parse(&text);
+        let json = format!("{{\"fileType\":\"Plan\",\"mission\":{{\"items\":[{text}]}}}}");
+        let _ = trikepilot::mission::plan::parse(&json);
+    }
+}
+
+/// The parser keeps its memory bounded whatever it is fed.
+#[test]
+fn parser_memory_is_bounded_under_a_flood_of_garbage() {
+    let mut p = FrameParser::new();
+    let mut out = Vec::new();
+    let mut x: u32 = 12345;
+    for _ in 0..2000 {
+        let chunk: Vec<u8> = (0..1024)
+            .map(|_| {
+                x = x.wrapping_mul(1_103_515_245).wrapping_add(12345);
+                (x >> 16) as u8
+            })
+            .collect();
+        p.push(&chunk, &mut out);
+        out.clear();
+        assert!(
+            p.buffered() <= 2 * 280,
+            "parser holds {} bytes",
+            p.buffered()
+        );
+    }
+}
