@@ -138,3 +138,21 @@ def test_operator_input_loss_in_manual_holds(sitl_factory):
     m0 = mark(c)
     assert text_after(c, m0, "Failsafe: Operator input lost", 4.0 / SPEEDUP + 2) is not None
     assert heartbeat_where(c, lambda h: h.custom_mode == HOLD, 3.0, since=m0) is not None
+
+
+def test_prearm_refuses_inconsistent_parameters_and_force_overrides(sitl_factory):
+    s, c = start(sitl_factory, mission=False)
+    sensor = mavlink.MAV_SYS_STATUS_PREARM_CHECK
+    st = recv(c, "SYS_STATUS", 3.0)
+    assert st.onboard_control_sensors_health & sensor, "pre-arm reported failing on a healthy vehicle"
+    assert param_set(c, "STR_MAX_DEG", 40) is not None  # beyond the 35° stop
+    st = recv(c, "SYS_STATUS", 3.0, cond=lambda m: not m.onboard_control_sensors_health & sensor)
+    assert st is not None, "SYS_STATUS does not report the failing pre-arm check"
+    m0 = mark(c)
+    ack = command_long(c, mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1)
+    assert ack.result != mavlink.MAV_RESULT_ACCEPTED
+    t = text_after(c, m0, "PreArm:", 2.0)
+    assert t is not None and "STR_MAX_DEG" in t.text, t
+    ack = command_long(c, mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1, 21196)
+    assert ack.result == mavlink.MAV_RESULT_ACCEPTED, "forced arming refused"
+    command_long(c, mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 0, 21196)
