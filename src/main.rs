@@ -117,6 +117,9 @@ struct SitlArgs {
     /// Load this mission file (QGC WPL 110) at start, replacing the stored one.
     #[arg(long)]
     mission: Option<PathBuf>,
+    /// Record all MAVLink traffic to this telemetry log (.tlog, read by MAVExplorer and mavlogdump.py).
+    #[arg(long)]
+    tlog: Option<PathBuf>,
 }
 
 #[derive(Args)]
@@ -623,6 +626,7 @@ fn main() -> Result<()> {
                 links: a.links,
                 wipe: a.wipe,
                 mission: a.mission,
+                tlog: a.tlog,
             };
             let rt = tokio::runtime::Builder::new_multi_thread()
                 .worker_threads(2)

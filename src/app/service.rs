@@ -195,6 +195,9 @@ pub struct Service {
     unix_epoch_us: u64,
     started: Instant,
     trusted: HashSet<LinkId>,
+    tlog: Option<crate::io::tlog::TlogWriter>,
+    /// Vehicle time of the latest tick or message (s), for tlog stamps.
+    now_s: f64,
     next_signing_save_s: f64,
     /// Frames dropped by signing checks (logged in batches).
     signing_drops_logged: u64,
@@ -217,9 +220,20 @@ impl Service {
             unix_epoch_us,
             started: Instant::now(),
             trusted: HashSet::new(),
+            tlog: None,
+            now_s: 0.0,
             next_signing_save_s: SIGNING_SAVE_S,
             signing_drops_logged: 0,
         }
+    }
+
+    /// Record every frame sent and accepted to a `.tlog` file.
+    pub fn set_tlog(&mut self, w: crate::io::tlog::TlogWriter) {
+        self.tlog = Some(w);
+    }
+
+    fn tlog_stamp_us(&self) -> u64 {
+        self.unix_epoch_us + (self.now_s.max(0.0) * 1e6) as u64
     }
 
     /// Install the persisted signing key (at start).
@@ -275,6 +289,7 @@ impl Service {
 
     /// Route and handle every frame received since the last tick.
     pub fn process_inbox(&mut self, now_s: f64, ap: &mut Autopilot) {
+        self.now_s = now_s;
         let our_sysid = ap.params().get(P::SYSID_THISMAV) as u8;
         let inbox = std::mem::take(&mut self.inbox);
         for (link, frame) in &inbox {
@@ -286,6 +301,12 @@ impl Service {
                     frame.header.component_id
                 );
                 continue;
+            }
+            if let Some(t) = &self.tlog {
+                t.log(
+                    self.unix_epoch_us + (now_s.max(0.0) * 1e6) as u64,
+                    &frame.raw,
+                );
             }
             let msg = frame.decode();
             if self
@@ -314,6 +335,7 @@ impl Service {
 
     /// Telemetry, status texts and persistence after a control step.
     pub fn after_step(&mut self, now_s: f64, ap: &mut Autopilot) {
+        self.now_s = now_s;
         self.gcs.tick(now_s, ap, &mut self.out);
         self.dispatch();
         if ap.take_params_dirty() {
@@ -394,6 +416,12 @@ impl Service {
     }
 
     fn dispatch(&mut self) {
+        if let Some(t) = &self.tlog {
+            let stamp = self.tlog_stamp_us();
+            for o in &self.out {
+                t.log(stamp, &o.bytes);
+            }
+        }
         for o in self.out.drain(..) {
             let bytes = Arc::new(o.bytes);
             for (id, tx) in &self.link_tx {

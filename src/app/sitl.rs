@@ -85,6 +85,8 @@ pub struct SitlOptions {
     pub wipe: bool,
     /// A mission file loaded at start (replaces the stored mission).
     pub mission: Option<PathBuf>,
+    /// Record the MAVLink traffic to this `.tlog` file.
+    pub tlog: Option<PathBuf>,
 }
 
 /// The simulated world plus the autopilot running on it. The autopilot
@@ -247,6 +249,12 @@ pub async fn run(opts: SitlOptions) -> Result<(), SitlError> {
         );
     }
     svc.set_signing(signing);
+    if let Some(path) = &opts.tlog {
+        let w = crate::io::tlog::TlogWriter::create(path)
+            .map_err(|e| SitlError::Config(format!("cannot create {}: {e}", path.display())))?;
+        tracing::info!("telemetry log: {}", path.display());
+        svc.set_tlog(w);
+    }
     let mut pacer = Pacer::new(opts.speedup);
     let mut sim_clock = 0.0; // simulated seconds since start (continuous across reboots)
     loop {

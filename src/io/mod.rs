@@ -6,3 +6,4 @@ pub mod board_port;
 pub mod links;
 pub mod looplog;
 pub mod persist;
+pub mod tlog;

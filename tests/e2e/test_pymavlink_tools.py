@@ -180,19 +180,21 @@ def test_params_export_reads_in_mavparm_and_loads_back(sitl, vehicle, tmp_path):
     assert "WP_RADIUS        1.75" in exported, exported
 
 
-def sitl_has_tlog():
-    return "--tlog" in trikepilot("sitl", "--help").stdout
-
-
-@pytest.mark.skipif(not sitl_has_tlog(), reason="this build's `trikepilot sitl` has no --tlog option")
 def test_mavlogdump_reads_the_tlog(sitl_factory, tmp_path):
     tlog = tmp_path / "sitl.tlog"
     s = sitl_factory(INSTANCE + 1, extra=[f"--tlog={tlog}"])
     s.start(wipe=True)
     c = s.connect()
     assert recv(c, "GLOBAL_POSITION_INT", 5) is not None
+    c.mav.param_set_send(c.target_system, 1, b"CRUISE_SPEED", 1.25, mavlink.MAV_PARAM_TYPE_REAL32)
+    assert recv(c, "PARAM_VALUE", 3, cond=lambda m: m.param_id == "CRUISE_SPEED") is not None
     s.stop()
     assert tlog.exists() and tlog.stat().st_size > 0
+    # Both directions are in the log: our PARAM_SET in, the vehicle's PARAM_VALUE out.
+    r = subprocess.run(["mavlogdump.py", "--types", "PARAM_SET,PARAM_VALUE", str(tlog)], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    assert "PARAM_SET" in r.stdout and "1.25" in r.stdout, r.stdout[:2000]
+    assert "PARAM_VALUE" in r.stdout, r.stdout[:2000]
     r = subprocess.run(["mavlogdump.py", "--types", "HEARTBEAT", str(tlog)], capture_output=True, text=True)
     assert r.returncode == 0, r.stderr
     heartbeats = [l for l in r.stdout.splitlines() if "HEARTBEAT" in l]
