@@ -136,6 +136,9 @@ struct RunArgs {
     /// Odometry origin and initial heading: LAT,LON,ALT,HEADING.
     #[arg(long, allow_hyphen_values = true)]
     home: Option<trikepilot::app::sitl::Home>,
+    /// Record all MAVLink traffic to this telemetry log (.tlog).
+    #[arg(long)]
+    tlog: Option<PathBuf>,
 }
 
 #[derive(Args)]
@@ -642,6 +645,7 @@ fn main() -> Result<()> {
                     .state_dir
                     .unwrap_or_else(|| PathBuf::from("trikepilot-state").join("run")),
                 home: a.home.unwrap_or_default(),
+                tlog: a.tlog,
             };
             let rt = tokio::runtime::Builder::new_multi_thread()
                 .worker_threads(2)

@@ -44,6 +44,8 @@ pub struct RunOptions {
     pub state_dir: PathBuf,
     /// The odometry's origin and initial heading.
     pub home: Home,
+    /// Record the MAVLink traffic to this `.tlog` file.
+    pub tlog: Option<PathBuf>,
 }
 
 /// Without telemetry, a tick runs this many loop periods after the last.
@@ -115,6 +117,13 @@ pub async fn run(opts: RunOptions) -> Result<(), RunError> {
     let mut link = BoardLink::new(link_config(period));
     let mut svc = Service::new(opts.state_dir.clone());
     svc.set_signing(super::service::load_signing(&opts.state_dir)?);
+    if let Some(path) = &opts.tlog {
+        match crate::io::tlog::TlogWriter::create(path) {
+            Ok(w) => svc.set_tlog(w),
+            // The rover drives without a telemetry log rather than not at all.
+            Err(e) => tracing::error!("cannot create {}: {e}; no telemetry log", path.display()),
+        }
+    }
     let t0 = Instant::now();
     let secs = |i: Instant| i.saturating_duration_since(t0).as_secs_f64();
     let mut period = period;
