@@ -123,3 +123,23 @@ def test_signing_subcommand_installs_a_key_offline(sitl_factory, tmp_path):
     assert not cruise_set(s.connect(), 1.2), "unsigned accepted with an installed key"
     assert cruise_set(signed(s.connect(source_component=196), KEY), 1.3)
     s.stop()
+
+
+def test_sysid_enforce_only_obeys_the_configured_gcs(sitl_factory):
+    s = sitl_factory(INSTANCE)
+    s.start(wipe=True)
+    c = s.connect()  # system 255 = SYSID_MYGCS
+    assert param_set(c, "SYSID_ENFORCE", 1) is not None
+    stranger = s.connect(source_system=77, source_component=190)
+    assert not cruise_set(stranger, 1.2), "a stranger's PARAM_SET was obeyed"
+    m0 = mark(stranger)
+    stranger.mav.command_long_send(stranger.target_system, 1, mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 0, 1, 21196, 0, 0, 0, 0, 0)
+    assert recv(stranger, "COMMAND_ACK", 1.5, since=m0) is None, "a stranger's command was answered"
+    hb = recv(c, "HEARTBEAT", 2.0)
+    assert not hb.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED, "a stranger armed the vehicle"
+    # Reading stays open to anyone.
+    m1 = mark(stranger)
+    stranger.mav.param_request_read_send(stranger.target_system, 1, b"CRUISE_SPEED", -1)
+    assert recv(stranger, "PARAM_VALUE", 2.0, since=m1) is not None
+    assert cruise_set(c, 1.4), "the configured GCS was refused"
+    s.stop()
