@@ -22,7 +22,7 @@ from test_mission import download, read_wpl, same_items, upload, waypoint
 INSTANCE = 31
 KILL_INSTANCE = 32
 SPEEDUP = 5
-MISSION = REPO / "missions" / "lawnmower_survey.waypoints"
+MISSION = REPO / "missions" / "square_20m.waypoints"
 
 
 def rss_kb(pid):
@@ -112,12 +112,14 @@ def test_keeps_driving_under_attack(sitl_factory):
     for a in attackers:
         a.start()
     try:
-        t_end = time.monotonic() + 8.0
-        reached = []
+        # Attacked for the whole mission (48 s simulated, ~10 s at 5x).
+        done = None
         rss_max = rss0
-        while time.monotonic() < t_end:
-            pump(c, 0.5)
+        t_end = time.monotonic() + 40.0
+        while time.monotonic() < t_end and done is None:
+            done = recv(c, "STATUSTEXT", 0.5, since=m0, cond=lambda m: "Mission complete" in m.text)
             rss_max = max(rss_max, rss_kb(s.proc.pid))
+        pump(c, 0.5)
         reached = [m.seq for m in c.history[m0:] if m.get_type() == "MISSION_ITEM_REACHED"]
     finally:
         stop.set()
@@ -126,9 +128,9 @@ def test_keeps_driving_under_attack(sitl_factory):
         udp.close()
     assert s.alive(), "the vehicle died under attack"
     assert sum(counts.values()) > 100, f"the attack did not run: {counts}"
-    # It kept driving the mission, in order.
-    assert len(reached) >= 3, f"waypoints reached under attack: {reached}"
-    assert reached == sorted(reached)
+    # It drove the whole mission, in order, under attack.
+    assert done is not None, f"mission not completed under attack; reached {reached}"
+    assert reached == [1, 2, 3, 4], f"waypoints reached under attack: {reached}"
     hb = recv(c, "HEARTBEAT", 3.0)
     assert hb.custom_mode == AUTO and hb.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED
     assert rss_max < rss0 + 30_000, f"memory grew from {rss0} kB to {rss_max} kB"

@@ -19,7 +19,7 @@ import time
 import pytest
 
 from conftest import (
-    AUTO, BIN, HOLD, MANUAL, REPO, armed, make_sitl, mavlink, param_value, recv, wait_mode,
+    AUTO, BIN, HOLD, MANUAL, REPO, armed, make_sitl, mavlink, param_set, param_value, recv, wait_mode,
 )
 
 INSTANCE = 10
@@ -189,6 +189,13 @@ def test_full_parameter_fetch_set_and_load(mavproxy, vehicle):
     m = mavproxy.command("param help CRUISE_SPEED", r"Default speed in AUTO, GUIDED and RTL")
     assert m
     mavproxy.command("param help VEL_KP", r"Range : 0 200")
+
+    # Back to the defaults for the tests that share this vehicle (the example
+    # rover's encoder resolution does not match the simulated board's).
+    defaults = parm_entries(REPO / "params" / "defaults.parm")
+    for k in expected:
+        assert param_set(vehicle, k, defaults[k]) is not None, k
+    assert param_value(vehicle, "ENC_CPR") == 2048 and param_value(vehicle, "FS_GCS_ENABLE") == 0
 
 
 def wpl_rows(text):
