@@ -200,6 +200,9 @@
 <field name="Range">0 2</field>
 <field name="Units">s</field>
 </param>
+<param humanName="Path follower: 0 fillets + curvature feed-forward + approach-angle law" name="Rover:NAV_ALGO" documentation="Path follower: 0 fillets + curvature feed-forward + approach-angle law (docs/navigation.md), 1 pure pursuit (baseline, for comparison)" user="Standard">
+<field name="Range">0 1</field>
+</param>
 <param humanName="GCS failsafe: 0 off, 1 on, 2 on but continue in AUTO" name="Rover:FS_GCS_ENABLE" documentation="GCS failsafe: 0 off, 1 on, 2 on but continue in AUTO" user="Standard">
 <field name="Range">0 2</field>
 </param>

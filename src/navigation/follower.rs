@@ -37,6 +37,9 @@ pub struct FollowerConfig {
     pub preview_s: f64,
     /// Default acceptance radius (m).
     pub wp_radius_m: f64,
+    /// Use the pure-pursuit baseline instead (no fillets, no feed-forward),
+    /// kept so that the choice can be measured (`NAV_ALGO` = 1).
+    pub pure_pursuit: bool,
 }
 
 /// One navigation step's output.
@@ -131,7 +134,7 @@ impl Follower {
         }
         let mut end = leg.to;
         let mut entry_arc = None;
-        if let (Some(next), false) = (leg.next, leg.stop) {
+        if let (Some(next), false, false) = (leg.next, leg.stop, self.cfg.pure_pursuit) {
             if let Some(f) = fillet(
                 leg.from,
                 leg.to,
@@ -225,6 +228,17 @@ impl Follower {
         if wrap(theta_err - approach).abs() > PI / 2.0 {
             kappa = -wrap(theta_err - approach).signum() * self.cfg.max_curvature_1pm;
         }
+        if self.cfg.pure_pursuit {
+            // Baseline: steer onto the circle through the point L_d ahead on
+            // the leg, κ = 2 sin α / L_d (Coulter), α the bearing of that point
+            // relative to the heading.
+            let ahead = (proj.along_m + ld).min(seg.length() + ld);
+            let (hx, hy) = (proj.heading_rad.cos(), proj.heading_rad.sin());
+            let start = seg.point_at(0.0);
+            let target = (start.0 + hx * ahead, start.1 + hy * ahead);
+            let alpha = wrap((target.1 - pos.1).atan2(target.0 - pos.0) - heading_ccw);
+            kappa = 2.0 * alpha.sin() / ld;
+        }
         let kappa = kappa.clamp(-self.cfg.max_curvature_1pm, self.cfg.max_curvature_1pm);
 
         // Speed plan.
@@ -297,6 +311,7 @@ mod tests {
             stop_time_s: 2.5,
             preview_s: 0.3,
             wp_radius_m: 1.0,
+            pure_pursuit: false,
         }
     }
 

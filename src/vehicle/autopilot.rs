@@ -174,6 +174,7 @@ fn follower_config(p: &ParamStore, c: &CascadeConfig) -> FollowerConfig {
         max_curvature_1pm: c.curvature.max_curvature(0.0),
         stop_time_s: p.get(P::NAV_STOP_TIME),
         preview_s: p.get(P::NAV_PREVIEW),
+        pure_pursuit: p.get(P::NAV_ALGO) == 1.0,
         wp_radius_m: p.get(P::WP_RADIUS),
     }
 }
