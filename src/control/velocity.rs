@@ -38,6 +38,85 @@ pub struct VelocityConfig {
     pub smith: Option<super::smith::SmithModel>,
     /// Loop period the predictor's model is discretised at (s).
     pub sample_s: f64,
+    /// Gains scheduled by speed (`None`: the fixed `kp`, `ki`, `kd`).
+    pub schedule: Option<GainSchedule>,
+}
+
+/// Most operating points a [`GainSchedule`] holds.
+pub const SCHEDULE_POINTS: usize = 4;
+
+/// PID gains designed at one operating speed.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct SchedulePoint {
+    pub speed_mps: f64,
+    pub kp: f64,
+    pub ki: f64,
+    pub kd: f64,
+}
+
+/// Gains designed at a few operating speeds, interpolated linearly in
+/// between by the magnitude of the (shaped) speed reference and held
+/// constant beyond the first and last point.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct GainSchedule {
+    points: [SchedulePoint; SCHEDULE_POINTS],
+    len: usize,
+}
+
+impl GainSchedule {
+    /// A schedule from points with a positive, finite speed and finite,
+    /// non-negative gains (others are skipped), sorted by speed; points at
+    /// the same speed keep the first. `None` if no point is usable.
+    pub fn new(points: &[SchedulePoint]) -> Option<Self> {
+        let mut ok: Vec<SchedulePoint> = points
+            .iter()
+            .copied()
+            .filter(|p| {
+                p.speed_mps.is_finite()
+                    && p.speed_mps > 0.0
+                    && [p.kp, p.ki, p.kd]
+                        .iter()
+                        .all(|g| g.is_finite() && *g >= 0.0)
+            })
+            .collect();
+        ok.sort_by(|a, b| a.speed_mps.total_cmp(&b.speed_mps));
+        ok.dedup_by(|b, a| a.speed_mps == b.speed_mps);
+        ok.truncate(SCHEDULE_POINTS);
+        if ok.is_empty() {
+            return None;
+        }
+        let mut s = GainSchedule::default();
+        s.points[..ok.len()].copy_from_slice(&ok);
+        s.len = ok.len();
+        Some(s)
+    }
+
+    pub fn points(&self) -> &[SchedulePoint] {
+        &self.points[..self.len]
+    }
+
+    /// The gains (kp, ki, kd) at `speed_mps` (its magnitude).
+    pub fn gains_at(&self, speed_mps: f64) -> (f64, f64, f64) {
+        let pts = self.points();
+        let v = if speed_mps.is_finite() {
+            speed_mps.abs()
+        } else {
+            0.0
+        };
+        let g = |p: &SchedulePoint| (p.kp, p.ki, p.kd);
+        if v <= pts[0].speed_mps {
+            return g(&pts[0]);
+        }
+        for w in pts.windows(2) {
+            let (a, b) = (w[0], w[1]);
+            if v <= b.speed_mps {
+                let f = (v - a.speed_mps) / (b.speed_mps - a.speed_mps);
+                let lerp = |x: f64, y: f64| x + f * (y - x);
+                return (lerp(a.kp, b.kp), lerp(a.ki, b.ki), lerp(a.kd, b.kd));
+            }
+        }
+        g(&pts[pts.len() - 1])
+    }
 }
 
 /// What the feed-forward from the inverse static motor map supplies.
@@ -111,10 +190,15 @@ impl VelocityLoop {
     /// New configuration without a kick (bumpless gain change).
     pub fn set_config(&mut self, cfg: VelocityConfig) {
         let g = *self.pid.gains();
+        // With a schedule, the next step sets the gains for its speed.
+        let (kp, ki, kd) = match &cfg.schedule {
+            Some(_) => (g.kp, g.ki, g.kd),
+            None => (cfg.kp, cfg.ki, cfg.kd),
+        };
         self.pid.set_gains(PidGains {
-            kp: cfg.kp,
-            ki: cfg.ki,
-            kd: cfg.kd,
+            kp,
+            ki,
+            kd,
             d_filter_s: cfg.d_filter_s,
             ..g
         });
@@ -213,6 +297,14 @@ impl VelocityLoop {
             };
             return self.last;
         }
+        if let Some(sched) = &c.schedule {
+            // Bumpless: the PID balances a gain change with its integrator.
+            let (kp, ki, kd) = sched.gains_at(shaped);
+            let g = *self.pid.gains();
+            if (g.kp, g.ki, g.kd) != (kp, ki, kd) {
+                self.pid.set_gains(PidGains { kp, ki, kd, ..g });
+            }
+        }
         let ff = self.feed_forward_v(shaped);
         // Anti-windup on the total: the PID may only use what the duty range leaves.
         let lo = (c.duty_min * bus - ff).max(-c.pid_max_v);
@@ -267,6 +359,7 @@ mod tests {
             speed_max_mps: 4.0,
             smith: None,
             sample_s: 0.05,
+            schedule: None,
         }
     }
 
@@ -343,5 +436,67 @@ mod tests {
         assert_eq!(out.duty, 0.0);
         let out = l.step(f64::NAN, 0.0, 48.0, 0.05);
         assert_eq!(out.duty, 0.0);
+    }
+
+    fn sched() -> GainSchedule {
+        let pt = |speed_mps, kp, ki, kd| SchedulePoint {
+            speed_mps,
+            kp,
+            ki,
+            kd,
+        };
+        // Given out of order, with an unusable point: sorted, skipped.
+        GainSchedule::new(&[
+            pt(3.0, 30.0, 15.0, 1.0),
+            pt(0.0, 99.0, 99.0, 99.0),
+            pt(1.0, 10.0, 5.0, 0.2),
+            pt(2.0, 14.0, 6.0, 0.4),
+        ])
+        .unwrap()
+    }
+
+    #[test]
+    fn schedule_interpolates_by_speed_and_holds_at_the_ends() {
+        let s = sched();
+        assert_eq!(s.points().len(), 3);
+        assert_eq!(s.gains_at(0.2), (10.0, 5.0, 0.2));
+        assert_eq!(s.gains_at(1.0), (10.0, 5.0, 0.2));
+        let (kp, ki, kd) = s.gains_at(1.5);
+        assert!((kp - 12.0).abs() < 1e-12 && (ki - 5.5).abs() < 1e-12 && (kd - 0.3).abs() < 1e-12);
+        let (kp, ki, _) = s.gains_at(-2.75);
+        assert!((kp - 26.0).abs() < 1e-12 && (ki - 12.75).abs() < 1e-12);
+        assert_eq!(s.gains_at(5.0), (30.0, 15.0, 1.0));
+        assert_eq!(s.gains_at(f64::NAN), (10.0, 5.0, 0.2));
+        assert!(GainSchedule::new(&[SchedulePoint::default()]).is_none());
+    }
+
+    #[test]
+    fn scheduled_gains_follow_the_reference_without_a_kick() {
+        let mut c = cfg();
+        c.ff = FeedForward::DeadZone;
+        c.accel_max_mps2 = 1.0;
+        c.schedule = Some(sched());
+        let mut l = VelocityLoop::new(c);
+        // Hold 1 m/s with a constant error, then ramp the reference to 3 m/s:
+        // the gains change every tick, the voltage must not jump.
+        let mut prev: Option<f64> = None;
+        let mut worst: f64 = 0.0;
+        for k in 0..80 {
+            let r = if k < 20 { 1.0 } else { 3.0 };
+            let out = l.step(r, 0.9, 48.0, 0.05);
+            if let Some(p) = prev {
+                worst = worst.max((out.voltage_v - p).abs());
+            }
+            prev = Some(out.voltage_v);
+        }
+        let g = l.pid.gains();
+        assert_eq!((g.kp, g.ki, g.kd), (30.0, 15.0, 1.0));
+        // Per tick the reference moves 0.05 m/s: P changes by ≤ 30·0.05 = 1.5 V
+        // and the integrator by ≤ 15·0.05·2.1 ≈ 1.6 V; a kick from the gain
+        // change (Δkp·e ≈ 20·2 = 40 V) would be far more.
+        assert!(worst < 3.5, "largest voltage change per tick {worst:.2} V");
+        // Without a schedule the fixed gains stay.
+        let l = VelocityLoop::new(cfg());
+        assert_eq!(l.pid.gains().kp, 10.0);
     }
 }

@@ -8,7 +8,7 @@ use super::linearity::{self, LinearityOptions};
 use super::log::ExperimentLog;
 use super::model::ModelFile;
 use super::srivc::{identify as run_identify, validate, IdentOptions, IdentReport};
-use super::{figures, plot, smith, IdentError};
+use super::{figures, plot, schedule, smith, IdentError};
 use crate::control::design::{design as pid_design, DesignOptions};
 use crate::control::lti::TransferFunction;
 use crate::params::ParamStore;
@@ -127,9 +127,13 @@ pub struct LinearityArgs {
 /// `tune`.
 #[derive(Debug, Args)]
 pub struct TuneArgs {
-    /// Experiment log to identify the plant from.
-    #[arg(value_name = "LOG")]
-    pub log_file: PathBuf,
+    /// Experiment log to identify the plant from (with --schedule: one log per operating point).
+    #[arg(value_name = "LOG", required = true)]
+    pub logs: Vec<PathBuf>,
+    /// Gain schedule: identify each log, design a PID per operating point and
+    /// print the VEL_SCH* lines the velocity loop interpolates by speed.
+    #[arg(long)]
+    pub schedule: bool,
     #[command(flatten)]
     pub ident: IdentOpts,
     /// Controller structure: `pid` or `smith-pi`.
@@ -402,9 +406,72 @@ fn map_lines(r: &IdentReport) -> String {
     )
 }
 
+fn write_lines(out: &Option<PathBuf>, lines: &str) -> Result<(), IdentError> {
+    if let Some(out) = out {
+        std::fs::write(out, lines).map_err(|e| IdentError::Io {
+            path: out.display().to_string(),
+            source: e,
+        })?;
+    }
+    Ok(())
+}
+
+/// `tune --schedule`: one identification and PID design per operating point.
+fn tune_schedule(a: &TuneArgs) -> Result<(), IdentError> {
+    if a.structure != "pid" {
+        return Err(IdentError::Invalid(
+            "--schedule designs PID gains: use --structure pid".into(),
+        ));
+    }
+    let mut identified = Vec::new();
+    for p in &a.logs {
+        let (log, report) = identify_log(p, &a.ident)?;
+        identified.push((name_of(p), log, report));
+    }
+    let pts: Vec<_> = identified
+        .iter()
+        .map(|(n, l, r)| (n.clone(), l, r))
+        .collect();
+    let designs = schedule::design_schedule(&pts, a.rise_time)?;
+    let lines = schedule::param_lines(&designs);
+    write_lines(&a.out, &lines)?;
+    if a.json {
+        #[derive(Serialize)]
+        struct J<'a> {
+            points: &'a [schedule::ScheduledDesign],
+            params: &'a str,
+        }
+        println!(
+            "{}",
+            serde_json::to_string(&J {
+                points: &designs,
+                params: &lines
+            })
+            .map_err(|e| IdentError::Failed(e.to_string()))?
+        );
+        return Ok(());
+    }
+    println!(
+        "gain schedule: one PID per operating point (predicted 1 m/s step on each local model)"
+    );
+    print!("{}", schedule::to_text(&designs));
+    println!("# parameter lines to load (VEL_KP/KI/KD stay in use while VEL_SCH_ENABLE is 0):");
+    print!("{lines}");
+    Ok(())
+}
+
 /// `tune`: identify → design → parameter lines.
 pub fn tune(a: &TuneArgs) -> Result<(), IdentError> {
-    let (_log, report) = identify_log(&a.log_file, &a.ident)?;
+    if a.schedule {
+        return tune_schedule(a);
+    }
+    let [log_file] = a.logs.as_slice() else {
+        return Err(IdentError::Invalid(format!(
+            "tune takes one log ({} given); several only with --schedule",
+            a.logs.len()
+        )));
+    };
+    let (_log, report) = identify_log(log_file, &a.ident)?;
     if let Some(out) = &a.model_out {
         report.model_file().write(out)?;
     }
@@ -471,12 +538,7 @@ pub fn tune(a: &TuneArgs) -> Result<(), IdentError> {
             )))
         }
     };
-    if let Some(out) = &a.out {
-        std::fs::write(out, &lines).map_err(|e| IdentError::Io {
-            path: out.display().to_string(),
-            source: e,
-        })?;
-    }
+    write_lines(&a.out, &lines)?;
     if a.json {
         let j = TuneJson {
             model: &report,

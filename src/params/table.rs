@@ -87,6 +87,23 @@ param_table! {
     VEL_SM_POLE1: Float = 0.44, [0.01, 100], "1/s", NONE, "Smith predictor model: pole p1 of (s+p1)";
     VEL_SM_POLE2: Float = 5.0, [0.01, 100], "1/s", NONE, "Smith predictor model: pole p2 of (s+p2)";
     VEL_SM_DELAY: Float = 0.3, [0, 2], "s", NONE, "Smith predictor model: dead time";
+    VEL_SCH_ENABLE: Int = 0, [0, 1], "", NONE, "Velocity gain schedule: 1 takes the PID gains from the VEL_SCHn_* points, interpolated by the speed reference (held beyond the first and last; `trikepilot tune --schedule`)";
+    VEL_SCH1_SPD: Float = 0.0, [0, 10], "m/s", NONE, "Gain schedule point 1: operating speed (0: point unused)";
+    VEL_SCH1_KP: Float = 0.0, [0, 200], "V/(m/s)", NONE, "Gain schedule point 1: proportional gain";
+    VEL_SCH1_KI: Float = 0.0, [0, 500], "V/m", NONE, "Gain schedule point 1: integral gain";
+    VEL_SCH1_KD: Float = 0.0, [0, 50], "V·s²/m", NONE, "Gain schedule point 1: derivative gain";
+    VEL_SCH2_SPD: Float = 0.0, [0, 10], "m/s", NONE, "Gain schedule point 2: operating speed (0: point unused)";
+    VEL_SCH2_KP: Float = 0.0, [0, 200], "V/(m/s)", NONE, "Gain schedule point 2: proportional gain";
+    VEL_SCH2_KI: Float = 0.0, [0, 500], "V/m", NONE, "Gain schedule point 2: integral gain";
+    VEL_SCH2_KD: Float = 0.0, [0, 50], "V·s²/m", NONE, "Gain schedule point 2: derivative gain";
+    VEL_SCH3_SPD: Float = 0.0, [0, 10], "m/s", NONE, "Gain schedule point 3: operating speed (0: point unused)";
+    VEL_SCH3_KP: Float = 0.0, [0, 200], "V/(m/s)", NONE, "Gain schedule point 3: proportional gain";
+    VEL_SCH3_KI: Float = 0.0, [0, 500], "V/m", NONE, "Gain schedule point 3: integral gain";
+    VEL_SCH3_KD: Float = 0.0, [0, 50], "V·s²/m", NONE, "Gain schedule point 3: derivative gain";
+    VEL_SCH4_SPD: Float = 0.0, [0, 10], "m/s", NONE, "Gain schedule point 4: operating speed (0: point unused)";
+    VEL_SCH4_KP: Float = 0.0, [0, 200], "V/(m/s)", NONE, "Gain schedule point 4: proportional gain";
+    VEL_SCH4_KI: Float = 0.0, [0, 500], "V/m", NONE, "Gain schedule point 4: integral gain";
+    VEL_SCH4_KD: Float = 0.0, [0, 50], "V·s²/m", NONE, "Gain schedule point 4: derivative gain";
     // --- steering-angle loop --------------------------------------------
     STR_KP: Float = 4.0, [0, 100], "1/rad", NONE, "Steering loop proportional gain (actuator command per rad of error)";
     STR_KI: Float = 0.5, [0, 100], "1/(rad·s)", NONE, "Steering loop integral gain";
@@ -130,6 +147,9 @@ param_table! {
     BATT_FS_LOW_ACT: Int = 1, [0, 5], "", NONE, "Low battery action: 0 none, 1 RTL, 2 HOLD, 5 disarm";
     BATT_FS_CRT_ACT: Int = 2, [0, 5], "", NONE, "Critical battery action: 0 none, 1 RTL, 2 HOLD, 5 disarm";
     BATT_LOW_TIMER: Float = 10.0, [0, 120], "s", NONE, "How long the voltage must stay below a threshold to trigger";
+    // --- open-loop experiments (MAV_CMD_USER_1) ------------------------
+    EXP_SPEED_MAX: Float = 3.0, [0.1, 10], "m/s", NONE, "Open-loop experiment: a measured speed above this aborts it to HOLD";
+    EXP_SETTLE: Float = 10.0, [0, 60], "s", NONE, "Open-loop experiment: time at the operating-point voltage before the excitation starts";
     // --- logging ----------------------------------------------------------
     LOG_LOOP: Int = 1, [0, 1], "", REBOOT, "1: record every control tick to <state dir>/logs (loop-NNNNNN.tplog; `trikepilot log export`)";
     LOG_MAX_MB: Float = 16.0, [0.1, 1000], "MB", REBOOT, "Size at which the loop log starts a new file (the 8 newest are kept)";

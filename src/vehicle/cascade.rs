@@ -5,7 +5,9 @@
 
 use crate::control::curvature::{CurvatureConfig, CurvatureLoop, CurvatureOutput};
 use crate::control::steering::{SteeringConfig, SteeringLoop, SteeringOutput};
-use crate::control::velocity::{FeedForward, VelocityConfig, VelocityLoop, VelocityOutput};
+use crate::control::velocity::{
+    FeedForward, GainSchedule, SchedulePoint, VelocityConfig, VelocityLoop, VelocityOutput,
+};
 use crate::estimation::odometry::{Odometry, OdometryConfig, OdometryState};
 use crate::params::{ParamStore, P};
 use crate::sim::{Actuation, SensorSample};
@@ -52,6 +54,7 @@ impl CascadeConfig {
                     delay_s: p.get(P::VEL_SM_DELAY),
                 }),
                 sample_s: p.get(P::LOOP_PERIOD),
+                schedule: gain_schedule(p),
             },
             curvature: CurvatureConfig {
                 kp: p.get(P::CRV_KP),
@@ -80,6 +83,47 @@ impl CascadeConfig {
             nominal_bus_v: p.get(P::BATT_NOMINAL_V),
         }
     }
+}
+
+/// The velocity gain schedule of the `VEL_SCH*` parameters (`None` when off
+/// or without a usable point).
+fn gain_schedule(p: &ParamStore) -> Option<GainSchedule> {
+    if p.get(P::VEL_SCH_ENABLE) == 0.0 {
+        return None;
+    }
+    let pts = [
+        (
+            P::VEL_SCH1_SPD,
+            P::VEL_SCH1_KP,
+            P::VEL_SCH1_KI,
+            P::VEL_SCH1_KD,
+        ),
+        (
+            P::VEL_SCH2_SPD,
+            P::VEL_SCH2_KP,
+            P::VEL_SCH2_KI,
+            P::VEL_SCH2_KD,
+        ),
+        (
+            P::VEL_SCH3_SPD,
+            P::VEL_SCH3_KP,
+            P::VEL_SCH3_KI,
+            P::VEL_SCH3_KD,
+        ),
+        (
+            P::VEL_SCH4_SPD,
+            P::VEL_SCH4_KP,
+            P::VEL_SCH4_KI,
+            P::VEL_SCH4_KD,
+        ),
+    ]
+    .map(|(s, kp, ki, kd)| SchedulePoint {
+        speed_mps: p.get(s),
+        kp: p.get(kp),
+        ki: p.get(ki),
+        kd: p.get(kd),
+    });
+    GainSchedule::new(&pts)
 }
 
 /// References into the cascade for one tick.
