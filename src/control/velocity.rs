@@ -298,8 +298,15 @@ impl VelocityLoop {
             return self.last;
         }
         if let Some(sched) = &c.schedule {
-            // Bumpless: the PID balances a gain change with its integrator.
-            let (kp, ki, kd) = sched.gains_at(shaped);
+            // Scheduled by the speed the motor is at (its operating point on
+            // the map); bumpless: the PID balances a gain change with its
+            // integrator.
+            let at = if measured_mps.is_finite() {
+                measured_mps
+            } else {
+                shaped
+            };
+            let (kp, ki, kd) = sched.gains_at(at);
             let g = *self.pid.gains();
             if (g.kp, g.ki, g.kd) != (kp, ki, kd) {
                 self.pid.set_gains(PidGains { kp, ki, kd, ..g });

@@ -134,6 +134,13 @@ pub struct TuneArgs {
     /// print the VEL_SCH* lines the velocity loop interpolates by speed.
     #[arg(long)]
     pub schedule: bool,
+    /// With --schedule: simulate 0.5 m/s steps up to each scheduled speed
+    /// with the fixed gains and with the schedule, and draw them (SVG).
+    #[arg(long)]
+    pub plot: Option<PathBuf>,
+    /// With --plot: parameter file for that simulation (SIM_* plant, fixed VEL_KP/KI/KD).
+    #[arg(long)]
+    pub params: Option<PathBuf>,
     #[command(flatten)]
     pub ident: IdentOpts,
     /// Controller structure: `pid` or `smith-pi`.
@@ -455,6 +462,29 @@ fn tune_schedule(a: &TuneArgs) -> Result<(), IdentError> {
         "gain schedule: one PID per operating point (predicted 1 m/s step on each local model)"
     );
     print!("{}", schedule::to_text(&designs));
+    if let Some(svg) = &a.plot {
+        let mut params = ParamStore::new();
+        if let Some(f) = &a.params {
+            let text = std::fs::read_to_string(f).map_err(|e| IdentError::Io {
+                path: f.display().to_string(),
+                source: e,
+            })?;
+            if let Some(e) = params.apply_text(&text).first() {
+                return Err(IdentError::Invalid(format!("{}: {e}", f.display())));
+            }
+        }
+        let targets: Vec<f64> = designs
+            .iter()
+            .map(|d| (d.speed_mps * 10.0).round() / 10.0)
+            .collect();
+        let c = schedule::compare_steps(&params, &designs, &targets, 0.5, 15.0)?;
+        schedule::comparison_svg(svg, &c)?;
+        println!(
+            "full simulator, 0.5 m/s steps (drawn in {}):",
+            svg.display()
+        );
+        print!("{}", schedule::comparison_text(&c));
+    }
     println!("# parameter lines to load (VEL_KP/KI/KD stay in use while VEL_SCH_ENABLE is 0):");
     print!("{lines}");
     Ok(())

@@ -16,10 +16,13 @@
 //! (`V ± A`) biases the estimate, because the map's two chords differ.
 
 use super::log::ExperimentLog;
+use super::plot::{panels_svg, Panel, Series};
 use super::srivc::IdentReport;
 use super::IdentError;
+use crate::app::scenario::{velocity_step, StepReport};
 use crate::control::design::{design as pid_design, DesignOptions};
 use crate::control::velocity::SCHEDULE_POINTS;
+use crate::params::{ParamStore, P};
 use serde::Serialize;
 
 /// One designed operating point.
@@ -163,12 +166,148 @@ pub fn to_text(points: &[ScheduledDesign]) -> String {
     s
 }
 
+/// Load a schedule into a parameter store (`VEL_SCH_ENABLE` on).
+pub fn apply(params: &mut ParamStore, points: &[ScheduledDesign]) -> Result<(), IdentError> {
+    let set = |p: &mut ParamStore, name: String, v: f64| {
+        let i = crate::params::table::find(&name)
+            .ok_or_else(|| IdentError::Invalid(format!("no parameter {name}")))?;
+        p.set_index(i, v)
+            .map(|_| ())
+            .map_err(|e| IdentError::Invalid(format!("{name}: {e}")))
+    };
+    set(params, "VEL_SCH_ENABLE".into(), 1.0)?;
+    for n in 0..SCHEDULE_POINTS {
+        let (v, kp, ki, kd) = points
+            .get(n)
+            .map(|p| (p.speed_mps, p.kp, p.ki, p.kd))
+            .unwrap_or((0.0, 0.0, 0.0, 0.0));
+        let i = n + 1;
+        set(params, format!("VEL_SCH{i}_SPD"), v)?;
+        set(params, format!("VEL_SCH{i}_KP"), kp)?;
+        set(params, format!("VEL_SCH{i}_KI"), ki)?;
+        set(params, format!("VEL_SCH{i}_KD"), kd)?;
+    }
+    Ok(())
+}
+
+/// A step to one target speed in the full simulator, with the fixed gains
+/// and with the schedule.
+#[derive(Debug, Clone)]
+pub struct StepComparison {
+    pub from_mps: f64,
+    pub to_mps: f64,
+    pub fixed: StepReport,
+    pub scheduled: StepReport,
+}
+
+/// Steps of `step_mps` up to each target speed in the full simulator
+/// (`params`: plant and fixed gains; `VEL_SCH_ENABLE` forced off for the
+/// fixed run), with and without the schedule.
+pub fn compare_steps(
+    params: &ParamStore,
+    points: &[ScheduledDesign],
+    targets_mps: &[f64],
+    step_mps: f64,
+    duration_s: f64,
+) -> Result<Vec<StepComparison>, IdentError> {
+    let mut fixed_p = params.clone();
+    fixed_p
+        .set(P::VEL_SCH_ENABLE, 0.0)
+        .map_err(|e| IdentError::Invalid(e.to_string()))?;
+    let mut sched_p = params.clone();
+    apply(&mut sched_p, points)?;
+    let sim = |p: &ParamStore, from: f64, to: f64| {
+        velocity_step(p, from, to, duration_s, None).map_err(|e| IdentError::Invalid(e.to_string()))
+    };
+    targets_mps
+        .iter()
+        .map(|&to| {
+            let from = (to - step_mps).max(0.0);
+            Ok(StepComparison {
+                from_mps: from,
+                to_mps: to,
+                fixed: sim(&fixed_p, from, to)?,
+                scheduled: sim(&sched_p, from, to)?,
+            })
+        })
+        .collect()
+}
+
+fn metrics_text(r: &StepReport) -> String {
+    let o = |v: Option<f64>| {
+        v.map(|x| format!("{x:.2} s"))
+            .unwrap_or_else(|| "n/a".into())
+    };
+    format!(
+        "rise {}, overshoot {:.1} %, settling {}",
+        o(r.rise_time_s),
+        r.overshoot_pct,
+        o(r.settling_time_s)
+    )
+}
+
+/// The comparison as text, one line per step and loop.
+pub fn comparison_text(c: &[StepComparison]) -> String {
+    let mut s = String::new();
+    for x in c {
+        s.push_str(&format!(
+            "  {:.2} → {:.2} m/s  fixed:     {}
+                  scheduled: {}
+",
+            x.from_mps,
+            x.to_mps,
+            metrics_text(&x.fixed),
+            metrics_text(&x.scheduled)
+        ));
+    }
+    s
+}
+
+/// One panel per step: reference, fixed-gain and scheduled responses.
+pub fn comparison_svg(path: &std::path::Path, c: &[StepComparison]) -> Result<(), IdentError> {
+    let pts = |r: &StepReport, f: fn(&crate::app::scenario::Sample) -> f64| {
+        r.samples
+            .iter()
+            .map(|s| (s.time_s, f(s)))
+            .collect::<Vec<_>>()
+    };
+    let panels: Vec<Panel> = c
+        .iter()
+        .map(|x| Panel {
+            title: format!(
+                "{:.1} → {:.1} m/s — fixed: {}; scheduled: {}",
+                x.from_mps,
+                x.to_mps,
+                metrics_text(&x.fixed),
+                metrics_text(&x.scheduled)
+            ),
+            y_label: "speed (m/s)".into(),
+            series: vec![
+                Series::line("reference", pts(&x.scheduled, |s| s.speed_ref_mps), 2),
+                Series::line(
+                    "fixed gains (VEL_KP/KI/KD)",
+                    pts(&x.fixed, |s| s.speed_mps),
+                    0,
+                ),
+                Series::line("gain schedule", pts(&x.scheduled, |s| s.speed_mps), 1),
+            ],
+            hlines: vec![x.to_mps * 1.02, x.to_mps * 0.98],
+            ..Default::default()
+        })
+        .collect();
+    panels_svg(
+        path,
+        "Velocity steps with fixed gains and with the gain schedule",
+        "time after the step (s)",
+        &panels,
+    )
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
     use crate::ident::experiment::{run_experiment, Excitation, ExperimentOptions};
     use crate::ident::srivc::{identify, IdentOptions};
-    use crate::params::{ParamStore, P};
 
     /// The demonstration plant: the paper's dynamics behind a motor map that
     /// bends from the 11 V / 1 m/s operating point on (SIM_LIN_V = 0) and
@@ -255,6 +394,29 @@ mod tests {
         let cfg = crate::vehicle::CascadeConfig::from_params(&store);
         let s = cfg.velocity.schedule.expect("schedule on");
         assert_eq!(s.points().len(), 3);
+        // In the full simulator (odometry, encoder quantisation), steps of
+        // 0.5 m/s up to 2 and 3 m/s settle much faster with the schedule.
+        let c = compare_steps(&params, &d, &[1.0, 2.0, 3.0], 0.5, 15.0).unwrap();
+        let ts = |r: &StepReport| r.settling_time_s.unwrap_or(f64::INFINITY);
+        let rise = |r: &StepReport| r.rise_time_s.unwrap_or(f64::INFINITY);
+        // At 1 m/s the two loops are the same design.
+        assert!((ts(&c[0].fixed) - ts(&c[0].scheduled)).abs() < 0.5);
+        for x in &c[1..] {
+            assert!(x.scheduled.overshoot_pct < 5.0, "{x:?}");
+            assert!(
+                ts(&x.scheduled) < 3.0,
+                "settling {} at {}",
+                ts(&x.scheduled),
+                x.to_mps
+            );
+            assert!(
+                ts(&x.fixed) > 1.8 * ts(&x.scheduled),
+                "{} vs {}",
+                ts(&x.fixed),
+                ts(&x.scheduled)
+            );
+        }
+        assert!(rise(&c[2].fixed) > 1.4 * rise(&c[2].scheduled));
         // One log is not a schedule.
         assert!(design_schedule(&pts[..1], 0.5).is_err());
     }
