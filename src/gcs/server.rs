@@ -12,6 +12,7 @@ use super::telemetry as tm;
 use crate::navigation::geo::GeoPoint;
 use crate::params::{ParamKind, P, TABLE};
 use crate::vehicle::autopilot::FORCE_ARM_MAGIC;
+use crate::vehicle::experiment::{ExperimentKind, ExperimentSpec};
 use crate::vehicle::{Autopilot, Mode, Severity};
 use mavlink::MavHeader;
 use std::collections::HashMap;
@@ -942,6 +943,40 @@ impl GcsServer {
                 ap.say(Severity::Notice, "Rebooting");
                 effects.push(Effect::Reboot);
                 MAV_RESULT_ACCEPTED
+            }
+            MAV_CMD_USER_1 => {
+                // Open-loop experiment: param1 kind (1 step, 2 ramp, 3 sine,
+                // 4 PRBS), param2 amplitude V, param3 frequency Hz, param4
+                // duration s, param5 operating-point V (0: VEL_OP_V),
+                // param6 offset V (sine, PRBS).
+                let Some(kind) = ExperimentKind::from_number(a.p[0] as f64) else {
+                    ap.say(
+                        Severity::Warning,
+                        format!(
+                            "Experiment refused: kind {} is not 1 step, 2 ramp, 3 sine or 4 PRBS",
+                            a.p[0]
+                        ),
+                    );
+                    return MAV_RESULT_DENIED;
+                };
+                let op = a.x;
+                let spec = ExperimentSpec {
+                    kind,
+                    amplitude_v: a.p[1] as f64,
+                    frequency_hz: a.p[2] as f64,
+                    duration_s: a.p[3] as f64,
+                    operating_v: if op > 0.0 {
+                        op
+                    } else {
+                        ap.params().get(crate::params::P::VEL_OP_V)
+                    },
+                    offset_v: if a.y.is_finite() { a.y } else { 0.0 },
+                    settle_s: ap.params().get(crate::params::P::EXP_SETTLE),
+                };
+                match ap.start_experiment(spec) {
+                    Ok(()) => MAV_RESULT_ACCEPTED,
+                    Err(r) => refused(ap, r),
+                }
             }
             MAV_CMD_RUN_PREARM_CHECKS => {
                 let failures = ap.prearm_failures();

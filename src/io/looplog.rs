@@ -79,12 +79,15 @@ pub struct LoopRecord {
     pub curvature_1pm: f64,
     pub left_mps: f64,
     pub right_mps: f64,
+    /// Open-loop experiment: 0 none, 1 settling at the operating point, 2 excitation.
+    pub experiment: u8,
 }
 
 /// All column names, the right wheel included.
 pub fn column_names() -> Vec<&'static str> {
     let mut v = COLUMNS.to_vec();
     v.push("right_mps");
+    v.push("experiment");
     v
 }
 
@@ -118,10 +121,11 @@ impl LoopRecord {
             curvature_1pm: odo.curvature_1pm.unwrap_or(f64::NAN),
             left_mps: odo.left_mps,
             right_mps: odo.right_mps,
+            experiment: ap.experiment_phase().map(|p| p as u8).unwrap_or(0),
         }
     }
 
-    fn values(&self) -> [f64; 18] {
+    fn values(&self) -> [f64; 19] {
         [
             self.time_s,
             self.mode as f64,
@@ -141,6 +145,7 @@ impl LoopRecord {
             self.curvature_1pm,
             self.left_mps,
             self.right_mps,
+            f64::from(self.experiment),
         ]
     }
 
@@ -424,7 +429,7 @@ mod tests {
         assert_eq!(files.len(), KEEP_FILES, "{files:?}");
         // The oldest were deleted: the newest file holds the last records.
         let (names, rows) = read(&files.last().unwrap().1).unwrap();
-        assert_eq!(names.len(), 18);
+        assert_eq!(names.len(), 19);
         assert_eq!(rows.last().unwrap()[0], 999.0 * 0.05);
         let csv = export_csv(&files[0].1).unwrap();
         let mut lines = csv.lines();

@@ -5,6 +5,7 @@
 //! the time and the sensor sample, and performs the effects it returns.
 
 use super::cascade::{Cascade, CascadeConfig, CascadeOutput, Demand};
+use super::experiment::{Experiment, ExperimentSpec, Phase as ExperimentPhase};
 use super::modes::Mode;
 use super::nav::{GuidedTarget, NavEvent, Navigator, Pose, GUIDED_VELOCITY_TIMEOUT_S};
 use crate::mission::MissionItem;
@@ -144,6 +145,8 @@ pub struct Autopilot {
     mission_dirty: bool,
     nav_events: Vec<NavEvent>,
     failsafes: Failsafes,
+    /// An open-loop identification experiment in progress (MANUAL mode).
+    experiment: Option<Experiment>,
 }
 
 fn failsafe_config(p: &ParamStore) -> FsConfig {
@@ -208,6 +211,7 @@ impl Autopilot {
             mission_dirty: false,
             nav_events: Vec::new(),
             failsafes: Failsafes::new(),
+            experiment: None,
         }
     }
 
@@ -432,6 +436,84 @@ impl Autopilot {
         Refusal(msg.to_string())
     }
 
+    // ----- open-loop experiments ----------------------------------------
+
+    /// Start an open-loop experiment (`MAV_CMD_USER_1`): armed only; the
+    /// vehicle switches to MANUAL with the autopilot driving the motor
+    /// voltage, and returns to HOLD when it ends, when the measured speed
+    /// exceeds `EXP_SPEED_MAX`, or stops it on any mode change or disarm.
+    pub fn start_experiment(&mut self, spec: ExperimentSpec) -> Result<(), Refusal> {
+        if !self.armed {
+            return Err(self.refuse("Experiment refused: not armed"));
+        }
+        if !self.board_healthy() {
+            return Err(self.refuse("Experiment refused: motor board not healthy"));
+        }
+        let bus = self
+            .board
+            .bus_voltage_v
+            .filter(|v| v.is_finite() && *v > 1.0)
+            .unwrap_or(self.params.get(P::BATT_NOMINAL_V));
+        let max_v = bus * self.params.get(P::VEL_DUTY_MAX);
+        if let Err(why) = spec.check(max_v) {
+            return Err(self.refuse(&format!("Experiment refused: {why}")));
+        }
+        if self.mode != Mode::Manual {
+            self.set_mode(Mode::Manual)?;
+        }
+        self.say(
+            Severity::Info,
+            format!(
+                "Experiment: {} {:.2} V around {:.2} V, {:.1} s settle + {:.1} s",
+                spec.kind.name(),
+                spec.amplitude_v,
+                spec.operating_v,
+                spec.settle_s,
+                spec.duration_s
+            ),
+        );
+        self.experiment = Some(Experiment::new(spec, self.time_s));
+        Ok(())
+    }
+
+    /// Where a running experiment is (`None`: none running).
+    pub fn experiment_phase(&self) -> Option<ExperimentPhase> {
+        self.experiment.as_ref().and_then(|e| e.phase(self.time_s))
+    }
+
+    /// The experiment's demand this tick, or `None` (none running, or it just ended).
+    fn experiment_demand(&mut self) -> Option<Demand> {
+        let exp = self.experiment.as_mut()?;
+        if self.mode != Mode::Manual || !self.armed {
+            self.experiment = None;
+            self.say(Severity::Warning, "Experiment stopped");
+            return None;
+        }
+        let speed = self.cascade.state().speed_mps;
+        let limit = self.params.get(P::EXP_SPEED_MAX);
+        if speed.abs() > limit {
+            self.experiment = None;
+            self.say(
+                Severity::Critical,
+                format!("Experiment aborted: speed {speed:.2} m/s above EXP_SPEED_MAX {limit:.2}"),
+            );
+            let _ = self.set_mode(Mode::Hold);
+            return None;
+        }
+        match exp.voltage(self.time_s) {
+            Some(v) => Some(Demand::OpenLoop {
+                voltage_v: v,
+                curvature_1pm: 0.0,
+            }),
+            None => {
+                self.experiment = None;
+                self.say(Severity::Info, "Experiment complete");
+                let _ = self.set_mode(Mode::Hold);
+                None
+            }
+        }
+    }
+
     // ----- missions and navigation targets ------------------------------
 
     pub fn mission(&self) -> &[MissionItem] {
@@ -642,6 +724,9 @@ impl Autopilot {
         self.check_failsafes(sample.is_some());
         let healthy = self.board_healthy() && !self.failsafes.is_active(FsKind::Encoder);
         let demand = if !self.armed || !healthy {
+            if self.experiment.take().is_some() {
+                self.say(Severity::Warning, "Experiment stopped");
+            }
             Demand::Off
         } else {
             self.demand()
@@ -708,6 +793,9 @@ impl Autopilot {
 
     /// The mode's demand on the cascade.
     fn demand(&mut self) -> Demand {
+        if let Some(d) = self.experiment_demand() {
+            return d;
+        }
         let timeout = self.params.get(P::FS_THR_TIMEOUT);
         let op = self.operator.filter(|o| self.time_s - o.time_s <= timeout);
         match self.mode {
@@ -872,5 +960,94 @@ mod tests {
         assert_eq!(ap.cascade().config().velocity.kp, 3.0);
         assert!(ap.take_params_dirty());
         assert!(ap.set_param(P::VEL_KP as usize, f64::NAN).is_err());
+    }
+
+    /// The autopilot on the simulated rover, in lockstep at the loop period.
+    fn run(
+        ap: &mut Autopilot,
+        sim: &mut crate::sim::RoverSim,
+        act: &mut Actuation,
+        t: &mut f64,
+        seconds: f64,
+        mut each: impl FnMut(&Autopilot),
+    ) {
+        for _ in 0..(seconds / 0.05).round() as usize {
+            let sensors = sim.step(act, 0.05);
+            *t += 0.05;
+            *act = ap.step(*t, Some(&sensors));
+            each(ap);
+        }
+    }
+
+    #[test]
+    fn experiment_runs_armed_only_and_returns_to_hold() {
+        use crate::vehicle::experiment::{ExperimentKind, ExperimentSpec, Phase};
+        let params = ParamStore::new();
+        let mut sim =
+            crate::sim::RoverSim::new(crate::sim::SimConfig::from_params(&params)).unwrap();
+        let mut ap = Autopilot::new(params, GeoPoint::new(0.0, 0.0, 0.0), 0.0);
+        let (mut act, mut t) = (Actuation::default(), 0.0);
+        run(&mut ap, &mut sim, &mut act, &mut t, 0.2, |_| {});
+        let spec = ExperimentSpec {
+            kind: ExperimentKind::Step,
+            amplitude_v: 3.0,
+            frequency_hz: 0.0,
+            duration_s: 10.0,
+            operating_v: 11.0,
+            offset_v: 0.0,
+            settle_s: 10.0,
+        };
+        let err = ap.start_experiment(spec).unwrap_err();
+        assert!(err.0.contains("not armed"), "{err}");
+        assert!(ap.drain_texts().any(|m| m.text.contains("not armed")));
+        assert!(ap.experiment_phase().is_none());
+        ap.arm(false).unwrap();
+        ap.set_mode(Mode::Hold).unwrap();
+        ap.start_experiment(spec).unwrap();
+        assert_eq!(ap.mode(), Mode::Manual);
+        // Settles at 11 V (1 m/s), then the +3 V step: 1.9 m/s.
+        let mut seen_settle = false;
+        run(&mut ap, &mut sim, &mut act, &mut t, 9.9, |ap| {
+            seen_settle |= ap.experiment_phase() == Some(Phase::Settle);
+        });
+        assert!(seen_settle);
+        assert!((act.duty * 48.0 - 11.0).abs() < 1e-9, "duty {}", act.duty);
+        assert!((ap.cascade().state().speed_mps - 1.0).abs() < 0.03);
+        run(&mut ap, &mut sim, &mut act, &mut t, 9.8, |_| {});
+        assert_eq!(ap.experiment_phase(), Some(Phase::Excite));
+        assert!((act.duty * 48.0 - 14.0).abs() < 1e-9);
+        let v = ap.cascade().state().speed_mps;
+        assert!((v - 1.9).abs() < 0.05, "{v}");
+        // Completion: HOLD, stopping.
+        run(&mut ap, &mut sim, &mut act, &mut t, 0.5, |_| {});
+        assert!(ap.experiment_phase().is_none());
+        assert_eq!(ap.mode(), Mode::Hold);
+        assert!(ap.drain_texts().any(|m| m.text == "Experiment complete"));
+        run(&mut ap, &mut sim, &mut act, &mut t, 10.0, |_| {});
+        assert!(ap.cascade().state().speed_mps.abs() < 0.1);
+
+        // A speed limit below the step's 1.9 m/s aborts to HOLD.
+        ap.set_param(P::EXP_SPEED_MAX as usize, 1.5).unwrap();
+        let _ = ap.drain_texts().count();
+        ap.start_experiment(spec).unwrap();
+        let mut aborted_at = None;
+        run(&mut ap, &mut sim, &mut act, &mut t, 20.0, |ap| {
+            if aborted_at.is_none() && ap.mode() == Mode::Hold {
+                aborted_at = Some(ap.cascade().state().speed_mps);
+            }
+        });
+        let v = aborted_at.expect("aborted");
+        assert!(v > 1.5 && v < 1.6, "aborted at {v}");
+        assert!(ap
+            .drain_texts()
+            .any(|m| m.severity == Severity::Critical && m.text.contains("EXP_SPEED_MAX")));
+        // A mode change stops it too; an impossible one is refused.
+        ap.start_experiment(spec).unwrap();
+        ap.set_mode(Mode::Hold).unwrap();
+        run(&mut ap, &mut sim, &mut act, &mut t, 0.1, |_| {});
+        assert!(ap.experiment_phase().is_none());
+        let mut bad = spec;
+        bad.amplitude_v = 60.0;
+        assert!(ap.start_experiment(bad).unwrap_err().0.contains("outside"));
     }
 }

@@ -133,6 +133,9 @@ pub enum Demand {
     Track { speed_mps: f64, curvature_1pm: f64 },
     /// Operator straight to the actuators (MANUAL).
     Direct { duty: f64, steer_cmd: f64 },
+    /// Motor voltage open loop (an identification experiment), curvature
+    /// closed loop.
+    OpenLoop { voltage_v: f64, curvature_1pm: f64 },
     /// Motors off, loops reset (disarmed, failsafe).
     Off,
 }
@@ -229,6 +232,40 @@ impl Cascade {
                         steer_cmd: steering.command,
                     },
                     velocity,
+                    curvature,
+                    steering,
+                }
+            }
+            Demand::OpenLoop {
+                voltage_v,
+                curvature_1pm,
+            } => {
+                self.velocity.reset();
+                let c = self.cfg.velocity;
+                let duty = if voltage_v.is_finite() {
+                    (voltage_v / bus).clamp(c.duty_min, c.duty_max)
+                } else {
+                    0.0
+                };
+                let curvature = self.curvature.step(
+                    curvature_1pm,
+                    odo.curvature_1pm,
+                    odo.speed_mps.abs(),
+                    dt_s,
+                );
+                let steering = self
+                    .steering
+                    .step(curvature.steer_ref_rad, steer_angle_rad, dt_s);
+                CascadeOutput {
+                    actuation: Actuation {
+                        duty,
+                        steer_cmd: steering.command,
+                    },
+                    velocity: VelocityOutput {
+                        voltage_v: duty * bus,
+                        duty,
+                        ..Default::default()
+                    },
                     curvature,
                     steering,
                 }

@@ -3,6 +3,7 @@
 
 pub mod autopilot;
 pub mod cascade;
+pub mod experiment;
 pub mod failsafe;
 pub mod modes;
 pub mod nav;
