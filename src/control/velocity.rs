@@ -484,24 +484,32 @@ mod tests {
         c.accel_max_mps2 = 1.0;
         c.schedule = Some(sched());
         let mut l = VelocityLoop::new(c);
-        // Hold 1 m/s with a constant error, then ramp the reference to 3 m/s:
-        // the gains change every tick, the voltage must not jump.
+        // The speed follows a reference ramp from 1 to 3 m/s 0.1 m/s behind:
+        // the gains (scheduled by the measured speed) change every tick, the
+        // voltage must not jump.
         let mut prev: Option<f64> = None;
         let mut worst: f64 = 0.0;
+        let mut speed = 0.9;
         for k in 0..80 {
             let r = if k < 20 { 1.0 } else { 3.0 };
-            let out = l.step(r, 0.9, 48.0, 0.05);
-            if let Some(p) = prev {
+            let out = l.step(r, speed, 48.0, 0.05);
+            // During the ramp (the error constant, the gains moving) only.
+            if let (Some(p), 22..=58) = (prev, k) {
                 worst = worst.max((out.voltage_v - p).abs());
             }
             prev = Some(out.voltage_v);
+            speed = out.speed_ref_mps - 0.1;
         }
         let g = l.pid.gains();
-        assert_eq!((g.kp, g.ki, g.kd), (30.0, 15.0, 1.0));
-        // Per tick the reference moves 0.05 m/s: P changes by ≤ 30·0.05 = 1.5 V
-        // and the integrator by ≤ 15·0.05·2.1 ≈ 1.6 V; a kick from the gain
-        // change (Δkp·e ≈ 20·2 = 40 V) would be far more.
-        assert!(worst < 3.5, "largest voltage change per tick {worst:.2} V");
+        // At 2.9 m/s: 14 + 0.9·16 = 28.4, 6 + 0.9·9 = 14.1, 0.4 + 0.9·0.6 = 0.94.
+        assert!(
+            (g.kp - 28.4).abs() < 1e-9 && (g.ki - 14.1).abs() < 1e-9 && (g.kd - 0.94).abs() < 1e-9,
+            "{g:?}"
+        );
+        // Per tick the error stays 0.15 m/s, so the output only moves by the
+        // integrator's Ki·T·e ≤ 0.11 V: the gain changes (Δkp·e up to 0.12 V
+        // a tick, 2.9 V over the ramp) are balanced by the integrator.
+        assert!(worst < 0.15, "largest voltage change per tick {worst:.3} V");
         // Without a schedule the fixed gains stay.
         let l = VelocityLoop::new(cfg());
         assert_eq!(l.pid.gains().kp, 10.0);
