@@ -26,13 +26,14 @@ pub enum ExperimentKind {
 
 impl ExperimentKind {
     pub fn from_number(n: f64) -> Option<Self> {
-        match n {
-            x if x == 1.0 => Some(ExperimentKind::Step),
-            x if x == 2.0 => Some(ExperimentKind::Ramp),
-            x if x == 3.0 => Some(ExperimentKind::Sine),
-            x if x == 4.0 => Some(ExperimentKind::Prbs),
-            _ => None,
-        }
+        [
+            ExperimentKind::Step,
+            ExperimentKind::Ramp,
+            ExperimentKind::Sine,
+            ExperimentKind::Prbs,
+        ]
+        .into_iter()
+        .find(|k| *k as u8 as f64 == n)
     }
 
     pub fn name(self) -> &'static str {
