@@ -8,7 +8,7 @@ use super::linearity::{self, LinearityOptions};
 use super::log::ExperimentLog;
 use super::model::ModelFile;
 use super::srivc::{identify as run_identify, validate, IdentOptions, IdentReport};
-use super::{figures, plot, smith, IdentError};
+use super::{figures, plot, schedule, smith, IdentError};
 use crate::control::design::{design as pid_design, DesignOptions};
 use crate::control::lti::TransferFunction;
 use crate::params::ParamStore;
@@ -127,9 +127,20 @@ pub struct LinearityArgs {
 /// `tune`.
 #[derive(Debug, Args)]
 pub struct TuneArgs {
-    /// Experiment log to identify the plant from.
-    #[arg(value_name = "LOG")]
-    pub log_file: PathBuf,
+    /// Experiment log to identify the plant from (with --schedule: one log per operating point).
+    #[arg(value_name = "LOG", required = true)]
+    pub logs: Vec<PathBuf>,
+    /// Gain schedule: identify each log, design a PID per operating point and
+    /// print the VEL_SCH* lines the velocity loop interpolates by speed.
+    #[arg(long)]
+    pub schedule: bool,
+    /// With --schedule: simulate 0.5 m/s steps up to each scheduled speed
+    /// with the fixed gains and with the schedule, and draw them (SVG).
+    #[arg(long)]
+    pub plot: Option<PathBuf>,
+    /// With --plot: parameter file for that simulation (SIM_* plant, fixed VEL_KP/KI/KD).
+    #[arg(long)]
+    pub params: Option<PathBuf>,
     #[command(flatten)]
     pub ident: IdentOpts,
     /// Controller structure: `pid` or `smith-pi`.
@@ -402,9 +413,95 @@ fn map_lines(r: &IdentReport) -> String {
     )
 }
 
+fn write_lines(out: &Option<PathBuf>, lines: &str) -> Result<(), IdentError> {
+    if let Some(out) = out {
+        std::fs::write(out, lines).map_err(|e| IdentError::Io {
+            path: out.display().to_string(),
+            source: e,
+        })?;
+    }
+    Ok(())
+}
+
+/// `tune --schedule`: one identification and PID design per operating point.
+fn tune_schedule(a: &TuneArgs) -> Result<(), IdentError> {
+    if a.structure != "pid" {
+        return Err(IdentError::Invalid(
+            "--schedule designs PID gains: use --structure pid".into(),
+        ));
+    }
+    let mut identified = Vec::new();
+    for p in &a.logs {
+        let (log, report) = identify_log(p, &a.ident)?;
+        identified.push((name_of(p), log, report));
+    }
+    let pts: Vec<_> = identified
+        .iter()
+        .map(|(n, l, r)| (n.clone(), l, r))
+        .collect();
+    let designs = schedule::design_schedule(&pts, a.rise_time)?;
+    let lines = schedule::param_lines(&designs);
+    write_lines(&a.out, &lines)?;
+    if a.json {
+        #[derive(Serialize)]
+        struct J<'a> {
+            points: &'a [schedule::ScheduledDesign],
+            params: &'a str,
+        }
+        println!(
+            "{}",
+            serde_json::to_string(&J {
+                points: &designs,
+                params: &lines
+            })
+            .map_err(|e| IdentError::Failed(e.to_string()))?
+        );
+        return Ok(());
+    }
+    println!(
+        "gain schedule: one PID per operating point (predicted 1 m/s step on each local model)"
+    );
+    print!("{}", schedule::to_text(&designs));
+    if let Some(svg) = &a.plot {
+        let mut params = ParamStore::new();
+        if let Some(f) = &a.params {
+            let text = std::fs::read_to_string(f).map_err(|e| IdentError::Io {
+                path: f.display().to_string(),
+                source: e,
+            })?;
+            if let Some(e) = params.apply_text(&text).first() {
+                return Err(IdentError::Invalid(format!("{}: {e}", f.display())));
+            }
+        }
+        let targets: Vec<f64> = designs
+            .iter()
+            .map(|d| (d.speed_mps * 10.0).round() / 10.0)
+            .collect();
+        let c = schedule::compare_steps(&params, &designs, &targets, 0.5, 15.0)?;
+        schedule::comparison_svg(svg, &c)?;
+        println!(
+            "full simulator, 0.5 m/s steps (drawn in {}):",
+            svg.display()
+        );
+        print!("{}", schedule::comparison_text(&c));
+    }
+    println!("# parameter lines to load (VEL_KP/KI/KD stay in use while VEL_SCH_ENABLE is 0):");
+    print!("{lines}");
+    Ok(())
+}
+
 /// `tune`: identify → design → parameter lines.
 pub fn tune(a: &TuneArgs) -> Result<(), IdentError> {
-    let (_log, report) = identify_log(&a.log_file, &a.ident)?;
+    if a.schedule {
+        return tune_schedule(a);
+    }
+    let [log_file] = a.logs.as_slice() else {
+        return Err(IdentError::Invalid(format!(
+            "tune takes one log ({} given); several only with --schedule",
+            a.logs.len()
+        )));
+    };
+    let (_log, report) = identify_log(log_file, &a.ident)?;
     if let Some(out) = &a.model_out {
         report.model_file().write(out)?;
     }
@@ -471,12 +568,7 @@ pub fn tune(a: &TuneArgs) -> Result<(), IdentError> {
             )))
         }
     };
-    if let Some(out) = &a.out {
-        std::fs::write(out, &lines).map_err(|e| IdentError::Io {
-            path: out.display().to_string(),
-            source: e,
-        })?;
-    }
+    write_lines(&a.out, &lines)?;
     if a.json {
         let j = TuneJson {
             model: &report,

@@ -5,7 +5,9 @@
 
 use crate::control::curvature::{CurvatureConfig, CurvatureLoop, CurvatureOutput};
 use crate::control::steering::{SteeringConfig, SteeringLoop, SteeringOutput};
-use crate::control::velocity::{FeedForward, VelocityConfig, VelocityLoop, VelocityOutput};
+use crate::control::velocity::{
+    FeedForward, GainSchedule, SchedulePoint, VelocityConfig, VelocityLoop, VelocityOutput,
+};
 use crate::estimation::odometry::{Odometry, OdometryConfig, OdometryState};
 use crate::params::{ParamStore, P};
 use crate::sim::{Actuation, SensorSample};
@@ -52,6 +54,7 @@ impl CascadeConfig {
                     delay_s: p.get(P::VEL_SM_DELAY),
                 }),
                 sample_s: p.get(P::LOOP_PERIOD),
+                schedule: gain_schedule(p),
             },
             curvature: CurvatureConfig {
                 kp: p.get(P::CRV_KP),
@@ -82,6 +85,47 @@ impl CascadeConfig {
     }
 }
 
+/// The velocity gain schedule of the `VEL_SCH*` parameters (`None` when off
+/// or without a usable point).
+fn gain_schedule(p: &ParamStore) -> Option<GainSchedule> {
+    if p.get(P::VEL_SCH_ENABLE) == 0.0 {
+        return None;
+    }
+    let pts = [
+        (
+            P::VEL_SCH1_SPD,
+            P::VEL_SCH1_KP,
+            P::VEL_SCH1_KI,
+            P::VEL_SCH1_KD,
+        ),
+        (
+            P::VEL_SCH2_SPD,
+            P::VEL_SCH2_KP,
+            P::VEL_SCH2_KI,
+            P::VEL_SCH2_KD,
+        ),
+        (
+            P::VEL_SCH3_SPD,
+            P::VEL_SCH3_KP,
+            P::VEL_SCH3_KI,
+            P::VEL_SCH3_KD,
+        ),
+        (
+            P::VEL_SCH4_SPD,
+            P::VEL_SCH4_KP,
+            P::VEL_SCH4_KI,
+            P::VEL_SCH4_KD,
+        ),
+    ]
+    .map(|(s, kp, ki, kd)| SchedulePoint {
+        speed_mps: p.get(s),
+        kp: p.get(kp),
+        ki: p.get(ki),
+        kd: p.get(kd),
+    });
+    GainSchedule::new(&pts)
+}
+
 /// References into the cascade for one tick.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Demand {
@@ -89,6 +133,9 @@ pub enum Demand {
     Track { speed_mps: f64, curvature_1pm: f64 },
     /// Operator straight to the actuators (MANUAL).
     Direct { duty: f64, steer_cmd: f64 },
+    /// Motor voltage open loop (an identification experiment), curvature
+    /// closed loop.
+    OpenLoop { voltage_v: f64, curvature_1pm: f64 },
     /// Motors off, loops reset (disarmed, failsafe).
     Off,
 }
@@ -185,6 +232,40 @@ impl Cascade {
                         steer_cmd: steering.command,
                     },
                     velocity,
+                    curvature,
+                    steering,
+                }
+            }
+            Demand::OpenLoop {
+                voltage_v,
+                curvature_1pm,
+            } => {
+                self.velocity.reset();
+                let c = self.cfg.velocity;
+                let duty = if voltage_v.is_finite() {
+                    (voltage_v / bus).clamp(c.duty_min, c.duty_max)
+                } else {
+                    0.0
+                };
+                let curvature = self.curvature.step(
+                    curvature_1pm,
+                    odo.curvature_1pm,
+                    odo.speed_mps.abs(),
+                    dt_s,
+                );
+                let steering = self
+                    .steering
+                    .step(curvature.steer_ref_rad, steer_angle_rad, dt_s);
+                CascadeOutput {
+                    actuation: Actuation {
+                        duty,
+                        steer_cmd: steering.command,
+                    },
+                    velocity: VelocityOutput {
+                        voltage_v: duty * bus,
+                        duty,
+                        ..Default::default()
+                    },
                     curvature,
                     steering,
                 }
