@@ -101,6 +101,73 @@
 <field name="Range">0 2</field>
 <field name="Units">s</field>
 </param>
+<param humanName="Velocity gain schedule: 1 takes the PID gains from the VEL_SCHn_* points, interpolated by the speed reference" name="Rover:VEL_SCH_ENABLE" documentation="Velocity gain schedule: 1 takes the PID gains from the VEL_SCHn_* points, interpolated by the speed reference (held beyond the first and last; `trikepilot tune --schedule`)" user="Standard">
+<field name="Range">0 1</field>
+</param>
+<param humanName="Gain schedule point 1: operating speed" name="Rover:VEL_SCH1_SPD" documentation="Gain schedule point 1: operating speed (0: point unused)" user="Standard">
+<field name="Range">0 10</field>
+<field name="Units">m/s</field>
+</param>
+<param humanName="Gain schedule point 1: proportional gain" name="Rover:VEL_SCH1_KP" documentation="Gain schedule point 1: proportional gain" user="Standard">
+<field name="Range">0 200</field>
+<field name="Units">V/(m/s)</field>
+</param>
+<param humanName="Gain schedule point 1: integral gain" name="Rover:VEL_SCH1_KI" documentation="Gain schedule point 1: integral gain" user="Standard">
+<field name="Range">0 500</field>
+<field name="Units">V/m</field>
+</param>
+<param humanName="Gain schedule point 1: derivative gain" name="Rover:VEL_SCH1_KD" documentation="Gain schedule point 1: derivative gain" user="Standard">
+<field name="Range">0 50</field>
+<field name="Units">V·s²/m</field>
+</param>
+<param humanName="Gain schedule point 2: operating speed" name="Rover:VEL_SCH2_SPD" documentation="Gain schedule point 2: operating speed (0: point unused)" user="Standard">
+<field name="Range">0 10</field>
+<field name="Units">m/s</field>
+</param>
+<param humanName="Gain schedule point 2: proportional gain" name="Rover:VEL_SCH2_KP" documentation="Gain schedule point 2: proportional gain" user="Standard">
+<field name="Range">0 200</field>
+<field name="Units">V/(m/s)</field>
+</param>
+<param humanName="Gain schedule point 2: integral gain" name="Rover:VEL_SCH2_KI" documentation="Gain schedule point 2: integral gain" user="Standard">
+<field name="Range">0 500</field>
+<field name="Units">V/m</field>
+</param>
+<param humanName="Gain schedule point 2: derivative gain" name="Rover:VEL_SCH2_KD" documentation="Gain schedule point 2: derivative gain" user="Standard">
+<field name="Range">0 50</field>
+<field name="Units">V·s²/m</field>
+</param>
+<param humanName="Gain schedule point 3: operating speed" name="Rover:VEL_SCH3_SPD" documentation="Gain schedule point 3: operating speed (0: point unused)" user="Standard">
+<field name="Range">0 10</field>
+<field name="Units">m/s</field>
+</param>
+<param humanName="Gain schedule point 3: proportional gain" name="Rover:VEL_SCH3_KP" documentation="Gain schedule point 3: proportional gain" user="Standard">
+<field name="Range">0 200</field>
+<field name="Units">V/(m/s)</field>
+</param>
+<param humanName="Gain schedule point 3: integral gain" name="Rover:VEL_SCH3_KI" documentation="Gain schedule point 3: integral gain" user="Standard">
+<field name="Range">0 500</field>
+<field name="Units">V/m</field>
+</param>
+<param humanName="Gain schedule point 3: derivative gain" name="Rover:VEL_SCH3_KD" documentation="Gain schedule point 3: derivative gain" user="Standard">
+<field name="Range">0 50</field>
+<field name="Units">V·s²/m</field>
+</param>
+<param humanName="Gain schedule point 4: operating speed" name="Rover:VEL_SCH4_SPD" documentation="Gain schedule point 4: operating speed (0: point unused)" user="Standard">
+<field name="Range">0 10</field>
+<field name="Units">m/s</field>
+</param>
+<param humanName="Gain schedule point 4: proportional gain" name="Rover:VEL_SCH4_KP" documentation="Gain schedule point 4: proportional gain" user="Standard">
+<field name="Range">0 200</field>
+<field name="Units">V/(m/s)</field>
+</param>
+<param humanName="Gain schedule point 4: integral gain" name="Rover:VEL_SCH4_KI" documentation="Gain schedule point 4: integral gain" user="Standard">
+<field name="Range">0 500</field>
+<field name="Units">V/m</field>
+</param>
+<param humanName="Gain schedule point 4: derivative gain" name="Rover:VEL_SCH4_KD" documentation="Gain schedule point 4: derivative gain" user="Standard">
+<field name="Range">0 50</field>
+<field name="Units">V·s²/m</field>
+</param>
 <param humanName="Steering loop proportional gain" name="Rover:STR_KP" documentation="Steering loop proportional gain (actuator command per rad of error)" user="Standard">
 <field name="Range">0 100</field>
 <field name="Units">1/rad</field>
@@ -247,6 +314,14 @@
 </param>
 <param humanName="How long the voltage must stay below a threshold to trigger" name="Rover:BATT_LOW_TIMER" documentation="How long the voltage must stay below a threshold to trigger" user="Standard">
 <field name="Range">0 120</field>
+<field name="Units">s</field>
+</param>
+<param humanName="Open-loop experiment: a measured speed above this aborts it to HOLD" name="Rover:EXP_SPEED_MAX" documentation="Open-loop experiment: a measured speed above this aborts it to HOLD" user="Standard">
+<field name="Range">0.1 10</field>
+<field name="Units">m/s</field>
+</param>
+<param humanName="Open-loop experiment: time at the operating-point voltage before the excitation starts" name="Rover:EXP_SETTLE" documentation="Open-loop experiment: time at the operating-point voltage before the excitation starts" user="Standard">
+<field name="Range">0 60</field>
 <field name="Units">s</field>
 </param>
 <param humanName="1: record every control tick to &lt;state dir&gt;/logs" name="Rover:LOG_LOOP" documentation="1: record every control tick to &lt;state dir&gt;/logs (loop-NNNNNN.tplog; `trikepilot log export`)" user="Advanced">
