@@ -322,7 +322,9 @@ def test_board_process_dies_and_restarts_on_the_same_path(tmp_path, procs):
 
 
 def test_line_errors_are_counted_and_tolerated(tmp_path, procs):
-    board = SimBoard(tmp_path / "board.log", "--drop", 0.01, "--corrupt", 0.0005)
+    # 3 % frame loss: a drop in every few seconds is near certain (the rate is a
+    # 5 s window), three in a row (a stale-telemetry fault) very unlikely.
+    board = SimBoard(tmp_path / "board.log", "--drop", 0.03, "--corrupt", 0.0005)
     procs.append(board)
     rover = Rover(board.path, tmp_path / "state", tmp_path / "run.log")
     procs.append(rover)
@@ -335,7 +337,8 @@ def test_line_errors_are_counted_and_tolerated(tmp_path, procs):
     s = recv(conn, "SYS_STATUS", 2)
     assert s is not None and motor_healthy(s)
     assert s.errors_comm > 0, s
-    assert 0 < s.drop_rate_comm < 2000, s  # c%: some, not most
+    rates = [m.drop_rate_comm for m in conn.history[m0:] if m.get_type() == "SYS_STATUS"]
+    assert max(rates) > 0 and max(rates) < 2000, rates  # c%: some, not most
     hb = heartbeat_where(conn, lambda h: True, timeout=2)
     assert armed(hb)
 
