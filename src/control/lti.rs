@@ -188,6 +188,8 @@ pub struct DiscreteModel {
     /// Fraction of a sample of dead time (θ/T).
     pub delay_frac: f64,
     x: DVector<f64>,
+    /// Scratch for the next state, so that a step allocates nothing.
+    next: DVector<f64>,
     /// The last N+1 inputs, newest at the back.
     history: VecDeque<f64>,
 }
@@ -232,6 +234,7 @@ impl DiscreteModel {
             delay_samples,
             delay_frac: frac,
             x: DVector::zeros(n),
+            next: DVector::zeros(n),
             history: VecDeque::with_capacity(delay_samples + 2),
         };
         model.reset(0.0);
@@ -263,7 +266,16 @@ impl DiscreteModel {
         } else {
             0.0
         };
-        (&self.c * &self.x)[(0, 0)] + d_term
+        // C x, summed in the same order as nalgebra's product, without a temporary.
+        let n = self.x.nrows();
+        let mut cx = 0.0;
+        if n > 0 {
+            cx = self.c[(0, 0)] * self.x[0];
+            for j in 1..n {
+                cx = self.c[(0, j)] * self.x[j] + cx;
+            }
+        }
+        cx + d_term
     }
 
     /// Apply input `u[k]` and advance one sample; returns `y[k+1]`.
@@ -272,7 +284,13 @@ impl DiscreteModel {
         // history now holds u[k−N−1] … u[k]; the front is the oldest.
         let u_old = self.history.pop_front().unwrap_or(0.0); // u[k−N−1]
         let u_new = self.history.front().copied().unwrap_or(u); // u[k−N]
-        self.x = &self.phi * &self.x + &self.gamma_a * u_old + &self.gamma_b * u_new;
+                                                                // x ← Φ x + Γa u_old + Γb u_new, in place (same arithmetic as the
+                                                                // matrix expression, without its temporaries).
+        self.phi.mul_to(&self.x, &mut self.next);
+        for i in 0..self.next.nrows() {
+            self.next[i] = self.next[i] + self.gamma_a[i] * u_old + self.gamma_b[i] * u_new;
+        }
+        std::mem::swap(&mut self.x, &mut self.next);
         self.output()
     }
 

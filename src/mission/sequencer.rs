@@ -214,43 +214,38 @@ impl Sequencer {
 
     /// Index of the next navigation item from `i`. With `take`, DO_JUMP
     /// counters are consumed; without, it only looks.
-    fn find_nav(&mut self, items: &[MissionItem], mut i: usize, take: bool) -> Option<usize> {
-        let mut jumps = self.jumps_left.clone();
-        let mut steps = 0;
-        while i < items.len() && steps <= 4 * items.len() + 4 {
-            steps += 1;
-            match items[i].kind() {
-                Some(c) if c.is_nav() => {
-                    if take {
-                        self.jumps_left = jumps;
-                    }
-                    return Some(i);
-                }
-                Some(Command::DoJump) => {
-                    let left = jumps.get(i).copied().unwrap_or(0);
-                    if left != 0 {
-                        if left > 0 {
-                            jumps[i] = left - 1;
-                        }
-                        i = (items[i].params[0].max(1.0) as usize).min(items.len());
-                    } else {
-                        i += 1;
-                    }
-                }
-                _ => i += 1,
-            }
-        }
+    fn find_nav(&mut self, items: &[MissionItem], i: usize, take: bool) -> Option<usize> {
         if take {
-            self.jumps_left = jumps;
+            walk_to_nav(items, i, &mut self.jumps_left)
+        } else {
+            self.peek_nav(items, i)
         }
-        None
+    }
+
+    /// `find_nav` without consuming anything. The counters the walk would
+    /// change are kept in a small overlay on the stack, so that looking
+    /// ahead (every tick) neither allocates nor copies the mission's
+    /// counters; only a walk through more distinct DO_JUMPs than the
+    /// overlay holds falls back to a copy.
+    fn peek_nav(&self, items: &[MissionItem], i: usize) -> Option<usize> {
+        let mut overlay = Overlay {
+            base: &self.jumps_left,
+            changed: [(0, 0); OVERLAY_LEN],
+            len: 0,
+            overflow: false,
+        };
+        let found = walk_to_nav(items, i, &mut overlay);
+        if !overlay.overflow {
+            return found;
+        }
+        let mut copy = self.jumps_left.clone();
+        walk_to_nav(items, i, &mut copy)
     }
 
     /// The navigation item that would follow the current one (for planning
     /// a smooth corner), without consuming jump counters.
     pub fn peek_next(&self, items: &[MissionItem]) -> Option<usize> {
-        let mut copy = self.clone();
-        copy.find_nav(items, self.current + 1, false)
+        self.peek_nav(items, self.current + 1)
     }
 
     /// Where to go now.
@@ -408,6 +403,81 @@ impl Sequencer {
     }
 }
 
+/// DO_JUMP repeat counters as the walk to the next navigation item sees them.
+trait JumpCounters {
+    fn get(&self, i: usize) -> Option<i32>;
+    fn set(&mut self, i: usize, v: i32);
+}
+
+impl JumpCounters for Vec<i32> {
+    fn get(&self, i: usize) -> Option<i32> {
+        self.as_slice().get(i).copied()
+    }
+    fn set(&mut self, i: usize, v: i32) {
+        self[i] = v;
+    }
+}
+
+/// How many distinct DO_JUMP counters a look-ahead may change before it
+/// needs a full copy (a walk passes several only in degenerate missions).
+const OVERLAY_LEN: usize = 8;
+
+/// Counters changed by a look-ahead, over the real ones (left untouched).
+struct Overlay<'a> {
+    base: &'a [i32],
+    changed: [(usize, i32); OVERLAY_LEN],
+    len: usize,
+    overflow: bool,
+}
+
+impl JumpCounters for Overlay<'_> {
+    fn get(&self, i: usize) -> Option<i32> {
+        match self.changed[..self.len].iter().find(|(k, _)| *k == i) {
+            Some((_, v)) => Some(*v),
+            None => self.base.get(i).copied(),
+        }
+    }
+    fn set(&mut self, i: usize, v: i32) {
+        if let Some(slot) = self.changed[..self.len].iter_mut().find(|(k, _)| *k == i) {
+            slot.1 = v;
+        } else if self.len < OVERLAY_LEN {
+            self.changed[self.len] = (i, v);
+            self.len += 1;
+        } else {
+            self.overflow = true;
+        }
+    }
+}
+
+/// Walk from `i` to the next navigation item, following DO_JUMPs whose
+/// counters allow it (and counting them down in `jumps`).
+fn walk_to_nav(
+    items: &[MissionItem],
+    mut i: usize,
+    jumps: &mut impl JumpCounters,
+) -> Option<usize> {
+    let mut steps = 0;
+    while i < items.len() && steps <= 4 * items.len() + 4 {
+        steps += 1;
+        match items[i].kind() {
+            Some(c) if c.is_nav() => return Some(i),
+            Some(Command::DoJump) => {
+                let left = jumps.get(i).unwrap_or(0);
+                if left != 0 {
+                    if left > 0 {
+                        jumps.set(i, left - 1);
+                    }
+                    i = (items[i].params[0].max(1.0) as usize).min(items.len());
+                } else {
+                    i += 1;
+                }
+            }
+            _ => i += 1,
+        }
+    }
+    None
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -531,5 +601,24 @@ mod tests {
         assert!(s
             .start(&items, 1, 0.0, (0.0, 0.0))
             .contains(&SequencerEvent::Complete));
+    }
+
+    #[test]
+    fn look_ahead_through_many_jumps_matches_a_copy_and_changes_nothing() {
+        // Ten DO_JUMPs in a row (more than the look-ahead overlay holds), each
+        // to the next item, then a waypoint.
+        let mut items = vec![wp(0.0), wp(1.0)];
+        for k in 0..10 {
+            items.push(cmd(177, (k + 3) as f32, 1.0));
+        }
+        items.push(wp(2.0));
+        let mut s = Sequencer::new();
+        s.start(&items, 1, 0.0, (0.0, 0.0));
+        let before = s.jumps_left.clone();
+        assert_eq!(s.peek_next(&items), Some(12));
+        assert_eq!(s.jumps_left, before);
+        let mut copy = before.clone();
+        assert_eq!(walk_to_nav(&items, 2, &mut copy), Some(12));
+        assert!(copy.iter().skip(2).take(10).all(|&c| c == 0));
     }
 }

@@ -123,7 +123,9 @@ impl Follower {
             }
             _ => None,
         };
-        let mut segs = Vec::new();
+        // The path is rebuilt in place: no allocation once the vector has grown.
+        let mut segs = std::mem::take(&mut self.segments);
+        segs.clear();
         let mut start = leg.from;
         if let Some(arc) = carry {
             segs.push(arc);

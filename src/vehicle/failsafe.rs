@@ -144,14 +144,23 @@ impl Failsafes {
         &self.active
     }
 
-    fn set(&mut self, k: Kind, on: bool, action: Action, detail: String, out: &mut Vec<Event>) {
+    /// Raise or clear `k`. The detail text is only built when the failsafe
+    /// actually triggers, so that a steady tick allocates nothing.
+    fn set(
+        &mut self,
+        k: Kind,
+        on: bool,
+        action: Action,
+        detail: impl FnOnce() -> String,
+        out: &mut Vec<Event>,
+    ) {
         let was = self.is_active(k);
         if on && !was {
             self.active.push(k);
             out.push(Event::Triggered {
                 kind: k,
                 action,
-                detail,
+                detail: detail(),
             });
         } else if !on && was {
             self.active.retain(|x| *x != k);
@@ -196,14 +205,14 @@ impl Failsafes {
         } else {
             cfg.action
         };
-        let detail = format!("no heartbeat for {:.0} s", cfg.gcs_timeout_s);
+        let detail = || format!("no heartbeat for {:.0} s", cfg.gcs_timeout_s);
         self.set(Kind::Gcs, lost, action, detail, ev);
     }
 
     fn encoders(&mut self, cfg: &Config, i: &Inputs, ev: &mut Vec<Event>) {
         if !cfg.encoder_enable {
             self.encoder_since = None;
-            self.set(Kind::Encoder, false, Action::Hold, String::new(), ev);
+            self.set(Kind::Encoder, false, Action::Hold, String::new, ev);
             return;
         }
         if !i.fresh_sample {
@@ -248,7 +257,7 @@ impl Failsafes {
                 // An impossible speed counts at once; the others must persist.
                 let confirmed = d.starts_with("impossible") || i.now_s - since >= ENCODER_CONFIRM_S;
                 if confirmed {
-                    self.set(Kind::Encoder, true, Action::Hold, d, ev);
+                    self.set(Kind::Encoder, true, Action::Hold, || d, ev);
                 }
             }
             None => {
@@ -256,7 +265,7 @@ impl Failsafes {
                 // Recovery needs the vehicle at rest or both wheels agreeing again;
                 // it is latched while armed so a flickering fault cannot restart a drive.
                 if !i.armed {
-                    self.set(Kind::Encoder, false, Action::Hold, String::new(), ev);
+                    self.set(Kind::Encoder, false, Action::Hold, String::new, ev);
                 }
             }
         }
@@ -270,18 +279,20 @@ impl Failsafes {
         if stalled_now {
             let since = *self.stall_since.get_or_insert(i.now_s);
             if i.now_s - since >= cfg.stall_time_s {
-                let d = format!(
-                    "throttle {:.0} % but no motion for {:.1} s",
-                    i.duty_cmd.abs() * 100.0,
-                    cfg.stall_time_s
-                );
+                let d = || {
+                    format!(
+                        "throttle {:.0} % but no motion for {:.1} s",
+                        i.duty_cmd.abs() * 100.0,
+                        cfg.stall_time_s
+                    )
+                };
                 self.set(Kind::Stall, true, Action::Hold, d, ev);
             }
         } else {
             self.stall_since = None;
             // Cleared once the vehicle is no longer being driven into the obstacle.
             if i.duty_cmd.abs() <= STALL_DUTY || !i.armed {
-                self.set(Kind::Stall, false, Action::Hold, String::new(), ev);
+                self.set(Kind::Stall, false, Action::Hold, String::new, ev);
             }
         }
     }
@@ -307,7 +318,7 @@ impl Failsafes {
                 Kind::BatteryLow,
                 true,
                 cfg.batt_low_action,
-                format!("{v:.1} V below {:.1} V", cfg.batt_low_v),
+                || format!("{v:.1} V below {:.1} V", cfg.batt_low_v),
                 ev,
             );
         }
@@ -316,7 +327,7 @@ impl Failsafes {
                 Kind::BatteryCritical,
                 true,
                 cfg.batt_crit_action,
-                format!("{v:.1} V below {:.1} V", cfg.batt_crit_v),
+                || format!("{v:.1} V below {:.1} V", cfg.batt_crit_v),
                 ev,
             );
         }
@@ -325,14 +336,8 @@ impl Failsafes {
         if ok {
             let s = *self.batt_ok_since.get_or_insert(i.now_s);
             if i.now_s - s >= cfg.batt_time_s {
-                self.set(
-                    Kind::BatteryCritical,
-                    false,
-                    Action::None,
-                    String::new(),
-                    ev,
-                );
-                self.set(Kind::BatteryLow, false, Action::None, String::new(), ev);
+                self.set(Kind::BatteryCritical, false, Action::None, String::new, ev);
+                self.set(Kind::BatteryLow, false, Action::None, String::new, ev);
             }
         } else {
             self.batt_ok_since = None;
@@ -343,7 +348,7 @@ impl Failsafes {
         let manual = matches!(i.mode, Mode::Manual | Mode::Steering);
         if !i.armed || !manual {
             self.operator_seen_armed = false;
-            self.set(Kind::OperatorInput, false, Action::Hold, String::new(), ev);
+            self.set(Kind::OperatorInput, false, Action::Hold, String::new, ev);
             return;
         }
         let fresh = i
@@ -355,10 +360,12 @@ impl Failsafes {
         // Only input that was there and went away counts (without any, the
         // manual modes leave the motor off anyway).
         let lost = (self.operator_seen_armed || self.is_active(Kind::OperatorInput)) && !fresh;
-        let d = format!(
-            "no MANUAL_CONTROL / RC override for {:.1} s",
-            cfg.operator_timeout_s
-        );
+        let d = || {
+            format!(
+                "no MANUAL_CONTROL / RC override for {:.1} s",
+                cfg.operator_timeout_s
+            )
+        };
         self.set(Kind::OperatorInput, lost, Action::Hold, d, ev);
     }
 }
