@@ -1,1 +1,91 @@
-fn main() {}
+//! Heap allocations per control step, counted by a global allocator, over
+//! one simulated hour of the endurance mission in AUTO (after a minute of
+//! warm-up). Steps where something happens (a waypoint reached: a status
+//! text and a navigation event are queued, the next leg is planned) are
+//! counted apart from the steady ones, whose target is zero.
+//!
+//!     cargo bench --bench alloc_per_step
+
+mod common;
+
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::sync::atomic::{AtomicU64, Ordering::Relaxed};
+
+struct Counting;
+
+static ALLOCS: AtomicU64 = AtomicU64::new(0);
+static BYTES: AtomicU64 = AtomicU64::new(0);
+
+unsafe impl GlobalAlloc for Counting {
+    unsafe fn alloc(&self, l: Layout) -> *mut u8 {
+        ALLOCS.fetch_add(1, Relaxed);
+        BYTES.fetch_add(l.size() as u64, Relaxed);
+        unsafe { System.alloc(l) }
+    }
+    unsafe fn dealloc(&self, p: *mut u8, l: Layout) {
+        unsafe { System.dealloc(p, l) }
+    }
+    unsafe fn alloc_zeroed(&self, l: Layout) -> *mut u8 {
+        ALLOCS.fetch_add(1, Relaxed);
+        BYTES.fetch_add(l.size() as u64, Relaxed);
+        unsafe { System.alloc_zeroed(l) }
+    }
+    unsafe fn realloc(&self, p: *mut u8, l: Layout, new: usize) -> *mut u8 {
+        ALLOCS.fetch_add(1, Relaxed);
+        BYTES.fetch_add(new as u64, Relaxed);
+        unsafe { System.realloc(p, l, new) }
+    }
+}
+
+#[global_allocator]
+static GLOBAL: Counting = Counting;
+
+fn main() {
+    // `cargo test --benches` runs bench binaries with --bench absent: stay quick.
+    let quick = !std::env::args().any(|a| a == "--bench");
+    let hour_ticks = if quick { 2_000 } else { 72_000 };
+    let mut ls = common::Lockstep::new(60.0);
+    let (mut steps, mut steady, mut eventful) = (0u64, 0u64, 0u64);
+    let (mut steady_allocs, mut eventful_allocs, mut sim_allocs) = (0u64, 0u64, 0u64);
+    let mut worst_steady = 0u64;
+    for _ in 0..hour_ticks {
+        let a0 = ALLOCS.load(Relaxed);
+        let sample = ls.sim.step(&ls.act, ls.period);
+        let a1 = ALLOCS.load(Relaxed);
+        ls.t += ls.period;
+        ls.act = ls.ap.step(ls.t, Some(&sample));
+        let a2 = ALLOCS.load(Relaxed);
+        // Anything the step queued for the operator marks it as eventful.
+        let events = ls.ap.drain_nav_events();
+        let texts = ls.ap.drain_texts().count();
+        let n = a2 - a1;
+        sim_allocs += a1 - a0;
+        steps += 1;
+        if events.is_empty() && texts == 0 {
+            steady += 1;
+            steady_allocs += n;
+            worst_steady = worst_steady.max(n);
+        } else {
+            eventful += 1;
+            eventful_allocs += n;
+        }
+    }
+    println!(
+        "alloc_per_step: {steps} steps of Autopilot::step in AUTO ({:.0} s simulated)",
+        steps as f64 * ls.period
+    );
+    println!(
+        "  steady steps:   {steady:>6}  allocations {steady_allocs} ({:.4} per step, worst {worst_steady})",
+        steady_allocs as f64 / steady.max(1) as f64
+    );
+    println!(
+        "  eventful steps: {eventful:>6}  allocations {eventful_allocs} ({:.1} per step)",
+        eventful_allocs as f64 / eventful.max(1) as f64
+    );
+    println!(
+        "  overall:        {:.4} allocations per step; simulator {:.4} per period",
+        (steady_allocs + eventful_allocs) as f64 / steps as f64,
+        sim_allocs as f64 / steps as f64
+    );
+    println!("  mission complete: {}", ls.ap.mission_complete());
+}
