@@ -114,6 +114,9 @@ struct SitlArgs {
     /// Load this mission file (QGC WPL 110) at start, replacing the stored one.
     #[arg(long)]
     mission: Option<PathBuf>,
+    /// Log the loop's pacing (tick lateness and period error: p50, p99, max) every N wall seconds.
+    #[arg(long, hide = true, value_name = "SECS")]
+    pacing_log: Option<f64>,
 }
 
 #[derive(Args)]
@@ -443,6 +446,7 @@ fn main() -> Result<()> {
                 links: a.links,
                 wipe: a.wipe,
                 mission: a.mission,
+                pacing_log_s: a.pacing_log,
             };
             let rt = tokio::runtime::Builder::new_multi_thread()
                 .worker_threads(2)

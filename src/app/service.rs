@@ -142,6 +142,12 @@ impl Pacer {
         }
     }
 
+    /// When simulated time `sim_s` is due on the wall clock (`None`: unpaced).
+    pub fn due(&self, sim_s: f64) -> Option<Instant> {
+        let x = self.speedup?;
+        Some(self.wall_origin + Duration::from_secs_f64(((sim_s - self.sim_origin) / x).max(0.0)))
+    }
+
     /// Wait until the wall clock reaches simulated time `sim_s`, or until a
     /// link event arrives first (returned, so that the caller can answer
     /// messages at once instead of at the next tick: a mission upload is one
@@ -159,17 +165,29 @@ impl Pacer {
             self.wall_origin + Duration::from_secs_f64(((sim_s - self.sim_origin) / x).max(0.0));
         let now = Instant::now();
         if due > now {
-            let deadline = tokio::time::Instant::from_std(due);
-            tokio::select! {
-                _ = tokio::time::sleep_until(deadline) => None,
-                ev = events.recv() => match ev {
-                    Some(e) => Some(e),
-                    None => {
-                        // Every link task is gone: just keep time.
-                        tokio::time::sleep_until(deadline).await;
-                        None
-                    }
-                },
+            // The runtime's timer fires on whole milliseconds, up to a couple
+            // late: sleep on it until shortly before the tick, then finish
+            // with short thread sleeps (precise to tens of µs), still
+            // handing over link events as they arrive.
+            if due - now > FINE_WAIT {
+                let deadline = tokio::time::Instant::from_std(due - FINE_WAIT);
+                tokio::select! {
+                    _ = tokio::time::sleep_until(deadline) => {}
+                    ev = events.recv() => match ev {
+                        Some(e) => return Some(e),
+                        None => tokio::time::sleep_until(deadline).await,
+                    },
+                }
+            }
+            loop {
+                if let Ok(e) = events.try_recv() {
+                    return Some(e);
+                }
+                let now = Instant::now();
+                if now >= due {
+                    return None;
+                }
+                std::thread::sleep((due - now).min(FINE_STEP));
             }
         } else {
             if now.duration_since(due) > Duration::from_millis(500) {
@@ -181,6 +199,11 @@ impl Pacer {
         }
     }
 }
+
+/// How long before a tick the pacer stops relying on the runtime's
+/// millisecond timer, and how often it looks for link events meanwhile.
+const FINE_WAIT: Duration = Duration::from_micros(2500);
+const FINE_STEP: Duration = Duration::from_micros(250);
 
 /// The MAVLink side of a running vehicle: links, the GCS state machine,
 /// routing and persistence. Shared by `sitl` and `run`.

@@ -85,6 +85,9 @@ pub struct SitlOptions {
     pub wipe: bool,
     /// A mission file loaded at start (replaces the stored mission).
     pub mission: Option<PathBuf>,
+    /// Log the loop's pacing (tick lateness, period error) every this many
+    /// wall seconds (a diagnostic; `None`: off).
+    pub pacing_log_s: Option<f64>,
 }
 
 /// The simulated world plus the autopilot running on it. The autopilot
@@ -249,18 +252,35 @@ pub async fn run(opts: SitlOptions) -> Result<(), SitlError> {
     svc.set_signing(signing);
     let mut pacer = Pacer::new(opts.speedup);
     let mut sim_clock = 0.0; // simulated seconds since start (continuous across reboots)
+    let mut pacing = opts
+        .pacing_log_s
+        .filter(|s| *s > 0.0 && opts.speedup.is_some())
+        .map(|s| {
+            (
+                super::pacing::PacingStats::new(),
+                std::time::Duration::from_secs_f64(s),
+            )
+        });
     loop {
         if shutdown.requested() {
             tracing::info!("stopping: saving state");
             svc.save_now(&world.ap);
             return Ok(());
         }
+        let due = pacer.due(sim_clock);
         while let Some(ev) = pacer.wait(sim_clock, &mut ev_rx).await {
             svc.take_event(ev);
             svc.drain_events(&mut ev_rx);
             svc.respond(world.time_s, &mut world.ap);
             if shutdown.requested() {
                 break;
+            }
+        }
+        if let (Some((stats, every)), Some(due), Some(x)) = (pacing.as_mut(), due, opts.speedup) {
+            let period = std::time::Duration::from_secs_f64(world.period_s / x);
+            stats.record(due, std::time::Instant::now(), period);
+            if stats.window() >= *every {
+                tracing::info!("pacing: {}", stats.take());
             }
         }
         svc.drain_events(&mut ev_rx);
