@@ -121,6 +121,8 @@ pub async fn run(opts: RunOptions) -> Result<(), RunError> {
     let mut last_tick = 0.0;
     let mut last_state = String::new();
     let mut next_stats = STATS_LOG_S;
+    let short = super::pacing::request_short_slice();
+    tracing::debug!("short scheduler slice for the loop: {short}");
     let shutdown = Shutdown::listen();
     while !shutdown.requested() {
         let wait_s = if link.has_sample() {

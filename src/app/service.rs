@@ -12,6 +12,7 @@ use crate::params::{file, ParamStore, P};
 use crate::vehicle::Autopilot;
 use std::collections::HashMap;
 use std::collections::HashSet;
+use std::collections::VecDeque;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
@@ -148,14 +149,27 @@ impl Pacer {
         Some(self.wall_origin + Duration::from_secs_f64(((sim_s - self.sim_origin) / x).max(0.0)))
     }
 
+    /// Whether the tick at simulated time `sim_s` is due or about to be
+    /// (within `FINE_WAIT`; always when unpaced).
+    pub fn is_near(&self, sim_s: f64) -> bool {
+        self.due(sim_s)
+            .is_none_or(|d| Instant::now() + FINE_WAIT >= d)
+    }
+
     /// Wait until the wall clock reaches simulated time `sim_s`, or until a
     /// link event arrives first (returned, so that the caller can answer
     /// messages at once instead of at the next tick: a mission upload is one
     /// round trip per item). `None` means the tick is due.
+    ///
+    /// Events are handed over only with `answer` (until the last `FINE_WAIT`
+    /// before the tick) and `answer_late` (then too): under a flood the loop
+    /// sleeps up to its tick instead of staying busy, so it wakes on time.
     pub async fn wait(
         &mut self,
         sim_s: f64,
         events: &mut mpsc::Receiver<LinkEvent>,
+        answer: bool,
+        answer_late: bool,
     ) -> Option<LinkEvent> {
         let Some(x) = self.speedup else {
             tokio::task::yield_now().await;
@@ -171,17 +185,23 @@ impl Pacer {
             // handing over link events as they arrive.
             if due - now > FINE_WAIT {
                 let deadline = tokio::time::Instant::from_std(due - FINE_WAIT);
-                tokio::select! {
+                if !answer {
+                    tokio::time::sleep_until(deadline).await;
+                } else {
+                    tokio::select! {
                     _ = tokio::time::sleep_until(deadline) => {}
                     ev = events.recv() => match ev {
                         Some(e) => return Some(e),
                         None => tokio::time::sleep_until(deadline).await,
                     },
+                    }
                 }
             }
             loop {
-                if let Ok(e) = events.try_recv() {
-                    return Some(e);
+                if answer && answer_late {
+                    if let Ok(e) = events.try_recv() {
+                        return Some(e);
+                    }
                 }
                 let now = Instant::now();
                 if now >= due {
@@ -210,7 +230,7 @@ const FINE_STEP: Duration = Duration::from_micros(250);
 pub struct Service {
     pub gcs: GcsServer,
     link_tx: HashMap<LinkId, mpsc::Sender<Arc<Vec<u8>>>>,
-    inbox: Vec<(LinkId, Frame)>,
+    inbox: VecDeque<(LinkId, Frame)>,
     out: Vec<Outgoing>,
     effects: Vec<Effect>,
     persister: Persister,
@@ -221,7 +241,23 @@ pub struct Service {
     next_signing_save_s: f64,
     /// Frames dropped by signing checks (logged in batches).
     signing_drops_logged: u64,
+    /// Received frames dropped unhandled because the backlog was full.
+    inbox_dropped: u64,
+    inbox_dropped_logged: u64,
+    next_drop_log_s: f64,
+    frames_handled: u64,
 }
+
+/// Link events taken per drain, frames handled per tick and per answer
+/// between ticks: bounds on the time a MAVLink flood can take from the loop.
+const MAX_EVENTS_PER_DRAIN: usize = 16;
+const TICK_BUDGET: usize = 256;
+const RESPOND_BUDGET: usize = 64;
+/// Frames handled between two ticks: beyond, the loop sleeps to its tick
+/// and a flood's excess frames are dropped, so that a flood takes a bounded
+/// share of the CPU and the loop stays on time (ample for a mission
+/// transfer: 40,000 frames per second at the default rate).
+pub const MAX_FRAMES_PER_TICK: u64 = 2048;
 
 impl Service {
     pub fn new(state_dir: PathBuf) -> Self {
@@ -232,7 +268,7 @@ impl Service {
         Service {
             gcs: GcsServer::new(unix_epoch_us),
             link_tx: HashMap::new(),
-            inbox: Vec::new(),
+            inbox: VecDeque::new(),
             out: Vec::with_capacity(64),
             effects: Vec::new(),
             persister: Persister::spawn(),
@@ -242,6 +278,10 @@ impl Service {
             trusted: HashSet::new(),
             next_signing_save_s: SIGNING_SAVE_S,
             signing_drops_logged: 0,
+            inbox_dropped: 0,
+            inbox_dropped_logged: 0,
+            next_drop_log_s: 0.0,
+            frames_handled: 0,
         }
     }
 
@@ -285,22 +325,49 @@ impl Service {
                 if self.inbox.len() > MAX_BACKLOG {
                     let excess = self.inbox.len() - MAX_BACKLOG;
                     self.inbox.drain(..excess);
+                    self.inbox_dropped += excess as u64;
                 }
             }
         }
     }
 
+    /// Take the link events already queued (at most `MAX_EVENTS_PER_DRAIN`,
+    /// so that a flood cannot keep the loop here).
     pub fn drain_events(&mut self, events: &mut mpsc::Receiver<LinkEvent>) {
-        while let Ok(e) = events.try_recv() {
-            self.take_event(e);
+        for _ in 0..MAX_EVENTS_PER_DRAIN {
+            match events.try_recv() {
+                Ok(e) => self.take_event(e),
+                Err(_) => break,
+            }
         }
     }
 
-    /// Route and handle every frame received since the last tick.
+    /// Frames handled since start (counted as they are taken from the backlog).
+    pub fn frames_handled(&self) -> u64 {
+        self.frames_handled
+    }
+
+    /// Frames received and not handled yet.
+    pub fn backlog(&self) -> usize {
+        self.inbox.len()
+    }
+
+    /// Route and handle the frames received since the last tick, oldest
+    /// first, at most `TICK_BUDGET` of them (the rest wait for the time
+    /// between ticks): a flood delays its own frames, not the loop.
     pub fn process_inbox(&mut self, now_s: f64, ap: &mut Autopilot) {
+        self.process_frames(now_s, ap, TICK_BUDGET);
+    }
+
+    fn process_frames(&mut self, now_s: f64, ap: &mut Autopilot, budget: usize) {
         let our_sysid = ap.params().get(P::SYSID_THISMAV) as u8;
-        let inbox = std::mem::take(&mut self.inbox);
-        for (link, frame) in &inbox {
+        for _ in 0..budget {
+            let Some((link, frame)) = self.inbox.pop_front() else {
+                break;
+            };
+            self.frames_handled += 1;
+            let link = &link;
+            let frame = &frame;
             if let Err(why) = self.gcs.signing.check(frame, self.trusted.contains(link)) {
                 tracing::debug!(
                     "link {link}: dropped message {} from {}/{}: {why:?}",
@@ -331,8 +398,14 @@ impl Service {
                 }
             }
         }
-        self.inbox = inbox;
-        self.inbox.clear();
+        if self.inbox_dropped > self.inbox_dropped_logged && now_s >= self.next_drop_log_s {
+            self.next_drop_log_s = now_s + 10.0;
+            tracing::warn!(
+                "MAVLink flood: {} received frame(s) dropped unhandled so far",
+                self.inbox_dropped
+            );
+            self.inbox_dropped_logged = self.inbox_dropped;
+        }
     }
 
     /// Telemetry, status texts and persistence after a control step.
@@ -395,7 +468,7 @@ impl Service {
     /// Answer what arrived between ticks: handle it at the current time and
     /// send the replies now (telemetry still goes out with the tick).
     pub fn respond(&mut self, now_s: f64, ap: &mut Autopilot) {
-        self.process_inbox(now_s, ap);
+        self.process_frames(now_s, ap, RESPOND_BUDGET);
         self.dispatch();
     }
 

@@ -3,7 +3,7 @@
 //! does: a TCP server on 5760+10·N and UDP to 14550+10·N.
 
 use super::board::{control_tick, BoardPipe};
-use super::service::{load_mission, load_state, Pacer, Service, StateError};
+use super::service::{load_mission, load_state, Pacer, Service, StateError, MAX_FRAMES_PER_TICK};
 use super::shutdown::Shutdown;
 use crate::board::{BoardLink, LinkConfig, SimBoard, SimBoardConfig};
 use crate::gcs::server::Effect;
@@ -252,6 +252,10 @@ pub async fn run(opts: SitlOptions) -> Result<(), SitlError> {
     svc.set_signing(signing);
     let mut pacer = Pacer::new(opts.speedup);
     let mut sim_clock = 0.0; // simulated seconds since start (continuous across reboots)
+    if opts.speedup.is_some() {
+        let short = super::pacing::request_short_slice();
+        tracing::debug!("short scheduler slice for the loop: {short}");
+    }
     let mut pacing = opts
         .pacing_log_s
         .filter(|s| *s > 0.0 && opts.speedup.is_some())
@@ -268,7 +272,21 @@ pub async fn run(opts: SitlOptions) -> Result<(), SitlError> {
             return Ok(());
         }
         let due = pacer.due(sim_clock);
-        while let Some(ev) = pacer.wait(sim_clock, &mut ev_rx).await {
+        let handled_before = svc.frames_handled();
+        loop {
+            // A backlog of received frames (a flood) is worked through in
+            // slices until shortly before the tick, within a budget.
+            let budget_left =
+                |svc: &Service| svc.frames_handled() - handled_before < MAX_FRAMES_PER_TICK;
+            while svc.backlog() > 0 && !pacer.is_near(sim_clock) && budget_left(&svc) {
+                svc.drain_events(&mut ev_rx);
+                svc.respond(world.time_s, &mut world.ap);
+            }
+            let answer = budget_left(&svc);
+            let answer_late = svc.backlog() == 0;
+            let Some(ev) = pacer.wait(sim_clock, &mut ev_rx, answer, answer_late).await else {
+                break;
+            };
             svc.take_event(ev);
             svc.drain_events(&mut ev_rx);
             svc.respond(world.time_s, &mut world.ap);
