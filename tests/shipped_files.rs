@@ -71,7 +71,8 @@ fn every_mission_completes_in_the_simulator_reaching_every_waypoint() {
     let p = ParamStore::new();
     for m in missions() {
         let items = wpl::parse(&std::fs::read_to_string(&m).expect("readable")).expect("parses");
-        let r = run_mission(&p, items, 2000.0).expect("runs");
+        // The endurance mission (the `sim mission` benchmark) drives for over an hour.
+        let r = run_mission(&p, items, 4000.0).expect("runs");
         assert!(r.completed, "{}: not completed: {r:?}", m.display());
         assert!(
             r.max_wp_miss_m < p.get(P::WP_RADIUS),

@@ -222,8 +222,8 @@ impl Pacer {
 
 /// How long before a tick the pacer stops relying on the runtime's
 /// millisecond timer, and how often it looks for link events meanwhile.
-const FINE_WAIT: Duration = Duration::from_micros(2500);
-const FINE_STEP: Duration = Duration::from_micros(250);
+const FINE_WAIT: Duration = Duration::from_micros(2000);
+const FINE_STEP: Duration = Duration::from_micros(500);
 
 /// The MAVLink side of a running vehicle: links, the GCS state machine,
 /// routing and persistence. Shared by `sitl` and `run`.
