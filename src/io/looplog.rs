@@ -52,8 +52,9 @@ pub const MAGIC: &str = "TPLOOP1";
 /// Rotated files kept.
 pub const KEEP_FILES: usize = 8;
 
-/// Records buffered between the control loop and the writer.
-const QUEUE: usize = 8192;
+/// Records buffered between the control loop and the writer (100 s at the
+/// default rate; the channel preallocates its slots, so this is resident).
+const QUEUE: usize = 2048;
 
 /// One control tick.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
