@@ -120,6 +120,9 @@ struct SitlArgs {
     /// Record all MAVLink traffic to this telemetry log (.tlog, read by MAVExplorer and mavlogdump.py).
     #[arg(long)]
     tlog: Option<PathBuf>,
+    /// Log the loop's pacing (tick lateness and period error: p50, p99, max) every N wall seconds.
+    #[arg(long, hide = true, value_name = "SECS")]
+    pacing_log: Option<f64>,
 }
 
 #[derive(Args)]
@@ -630,6 +633,7 @@ fn main() -> Result<()> {
                 wipe: a.wipe,
                 mission: a.mission,
                 tlog: a.tlog,
+                pacing_log_s: a.pacing_log,
             };
             let rt = tokio::runtime::Builder::new_multi_thread()
                 .worker_threads(2)
