@@ -393,10 +393,7 @@ impl Service {
                 continue;
             }
             if let Some(t) = &self.tlog {
-                t.log(
-                    self.unix_epoch_us + (now_s.max(0.0) * 1e6) as u64,
-                    &frame.raw,
-                );
+                t.log(self.tlog_stamp_us(), &frame.raw);
             }
             let msg = frame.decode();
             if self

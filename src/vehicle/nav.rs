@@ -217,6 +217,29 @@ impl Navigator {
         }
     }
 
+    /// RTL and GUIDED: a straight leg from where we are (or the last point)
+    /// to `target`, stopping on it. `tag` keeps the two modes' legs apart.
+    fn drive_to_and_stop(
+        &mut self,
+        tag: usize,
+        target: &GeoPoint,
+        pose: &Pose,
+        speed: f64,
+        wp_radius: f64,
+    ) -> NavOutput {
+        let to = self.local(target);
+        let from = self.last_point.unwrap_or(pose.pos);
+        let key = (tag, (to.0 * 1000.0) as i64, (to.1 * 1000.0) as i64);
+        let leg = Leg {
+            from,
+            to,
+            next: None,
+            radius_m: wp_radius,
+            stop: true,
+        };
+        self.follow(key, leg, pose, speed)
+    }
+
     fn follow(&mut self, key: (usize, i64, i64), leg: Leg, pose: &Pose, cruise: f64) -> NavOutput {
         if self.leg_key != Some(key) {
             self.follower.set_leg(leg, cruise);
@@ -248,46 +271,12 @@ impl Navigator {
         let out = match self.active {
             Active::None => NavOutput::default(),
             Active::Rtl => match home {
-                Some(h) => {
-                    let to = self.local(&h);
-                    let from = self.last_point.unwrap_or(pose.pos);
-                    let key = (usize::MAX, (to.0 * 1000.0) as i64, (to.1 * 1000.0) as i64);
-                    self.follow(
-                        key,
-                        Leg {
-                            from,
-                            to,
-                            next: None,
-                            radius_m: wp_radius,
-                            stop: true,
-                        },
-                        pose,
-                        rtl_speed,
-                    )
-                }
+                Some(h) => self.drive_to_and_stop(usize::MAX, &h, pose, rtl_speed, wp_radius),
                 None => self.stop_output(),
             },
             Active::Guided => match self.guided {
                 Some(GuidedTarget::Position(p)) => {
-                    let to = self.local(&p);
-                    let from = self.last_point.unwrap_or(pose.pos);
-                    let key = (
-                        usize::MAX - 1,
-                        (to.0 * 1000.0) as i64,
-                        (to.1 * 1000.0) as i64,
-                    );
-                    self.follow(
-                        key,
-                        Leg {
-                            from,
-                            to,
-                            next: None,
-                            radius_m: wp_radius,
-                            stop: true,
-                        },
-                        pose,
-                        cruise,
-                    )
+                    self.drive_to_and_stop(usize::MAX - 1, &p, pose, cruise, wp_radius)
                 }
                 Some(GuidedTarget::Velocity {
                     north_mps,
