@@ -81,6 +81,9 @@
 <param humanName="Velocity loop delay compensation: 1 runs a Smith predictor" name="Rover:VEL_SMITH" documentation="Velocity loop delay compensation: 1 runs a Smith predictor (PI with VEL_KP, VEL_KI around the VEL_SM_* model; VEL_KD unused)" user="Standard">
 <field name="Range">0 1</field>
 </param>
+<param humanName="Smith loop: set-point weight b of the PI&apos;s proportional term, u = Kp" name="Rover:VEL_SM_B" documentation="Smith loop: set-point weight b of the PI&apos;s proportional term, u = Kp (b r − y) + I (1: the plain PI; `design --structure smith-pi` chooses it)" user="Standard">
+<field name="Range">0 1</field>
+</param>
 <param humanName="Smith predictor model: DC gain" name="Rover:VEL_SM_GAIN" documentation="Smith predictor model: DC gain" user="Standard">
 <field name="Range">0.01 10</field>
 <field name="Units">(m/s)/V</field>
@@ -101,7 +104,11 @@
 <field name="Range">0 2</field>
 <field name="Units">s</field>
 </param>
-<param humanName="Velocity gain schedule: 1 takes the PID gains from the VEL_SCHn_* points, interpolated by the speed reference" name="Rover:VEL_SCH_ENABLE" documentation="Velocity gain schedule: 1 takes the PID gains from the VEL_SCHn_* points, interpolated by the speed reference (held beyond the first and last; `trikepilot tune --schedule`)" user="Standard">
+<param humanName="Top of the motor&apos;s linear range" name="Rover:VEL_LIN_MAX_V" documentation="Top of the motor&apos;s linear range (`trikepilot linearity`; paper: 11 V + 10 V): the Smith predictor&apos;s model is driven by the voltage clipped to the static map&apos;s linear range, from the dead-zone voltage to this one" user="Standard">
+<field name="Range">0 100</field>
+<field name="Units">V</field>
+</param>
+<param humanName="Velocity gain schedule: 1 takes the PID gains from the VEL_SCHn_* points, interpolated by the measured speed" name="Rover:VEL_SCH_ENABLE" documentation="Velocity gain schedule: 1 takes the PID gains from the VEL_SCHn_* points, interpolated by the measured speed (held beyond the first and last; `trikepilot tune --schedule`)" user="Standard">
 <field name="Range">0 1</field>
 </param>
 <param humanName="Gain schedule point 1: operating speed" name="Rover:VEL_SCH1_SPD" documentation="Gain schedule point 1: operating speed (0: point unused)" user="Standard">

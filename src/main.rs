@@ -546,6 +546,12 @@ fn main() -> Result<()> {
                 println!("  overshoot            {:.2} %", r.overshoot_pct);
                 println!("  settling time (2 %)  {}", opt(r.settling_time_s));
                 println!("  steady-state error   {:.4} m/s", r.steady_state_error);
+                println!(
+                    "  true speed (simulator): rise {}, overshoot {:.2} %, settling {}",
+                    opt(r.true_rise_time_s),
+                    r.true_overshoot_pct,
+                    opt(r.true_settling_time_s)
+                );
             }
         }
         Command::Sim(SimCommand::Curvature(a)) => {

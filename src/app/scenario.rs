@@ -120,6 +120,14 @@ pub struct StepReport {
     pub overshoot_pct: f64,
     pub settling_time_s: Option<f64>,
     pub steady_state_error: f64,
+    /// The same figures of the rover's true speed (the simulator's), which
+    /// the odometry's quantisation does not blur: with the default encoders
+    /// the measured speed moves in steps of 0.0092 m/s, almost half the
+    /// 2 % band of a 1 m/s step, so the measured settling time can hang on
+    /// a single count.
+    pub true_rise_time_s: Option<f64>,
+    pub true_overshoot_pct: f64,
+    pub true_settling_time_s: Option<f64>,
     pub sim_time_s: f64,
     #[serde(skip)]
     pub samples: Vec<Sample>,
@@ -177,6 +185,9 @@ pub fn velocity_step(
     let mut y0 = vec![from_mps];
     y0.extend_from_slice(&y);
     let m: StepMetrics = step_metrics(&y0, rig.period_s, from_mps, to_mps);
+    let mut yt = vec![from_mps];
+    yt.extend(samples.iter().map(|s| s.true_speed_mps));
+    let mt: StepMetrics = step_metrics(&yt, rig.period_s, from_mps, to_mps);
     Ok(StepReport {
         from_mps,
         to_mps,
@@ -184,6 +195,9 @@ pub fn velocity_step(
         overshoot_pct: m.overshoot_pct,
         settling_time_s: m.settling_time_s,
         steady_state_error: m.steady_state_error,
+        true_rise_time_s: mt.rise_time_s,
+        true_overshoot_pct: mt.overshoot_pct,
+        true_settling_time_s: mt.settling_time_s,
         sim_time_s: rig.sim.time_s(),
         samples,
     })

@@ -21,6 +21,11 @@ pub struct SmithModel {
     pub pole1: f64,
     pub pole2: f64,
     pub delay_s: f64,
+    /// Top of the motor's linear range (V): the model is not driven above
+    /// it, because the motor saturates there and a linear model that saw
+    /// the whole kick of a large step would predict far more speed than
+    /// comes, and the loop would wind up against that error.
+    pub linear_max_v: f64,
 }
 
 impl SmithModel {
@@ -91,6 +96,53 @@ impl SmithPredictor {
     }
 }
 
+/// The set-point weight b of a PI, `u = Kp (b r − y) + I(r − y)`, realised
+/// as the equivalent prefilter on the reference in front of the plain PI:
+/// `F(z) = (Kp b + I(z)) / (Kp + I(z))` with the paper's trapezoidal
+/// `I(z) = (Ki T/2)(z+1)/(z−1)`. Both give the same response, but the
+/// weighted form applied to absolute speeds would park `Kp (b − 1) r`
+/// volts in the integrator, which its limits would clip; the prefilter has
+/// unit DC gain and leaves the integrator where it would be anyway.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct SetpointFilter {
+    /// Last (reference, filtered reference); `None` until primed.
+    prev: Option<(f64, f64)>,
+}
+
+impl SetpointFilter {
+    /// Filter the reference `r` for PI gains `kp`, `ki` and weight `b` at
+    /// step `dt_s`. Passes `r` through (and re-primes) when the weight is
+    /// 1 or the gains leave no integrator to balance it.
+    pub fn step(&mut self, r: f64, kp: f64, ki: f64, b: f64, dt_s: f64) -> f64 {
+        let a = ki * dt_s / 2.0;
+        let usable = r.is_finite()
+            && b.is_finite()
+            && b != 1.0
+            && kp.is_finite()
+            && kp >= 0.0
+            && a.is_finite()
+            && a > 0.0;
+        let out = match self.prev {
+            Some((rp, fp)) if usable => {
+                ((kp - a) * fp + (kp * b + a) * r - (kp * b - a) * rp) / (kp + a)
+            }
+            _ => r,
+        };
+        self.prev = out.is_finite().then_some((r, out));
+        out
+    }
+
+    /// Steady state at the reference `r` (the next step starts from it).
+    pub fn prime(&mut self, r: f64) {
+        self.prev = r.is_finite().then_some((r, r));
+    }
+
+    /// Forget everything; primed again at the next reference.
+    pub fn clear(&mut self) {
+        self.prev = None;
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -103,6 +155,7 @@ mod tests {
             pole1: 0.44,
             pole2: 5.0,
             delay_s: 0.3,
+            linear_max_v: 21.0,
         };
         let tf = m.transfer_function();
         assert!((tf.dc_gain() - 0.3).abs() < 1e-12);
@@ -129,5 +182,45 @@ mod tests {
         assert!(p.correction().abs() < 1e-9);
         p.advance(f64::NAN);
         assert!(p.correction().is_finite());
+    }
+
+    #[test]
+    fn setpoint_filter_equals_the_weighted_pi() {
+        // Pure integrator plant y' = u (Euler at T) closed by the weighted PI
+        // and by the plain PI behind the prefilter: the same trajectories.
+        let (kp, ki, b, t) = (20.0, 40.0, 0.4, 0.05);
+        let a = ki * t / 2.0;
+        let (mut y1, mut i1, mut e1p) = (1.0, 0.0, 0.0);
+        let (mut y2, mut i2, mut e2p) = (1.0, 0.0, 0.0);
+        let mut f = SetpointFilter::default();
+        f.prime(1.0);
+        // Both integrators start holding the steady state at r = y = 1.
+        for k in 0..200 {
+            let r = if k < 50 { 3.0 } else { 0.5 };
+            // weighted, in deviations from the start (r0 = y0 = 1)
+            let e1 = r - y1;
+            i1 += a * (e1 + e1p);
+            e1p = e1;
+            let u1 = kp * (b * (r - 1.0) - (y1 - 1.0)) + i1;
+            // prefilter + plain PI
+            let rf = f.step(r, kp, ki, b, t);
+            let e2 = rf - y2;
+            i2 += a * (e2 + e2p);
+            e2p = e2;
+            let u2 = kp * e2 + i2;
+            assert!((u1 - u2).abs() < 1e-9, "k {k}: {u1} vs {u2}");
+            y1 += t * u1 * 0.1;
+            y2 += t * u2 * 0.1;
+        }
+        // Unit DC gain: a constant reference comes through unchanged.
+        for _ in 0..2000 {
+            f.step(2.0, kp, ki, b, t);
+        }
+        assert!((f.step(2.0, kp, ki, b, t) - 2.0).abs() < 1e-9);
+        // Weight 1, no integrator, or garbage: passed through, never NaN.
+        assert_eq!(f.step(1.5, kp, ki, 1.0, t), 1.5);
+        assert_eq!(f.step(1.7, kp, 0.0, b, t), 1.7);
+        assert_eq!(f.step(f64::NAN, kp, ki, b, t).is_nan(), true);
+        assert_eq!(f.step(1.0, kp, ki, b, t), 1.0, "re-primed after NaN");
     }
 }

@@ -5,7 +5,7 @@
 //! voltage (the paper's 11 V ≈ 21 % of 48 V).
 
 use super::pid::{Pid, PidGains, PidTerms};
-use super::smith::SmithPredictor;
+use super::smith::{SetpointFilter, SmithPredictor};
 
 /// The predictor for a configuration (none if off or if its model is invalid).
 fn predictor(cfg: &VelocityConfig) -> Option<SmithPredictor> {
@@ -36,6 +36,9 @@ pub struct VelocityConfig {
     pub speed_max_mps: f64,
     /// Smith-predictor delay compensation around this model (`None`: the plain PID).
     pub smith: Option<super::smith::SmithModel>,
+    /// Set-point weight b of the Smith loop's PI, `u = Kp (b r − ŷ) + I`
+    /// (1: the plain PI; used only with `smith`).
+    pub setpoint_weight: f64,
     /// Loop period the predictor's model is discretised at (s).
     pub sample_s: f64,
     /// Gains scheduled by speed (`None`: the fixed `kp`, `ki`, `kd`).
@@ -165,6 +168,7 @@ pub struct VelocityLoop {
     cfg: VelocityConfig,
     pid: Pid,
     smith: Option<SmithPredictor>,
+    setpoint: SetpointFilter,
     shaped_ref_mps: Option<f64>,
     last: VelocityOutput,
 }
@@ -178,6 +182,7 @@ impl VelocityLoop {
             cfg,
             pid: Pid::new(gains),
             smith: predictor(&cfg),
+            setpoint: SetpointFilter::default(),
             shaped_ref_mps: None,
             last: VelocityOutput::default(),
         }
@@ -217,8 +222,28 @@ impl VelocityLoop {
         if let Some(s) = &mut self.smith {
             s.clear();
         }
+        self.setpoint.clear();
         self.shaped_ref_mps = None;
         self.last = VelocityOutput::default();
+    }
+
+    /// The voltage the Smith predictor's linear model is driven by: the
+    /// applied voltage clipped to the static map's linear range, measured
+    /// from the dead-zone voltage (below it the motor stands, above
+    /// `linear_max_v` it saturates). Inside the range it differs from the
+    /// applied voltage by a constant, which the predictor (differences only)
+    /// does not see; it is continuous through zero for a reversing board.
+    pub fn smith_input_v(&self, applied_v: f64) -> f64 {
+        let c = &self.cfg;
+        let Some(m) = c.smith else {
+            return applied_v;
+        };
+        if !applied_v.is_finite() {
+            return 0.0;
+        }
+        let dead_zone_v = (c.op_v - c.op_speed_mps / c.gain_mps_per_v).max(0.0);
+        let top_v = m.linear_max_v.max(dead_zone_v);
+        (applied_v.abs().min(top_v) - dead_zone_v).max(0.0) * applied_v.signum()
     }
 
     /// Inverse of the static motor map: the voltage that holds `speed_mps`.
@@ -291,6 +316,7 @@ impl VelocityLoop {
             if let Some(s) = &mut self.smith {
                 s.reset(0.0);
             }
+            self.setpoint.prime(0.0);
             self.last = VelocityOutput {
                 speed_ref_mps: 0.0,
                 ..Default::default()
@@ -315,7 +341,14 @@ impl VelocityLoop {
         let ff = self.feed_forward_v(shaped);
         // Anti-windup on the total: the PID may only use what the duty range leaves.
         let lo = (c.duty_min * bus - ff).max(-c.pid_max_v);
-        let hi = (c.duty_max * bus - ff).min(c.pid_max_v);
+        let mut hi = (c.duty_max * bus - ff).min(c.pid_max_v);
+        if let Some(m) = &c.smith {
+            // The predictor's model is linear: beyond the top of the motor's
+            // linear range it would predict speed that never comes, and the
+            // loop would wind up against it. With the predictor on, the
+            // loop stays inside the range (which holds VEL_SPEED_MAX).
+            hi = hi.min(m.linear_max_v - ff);
+        }
         self.pid.set_limits(lo.min(hi), hi);
         let measured = if measured_mps.is_finite() {
             measured_mps
@@ -325,11 +358,19 @@ impl VelocityLoop {
         // Smith predictor: feed back the speed the plant will have once its
         // dead time has passed.
         let predicted = self.smith.as_ref().map(|s| s.correction()).unwrap_or(0.0);
-        let correction = self.pid.step(shaped - measured - predicted, dt_s);
+        let reference = if self.smith.is_some() {
+            let g = self.pid.gains();
+            self.setpoint
+                .step(shaped, g.kp, g.ki, c.setpoint_weight, dt_s)
+        } else {
+            shaped
+        };
+        let correction = self.pid.step(reference - measured - predicted, dt_s);
         let voltage = ff + correction;
         let duty = (voltage / bus).clamp(c.duty_min, c.duty_max);
+        let model_input = self.smith_input_v(duty * bus);
         if let Some(s) = &mut self.smith {
-            s.advance(duty * bus);
+            s.advance(model_input);
         }
         let mut terms = *self.pid.last();
         terms.ff = ff;
@@ -365,6 +406,7 @@ mod tests {
             decel_max_mps2: 0.0,
             speed_max_mps: 4.0,
             smith: None,
+            setpoint_weight: 1.0,
             sample_s: 0.05,
             schedule: None,
         }
@@ -513,5 +555,66 @@ mod tests {
         // Without a schedule the fixed gains stay.
         let l = VelocityLoop::new(cfg());
         assert_eq!(l.pid.gains().kp, 10.0);
+    }
+
+    fn smith_cfg() -> VelocityConfig {
+        VelocityConfig {
+            ff: FeedForward::DeadZone,
+            smith: Some(crate::control::smith::SmithModel {
+                dc_gain_mps_per_v: 0.3,
+                zero: 2.8,
+                pole1: 0.44,
+                pole2: 5.0,
+                delay_s: 0.3,
+                linear_max_v: 21.0,
+            }),
+            setpoint_weight: 0.5,
+            duty_min: -1.0,
+            ..cfg()
+        }
+    }
+
+    #[test]
+    fn smith_model_sees_only_the_linear_range() {
+        // Dead zone 11 − 1/0.3 = 7.667 V; top of the linear range 21 V.
+        let l = VelocityLoop::new(smith_cfg());
+        let dz = 11.0 - 1.0 / 0.3;
+        assert_eq!(
+            l.smith_input_v(5.0),
+            0.0,
+            "the motor stands below the dead zone"
+        );
+        assert!((l.smith_input_v(14.0) - (14.0 - dz)).abs() < 1e-12);
+        assert!(
+            (l.smith_input_v(30.0) - (21.0 - dz)).abs() < 1e-12,
+            "saturated"
+        );
+        assert!(
+            (l.smith_input_v(-14.0) + (14.0 - dz)).abs() < 1e-12,
+            "reverse"
+        );
+        assert_eq!(l.smith_input_v(0.0), 0.0);
+        assert_eq!(l.smith_input_v(f64::NAN), 0.0);
+        // Without the predictor the input is not touched.
+        assert_eq!(VelocityLoop::new(cfg()).smith_input_v(30.0), 30.0);
+    }
+
+    #[test]
+    fn smith_loop_keeps_the_voltage_inside_the_linear_range() {
+        let mut l = VelocityLoop::new(smith_cfg());
+        let mut peak: f64 = 0.0;
+        l.step(1.0, 1.0, 48.0, 0.05);
+        for _ in 0..40 {
+            // A large step the plant never follows: the PI would ask for
+            // the whole bus; the loop stops at the top of the linear range.
+            let out = l.step(4.0, 1.0, 48.0, 0.05);
+            peak = peak.max(out.duty * 48.0);
+        }
+        assert!(peak <= 21.0 + 1e-9 && peak > 20.0, "peak {peak}");
+        // The plain PID may use the whole bus.
+        let mut p = VelocityLoop::new(cfg());
+        p.step(1.0, 1.0, 48.0, 0.05);
+        let out = p.step(4.0, 1.0, 48.0, 0.05);
+        assert!(out.duty * 48.0 > 21.0);
     }
 }

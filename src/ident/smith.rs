@@ -15,9 +15,15 @@
 //! and delay (0.2…0.4 s) while the internal model stays the nominal one —
 //! the mismatch a Smith predictor is sensitive to.
 //!
+//! The PI is the two-degree-of-freedom one, `u = Kp (b r − ŷ) + I` with a
+//! set-point weight b on the proportional term (the runtime realises it as
+//! the equivalent unit-gain prefilter on the reference, see
+//! [`crate::control::smith::SetpointFilter`]).
+//!
 //! # Search
-//! Kp on a log grid over [0.02, 20]/|G(0)| and the integral corner Ki/Kp on
-//! a log grid over [0.05, 10] rad/s, then a finer grid around the winner. A
+//! Kp on a log grid over [0.02, 20]/|G(0)|, the integral corner Ki/Kp on a
+//! log grid over [0.05, 10] rad/s and b over [`SETPOINT_WEIGHTS`], then a
+//! finer grid around the winner. A
 //! candidate is feasible when its nominal loop is stable, overshoots at
 //! most `max_overshoot_pct`, settles (2 %) within the record, and every
 //! robustness point is stable with at most `robust_max_overshoot_pct`
@@ -40,8 +46,9 @@ pub struct PiGains {
     pub kp: f64,
     pub ki: f64,
     /// Set-point weight b of the proportional term, `u = Kp (b r − ŷ) + I`
-    /// (1: the plain PI; > 1 speeds up the reference response without
-    /// changing the feedback loop).
+    /// (1: the plain PI). It shapes the reference response without
+    /// changing the feedback loop, so robustness to the model mismatch is
+    /// the PI's alone.
     pub setpoint_weight: f64,
     /// Time constant of a robustness filter on the model mismatch `y − ŷ_τ`
     /// (s; 0: the classic Smith predictor). Analysis only: on the paper's
@@ -357,6 +364,12 @@ pub fn evaluate(
 pub struct SmithSpec {
     pub max_overshoot_pct: f64,
     pub robust_max_overshoot_pct: f64,
+    /// Largest controller output for the nominal 1 m/s step (V): the
+    /// motor is linear only so far above the operating point (the paper:
+    /// 10 V), and the predictor's model is right only where the motor is
+    /// linear, so a design that kicks beyond it loses in practice what it
+    /// wins on paper.
+    pub max_peak_output_v: f64,
 }
 
 impl Default for SmithSpec {
@@ -364,6 +377,7 @@ impl Default for SmithSpec {
         SmithSpec {
             max_overshoot_pct: 5.0,
             robust_max_overshoot_pct: 20.0,
+            max_peak_output_v: 10.0,
         }
     }
 }
@@ -373,6 +387,8 @@ impl Default for SmithSpec {
 pub struct SmithDesign {
     pub kp: f64,
     pub ki: f64,
+    /// Set-point weight b of the proportional term (`VEL_SM_B`).
+    pub setpoint_weight: f64,
     pub model_num: Vec<f64>,
     pub model_den: Vec<f64>,
     pub model_delay_s: f64,
@@ -384,9 +400,16 @@ pub struct SmithDesign {
 }
 
 pub const SMITH_CRITERION: &str = "Kp on a log grid over [0.02, 20]/|G(0)|, Ki/Kp on a log grid \
-over [0.05, 10] rad/s, then refined; feasible: nominal loop stable, overshoot ≤ 5 %, settles to 2 %, \
-and stable with overshoot ≤ 20 % at every point of the robustness grid (true plant K ×0.7…×1.3, \
+over [0.05, 10] rad/s, set-point weight b in {0, 0.25, 0.5, 0.75, 1}, then refined; feasible: nominal loop stable, overshoot ≤ 5 %, settles to 2 %, \
+peak output ≤ 10 V (the motor's linear range), and stable with overshoot ≤ 20 % at every point of the robustness grid (true plant K ×0.7…×1.3, \
 delay 0.2…0.4 s; internal model nominal); fastest nominal 2 % settling wins.";
+
+/// Set-point weights b the search tries (then refines around the best).
+/// b < 1 takes part of the reference out of the proportional term: the
+/// step's kick shrinks, so a PI with more integral action and a higher
+/// loop gain (which is what rejects the model mismatch) stays within the
+/// overshoot limits; with b = 1 the kick of a fast loop overshoots.
+pub const SETPOINT_WEIGHTS: [f64; 5] = [0.0, 0.25, 0.5, 0.75, 1.0];
 
 fn log_grid(lo: f64, hi: f64, n: usize) -> Vec<f64> {
     (0..n)
@@ -407,23 +430,27 @@ pub fn design(
         ));
     }
     let mut candidates = 0usize;
-    let mut nominal = |kp: f64, corner: f64| -> Result<Option<(PiGains, f64, f64)>, IdentError> {
-        candidates += 1;
-        let g = PiGains {
-            kp,
-            ki: kp * corner,
-            setpoint_weight: 1.0,
-            filter_s: 0.0,
+    let mut nominal =
+        |kp: f64, corner: f64, b: f64| -> Result<Option<(PiGains, f64, f64)>, IdentError> {
+            candidates += 1;
+            let g = PiGains {
+                kp,
+                ki: kp * corner,
+                setpoint_weight: b,
+                filter_s: 0.0,
+            };
+            let lp = SmithLoop::new(model, model, g, sample_s)?;
+            let (st, _, m, peak_u) = metrics_of(&lp, sample_s)?;
+            Ok(match (st, m.settling_time_s) {
+                (true, Some(ts))
+                    if m.overshoot_pct <= spec.max_overshoot_pct
+                        && peak_u <= spec.max_peak_output_v =>
+                {
+                    Some((g, ts, m.overshoot_pct))
+                }
+                _ => None,
+            })
         };
-        let lp = SmithLoop::new(model, model, g, sample_s)?;
-        let (st, _, m, _) = metrics_of(&lp, sample_s)?;
-        Ok(match (st, m.settling_time_s) {
-            (true, Some(ts)) if m.overshoot_pct <= spec.max_overshoot_pct => {
-                Some((g, ts, m.overshoot_pct))
-            }
-            _ => None,
-        })
-    };
     let pick =
         |cands: &mut Vec<(PiGains, f64, f64)>| -> Result<Option<SmithEvaluation>, IdentError> {
             cands.sort_by(|a, b| a.1.total_cmp(&b.1).then(a.2.total_cmp(&b.2)));
@@ -442,22 +469,35 @@ pub fn design(
     let mut coarse = Vec::new();
     for &kp in &kps {
         for &c in &corners {
-            if let Some(x) = nominal(kp, c)? {
-                coarse.push(x);
+            for &b in &SETPOINT_WEIGHTS {
+                if let Some(x) = nominal(kp, c, b)? {
+                    coarse.push(x);
+                }
             }
         }
     }
     let best = pick(&mut coarse)?;
     let (ev, feasible) = match best {
         Some(ev) => {
-            let (kp0, c0) = (ev.gains.kp, ev.gains.ki / ev.gains.kp);
+            let (kp0, c0, b0) = (
+                ev.gains.kp,
+                ev.gains.ki / ev.gains.kp,
+                ev.gains.setpoint_weight,
+            );
             let rk = (kps[1] / kps[0]).sqrt();
             let rc = (corners[1] / corners[0]).sqrt();
+            let db = (SETPOINT_WEIGHTS[1] - SETPOINT_WEIGHTS[0]) / 2.0;
             let mut fine = Vec::new();
-            for kp in log_grid(kp0 / rk, kp0 * rk, 15) {
-                for c in log_grid(c0 / rc, c0 * rc, 15) {
-                    if let Some(x) = nominal(kp, c)? {
-                        fine.push(x);
+            for kp in log_grid(kp0 / rk, kp0 * rk, 11) {
+                for c in log_grid(c0 / rc, c0 * rc, 11) {
+                    for k in -2..=2 {
+                        let b = (b0 + db * k as f64 / 2.0).clamp(0.0, 1.0);
+                        if k != 0 && b == b0 {
+                            continue;
+                        }
+                        if let Some(x) = nominal(kp, c, b)? {
+                            fine.push(x);
+                        }
                     }
                 }
             }
@@ -485,6 +525,7 @@ pub fn design(
     Ok(SmithDesign {
         kp: ev.gains.kp,
         ki: ev.gains.ki,
+        setpoint_weight: ev.gains.setpoint_weight,
         model_num: model.num.clone(),
         model_den: model.den.clone(),
         model_delay_s: model.delay_s,
@@ -511,8 +552,8 @@ impl SmithDesign {
             self.model_num, self.model_den, self.model_delay_s, self.sample_s
         ));
         s.push_str(&format!(
-            "gains            Kp = {:.5}, Ki = {:.5}\n",
-            self.kp, self.ki
+            "gains            Kp = {:.5}, Ki = {:.5}, set-point weight b = {:.3}\n",
+            self.kp, self.ki, self.setpoint_weight
         ));
         s.push_str("closed loop, 1 m/s step (discrete PI + Smith predictor + ZOH plant)\n");
         s.push_str(&format!(
@@ -561,9 +602,10 @@ impl SmithDesign {
             ));
         }
         Ok(format!(
-            "VEL_SMITH 1\nVEL_KP {:.6}\nVEL_KI {:.6}\nVEL_KD 0\nVEL_SM_GAIN {:.6}\nVEL_SM_ZERO {:.6}\nVEL_SM_POLE1 {:.6}\nVEL_SM_POLE2 {:.6}\nVEL_SM_DELAY {:.6}\n",
+            "VEL_SMITH 1\nVEL_KP {:.6}\nVEL_KI {:.6}\nVEL_KD 0\nVEL_SM_B {:.6}\nVEL_SM_GAIN {:.6}\nVEL_SM_ZERO {:.6}\nVEL_SM_POLE1 {:.6}\nVEL_SM_POLE2 {:.6}\nVEL_SM_DELAY {:.6}\n",
             self.kp,
             self.ki,
+            self.setpoint_weight,
             tf.dc_gain(),
             zeros[0],
             poles[0],
@@ -608,9 +650,11 @@ mod tests {
         let d = design(&paper(), 0.05, SmithSpec::default()).unwrap();
         let e = &d.evaluation;
         assert!(d.feasible, "{}", d.to_text());
-        // The 1.6 s target conflicts with ≤ 20 % overshoot at K ×1.3 with a
-        // 0.4 s delay by a hair (1.60 s gives 20.8 %): the robust constraint wins.
-        assert!(e.settling_time_s.unwrap() <= 1.75, "{}", d.to_text());
+        // The issue's target: 2 % settling within 1.6 s. With b = 1 the best
+        // PI that keeps ≤ 20 % at K ×1.3, τ 0.4 s settles in 1.65 s; the
+        // set-point weight is what makes 1.6 s reachable.
+        assert!(e.settling_time_s.unwrap() <= 1.6 + 1e-9, "{}", d.to_text());
+        assert!(d.setpoint_weight < 1.0, "{}", d.to_text());
         assert!(e.overshoot_pct <= 5.0, "{}", d.to_text());
         assert!(
             e.robust_stable && e.robust_worst_overshoot_pct <= 20.0,
@@ -618,5 +662,75 @@ mod tests {
             d.to_text()
         );
         assert!(d.param_lines().unwrap().contains("VEL_SMITH 1"));
+    }
+
+    #[test]
+    fn runtime_loop_matches_the_analysis() {
+        // The velocity loop as it runs (PID struct, set-point prefilter,
+        // predictor driven through the linear-range clip) against the
+        // analysed loop, on the linear plant: the same voltages, step by step.
+        use crate::control::smith::SmithModel;
+        use crate::control::velocity::{FeedForward, VelocityConfig, VelocityLoop};
+        let g = PiGains {
+            kp: 30.0,
+            ki: 60.0,
+            setpoint_weight: 0.3,
+            filter_s: 0.0,
+        };
+        let cfg = VelocityConfig {
+            kp: g.kp,
+            ki: g.ki,
+            kd: 0.0,
+            d_filter_s: 0.0,
+            pid_max_v: 1e3,
+            ff: FeedForward::Off,
+            op_v: 0.0,
+            op_speed_mps: 0.0,
+            gain_mps_per_v: 0.3,
+            duty_min: -1.0,
+            duty_max: 1.0,
+            accel_max_mps2: 0.0,
+            decel_max_mps2: 0.0,
+            speed_max_mps: 10.0,
+            smith: Some(SmithModel {
+                dc_gain_mps_per_v: 0.3,
+                zero: 2.8,
+                pole1: 0.44,
+                pole2: 5.0,
+                delay_s: 0.3,
+                linear_max_v: 1e3,
+            }),
+            setpoint_weight: g.setpoint_weight,
+            sample_s: 0.05,
+            schedule: None,
+        };
+        let bus_v = 1e3;
+        let mut lp = VelocityLoop::new(cfg);
+        let mut plant = paper().discretize_zoh(0.05).unwrap();
+        // At rest first: the loop primes its predictor and prefilter at 0.
+        lp.step(0.0, 0.0, bus_v, 0.05);
+        let analysed = SmithLoop::new(&paper(), &paper(), g, 0.05).unwrap();
+        let (y_an, u_an) = analysed.step(300);
+        for k in 0..300 {
+            let y = plant.output();
+            assert!((y - y_an[k]).abs() < 1e-9, "k {k}: y {y} vs {}", y_an[k]);
+            let u = lp.step(1.0, y, bus_v, 0.05).duty * bus_v;
+            assert!((u - u_an[k]).abs() < 1e-7, "k {k}: u {u} vs {}", u_an[k]);
+            plant.step(u);
+        }
+    }
+
+    #[test]
+    fn design_keeps_the_kick_inside_the_linear_range() {
+        let d = design(&paper(), 0.05, SmithSpec::default()).unwrap();
+        assert!(d.evaluation.peak_output_v <= 10.0, "{}", d.to_text());
+        // Without the limit the fastest design kicks harder.
+        let loose = SmithSpec {
+            max_peak_output_v: f64::INFINITY,
+            ..SmithSpec::default()
+        };
+        let f = design(&paper(), 0.05, loose).unwrap();
+        assert!(f.feasible);
+        assert!(f.evaluation.settling_time_s <= d.evaluation.settling_time_s);
     }
 }

@@ -82,12 +82,14 @@ param_table! {
     VEL_SPEED_MAX: Float = 4.0, [0.1, 10], "m/s", NONE, "Highest speed any mode may ask for (the motor's linear range)";
     BATT_NOMINAL_V: Float = 48.0, [1, 100], "V", NONE, "Bus voltage assumed when the board does not report one";
     VEL_SMITH: Int = 0, [0, 1], "", NONE, "Velocity loop delay compensation: 1 runs a Smith predictor (PI with VEL_KP, VEL_KI around the VEL_SM_* model; VEL_KD unused)";
+    VEL_SM_B: Float = 1.0, [0, 1], "", NONE, "Smith loop: set-point weight b of the PI's proportional term, u = Kp (b r − y) + I (1: the plain PI; `design --structure smith-pi` chooses it)";
     VEL_SM_GAIN: Float = 0.3, [0.01, 10], "(m/s)/V", NONE, "Smith predictor model: DC gain";
     VEL_SM_ZERO: Float = 2.8, [0.01, 100], "1/s", NONE, "Smith predictor model: zero z of (s+z)";
     VEL_SM_POLE1: Float = 0.44, [0.01, 100], "1/s", NONE, "Smith predictor model: pole p1 of (s+p1)";
     VEL_SM_POLE2: Float = 5.0, [0.01, 100], "1/s", NONE, "Smith predictor model: pole p2 of (s+p2)";
     VEL_SM_DELAY: Float = 0.3, [0, 2], "s", NONE, "Smith predictor model: dead time";
-    VEL_SCH_ENABLE: Int = 0, [0, 1], "", NONE, "Velocity gain schedule: 1 takes the PID gains from the VEL_SCHn_* points, interpolated by the speed reference (held beyond the first and last; `trikepilot tune --schedule`)";
+    VEL_LIN_MAX_V: Float = 21.0, [0, 100], "V", NONE, "Top of the motor's linear range (`trikepilot linearity`; paper: 11 V + 10 V): the Smith predictor's model is driven by the voltage clipped to the static map's linear range, from the dead-zone voltage to this one";
+    VEL_SCH_ENABLE: Int = 0, [0, 1], "", NONE, "Velocity gain schedule: 1 takes the PID gains from the VEL_SCHn_* points, interpolated by the measured speed (held beyond the first and last; `trikepilot tune --schedule`)";
     VEL_SCH1_SPD: Float = 0.0, [0, 10], "m/s", NONE, "Gain schedule point 1: operating speed (0: point unused)";
     VEL_SCH1_KP: Float = 0.0, [0, 200], "V/(m/s)", NONE, "Gain schedule point 1: proportional gain";
     VEL_SCH1_KI: Float = 0.0, [0, 500], "V/m", NONE, "Gain schedule point 1: integral gain";
