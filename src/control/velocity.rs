@@ -241,9 +241,15 @@ impl VelocityLoop {
         if !applied_v.is_finite() {
             return 0.0;
         }
-        let dead_zone_v = (c.op_v - c.op_speed_mps / c.gain_mps_per_v).max(0.0);
+        let dead_zone_v = self.dead_zone_v();
         let top_v = m.linear_max_v.max(dead_zone_v);
         (applied_v.abs().min(top_v) - dead_zone_v).max(0.0) * applied_v.signum()
+    }
+
+    /// Voltage where the static motor map leaves zero speed (V).
+    fn dead_zone_v(&self) -> f64 {
+        let c = &self.cfg;
+        (c.op_v - c.op_speed_mps / c.gain_mps_per_v).max(0.0)
     }
 
     /// Inverse of the static motor map: the voltage that holds `speed_mps`.
@@ -252,7 +258,7 @@ impl VelocityLoop {
             return 0.0;
         }
         let c = &self.cfg;
-        let dead_zone_v = (c.op_v - c.op_speed_mps / c.gain_mps_per_v).max(0.0);
+        let dead_zone_v = self.dead_zone_v();
         let mag = speed_mps.abs();
         let v = match c.ff {
             FeedForward::Off => return 0.0,
@@ -340,7 +346,19 @@ impl VelocityLoop {
         }
         let ff = self.feed_forward_v(shaped);
         // Anti-windup on the total: the PID may only use what the duty range leaves.
-        let lo = (c.duty_min * bus - ff).max(-c.pid_max_v);
+        let mut lo = (c.duty_min * bus - ff).max(-c.pid_max_v);
+        if c.smith.is_some() && c.duty_min >= 0.0 && c.ff != FeedForward::Off {
+            // A board that cannot reverse cannot brake either: every voltage
+            // below the map's dead zone leaves the motor coasting alike, and
+            // the predictor sees none of it. The strongly integrating Smith
+            // PI, allowed to ask for less, winds its integrator down through
+            // that band while nothing happens and undershoots when it has to
+            // come back up (a 3 → 1 m/s step undershot 6 %; 0.5 % with this
+            // limit). Not for the PID: its slow integrator uses the band to
+            // come down to the new speed's level, and freezing it there made
+            // the same step settle in 7 s instead of 2.8 s.
+            lo = lo.max(self.dead_zone_v() - ff);
+        }
         let mut hi = (c.duty_max * bus - ff).min(c.pid_max_v);
         if let Some(m) = &c.smith {
             // The predictor's model is linear: beyond the top of the motor's
@@ -611,6 +629,19 @@ mod tests {
             peak = peak.max(out.duty * 48.0);
         }
         assert!(peak <= 21.0 + 1e-9 && peak > 20.0, "peak {peak}");
+        // Slowing down on a board that cannot reverse: the loop stops at
+        // the dead-zone voltage (below it the motor coasts just the same).
+        let mut l = VelocityLoop::new(VelocityConfig {
+            duty_min: 0.0,
+            ..smith_cfg()
+        });
+        l.step(3.0, 3.0, 48.0, 0.05);
+        let dz = 11.0 - 1.0 / 0.3;
+        for _ in 0..40 {
+            let out = l.step(1.0, 3.0, 48.0, 0.05);
+            assert!(out.duty * 48.0 >= dz - 1e-9, "{}", out.duty * 48.0);
+        }
+        assert!((l.last().duty * 48.0 - dz).abs() < 1e-9);
         // The plain PID may use the whole bus.
         let mut p = VelocityLoop::new(cfg());
         p.step(1.0, 1.0, 48.0, 0.05);
