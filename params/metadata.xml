@@ -319,6 +319,19 @@
 <param humanName="Critical battery action: 0 none, 1 RTL, 2 HOLD, 5 disarm" name="Rover:BATT_FS_CRT_ACT" documentation="Critical battery action: 0 none, 1 RTL, 2 HOLD, 5 disarm" user="Standard">
 <field name="Range">0 5</field>
 </param>
+<param humanName="Geofence: 1 enforces the circle of FENCE_RADIUS around home" name="Rover:FENCE_ENABLE" documentation="Geofence: 1 enforces the circle of FENCE_RADIUS around home (MAV_CMD_DO_FENCE_ENABLE sets it too)" user="Standard">
+<field name="Range">0 1</field>
+</param>
+<param humanName="Geofence types, ArduPilot&apos;s bits: 2 circle around home" name="Rover:FENCE_TYPE" documentation="Geofence types, ArduPilot&apos;s bits: 2 circle around home (enforced); 4 polygon (not supported: arming is refused while it is set with FENCE_ENABLE); 1 altitude (ignored on a rover)" user="Standard">
+<field name="Range">0 7</field>
+</param>
+<param humanName="Geofence circle radius around home" name="Rover:FENCE_RADIUS" documentation="Geofence circle radius around home" user="Standard">
+<field name="Range">1 100000</field>
+<field name="Units">m</field>
+</param>
+<param humanName="Geofence breach action: 0 report only, 1 RTL" name="Rover:FENCE_ACTION" documentation="Geofence breach action: 0 report only, 1 RTL (HOLD if RTL is impossible), 2 HOLD" user="Standard">
+<field name="Range">0 2</field>
+</param>
 <param humanName="How long the voltage must stay below a threshold to trigger" name="Rover:BATT_LOW_TIMER" documentation="How long the voltage must stay below a threshold to trigger" user="Standard">
 <field name="Range">0 120</field>
 <field name="Units">s</field>

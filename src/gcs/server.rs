@@ -283,6 +283,10 @@ impl GcsServer {
                 return true;
             }
             9000 => vec![tm::wheel_distance(&s)],
+            162 => match Self::fence_status_msg(ap) {
+                Some(m) => vec![m],
+                None => return false,
+            },
             _ => return false,
         };
         for m in &msgs {
@@ -324,20 +328,49 @@ impl GcsServer {
         true
     }
 
+    /// FENCE_STATUS while the geofence is enforced (ArduPilot sends it
+    /// only then).
+    fn fence_status_msg(ap: &Autopilot) -> Option<MavMessage> {
+        let (enforced, breached, count, at_s) = ap.fence_status();
+        if !enforced {
+            return None;
+        }
+        Some(MavMessage::FENCE_STATUS(FENCE_STATUS_DATA {
+            breach_time: at_s
+                .map(|t| (t * 1000.0).clamp(0.0, f64::from(u32::MAX)) as u32)
+                .unwrap_or(0),
+            breach_count: count,
+            breach_status: u8::from(breached),
+            breach_type: if count > 0 {
+                FenceBreach::FENCE_BREACH_BOUNDARY
+            } else {
+                FenceBreach::FENCE_BREACH_NONE
+            },
+            breach_mitigation: FenceMitigate::FENCE_MITIGATE_NONE,
+        }))
+    }
+
     fn sys_status(&self, ap: &Autopilot) -> MavMessage {
         use MavSysStatusSensor as S;
         let snap = ap.snapshot();
         let board = ap.board_healthy();
-        let present = S::MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS
+        let (fence_on, fence_breached, _, _) = ap.fence_status();
+        let mut present = S::MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS
             | S::MAV_SYS_STATUS_AHRS
             | S::MAV_SYS_STATUS_SENSOR_YAW_POSITION
             | S::MAV_SYS_STATUS_SENSOR_BATTERY
             | S::MAV_SYS_STATUS_SENSOR_RC_RECEIVER
             | S::MAV_SYS_STATUS_PREARM_CHECK;
-        // No geofence, so none is breached: ArduPilot reports the fence
-        // healthy when there is none, and MAVProxy announces "fence breach"
-        // for a vehicle that does not.
+        if fence_on {
+            present |= S::MAV_SYS_STATUS_GEOFENCE;
+        }
+        // Healthy unless breached, also without a fence: ArduPilot reports
+        // it so, and MAVProxy announces "fence breach" for a vehicle that
+        // does not.
         let mut health = S::MAV_SYS_STATUS_GEOFENCE;
+        if fence_breached {
+            health.remove(S::MAV_SYS_STATUS_GEOFENCE);
+        }
         if board {
             health |= S::MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS
                 | S::MAV_SYS_STATUS_AHRS
@@ -902,6 +935,33 @@ impl GcsServer {
                 });
                 self.send(ap, reply, &msg, out);
                 MAV_RESULT_ACCEPTED
+            }
+            MAV_CMD_DO_FENCE_ENABLE => {
+                // param1: 0 disable, 1 enable (2, "disable the floor only",
+                // means nothing to a rover). Kept in FENCE_ENABLE, so it
+                // survives a reboot and ground stations see the change.
+                let v = match a.p[0] as i32 {
+                    0 => 0.0,
+                    1 => 1.0,
+                    2 => return MAV_RESULT_ACCEPTED,
+                    _ => return MAV_RESULT_DENIED,
+                };
+                let index = P::FENCE_ENABLE as usize;
+                match ap.set_param(index, v) {
+                    Ok(v) => {
+                        ap.say(
+                            Severity::Info,
+                            if v != 0.0 {
+                                "Fence enabled"
+                            } else {
+                                "Fence disabled"
+                            },
+                        );
+                        self.send(ap, Dest::All, &param_value_msg(index, v), out);
+                        MAV_RESULT_ACCEPTED
+                    }
+                    Err(_) => MAV_RESULT_FAILED,
+                }
             }
             MAV_CMD_DO_CHANGE_SPEED => {
                 let speed = a.p[1] as f64;

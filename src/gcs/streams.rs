@@ -14,6 +14,7 @@ pub const DEFAULT_STREAMS: &[(u32, f64)] = &[
     (62, 0.5),   // NAV_CONTROLLER_OUTPUT
     (74, 0.25),  // VFR_HUD
     (147, 1.0),  // BATTERY_STATUS
+    (162, 1.0),  // FENCE_STATUS (only sent while the fence is enforced)
     (194, -1.0), // PID_TUNING: off until asked for
     (242, 5.0),  // HOME_POSITION
     (245, -1.0), // EXTENDED_SYS_STATE: off until asked for (MAVSDK asks)
@@ -115,14 +116,14 @@ impl Streams {
 /// ArduPilot's REQUEST_DATA_STREAM groups, mapped to our messages.
 pub fn data_stream_group(stream_id: u8) -> &'static [u32] {
     match stream_id {
-        0 => &[1, 2, 24, 30, 32, 33, 36, 42, 62, 74, 147, 9000], // ALL
-        1 => &[24],                                              // RAW_SENSORS
-        2 => &[1, 42, 62],                                       // EXTENDED_STATUS
-        3 => &[36],                                              // RC_CHANNELS
-        6 => &[32, 33],                                          // POSITION
-        10 => &[30],                                             // EXTRA1
-        11 => &[74],                                             // EXTRA2
-        12 => &[2, 147, 9000],                                   // EXTRA3
+        0 => &[1, 2, 24, 30, 32, 33, 36, 42, 62, 74, 147, 162, 9000], // ALL
+        1 => &[24],                                                   // RAW_SENSORS
+        2 => &[1, 42, 62],                                            // EXTENDED_STATUS
+        3 => &[36],                                                   // RC_CHANNELS
+        6 => &[32, 33],                                               // POSITION
+        10 => &[30],                                                  // EXTRA1
+        11 => &[74],                                                  // EXTRA2
+        12 => &[2, 147, 162, 9000],                                   // EXTRA3
         _ => &[],
     }
 }

@@ -16,7 +16,7 @@ use crate::params::{ParamStore, P};
 use crate::sim::{Actuation, SensorSample};
 use crate::vehicle::failsafe::{
     Action as FsAction, Config as FsConfig, Event as FsEvent, Failsafes, Inputs as FsInputs,
-    Kind as FsKind,
+    Kind as FsKind, FENCE_CIRCLE, FENCE_POLYGON,
 };
 use std::collections::VecDeque;
 
@@ -166,6 +166,10 @@ fn failsafe_config(p: &ParamStore) -> FsConfig {
         operator_timeout_s: p.get(P::FS_THR_TIMEOUT),
         track_m: p.get(P::VEH_TRACK),
         wheelbase_m: p.get(P::VEH_WHEELBASE),
+        fence_enable: p.get(P::FENCE_ENABLE) != 0.0,
+        fence_type: p.get(P::FENCE_TYPE) as u8,
+        fence_radius_m: p.get(P::FENCE_RADIUS),
+        fence_action: FsAction::from_param(p.get(P::FENCE_ACTION)),
     }
 }
 
@@ -329,10 +333,42 @@ impl Autopilot {
         if self.failsafes.is_active(FsKind::BatteryCritical) {
             out.push("battery critical".to_string());
         }
+        if p.get(P::FENCE_ENABLE) != 0.0 {
+            let kind = p.get(P::FENCE_TYPE) as u8;
+            if kind & FENCE_POLYGON != 0 {
+                out.push("FENCE_TYPE asks for a polygon fence, which is not supported".to_string());
+            }
+            if let Some(d) = self.home_distance_m() {
+                let r = p.get(P::FENCE_RADIUS);
+                if kind & FENCE_CIRCLE != 0 && d > r {
+                    out.push(format!(
+                        "outside the geofence ({d:.1} m from home, FENCE_RADIUS {r:.1} m)"
+                    ));
+                }
+            }
+        }
         if self.mode == Mode::Auto && !self.nav.has_mission() {
             out.push("AUTO with no mission".to_string());
         }
         out
+    }
+
+    /// Horizontal distance from home (m; `None` without a home).
+    pub fn home_distance_m(&self) -> Option<f64> {
+        let home = self.home?;
+        let (n, e) = home.ne_to(&self.position());
+        let d = n.hypot(e);
+        d.is_finite().then_some(d)
+    }
+
+    /// Geofence state for FENCE_STATUS: (enforced, breached now, breaches
+    /// since boot, time of the last breach).
+    pub fn fence_status(&self) -> (bool, bool, u16, Option<f64>) {
+        let p = &self.params;
+        let enforced =
+            p.get(P::FENCE_ENABLE) != 0.0 && (p.get(P::FENCE_TYPE) as u8) & FENCE_CIRCLE != 0;
+        let (n, at) = self.failsafes.fence_breaches();
+        (enforced, self.failsafes.is_active(FsKind::Fence), n, at)
     }
 
     /// Failsafes currently active (for SYS_STATUS / system_status).
@@ -753,6 +789,7 @@ impl Autopilot {
             steer_rad: self.last_steer_rad,
             duty_cmd: self.cascade.last().actuation.duty,
             bus_voltage_v: self.board.bus_voltage_v,
+            home_distance_m: self.home_distance_m(),
         };
         for e in self.failsafes.update(&cfg, &inputs) {
             match e {

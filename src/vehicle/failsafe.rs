@@ -1,6 +1,6 @@
 //! Failsafe monitors, as plain state machines fed once per tick. Each one
 //! watches one thing (GCS heartbeats, encoders, stall, battery, operator
-//! input), raises an event on trigger and on recovery, and says what the
+//! input, the geofence), raises an event on trigger and on recovery, and says what the
 //! autopilot should do; the autopilot carries the action out and reports it.
 //! Board loss is handled by the autopilot itself (motors off at once), since
 //! without the board there is nothing to monitor.
@@ -38,6 +38,8 @@ pub enum Kind {
     BatteryLow,
     BatteryCritical,
     OperatorInput,
+    /// Beyond the circular geofence around home.
+    Fence,
 }
 
 impl Kind {
@@ -49,6 +51,7 @@ impl Kind {
             Kind::BatteryLow => "Battery low",
             Kind::BatteryCritical => "Battery critical",
             Kind::OperatorInput => "Operator input lost",
+            Kind::Fence => "Geofence breach",
         }
     }
 }
@@ -86,7 +89,20 @@ pub struct Config {
     pub operator_timeout_s: f64,
     pub track_m: f64,
     pub wheelbase_m: f64,
+    pub fence_enable: bool,
+    /// ArduPilot's `FENCE_TYPE` bits; [`FENCE_CIRCLE`] is the one enforced.
+    pub fence_type: u8,
+    pub fence_radius_m: f64,
+    pub fence_action: Action,
 }
+
+/// `FENCE_TYPE` bit of the circle around home (ArduPilot's numbering).
+pub const FENCE_CIRCLE: u8 = 2;
+/// `FENCE_TYPE` bit of polygon fences, which are not supported.
+pub const FENCE_POLYGON: u8 = 4;
+/// A breach clears this far back inside the circle (m; at most a tenth of
+/// the radius), so a rover driving along the edge does not flap.
+const FENCE_HYSTERESIS_M: f64 = 2.0;
 
 /// What the monitors look at, each tick.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -105,6 +121,8 @@ pub struct Inputs {
     /// Duty commanded on the previous tick, in [−1, 1].
     pub duty_cmd: f64,
     pub bus_voltage_v: Option<f64>,
+    /// Horizontal distance from home (m; `None` without a home).
+    pub home_distance_m: Option<f64>,
 }
 
 /// How long a condition must hold before it counts.
@@ -125,6 +143,8 @@ pub struct Failsafes {
     crit_since: Option<f64>,
     batt_ok_since: Option<f64>,
     operator_seen_armed: bool,
+    fence_breaches: u16,
+    fence_breach_s: Option<f64>,
 }
 
 impl Failsafes {
@@ -142,6 +162,11 @@ impl Failsafes {
 
     pub fn active(&self) -> &[Kind] {
         &self.active
+    }
+
+    /// Geofence breaches since boot, and the time of the last (FENCE_STATUS).
+    pub fn fence_breaches(&self) -> (u16, Option<f64>) {
+        (self.fence_breaches, self.fence_breach_s)
     }
 
     /// Raise or clear `k`. The detail text is only built when the failsafe
@@ -175,7 +200,7 @@ impl Failsafes {
         self.active.retain(|k| {
             matches!(
                 k,
-                Kind::Encoder | Kind::BatteryLow | Kind::BatteryCritical | Kind::Gcs
+                Kind::Encoder | Kind::BatteryLow | Kind::BatteryCritical | Kind::Gcs | Kind::Fence
             )
         });
     }
@@ -188,7 +213,33 @@ impl Failsafes {
         self.stall(cfg, i, &mut ev);
         self.battery(cfg, i, &mut ev);
         self.operator(cfg, i, &mut ev);
+        self.fence(cfg, i, &mut ev);
         ev
+    }
+
+    /// The circle of `fence_radius_m` around home. The action is taken once,
+    /// when the rover crosses out (the autopilot acts on the trigger): the
+    /// operator can then take over and drive back in, and a new breach
+    /// counts only after the rover has come back inside (ArduPilot's manual
+    /// recovery).
+    fn fence(&mut self, cfg: &Config, i: &Inputs, ev: &mut Vec<Event>) {
+        let on = cfg.fence_enable && cfg.fence_type & FENCE_CIRCLE != 0 && cfg.fence_radius_m > 0.0;
+        let Some(d) = i.home_distance_m.filter(|d| d.is_finite()).filter(|_| on) else {
+            self.set(Kind::Fence, false, Action::None, String::new, ev);
+            return;
+        };
+        let r = cfg.fence_radius_m;
+        let breached = if self.is_active(Kind::Fence) {
+            d > r - FENCE_HYSTERESIS_M.min(0.1 * r)
+        } else {
+            d > r
+        };
+        if breached && !self.is_active(Kind::Fence) {
+            self.fence_breaches = self.fence_breaches.saturating_add(1);
+            self.fence_breach_s = Some(i.now_s);
+        }
+        let detail = || format!("{d:.1} m from home, FENCE_RADIUS {r:.1} m");
+        self.set(Kind::Fence, breached, cfg.fence_action, detail, ev);
     }
 
     fn gcs(&mut self, cfg: &Config, i: &Inputs, ev: &mut Vec<Event>) {
@@ -391,6 +442,10 @@ mod tests {
             operator_timeout_s: 1.5,
             track_m: 0.7,
             wheelbase_m: 1.0,
+            fence_enable: false,
+            fence_type: FENCE_CIRCLE,
+            fence_radius_m: 50.0,
+            fence_action: Action::Rtl,
         }
     }
 
@@ -407,6 +462,7 @@ mod tests {
             steer_rad: 0.0,
             duty_cmd: 0.3,
             bus_voltage_v: Some(48.0),
+            home_distance_m: Some(0.0),
         }
     }
 
@@ -636,5 +692,83 @@ mod tests {
             ..inputs(t)
         })
         .is_empty());
+    }
+
+    #[test]
+    fn fence_breach_triggers_once_and_clears_back_inside() {
+        let c = Config {
+            fence_enable: true,
+            ..cfg()
+        };
+        let mut f = Failsafes::new();
+        // Driving out at 1 m/s from 40 m: the breach comes past 50 m.
+        let ev = run(&mut f, &c, 0.0, 20.0, |t| Inputs {
+            home_distance_m: Some(40.0 + t),
+            ..inputs(t)
+        });
+        let trig: Vec<_> = ev
+            .iter()
+            .filter(|e| {
+                matches!(
+                    e,
+                    Event::Triggered {
+                        kind: Kind::Fence,
+                        ..
+                    }
+                )
+            })
+            .collect();
+        assert_eq!(trig.len(), 1, "{ev:?}");
+        match trig[0] {
+            Event::Triggered { action, detail, .. } => {
+                assert_eq!(*action, Action::Rtl);
+                assert!(detail.contains("FENCE_RADIUS 50.0 m"), "{detail}");
+            }
+            _ => unreachable!(),
+        }
+        let (n, at) = f.fence_breaches();
+        assert_eq!(n, 1);
+        assert!(at.is_some_and(|t| (10.0..10.2).contains(&t)), "{at:?}");
+        // Back at 49 m: still inside the 2 m hysteresis, so still breached.
+        let ev = run(&mut f, &c, 20.0, 21.0, |t| Inputs {
+            home_distance_m: Some(49.0),
+            ..inputs(t)
+        });
+        assert!(ev.is_empty() && f.is_active(Kind::Fence), "{ev:?}");
+        let ev = run(&mut f, &c, 21.0, 22.0, |t| Inputs {
+            home_distance_m: Some(47.5),
+            ..inputs(t)
+        });
+        assert_eq!(ev, vec![Event::Cleared { kind: Kind::Fence }]);
+        // A second excursion is a second breach.
+        run(&mut f, &c, 22.0, 23.0, |t| Inputs {
+            home_distance_m: Some(60.0),
+            ..inputs(t)
+        });
+        assert_eq!(f.fence_breaches().0, 2);
+        // Off, or without the circle bit, or without a home: nothing.
+        for c2 in [
+            Config {
+                fence_enable: false,
+                ..c
+            },
+            Config {
+                fence_type: FENCE_POLYGON,
+                ..c
+            },
+        ] {
+            let mut g = Failsafes::new();
+            let ev = run(&mut g, &c2, 0.0, 2.0, |t| Inputs {
+                home_distance_m: Some(100.0),
+                ..inputs(t)
+            });
+            assert!(ev.is_empty(), "{ev:?}");
+        }
+        let mut g = Failsafes::new();
+        let ev = run(&mut g, &c, 0.0, 2.0, |t| Inputs {
+            home_distance_m: None,
+            ..inputs(t)
+        });
+        assert!(ev.is_empty(), "{ev:?}");
     }
 }

@@ -350,6 +350,24 @@ def recv(conn, type, timeout=5.0, cond=lambda m: True, since=None):
             return m
 
 
+def statustext_full(conn, first, timeout=1.0):
+    """The whole text of a STATUSTEXT that the vehicle split into 50-byte
+    chunks (MAVLink 2 `id` / `chunk_seq`), starting from its first chunk."""
+    if first is None or first.id == 0:
+        return None if first is None else first.text
+    chunks = {}
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        for m in conn.history:
+            if m.get_type() == "STATUSTEXT" and m.id == first.id and _from_vehicle(conn, m):
+                chunks[m.chunk_seq] = m.text
+        seqs = sorted(chunks)
+        if seqs and seqs == list(range(len(seqs))) and len(chunks[seqs[-1]]) < 50:
+            break
+        conn.recv_match(blocking=True, timeout=0.1)
+    return "".join(chunks[k] for k in sorted(chunks))
+
+
 def pump(conn, duration):
     """Read (into history) for `duration` seconds."""
     deadline = time.monotonic() + duration

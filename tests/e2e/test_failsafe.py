@@ -8,7 +8,7 @@ import pytest
 
 from conftest import (
     AUTO, GCS_COMPID, GCS_SYSID, HOLD, MANUAL, REPO, RTL, armed, command_long, heartbeat_where, mark,
-    mavlink, param_set, pump, recv, set_mode_cmd,
+    mavlink, param_read, param_set, pump, recv, set_mode_cmd, statustext_full,
 )
 
 INSTANCE = 29
@@ -155,4 +155,66 @@ def test_prearm_refuses_inconsistent_parameters_and_force_overrides(sitl_factory
     assert t is not None and "STR_MAX_DEG" in t.text, t
     ack = command_long(c, mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1, 21196)
     assert ack.result == mavlink.MAV_RESULT_ACCEPTED, "forced arming refused"
+    command_long(c, mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 0, 21196)
+
+
+def test_geofence_breach_returns_home_and_reports(sitl_factory):
+    s, c = start(sitl_factory)  # the survey's legs run 80 m north of home
+    for name, v in (("FENCE_ENABLE", 1), ("FENCE_RADIUS", 15.0), ("FENCE_ACTION", 1)):
+        assert param_set(c, name, v) is not None
+    fs = recv(c, "FENCE_STATUS", 3.0)
+    assert fs is not None and fs.breach_status == 0 and fs.breach_count == 0, fs
+    st = recv(c, "SYS_STATUS", 3.0)
+    fence = mavlink.MAV_SYS_STATUS_GEOFENCE
+    assert st.onboard_control_sensors_present & fence and st.onboard_control_sensors_health & fence
+    arm_auto(c)
+    m0 = mark(c)
+    t = text_after(c, m0, "Failsafe: Geofence breach", 30.0 / SPEEDUP + 3)
+    assert t is not None, "no geofence breach"
+    full = statustext_full(c, t)
+    assert "FENCE_RADIUS 15.0 m" in full, full
+    assert heartbeat_where(c, lambda h: h.custom_mode == RTL, 3.0, since=m0) is not None, "not RTL"
+    fs = recv(c, "FENCE_STATUS", 3.0, since=m0, cond=lambda m: m.breach_status == 1)
+    assert fs is not None and fs.breach_count == 1 and fs.breach_type == mavlink.FENCE_BREACH_BOUNDARY, fs
+    st = recv(c, "SYS_STATUS", 3.0, since=m0, cond=lambda m: not m.onboard_control_sensors_health & fence)
+    assert st is not None, "SYS_STATUS does not report the breach"
+    # RTL brings it back inside: the breach clears, the rover stops at home.
+    assert text_after(c, m0, "Failsafe cleared: Geofence breach", 30.0 / SPEEDUP + 3) is not None
+    gp = recv(c, "GLOBAL_POSITION_INT", 3.0)
+    home = recv(c, "HOME_POSITION", 6.0)
+    dn = (gp.lat - home.latitude) * 1e-7 * 111_000.0
+    assert abs(dn) < 15.0, f"{dn:.1f} m north of home after clearing"
+    fs = recv(c, "FENCE_STATUS", 3.0, cond=lambda m: m.breach_status == 0)
+    assert fs is not None and fs.breach_count == 1, fs
+    command_long(c, mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 0, 21196)
+
+
+def test_geofence_prearm_and_fence_enable_command(sitl_factory):
+    s, c = start(sitl_factory, mission=False)
+    assert param_set(c, "FENCE_RADIUS", 10.0) is not None
+    ack = command_long(c, mavlink.MAV_CMD_DO_FENCE_ENABLE, 1)
+    assert ack.result == mavlink.MAV_RESULT_ACCEPTED
+    assert param_read(c, "FENCE_ENABLE").param_value == 1
+    # Home 50 m north of the rover: outside the 10 m circle, arming refused.
+    gp = recv(c, "GLOBAL_POSITION_INT", 3.0)
+    ack = command_long(c, mavlink.MAV_CMD_DO_SET_HOME, 0, 0, 0, 0, gp.lat * 1e-7 + 50.0 / 111_000.0, gp.lon * 1e-7, 0)
+    assert ack.result == mavlink.MAV_RESULT_ACCEPTED
+    m0 = mark(c)
+    ack = command_long(c, mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1)
+    assert ack.result != mavlink.MAV_RESULT_ACCEPTED
+    t = text_after(c, m0, "outside the geofence", 2.0)
+    full = statustext_full(c, t)
+    assert full is not None and "FENCE_RADIUS 10.0 m" in full, full
+    # A polygon fence is not supported: refused too, with that reason.
+    assert param_set(c, "FENCE_TYPE", 6) is not None
+    m1 = mark(c)
+    command_long(c, mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1)
+    assert text_after(c, m1, "polygon fence", 2.0) is not None
+    # Disabled by command: arming is allowed again.
+    ack = command_long(c, mavlink.MAV_CMD_DO_FENCE_ENABLE, 0)
+    assert ack.result == mavlink.MAV_RESULT_ACCEPTED
+    assert param_read(c, "FENCE_ENABLE").param_value == 0
+    assert recv(c, "FENCE_STATUS", 2.5) is None, "FENCE_STATUS sent without a fence"
+    ack = command_long(c, mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1)
+    assert ack.result == mavlink.MAV_RESULT_ACCEPTED, ack
     command_long(c, mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 0, 21196)
