@@ -280,14 +280,15 @@ impl GcsServer {
             self.mission_ack(ap, reply, from, mtype, MAV_MISSION_ACCEPTED, out);
             return;
         }
+        let t = self.protocol_time(now_s);
         self.mission.upload = Some(Upload {
             partner: from,
             link,
             count,
             items: Vec::with_capacity(count),
             use_int: true,
-            last_request_s: now_s,
-            last_progress_s: now_s,
+            last_request_s: t,
+            last_progress_s: t,
         });
         self.request_item(ap, out);
     }
@@ -303,6 +304,7 @@ impl GcsServer {
         out: &mut Vec<Outgoing>,
     ) {
         use MavMissionResult::*;
+        let now_s = self.protocol_time(now_s);
         let from = (header.system_id as u8, header.component_id);
         let reply = Dest::Link(link);
         if !self.control_allowed(header, ap) {
@@ -660,6 +662,7 @@ impl GcsServer {
 
     /// Per tick: upload retries and timeout, reached/current notifications.
     pub(super) fn mission_tick(&mut self, now_s: f64, ap: &mut Autopilot, out: &mut Vec<Outgoing>) {
+        let now_s = self.protocol_time(now_s);
         if let Some(u) = self.mission.upload.as_mut() {
             if now_s - u.last_progress_s > UPLOAD_TIMEOUT_S {
                 let n = u.items.len();
@@ -691,6 +694,54 @@ impl GcsServer {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    fn upload_started(server: &mut GcsServer, ap: &mut Autopilot, t: f64) {
+        let header = MavHeader {
+            system_id: 255,
+            component_id: 190,
+            sequence: 0,
+        };
+        let count = MavMessage::MISSION_COUNT(MISSION_COUNT_DATA {
+            count: 3,
+            target_system: 1,
+            target_component: 1,
+            mission_type: MavMissionType::MAV_MISSION_TYPE_MISSION,
+            opaque_id: 0,
+        });
+        let (mut out, mut fx) = (Vec::new(), Vec::new());
+        server.handle(t, 0, header, &count, ap, &mut out, &mut fx);
+        assert!(server.mission.upload.is_some());
+    }
+
+    fn timed_out(ap: &mut Autopilot) -> bool {
+        ap.drain_texts().any(|m| m.text.contains("timed out"))
+    }
+
+    #[test]
+    fn upload_timeout_runs_on_the_ground_station_clock() {
+        use crate::navigation::geo::GeoPoint;
+        use crate::params::ParamStore;
+        let home = GeoPoint::new(22.319, 87.3091, 40.0);
+        // Vehicle time alone (lockstep, tests): 6 s of it without progress.
+        let mut ap = Autopilot::new(ParamStore::new(), home, 0.0);
+        let mut server = GcsServer::new(0);
+        upload_started(&mut server, &mut ap, 0.0);
+        let mut out = Vec::new();
+        server.tick(UPLOAD_TIMEOUT_S + 0.1, &mut ap, &mut out);
+        assert!(timed_out(&mut ap) && server.mission.upload.is_none());
+        // With a link clock: 100 s of vehicle time in 1 s of the ground
+        // station's (a fast SITL) is no timeout; 6 s of its own is.
+        let mut ap = Autopilot::new(ParamStore::new(), home, 0.0);
+        let mut server = GcsServer::new(0);
+        server.set_link_clock(50.0);
+        upload_started(&mut server, &mut ap, 0.0);
+        server.set_link_clock(51.0);
+        server.tick(100.0, &mut ap, &mut out);
+        assert!(!timed_out(&mut ap) && server.mission.upload.is_some());
+        server.set_link_clock(50.0 + UPLOAD_TIMEOUT_S + 0.1);
+        server.tick(100.05, &mut ap, &mut out);
+        assert!(timed_out(&mut ap) && server.mission.upload.is_none());
+    }
 
     #[test]
     fn item_errors_map_to_mission_results() {

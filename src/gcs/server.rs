@@ -59,6 +59,9 @@ pub struct GcsServer {
     pub(super) mission: super::mission::MissionService,
     /// MAVLink 2 signing: checks incoming frames (by the service) and signs ours.
     pub signing: super::signing::Signing,
+    /// The ground station's clock (s), for protocol retries and timeouts;
+    /// `None`: vehicle time. See [`GcsServer::set_link_clock`].
+    link_clock_s: Option<f64>,
 }
 
 fn name_of(id: &mavlink::types::CharArray<16>) -> String {
@@ -105,7 +108,26 @@ impl GcsServer {
             due: Vec::with_capacity(16),
             mission: Default::default(),
             signing: Default::default(),
+            link_clock_s: None,
         }
+    }
+
+    /// Time as the ground station lives it (s, any origin), given by the
+    /// I/O edge before each batch of frames and each tick. Protocol retries
+    /// and timeouts (the mission upload's) run on it: a ground station
+    /// answers in its own time, so in a SITL running 4,000 times faster than
+    /// real time a 6 s timeout in vehicle time would be 1.5 ms of the
+    /// ground station's, and every upload would fail. Without it (tests,
+    /// lockstep) they run on vehicle time.
+    pub fn set_link_clock(&mut self, now_s: f64) {
+        if now_s.is_finite() {
+            self.link_clock_s = Some(now_s);
+        }
+    }
+
+    /// The clock protocol timers run on (see [`GcsServer::set_link_clock`]).
+    pub(super) fn protocol_time(&self, vehicle_now_s: f64) -> f64 {
+        self.link_clock_s.unwrap_or(vehicle_now_s)
     }
 
     fn header(&mut self, ap: &Autopilot) -> MavHeader {
