@@ -375,6 +375,9 @@ impl Service {
 
     fn process_frames(&mut self, now_s: f64, ap: &mut Autopilot, budget: usize) {
         self.now_s = now_s;
+        // The ground station answers in wall-clock time, whatever the speed-up.
+        self.gcs
+            .set_link_clock(self.started.elapsed().as_secs_f64());
         let our_sysid = ap.params().get(P::SYSID_THISMAV) as u8;
         for _ in 0..budget {
             let Some((link, frame)) = self.inbox.pop_front() else {
@@ -429,6 +432,8 @@ impl Service {
     /// Telemetry, status texts and persistence after a control step.
     pub fn after_step(&mut self, now_s: f64, ap: &mut Autopilot) {
         self.now_s = now_s;
+        self.gcs
+            .set_link_clock(self.started.elapsed().as_secs_f64());
         self.gcs.tick(now_s, ap, &mut self.out);
         self.dispatch();
         if ap.take_params_dirty() {

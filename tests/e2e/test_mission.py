@@ -561,3 +561,38 @@ def test_guided_velocity_lapses_and_nav_controller_output(sitl_factory):
         assert speeds and abs(sum(speeds) / len(speeds) - 1.2) <= 0.1, f"{speeds}"
     finally:
         s.stop()
+
+
+# --- upload to a SITL running as fast as it can ------------------------------
+
+MAX_INSTANCE = 14
+
+
+def test_upload_at_max_speedup_uses_the_ground_stations_clock(sitl_factory):
+    """At --speedup MAX the vehicle lives ~4,000 s per second; the upload's
+    retries (1 s) and timeout (6 s) must count the ground station's time, or
+    every item would be re-requested many times and the upload would time
+    out between two of pymavlink's items."""
+    s = sitl_factory(MAX_INSTANCE, speedup="MAX")
+    s.start(wipe=True)
+    c = s.connect()
+    # Telemetry rates are in vehicle time: at MAX they would bury pymavlink
+    # (over 100,000 messages a second), so this client turns the streams off.
+    for _ in range(3):
+        c.mav.request_data_stream_send(c.target_system, 1, mavlink.MAV_DATA_STREAM_ALL, 0, 0)
+        pump(c, 0.2)
+    items = [waypoint(0, *HOME)]
+    for i in range(1, 301):
+        items.append(waypoint(i, HOME[0] + (i // 20) * 1e-5, HOME[1] + (i % 20) * 1e-5))
+    # The first request for item 7 is lost: the vehicle asks again after its
+    # retry interval, once.
+    ack, asked = upload(c, items, drop=lambda seq, nth: seq == 7 and nth == 0, timeout=60)
+    assert ack is not None and ack.type == R.MAV_MISSION_ACCEPTED, f"upload at MAX: {ack}"
+    assert asked.get(7) == 2, f"item 7 requested {asked.get(7)} times"
+    repeated = {seq: n for seq, n in asked.items() if n > 1 and seq != 7}
+    assert len(repeated) <= 3, f"items requested more than once: {repeated}"
+    cnt_mark = mark(c)
+    c.mav.mission_request_list_send(c.target_system, 1, mavlink.MAV_MISSION_TYPE_MISSION)
+    cnt = recv(c, "MISSION_COUNT", 3.0, since=cnt_mark)
+    assert cnt is not None and cnt.count == len(items)
+    s.stop()
