@@ -321,6 +321,18 @@ impl Autopilot {
         if p.get(P::CRV_FF_ENABLE) == 0.0 && p.get(P::CRV_KP) == 0.0 && p.get(P::CRV_KI) == 0.0 {
             out.push("curvature loop has neither feed-forward nor feedback".to_string());
         }
+        if p.get(P::VEL_SMITH) != 0.0 {
+            // With the predictor on, the loop never asks for more than the top
+            // of the linear range: VEL_SPEED_MAX must be reachable inside it.
+            let needed_v = p.get(P::VEL_OP_V)
+                + (p.get(P::VEL_SPEED_MAX) - p.get(P::VEL_OP_SPEED)) / p.get(P::VEL_GAIN);
+            let top_v = p.get(P::VEL_LIN_MAX_V);
+            if needed_v > top_v + 1e-6 {
+                out.push(format!(
+                    "VEL_SPEED_MAX needs {needed_v:.1} V, above VEL_LIN_MAX_V {top_v:.1} V (VEL_SMITH 1)"
+                ));
+            }
+        }
         if p.get(P::STR_KP) == 0.0 && p.get(P::STR_KI) == 0.0 {
             out.push("steering loop has no gain".to_string());
         }
@@ -977,6 +989,28 @@ mod tests {
         // Stale operator input stops the motors.
         let act = ap.step(5.0, Some(&sample(5.0)));
         assert_eq!(act.duty, 0.0);
+    }
+
+    #[test]
+    fn smith_loop_needs_the_top_speed_inside_the_linear_range() {
+        let mut ap = Autopilot::new(ParamStore::new(), GeoPoint::new(0.0, 0.0, 0.0), 0.0);
+        ap.step(0.0, Some(&sample(0.0)));
+        ap.set_param(P::VEL_SMITH as usize, 1.0).unwrap();
+        // Defaults: 4 m/s needs 11 + 3/0.3 = 21 V, exactly the linear top.
+        assert!(
+            ap.prearm_failures().is_empty(),
+            "{:?}",
+            ap.prearm_failures()
+        );
+        ap.set_param(P::VEL_LIN_MAX_V as usize, 18.0).unwrap();
+        let f = ap.prearm_failures();
+        assert!(
+            f.iter()
+                .any(|r| r.contains("needs 21.0 V, above VEL_LIN_MAX_V 18.0 V")),
+            "{f:?}"
+        );
+        ap.set_param(P::VEL_SPEED_MAX as usize, 3.0).unwrap();
+        assert!(ap.prearm_failures().is_empty());
     }
 
     #[test]
