@@ -29,6 +29,19 @@ pub struct SmithModel {
 }
 
 impl SmithModel {
+    /// The paper's identified plant (DC gain 0.3 (m/s)/V at 11 V, linear
+    /// for 10 V above it): the `VEL_SM_*` and `VEL_LIN_MAX_V` defaults.
+    pub fn paper() -> Self {
+        SmithModel {
+            dc_gain_mps_per_v: 0.3,
+            zero: 2.8,
+            pole1: 0.44,
+            pole2: 5.0,
+            delay_s: 0.3,
+            linear_max_v: 21.0,
+        }
+    }
+
     /// The model as a transfer function (`K = dc·p₁p₂/z`).
     pub fn transfer_function(&self) -> TransferFunction {
         let k = self.dc_gain_mps_per_v * self.pole1 * self.pole2 / self.zero;
@@ -149,14 +162,7 @@ mod tests {
 
     #[test]
     fn correction_is_the_undelayed_minus_the_delayed_response() {
-        let m = SmithModel {
-            dc_gain_mps_per_v: 0.3,
-            zero: 2.8,
-            pole1: 0.44,
-            pole2: 5.0,
-            delay_s: 0.3,
-            linear_max_v: 21.0,
-        };
+        let m = SmithModel::paper();
         let tf = m.transfer_function();
         assert!((tf.dc_gain() - 0.3).abs() < 1e-12);
         let mut p = SmithPredictor::new(&tf, 0.05).unwrap();
@@ -222,5 +228,14 @@ mod tests {
         assert_eq!(f.step(1.7, kp, 0.0, b, t), 1.7);
         assert_eq!(f.step(f64::NAN, kp, ki, b, t).is_nan(), true);
         assert_eq!(f.step(1.0, kp, ki, b, t), 1.0, "re-primed after NaN");
+    }
+
+    #[test]
+    fn paper_model_is_the_parameter_defaults() {
+        use crate::params::{ParamStore, P};
+        let mut p = ParamStore::new();
+        p.set(P::VEL_SMITH, 1.0).unwrap();
+        let cfg = crate::vehicle::cascade::CascadeConfig::from_params(&p);
+        assert_eq!(cfg.velocity.smith, Some(SmithModel::paper()));
     }
 }

@@ -578,14 +578,7 @@ mod tests {
     fn smith_cfg() -> VelocityConfig {
         VelocityConfig {
             ff: FeedForward::DeadZone,
-            smith: Some(crate::control::smith::SmithModel {
-                dc_gain_mps_per_v: 0.3,
-                zero: 2.8,
-                pole1: 0.44,
-                pole2: 5.0,
-                delay_s: 0.3,
-                linear_max_v: 21.0,
-            }),
+            smith: Some(crate::control::smith::SmithModel::paper()),
             setpoint_weight: 0.5,
             duty_min: -1.0,
             ..cfg()

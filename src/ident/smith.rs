@@ -693,12 +693,8 @@ mod tests {
             decel_max_mps2: 0.0,
             speed_max_mps: 10.0,
             smith: Some(SmithModel {
-                dc_gain_mps_per_v: 0.3,
-                zero: 2.8,
-                pole1: 0.44,
-                pole2: 5.0,
-                delay_s: 0.3,
                 linear_max_v: 1e3,
+                ..SmithModel::paper()
             }),
             setpoint_weight: g.setpoint_weight,
             sample_s: 0.05,
