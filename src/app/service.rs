@@ -508,26 +508,55 @@ impl Service {
         self.persister.flush();
     }
 
+    /// Send what the GCS queued: one buffer per link holding all the frames
+    /// for it, in order, so that each link task wakes once per tick (or per
+    /// answer) instead of once per frame. When every frame goes to every
+    /// link (telemetry), the links share one buffer.
     fn dispatch(&mut self) {
+        if self.out.is_empty() {
+            return;
+        }
         if let Some(t) = &self.tlog {
             let stamp = self.tlog_stamp_us();
             for o in &self.out {
                 t.log(stamp, &o.bytes);
             }
         }
-        for o in self.out.drain(..) {
-            let bytes = Arc::new(o.bytes);
+        if self.out.iter().all(|o| o.dest == Dest::All) {
+            if !self.link_tx.is_empty() {
+                let buf = Arc::new(concat(self.out.iter()));
+                for tx in self.link_tx.values() {
+                    // A full queue means a slow client: it loses this tick's frames.
+                    let _ = tx.try_send(buf.clone());
+                }
+            }
+        } else {
             for (id, tx) in &self.link_tx {
-                let send = match o.dest {
-                    Dest::All => true,
-                    Dest::Link(l) => l == *id,
-                    Dest::AllExcept(l) => l != *id,
-                };
-                if send {
-                    // A full queue means a slow client: it loses this frame.
-                    let _ = tx.try_send(bytes.clone());
+                let buf = concat(self.out.iter().filter(|o| goes_to(o.dest, *id)));
+                if !buf.is_empty() {
+                    let _ = tx.try_send(Arc::new(buf));
                 }
             }
         }
+        self.out.clear();
     }
+}
+
+/// Whether a frame for `dest` goes out on `link`.
+fn goes_to(dest: Dest, link: LinkId) -> bool {
+    match dest {
+        Dest::All => true,
+        Dest::Link(l) => l == link,
+        Dest::AllExcept(l) => l != link,
+    }
+}
+
+/// The frames' bytes, back to back, in one allocation.
+fn concat<'a>(frames: impl Iterator<Item = &'a Outgoing> + Clone) -> Vec<u8> {
+    let len = frames.clone().map(|o| o.bytes.len()).sum();
+    let mut buf = Vec::with_capacity(len);
+    for o in frames {
+        buf.extend_from_slice(&o.bytes);
+    }
+    buf
 }

@@ -100,8 +100,68 @@ pub enum LinkEvent {
     },
 }
 
-/// Frames a client may have queued before we drop telemetry for it.
-const OUT_QUEUE: usize = 4096;
+/// Buffers a client may have queued before we drop telemetry for it. The
+/// core sends each link one buffer per tick (all its frames of the tick)
+/// and one per answer between ticks: at the default streams that is a few
+/// buffers a second, so this is minutes of telemetry.
+const OUT_QUEUE: usize = 1024;
+
+/// Largest UDP datagram sent: a buffer of frames is split at frame
+/// boundaries into datagrams of at most this size, well below the
+/// smallest usual path MTU (1,280 bytes for IPv6), so that nothing is
+/// fragmented. Ground stations parse several frames per datagram.
+pub const MAX_DATAGRAM: usize = 1200;
+
+/// Length of the MAVLink frame at the start of `buf` (v1 or v2, signature
+/// included), if it starts with a frame header.
+fn frame_len(buf: &[u8]) -> Option<usize> {
+    match *buf {
+        [0xFD, len, incompat, ..] => {
+            Some(12 + usize::from(len) + if incompat & 0x01 != 0 { 13 } else { 0 })
+        }
+        [0xFE, len, ..] => Some(8 + usize::from(len)),
+        _ => None,
+    }
+}
+
+/// Split a buffer of back-to-back frames into datagrams of at most `max`
+/// bytes, at frame boundaries (a single frame longer than `max`, or bytes
+/// that are not a frame, go in datagrams of their own, cut at `max`).
+pub fn datagrams(buf: &[u8], max: usize) -> Datagrams<'_> {
+    Datagrams {
+        rest: buf,
+        max: max.max(1),
+    }
+}
+
+/// Iterator of [`datagrams`].
+pub struct Datagrams<'a> {
+    rest: &'a [u8],
+    max: usize,
+}
+
+impl<'a> Iterator for Datagrams<'a> {
+    type Item = &'a [u8];
+    fn next(&mut self) -> Option<&'a [u8]> {
+        if self.rest.is_empty() {
+            return None;
+        }
+        let mut end = 0;
+        while let Some(n) = self.rest.get(end..).and_then(frame_len) {
+            if end + n > self.max || end + n > self.rest.len() {
+                break;
+            }
+            end += n;
+        }
+        if end == 0 {
+            // Not a frame, or one larger than a datagram: cut it.
+            end = self.rest.len().min(self.max);
+        }
+        let (d, rest) = self.rest.split_at(end);
+        self.rest = rest;
+        Some(d)
+    }
+}
 
 static NEXT_LINK: AtomicUsize = AtomicUsize::new(0);
 
@@ -334,8 +394,10 @@ async fn serve_udp(
         while let Some(bytes) = rx.recv().await {
             let dest = p2.lock().ok().and_then(|g| *g);
             if let Some(d) = dest {
-                // A ground station that is not listening yet is not an error.
-                let _ = s2.send_to(&bytes, d).await;
+                for datagram in datagrams(&bytes, MAX_DATAGRAM) {
+                    // A ground station that is not listening yet is not an error.
+                    let _ = s2.send_to(datagram, d).await;
+                }
             }
         }
     });
@@ -454,5 +516,64 @@ mod tests {
         assert!("bogus:1:2".parse::<LinkSpec>().is_err());
         assert!("tcpin:nohost".parse::<LinkSpec>().is_err());
         assert!("serial:/dev/x:fast".parse::<LinkSpec>().is_err());
+    }
+
+    /// A v2 frame with `len` payload bytes (signed: with a signature).
+    fn v2(len: u8, signed: bool, fill: u8) -> Vec<u8> {
+        let mut f = vec![0xFD, len, u8::from(signed), 0, 0, 1, 1, 0, 0, 0];
+        f.extend(std::iter::repeat_n(fill, usize::from(len) + 2));
+        if signed {
+            f.extend([fill; 13]);
+        }
+        f
+    }
+
+    #[test]
+    fn datagrams_split_at_frame_boundaries() {
+        assert_eq!(frame_len(&v2(9, false, 0)), Some(21));
+        assert_eq!(frame_len(&v2(9, true, 0)), Some(34));
+        assert_eq!(frame_len(&[0xFE, 9, 0]), Some(17));
+        assert_eq!(frame_len(&[0x00, 9]), None);
+        assert_eq!(frame_len(&[0xFD]), None);
+        // 10 frames of 267 bytes (255-byte payloads): 4 per 1,200-byte datagram.
+        let mut buf = Vec::new();
+        let mut frames = Vec::new();
+        for k in 0..10u8 {
+            let f = v2(255, k % 3 == 0, k);
+            buf.extend_from_slice(&f);
+            frames.push(f);
+        }
+        let parts: Vec<&[u8]> = datagrams(&buf, MAX_DATAGRAM).collect();
+        assert_eq!(parts.concat(), buf);
+        assert!(parts.iter().all(|d| d.len() <= MAX_DATAGRAM));
+        assert!(parts.len() >= 3 && parts.len() <= 4, "{}", parts.len());
+        // Every datagram holds whole frames.
+        let mut at = 0;
+        for d in &parts {
+            let mut off = 0;
+            while off < d.len() {
+                let n = frame_len(&d[off..]).unwrap();
+                assert_eq!(&d[off..off + n], frames[at].as_slice());
+                off += n;
+                at += 1;
+            }
+            assert_eq!(off, d.len());
+        }
+        assert_eq!(at, frames.len());
+        // Small buffers go in one datagram; empty ones in none.
+        let small = [v2(9, false, 1), v2(28, false, 2)].concat();
+        assert_eq!(datagrams(&small, MAX_DATAGRAM).count(), 1);
+        assert_eq!(datagrams(&[], MAX_DATAGRAM).count(), 0);
+        // Bytes that are not frames, or a truncated frame, are still sent, cut at the size.
+        let junk = vec![0x55u8; 3000];
+        let parts: Vec<&[u8]> = datagrams(&junk, MAX_DATAGRAM).collect();
+        assert_eq!(
+            parts.iter().map(|d| d.len()).collect::<Vec<_>>(),
+            [1200, 1200, 600]
+        );
+        let cut = &small[..small.len() - 3];
+        let parts: Vec<&[u8]> = datagrams(cut, MAX_DATAGRAM).collect();
+        assert_eq!(parts.concat(), cut);
+        assert_eq!(parts[0].len(), 21);
     }
 }
