@@ -21,7 +21,7 @@ use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::mpsc::{sync_channel, Receiver, RecvTimeoutError, SyncSender, TrySendError};
 use std::sync::Arc;
-use std::time::Duration;
+use std::time::{Duration, Instant};
 use thiserror::Error;
 
 /// Column names, in record order (SI units in the names).
@@ -55,6 +55,21 @@ pub const KEEP_FILES: usize = 8;
 /// Records buffered between the control loop and the writer (100 s at the
 /// default rate; the channel preallocates its slots, so this is resident).
 const QUEUE: usize = 2048;
+
+/// When records arrive slowly (the loop at speed-up 1 gives 20 a second),
+/// the writer naps after each batch, so that it wakes a few times a second
+/// instead of once per record. The nap is sized to the arrival rate so that
+/// it fills at most `NAP_MAX_RECORDS` slots of the queue, grows at most
+/// geometrically (a single slow sample does not make it long) and is at
+/// most `MAX_NAP`; at `sitl --speedup MAX` it is a millisecond or so.
+const MAX_NAP: Duration = Duration::from_millis(250);
+const NAP_MAX_RECORDS: f64 = (QUEUE / 16) as f64;
+/// Naps shorter than this are not worth a sleep.
+const MIN_NAP: Duration = Duration::from_micros(200);
+/// Written records reach the file at least this often (s of wall time).
+const FLUSH_EVERY: Duration = Duration::from_secs(1);
+/// Dropped records are reported at most this often.
+const DROP_REPORT_EVERY: Duration = Duration::from_secs(10);
 
 /// One control tick.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
@@ -192,16 +207,18 @@ impl LoopLogger {
         let (tx, rx) = sync_channel(QUEUE);
         let dir = dir.to_path_buf();
         let max = max_bytes.max(4096);
+        let dropped = Arc::new(AtomicU64::new(0));
+        let d2 = dropped.clone();
         let thread = std::thread::Builder::new()
             .name("loop-log".into())
-            .spawn(move || writer(dir, max, rx))
+            .spawn(move || writer(dir, max, rx, &d2))
             .map_err(|e| LoopLogError::Io {
                 path: "loop-log thread".into(),
                 source: e,
             })?;
         Ok(LoopLogger {
             tx: Some(tx),
-            dropped: Arc::new(AtomicU64::new(0)),
+            dropped,
             thread: Some(thread),
         })
     }
@@ -279,34 +296,104 @@ fn open_next(dir: &Path) -> Option<(BufWriter<std::fs::File>, u64)> {
     }
 }
 
-fn writer(dir: PathBuf, max_bytes: u64, rx: Receiver<LoopRecord>) {
-    let mut current: Option<(BufWriter<std::fs::File>, u64)> = None;
-    loop {
-        match rx.recv_timeout(Duration::from_millis(500)) {
-            Ok(rec) => {
-                if current.as_ref().map(|c| c.1 >= max_bytes).unwrap_or(true) {
-                    if let Some((mut w, _)) = current.take() {
-                        let _ = w.flush();
-                    }
-                    current = open_next(&dir);
-                }
-                if let Some((w, n)) = &mut current {
-                    let b = rec.to_bytes();
-                    if w.write_all(&b).is_ok() {
-                        *n += b.len() as u64;
-                    }
-                }
+/// The file being written and its size so far.
+struct Output {
+    dir: PathBuf,
+    max_bytes: u64,
+    current: Option<(BufWriter<std::fs::File>, u64)>,
+    written: u64,
+}
+
+impl Output {
+    fn write(&mut self, rec: &LoopRecord) {
+        if self
+            .current
+            .as_ref()
+            .map(|c| c.1 >= self.max_bytes)
+            .unwrap_or(true)
+        {
+            self.flush();
+            self.current = open_next(&self.dir);
+        }
+        if let Some((w, n)) = &mut self.current {
+            let mut b = [0u8; 8 * 19];
+            for (chunk, v) in b.chunks_exact_mut(8).zip(rec.values()) {
+                chunk.copy_from_slice(&v.to_le_bytes());
             }
-            Err(RecvTimeoutError::Timeout) => {
-                if let Some((w, _)) = &mut current {
-                    let _ = w.flush();
-                }
+            if w.write_all(&b).is_ok() {
+                *n += b.len() as u64;
+                self.written += 1;
             }
-            Err(RecvTimeoutError::Disconnected) => break,
         }
     }
-    if let Some((mut w, _)) = current {
-        let _ = w.flush();
+
+    fn flush(&mut self) {
+        if let Some((w, _)) = &mut self.current {
+            let _ = w.flush();
+        }
+    }
+}
+
+fn writer(dir: PathBuf, max_bytes: u64, rx: Receiver<LoopRecord>, dropped: &AtomicU64) {
+    let mut out = Output {
+        dir,
+        max_bytes,
+        current: None,
+        written: 0,
+    };
+    let mut last_wake = Instant::now();
+    let mut last_flush = Instant::now();
+    let mut drops_reported = 0;
+    let mut next_drop_report = Instant::now();
+    let mut nap = Duration::ZERO;
+    loop {
+        let first = match rx.recv_timeout(FLUSH_EVERY) {
+            Ok(rec) => rec,
+            Err(RecvTimeoutError::Timeout) => {
+                out.flush();
+                last_flush = Instant::now();
+                continue;
+            }
+            Err(RecvTimeoutError::Disconnected) => break,
+        };
+        let woke = Instant::now();
+        // Everything queued, in one go.
+        out.write(&first);
+        let mut batch = 1u64;
+        while let Ok(rec) = rx.try_recv() {
+            out.write(&rec);
+            batch += 1;
+        }
+        let now = Instant::now();
+        if now.duration_since(last_flush) >= FLUSH_EVERY {
+            out.flush();
+            last_flush = now;
+        }
+        let d = dropped.load(Ordering::Relaxed);
+        if d > drops_reported && now >= next_drop_report {
+            tracing::warn!("loop log: {d} record(s) dropped so far (the writer fell behind)");
+            drops_reported = d;
+            next_drop_report = now + DROP_REPORT_EVERY;
+        }
+        // Records per second since the last wake-up, and the nap that fills
+        // a small part of the queue at that rate.
+        let rate = batch as f64 / woke.duration_since(last_wake).as_secs_f64().max(1e-6);
+        last_wake = woke;
+        let fits = Duration::from_secs_f64((NAP_MAX_RECORDS / rate).min(MAX_NAP.as_secs_f64()));
+        nap = fits.min(nap * 2 + Duration::from_millis(1));
+        if nap >= MIN_NAP {
+            std::thread::sleep(nap);
+        }
+    }
+    out.flush();
+    let d = dropped.load(Ordering::Relaxed);
+    if d > 0 {
+        tracing::warn!(
+            "loop log: {} record(s) written, {d} dropped (the writer fell behind)",
+            out.written
+        );
+    } else {
+        tracing::info!("loop log: {} record(s) written, none dropped", out.written);
     }
 }
 
