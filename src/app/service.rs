@@ -13,8 +13,10 @@ use crate::vehicle::Autopilot;
 use std::collections::HashMap;
 use std::collections::HashSet;
 use std::collections::VecDeque;
+use std::future::Future;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
+use std::task::{Context, Poll, Wake, Waker};
 use std::time::{Duration, Instant};
 use tokio::sync::mpsc;
 
@@ -132,6 +134,21 @@ pub struct Pacer {
     speedup: Option<f64>,
     wall_origin: Instant,
     sim_origin: f64,
+    /// Wakes the waiting thread when a link event arrives.
+    waker: Option<(std::thread::ThreadId, Waker)>,
+}
+
+/// A waker that unparks a thread, for waiting on the event channel and a
+/// precise deadline at once.
+struct ThreadWaker(std::thread::Thread);
+
+impl Wake for ThreadWaker {
+    fn wake(self: Arc<Self>) {
+        self.0.unpark();
+    }
+    fn wake_by_ref(self: &Arc<Self>) {
+        self.0.unpark();
+    }
 }
 
 impl Pacer {
@@ -140,6 +157,7 @@ impl Pacer {
             speedup,
             wall_origin: Instant::now(),
             sim_origin: 0.0,
+            waker: None,
         }
     }
 
@@ -156,6 +174,20 @@ impl Pacer {
             .is_none_or(|d| Instant::now() + FINE_WAIT >= d)
     }
 
+    /// The waker of the calling thread.
+    fn thread_waker(&mut self) -> Waker {
+        let me = std::thread::current();
+        match &self.waker {
+            Some((id, w)) if *id == me.id() => w.clone(),
+            _ => {
+                let id = me.id();
+                let w = Waker::from(Arc::new(ThreadWaker(me)));
+                self.waker = Some((id, w.clone()));
+                w
+            }
+        }
+    }
+
     /// Wait until the wall clock reaches simulated time `sim_s`, or until a
     /// link event arrives first (returned, so that the caller can answer
     /// messages at once instead of at the next tick: a mission upload is one
@@ -164,6 +196,12 @@ impl Pacer {
     /// Events are handed over only with `answer` (until the last `FINE_WAIT`
     /// before the tick) and `answer_late` (then too): under a flood the loop
     /// sleeps up to its tick instead of staying busy, so it wakes on time.
+    ///
+    /// The wait blocks the calling thread (the loop's own, outside the
+    /// runtime's workers) on the deadline itself, precise to tens of µs,
+    /// and is cut short by a link event: one wake-up per tick when nothing
+    /// arrives. (The runtime's timer fires on whole milliseconds, up to a
+    /// couple late.)
     pub async fn wait(
         &mut self,
         sim_s: f64,
@@ -178,52 +216,49 @@ impl Pacer {
         let due =
             self.wall_origin + Duration::from_secs_f64(((sim_s - self.sim_origin) / x).max(0.0));
         let now = Instant::now();
-        if due > now {
-            // The runtime's timer fires on whole milliseconds, up to a couple
-            // late: sleep on it until shortly before the tick, then finish
-            // with short thread sleeps (precise to tens of µs), still
-            // handing over link events as they arrive.
-            if due - now > FINE_WAIT {
-                let deadline = tokio::time::Instant::from_std(due - FINE_WAIT);
-                if !answer {
-                    tokio::time::sleep_until(deadline).await;
-                } else {
-                    tokio::select! {
-                    _ = tokio::time::sleep_until(deadline) => {}
-                    ev = events.recv() => match ev {
-                        Some(e) => return Some(e),
-                        None => tokio::time::sleep_until(deadline).await,
-                    },
-                    }
-                }
-            }
-            loop {
-                if answer && answer_late {
-                    if let Ok(e) = events.try_recv() {
-                        return Some(e);
-                    }
-                }
-                let now = Instant::now();
-                if now >= due {
-                    return None;
-                }
-                std::thread::sleep((due - now).min(FINE_STEP));
-            }
-        } else {
+        if due <= now {
             if now.duration_since(due) > Duration::from_millis(500) {
                 // Far behind (the machine stalled): do not catch up in a burst.
                 self.wall_origin = now;
                 self.sim_origin = sim_s;
             }
-            None
+            return None;
+        }
+        let events_until = match (answer, answer_late) {
+            (false, _) => now,
+            (true, false) => due.checked_sub(FINE_WAIT).unwrap_or(now),
+            (true, true) => due,
+        };
+        let waker = self.thread_waker();
+        let mut cx = Context::from_waker(&waker);
+        // Polled outside the runtime's cooperative budget: this loop never
+        // yields to the runtime, so a budget would run out.
+        let mut recv = std::pin::pin!(tokio::task::unconstrained(std::future::poll_fn(|cx| {
+            events.poll_recv(cx)
+        })));
+        let mut open = true;
+        loop {
+            let now = Instant::now();
+            if now >= due {
+                return None;
+            }
+            if open && now < events_until {
+                match recv.as_mut().poll(&mut cx) {
+                    Poll::Ready(Some(e)) => return Some(e),
+                    Poll::Ready(None) => open = false,
+                    // Woken by the next event, or at the end of the window.
+                    Poll::Pending => std::thread::park_timeout(events_until - now),
+                }
+            } else {
+                std::thread::sleep(due - now);
+            }
         }
     }
 }
 
-/// How long before a tick the pacer stops relying on the runtime's
-/// millisecond timer, and how often it looks for link events meanwhile.
+/// How long before a tick the loop stops working through a backlog of
+/// received frames, and stops answering while there is one.
 const FINE_WAIT: Duration = Duration::from_micros(2000);
-const FINE_STEP: Duration = Duration::from_micros(500);
 
 /// The MAVLink side of a running vehicle: links, the GCS state machine,
 /// routing and persistence. Shared by `sitl` and `run`.
