@@ -198,10 +198,10 @@ impl Pacer {
     /// sleeps up to its tick instead of staying busy, so it wakes on time.
     ///
     /// The wait blocks the calling thread (the loop's own, outside the
-    /// runtime's workers) on the deadline itself, precise to tens of µs,
-    /// and is cut short by a link event: one wake-up per tick when nothing
-    /// arrives. (The runtime's timer fires on whole milliseconds, up to a
-    /// couple late.)
+    /// runtime's workers) until the deadline itself, precise to tens of µs,
+    /// and is cut short by a link event: two wake-ups per tick when nothing
+    /// arrives (`WAKE_LEAD`). (The runtime's timer fires on whole
+    /// milliseconds, up to a couple late.)
     pub async fn wait(
         &mut self,
         sim_s: f64,
@@ -242,15 +242,23 @@ impl Pacer {
             if now >= due {
                 return None;
             }
+            // Two steps: to shortly before the tick, then to the tick: on a
+            // virtual machine a thread that slept for the whole period wakes
+            // about 0.1 ms later than one that slept half a millisecond.
+            let stop = if due - now > WAKE_LEAD {
+                due - WAKE_LEAD
+            } else {
+                due
+            };
             if open && now < events_until {
                 match recv.as_mut().poll(&mut cx) {
                     Poll::Ready(Some(e)) => return Some(e),
                     Poll::Ready(None) => open = false,
-                    // Woken by the next event, or at the end of the window.
-                    Poll::Pending => std::thread::park_timeout(events_until - now),
+                    // Woken by the next event, or at the end of the step.
+                    Poll::Pending => std::thread::park_timeout(stop.min(events_until) - now),
                 }
             } else {
-                std::thread::sleep(due - now);
+                std::thread::sleep(stop - now);
             }
         }
     }
@@ -259,6 +267,8 @@ impl Pacer {
 /// How long before a tick the loop stops working through a backlog of
 /// received frames, and stops answering while there is one.
 const FINE_WAIT: Duration = Duration::from_micros(2000);
+/// The pacer's last sleep before a tick.
+const WAKE_LEAD: Duration = Duration::from_micros(500);
 
 /// The MAVLink side of a running vehicle: links, the GCS state machine,
 /// routing and persistence. Shared by `sitl` and `run`.
