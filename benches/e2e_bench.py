@@ -2,7 +2,7 @@
 """End-to-end performance figures of `trikepilot sitl`, measured with a
 pymavlink client over TCP loopback. Prints the figures; it is not a test.
 
-    python3 benches/e2e_bench.py [--only max,mission,params,command,pacing,footprint]
+    python3 benches/e2e_bench.py [--only max,mission,params,command,pacing,pacing-run,footprint]
                                  [--duration SECONDS] [--bin PATH] [--instance 40]
 
 Sections:
@@ -14,11 +14,15 @@ Sections:
   pacing     tick lateness and period error at --speedup 1, measured by the
              vehicle (`--pacing-log`): idle, with two busy-loop processes,
              and under a MAVLink flood
+  pacing-run the same for `trikepilot run` against `trikepilot sim-board --pty`
+             (the loop is clocked by the board's telemetry: lateness is from
+             the telemetry's arrival to the tick), idle and with two busy loops
   footprint  resident memory and CPU share at --speedup 1 with two clients
              receiving the telemetry streams
 
 Instances 40 and up are used (TCP 5760+10N), so that a SITL at instance 0 and
-the end-to-end tests are not disturbed. `--duration` is the length of each
+the end-to-end tests are not disturbed; `run` listens on the TCP port of
+instance 46. `--duration` is the length of each
 pacing and footprint measurement (default 60 s).
 """
 
@@ -413,6 +417,104 @@ def bench_pacing(binary, inst, seconds):
     return results
 
 
+class RunOnBoard:
+    """`trikepilot sim-board --pty` and `trikepilot run` on its terminal, with
+    a fresh state directory and a TCP link on 5760+10N."""
+
+    def __init__(self, binary, instance, extra=()):
+        self.port = 5760 + 10 * instance
+        self.dir = tempfile.mkdtemp(prefix="trikepilot-bench-")
+        if port_accepts(self.port):
+            sys.exit(f"TCP {self.port} is in use: stop whatever listens there (instance {instance})")
+        self.board_out = Path(self.dir) / "sim-board.out"
+        self.log_path = Path(self.dir) / "run.log"
+        self.board_log = open(self.board_out, "wb")
+        self.board = subprocess.Popen([str(binary), "sim-board", "--pty", "--instance", str(instance)],
+                                      stdin=subprocess.PIPE, stdout=self.board_log,
+                                      stderr=subprocess.DEVNULL, start_new_session=True)
+        self.proc = None
+        self.log = None
+        pty = None
+        deadline = time.monotonic() + 10
+        while pty is None:
+            for line in self.board_out.read_text(errors="replace").splitlines():
+                if line.startswith("PTY "):
+                    pty = line.split(" ", 1)[1].strip()
+            if pty is None:
+                if self.board.poll() is not None or time.monotonic() > deadline:
+                    self.stop()
+                    sys.exit("sim-board did not start")
+                time.sleep(0.02)
+        self.log = open(self.log_path, "wb")
+        args = [str(binary), "run", "--board", pty, "--state-dir", str(Path(self.dir) / "state"),
+                "--link", f"tcpin:127.0.0.1:{self.port}"] + list(extra)
+        self.proc = subprocess.Popen(args, stdin=subprocess.DEVNULL, stdout=self.log, stderr=self.log,
+                                     start_new_session=True)
+        deadline = time.monotonic() + 20
+        while not port_accepts(self.port):
+            if self.proc.poll() is not None or time.monotonic() > deadline:
+                self.stop()
+                sys.exit("run did not start:\n" + self.log_path.read_text()[-3000:])
+            time.sleep(0.02)
+
+    def stop(self):
+        for p in (self.proc, self.board):
+            if p is not None and p.poll() is None:
+                p.send_signal(signal.SIGTERM)
+                try:
+                    p.wait(timeout=5)
+                except subprocess.TimeoutExpired:
+                    p.kill()
+                    p.wait()
+        for f in (self.log, self.board_log):
+            if f is not None:
+                f.close()
+
+    def log_text(self):
+        return self.log_path.read_text(errors="replace")
+
+
+def bench_pacing_run(binary, inst, seconds):
+    results = {}
+    for scenario in ("idle", "two busy loops"):
+        r = RunOnBoard(binary, inst, ["--pacing-log", str(seconds)])
+        stop = multiprocessing.Event()
+        procs = []
+        try:
+            c = connect(r.port)
+            # The window starts when the board is connected (the telemetry
+            # clocks the loop from then on).
+            t0 = time.monotonic()
+            while "motor board connected" not in r.log_text() and time.monotonic() - t0 < 10:
+                c.recv_match(blocking=True, timeout=0.2)
+            if scenario == "two busy loops":
+                procs = [multiprocessing.Process(target=busy, args=(stop,)) for _ in range(2)]
+            for p in procs:
+                p.start()
+            t0 = time.monotonic()
+            f = None
+            while f is None and time.monotonic() - t0 < seconds + 5:
+                c.recv_match(blocking=True, timeout=0.2)
+                f = pacing_line(r.log_text())
+        finally:
+            stop.set()
+            for p in procs:
+                p.join(timeout=5)
+                if p.is_alive():
+                    p.kill()
+            r.stop()
+        if f is None:
+            print(f"  run pacing ({scenario}): no pacing line in the log")
+            continue
+        print(f"  pacing of run on sim-board --pty, {scenario}, {seconds:g} s ({f['ticks']} ticks): "
+              f"lateness after the telemetry p50 {f['late_us_p50']} us, p99 {f['late_us_p99']} us, "
+              f"max {f['late_us_max']} us; period error p50 {f['period_err_us_p50']} us, "
+              f"p99 {f['period_err_us_p99']} us, max {f['period_err_us_max']} us; "
+              f"ticks > 1 period late: {f['behind']} [{load()}]")
+        results[scenario] = f
+    return results
+
+
 # --------------------------------------------------------------------------
 # footprint
 
@@ -480,11 +582,11 @@ def machine():
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--bin", default=os.environ.get("TRIKEPILOT_BIN") or str(REPO / "target" / "release" / "trikepilot"))
-    ap.add_argument("--only", default="max,mission,params,command,pacing,footprint")
+    ap.add_argument("--only", default="max,mission,params,command,pacing,pacing-run,footprint")
     ap.add_argument("--duration", type=float, default=60.0,
                     help="seconds of each pacing scenario and of the footprint measurement")
     ap.add_argument("--max-seconds", type=float, default=10.0, help="wall seconds of the MAX run")
-    ap.add_argument("--instance", type=int, default=40, help="first SITL instance to use (uses up to 6)")
+    ap.add_argument("--instance", type=int, default=40, help="first SITL instance to use (uses up to 7)")
     a = ap.parse_args()
     if not Path(a.bin).exists():
         sys.exit(f"no binary at {a.bin}: cargo build --release")
@@ -500,6 +602,8 @@ def main():
         bench_command(a.bin, a.instance + 3)
     if "pacing" in only:
         bench_pacing(a.bin, a.instance + 4, a.duration)
+    if "pacing-run" in only:
+        bench_pacing_run(a.bin, a.instance + 6, a.duration)
     if "footprint" in only:
         bench_footprint(a.bin, a.instance + 5, a.duration)
 

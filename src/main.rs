@@ -142,6 +142,9 @@ struct RunArgs {
     /// Record all MAVLink traffic to this telemetry log (.tlog).
     #[arg(long)]
     tlog: Option<PathBuf>,
+    /// Log the loop's pacing (tick lateness after the telemetry that clocks it, period error: p50, p99, max) every N wall seconds.
+    #[arg(long, hide = true, value_name = "SECS")]
+    pacing_log: Option<f64>,
 }
 
 #[derive(Args)]
@@ -650,6 +653,7 @@ fn main() -> Result<()> {
                     .unwrap_or_else(|| PathBuf::from("trikepilot-state").join("run")),
                 home: a.home.unwrap_or_default(),
                 tlog: a.tlog,
+                pacing_log_s: a.pacing_log,
             };
             let rt = tokio::runtime::Builder::new_multi_thread()
                 .worker_threads(2)

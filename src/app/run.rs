@@ -46,6 +46,11 @@ pub struct RunOptions {
     pub home: Home,
     /// Record the MAVLink traffic to this `.tlog` file.
     pub tlog: Option<PathBuf>,
+    /// Log the loop's pacing every this many wall seconds (a diagnostic;
+    /// `None`: off): how late each tick started after the telemetry that
+    /// clocks it arrived, and how far each interval between two ticks was
+    /// from the loop period.
+    pub pacing_log_s: Option<f64>,
 }
 
 /// Without telemetry, a tick runs this many loop periods after the last.
@@ -133,6 +138,15 @@ pub async fn run(opts: RunOptions) -> Result<(), RunError> {
     let short = super::pacing::request_short_slice();
     tracing::debug!("short scheduler slice for the loop: {short}");
     let shutdown = Shutdown::listen();
+    let mut pacing = opts.pacing_log_s.filter(|s| *s > 0.0).map(|s| {
+        (
+            super::pacing::PacingStats::new(),
+            Duration::from_secs_f64(s),
+        )
+    });
+    // When the latest bytes from the board arrived (a tick clocked by
+    // telemetry is due then).
+    let mut bytes_at = None;
     while !shutdown.requested() {
         let wait_s = if link.has_sample() {
             0.5
@@ -142,7 +156,10 @@ pub async fn run(opts: RunOptions) -> Result<(), RunError> {
         let wake = t0 + Duration::from_secs_f64(last_tick + wait_s);
         tokio::select! {
             ev = port.events.recv() => match ev {
-                Some(PortEvent::Bytes { at, bytes }) => link.on_bytes(secs(at), &bytes),
+                Some(PortEvent::Bytes { at, bytes }) => {
+                    bytes_at = Some(at);
+                    link.on_bytes(secs(at), &bytes);
+                }
                 Some(PortEvent::Opened) => link.port_opened(secs(Instant::now())),
                 Some(PortEvent::Closed { why }) => link.port_closed(secs(Instant::now()), why),
                 None => return Err(RunError::Config("the motor board port stopped".into())),
@@ -156,9 +173,23 @@ pub async fn run(opts: RunOptions) -> Result<(), RunError> {
             }
             _ = tokio::time::sleep_until(tokio::time::Instant::from_std(wake)) => {}
         }
-        let now = secs(Instant::now());
+        let started = Instant::now();
+        let now = secs(started);
         let since = now - last_tick;
-        if (link.has_sample() && since >= 0.5 * period) || since >= FALLBACK_PERIODS * period {
+        let clocked = link.has_sample() && since >= 0.5 * period;
+        if clocked || since >= FALLBACK_PERIODS * period {
+            if let Some((stats, every)) = pacing.as_mut() {
+                // Due when the telemetry arrived, or (without) at the fallback time.
+                let due = match bytes_at {
+                    Some(at) if clocked => at,
+                    _ => wake,
+                };
+                let period = Duration::from_secs_f64(period.clamp(1e-3, 1.0));
+                stats.record(due, started, period);
+                if stats.window() >= *every {
+                    tracing::info!("pacing: {}", stats.take());
+                }
+            }
             svc.drain_events(&mut ev_rx);
             // Messages first, so commands act on this tick.
             svc.process_inbox(now, &mut ap);
@@ -191,7 +222,13 @@ pub async fn run(opts: RunOptions) -> Result<(), RunError> {
         if state != last_state {
             let s = link.stats(now);
             match link.state() {
-                LinkState::Connected(_) => tracing::info!("motor board {state}"),
+                LinkState::Connected(_) => {
+                    tracing::info!("motor board {state}");
+                    // From now on the telemetry clocks the loop.
+                    if let Some((stats, _)) = pacing.as_mut() {
+                        let _ = stats.take();
+                    }
+                }
                 LinkState::Connecting if last_state.is_empty() => {
                     tracing::info!("motor board: handshake")
                 }
