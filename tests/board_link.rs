@@ -412,3 +412,31 @@ fn lockstep_is_deterministic() {
     };
     assert_eq!(run(), run());
 }
+
+#[test]
+fn the_simulated_board_tells_when_its_next_telemetry_goes_out() {
+    // `sim-board --pty` wakes for it, so that telemetry leaves on time.
+    let mut p = pipe_with(SimBoardConfig::default());
+    assert_eq!(p.board.next_telemetry_s(), None);
+    let mut t = 0.0;
+    for _ in 0..4 {
+        p.exchange(t, PERIOD);
+        t += PERIOD;
+    }
+    assert!(p.board.configured());
+    let _ = p.board.take_output();
+    for _ in 0..5 {
+        let next = p.board.next_telemetry_s().expect("configured");
+        assert!(next > p.board.time_s());
+        p.board.advance_to(next - 1e-4);
+        assert!(
+            p.board.take_output().is_empty(),
+            "telemetry before {next} s"
+        );
+        p.board.advance_to(next);
+        assert!(
+            !p.board.take_output().is_empty(),
+            "no telemetry at {next} s"
+        );
+    }
+}

@@ -135,6 +135,10 @@ pub fn run(
     );
 
     let commands = spawn_stdin_reader();
+    // A real board's microcontroller sends on time whatever the host does:
+    // the short scheduler slice keeps this one close (see `sitl`).
+    let short = super::pacing::request_short_slice();
+    tracing::debug!("short scheduler slice for the simulated board: {short}");
     let t0 = Instant::now();
     let mut manual = base_faults;
     let mut injected = base_faults;
@@ -186,6 +190,14 @@ pub fn run(
         }
 
         board.advance_to(now);
+        // Wake for the next Telemetry, so that it goes out on time rather
+        // than up to a poll late.
+        let wait = board
+            .next_telemetry_s()
+            .map(|t| Duration::from_secs_f64((t - t0.elapsed().as_secs_f64()).clamp(0.0, 1.0)))
+            .unwrap_or(POLL)
+            .min(POLL);
+        master.set_timeout(wait)?;
         match master.read(&mut buf) {
             Ok(n) => {
                 board.advance_to(t0.elapsed().as_secs_f64());

@@ -213,6 +213,21 @@ impl SimBoard {
         self.cmd_timeout_us as f64 / 1e6
     }
 
+    /// Board time (s) at which `advance_to` will send the next Telemetry
+    /// (the end of the step that reaches its due time); `None` before the
+    /// board is configured.
+    pub fn next_telemetry_s(&self) -> Option<f64> {
+        if !self.configured {
+            return None;
+        }
+        let steps = self
+            .next_telem_us
+            .saturating_sub(self.now_us)
+            .div_ceil(self.step_us)
+            .max(1);
+        Some((self.now_us + steps * self.step_us) as f64 / 1e6)
+    }
+
     /// Telemetry period in force (s).
     pub fn telemetry_period_s(&self) -> f64 {
         self.telem_period_us as f64 / 1e6

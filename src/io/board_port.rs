@@ -97,13 +97,21 @@ pub fn spawn(spec: PortSpec) -> BoardPort {
     let (ev_tx, ev_rx) = mpsc::channel::<PortEvent>(256);
     let (out_tx, out_rx) = mpsc::unbounded_channel::<Vec<u8>>();
     let (port_tx, port_rx) = std_mpsc::channel::<Option<Box<dyn serialport::SerialPort>>>();
+    // Both threads are on the loop's path (telemetry in, the tick's command
+    // out): they get the loop's short scheduler slice.
     std::thread::Builder::new()
         .name("board-rx".into())
-        .spawn(move || reader(spec, ev_tx, port_tx))
+        .spawn(move || {
+            crate::app::pacing::request_short_slice();
+            reader(spec, ev_tx, port_tx)
+        })
         .ok();
     std::thread::Builder::new()
         .name("board-tx".into())
-        .spawn(move || writer(out_rx, port_rx))
+        .spawn(move || {
+            crate::app::pacing::request_short_slice();
+            writer(out_rx, port_rx)
+        })
         .ok();
     BoardPort {
         events: ev_rx,
