@@ -243,8 +243,8 @@ impl Pacer {
                 return None;
             }
             // Two steps: to shortly before the tick, then to the tick: on a
-            // virtual machine a thread that slept for the whole period wakes
-            // about 0.1 ms later than one that slept half a millisecond.
+            // virtual machine a thread that slept for the whole period woke
+            // about 60 µs later (median) than one that slept 0.5 ms.
             let stop = if due - now > WAKE_LEAD {
                 due - WAKE_LEAD
             } else {
@@ -604,4 +604,86 @@ fn concat<'a>(frames: impl Iterator<Item = &'a Outgoing> + Clone) -> Vec<u8> {
         buf.extend_from_slice(&o.bytes);
     }
     buf
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn up(svc: &mut Service, link: LinkId) -> mpsc::Receiver<Arc<Vec<u8>>> {
+        let (tx, rx) = mpsc::channel(16);
+        svc.take_event(LinkEvent::Up {
+            link,
+            tx,
+            name: format!("test link {link}"),
+            trusted: false,
+        });
+        rx
+    }
+
+    fn out(dest: Dest, bytes: &[u8]) -> Outgoing {
+        Outgoing {
+            dest,
+            bytes: bytes.to_vec(),
+        }
+    }
+
+    #[test]
+    fn dispatch_sends_each_link_one_buffer_of_its_frames() {
+        let dir = tempfile::tempdir().unwrap();
+        let mut svc = Service::new(dir.path().to_path_buf());
+        let mut a = up(&mut svc, 100);
+        let mut b = up(&mut svc, 101);
+        let mut c = up(&mut svc, 102);
+        svc.out.push(out(Dest::All, b"all1."));
+        svc.out.push(out(Dest::Link(101), b"to101."));
+        svc.out.push(out(Dest::AllExcept(101), b"not101."));
+        svc.out.push(out(Dest::All, b"all2."));
+        svc.out.push(out(Dest::Link(102), b"to102."));
+        svc.dispatch();
+        assert!(svc.out.is_empty());
+        assert_eq!(a.try_recv().unwrap().as_slice(), b"all1.not101.all2.");
+        assert_eq!(b.try_recv().unwrap().as_slice(), b"all1.to101.all2.");
+        assert_eq!(c.try_recv().unwrap().as_slice(), b"all1.not101.all2.to102.");
+        // One buffer each, per dispatch.
+        assert!(a.try_recv().is_err() && b.try_recv().is_err() && c.try_recv().is_err());
+
+        // Telemetry (every frame to every link): one shared buffer.
+        svc.out.push(out(Dest::All, b"hb."));
+        svc.out.push(out(Dest::All, b"att."));
+        svc.dispatch();
+        let (x, y) = (a.try_recv().unwrap(), b.try_recv().unwrap());
+        assert_eq!(x.as_slice(), b"hb.att.");
+        assert!(Arc::ptr_eq(&x, &y));
+        assert!(Arc::ptr_eq(&x, &c.try_recv().unwrap()));
+
+        // Only frames for another link: nothing for this one.
+        svc.out.push(out(Dest::Link(100), b"only100."));
+        svc.dispatch();
+        assert_eq!(a.try_recv().unwrap().as_slice(), b"only100.");
+        assert!(b.try_recv().is_err() && c.try_recv().is_err());
+        // Nothing queued: nothing sent.
+        svc.dispatch();
+        assert!(a.try_recv().is_err());
+    }
+
+    #[test]
+    fn a_full_queue_drops_without_blocking() {
+        let dir = tempfile::tempdir().unwrap();
+        let mut svc = Service::new(dir.path().to_path_buf());
+        let (tx, mut rx) = mpsc::channel(2);
+        svc.take_event(LinkEvent::Up {
+            link: 7,
+            tx,
+            name: "slow".into(),
+            trusted: false,
+        });
+        for k in 0..5u8 {
+            svc.out.push(out(Dest::All, &[k]));
+            svc.dispatch();
+        }
+        assert_eq!(rx.try_recv().unwrap().as_slice(), [0]);
+        assert_eq!(rx.try_recv().unwrap().as_slice(), [1]);
+        assert!(rx.try_recv().is_err());
+    }
 }
