@@ -13,8 +13,10 @@ use crate::vehicle::Autopilot;
 use std::collections::HashMap;
 use std::collections::HashSet;
 use std::collections::VecDeque;
+use std::future::Future;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
+use std::task::{Context, Poll, Wake, Waker};
 use std::time::{Duration, Instant};
 use tokio::sync::mpsc;
 
@@ -132,6 +134,21 @@ pub struct Pacer {
     speedup: Option<f64>,
     wall_origin: Instant,
     sim_origin: f64,
+    /// Wakes the waiting thread when a link event arrives.
+    waker: Option<(std::thread::ThreadId, Waker)>,
+}
+
+/// A waker that unparks a thread, for waiting on the event channel and a
+/// precise deadline at once.
+struct ThreadWaker(std::thread::Thread);
+
+impl Wake for ThreadWaker {
+    fn wake(self: Arc<Self>) {
+        self.0.unpark();
+    }
+    fn wake_by_ref(self: &Arc<Self>) {
+        self.0.unpark();
+    }
 }
 
 impl Pacer {
@@ -140,6 +157,7 @@ impl Pacer {
             speedup,
             wall_origin: Instant::now(),
             sim_origin: 0.0,
+            waker: None,
         }
     }
 
@@ -156,6 +174,20 @@ impl Pacer {
             .is_none_or(|d| Instant::now() + FINE_WAIT >= d)
     }
 
+    /// The waker of the calling thread.
+    fn thread_waker(&mut self) -> Waker {
+        let me = std::thread::current();
+        match &self.waker {
+            Some((id, w)) if *id == me.id() => w.clone(),
+            _ => {
+                let id = me.id();
+                let w = Waker::from(Arc::new(ThreadWaker(me)));
+                self.waker = Some((id, w.clone()));
+                w
+            }
+        }
+    }
+
     /// Wait until the wall clock reaches simulated time `sim_s`, or until a
     /// link event arrives first (returned, so that the caller can answer
     /// messages at once instead of at the next tick: a mission upload is one
@@ -164,6 +196,12 @@ impl Pacer {
     /// Events are handed over only with `answer` (until the last `FINE_WAIT`
     /// before the tick) and `answer_late` (then too): under a flood the loop
     /// sleeps up to its tick instead of staying busy, so it wakes on time.
+    ///
+    /// The wait blocks the calling thread (the loop's own, outside the
+    /// runtime's workers) until the deadline itself, precise to tens of µs,
+    /// and is cut short by a link event: two wake-ups per tick when nothing
+    /// arrives (`WAKE_LEAD`). (The runtime's timer fires on whole
+    /// milliseconds, up to a couple late.)
     pub async fn wait(
         &mut self,
         sim_s: f64,
@@ -178,52 +216,59 @@ impl Pacer {
         let due =
             self.wall_origin + Duration::from_secs_f64(((sim_s - self.sim_origin) / x).max(0.0));
         let now = Instant::now();
-        if due > now {
-            // The runtime's timer fires on whole milliseconds, up to a couple
-            // late: sleep on it until shortly before the tick, then finish
-            // with short thread sleeps (precise to tens of µs), still
-            // handing over link events as they arrive.
-            if due - now > FINE_WAIT {
-                let deadline = tokio::time::Instant::from_std(due - FINE_WAIT);
-                if !answer {
-                    tokio::time::sleep_until(deadline).await;
-                } else {
-                    tokio::select! {
-                    _ = tokio::time::sleep_until(deadline) => {}
-                    ev = events.recv() => match ev {
-                        Some(e) => return Some(e),
-                        None => tokio::time::sleep_until(deadline).await,
-                    },
-                    }
-                }
-            }
-            loop {
-                if answer && answer_late {
-                    if let Ok(e) = events.try_recv() {
-                        return Some(e);
-                    }
-                }
-                let now = Instant::now();
-                if now >= due {
-                    return None;
-                }
-                std::thread::sleep((due - now).min(FINE_STEP));
-            }
-        } else {
+        if due <= now {
             if now.duration_since(due) > Duration::from_millis(500) {
                 // Far behind (the machine stalled): do not catch up in a burst.
                 self.wall_origin = now;
                 self.sim_origin = sim_s;
             }
-            None
+            return None;
+        }
+        let events_until = match (answer, answer_late) {
+            (false, _) => now,
+            (true, false) => due.checked_sub(FINE_WAIT).unwrap_or(now),
+            (true, true) => due,
+        };
+        let waker = self.thread_waker();
+        let mut cx = Context::from_waker(&waker);
+        // Polled outside the runtime's cooperative budget: this loop never
+        // yields to the runtime, so a budget would run out.
+        let mut recv = std::pin::pin!(tokio::task::unconstrained(std::future::poll_fn(|cx| {
+            events.poll_recv(cx)
+        })));
+        let mut open = true;
+        loop {
+            let now = Instant::now();
+            if now >= due {
+                return None;
+            }
+            // Two steps: to shortly before the tick, then to the tick: on a
+            // virtual machine a thread that slept for the whole period woke
+            // about 60 µs later (median) than one that slept 0.5 ms.
+            let stop = if due - now > WAKE_LEAD {
+                due - WAKE_LEAD
+            } else {
+                due
+            };
+            if open && now < events_until {
+                match recv.as_mut().poll(&mut cx) {
+                    Poll::Ready(Some(e)) => return Some(e),
+                    Poll::Ready(None) => open = false,
+                    // Woken by the next event, or at the end of the step.
+                    Poll::Pending => std::thread::park_timeout(stop.min(events_until) - now),
+                }
+            } else {
+                std::thread::sleep(stop - now);
+            }
         }
     }
 }
 
-/// How long before a tick the pacer stops relying on the runtime's
-/// millisecond timer, and how often it looks for link events meanwhile.
+/// How long before a tick the loop stops working through a backlog of
+/// received frames, and stops answering while there is one.
 const FINE_WAIT: Duration = Duration::from_micros(2000);
-const FINE_STEP: Duration = Duration::from_micros(500);
+/// The pacer's last sleep before a tick.
+const WAKE_LEAD: Duration = Duration::from_micros(500);
 
 /// The MAVLink side of a running vehicle: links, the GCS state machine,
 /// routing and persistence. Shared by `sitl` and `run`.
@@ -513,26 +558,137 @@ impl Service {
         self.persister.flush();
     }
 
+    /// Send what the GCS queued: one buffer per link holding all the frames
+    /// for it, in order, so that each link task wakes once per tick (or per
+    /// answer) instead of once per frame. When every frame goes to every
+    /// link (telemetry), the links share one buffer.
     fn dispatch(&mut self) {
+        if self.out.is_empty() {
+            return;
+        }
         if let Some(t) = &self.tlog {
             let stamp = self.tlog_stamp_us();
             for o in &self.out {
                 t.log(stamp, &o.bytes);
             }
         }
-        for o in self.out.drain(..) {
-            let bytes = Arc::new(o.bytes);
+        if self.out.iter().all(|o| o.dest == Dest::All) {
+            if !self.link_tx.is_empty() {
+                let buf = Arc::new(concat(self.out.iter()));
+                for tx in self.link_tx.values() {
+                    // A full queue means a slow client: it loses this tick's frames.
+                    let _ = tx.try_send(buf.clone());
+                }
+            }
+        } else {
             for (id, tx) in &self.link_tx {
-                let send = match o.dest {
-                    Dest::All => true,
-                    Dest::Link(l) => l == *id,
-                    Dest::AllExcept(l) => l != *id,
-                };
-                if send {
-                    // A full queue means a slow client: it loses this frame.
-                    let _ = tx.try_send(bytes.clone());
+                let buf = concat(self.out.iter().filter(|o| goes_to(o.dest, *id)));
+                if !buf.is_empty() {
+                    let _ = tx.try_send(Arc::new(buf));
                 }
             }
         }
+        self.out.clear();
+    }
+}
+
+/// Whether a frame for `dest` goes out on `link`.
+fn goes_to(dest: Dest, link: LinkId) -> bool {
+    match dest {
+        Dest::All => true,
+        Dest::Link(l) => l == link,
+        Dest::AllExcept(l) => l != link,
+    }
+}
+
+/// The frames' bytes, back to back, in one allocation.
+fn concat<'a>(frames: impl Iterator<Item = &'a Outgoing> + Clone) -> Vec<u8> {
+    let len = frames.clone().map(|o| o.bytes.len()).sum();
+    let mut buf = Vec::with_capacity(len);
+    for o in frames {
+        buf.extend_from_slice(&o.bytes);
+    }
+    buf
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn up(svc: &mut Service, link: LinkId) -> mpsc::Receiver<Arc<Vec<u8>>> {
+        let (tx, rx) = mpsc::channel(16);
+        svc.take_event(LinkEvent::Up {
+            link,
+            tx,
+            name: format!("test link {link}"),
+            trusted: false,
+        });
+        rx
+    }
+
+    fn out(dest: Dest, bytes: &[u8]) -> Outgoing {
+        Outgoing {
+            dest,
+            bytes: bytes.to_vec(),
+        }
+    }
+
+    #[test]
+    fn dispatch_sends_each_link_one_buffer_of_its_frames() {
+        let dir = tempfile::tempdir().unwrap();
+        let mut svc = Service::new(dir.path().to_path_buf());
+        let mut a = up(&mut svc, 100);
+        let mut b = up(&mut svc, 101);
+        let mut c = up(&mut svc, 102);
+        svc.out.push(out(Dest::All, b"all1."));
+        svc.out.push(out(Dest::Link(101), b"to101."));
+        svc.out.push(out(Dest::AllExcept(101), b"not101."));
+        svc.out.push(out(Dest::All, b"all2."));
+        svc.out.push(out(Dest::Link(102), b"to102."));
+        svc.dispatch();
+        assert!(svc.out.is_empty());
+        assert_eq!(a.try_recv().unwrap().as_slice(), b"all1.not101.all2.");
+        assert_eq!(b.try_recv().unwrap().as_slice(), b"all1.to101.all2.");
+        assert_eq!(c.try_recv().unwrap().as_slice(), b"all1.not101.all2.to102.");
+        // One buffer each, per dispatch.
+        assert!(a.try_recv().is_err() && b.try_recv().is_err() && c.try_recv().is_err());
+
+        // Telemetry (every frame to every link): one shared buffer.
+        svc.out.push(out(Dest::All, b"hb."));
+        svc.out.push(out(Dest::All, b"att."));
+        svc.dispatch();
+        let (x, y) = (a.try_recv().unwrap(), b.try_recv().unwrap());
+        assert_eq!(x.as_slice(), b"hb.att.");
+        assert!(Arc::ptr_eq(&x, &y));
+        assert!(Arc::ptr_eq(&x, &c.try_recv().unwrap()));
+
+        // Only frames for another link: nothing for this one.
+        svc.out.push(out(Dest::Link(100), b"only100."));
+        svc.dispatch();
+        assert_eq!(a.try_recv().unwrap().as_slice(), b"only100.");
+        assert!(b.try_recv().is_err() && c.try_recv().is_err());
+        // Nothing queued: nothing sent.
+        svc.dispatch();
+        assert!(a.try_recv().is_err());
+    }
+
+    #[test]
+    fn a_full_queue_drops_without_blocking() {
+        let dir = tempfile::tempdir().unwrap();
+        let mut svc = Service::new(dir.path().to_path_buf());
+        let (tx, mut rx) = mpsc::channel(2);
+        svc.take_event(LinkEvent::Up {
+            link: 7,
+            tx,
+            name: "slow".into(),
+            trusted: false,
+        });
+        for k in 0..5u8 {
+            svc.out.push(out(Dest::All, &[k]));
+            svc.dispatch();
+        }
+        assert_eq!(rx.try_recv().unwrap().as_slice(), [0]);
+        assert_eq!(rx.try_recv().unwrap().as_slice(), [1]);
+        assert!(rx.try_recv().is_err());
     }
 }
