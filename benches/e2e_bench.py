@@ -267,6 +267,16 @@ def bench_mission(binary, inst):
 # parameters and commands
 
 
+def round_trips(n, once):
+    """Wall time of `once(k)` for k in 0..n: one request and its answer each."""
+    rts = []
+    for k in range(n):
+        t0 = time.perf_counter()
+        once(k)
+        rts.append(time.perf_counter() - t0)
+    return rts
+
+
 def bench_params(binary, inst):
     s = Sitl(binary, inst, 1)
     try:
@@ -286,14 +296,14 @@ def bench_params(binary, inst):
             times.append(time.perf_counter() - t0)
         full = statistics.median(times)
         print(f"  full parameter download ({count} parameters): {ms(full)} (median of 5) [{load()}]")
-        rts = []
-        for k in range(300):
+
+        def set_once(k):
             v = 2.0 + 0.1 * (k % 2)
-            t0 = time.perf_counter()
             c.mav.param_set_send(c.target_system, 1, b"CRUISE_SPEED", v, mav.MAV_PARAM_TYPE_REAL32)
             m = recv(c, "PARAM_VALUE", cond=lambda m: m.param_id == "CRUISE_SPEED")
-            rts.append(time.perf_counter() - t0)
             assert m is not None and abs(m.param_value - v) < 1e-6
+
+        rts = round_trips(300, set_once)
         print(f"  PARAM_SET -> PARAM_VALUE round trip: median {ms(statistics.median(rts))}, "
               f"p99 {ms(pct(rts, 0.99))} (300 sets) [{load()}]")
         c.close()
@@ -306,12 +316,12 @@ def bench_command(binary, inst):
     s = Sitl(binary, inst, 1)
     try:
         c = connect(s.port)
-        rts = []
-        for _ in range(500):
-            t0 = time.perf_counter()
+
+        def command_once(_):
             ack = command(c, mav.MAV_CMD_DO_SET_MODE, 1, HOLD)
-            rts.append(time.perf_counter() - t0)
             assert ack is not None and ack.result == 0
+
+        rts = round_trips(500, command_once)
         print(f"  COMMAND_LONG (DO_SET_MODE) -> COMMAND_ACK: median {ms(statistics.median(rts))}, "
               f"p99 {ms(pct(rts, 0.99))}, max {ms(max(rts))} (500 commands) [{load()}]")
         c.close()

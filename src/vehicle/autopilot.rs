@@ -16,7 +16,7 @@ use crate::params::{ParamStore, P};
 use crate::sim::{Actuation, SensorSample};
 use crate::vehicle::failsafe::{
     Action as FsAction, Config as FsConfig, Event as FsEvent, Failsafes, Inputs as FsInputs,
-    Kind as FsKind, FENCE_CIRCLE, FENCE_POLYGON,
+    Kind as FsKind,
 };
 use std::collections::VecDeque;
 
@@ -345,18 +345,16 @@ impl Autopilot {
         if self.failsafes.is_active(FsKind::BatteryCritical) {
             out.push("battery critical".to_string());
         }
-        if p.get(P::FENCE_ENABLE) != 0.0 {
-            let kind = p.get(P::FENCE_TYPE) as u8;
-            if kind & FENCE_POLYGON != 0 {
-                out.push("FENCE_TYPE asks for a polygon fence, which is not supported".to_string());
-            }
-            if let Some(d) = self.home_distance_m() {
-                let r = p.get(P::FENCE_RADIUS);
-                if kind & FENCE_CIRCLE != 0 && d > r {
-                    out.push(format!(
-                        "outside the geofence ({d:.1} m from home, FENCE_RADIUS {r:.1} m)"
-                    ));
-                }
+        let fence = failsafe_config(p);
+        if fence.fence_polygon() {
+            out.push("FENCE_TYPE asks for a polygon fence, which is not supported".to_string());
+        }
+        if let Some(d) = self.home_distance_m().filter(|_| fence.fence_circle()) {
+            let r = fence.fence_radius_m;
+            if d > r {
+                out.push(format!(
+                    "outside the geofence ({d:.1} m from home, FENCE_RADIUS {r:.1} m)"
+                ));
             }
         }
         if self.mode == Mode::Auto && !self.nav.has_mission() {
@@ -376,9 +374,7 @@ impl Autopilot {
     /// Geofence state for FENCE_STATUS: (enforced, breached now, breaches
     /// since boot, time of the last breach).
     pub fn fence_status(&self) -> (bool, bool, u16, Option<f64>) {
-        let p = &self.params;
-        let enforced =
-            p.get(P::FENCE_ENABLE) != 0.0 && (p.get(P::FENCE_TYPE) as u8) & FENCE_CIRCLE != 0;
+        let enforced = failsafe_config(&self.params).fence_circle();
         let (n, at) = self.failsafes.fence_breaches();
         (enforced, self.failsafes.is_active(FsKind::Fence), n, at)
     }

@@ -104,6 +104,18 @@ pub const FENCE_POLYGON: u8 = 4;
 /// the radius), so a rover driving along the edge does not flap.
 const FENCE_HYSTERESIS_M: f64 = 2.0;
 
+impl Config {
+    /// The circle around home is enforced (on, with its bit, a radius).
+    pub fn fence_circle(&self) -> bool {
+        self.fence_enable && self.fence_type & FENCE_CIRCLE != 0 && self.fence_radius_m > 0.0
+    }
+
+    /// On, but asking for the polygons that are not supported.
+    pub fn fence_polygon(&self) -> bool {
+        self.fence_enable && self.fence_type & FENCE_POLYGON != 0
+    }
+}
+
 /// What the monitors look at, each tick.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Inputs {
@@ -223,7 +235,7 @@ impl Failsafes {
     /// counts only after the rover has come back inside (ArduPilot's manual
     /// recovery).
     fn fence(&mut self, cfg: &Config, i: &Inputs, ev: &mut Vec<Event>) {
-        let on = cfg.fence_enable && cfg.fence_type & FENCE_CIRCLE != 0 && cfg.fence_radius_m > 0.0;
+        let on = cfg.fence_circle();
         let Some(d) = i.home_distance_m.filter(|d| d.is_finite()).filter(|_| on) else {
             self.set(Kind::Fence, false, Action::None, String::new, ev);
             return;
