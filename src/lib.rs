@@ -12,6 +12,7 @@ pub mod control;
 pub mod estimation;
 pub mod gcs;
 pub mod ident;
+pub mod interfaces;
 pub mod io;
 pub mod mission;
 pub mod navigation;

@@ -19,7 +19,7 @@ use super::protocol::{
     NackReason, Telemetry, ToBoard, DEFAULT_CMD_TIMEOUT_MS, DEFAULT_TELEMETRY_RATE_HZ,
     HELLO_RETRY_MS, MAX_CMD_TIMEOUT_MS, MIN_CMD_TIMEOUT_MS, PROTOCOL_VERSION,
 };
-use crate::sim::SensorSample;
+use crate::interfaces::SensorSample;
 
 /// Timing of the link; [`LinkConfig::default`] follows the protocol document.
 #[derive(Debug, Clone, Copy, PartialEq)]

@@ -12,6 +12,7 @@ use super::motor::{MotorMap, VelocityPlant};
 use super::steering::SteeringActuator;
 use crate::control::lti::LtiError;
 use crate::params::{ParamStore, P};
+pub use crate::interfaces::{Actuation, SensorSample};
 use rand::rngs::SmallRng;
 use rand::SeedableRng;
 use rand_distr::{Distribution, Normal};
@@ -75,26 +76,6 @@ impl SimConfig {
             step_s: p.get(P::SIM_STEP),
         }
     }
-}
-
-/// What the autopilot commands.
-#[derive(Debug, Clone, Copy, Default, PartialEq)]
-pub struct Actuation {
-    /// BLDC duty in [−1, 1].
-    pub duty: f64,
-    /// Steering motor command in [−1, 1].
-    pub steer_cmd: f64,
-}
-
-/// What the motor board would report.
-#[derive(Debug, Clone, Copy, Default, PartialEq)]
-pub struct SensorSample {
-    /// Simulated time (s).
-    pub time_s: f64,
-    pub left_counts: i32,
-    pub right_counts: i32,
-    pub steer_angle_rad: f64,
-    pub bus_voltage_v: f64,
 }
 
 /// Ground truth, for tests and metrics.

@@ -13,7 +13,7 @@ use crate::navigation::follower::FollowerConfig;
 use crate::navigation::geo::GeoPoint;
 use crate::params::file::ValueError;
 use crate::params::{ParamStore, P};
-use crate::sim::{Actuation, SensorSample};
+use crate::interfaces::{Actuation, SensorSample};
 use crate::vehicle::failsafe::{
     Action as FsAction, Config as FsConfig, Event as FsEvent, Failsafes, Inputs as FsInputs,
     Kind as FsKind,

@@ -10,7 +10,7 @@ use crate::control::velocity::{
 };
 use crate::estimation::odometry::{Odometry, OdometryConfig, OdometryState};
 use crate::params::{ParamStore, P};
-use crate::sim::{Actuation, SensorSample};
+use crate::interfaces::{Actuation, SensorSample};
 
 const G_MPS2: f64 = 9.80665;
 
