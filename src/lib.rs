@@ -9,6 +9,7 @@
 pub mod app;
 pub mod board;
 pub mod control;
+pub mod endpoint;
 pub mod estimation;
 pub mod gcs;
 pub mod ident;

@@ -2,34 +2,13 @@
 //! and `run`, and the in-memory byte pipe that joins the link to a
 //! simulated board in lockstep.
 
-use crate::board::{BoardLink, LinkStats, SimBoard};
-use crate::vehicle::{Autopilot, BoardStatus};
+use crate::board::{BoardLink, LinkStats, SimBoard, SimBoardConfig};
+use crate::control::lti::LtiError;
+use crate::endpoint::VehicleEndpoint;
+use crate::params::{ParamStore, P};
+use crate::sim::{RoverSim, SimConfig};
 
-/// The autopilot's view of the link at `now_s`.
-pub fn board_status(link: &BoardLink, now_s: f64) -> BoardStatus {
-    let stats = link.stats(now_s);
-    let info = link.board_info();
-    BoardStatus {
-        healthy: link.healthy(),
-        problem: link.problem(),
-        identity: info.map(|i| i.to_string()),
-        encoder_cpr: info.map(|i| i.encoder_cpr),
-        errors_comm: stats.receive_errors(),
-        drop_rate: stats.drop_rate,
-    }
-}
-
-/// One control tick at `now_s`: the link's health goes to the autopilot,
-/// the latest sample (if a fresh one arrived) runs the loops, and the
-/// resulting command goes back to the link (which sends duty 0, disarmed,
-/// unless the board is healthy).
-pub fn control_tick(ap: &mut Autopilot, link: &mut BoardLink, now_s: f64) {
-    link.update(now_s);
-    ap.board_status(board_status(link, now_s));
-    let sample = link.take_sample();
-    let act = ap.step(now_s, sample.as_ref());
-    link.set_drive(act.duty, act.steer_cmd, ap.armed());
-}
+pub use crate::endpoint::{board_status, control_tick};
 
 /// A [`BoardLink`] and a [`SimBoard`] joined by an in-memory byte pipe and
 /// run in lockstep: deterministic, no clock, no thread. The board's clock
@@ -70,6 +49,48 @@ impl BoardPipe {
         self.board.advance_to(end - self.board_epoch_s);
         let out = self.board.take_output();
         self.link.on_bytes(end, &out);
+    }
+}
+
+/// SITL's board backend: the simulated rover behind the real motor-board
+/// protocol, in memory, exchanging bytes with a [`VehicleEndpoint`] in
+/// lockstep every tick. (The rover's backend is a serial port.)
+#[derive(Debug, Clone)]
+pub struct SimBackend {
+    pub board: SimBoard,
+    /// Vehicle time at which the board's clock read 0 (s).
+    epoch_s: f64,
+}
+
+impl SimBackend {
+    /// A freshly powered board with the rover at home facing
+    /// `heading_rad`, plugged in at vehicle time `now_s`.
+    pub fn boot(params: &ParamStore, heading_rad: f64, now_s: f64) -> Result<Self, LtiError> {
+        let mut sim = RoverSim::new(SimConfig::from_params(params))?;
+        sim.set_pose(0.0, 0.0, heading_rad);
+        Ok(SimBackend {
+            board: SimBoard::new(sim, SimBoardConfig::from_params(params)),
+            epoch_s: now_s,
+        })
+    }
+
+    /// One period from `now_s`: the vehicle's command reaches the board,
+    /// the board runs to `now_s + period_s`, and its telemetry reaches the
+    /// vehicle then. The simulator's live settings (fault injection, the
+    /// battery) are read from the vehicle's parameters every time.
+    pub fn exchange(&mut self, vehicle: &mut VehicleEndpoint, now_s: f64, period_s: f64) {
+        let p = vehicle.autopilot().params();
+        let sim = self.board.sim_mut();
+        sim.set_faults(crate::sim::SimFaults::from_bits(p.get(P::SIM_FAULT) as u32));
+        sim.set_bus_voltage(p.get(P::SIM_BATT_V));
+        if let Some(bytes) = vehicle.poll_board_transmit(now_s) {
+            self.board.advance_to(now_s - self.epoch_s);
+            self.board.on_bytes(&bytes);
+        }
+        let end = now_s + period_s;
+        self.board.advance_to(end - self.epoch_s);
+        let out = self.board.take_output();
+        vehicle.handle_board_bytes(end, &out);
     }
 }
 

@@ -5,6 +5,7 @@ pub mod board_sim;
 pub mod pacing;
 pub mod plot;
 pub mod run;
+pub mod runtime;
 pub mod scenario;
 pub mod service;
 pub mod shutdown;

@@ -1,20 +1,13 @@
-//! The running vehicle's service layer, shared by `sitl` and `run`: the
-//! MAVLink links and GCS state machine around an autopilot, persistence of
-//! its state, and pacing of the loop against the wall clock.
+//! Loading the persisted state (parameters, mission, signing key) and
+//! pacing simulated time against the wall clock, for the runtime shared by
+//! `sitl` and `run` (`app/runtime.rs`).
 
-use crate::gcs::frame::Frame;
-use crate::gcs::server::{Dest, Effect, GcsServer, LinkId, Outgoing};
-use crate::gcs::signing::{Signing, SigningKey};
+use crate::gcs::signing::SigningKey;
 use crate::io::links::LinkEvent;
-use crate::io::persist::Persister;
 use crate::mission::{wpl, MissionItem};
-use crate::params::{file, ParamStore, P};
-use crate::vehicle::Autopilot;
-use std::collections::HashMap;
-use std::collections::HashSet;
-use std::collections::VecDeque;
+use crate::params::{ParamStore, P};
 use std::future::Future;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::sync::Arc;
 use std::task::{Context, Poll, Wake, Waker};
 use std::time::{Duration, Instant};
@@ -34,8 +27,6 @@ pub const PARAMS_FILE: &str = "params.parm";
 pub const MISSION_FILE: &str = "mission.waypoints";
 /// The MAVLink signing key and last timestamp.
 pub const SIGNING_FILE: &str = "signing.key";
-/// How often the signing timestamp is saved while running (s of vehicle time).
-const SIGNING_SAVE_S: f64 = 30.0;
 
 /// Load the signing key, if one is installed.
 pub fn load_signing(dir: &Path) -> Result<Option<SigningKey>, StateError> {
@@ -89,21 +80,105 @@ pub fn load_mission(dir: &Path) -> Option<Vec<MissionItem>> {
     }
 }
 
+/// The persisted parameters as loaded at boot.
+#[derive(Debug, Clone)]
+pub struct LoadedParams {
+    pub store: ParamStore,
+    /// Where they came from, for the start-up line.
+    pub source: String,
+    /// Something the operator must hear about (a damaged file replaced by
+    /// the last good copy, or by the defaults).
+    pub warning: Option<String>,
+    /// A stored parameter set existed but none could be read: the vehicle
+    /// runs on defaults and refuses to arm.
+    pub unreadable: bool,
+}
+
+/// The copy of the last parameter state file that loaded complete.
+pub const PARAMS_GOOD_FILE: &str = "params.parm.good";
+
+/// Read a parameter state file and check that it is complete.
+fn read_state_params(path: &Path) -> Result<Option<String>, String> {
+    match std::fs::read_to_string(path) {
+        Ok(t) => crate::params::file::check_state(&t)
+            .map(|()| Some(t))
+            .map_err(|e| e.to_string()),
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(None),
+        Err(e) => Err(e.to_string()),
+    }
+}
+
 /// Load the persisted parameters, or build fresh ones from the defaults
-/// file. Returns the store and a description of where it came from.
+/// file. A damaged state file (empty, cut short, garbage) never silently
+/// becomes the defaults: it is kept aside as `params.parm.bad`, the last
+/// good copy (`params.parm.good`, refreshed at every boot that loads a
+/// complete file) is loaded instead, and the operator is told; without a
+/// good copy the vehicle runs on the defaults and refuses to arm.
 pub fn load_state(
     dir: &Path,
     defaults: Option<&Path>,
     wipe: bool,
     default_sysid: u8,
-) -> Result<(ParamStore, String), StateError> {
+) -> Result<LoadedParams, StateError> {
     let path = dir.join(PARAMS_FILE);
+    let good = dir.join(PARAMS_GOOD_FILE);
+    let mut warning = None;
+    let mut unreadable = false;
     if !wipe {
-        if let Some((store, warnings)) = ParamStore::load(&path)? {
-            for w in warnings {
-                tracing::warn!("{}: {w}", path.display());
+        match read_state_params(&path) {
+            Ok(Some(text)) => {
+                let (store, warnings) = ParamStore::from_state_text(&text);
+                for w in warnings {
+                    tracing::warn!("{}: {w}", path.display());
+                }
+                if let Err(e) = crate::params::store::atomic_write(&good, text.as_bytes()) {
+                    tracing::warn!("cannot keep a good copy as {}: {e}", good.display());
+                }
+                return Ok(LoadedParams {
+                    store,
+                    source: format!("{}", path.display()),
+                    warning: None,
+                    unreadable: false,
+                });
             }
-            return Ok((store, format!("{}", path.display())));
+            Ok(None) => {}
+            Err(why) => {
+                let bad = dir.join(format!("{PARAMS_FILE}.bad"));
+                let _ = std::fs::rename(&path, &bad);
+                tracing::error!(
+                    "{} cannot be trusted: {why}; kept as {}",
+                    path.display(),
+                    bad.display()
+                );
+                match read_state_params(&good) {
+                    Ok(Some(text)) => {
+                        let (store, _) = ParamStore::from_state_text(&text);
+                        let msg = format!(
+                            "Stored parameters damaged ({why}): loaded the last good copy"
+                        );
+                        tracing::error!("{msg} ({})", good.display());
+                        // Written back at once so that the next boot finds it.
+                        store.save_state(&path)?;
+                        return Ok(LoadedParams {
+                            store,
+                            source: format!("{} (last good copy)", good.display()),
+                            warning: Some(msg),
+                            unreadable: false,
+                        });
+                    }
+                    other => {
+                        let about = match other {
+                            Err(e) => format!("the last good copy cannot be used either: {e}"),
+                            _ => "no good copy".to_string(),
+                        };
+                        let msg =
+                            format!("Stored parameters unreadable ({why}; {about}): defaults in use");
+                        tracing::error!("{msg}");
+                        warning = Some(msg);
+                        unreadable = true;
+                    }
+                }
+            }
         }
     }
     let mut store = ParamStore::new();
@@ -124,8 +199,17 @@ pub fn load_state(
         }
         source = format!("defaults {}", d.display());
     }
-    store.save(&path)?;
-    Ok((store, source))
+    if !unreadable {
+        // A damaged file stays aside (as .bad) until the operator changes a
+        // parameter; a fresh state dir is written now.
+        store.save_state(&path)?;
+    }
+    Ok(LoadedParams {
+        store,
+        source,
+        warning,
+        unreadable,
+    })
 }
 
 /// Paces simulated time against the wall clock (or not at all), serving
@@ -270,425 +354,66 @@ const FINE_WAIT: Duration = Duration::from_micros(2000);
 /// The pacer's last sleep before a tick.
 const WAKE_LEAD: Duration = Duration::from_micros(500);
 
-/// The MAVLink side of a running vehicle: links, the GCS state machine,
-/// routing and persistence. Shared by `sitl` and `run`.
-pub struct Service {
-    pub gcs: GcsServer,
-    link_tx: HashMap<LinkId, mpsc::Sender<Arc<Vec<u8>>>>,
-    inbox: VecDeque<(LinkId, Frame)>,
-    out: Vec<Outgoing>,
-    effects: Vec<Effect>,
-    persister: Persister,
-    state_dir: PathBuf,
-    unix_epoch_us: u64,
-    started: Instant,
-    trusted: HashSet<LinkId>,
-    tlog: Option<crate::io::tlog::TlogWriter>,
-    /// Vehicle time of the latest tick or message (s), for tlog stamps.
-    now_s: f64,
-    next_signing_save_s: f64,
-    /// Frames dropped by signing checks (logged in batches).
-    signing_drops_logged: u64,
-    /// Received frames dropped unhandled because the backlog was full.
-    inbox_dropped: u64,
-    inbox_dropped_logged: u64,
-    next_drop_log_s: f64,
-    frames_handled: u64,
-}
-
-/// Link events taken per drain, frames handled per tick and per answer
-/// between ticks: bounds on the time a MAVLink flood can take from the loop.
-const MAX_EVENTS_PER_DRAIN: usize = 16;
-const TICK_BUDGET: usize = 256;
-const RESPOND_BUDGET: usize = 64;
 /// Frames handled between two ticks: beyond, the loop sleeps to its tick
 /// and a flood's excess frames are dropped, so that a flood takes a bounded
 /// share of the CPU and the loop stays on time (ample for a mission
 /// transfer: 40,000 frames per second at the default rate).
 pub const MAX_FRAMES_PER_TICK: u64 = 2048;
 
-impl Service {
-    pub fn new(state_dir: PathBuf) -> Self {
-        let unix_epoch_us = std::time::SystemTime::now()
-            .duration_since(std::time::UNIX_EPOCH)
-            .map(|d| d.as_micros() as u64)
-            .unwrap_or(0);
-        Service {
-            gcs: GcsServer::new(unix_epoch_us),
-            link_tx: HashMap::new(),
-            inbox: VecDeque::new(),
-            out: Vec::with_capacity(64),
-            effects: Vec::new(),
-            persister: Persister::spawn(),
-            state_dir,
-            unix_epoch_us,
-            started: Instant::now(),
-            trusted: HashSet::new(),
-            tlog: None,
-            now_s: 0.0,
-            next_signing_save_s: SIGNING_SAVE_S,
-            signing_drops_logged: 0,
-            inbox_dropped: 0,
-            inbox_dropped_logged: 0,
-            next_drop_log_s: 0.0,
-            frames_handled: 0,
-        }
-    }
-
-    /// Record every frame sent and accepted to a `.tlog` file.
-    pub fn set_tlog(&mut self, w: crate::io::tlog::TlogWriter) {
-        self.tlog = Some(w);
-    }
-
-    fn tlog_stamp_us(&self) -> u64 {
-        self.unix_epoch_us + (self.now_s.max(0.0) * 1e6) as u64
-    }
-
-    /// Install the persisted signing key (at start).
-    pub fn set_signing(&mut self, key: Option<SigningKey>) {
-        let now = self.gcs.signing_now(0.0);
-        self.gcs.signing = Signing::new(key.map(|mut k| {
-            // Never reuse a timestamp: continue from the later of the saved one and the clock.
-            k.timestamp = k.timestamp.max(now);
-            k
-        }));
-    }
-
-    /// A fresh GCS state machine after an autopilot reboot.
-    pub fn reset_gcs(&mut self) {
-        let elapsed = self.started.elapsed().as_micros() as u64;
-        let signing = std::mem::take(&mut self.gcs.signing);
-        self.gcs = GcsServer::new(self.unix_epoch_us + elapsed);
-        self.gcs.signing = signing;
-        self.next_signing_save_s = SIGNING_SAVE_S;
-    }
-
-    pub fn take_event(&mut self, e: LinkEvent) {
-        match e {
-            LinkEvent::Up {
-                link, tx, trusted, ..
-            } => {
-                self.link_tx.insert(link, tx);
-                if trusted {
-                    self.trusted.insert(link);
-                }
-            }
-            LinkEvent::Down { link } => {
-                self.link_tx.remove(&link);
-                self.trusted.remove(&link);
-            }
-            LinkEvent::Frames { link, frames } => {
-                // Bound the backlog: under a flood, the oldest frames go first.
-                const MAX_BACKLOG: usize = 20_000;
-                self.inbox.extend(frames.into_iter().map(|f| (link, f)));
-                if self.inbox.len() > MAX_BACKLOG {
-                    let excess = self.inbox.len() - MAX_BACKLOG;
-                    self.inbox.drain(..excess);
-                    self.inbox_dropped += excess as u64;
-                }
-            }
-        }
-    }
-
-    /// Take the link events already queued (at most `MAX_EVENTS_PER_DRAIN`,
-    /// so that a flood cannot keep the loop here).
-    pub fn drain_events(&mut self, events: &mut mpsc::Receiver<LinkEvent>) {
-        for _ in 0..MAX_EVENTS_PER_DRAIN {
-            match events.try_recv() {
-                Ok(e) => self.take_event(e),
-                Err(_) => break,
-            }
-        }
-    }
-
-    /// Frames handled since start (counted as they are taken from the backlog).
-    pub fn frames_handled(&self) -> u64 {
-        self.frames_handled
-    }
-
-    /// Frames received and not handled yet.
-    pub fn backlog(&self) -> usize {
-        self.inbox.len()
-    }
-
-    /// Route and handle the frames received since the last tick, oldest
-    /// first, at most `TICK_BUDGET` of them (the rest wait for the time
-    /// between ticks): a flood delays its own frames, not the loop.
-    pub fn process_inbox(&mut self, now_s: f64, ap: &mut Autopilot) {
-        self.process_frames(now_s, ap, TICK_BUDGET);
-    }
-
-    fn process_frames(&mut self, now_s: f64, ap: &mut Autopilot, budget: usize) {
-        self.now_s = now_s;
-        // The ground station answers in wall-clock time, whatever the speed-up.
-        self.gcs
-            .set_link_clock(self.started.elapsed().as_secs_f64());
-        let our_sysid = ap.params().get(P::SYSID_THISMAV) as u8;
-        for _ in 0..budget {
-            let Some((link, frame)) = self.inbox.pop_front() else {
-                break;
-            };
-            self.frames_handled += 1;
-            let link = &link;
-            let frame = &frame;
-            if let Err(why) = self.gcs.signing.check(frame, self.trusted.contains(link)) {
-                tracing::debug!(
-                    "link {link}: dropped message {} from {}/{}: {why:?}",
-                    frame.msgid,
-                    frame.header.system_id,
-                    frame.header.component_id
-                );
-                continue;
-            }
-            if let Some(t) = &self.tlog {
-                t.log(self.tlog_stamp_us(), &frame.raw);
-            }
-            let msg = frame.decode();
-            if self
-                .gcs
-                .route(*link, frame, msg.as_ref(), our_sysid, &mut self.out)
-            {
-                if let Some(w) = crate::gcs::mission::WireItem::parse(frame) {
-                    self.gcs
-                        .handle_mission_item(now_s, *link, frame.header, &w, ap, &mut self.out);
-                } else if let Some(m) = msg {
-                    self.gcs.handle(
-                        now_s,
-                        *link,
-                        frame.header,
-                        &m,
-                        ap,
-                        &mut self.out,
-                        &mut self.effects,
-                    );
-                }
-            }
-        }
-        if self.inbox_dropped > self.inbox_dropped_logged && now_s >= self.next_drop_log_s {
-            self.next_drop_log_s = now_s + 10.0;
-            tracing::warn!(
-                "MAVLink flood: {} received frame(s) dropped unhandled so far",
-                self.inbox_dropped
-            );
-            self.inbox_dropped_logged = self.inbox_dropped;
-        }
-    }
-
-    /// Telemetry, status texts and persistence after a control step.
-    pub fn after_step(&mut self, now_s: f64, ap: &mut Autopilot) {
-        self.now_s = now_s;
-        self.gcs
-            .set_link_clock(self.started.elapsed().as_secs_f64());
-        self.gcs.tick(now_s, ap, &mut self.out);
-        self.dispatch();
-        if ap.take_params_dirty() {
-            self.persister.write(
-                self.state_dir.join(PARAMS_FILE),
-                file::render(ap.params().values()).into_bytes(),
-            );
-        }
-        if ap.take_mission_dirty() {
-            self.save_mission(ap);
-        }
-        let rejected = self.gcs.signing.rejected;
-        if rejected >= self.signing_drops_logged + 100
-            || (rejected > self.signing_drops_logged && self.signing_drops_logged == 0)
-        {
-            tracing::warn!(
-                "signing: {rejected} unsigned, badly signed or replayed message(s) dropped so far"
-            );
-            self.signing_drops_logged = rejected;
-        }
-        if self.gcs.signing.take_dirty()
-            || (self.gcs.signing.enabled() && now_s >= self.next_signing_save_s)
-        {
-            self.next_signing_save_s = now_s + SIGNING_SAVE_S;
-            self.save_signing();
-        }
-    }
-
-    fn save_signing(&self) {
-        let path = self.state_dir.join(SIGNING_FILE);
-        match self.gcs.signing.key() {
-            // A little ahead of the last timestamp used, so that after a crash
-            // the restarted vehicle never reuses one.
-            Some(k) => {
-                let ahead = SigningKey {
-                    timestamp: k.timestamp + (SIGNING_SAVE_S * 1e5) as u64,
-                    ..*k
-                };
-                self.persister.write(path, ahead.render().into_bytes());
-            }
-            None => self.persister.remove(path),
-        }
-    }
-
-    fn save_mission(&self, ap: &Autopilot) {
-        let path = self.state_dir.join(MISSION_FILE);
-        if ap.mission().len() <= 1 {
-            // No mission: an empty file would not parse back, so remove it.
-            self.persister.remove(path);
-        } else {
-            self.persister
-                .write(path, wpl::render(ap.mission(), 0).into_bytes());
-        }
-    }
-
-    /// Answer what arrived between ticks: handle it at the current time and
-    /// send the replies now (telemetry still goes out with the tick).
-    pub fn respond(&mut self, now_s: f64, ap: &mut Autopilot) {
-        self.process_frames(now_s, ap, RESPOND_BUDGET);
-        self.dispatch();
-    }
-
-    pub fn take_effects(&mut self) -> Vec<Effect> {
-        std::mem::take(&mut self.effects)
-    }
-
-    /// Persist everything now and wait until it is on disk.
-    pub fn save_now(&mut self, ap: &Autopilot) {
-        self.persister.write(
-            self.state_dir.join(PARAMS_FILE),
-            file::render(ap.params().values()).into_bytes(),
-        );
-        self.save_mission(ap);
-        if self.gcs.signing.enabled() {
-            self.save_signing();
-        }
-        self.persister.flush();
-    }
-
-    /// Send what the GCS queued: one buffer per link holding all the frames
-    /// for it, in order, so that each link task wakes once per tick (or per
-    /// answer) instead of once per frame. When every frame goes to every
-    /// link (telemetry), the links share one buffer.
-    fn dispatch(&mut self) {
-        if self.out.is_empty() {
-            return;
-        }
-        if let Some(t) = &self.tlog {
-            let stamp = self.tlog_stamp_us();
-            for o in &self.out {
-                t.log(stamp, &o.bytes);
-            }
-        }
-        if self.out.iter().all(|o| o.dest == Dest::All) {
-            if !self.link_tx.is_empty() {
-                let buf = Arc::new(concat(self.out.iter()));
-                for tx in self.link_tx.values() {
-                    // A full queue means a slow client: it loses this tick's frames.
-                    let _ = tx.try_send(buf.clone());
-                }
-            }
-        } else {
-            for (id, tx) in &self.link_tx {
-                let buf = concat(self.out.iter().filter(|o| goes_to(o.dest, *id)));
-                if !buf.is_empty() {
-                    let _ = tx.try_send(Arc::new(buf));
-                }
-            }
-        }
-        self.out.clear();
-    }
-}
-
-/// Whether a frame for `dest` goes out on `link`.
-fn goes_to(dest: Dest, link: LinkId) -> bool {
-    match dest {
-        Dest::All => true,
-        Dest::Link(l) => l == link,
-        Dest::AllExcept(l) => l != link,
-    }
-}
-
-/// The frames' bytes, back to back, in one allocation.
-fn concat<'a>(frames: impl Iterator<Item = &'a Outgoing> + Clone) -> Vec<u8> {
-    let len = frames.clone().map(|o| o.bytes.len()).sum();
-    let mut buf = Vec::with_capacity(len);
-    for o in frames {
-        buf.extend_from_slice(&o.bytes);
-    }
-    buf
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
 
-    fn up(svc: &mut Service, link: LinkId) -> mpsc::Receiver<Arc<Vec<u8>>> {
-        let (tx, rx) = mpsc::channel(16);
-        svc.take_event(LinkEvent::Up {
-            link,
-            tx,
-            name: format!("test link {link}"),
-            trusted: false,
-        });
-        rx
+    fn with_fence(dir: &Path) {
+        let mut s = ParamStore::new();
+        s.set(P::FENCE_ENABLE, 1.0).unwrap();
+        s.save_state(&dir.join(PARAMS_FILE)).unwrap();
     }
 
-    fn out(dest: Dest, bytes: &[u8]) -> Outgoing {
-        Outgoing {
-            dest,
-            bytes: bytes.to_vec(),
+    #[test]
+    fn a_truncated_state_file_loads_the_last_good_copy_and_says_so() {
+        let dir = tempfile::tempdir().unwrap();
+        with_fence(dir.path());
+        // A boot that reads the complete file keeps it as the good copy.
+        let first = load_state(dir.path(), None, false, 1).unwrap();
+        assert_eq!(first.store.get(P::FENCE_ENABLE), 1.0);
+        assert!(first.warning.is_none() && !first.unreadable);
+        assert!(dir.path().join(PARAMS_GOOD_FILE).exists());
+        // Cut short at a line boundary before FENCE_ENABLE, and empty.
+        let path = dir.path().join(PARAMS_FILE);
+        let text = std::fs::read_to_string(&path).unwrap();
+        let cut = text.find("FENCE_ENABLE").unwrap();
+        for damaged in [&text[..cut], ""] {
+            std::fs::write(&path, damaged).unwrap();
+            let again = load_state(dir.path(), None, false, 1).unwrap();
+            assert_eq!(again.store.get(P::FENCE_ENABLE), 1.0, "not the defaults");
+            let w = again.warning.expect("the operator is told");
+            assert!(w.contains("last good copy"), "{w}");
+            assert!(!again.unreadable);
+            assert!(dir.path().join(format!("{PARAMS_FILE}.bad")).exists());
+            // The good copy was written back as the state file.
+            let fixed = std::fs::read_to_string(&path).unwrap();
+            assert!(crate::params::file::check_state(&fixed).is_ok());
         }
     }
 
     #[test]
-    fn dispatch_sends_each_link_one_buffer_of_its_frames() {
+    fn without_a_good_copy_the_defaults_run_and_arming_is_refused() {
         let dir = tempfile::tempdir().unwrap();
-        let mut svc = Service::new(dir.path().to_path_buf());
-        let mut a = up(&mut svc, 100);
-        let mut b = up(&mut svc, 101);
-        let mut c = up(&mut svc, 102);
-        svc.out.push(out(Dest::All, b"all1."));
-        svc.out.push(out(Dest::Link(101), b"to101."));
-        svc.out.push(out(Dest::AllExcept(101), b"not101."));
-        svc.out.push(out(Dest::All, b"all2."));
-        svc.out.push(out(Dest::Link(102), b"to102."));
-        svc.dispatch();
-        assert!(svc.out.is_empty());
-        assert_eq!(a.try_recv().unwrap().as_slice(), b"all1.not101.all2.");
-        assert_eq!(b.try_recv().unwrap().as_slice(), b"all1.to101.all2.");
-        assert_eq!(c.try_recv().unwrap().as_slice(), b"all1.not101.all2.to102.");
-        // One buffer each, per dispatch.
-        assert!(a.try_recv().is_err() && b.try_recv().is_err() && c.try_recv().is_err());
-
-        // Telemetry (every frame to every link): one shared buffer.
-        svc.out.push(out(Dest::All, b"hb."));
-        svc.out.push(out(Dest::All, b"att."));
-        svc.dispatch();
-        let (x, y) = (a.try_recv().unwrap(), b.try_recv().unwrap());
-        assert_eq!(x.as_slice(), b"hb.att.");
-        assert!(Arc::ptr_eq(&x, &y));
-        assert!(Arc::ptr_eq(&x, &c.try_recv().unwrap()));
-
-        // Only frames for another link: nothing for this one.
-        svc.out.push(out(Dest::Link(100), b"only100."));
-        svc.dispatch();
-        assert_eq!(a.try_recv().unwrap().as_slice(), b"only100.");
-        assert!(b.try_recv().is_err() && c.try_recv().is_err());
-        // Nothing queued: nothing sent.
-        svc.dispatch();
-        assert!(a.try_recv().is_err());
+        std::fs::write(dir.path().join(PARAMS_FILE), "FENCE_ENABLE 1\nFENCE_RAD").unwrap();
+        let loaded = load_state(dir.path(), None, false, 1).unwrap();
+        assert!(loaded.unreadable);
+        assert_eq!(loaded.store.get(P::FENCE_ENABLE), 0.0);
+        assert!(loaded.warning.unwrap().contains("unreadable"));
     }
 
     #[test]
-    fn a_full_queue_drops_without_blocking() {
+    fn a_fresh_state_dir_starts_from_the_defaults_quietly() {
         let dir = tempfile::tempdir().unwrap();
-        let mut svc = Service::new(dir.path().to_path_buf());
-        let (tx, mut rx) = mpsc::channel(2);
-        svc.take_event(LinkEvent::Up {
-            link: 7,
-            tx,
-            name: "slow".into(),
-            trusted: false,
-        });
-        for k in 0..5u8 {
-            svc.out.push(out(Dest::All, &[k]));
-            svc.dispatch();
-        }
-        assert_eq!(rx.try_recv().unwrap().as_slice(), [0]);
-        assert_eq!(rx.try_recv().unwrap().as_slice(), [1]);
-        assert!(rx.try_recv().is_err());
+        let loaded = load_state(dir.path(), None, false, 3).unwrap();
+        assert!(loaded.warning.is_none() && !loaded.unreadable);
+        assert_eq!(loaded.store.get(P::SYSID_THISMAV), 3.0);
+        let text = std::fs::read_to_string(dir.path().join(PARAMS_FILE)).unwrap();
+        assert!(crate::params::file::check_state(&text).is_ok());
     }
 }

@@ -65,9 +65,12 @@ impl Default for LinkConfig {
 
 impl LinkConfig {
     /// Settings for a control loop of period `period_s` that sends one
-    /// Drive per tick: a command timeout of at least four periods (and at
-    /// least the default 200 ms), and a telemetry rate of two samples per
-    /// period (so a sample falls on every tick), within 10 … 100 Hz.
+    /// Drive per tick, the same on the rover and in SITL: two Telemetry
+    /// per period (within 10 … 100 Hz), so that a fresh sample is there at
+    /// every tick and one lost frame never makes a tick go without, and a
+    /// command timeout of five periods (at least the protocol's default
+    /// 200 ms), so that one or two lost Drives do not trip the board's
+    /// watchdog.
     pub fn for_loop_period(period_s: f64) -> Self {
         let period_s = if period_s.is_finite() && period_s > 0.0 {
             period_s
@@ -75,8 +78,7 @@ impl LinkConfig {
             0.05
         };
         let timeout_ms = (5.0 * period_s * 1000.0)
-            .max(f64::from(DEFAULT_CMD_TIMEOUT_MS))
-            .min(f64::from(MAX_CMD_TIMEOUT_MS));
+            .clamp(f64::from(DEFAULT_CMD_TIMEOUT_MS), f64::from(MAX_CMD_TIMEOUT_MS));
         let rate = (2.0 / period_s).round().clamp(10.0, 100.0);
         LinkConfig {
             cmd_timeout_ms: timeout_ms.round() as u16,

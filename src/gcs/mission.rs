@@ -191,6 +191,26 @@ const TYPE_MISSION: u8 = 0;
 const TYPE_ALL: u8 = 255;
 
 impl GcsServer {
+    /// The mission an upload delivered could not be saved: the uploader
+    /// gets MISSION_ACK ERROR instead of ACCEPTED (the new mission runs, but
+    /// would be gone after a restart).
+    pub fn mission_save_failed(
+        &mut self,
+        ap: &Autopilot,
+        link: super::server::LinkId,
+        from: MavHeader,
+        out: &mut Vec<Outgoing>,
+    ) {
+        self.mission_ack(
+            ap,
+            Dest::Link(link),
+            (from.system_id as u8, from.component_id),
+            TYPE_MISSION,
+            MavMissionResult::MAV_MISSION_ERROR,
+            out,
+        );
+    }
+
     fn mission_ack(
         &mut self,
         ap: &Autopilot,

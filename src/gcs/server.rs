@@ -46,7 +46,14 @@ pub const COMPONENT_ID: u8 = 1;
 
 pub struct GcsServer {
     seq: u8,
+    /// The stream rates of every link that has not asked for its own.
     streams: Streams,
+    /// Links that set their own rates (REQUEST_DATA_STREAM,
+    /// SET_MESSAGE_INTERVAL): rates belong to the link that asked, as in
+    /// ArduPilot, so no client can silence another's telemetry.
+    link_streams: HashMap<LinkId, Streams>,
+    /// Links up now (from the I/O edge), for per-link telemetry.
+    links: std::collections::BTreeSet<LinkId>,
     last_state_generation: Option<u64>,
     next_heartbeat_s: f64,
     /// Where each (system, component) was last heard from.
@@ -99,6 +106,8 @@ impl GcsServer {
         GcsServer {
             seq: 0,
             streams: Streams::new(),
+            link_streams: HashMap::new(),
+            links: Default::default(),
             last_state_generation: None,
             next_heartbeat_s: 0.0,
             routes: HashMap::new(),
@@ -123,6 +132,33 @@ impl GcsServer {
         if now_s.is_finite() {
             self.link_clock_s = Some(now_s);
         }
+    }
+
+    /// A link came up: it streams the shared rates until it asks for its own.
+    pub fn link_up(&mut self, link: LinkId) {
+        self.links.insert(link);
+    }
+
+    /// The links up now.
+    pub fn links(&self) -> Vec<LinkId> {
+        self.links.iter().copied().collect()
+    }
+
+    pub fn link_down(&mut self, link: LinkId) {
+        self.links.remove(&link);
+        self.link_streams.remove(&link);
+    }
+
+    /// The stream rates of `link`, made its own from the shared ones.
+    fn streams_of_mut(&mut self, link: LinkId) -> &mut Streams {
+        let shared = &self.streams;
+        self.link_streams
+            .entry(link)
+            .or_insert_with(|| shared.clone())
+    }
+
+    fn streams_of(&self, link: LinkId) -> &Streams {
+        self.link_streams.get(&link).unwrap_or(&self.streams)
     }
 
     /// The clock protocol timers run on (see [`GcsServer::set_link_clock`]).
@@ -259,8 +295,33 @@ impl GcsServer {
         let mut due = std::mem::take(&mut self.due);
         due.clear();
         self.streams.due(now_s, &mut due);
-        for id in &due {
-            self.send_message(*id, 0, Dest::All, ap, out);
+        if self.link_streams.is_empty() {
+            // Every link streams the shared rates: one frame for all.
+            for id in &due {
+                self.send_message(*id, 0, Dest::All, ap, out);
+            }
+        } else {
+            let shared: Vec<LinkId> = self
+                .links
+                .iter()
+                .copied()
+                .filter(|l| !self.link_streams.contains_key(l))
+                .collect();
+            for id in &due {
+                for l in &shared {
+                    self.send_message(*id, 0, Dest::Link(*l), ap, out);
+                }
+            }
+            let own: Vec<LinkId> = self.link_streams.keys().copied().collect();
+            for l in own {
+                due.clear();
+                if let Some(st) = self.link_streams.get_mut(&l) {
+                    st.due(now_s, &mut due);
+                }
+                for id in &due {
+                    self.send_message(*id, 0, Dest::Link(l), ap, out);
+                }
+            }
         }
         self.due = due;
     }
@@ -382,7 +443,10 @@ impl GcsServer {
             | S::MAV_SYS_STATUS_SENSOR_YAW_POSITION
             | S::MAV_SYS_STATUS_SENSOR_BATTERY
             | S::MAV_SYS_STATUS_SENSOR_RC_RECEIVER
-            | S::MAV_SYS_STATUS_PREARM_CHECK;
+            | S::MAV_SYS_STATUS_PREARM_CHECK
+            // The vehicle's state store (parameters, mission): unhealthy
+            // while a save fails, as ArduPilot shows its storage/logging.
+            | S::MAV_SYS_STATUS_LOGGING;
         if fence_on {
             present |= S::MAV_SYS_STATUS_GEOFENCE;
         }
@@ -403,6 +467,9 @@ impl GcsServer {
         }
         if ap.operator_input_fresh() {
             health |= S::MAV_SYS_STATUS_SENSOR_RC_RECEIVER;
+        }
+        if ap.state_save_problem().is_none() {
+            health |= S::MAV_SYS_STATUS_LOGGING;
         }
         if ap.armed() || ap.prearm_failures().is_empty() {
             health |= S::MAV_SYS_STATUS_PREARM_CHECK;
@@ -483,6 +550,20 @@ impl GcsServer {
     ) {
         let reply = Dest::Link(link);
         if is_control(msg) && !self.control_allowed(header, ap) {
+            // A stranger asking for telemetry rates hears no, rather than
+            // waiting and retrying; other control messages are ignored.
+            if let MavMessage::COMMAND_LONG(c) = msg {
+                if c.command == MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL {
+                    let ack = MavMessage::COMMAND_ACK(COMMAND_ACK_DATA {
+                        command: c.command,
+                        result: MavResult::MAV_RESULT_DENIED,
+                        target_system: header.system_id as u8,
+                        target_component: header.component_id,
+                        ..Default::default()
+                    });
+                    self.send(ap, reply, &ack, out);
+                }
+            }
             tracing::debug!(
                 "ignored {} from system {}: SYSID_ENFORCE",
                 mavlink::Message::message_name(msg),
@@ -600,7 +681,7 @@ impl GcsServer {
                 } else {
                     r.req_message_rate as f64
                 };
-                self.streams.set_rate_hz(group, rate, now_s);
+                self.streams_of_mut(link).set_rate_hz(group, rate, now_s);
             }
             MavMessage::TIMESYNC(t) => {
                 if t.tc1 == 0 {
@@ -937,7 +1018,7 @@ impl GcsServer {
                 if id.is_finite()
                     && id >= 0.0
                     && self
-                        .streams
+                        .streams_of_mut(link)
                         .set_interval_us(id as u32, a.p[1] as f64, now_s)
                 {
                     MAV_RESULT_ACCEPTED
@@ -952,7 +1033,7 @@ impl GcsServer {
             MAV_CMD_GET_MESSAGE_INTERVAL => {
                 let id = a.p[0].max(0.0) as u32;
                 let msg = MavMessage::MESSAGE_INTERVAL(MESSAGE_INTERVAL_DATA {
-                    interval_us: self.streams.interval_us(id),
+                    interval_us: self.streams_of(link).interval_us(id),
                     message_id: id as u16,
                 });
                 self.send(ap, reply, &msg, out);

@@ -98,6 +98,9 @@ pub enum LinkEvent {
     Down {
         link: LinkId,
     },
+    /// Not from a link: the state writer reports a write, on the same
+    /// channel so that the loop wakes for it as for a frame.
+    Saved(crate::io::persist::Report),
 }
 
 /// Buffers a client may have queued before we drop telemetry for it. The

@@ -94,6 +94,11 @@ impl Follower {
         }
     }
 
+    /// The configuration it runs with.
+    pub fn config(&self) -> &FollowerConfig {
+        &self.cfg
+    }
+
     pub fn set_config(&mut self, cfg: FollowerConfig) {
         self.cfg = cfg;
     }

@@ -174,6 +174,87 @@ pub fn render(values: &[f64]) -> String {
     out
 }
 
+/// The last line of the vehicle's own parameter state file: a file without
+/// it, or whose count does not match, was cut short (a truncated or empty
+/// file must never silently become the defaults).
+const STATE_END: &str = "# end of trikepilot parameters:";
+
+/// The vehicle's parameter state file: [`render`] and an end marker with
+/// the number of values.
+pub fn render_state(values: &[f64]) -> String {
+    let mut out = render(values);
+    let _ = writeln!(out, "{STATE_END} {}", values.len().min(TABLE.len()));
+    out
+}
+
+/// Why a parameter state file cannot be trusted.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum StateFileError {
+    #[error("the file is empty")]
+    Empty,
+    #[error("the file has no end marker (cut short, or not written by the vehicle)")]
+    NoEnd,
+    #[error("the file ends after {found} of {expected} values")]
+    Truncated { found: usize, expected: usize },
+    #[error("line {line}: {message}")]
+    Damaged { line: usize, message: String },
+}
+
+/// Check that a parameter state file is complete, as written by
+/// [`render_state`]: non-empty, every line a parameter, and the end marker
+/// counting them.
+pub fn check_state(text: &str) -> Result<(), StateFileError> {
+    if text.trim().is_empty() {
+        return Err(StateFileError::Empty);
+    }
+    let mut values = 0usize;
+    let mut expected = None;
+    for (i, line) in text.lines().enumerate() {
+        let t = line.trim();
+        if let Some(rest) = t.strip_prefix(STATE_END) {
+            expected = rest.trim().parse::<usize>().ok();
+            if expected.is_none() {
+                return Err(StateFileError::Damaged {
+                    line: i + 1,
+                    message: format!("bad end marker {t:?}"),
+                });
+            }
+            continue;
+        }
+        if t.is_empty() || t.starts_with('#') {
+            continue;
+        }
+        if expected.is_some() {
+            return Err(StateFileError::Damaged {
+                line: i + 1,
+                message: "a value after the end marker".into(),
+            });
+        }
+        let mut parts = t.split([' ', '\t', ',']).filter(|p| !p.is_empty());
+        let (Some(_name), Some(value), None) = (parts.next(), parts.next(), parts.next()) else {
+            return Err(StateFileError::Damaged {
+                line: i + 1,
+                message: format!("not NAME VALUE: {t:?}"),
+            });
+        };
+        if value.parse::<f64>().map_or(true, |v| !v.is_finite()) {
+            return Err(StateFileError::Damaged {
+                line: i + 1,
+                message: format!("not a number: {value:?}"),
+            });
+        }
+        values += 1;
+    }
+    match expected {
+        None => Err(StateFileError::NoEnd),
+        Some(n) if n != values => Err(StateFileError::Truncated {
+            found: values,
+            expected: n,
+        }),
+        Some(_) => Ok(()),
+    }
+}
+
 /// Write values as a `.parm` file for users (`trikepilot params export`):
 /// like [`render`], with read-only parameters commented out, since no
 /// file may set them (MAVProxy's `param load` skips unchanged values anyway).
@@ -262,6 +343,33 @@ pub fn render_markdown() -> String {
         );
     }
     out
+}
+
+#[cfg(test)]
+mod state_file_tests {
+    use super::*;
+
+    #[test]
+    fn a_complete_state_file_checks_and_every_cut_is_caught() {
+        let values: Vec<f64> = TABLE.iter().map(|d| d.default).collect();
+        let text = render_state(&values);
+        assert_eq!(check_state(&text), Ok(()));
+        assert_eq!(check_state(""), Err(StateFileError::Empty));
+        assert_eq!(check_state("\n  \n"), Err(StateFileError::Empty));
+        // Cut anywhere short of the end: never accepted.
+        for cut in (1..text.len() - 1).step_by(7) {
+            assert!(check_state(&text[..cut]).is_err(), "cut at {cut} accepted");
+        }
+        // A line lost in the middle.
+        let mut lines: Vec<&str> = text.lines().collect();
+        lines.remove(10);
+        assert!(matches!(
+            check_state(&lines.join("\n")),
+            Err(StateFileError::Truncated { .. })
+        ));
+        // The user-facing export is not a state file.
+        assert_eq!(check_state(&render(&values)), Err(StateFileError::NoEnd));
+    }
 }
 
 #[cfg(test)]

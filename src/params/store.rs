@@ -126,6 +126,31 @@ impl ParamStore {
         Ok(Some((store, errors)))
     }
 
+    /// Values from the vehicle's state file text (checked complete by
+    /// `file::check_state`); unknown or invalid lines are skipped and
+    /// returned as warnings.
+    pub fn from_state_text(text: &str) -> (Self, Vec<file::ParmLineError>) {
+        let mut store = Self::new();
+        let (entries, errors) = file::parse(text, true);
+        for e in entries {
+            if !TABLE[e.index].read_only {
+                store.values[e.index] = e.value;
+            }
+        }
+        (store, errors)
+    }
+
+    /// Persist all values crash-safely as the vehicle's state file (with
+    /// its end marker).
+    pub fn save_state(&self, path: &Path) -> Result<(), ParamError> {
+        atomic_write(path, file::render_state(&self.values).as_bytes()).map_err(|e| {
+            ParamError::Write {
+                path: path.to_path_buf(),
+                source: e,
+            }
+        })
+    }
+
     /// Persist all values crash-safely.
     pub fn save(&self, path: &Path) -> Result<(), ParamError> {
         atomic_write(path, file::render(&self.values).as_bytes()).map_err(|e| ParamError::Write {

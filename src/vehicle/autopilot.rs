@@ -4,18 +4,18 @@
 //! set home, change speed). No clock, socket or thread: the caller passes
 //! the time and the sensor sample, and performs the effects it returns.
 
-use super::cascade::{Cascade, CascadeConfig, CascadeOutput, Demand};
+use super::cascade::{Cascade, CascadeOutput, Demand};
+use super::config::VehicleConfig;
 use super::experiment::{Experiment, ExperimentSpec, Phase as ExperimentPhase};
 use super::modes::Mode;
 use super::nav::{GuidedTarget, NavEvent, Navigator, Pose, GUIDED_VELOCITY_TIMEOUT_S};
 use crate::mission::MissionItem;
-use crate::navigation::follower::FollowerConfig;
 use crate::navigation::geo::GeoPoint;
 use crate::params::file::ValueError;
 use crate::params::{ParamStore, P};
 use crate::interfaces::{Actuation, SensorSample};
 use crate::vehicle::failsafe::{
-    Action as FsAction, Config as FsConfig, Event as FsEvent, Failsafes, Inputs as FsInputs,
+    Action as FsAction, Event as FsEvent, Failsafes, Inputs as FsInputs,
     Kind as FsKind,
 };
 use std::collections::VecDeque;
@@ -122,6 +122,8 @@ const STALE_SAMPLE_S: f64 = 0.5;
 pub struct Autopilot {
     params: ParamStore,
     cfg_generation: u64,
+    /// Every stage's configuration, refreshed when a parameter changes.
+    cfg: VehicleConfig,
     cascade: Cascade,
     mode: Mode,
     armed: bool,
@@ -147,54 +149,21 @@ pub struct Autopilot {
     failsafes: Failsafes,
     /// An open-loop identification experiment in progress (MANUAL mode).
     experiment: Option<Experiment>,
-}
-
-fn failsafe_config(p: &ParamStore) -> FsConfig {
-    FsConfig {
-        gcs_enable: p.get(P::FS_GCS_ENABLE) as u8,
-        gcs_timeout_s: p.get(P::FS_GCS_TIMEOUT),
-        action: FsAction::from_param(p.get(P::FS_ACTION)),
-        encoder_enable: p.get(P::FS_ENC_ENABLE) != 0.0,
-        encoder_max_speed_mps: p.get(P::ENC_MAX_SPEED),
-        stall_enable: p.get(P::FS_CRASH_CHECK) != 0.0,
-        stall_time_s: p.get(P::FS_CRASH_TIME),
-        batt_low_v: p.get(P::BATT_LOW_VOLT),
-        batt_crit_v: p.get(P::BATT_CRT_VOLT),
-        batt_low_action: FsAction::from_param(p.get(P::BATT_FS_LOW_ACT)),
-        batt_crit_action: FsAction::from_param(p.get(P::BATT_FS_CRT_ACT)),
-        batt_time_s: p.get(P::BATT_LOW_TIMER),
-        operator_timeout_s: p.get(P::FS_THR_TIMEOUT),
-        track_m: p.get(P::VEH_TRACK),
-        wheelbase_m: p.get(P::VEH_WHEELBASE),
-        fence_enable: p.get(P::FENCE_ENABLE) != 0.0,
-        fence_type: p.get(P::FENCE_TYPE) as u8,
-        fence_radius_m: p.get(P::FENCE_RADIUS),
-        fence_action: FsAction::from_param(p.get(P::FENCE_ACTION)),
-    }
-}
-
-fn follower_config(p: &ParamStore, c: &CascadeConfig) -> FollowerConfig {
-    FollowerConfig {
-        lookahead_min_m: p.get(P::NAV_LOOKAHEAD),
-        look_time_s: p.get(P::NAV_LOOK_TIME),
-        max_lat_accel_mps2: c.curvature.max_lat_accel_mps2,
-        max_curvature_1pm: c.curvature.max_curvature(0.0),
-        stop_time_s: p.get(P::NAV_STOP_TIME),
-        preview_s: p.get(P::NAV_PREVIEW),
-        pure_pursuit: p.get(P::NAV_ALGO) == 1.0,
-        wp_radius_m: p.get(P::WP_RADIUS),
-    }
+    /// Why the vehicle's state cannot be saved (a full or read-only disk):
+    /// arming is refused until a save succeeds.
+    state_save_problem: Option<String>,
 }
 
 impl Autopilot {
     /// A fresh autopilot at `origin` (the home position at boot).
     pub fn new(params: ParamStore, origin: GeoPoint, initial_yaw_rad: f64) -> Self {
-        let cascade_cfg = CascadeConfig::from_params(&params);
-        let nav = Navigator::new(origin, follower_config(&params, &cascade_cfg));
-        let mut cascade = Cascade::new(cascade_cfg);
+        let cfg = VehicleConfig::from_params(&params);
+        let nav = Navigator::new(origin, cfg.follower);
+        let mut cascade = Cascade::new(cfg.cascade);
         cascade.odometry.set_pose(0.0, 0.0, initial_yaw_rad);
         Autopilot {
             cfg_generation: params.generation(),
+            cfg,
             params,
             cascade,
             mode: Mode::Manual,
@@ -217,6 +186,7 @@ impl Autopilot {
             nav_events: Vec::new(),
             failsafes: Failsafes::new(),
             experiment: None,
+            state_save_problem: None,
         }
     }
 
@@ -264,6 +234,16 @@ impl Autopilot {
         self.texts.drain(..)
     }
 
+    /// The state store's health, from the runtime that writes it (`None`:
+    /// every save succeeds).
+    pub fn set_state_save_problem(&mut self, problem: Option<String>) {
+        self.state_save_problem = problem;
+    }
+
+    pub fn state_save_problem(&self) -> Option<&str> {
+        self.state_save_problem.as_deref()
+    }
+
     /// True once after parameters changed: the caller persists them.
     pub fn take_params_dirty(&mut self) -> bool {
         std::mem::take(&mut self.params_dirty)
@@ -280,11 +260,39 @@ impl Autopilot {
         Ok(v)
     }
 
+    /// Hand every stage its new configuration after a parameter change.
     fn apply_params(&mut self) {
         if self.params.generation() != self.cfg_generation {
             self.cfg_generation = self.params.generation();
-            self.cascade
-                .set_config(CascadeConfig::from_params(&self.params));
+            let cfg = VehicleConfig::from_params(&self.params);
+            if cfg.cascade != self.cfg.cascade {
+                self.cascade.set_config(cfg.cascade);
+            }
+            if cfg.follower != self.cfg.follower {
+                self.nav.set_config(cfg.follower);
+            }
+            self.cfg = cfg;
+        }
+    }
+
+    /// The configuration built from the parameters now.
+    pub fn config(&self) -> &VehicleConfig {
+        &self.cfg
+    }
+
+    /// The path follower's configuration in use.
+    pub fn nav_config(&self) -> &crate::navigation::follower::FollowerConfig {
+        self.nav.config()
+    }
+
+    /// What each stage runs with now, as the stages hold it (the cascade's
+    /// loops, the navigator, the failsafes), for tests that check a
+    /// parameter change reached them.
+    pub fn stage_configs(&self) -> VehicleConfig {
+        VehicleConfig {
+            cascade: *self.cascade.config(),
+            follower: *self.nav.config(),
+            failsafe: self.cfg.failsafe,
         }
     }
 
@@ -339,13 +347,16 @@ impl Autopilot {
         if self.home.is_none() {
             out.push("home not set".to_string());
         }
+        if let Some(why) = &self.state_save_problem {
+            out.push(why.clone());
+        }
         if self.failsafes.is_active(FsKind::Encoder) {
             out.push("encoder fault".to_string());
         }
         if self.failsafes.is_active(FsKind::BatteryCritical) {
             out.push("battery critical".to_string());
         }
-        let fence = failsafe_config(p);
+        let fence = self.cfg.failsafe;
         if fence.fence_polygon() {
             out.push("FENCE_TYPE asks for a polygon fence, which is not supported".to_string());
         }
@@ -374,7 +385,7 @@ impl Autopilot {
     /// Geofence state for FENCE_STATUS: (enforced, breached now, breaches
     /// since boot, time of the last breach).
     pub fn fence_status(&self) -> (bool, bool, u16, Option<f64>) {
-        let enforced = failsafe_config(&self.params).fence_circle();
+        let enforced = self.cfg.failsafe.fence_circle();
         let (n, at) = self.failsafes.fence_breaches();
         (enforced, self.failsafes.is_active(FsKind::Fence), n, at)
     }
@@ -783,7 +794,7 @@ impl Autopilot {
     }
 
     fn check_failsafes(&mut self, fresh_sample: bool) {
-        let cfg = failsafe_config(&self.params);
+        let cfg = self.cfg.failsafe;
         let st = *self.cascade.state();
         let inputs = FsInputs {
             now_s: self.time_s,

@@ -3,6 +3,7 @@
 
 pub mod autopilot;
 pub mod cascade;
+pub mod config;
 pub mod experiment;
 pub mod failsafe;
 pub mod modes;
@@ -10,4 +11,5 @@ pub mod nav;
 
 pub use autopilot::{Autopilot, BoardStatus, Refusal, Severity, Snapshot, StatusText};
 pub use cascade::{Cascade, CascadeConfig, CascadeOutput, Demand};
+pub use config::VehicleConfig;
 pub use modes::Mode;

@@ -91,6 +91,11 @@ impl Navigator {
         self.follower.set_config(cfg);
     }
 
+    /// The path follower's configuration in use.
+    pub fn config(&self) -> &FollowerConfig {
+        self.follower.config()
+    }
+
     /// Local x East, y North of a geographic point.
     pub fn local(&self, p: &GeoPoint) -> Vec2 {
         let (n, e) = self.origin.ne_to(p);

@@ -26,8 +26,9 @@ from conftest import (
 )
 
 MOTOR = mavlink.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS
-# The command timeout `run` asks for at the default 0.05 s loop period.
-TIMEOUT_S = 0.2
+# The command timeout `run` (and SITL) asks for at the default 0.05 s loop
+# period: five periods.
+TIMEOUT_S = 0.25
 THROTTLE = 0.5
 
 
@@ -240,6 +241,29 @@ def assert_recovered(conn, board, m0):
     drive(conn, 1.5)
     last = board.statuses(b0)[-1]
     assert last["armed"] == 1 and abs(last["duty"] - THROTTLE) < 0.01, last
+
+
+def test_run_records_the_loop_log_as_sitl_does(tmp_path, procs):
+    # LOG_LOOP defaults to 1: the rover records every tick in
+    # <state dir>/logs/loop-*.tplog, as SITL does (the paper's pipeline needs
+    # logs from the real rover).
+    board = SimBoard(tmp_path / "board.log")
+    procs.append(board)
+    state = tmp_path / "state"
+    rover = Rover(board.path, state, tmp_path / "run.log")
+    procs.append(rover)
+    conn = rover.connect()
+    assert wait_board_healthy(conn) is not None, rover.log_tail()
+    pump(conn, 2.0)
+    rover.stop()
+    logs = sorted((state / "logs").glob("loop-*.tplog"))
+    assert logs, f"no loop log in {state / 'logs'}:\n{rover.log_tail()}"
+    out = subprocess.run([str(BIN), "log", "export", str(logs[-1]), "--csv"],
+                         capture_output=True, text=True, timeout=30)
+    assert out.returncode == 0, out.stderr
+    rows = [l for l in out.stdout.splitlines()[1:] if l.strip()]
+    # About 20 ticks a second for the 2 s (and more) that it ran.
+    assert len(rows) >= 30, f"{len(rows)} rows"
 
 
 def test_cable_pull_mid_drive_stops_motor_holds_reports_and_recovers(tmp_path, procs):

@@ -1,0 +1,577 @@
+//! The whole vehicle as one sans-IO endpoint: the autopilot, its MAVLink
+//! side and the motor-board link, driven like quinn-proto's `Connection`.
+//!
+//! Inputs carry the time: [`VehicleEndpoint::handle_link_frame`],
+//! [`VehicleEndpoint::handle_board_bytes`], [`VehicleEndpoint::step`],
+//! [`VehicleEndpoint::persist_done`]. Outputs are polled: frames per link
+//! ([`VehicleEndpoint::poll_link_transmit`]), board bytes
+//! ([`VehicleEndpoint::poll_board_transmit`]), state to persist
+//! ([`VehicleEndpoint::poll_persist`]), requests to the runtime
+//! ([`VehicleEndpoint::poll_effect`]) and the next time it wants a tick
+//! ([`VehicleEndpoint::poll_timeout`]). No clock, socket, thread or file
+//! inside: the rover's runtime and SITL drive exactly this type, and tests
+//! drive it on virtual time.
+//!
+//! A confirmation is a promise: a PARAM_VALUE echo or a MISSION_ACK that
+//! answers a change of the stored state is held back until the runtime
+//! reports that the change is on disk ([`VehicleEndpoint::persist_done`]).
+
+use crate::board::{BoardLink, LinkConfig};
+use crate::gcs::frame::Frame;
+use crate::gcs::server::{Dest, Effect, GcsServer, LinkId, Outgoing};
+use crate::gcs::signing::{Signing, SigningKey};
+use crate::interfaces::SensorSample;
+use crate::mission::{wpl, MissionItem};
+use crate::navigation::geo::GeoPoint;
+use crate::params::{file, ParamStore, P};
+use crate::vehicle::{Autopilot, BoardStatus, Severity};
+use mavlink::MavHeader;
+use std::collections::{HashSet, VecDeque};
+
+/// How often the signing timestamp is saved while running (s of vehicle time).
+const SIGNING_SAVE_S: f64 = 30.0;
+/// Frames handled per tick and per answer between ticks: bounds on the time
+/// a MAVLink flood can take from the loop.
+const TICK_BUDGET: usize = 256;
+const RESPOND_BUDGET: usize = 64;
+/// Received frames kept waiting at most; under a flood the oldest go first.
+const MAX_BACKLOG: usize = 20_000;
+
+/// A state file the vehicle keeps across restarts.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum StateFile {
+    Params,
+    Mission,
+    Signing,
+}
+
+impl StateFile {
+    /// The file's name in the state directory.
+    pub fn file_name(self) -> &'static str {
+        match self {
+            StateFile::Params => "params.parm",
+            StateFile::Mission => "mission.waypoints",
+            StateFile::Signing => "signing.key",
+        }
+    }
+}
+
+/// New contents of a state file, to be written crash-safely (write, fsync,
+/// rename) and reported back with [`VehicleEndpoint::persist_done`].
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct PersistRequest {
+    /// Increasing; completing a request completes every earlier one of the
+    /// same file (each holds the whole file).
+    pub id: u64,
+    pub file: StateFile,
+    /// `None`: remove the file.
+    pub contents: Option<Vec<u8>>,
+}
+
+/// Replies held until a state change is durable.
+#[derive(Debug)]
+struct Held {
+    id: u64,
+    file: StateFile,
+    frames: Vec<Outgoing>,
+    /// Who asked (a failed mission save is answered with an error to them).
+    link: LinkId,
+    header: MavHeader,
+}
+
+/// Link settings of the motor board for a control loop of period
+/// `period_s`, the same on the rover and in SITL.
+pub fn board_link_config(period_s: f64) -> LinkConfig {
+    LinkConfig::for_loop_period(period_s)
+}
+
+pub struct VehicleEndpoint {
+    ap: Autopilot,
+    gcs: GcsServer,
+    board: BoardLink,
+    inbox: VecDeque<(LinkId, Frame)>,
+    trusted: HashSet<LinkId>,
+    out: Vec<Outgoing>,
+    effects: VecDeque<Effect>,
+    persist: VecDeque<PersistRequest>,
+    held: Vec<Held>,
+    next_persist_id: u64,
+    /// Why a state file could not be saved, until a later save succeeds.
+    save_errors: Vec<(StateFile, String)>,
+    next_signing_save_s: f64,
+    /// Record accepted incoming frames for the telemetry log.
+    record_traffic: bool,
+    traffic_in: Vec<Vec<u8>>,
+    frames_handled: u64,
+    inbox_dropped: u64,
+    last_tick_s: Option<f64>,
+}
+
+impl VehicleEndpoint {
+    /// A vehicle booted with `params` at `home`, its signing clock starting
+    /// at `unix_epoch_us` (the wall clock when vehicle time was 0).
+    pub fn new(params: ParamStore, home: GeoPoint, heading_rad: f64, unix_epoch_us: u64) -> Self {
+        let period_s = params.get(P::LOOP_PERIOD);
+        VehicleEndpoint {
+            ap: Autopilot::new(params, home, heading_rad),
+            gcs: GcsServer::new(unix_epoch_us),
+            board: BoardLink::new(board_link_config(period_s)),
+            inbox: VecDeque::new(),
+            trusted: HashSet::new(),
+            out: Vec::with_capacity(64),
+            effects: VecDeque::new(),
+            persist: VecDeque::new(),
+            held: Vec::new(),
+            next_persist_id: 1,
+            save_errors: Vec::new(),
+            next_signing_save_s: SIGNING_SAVE_S,
+            record_traffic: false,
+            traffic_in: Vec::new(),
+            frames_handled: 0,
+            inbox_dropped: 0,
+            last_tick_s: None,
+        }
+    }
+
+    /// Restart the autopilot from freshly loaded state (MAV_CMD_PREFLIGHT_REBOOT):
+    /// a new autopilot and MAVLink state, the signing key kept, a fresh
+    /// handshake with the board (which applies a new loop period).
+    pub fn reboot(
+        &mut self,
+        params: ParamStore,
+        mission: Option<Vec<MissionItem>>,
+        home: GeoPoint,
+        heading_rad: f64,
+        unix_now_us: u64,
+        now_s: f64,
+    ) {
+        let period_s = params.get(P::LOOP_PERIOD);
+        self.ap = Autopilot::new(params, home, heading_rad);
+        if let Some(items) = mission {
+            self.ap.load_mission(items);
+        }
+        let signing = std::mem::take(&mut self.gcs.signing);
+        let links = self.gcs.links();
+        self.gcs = GcsServer::new(unix_now_us.saturating_sub((now_s.max(0.0) * 1e6) as u64));
+        self.gcs.signing = signing;
+        for l in links {
+            self.gcs.link_up(l);
+        }
+        self.board = BoardLink::new(board_link_config(period_s));
+        self.board.port_opened(now_s);
+        self.next_signing_save_s = now_s + SIGNING_SAVE_S;
+        self.inbox.clear();
+        self.last_tick_s = None;
+    }
+
+    // ----- configuration at start --------------------------------------
+
+    /// Install the persisted signing key; its timestamp continues from the
+    /// later of the saved one and the vehicle's clock, so none is reused.
+    pub fn set_signing(&mut self, key: Option<SigningKey>) {
+        let now = self.gcs.signing_now(0.0);
+        self.gcs.signing = Signing::new(key.map(|mut k| {
+            k.timestamp = k.timestamp.max(now);
+            k
+        }));
+    }
+
+    /// What loading the stored state found: a warning for the operator
+    /// (repeated as STATUSTEXT), and whether no stored parameter set could
+    /// be read (then arming is refused until a parameter is saved).
+    pub fn boot_problem(&mut self, warning: Option<String>, params_unreadable: bool) {
+        if let Some(w) = warning {
+            self.ap.say(Severity::Critical, w);
+        }
+        if params_unreadable {
+            self.save_errors.retain(|(f, _)| *f != StateFile::Params);
+            self.save_errors.push((
+                StateFile::Params,
+                "no stored parameter set could be read".into(),
+            ));
+            self.ap.set_state_save_problem(self.save_problem());
+        }
+    }
+
+    /// Keep a copy of every accepted incoming frame for the telemetry log
+    /// ([`VehicleEndpoint::poll_traffic_in`]).
+    pub fn record_traffic(&mut self, on: bool) {
+        self.record_traffic = on;
+    }
+
+    /// The ground station's clock (s, any origin) for protocol timers; see
+    /// [`GcsServer::set_link_clock`].
+    pub fn set_link_clock(&mut self, wall_s: f64) {
+        self.gcs.set_link_clock(wall_s);
+    }
+
+    /// Load a mission at start (not saved again: it came from the store).
+    pub fn load_mission(&mut self, items: Vec<MissionItem>) {
+        self.ap.load_mission(items);
+    }
+
+    /// Replace the mission at start (saved: it came from elsewhere).
+    pub fn set_mission(&mut self, items: Vec<MissionItem>) {
+        self.ap.set_mission(items);
+    }
+
+    // ----- inputs --------------------------------------------------------
+
+    /// A link came up (`trusted`: exempt from message signing).
+    pub fn link_up(&mut self, link: LinkId, trusted: bool) {
+        self.gcs.link_up(link);
+        if trusted {
+            self.trusted.insert(link);
+        } else {
+            self.trusted.remove(&link);
+        }
+    }
+
+    pub fn link_down(&mut self, link: LinkId) {
+        self.gcs.link_down(link);
+        self.trusted.remove(&link);
+    }
+
+    /// A MAVLink frame from `link`. It is handled at the next
+    /// [`VehicleEndpoint::step`] or [`VehicleEndpoint::respond`].
+    pub fn handle_link_frame(&mut self, _now_s: f64, link: LinkId, frame: Frame) {
+        self.inbox.push_back((link, frame));
+        if self.inbox.len() > MAX_BACKLOG {
+            self.inbox.pop_front();
+            self.inbox_dropped += 1;
+        }
+    }
+
+    /// Bytes from the motor board's serial line.
+    pub fn handle_board_bytes(&mut self, now_s: f64, bytes: &[u8]) {
+        self.board.on_bytes(now_s, bytes);
+    }
+
+    pub fn board_port_opened(&mut self, now_s: f64) {
+        self.board.port_opened(now_s);
+    }
+
+    pub fn board_port_closed(&mut self, now_s: f64, why: impl Into<String>) {
+        self.board.port_closed(now_s, why);
+    }
+
+    /// The runtime wrote (or failed to write) persist request `id` of `file`.
+    pub fn persist_done(&mut self, id: u64, file: StateFile, result: Result<(), String>) {
+        let (done, kept): (Vec<Held>, Vec<Held>) = std::mem::take(&mut self.held)
+            .into_iter()
+            .partition(|h| h.file == file && h.id <= id);
+        self.held = kept;
+        match result {
+            Ok(()) => {
+                let had_error = self.save_errors.iter().any(|(f, _)| *f == file);
+                self.save_errors.retain(|(f, _)| *f != file);
+                if had_error {
+                    self.ap
+                        .say(Severity::Notice, format!("{} saved again", file.file_name()));
+                }
+                for h in done {
+                    self.out.extend(h.frames);
+                }
+            }
+            Err(why) => {
+                self.save_errors.retain(|(f, _)| *f != file);
+                self.save_errors.push((file, why.clone()));
+                self.ap.say(
+                    Severity::Critical,
+                    format!("Cannot save {}: {why}", file.file_name()),
+                );
+                for h in done {
+                    match file {
+                        // The value is in use but will not survive a restart:
+                        // the echo goes out with the error above.
+                        StateFile::Params | StateFile::Signing => self.out.extend(h.frames),
+                        StateFile::Mission => {
+                            self.gcs
+                                .mission_save_failed(&self.ap, h.link, h.header, &mut self.out)
+                        }
+                    }
+                }
+            }
+        }
+        self.ap.set_state_save_problem(self.save_problem());
+    }
+
+    fn save_problem(&self) -> Option<String> {
+        self.save_errors.first().map(|(f, why)| {
+            if why.starts_with("no stored") {
+                format!("{why} ({})", f.file_name())
+            } else {
+                format!("cannot save {}: {why}", f.file_name())
+            }
+        })
+    }
+
+    /// Handle what arrived between ticks, at most a small budget of frames,
+    /// so that a mission upload (one round trip per item) need not wait for
+    /// the next tick.
+    pub fn respond(&mut self, now_s: f64) {
+        self.process_frames(now_s, RESPOND_BUDGET);
+    }
+
+    /// One control tick at `now_s`: the frames received since the last
+    /// tick, then the board link's health and latest sample into the
+    /// autopilot, its command back to the link, then telemetry.
+    pub fn step(&mut self, now_s: f64) {
+        self.process_frames(now_s, TICK_BUDGET);
+        control_tick(&mut self.ap, &mut self.board, now_s);
+        self.gcs.tick(now_s, &mut self.ap, &mut self.out);
+        self.collect_persistence(None);
+        self.save_signing_if_due(now_s);
+        self.last_tick_s = Some(now_s);
+    }
+
+    // ----- outputs ---------------------------------------------------------
+
+    /// Frames to send, each addressed to a link (or all), in order.
+    pub fn poll_link_transmit(&mut self) -> Option<Vec<Outgoing>> {
+        if self.out.is_empty() {
+            None
+        } else {
+            Some(std::mem::take(&mut self.out))
+        }
+    }
+
+    /// Bytes for the motor board.
+    pub fn poll_board_transmit(&mut self, now_s: f64) -> Option<Vec<u8>> {
+        self.board.poll_transmit(now_s)
+    }
+
+    /// State to write to disk (then report with [`VehicleEndpoint::persist_done`]).
+    pub fn poll_persist(&mut self) -> Option<PersistRequest> {
+        self.persist.pop_front()
+    }
+
+    /// Requests to the runtime (a reboot).
+    pub fn poll_effect(&mut self) -> Option<Effect> {
+        self.effects.pop_front()
+    }
+
+    /// Accepted incoming frames since the last call (when recording).
+    pub fn poll_traffic_in(&mut self) -> Vec<Vec<u8>> {
+        std::mem::take(&mut self.traffic_in)
+    }
+
+    /// When the next tick is due (vehicle time), one loop period after the
+    /// last; `None` before the first.
+    pub fn poll_timeout(&self) -> Option<f64> {
+        self.last_tick_s.map(|t| t + self.period_s())
+    }
+
+    /// Stopping: disarm and tell the board duty 0, disarmed.
+    pub fn stop_motors(&mut self) {
+        let _ = self.ap.disarm(true);
+        self.board.set_drive(0.0, 0.0, false);
+    }
+
+    /// Everything the vehicle holds, to be written now (at shutdown or a reboot).
+    pub fn persist_all(&mut self) {
+        self.request(StateFile::Params, Some(params_bytes(&self.ap)));
+        self.request(StateFile::Mission, mission_bytes(&self.ap));
+        if self.gcs.signing.enabled() {
+            let bytes = self.signing_bytes();
+            self.request(StateFile::Signing, bytes);
+        }
+    }
+
+    // ----- state -------------------------------------------------------------
+
+    pub fn autopilot(&self) -> &Autopilot {
+        &self.ap
+    }
+
+    pub fn autopilot_mut(&mut self) -> &mut Autopilot {
+        &mut self.ap
+    }
+
+    pub fn board_link(&self) -> &BoardLink {
+        &self.board
+    }
+
+    pub fn gcs(&self) -> &GcsServer {
+        &self.gcs
+    }
+
+    pub fn period_s(&self) -> f64 {
+        self.ap.params().get(P::LOOP_PERIOD)
+    }
+
+    /// Frames handled since start.
+    pub fn frames_handled(&self) -> u64 {
+        self.frames_handled
+    }
+
+    /// Frames received and not handled yet.
+    pub fn backlog(&self) -> usize {
+        self.inbox.len()
+    }
+
+    /// Frames dropped unhandled because the backlog was full.
+    pub fn frames_dropped(&self) -> u64 {
+        self.inbox_dropped
+    }
+
+    /// Replies waiting for a state change to be durable.
+    pub fn replies_held(&self) -> usize {
+        self.held.iter().map(|h| h.frames.len()).sum()
+    }
+
+    // ----- internals -----------------------------------------------------------
+
+    fn process_frames(&mut self, now_s: f64, budget: usize) {
+        let our_sysid = self.ap.params().get(P::SYSID_THISMAV) as u8;
+        for _ in 0..budget {
+            let Some((link, frame)) = self.inbox.pop_front() else {
+                break;
+            };
+            self.frames_handled += 1;
+            if let Err(why) = self.gcs.signing.check(&frame, self.trusted.contains(&link)) {
+                tracing::debug!(
+                    "link {link}: dropped message {} from {}/{}: {why:?}",
+                    frame.msgid,
+                    frame.header.system_id,
+                    frame.header.component_id
+                );
+                continue;
+            }
+            if self.record_traffic {
+                self.traffic_in.push(frame.raw.clone());
+            }
+            let first_reply = self.out.len();
+            let msg = frame.decode();
+            if self
+                .gcs
+                .route(link, &frame, msg.as_ref(), our_sysid, &mut self.out)
+            {
+                let mut effects = Vec::new();
+                if let Some(w) = crate::gcs::mission::WireItem::parse(&frame) {
+                    self.gcs.handle_mission_item(
+                        now_s,
+                        link,
+                        frame.header,
+                        &w,
+                        &mut self.ap,
+                        &mut self.out,
+                    );
+                } else if let Some(m) = msg {
+                    self.gcs.handle(
+                        now_s,
+                        link,
+                        frame.header,
+                        &m,
+                        &mut self.ap,
+                        &mut self.out,
+                        &mut effects,
+                    );
+                }
+                self.effects.extend(effects);
+            }
+            self.collect_persistence(Some((link, frame.header, first_reply)));
+        }
+    }
+
+    /// Queue what changed for the disk. With `replies`, the frames sent in
+    /// answer to that message (from the index given) wait until it is durable.
+    fn collect_persistence(&mut self, replies: Option<(LinkId, MavHeader, usize)>) {
+        let mut changed = Vec::new();
+        if self.ap.take_params_dirty() {
+            let bytes = params_bytes(&self.ap);
+            changed.push(self.request(StateFile::Params, Some(bytes)));
+        }
+        if self.ap.take_mission_dirty() {
+            let bytes = mission_bytes(&self.ap);
+            changed.push(self.request(StateFile::Mission, bytes));
+        }
+        if let (Some((link, header, first)), Some(last)) = (replies, changed.last()) {
+            let frames: Vec<Outgoing> = self.out.drain(first.min(self.out.len())..).collect();
+            if !frames.is_empty() {
+                self.held.push(Held {
+                    id: last.0,
+                    file: last.1,
+                    frames,
+                    link,
+                    header,
+                });
+            }
+        }
+    }
+
+    fn request(&mut self, file: StateFile, contents: Option<Vec<u8>>) -> (u64, StateFile) {
+        let id = self.next_persist_id;
+        self.next_persist_id += 1;
+        self.persist.push_back(PersistRequest { id, file, contents });
+        (id, file)
+    }
+
+    fn signing_bytes(&self) -> Option<Vec<u8>> {
+        // A little ahead of the last timestamp used, so that after a crash
+        // the restarted vehicle never reuses one.
+        self.gcs.signing.key().map(|k| {
+            SigningKey {
+                timestamp: k.timestamp + (SIGNING_SAVE_S * 1e5) as u64,
+                ..*k
+            }
+            .render()
+            .into_bytes()
+        })
+    }
+
+    fn save_signing_if_due(&mut self, now_s: f64) {
+        if self.gcs.signing.take_dirty()
+            || (self.gcs.signing.enabled() && now_s >= self.next_signing_save_s)
+        {
+            self.next_signing_save_s = now_s + SIGNING_SAVE_S;
+            let bytes = self.signing_bytes();
+            self.request(StateFile::Signing, bytes);
+        }
+    }
+}
+
+fn params_bytes(ap: &Autopilot) -> Vec<u8> {
+    file::render_state(ap.params().values()).into_bytes()
+}
+
+/// The stored mission, or `None` (remove the file) when there is none: an
+/// empty file would not parse back.
+fn mission_bytes(ap: &Autopilot) -> Option<Vec<u8>> {
+    (ap.mission().len() > 1).then(|| wpl::render(ap.mission(), 0).into_bytes())
+}
+
+/// One control tick at `now_s`: the link's health goes to the autopilot,
+/// the latest sample (if a fresh one arrived) runs the loops, and the
+/// resulting command goes back to the link (which sends duty 0, disarmed,
+/// unless the board is healthy).
+pub fn control_tick(ap: &mut Autopilot, link: &mut BoardLink, now_s: f64) {
+    link.update(now_s);
+    ap.board_status(board_status(link, now_s));
+    let sample: Option<SensorSample> = link.take_sample();
+    let act = ap.step(now_s, sample.as_ref());
+    link.set_drive(act.duty, act.steer_cmd, ap.armed());
+}
+
+/// The autopilot's view of the board link at `now_s`.
+pub fn board_status(link: &BoardLink, now_s: f64) -> BoardStatus {
+    let stats = link.stats(now_s);
+    let info = link.board_info();
+    BoardStatus {
+        healthy: link.healthy(),
+        problem: link.problem(),
+        identity: info.map(|i| i.to_string()),
+        encoder_cpr: info.map(|i| i.encoder_cpr),
+        errors_comm: stats.receive_errors(),
+        drop_rate: stats.drop_rate,
+    }
+}
+
+/// Whether a frame for `dest` goes out on `link`.
+pub fn goes_to(dest: Dest, link: LinkId) -> bool {
+    match dest {
+        Dest::All => true,
+        Dest::Link(l) => l == link,
+        Dest::AllExcept(l) => l != link,
+    }
+}

@@ -1,0 +1,99 @@
+//! Every stage's configuration, built from the parameters in one place and
+//! handed to the stages whenever a parameter changes (as PX4's rover
+//! modules refresh on a parameter update): the control cascade, the path
+//! follower, the failsafes. A stage never reads the parameter store itself,
+//! so a live parameter cannot be forgotten by one of them.
+
+use super::cascade::CascadeConfig;
+use crate::navigation::follower::FollowerConfig;
+use crate::params::{ParamStore, P};
+use crate::vehicle::failsafe::{Action as FsAction, Config as FsConfig};
+
+/// The configuration of every stage of the vehicle.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct VehicleConfig {
+    pub cascade: CascadeConfig,
+    pub follower: FollowerConfig,
+    pub failsafe: FsConfig,
+}
+
+impl VehicleConfig {
+    pub fn from_params(p: &ParamStore) -> Self {
+        let cascade = CascadeConfig::from_params(p);
+        VehicleConfig {
+            follower: follower_config(p, &cascade),
+            failsafe: failsafe_config(p),
+            cascade,
+        }
+    }
+}
+
+/// Whether a `NAV_ALGO`-style enum parameter selects pure pursuit (decoded
+/// once here, not compared as a float where it is used).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum NavAlgorithm {
+    /// Fillets, curvature feed-forward and the approach-angle law.
+    Fillets = 0,
+    /// Pure pursuit (a baseline for comparison).
+    PurePursuit = 1,
+}
+
+impl NavAlgorithm {
+    pub fn from_param(v: f64) -> Self {
+        if v == 1.0 {
+            NavAlgorithm::PurePursuit
+        } else {
+            NavAlgorithm::Fillets
+        }
+    }
+}
+
+fn failsafe_config(p: &ParamStore) -> FsConfig {
+    FsConfig {
+        gcs_enable: p.get(P::FS_GCS_ENABLE) as u8,
+        gcs_timeout_s: p.get(P::FS_GCS_TIMEOUT),
+        action: FsAction::from_param(p.get(P::FS_ACTION)),
+        encoder_enable: p.get(P::FS_ENC_ENABLE) != 0.0,
+        encoder_max_speed_mps: p.get(P::ENC_MAX_SPEED),
+        stall_enable: p.get(P::FS_CRASH_CHECK) != 0.0,
+        stall_time_s: p.get(P::FS_CRASH_TIME),
+        batt_low_v: p.get(P::BATT_LOW_VOLT),
+        batt_crit_v: p.get(P::BATT_CRT_VOLT),
+        batt_low_action: FsAction::from_param(p.get(P::BATT_FS_LOW_ACT)),
+        batt_crit_action: FsAction::from_param(p.get(P::BATT_FS_CRT_ACT)),
+        batt_time_s: p.get(P::BATT_LOW_TIMER),
+        operator_timeout_s: p.get(P::FS_THR_TIMEOUT),
+        track_m: p.get(P::VEH_TRACK),
+        wheelbase_m: p.get(P::VEH_WHEELBASE),
+        fence_enable: p.get(P::FENCE_ENABLE) != 0.0,
+        fence_type: p.get(P::FENCE_TYPE) as u8,
+        fence_radius_m: p.get(P::FENCE_RADIUS),
+        fence_action: FsAction::from_param(p.get(P::FENCE_ACTION)),
+    }
+}
+
+fn follower_config(p: &ParamStore, c: &CascadeConfig) -> FollowerConfig {
+    FollowerConfig {
+        lookahead_min_m: p.get(P::NAV_LOOKAHEAD),
+        look_time_s: p.get(P::NAV_LOOK_TIME),
+        max_lat_accel_mps2: c.curvature.max_lat_accel_mps2,
+        max_curvature_1pm: c.curvature.max_curvature(0.0),
+        stop_time_s: p.get(P::NAV_STOP_TIME),
+        preview_s: p.get(P::NAV_PREVIEW),
+        pure_pursuit: NavAlgorithm::from_param(p.get(P::NAV_ALGO)) == NavAlgorithm::PurePursuit,
+        wp_radius_m: p.get(P::WP_RADIUS),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn nav_algo_is_decoded_once() {
+        let mut p = ParamStore::new();
+        assert!(!VehicleConfig::from_params(&p).follower.pure_pursuit);
+        p.set(P::NAV_ALGO, 1.0).unwrap();
+        assert!(VehicleConfig::from_params(&p).follower.pure_pursuit);
+    }
+}

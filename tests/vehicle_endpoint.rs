@@ -1,0 +1,564 @@
+#![allow(deprecated)]
+//! The whole vehicle endpoint on virtual time, with the simulated board in
+//! memory and a ground station that speaks MAVLink frames: what a
+//! confirmation promises, and that every live parameter reaches its
+//! consumer. No socket, no thread, no clock.
+
+use trikepilot::app::board::SimBackend;
+use trikepilot::endpoint::{PersistRequest, StateFile, VehicleEndpoint};
+use trikepilot::gcs::frame::{encode, FrameParser};
+use trikepilot::gcs::server::Dest;
+use trikepilot::gcs::mav::*;
+use trikepilot::navigation::geo::GeoPoint;
+use trikepilot::params::{ParamKind, ParamStore, TABLE};
+
+const HOME: GeoPoint = GeoPoint {
+    lat_deg: 22.319,
+    lon_deg: 87.3091,
+    alt_m: 40.0,
+};
+
+/// A vehicle, its simulated board and one ground station (255/190) on link 0.
+struct Rig {
+    v: VehicleEndpoint,
+    board: SimBackend,
+    t: f64,
+    seq: u8,
+    parser: FrameParser,
+    /// Everything the vehicle sent, decoded, with the sender's system id.
+    got: Vec<(u8, MavMessage)>,
+    /// The same, with where each went.
+    routed: Vec<(Dest, MavMessage)>,
+    pending: Vec<PersistRequest>,
+}
+
+impl Rig {
+    fn new(params: ParamStore) -> Self {
+        let board = SimBackend::boot(&params, 0.0, 0.0).expect("sim");
+        let mut v = VehicleEndpoint::new(params, HOME, 0.0, 1_700_000_000_000_000);
+        v.link_up(0, false);
+        Rig {
+            v,
+            board,
+            t: 0.0,
+            seq: 0,
+            parser: FrameParser::new(),
+            got: Vec::new(),
+            routed: Vec::new(),
+            pending: Vec::new(),
+        }
+    }
+
+    /// Ticks until the board is connected and healthy.
+    fn connected() -> Self {
+        let mut r = Rig::new(ParamStore::new());
+        r.run(2.0);
+        assert!(r.v.autopilot().board_healthy(), "board connects in 2 s");
+        r.complete(true);
+        r
+    }
+
+    fn send(&mut self, msg: MavMessage) {
+        self.send_as(0, 255, msg);
+    }
+
+    /// A message from system `sysid` on `link`.
+    fn send_as(&mut self, link: usize, sysid: u8, msg: MavMessage) {
+        let h = mavlink::MavHeader {
+            system_id: u32::from(sysid),
+            component_id: 190,
+            sequence: self.seq,
+        };
+        self.seq = self.seq.wrapping_add(1);
+        let mut frames = Vec::new();
+        FrameParser::new().push(&encode(h, &msg), &mut frames);
+        for f in frames {
+            self.v.handle_link_frame(self.t, link, f);
+        }
+        self.v.respond(self.t);
+        self.collect();
+    }
+
+    fn tick(&mut self) {
+        let period = self.v.period_s();
+        self.board.exchange(&mut self.v, self.t, period);
+        self.t += period;
+        self.v.step(self.t);
+        self.collect();
+    }
+
+    fn run(&mut self, s: f64) {
+        let end = self.t + s;
+        while self.t < end {
+            self.tick();
+        }
+    }
+
+    fn collect(&mut self) {
+        while let Some(out) = self.v.poll_link_transmit() {
+            for o in out {
+                let mut frames = Vec::new();
+                self.parser.push(&o.bytes, &mut frames);
+                for f in frames {
+                    if let Some(m) = f.decode() {
+                        self.routed.push((o.dest, m.clone()));
+                        self.got.push((f.header.system_id as u8, m));
+                    }
+                }
+            }
+        }
+        while let Some(r) = self.v.poll_persist() {
+            self.pending.push(r);
+        }
+    }
+
+    /// The disk finishes every pending write (or fails them all).
+    fn complete(&mut self, ok: bool) {
+        for r in std::mem::take(&mut self.pending) {
+            let result = if ok {
+                Ok(())
+            } else {
+                Err("No space left on device".to_string())
+            };
+            self.v.persist_done(r.id, r.file, result);
+        }
+        self.collect();
+    }
+
+    fn take(&mut self) -> Vec<MavMessage> {
+        std::mem::take(&mut self.got)
+            .into_iter()
+            .map(|(_, m)| m)
+            .collect()
+    }
+
+    fn param_set(&mut self, name: &str, value: f64, kind: ParamKind) {
+        self.send(MavMessage::PARAM_SET(PARAM_SET_DATA {
+            param_value: value as f32,
+            target_system: 1,
+            target_component: 1,
+            param_id: name.into(),
+            param_type: match kind {
+                ParamKind::Float => MavParamType::MAV_PARAM_TYPE_REAL32,
+                ParamKind::Int => MavParamType::MAV_PARAM_TYPE_INT32,
+            },
+        }));
+    }
+
+    /// The answer to an ARM command (`None`: ignored, as commands from a
+    /// system other than SYSID_MYGCS are with SYSID_ENFORCE 1).
+    fn try_arm(&mut self) -> Option<MavResult> {
+        self.send(MavMessage::COMMAND_LONG(COMMAND_LONG_DATA {
+            param1: 1.0,
+            command: MavCmd::MAV_CMD_COMPONENT_ARM_DISARM,
+            target_system: 1,
+            target_component: 1,
+            ..Default::default()
+        }));
+        self.take()
+            .into_iter()
+            .find_map(|m| match m {
+                MavMessage::COMMAND_ACK(a) if a.command == MavCmd::MAV_CMD_COMPONENT_ARM_DISARM => {
+                    Some(a.result)
+                }
+                _ => None,
+            })
+    }
+
+    fn arm(&mut self) -> MavResult {
+        self.try_arm().expect("an answer to ARM")
+    }
+}
+
+fn param_values(msgs: &[MavMessage], name: &str) -> Vec<f32> {
+    msgs.iter()
+        .filter_map(|m| match m {
+            MavMessage::PARAM_VALUE(p)
+                if p.param_id.to_str().unwrap_or("").trim_end_matches('\0') == name =>
+            {
+                Some(p.param_value)
+            }
+            _ => None,
+        })
+        .collect()
+}
+
+fn texts(msgs: &[MavMessage]) -> Vec<String> {
+    msgs.iter()
+        .filter_map(|m| match m {
+            MavMessage::STATUSTEXT(s) => Some(
+                String::from_utf8_lossy(&s.text[..])
+                    .trim_end_matches('\0')
+                    .to_string(),
+            ),
+            _ => None,
+        })
+        .collect()
+}
+
+#[test]
+fn the_param_echo_waits_until_the_value_is_on_disk() {
+    let mut r = Rig::connected();
+    r.take();
+    r.param_set("VEL_KP", 3.0, ParamKind::Float);
+    r.tick();
+    let before = r.take();
+    assert!(
+        param_values(&before, "VEL_KP").is_empty(),
+        "no echo before the disk confirms"
+    );
+    assert_eq!(r.pending.len(), 1);
+    assert_eq!(r.pending[0].file, StateFile::Params);
+    let stored = String::from_utf8(r.pending[0].contents.clone().unwrap_or_default()).unwrap();
+    assert!(stored.lines().any(|l| l.starts_with("VEL_KP") && l.contains('3')));
+    // The value is already in use by the loop.
+    assert_eq!(r.v.autopilot().config().cascade.velocity.kp, 3.0);
+    r.complete(true);
+    assert_eq!(param_values(&r.take(), "VEL_KP"), vec![3.0]);
+    assert_eq!(r.v.replies_held(), 0);
+}
+
+#[test]
+fn a_failed_save_is_reported_and_refuses_arming_until_a_save_succeeds() {
+    let mut r = Rig::connected();
+    assert_eq!(r.arm(), MavResult::MAV_RESULT_ACCEPTED);
+    r.send(MavMessage::COMMAND_LONG(COMMAND_LONG_DATA {
+        param1: 0.0,
+        command: MavCmd::MAV_CMD_COMPONENT_ARM_DISARM,
+        target_system: 1,
+        target_component: 1,
+        ..Default::default()
+    }));
+    r.param_set("VEL_KP", 4.0, ParamKind::Float);
+    r.complete(false);
+    r.tick();
+    let msgs = r.take();
+    assert_eq!(param_values(&msgs, "VEL_KP"), vec![4.0]);
+    assert!(
+        texts(&msgs)
+            .iter()
+            .any(|t| t.contains("Cannot save params.parm") && t.contains("No space")),
+        "{:?}",
+        texts(&msgs)
+    );
+    assert_ne!(r.arm(), MavResult::MAV_RESULT_ACCEPTED);
+    // SYS_STATUS shows the state store unhealthy.
+    r.run(1.5);
+    let logging = MavSysStatusSensor::MAV_SYS_STATUS_LOGGING;
+    let st = r
+        .take()
+        .into_iter()
+        .filter_map(|m| match m {
+            MavMessage::SYS_STATUS(s) => Some(s),
+            _ => None,
+        })
+        .last()
+        .expect("SYS_STATUS");
+    assert!(st.onboard_control_sensors_present.contains(logging));
+    assert!(!st.onboard_control_sensors_health.contains(logging));
+    r.param_set("VEL_KP", 5.0, ParamKind::Float);
+    r.complete(true);
+    r.tick();
+    assert_eq!(r.arm(), MavResult::MAV_RESULT_ACCEPTED);
+}
+
+fn upload(r: &mut Rig, items: &[(f64, f64)]) -> Vec<MavMessage> {
+    let count = items.len() as u16 + 1;
+    r.send(MavMessage::MISSION_COUNT(MISSION_COUNT_DATA {
+        count,
+        target_system: 1,
+        target_component: 1,
+        ..Default::default()
+    }));
+    let mut all = Vec::new();
+    for seq in 0..count {
+        let (lat, lon) = if seq == 0 {
+            (HOME.lat_deg, HOME.lon_deg)
+        } else {
+            items[seq as usize - 1]
+        };
+        r.send(MavMessage::MISSION_ITEM_INT(MISSION_ITEM_INT_DATA {
+            seq,
+            command: MavCmd::MAV_CMD_NAV_WAYPOINT,
+            frame: MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT,
+            current: u8::from(seq == 1),
+            autocontinue: 1,
+            x: (lat * 1e7) as i32,
+            y: (lon * 1e7) as i32,
+            target_system: 1,
+            target_component: 1,
+            ..Default::default()
+        }));
+        all.extend(r.take());
+    }
+    all
+}
+
+fn mission_acks(msgs: &[MavMessage]) -> Vec<MavMissionResult> {
+    msgs.iter()
+        .filter_map(|m| match m {
+            MavMessage::MISSION_ACK(a) => Some(a.mavtype),
+            _ => None,
+        })
+        .collect()
+}
+
+#[test]
+fn the_mission_ack_waits_for_the_disk_and_a_failed_save_answers_an_error() {
+    let mut r = Rig::connected();
+    r.take();
+    let msgs = upload(&mut r, &[(22.3192, 87.3091)]);
+    assert!(mission_acks(&msgs).is_empty(), "no ACK before the disk confirms");
+    assert!(r.pending.iter().any(|p| p.file == StateFile::Mission));
+    r.complete(true);
+    assert_eq!(
+        mission_acks(&r.take()),
+        vec![MavMissionResult::MAV_MISSION_ACCEPTED]
+    );
+
+    let msgs = upload(&mut r, &[(22.3193, 87.3092)]);
+    assert!(mission_acks(&msgs).is_empty());
+    r.complete(false);
+    assert_eq!(
+        mission_acks(&r.take()),
+        vec![MavMissionResult::MAV_MISSION_ERROR]
+    );
+}
+
+/// A value other than the default, inside the range, of the parameter's kind.
+fn other_value(i: usize) -> f64 {
+    let d = &TABLE[i];
+    let mut v = if d.max > d.default {
+        d.default + 0.37 * (d.max - d.default).min(1000.0)
+    } else {
+        d.default - 0.37 * (d.default - d.min).min(1000.0)
+    };
+    if d.kind == ParamKind::Int {
+        v = v.round();
+        if v == d.default {
+            v = if d.max > d.default {
+                d.default + 1.0
+            } else {
+                d.default - 1.0
+            };
+        }
+    }
+    v
+}
+
+/// What must be set first for a parameter to be in use.
+fn preconditions(name: &str) -> Vec<(&'static str, f64)> {
+    if name.starts_with("VEL_SM_") && name != "VEL_SM_B" || name == "VEL_LIN_MAX_V" {
+        return vec![("VEL_SMITH", 1.0)];
+    }
+    if name == "VEL_SCH_ENABLE" {
+        return vec![("VEL_SCH1_SPD", 1.0)];
+    }
+    for (k, spd) in [
+        ("VEL_SCH1_", "VEL_SCH1_SPD"),
+        ("VEL_SCH2_", "VEL_SCH2_SPD"),
+        ("VEL_SCH3_", "VEL_SCH3_SPD"),
+        ("VEL_SCH4_", "VEL_SCH4_SPD"),
+    ] {
+        if name.starts_with(k) {
+            return if name == spd {
+                vec![("VEL_SCH_ENABLE", 1.0)]
+            } else {
+                vec![("VEL_SCH_ENABLE", 1.0), (spd, 1.0)]
+            };
+        }
+    }
+    Vec::new()
+}
+
+/// Parameters that no stage configuration holds because they are read from
+/// the store where they are used, each with the behaviour that shows it.
+fn read_where_used(name: &str, r: &mut Rig, value: f64) -> Option<bool> {
+    Some(match name {
+        // The heartbeat's system id.
+        "SYSID_THISMAV" => {
+            r.run(1.2);
+            r.got.iter().any(|(sys, m)| {
+                *sys as f64 == value && matches!(m, MavMessage::HEARTBEAT(_))
+            })
+        }
+        // With enforcement, only SYSID_MYGCS may arm: we are 255.
+        "SYSID_ENFORCE" => {
+            r.param_set("SYSID_MYGCS", 200.0, ParamKind::Int);
+            r.complete(true);
+            r.try_arm() != Some(MavResult::MAV_RESULT_ACCEPTED)
+        }
+        "SYSID_MYGCS" => {
+            r.param_set("SYSID_ENFORCE", 1.0, ParamKind::Int);
+            r.complete(true);
+            r.try_arm() != Some(MavResult::MAV_RESULT_ACCEPTED)
+        }
+        // The simulated board's bus voltage (the SITL backend reads it every tick).
+        "SIM_BATT_V" => {
+            r.run(0.5);
+            let seen = r.v.autopilot().snapshot().board.bus_voltage_v;
+            seen.is_some_and(|v| (v - value).abs() < 0.5)
+        }
+        // Speeds and experiment limits are read when a mode or an
+        // experiment starts; fault injection by the SITL backend each tick.
+        "CRUISE_SPEED" | "WP_SPEED" | "RTL_SPEED" | "EXP_SPEED_MAX" | "EXP_SETTLE"
+        | "SIM_FAULT" => return None,
+        _ => return Some(false),
+    })
+}
+
+#[test]
+fn every_live_parameter_reaches_its_consumer() {
+    let mut missed = Vec::new();
+    let mut not_checked = Vec::new();
+    for (i, d) in TABLE.iter().enumerate() {
+        if d.read_only || d.reboot_required {
+            continue;
+        }
+        let mut r = Rig::connected();
+        // Some parameters only matter once another one switches them in.
+        for (name, v) in preconditions(d.name) {
+            let kind = TABLE
+                .iter()
+                .find(|x| x.name == name)
+                .map(|x| x.kind)
+                .unwrap_or(ParamKind::Float);
+            r.param_set(name, v, kind);
+        }
+        r.complete(true);
+        r.tick();
+        let before = format!("{:?}", r.v.autopilot().stage_configs());
+        let value = match d.name {
+            // Only a stop inside STR_MAX_DEG limits the steering.
+            "STR_STOP_DEG" => 20.0,
+            // The board protocol carries at most 65.535 V.
+            "SIM_BATT_V" => 40.0,
+            _ => other_value(i),
+        };
+        r.param_set(d.name, value, d.kind);
+        r.complete(true);
+        r.tick();
+        let echo = param_values(&r.got.iter().map(|(_, m)| m.clone()).collect::<Vec<_>>(), d.name);
+        assert!(
+            echo.iter().any(|e| (*e as f64 - value).abs() < 1e-3 * value.abs().max(1.0)),
+            "{}: no echo of {value} ({echo:?})",
+            d.name
+        );
+        let after = format!("{:?}", r.v.autopilot().stage_configs());
+        if before != after {
+            continue;
+        }
+        match read_where_used(d.name, &mut r, value) {
+            Some(true) => {}
+            Some(false) => missed.push(d.name),
+            None => not_checked.push(d.name),
+        }
+    }
+    assert!(
+        missed.is_empty(),
+        "live parameters whose change no stage saw: {missed:?}"
+    );
+    // Keep the unchecked list short and deliberate.
+    assert!(not_checked.len() <= 6, "{not_checked:?}");
+}
+
+#[test]
+fn nav_algo_changes_the_path_without_a_reboot() {
+    let mut r = Rig::connected();
+    assert!(!r.v.autopilot().config().follower.pure_pursuit);
+    r.param_set("NAV_ALGO", 1.0, ParamKind::Int);
+    r.complete(true);
+    r.tick();
+    assert!(r.v.autopilot().config().follower.pure_pursuit);
+    assert!(r.v.autopilot().nav_config().pure_pursuit, "the navigator runs with it");
+}
+
+#[test]
+fn unreadable_stored_parameters_refuse_arming_until_a_set_is_saved() {
+    let mut r = Rig::connected();
+    r.v
+        .boot_problem(Some("Stored parameters unreadable".into()), true);
+    r.tick();
+    assert!(texts(&r.take())
+        .iter()
+        .any(|t| t.contains("Stored parameters unreadable")));
+    assert_ne!(r.arm(), MavResult::MAV_RESULT_ACCEPTED);
+    r.param_set("CRUISE_SPEED", 1.5, ParamKind::Float);
+    r.complete(true);
+    r.tick();
+    assert_eq!(r.arm(), MavResult::MAV_RESULT_ACCEPTED);
+}
+
+fn reaches(dest: Dest, link: usize) -> bool {
+    match dest {
+        Dest::All => true,
+        Dest::Link(l) => l == link,
+        Dest::AllExcept(l) => l != link,
+    }
+}
+
+/// GLOBAL_POSITION_INT frames that reached `link` in what was routed.
+fn positions_on(routed: &[(Dest, MavMessage)], link: usize) -> usize {
+    routed
+        .iter()
+        .filter(|(d, m)| reaches(*d, link) && matches!(m, MavMessage::GLOBAL_POSITION_INT(_)))
+        .count()
+}
+
+#[test]
+fn stream_rates_belong_to_the_link_that_asked() {
+    let mut r = Rig::connected();
+    r.v.link_up(1, false);
+    r.run(2.0);
+    r.routed.clear();
+    // A stranger on link 1 switches every stream off.
+    r.send_as(
+        1,
+        77,
+        MavMessage::REQUEST_DATA_STREAM(REQUEST_DATA_STREAM_DATA {
+            req_message_rate: 0,
+            target_system: 1,
+            target_component: 1,
+            req_stream_id: MavDataStream::MAV_DATA_STREAM_ALL,
+            start_stop: 0,
+        }),
+    );
+    r.routed.clear();
+    r.run(4.0);
+    assert!(positions_on(&r.routed, 0) >= 12, "the operator's link keeps its telemetry");
+    assert_eq!(positions_on(&r.routed, 1), 0, "the stranger's own link is quiet");
+}
+
+#[test]
+fn a_strangers_message_interval_is_denied_with_sysid_enforce() {
+    let mut r = Rig::connected();
+    r.v.link_up(1, false);
+    r.param_set("SYSID_ENFORCE", 1.0, ParamKind::Int);
+    r.complete(true);
+    r.routed.clear();
+    r.send_as(
+        1,
+        77,
+        MavMessage::COMMAND_LONG(COMMAND_LONG_DATA {
+            param1: 33.0,
+            param2: -1.0,
+            command: MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL,
+            target_system: 1,
+            target_component: 1,
+            ..Default::default()
+        }),
+    );
+    let acks: Vec<_> = r
+        .routed
+        .iter()
+        .filter_map(|(d, m)| match m {
+            MavMessage::COMMAND_ACK(a) => Some((*d, a.result)),
+            _ => None,
+        })
+        .collect();
+    assert_eq!(acks, vec![(Dest::Link(1), MavResult::MAV_RESULT_DENIED)]);
+    r.routed.clear();
+    r.run(2.0);
+    assert!(positions_on(&r.routed, 0) >= 6);
+    assert!(positions_on(&r.routed, 1) >= 6, "nothing changed");
+}
