@@ -163,8 +163,9 @@ fn stale_telemetry_is_a_fault_and_drive_goes_to_zero() {
     let lost_after = r
         .until(1.0, |r| !r.pipe.link.healthy())
         .expect("stale telemetry not detected");
-    // max(3 / 40 Hz, 100 ms) plus one tick of granularity.
-    assert!(lost_after <= 0.1 + 2.0 * PERIOD + 1e-9, "{lost_after}");
+    // Three loop periods (150 ms; at least max(3 / 40 Hz, 100 ms)) plus
+    // one tick of granularity.
+    assert!(lost_after <= 3.0 * PERIOD + 2.0 * PERIOD + 1e-9, "{lost_after}");
     assert!(matches!(
         r.pipe.link.state(),
         LinkState::Lost {

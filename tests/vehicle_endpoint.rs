@@ -562,3 +562,27 @@ fn a_strangers_message_interval_is_denied_with_sysid_enforce() {
     assert!(positions_on(&r.routed, 0) >= 6);
     assert!(positions_on(&r.routed, 1) >= 6, "nothing changed");
 }
+
+#[test]
+fn at_a_high_speed_up_telemetry_is_capped_in_wall_clock_time() {
+    let mut r = Rig::connected();
+    r.routed.clear();
+    // 1,000 ticks (50 s of vehicle time) in 0.1 s of the ground station's
+    // time: 500× real time.
+    for k in 0..1000 {
+        r.v.set_link_clock(k as f64 * 1e-4);
+        r.tick();
+    }
+    let heartbeats = r
+        .routed
+        .iter()
+        .filter(|(_, m)| matches!(m, MavMessage::HEARTBEAT(_)))
+        .count();
+    let positions = positions_on(&r.routed, 0);
+    // Uncapped that would be 50 heartbeats and 200 positions.
+    assert!(heartbeats <= 2, "{heartbeats} heartbeats in 0.1 s of wall time");
+    assert!(positions <= 6, "{positions} GLOBAL_POSITION_INT in 0.1 s of wall time");
+    assert!(heartbeats >= 1 && positions >= 1);
+    // A command is still answered at once.
+    assert_eq!(r.arm(), MavResult::MAV_RESULT_ACCEPTED);
+}

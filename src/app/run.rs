@@ -75,6 +75,7 @@ pub async fn run(opts: RunOptions) -> Result<(), RunError> {
             home: opts.home,
             mission: None,
             tlog: opts.tlog.clone(),
+            clock_restarts_on_reboot: false,
         },
         ev_tx.clone(),
     )?;

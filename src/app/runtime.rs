@@ -8,7 +8,7 @@
 use super::service::{load_mission, load_signing, load_state, StateError};
 use super::sitl::Home;
 use crate::endpoint::{goes_to, StateFile, VehicleEndpoint};
-use crate::gcs::server::{Dest, Effect, LinkId, Outgoing};
+use crate::gcs::server::{Dest, Effect, LinkId, Outgoing, Traffic};
 use crate::io::links::LinkEvent;
 use crate::io::looplog::{LoopLogger, LoopRecord};
 use crate::io::persist::{Persister, Report, Ticket};
@@ -20,8 +20,15 @@ use std::sync::{Arc, Mutex};
 use std::time::Instant;
 use tokio::sync::mpsc;
 
-/// Link events taken per drain, so that a flood cannot keep the loop there.
-const MAX_EVENTS_PER_DRAIN: usize = 16;
+/// Buffers a link may have waiting before frames forwarded for other
+/// systems are dropped for it (a reader keeping up has one or two).
+const FORWARD_QUEUE_MAX: usize = 16;
+
+/// Link events taken per drain, so that a flood cannot keep the loop there
+/// (each only moves frames into the endpoint's per-link queues, which are
+/// bounded; taking many keeps an operator's frame from waiting in the
+/// channel behind an attacker's).
+const MAX_EVENTS_PER_DRAIN: usize = 256;
 
 /// How a runtime boots.
 #[derive(Debug, Clone)]
@@ -38,13 +45,18 @@ pub struct BootOptions {
     pub mission: Option<Vec<MissionItem>>,
     /// Record the MAVLink traffic here.
     pub tlog: Option<PathBuf>,
+    /// Vehicle time starts again at 0 after a reboot (SITL, as a real
+    /// autopilot's boot time does); on the rover it is the wall clock since
+    /// the process started.
+    pub clock_restarts_on_reboot: bool,
 }
 
 /// What a tick asks of the backend.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum TickOutcome {
     Ran,
-    /// The vehicle rebooted: a simulated board restarts too.
+    /// The vehicle rebooted: a simulated board restarts too, and with
+    /// `clock_restarts_on_reboot` vehicle time starts again at 0.
     Rebooted,
 }
 
@@ -257,13 +269,18 @@ impl Runtime {
                     let loaded =
                         load_state(&self.opts.state_dir, None, false, self.opts.default_sysid)?;
                     let mission = load_mission(&self.opts.state_dir);
+                    let boot_s = if self.opts.clock_restarts_on_reboot {
+                        0.0
+                    } else {
+                        now_s
+                    };
                     self.endpoint.reboot(
                         loaded.store,
                         mission,
                         self.opts.home.point,
                         self.opts.home.heading_deg.to_radians(),
                         unix_now_us(),
-                        now_s,
+                        boot_s,
                     );
                     self.endpoint
                         .boot_problem(loaded.warning, loaded.unreadable);
@@ -329,7 +346,17 @@ fn dispatch(link_tx: &HashMap<LinkId, mpsc::Sender<Arc<Vec<u8>>>>, out: &[Outgoi
     if out.is_empty() {
         return;
     }
-    if out.iter().all(|o| o.dest == Dest::All) {
+    // A link that is behind gets no more forwarded frames (more than a few
+    // buffers waiting) and then no more telemetry (three quarters full)
+    // until it drains, so that replies always find room.
+    let queued = |tx: &mpsc::Sender<Arc<Vec<u8>>>| tx.max_capacity() - tx.capacity();
+    let keeps = |tx: &mpsc::Sender<Arc<Vec<u8>>>, class: Traffic| match class {
+        Traffic::Reply => true,
+        Traffic::Telemetry => tx.capacity() * 4 >= tx.max_capacity(),
+        Traffic::Forwarded => queued(tx) <= FORWARD_QUEUE_MAX,
+    };
+    let crowded = |tx: &mpsc::Sender<Arc<Vec<u8>>>| queued(tx) > FORWARD_QUEUE_MAX;
+    if out.iter().all(|o| o.dest == Dest::All) && !link_tx.values().any(crowded) {
         if !link_tx.is_empty() {
             let buf = Arc::new(concat(out.iter()));
             for tx in link_tx.values() {
@@ -338,7 +365,10 @@ fn dispatch(link_tx: &HashMap<LinkId, mpsc::Sender<Arc<Vec<u8>>>>, out: &[Outgoi
         }
     } else {
         for (id, tx) in link_tx {
-            let buf = concat(out.iter().filter(|o| goes_to(o.dest, *id)));
+            let buf = concat(
+                out.iter()
+                    .filter(|o| goes_to(o.dest, *id) && keeps(tx, o.class)),
+            );
             if !buf.is_empty() {
                 let _ = tx.try_send(Arc::new(buf));
             }
@@ -372,7 +402,47 @@ mod tests {
         Outgoing {
             dest,
             bytes: bytes.to_vec(),
+            class: Traffic::Reply,
         }
+    }
+
+    #[test]
+    fn a_filling_queue_loses_telemetry_before_replies() {
+        let mut links = Links::new();
+        let mut rx = up(&mut links, 3, 8);
+        let mut fast = up(&mut links, 4, 64);
+        let tm = |b: &[u8]| Outgoing {
+            class: Traffic::Telemetry,
+            ..out(Dest::All, b)
+        };
+        // Seven buffers waiting on link 3: fewer than a quarter free.
+        for _ in 0..7 {
+            dispatch(&links, &[tm(b"hb.")]);
+        }
+        dispatch(&links, &[tm(b"pos."), out(Dest::Link(3), b"ack."), tm(b"att.")]);
+        let got: Vec<Vec<u8>> = std::iter::from_fn(|| rx.try_recv().ok().map(|b| b.to_vec())).collect();
+        assert_eq!(got.len(), 8);
+        assert_eq!(got[7], b"ack.".to_vec(), "the reply got through, the telemetry did not");
+        // A link with room still gets everything.
+        let all: Vec<Vec<u8>> = std::iter::from_fn(|| fast.try_recv().ok().map(|b| b.to_vec())).collect();
+        assert_eq!(all.last().map(|v| v.as_slice()), Some(&b"pos.att."[..]));
+    }
+
+    #[test]
+    fn a_link_that_is_behind_loses_forwarded_frames_first() {
+        let mut links = Links::new();
+        let mut rx = up(&mut links, 5, 64);
+        let fwd = |b: &[u8]| Outgoing {
+            class: Traffic::Forwarded,
+            ..out(Dest::AllExcept(9), b)
+        };
+        for _ in 0..(FORWARD_QUEUE_MAX + 4) {
+            dispatch(&links, &[fwd(b"flood.")]);
+        }
+        dispatch(&links, &[fwd(b"more."), out(Dest::Link(5), b"ack.")]);
+        let got: Vec<Vec<u8>> = std::iter::from_fn(|| rx.try_recv().ok().map(|b| b.to_vec())).collect();
+        assert_eq!(got.len(), FORWARD_QUEUE_MAX + 2, "forwarding stopped once behind");
+        assert_eq!(got.last().unwrap(), &b"ack.".to_vec());
     }
 
     #[test]

@@ -126,6 +126,7 @@ pub async fn run(opts: SitlOptions) -> Result<(), SitlError> {
             home: opts.home,
             mission: start_mission,
             tlog: opts.tlog.clone(),
+            clock_restarts_on_reboot: true,
         },
         ev_tx.clone(),
     )?;
@@ -158,8 +159,10 @@ pub async fn run(opts: SitlOptions) -> Result<(), SitlError> {
     let mut sim = SimBackend::boot(rt.endpoint.autopilot().params(), heading_rad, 0.0)?;
     let shutdown = Shutdown::listen();
     let mut pacer = Pacer::new(opts.speedup);
-    // Vehicle time: simulated seconds since start (continuous across reboots).
+    // Vehicle time: simulated seconds since the last (re)boot; the pacer's
+    // clock runs on across reboots.
     let mut time_s = 0.0;
+    let mut pace_s = 0.0;
     if opts.speedup.is_some() {
         let short = super::pacing::request_short_slice();
         tracing::debug!("short scheduler slice for the loop: {short}");
@@ -180,7 +183,7 @@ pub async fn run(opts: SitlOptions) -> Result<(), SitlError> {
             return Ok(());
         }
         let period_s = rt.endpoint.period_s();
-        let due = pacer.due(time_s);
+        let due = pacer.due(pace_s);
         let handled_before = rt.endpoint.frames_handled();
         loop {
             // A backlog of received frames (a flood) is worked through in
@@ -188,13 +191,13 @@ pub async fn run(opts: SitlOptions) -> Result<(), SitlError> {
             let budget_left = |rt: &Runtime| {
                 rt.endpoint.frames_handled() - handled_before < MAX_FRAMES_PER_TICK
             };
-            while rt.endpoint.backlog() > 0 && !pacer.is_near(time_s) && budget_left(&rt) {
+            while rt.endpoint.backlog() > 0 && !pacer.is_near(pace_s) && budget_left(&rt) {
                 rt.drain_events(time_s, &mut ev_rx);
                 rt.respond(time_s);
             }
             let answer = budget_left(&rt);
             let answer_late = rt.endpoint.backlog() == 0;
-            let Some(ev) = pacer.wait(time_s, &mut ev_rx, answer, answer_late).await else {
+            let Some(ev) = pacer.wait(pace_s, &mut ev_rx, answer, answer_late).await else {
                 break;
             };
             rt.take_event(time_s, ev);
@@ -214,8 +217,10 @@ pub async fn run(opts: SitlOptions) -> Result<(), SitlError> {
         rt.drain_events(time_s, &mut ev_rx);
         sim.exchange(&mut rt.endpoint, time_s, period_s);
         time_s += period_s;
+        pace_s += period_s;
         if rt.tick(time_s)? == TickOutcome::Rebooted {
-            sim = SimBackend::boot(rt.endpoint.autopilot().params(), heading_rad, time_s)?;
+            time_s = 0.0;
+            sim = SimBackend::boot(rt.endpoint.autopilot().params(), heading_rad, 0.0)?;
         }
     }
 }

@@ -70,7 +70,9 @@ impl LinkConfig {
     /// every tick and one lost frame never makes a tick go without, and a
     /// command timeout of five periods (at least the protocol's default
     /// 200 ms), so that one or two lost Drives do not trip the board's
-    /// watchdog.
+    /// watchdog. Telemetry is stale after three loop periods (at least the
+    /// documented `max(3 / rate, 100 ms)`), so that a loop delayed by a busy
+    /// machine for two periods does not lose the board.
     pub fn for_loop_period(period_s: f64) -> Self {
         let period_s = if period_s.is_finite() && period_s > 0.0 {
             period_s
@@ -80,9 +82,11 @@ impl LinkConfig {
         let timeout_ms = (5.0 * period_s * 1000.0)
             .clamp(f64::from(DEFAULT_CMD_TIMEOUT_MS), f64::from(MAX_CMD_TIMEOUT_MS));
         let rate = (2.0 / period_s).round().clamp(10.0, 100.0);
+        let stale_s = (3.0 * period_s).max(3.0 / rate).max(0.1);
         LinkConfig {
             cmd_timeout_ms: timeout_ms.round() as u16,
             telemetry_rate_hz: rate as u16,
+            stale_s: Some(stale_s),
             ..LinkConfig::default()
         }
     }

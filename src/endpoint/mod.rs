@@ -26,7 +26,7 @@ use crate::navigation::geo::GeoPoint;
 use crate::params::{file, ParamStore, P};
 use crate::vehicle::{Autopilot, BoardStatus, Severity};
 use mavlink::MavHeader;
-use std::collections::{HashSet, VecDeque};
+use std::collections::{HashMap, HashSet, VecDeque};
 
 /// How often the signing timestamp is saved while running (s of vehicle time).
 const SIGNING_SAVE_S: f64 = 30.0;
@@ -34,8 +34,66 @@ const SIGNING_SAVE_S: f64 = 30.0;
 /// a MAVLink flood can take from the loop.
 const TICK_BUDGET: usize = 256;
 const RESPOND_BUDGET: usize = 64;
-/// Received frames kept waiting at most; under a flood the oldest go first.
-const MAX_BACKLOG: usize = 20_000;
+/// Received frames kept waiting per link at most; under a flood that
+/// link's oldest go first.
+const MAX_BACKLOG_PER_LINK: usize = 4096;
+
+/// Received frames waiting to be handled, one queue per link, taken in
+/// turn: a link that floods delays its own frames, not another link's (an
+/// operator's PARAM_REQUEST_READ is answered while an attacker floods).
+#[derive(Debug, Default)]
+struct Inbox {
+    queues: HashMap<LinkId, VecDeque<Frame>>,
+    /// Links with frames waiting, in the order they are served.
+    turn: VecDeque<LinkId>,
+    len: usize,
+}
+
+impl Inbox {
+    /// Queue a frame; true if the link's oldest frame had to go.
+    fn push(&mut self, link: LinkId, frame: Frame) -> bool {
+        let q = self.queues.entry(link).or_default();
+        if q.is_empty() {
+            self.turn.push_back(link);
+        }
+        q.push_back(frame);
+        self.len += 1;
+        if q.len() > MAX_BACKLOG_PER_LINK {
+            q.pop_front();
+            self.len -= 1;
+            return true;
+        }
+        false
+    }
+
+    /// The next frame, from the next link in turn.
+    fn pop(&mut self) -> Option<(LinkId, Frame)> {
+        while let Some(link) = self.turn.pop_front() {
+            let Some(q) = self.queues.get_mut(&link) else {
+                continue;
+            };
+            let Some(frame) = q.pop_front() else {
+                continue;
+            };
+            self.len -= 1;
+            if q.is_empty() {
+                self.queues.remove(&link);
+            } else {
+                self.turn.push_back(link);
+            }
+            return Some((link, frame));
+        }
+        None
+    }
+
+    fn len(&self) -> usize {
+        self.len
+    }
+
+    fn clear(&mut self) {
+        *self = Inbox::default();
+    }
+}
 
 /// A state file the vehicle keeps across restarts.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
@@ -89,7 +147,7 @@ pub struct VehicleEndpoint {
     ap: Autopilot,
     gcs: GcsServer,
     board: BoardLink,
-    inbox: VecDeque<(LinkId, Frame)>,
+    inbox: Inbox,
     trusted: HashSet<LinkId>,
     out: Vec<Outgoing>,
     effects: VecDeque<Effect>,
@@ -98,6 +156,11 @@ pub struct VehicleEndpoint {
     next_persist_id: u64,
     /// Why a state file could not be saved, until a later save succeeds.
     save_errors: Vec<(StateFile, String)>,
+    /// When failed saves are tried again (vehicle time).
+    retry_save_at_s: Option<f64>,
+    /// No stored parameter set could be read at boot: arming is refused
+    /// until the operator's next parameter change is saved.
+    params_unreadable: bool,
     next_signing_save_s: f64,
     /// Record accepted incoming frames for the telemetry log.
     record_traffic: bool,
@@ -116,7 +179,7 @@ impl VehicleEndpoint {
             ap: Autopilot::new(params, home, heading_rad),
             gcs: GcsServer::new(unix_epoch_us),
             board: BoardLink::new(board_link_config(period_s)),
-            inbox: VecDeque::new(),
+            inbox: Inbox::default(),
             trusted: HashSet::new(),
             out: Vec::with_capacity(64),
             effects: VecDeque::new(),
@@ -124,6 +187,8 @@ impl VehicleEndpoint {
             held: Vec::new(),
             next_persist_id: 1,
             save_errors: Vec::new(),
+            retry_save_at_s: None,
+            params_unreadable: false,
             next_signing_save_s: SIGNING_SAVE_S,
             record_traffic: false,
             traffic_in: Vec::new(),
@@ -183,14 +248,8 @@ impl VehicleEndpoint {
         if let Some(w) = warning {
             self.ap.say(Severity::Critical, w);
         }
-        if params_unreadable {
-            self.save_errors.retain(|(f, _)| *f != StateFile::Params);
-            self.save_errors.push((
-                StateFile::Params,
-                "no stored parameter set could be read".into(),
-            ));
-            self.ap.set_state_save_problem(self.save_problem());
-        }
+        self.params_unreadable = params_unreadable;
+        self.ap.set_state_save_problem(self.save_problem());
     }
 
     /// Keep a copy of every accepted incoming frame for the telemetry log
@@ -235,9 +294,7 @@ impl VehicleEndpoint {
     /// A MAVLink frame from `link`. It is handled at the next
     /// [`VehicleEndpoint::step`] or [`VehicleEndpoint::respond`].
     pub fn handle_link_frame(&mut self, _now_s: f64, link: LinkId, frame: Frame) {
-        self.inbox.push_back((link, frame));
-        if self.inbox.len() > MAX_BACKLOG {
-            self.inbox.pop_front();
+        if self.inbox.push(link, frame) {
             self.inbox_dropped += 1;
         }
     }
@@ -265,6 +322,10 @@ impl VehicleEndpoint {
             Ok(()) => {
                 let had_error = self.save_errors.iter().any(|(f, _)| *f == file);
                 self.save_errors.retain(|(f, _)| *f != file);
+                if file == StateFile::Params && !done.is_empty() {
+                    // The operator's own change is stored: a parameter set again.
+                    self.params_unreadable = false;
+                }
                 if had_error {
                     self.ap
                         .say(Severity::Notice, format!("{} saved again", file.file_name()));
@@ -274,12 +335,16 @@ impl VehicleEndpoint {
                 }
             }
             Err(why) => {
+                let first = !self.save_errors.iter().any(|(f, _)| *f == file);
                 self.save_errors.retain(|(f, _)| *f != file);
                 self.save_errors.push((file, why.clone()));
-                self.ap.say(
-                    Severity::Critical,
-                    format!("Cannot save {}: {why}", file.file_name()),
-                );
+                if first || done.iter().any(|h| !h.frames.is_empty()) {
+                    // Said once per failure, not at every retry.
+                    self.ap.say(
+                        Severity::Critical,
+                        format!("Cannot save {}: {why}", file.file_name()),
+                    );
+                }
                 for h in done {
                     match file {
                         // The value is in use but will not survive a restart:
@@ -297,13 +362,38 @@ impl VehicleEndpoint {
     }
 
     fn save_problem(&self) -> Option<String> {
-        self.save_errors.first().map(|(f, why)| {
-            if why.starts_with("no stored") {
-                format!("{why} ({})", f.file_name())
-            } else {
-                format!("cannot save {}: {why}", f.file_name())
+        if self.params_unreadable {
+            return Some("no stored parameter set could be read".into());
+        }
+        self.save_errors
+            .first()
+            .map(|(f, why)| format!("cannot save {}: {why}", f.file_name()))
+    }
+
+    /// Try the saves that failed again every few seconds, so that the
+    /// state is stored as soon as the disk has room again.
+    fn retry_failed_saves(&mut self, now_s: f64) {
+        const RETRY_S: f64 = 5.0;
+        if self.save_errors.is_empty() {
+            self.retry_save_at_s = None;
+            return;
+        }
+        match self.retry_save_at_s {
+            None => self.retry_save_at_s = Some(now_s + RETRY_S),
+            Some(t) if now_s >= t => {
+                self.retry_save_at_s = Some(now_s + RETRY_S);
+                let files: Vec<StateFile> = self.save_errors.iter().map(|(f, _)| *f).collect();
+                for f in files {
+                    let contents = match f {
+                        StateFile::Params => Some(params_bytes(&self.ap)),
+                        StateFile::Mission => mission_bytes(&self.ap),
+                        StateFile::Signing => self.signing_bytes(),
+                    };
+                    self.request(f, contents);
+                }
             }
-        })
+            Some(_) => {}
+        }
     }
 
     /// Handle what arrived between ticks, at most a small budget of frames,
@@ -322,6 +412,7 @@ impl VehicleEndpoint {
         self.gcs.tick(now_s, &mut self.ap, &mut self.out);
         self.collect_persistence(None);
         self.save_signing_if_due(now_s);
+        self.retry_failed_saves(now_s);
         self.last_tick_s = Some(now_s);
     }
 
@@ -425,7 +516,7 @@ impl VehicleEndpoint {
     fn process_frames(&mut self, now_s: f64, budget: usize) {
         let our_sysid = self.ap.params().get(P::SYSID_THISMAV) as u8;
         for _ in 0..budget {
-            let Some((link, frame)) = self.inbox.pop_front() else {
+            let Some((link, frame)) = self.inbox.pop() else {
                 break;
             };
             self.frames_handled += 1;
@@ -573,5 +664,46 @@ pub fn goes_to(dest: Dest, link: LinkId) -> bool {
         Dest::All => true,
         Dest::Link(l) => l == link,
         Dest::AllExcept(l) => l != link,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::gcs::frame::FrameParser;
+
+    fn frame(seq: u8) -> Frame {
+        let msg = crate::gcs::mav::MavMessage::HEARTBEAT(Default::default());
+        let h = MavHeader {
+            system_id: 255,
+            component_id: 190,
+            sequence: seq,
+        };
+        let mut out = Vec::new();
+        FrameParser::new().push(&crate::gcs::frame::encode(h, &msg), &mut out);
+        out.remove(0)
+    }
+
+    #[test]
+    fn the_inbox_serves_links_in_turn_and_bounds_each() {
+        let mut inbox = Inbox::default();
+        for k in 0..10 {
+            assert!(!inbox.push(7, frame(k)));
+        }
+        inbox.push(3, frame(100));
+        // Link 3's one frame comes second, not eleventh.
+        let order: Vec<(LinkId, u8)> = std::iter::from_fn(|| inbox.pop())
+            .map(|(l, f)| (l, f.header.sequence))
+            .take(3)
+            .collect();
+        assert_eq!(order, vec![(7, 0), (3, 100), (7, 1)]);
+        let mut dropped = 0;
+        for k in 0..(MAX_BACKLOG_PER_LINK + 5) {
+            if inbox.push(9, frame(k as u8)) {
+                dropped += 1;
+            }
+        }
+        assert!(dropped >= 5);
+        assert!(inbox.len() <= 8 + MAX_BACKLOG_PER_LINK);
     }
 }

@@ -32,6 +32,20 @@ pub enum Dest {
 pub struct Outgoing {
     pub dest: Dest,
     pub bytes: Vec<u8>,
+    /// What may be dropped first for a link whose queue is filling.
+    pub class: Traffic,
+}
+
+/// Outgoing traffic by what it is worth to a slow link: replies (ACKs,
+/// PARAM_VALUE, the mission protocol, status texts) are kept longest,
+/// periodic telemetry goes before them, and frames forwarded for other
+/// systems first (a flood from one client must not bury another's replies).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Traffic {
+    #[default]
+    Reply,
+    Telemetry,
+    Forwarded,
 }
 
 /// Requests the I/O layer must carry out.
@@ -39,6 +53,19 @@ pub struct Outgoing {
 pub enum Effect {
     /// Restart the autopilot from its persisted state.
     Reboot,
+}
+
+/// The fastest a periodic message goes out in wall-clock time, whatever
+/// the speed-up: 50 Hz a stream, 10 Hz the heartbeat. At speed-up 1 every
+/// default rate is far below.
+const STREAM_WALL_MIN_S: f64 = 0.02;
+const HEARTBEAT_WALL_MIN_S: f64 = 0.1;
+const HEARTBEAT_ID: u32 = 0;
+
+fn mark_telemetry(frames: &mut [Outgoing]) {
+    for f in frames {
+        f.class = Traffic::Telemetry;
+    }
 }
 
 /// Our component id: the autopilot.
@@ -54,6 +81,8 @@ pub struct GcsServer {
     link_streams: HashMap<LinkId, Streams>,
     /// Links up now (from the I/O edge), for per-link telemetry.
     links: std::collections::BTreeSet<LinkId>,
+    /// Wall-clock time each (link, message) last went out, for the caps.
+    wall_sent: HashMap<(LinkId, u32), f64>,
     last_state_generation: Option<u64>,
     next_heartbeat_s: f64,
     /// Where each (system, component) was last heard from.
@@ -108,6 +137,7 @@ impl GcsServer {
             streams: Streams::new(),
             link_streams: HashMap::new(),
             links: Default::default(),
+            wall_sent: HashMap::new(),
             last_state_generation: None,
             next_heartbeat_s: 0.0,
             routes: HashMap::new(),
@@ -131,6 +161,27 @@ impl GcsServer {
     pub fn set_link_clock(&mut self, now_s: f64) {
         if now_s.is_finite() {
             self.link_clock_s = Some(now_s);
+        }
+    }
+
+    /// Whether message `id` may go out now at the wall-clock cap: at high
+    /// speed-ups a 1 Hz stream in simulated time would be thousands a
+    /// second of wall time, more than any ground station reads. Without a
+    /// link clock (tests, headless runs) there is no cap.
+    fn wall_allows(&mut self, id: u32, min_s: f64) -> bool {
+        self.wall_allows_link(usize::MAX, id, min_s)
+    }
+
+    fn wall_allows_link(&mut self, link: LinkId, id: u32, min_s: f64) -> bool {
+        let Some(wall) = self.link_clock_s else {
+            return true;
+        };
+        let last = self.wall_sent.entry((link, id)).or_insert(f64::NEG_INFINITY);
+        if wall - *last >= min_s {
+            *last = wall;
+            true
+        } else {
+            false
         }
     }
 
@@ -187,6 +238,7 @@ impl GcsServer {
         out.push(Outgoing {
             dest,
             bytes: self.signing.encode(h, msg),
+            class: Traffic::Reply,
         });
     }
 
@@ -288,13 +340,19 @@ impl GcsServer {
             self.heartbeat(ap, out);
             self.next_heartbeat_s = now_s + 1.0;
         } else if now_s + 1e-9 >= self.next_heartbeat_s {
-            self.heartbeat(ap, out);
+            if self.wall_allows(HEARTBEAT_ID, HEARTBEAT_WALL_MIN_S) {
+                let first = out.len();
+                self.heartbeat(ap, out);
+                mark_telemetry(&mut out[first..]);
+            }
             self.next_heartbeat_s = (self.next_heartbeat_s + 1.0).max(now_s + 0.5);
         }
         self.mission_tick(now_s, ap, out);
+        let first_stream = out.len();
         let mut due = std::mem::take(&mut self.due);
         due.clear();
         self.streams.due(now_s, &mut due);
+        due.retain(|id| self.wall_allows(*id, STREAM_WALL_MIN_S));
         if self.link_streams.is_empty() {
             // Every link streams the shared rates: one frame for all.
             for id in &due {
@@ -318,11 +376,13 @@ impl GcsServer {
                 if let Some(st) = self.link_streams.get_mut(&l) {
                     st.due(now_s, &mut due);
                 }
+                due.retain(|id| self.wall_allows_link(l, *id, STREAM_WALL_MIN_S));
                 for id in &due {
                     self.send_message(*id, 0, Dest::Link(l), ap, out);
                 }
             }
         }
+        mark_telemetry(&mut out[first_stream..]);
         self.due = due;
     }
 
@@ -531,6 +591,7 @@ impl GcsServer {
                 out.push(Outgoing {
                     dest: d,
                     bytes: frame.raw.clone(),
+                    class: Traffic::Forwarded,
                 });
             }
         }

@@ -96,6 +96,53 @@ pub struct Config {
     pub fence_action: Action,
 }
 
+/// What the encoder check found (the text goes to the operator).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum EncoderFault {
+    /// A wheel speed no rover of this kind reaches (or not a number).
+    ImpossibleSpeed { left_mps: f64, right_mps: f64 },
+    LeftNotCounting,
+    RightNotCounting,
+    /// A left/right difference the steering angle does not explain.
+    Disagree {
+        left_mps: f64,
+        right_mps: f64,
+        steer_rad: f64,
+    },
+}
+
+impl EncoderFault {
+    /// Counts at once; the others must persist for `ENCODER_CONFIRM_S`.
+    pub fn is_immediate(&self) -> bool {
+        matches!(self, EncoderFault::ImpossibleSpeed { .. })
+    }
+}
+
+impl std::fmt::Display for EncoderFault {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match *self {
+            EncoderFault::ImpossibleSpeed {
+                left_mps,
+                right_mps,
+            } => write!(
+                f,
+                "impossible wheel speed (left {left_mps:.1} m/s, right {right_mps:.1} m/s)"
+            ),
+            EncoderFault::LeftNotCounting => f.write_str("left wheel encoder not counting"),
+            EncoderFault::RightNotCounting => f.write_str("right wheel encoder not counting"),
+            EncoderFault::Disagree {
+                left_mps,
+                right_mps,
+                steer_rad,
+            } => write!(
+                f,
+                "wheels disagree (left {left_mps:.2} m/s, right {right_mps:.2} m/s at {:.0}° steering)",
+                steer_rad.to_degrees()
+            ),
+        }
+    }
+}
+
 /// `FENCE_TYPE` bit of the circle around home (ArduPilot's numbering).
 pub const FENCE_CIRCLE: u8 = 2;
 /// `FENCE_TYPE` bit of polygon fences, which are not supported.
@@ -287,13 +334,14 @@ impl Failsafes {
             || l.abs() > cfg.encoder_max_speed_mps
             || r.abs() > cfg.encoder_max_speed_mps
         {
-            Some(format!(
-                "impossible wheel speed (left {l:.1} m/s, right {r:.1} m/s)"
-            ))
+            Some(EncoderFault::ImpossibleSpeed {
+                left_mps: l,
+                right_mps: r,
+            })
         } else if l.abs() < STOPPED_MPS && r.abs() > MOVING_MPS {
-            Some("left wheel encoder not counting".to_string())
+            Some(EncoderFault::LeftNotCounting)
         } else if r.abs() < STOPPED_MPS && l.abs() > MOVING_MPS {
-            Some("right wheel encoder not counting".to_string())
+            Some(EncoderFault::RightNotCounting)
         } else {
             // Left/right difference the steering angle does not explain:
             // V_R − V_L = ω d with ω = Vx tan δ / L (CCW positive, δ left positive).
@@ -302,23 +350,25 @@ impl Failsafes {
             let diff = r - l;
             let tol = 0.3 + 0.3 * vx.abs();
             if (diff - expected).abs() > tol && vx.abs() > MOVING_MPS {
-                Some(format!(
-                    "wheels disagree (left {l:.2} m/s, right {r:.2} m/s at {:.0}° steering)",
-                    i.steer_rad.to_degrees()
-                ))
+                Some(EncoderFault::Disagree {
+                    left_mps: l,
+                    right_mps: r,
+                    steer_rad: i.steer_rad,
+                })
             } else {
                 None
             }
         };
         match fault {
-            Some(d) => {
+            Some(f) => {
+                let d = f.to_string();
                 let since = match &self.encoder_since {
                     Some((t, _)) => *t,
                     None => i.now_s,
                 };
                 self.encoder_since = Some((since, d.clone()));
                 // An impossible speed counts at once; the others must persist.
-                let confirmed = d.starts_with("impossible") || i.now_s - since >= ENCODER_CONFIRM_S;
+                let confirmed = f.is_immediate() || i.now_s - since >= ENCODER_CONFIRM_S;
                 if confirmed {
                     self.set(Kind::Encoder, true, Action::Hold, || d, ev);
                 }
