@@ -440,3 +440,70 @@ fn the_simulated_board_tells_when_its_next_telemetry_goes_out() {
         );
     }
 }
+
+/// The last complete Telemetry frame (with its delimiter) in `bytes`.
+fn last_telemetry_frame(bytes: &[u8]) -> Option<Vec<u8>> {
+    bytes
+        .split_inclusive(|&b| b == trikepilot::board::DELIMITER)
+        .filter(|frame| {
+            let mut dec = trikepilot::board::FromBoardDecoder::new();
+            let is_telemetry = dec
+                .push(frame)
+                .any(|d| matches!(d, Ok((_, trikepilot::board::FromBoard::Telemetry(_)))));
+            is_telemetry
+        })
+        .last()
+        .map(<[u8]>::to_vec)
+}
+
+#[test]
+fn frozen_telemetry_is_stale_and_cuts_the_motor() {
+    // A man in the middle (or a hung board firmware) repeats one Telemetry
+    // frame: same sequence number, same board clock, same encoder counts.
+    // It carries no news, so it must not keep the board "fresh".
+    let mut r = Rig::new(SimBoardConfig::default());
+    r.tick();
+    r.tick();
+    r.ap.arm(false).expect("arm");
+    r.drive(1.0, 0.5);
+    assert!(r.pipe.board.duty_applied() > 0.4);
+    // Record one period of the board's output (the board's clock is the
+    // link's here, epoch 0) and keep one Telemetry frame of it.
+    if let Some(bytes) = r.pipe.link.poll_transmit(r.t) {
+        r.pipe.board.on_bytes(&bytes);
+    }
+    r.pipe.board.advance_to(r.t + PERIOD);
+    let frozen = last_telemetry_frame(&r.pipe.board.take_output()).expect("a telemetry frame");
+    let frozen_at = r.t;
+    let mut lost_at = None;
+    for _ in 0..20 {
+        r.t += PERIOD;
+        r.pipe.link.on_bytes(r.t, &frozen);
+        r.ap.operator_input(0.5, 0.0);
+        control_tick(&mut r.ap, &mut r.pipe.link, r.t);
+        r.texts.extend(r.ap.drain_texts().map(|s| s.text));
+        if lost_at.is_none() && !r.pipe.link.healthy() {
+            lost_at = Some(r.t);
+        }
+        // What the link sends goes nowhere (the man in the middle eats it).
+        let _ = r.pipe.link.poll_transmit(r.t);
+    }
+    let lost_at = lost_at.expect("frozen telemetry taken as fresh");
+    // The stale limit, max(3 / 40 Hz, 100 ms), plus one tick of granularity.
+    assert!(
+        lost_at - frozen_at <= 0.1 + 2.0 * PERIOD + 1e-9,
+        "lost {:.3} s after the freeze",
+        lost_at - frozen_at
+    );
+    assert!(r.said("Motor board lost: telemetry stale"), "{:?}", r.texts);
+    assert!(!r.ap.armed());
+    assert_eq!(r.ap.mode(), Mode::Hold);
+    let sent = sent_by_link(
+        &mut r.pipe.link,
+        (0..20).map(|i| r.t + f64::from(i) * 0.01),
+    );
+    assert!(sent.iter().all(|(_, m)| match m {
+        ToBoard::Drive(d) => d.duty == 0.0 && !d.armed,
+        _ => true,
+    }));
+}

@@ -204,6 +204,9 @@ pub struct LinkStats {
     pub decoder: DecoderStats,
     /// Telemetry frames accepted.
     pub telemetry: u64,
+    /// Telemetry frames that repeated the previous one's sequence number or
+    /// board clock: no news, so they do not count as fresh.
+    pub repeated_telemetry: u64,
     /// Nacks received.
     pub nacks: u64,
     /// Completed handshakes.
@@ -263,6 +266,8 @@ pub struct BoardLink {
     /// Last Telemetry (or the handshake, which starts the stale timer).
     last_telem_s: Option<f64>,
     telem: Option<Telemetry>,
+    /// Frame sequence number of `telem`.
+    telem_seq: Option<u16>,
     /// A Telemetry without WATCHDOG_TRIPPED has been seen this session.
     watchdog_clear_seen: bool,
     fresh: Option<SensorSample>,
@@ -300,6 +305,7 @@ impl BoardLink {
             last_frame_s: None,
             last_telem_s: None,
             telem: None,
+            telem_seq: None,
             watchdog_clear_seen: false,
             fresh: None,
             enc_prev: None,
@@ -427,10 +433,15 @@ impl BoardLink {
     /// Feed received bytes, at time `now_s`.
     pub fn on_bytes(&mut self, now_s: f64, bytes: &[u8]) {
         // Bad frames are only counted (by the decoder).
-        let frames: Vec<FromBoard> = self.decoder.push(bytes).flatten().map(|(_, m)| m).collect();
-        for msg in frames {
+        let frames: Vec<(u16, FromBoard)> = self
+            .decoder
+            .push(bytes)
+            .flatten()
+            .map(|(h, m)| (h.seq, m))
+            .collect();
+        for (seq, msg) in frames {
             self.last_frame_s = Some(now_s);
-            self.handle(now_s, msg);
+            self.handle(now_s, seq, msg);
         }
         self.update(now_s);
     }
@@ -576,10 +587,10 @@ impl BoardLink {
         self.enc_prev = None;
     }
 
-    fn handle(&mut self, now_s: f64, msg: FromBoard) {
+    fn handle(&mut self, now_s: f64, seq: u16, msg: FromBoard) {
         match msg {
             FromBoard::HelloAck(ack) => self.on_hello_ack(now_s, &ack),
-            FromBoard::Telemetry(t) => self.on_telemetry(now_s, t),
+            FromBoard::Telemetry(t) => self.on_telemetry(now_s, seq, t),
             FromBoard::Nack(n) => {
                 self.stats.nacks += 1;
                 if n.reason == NackReason::NotConfigured
@@ -630,7 +641,7 @@ impl BoardLink {
         self.drive_dirty = true;
     }
 
-    fn on_telemetry(&mut self, now_s: f64, t: Telemetry) {
+    fn on_telemetry(&mut self, now_s: f64, seq: u16, t: Telemetry) {
         match self.state {
             LinkState::Connected(_) => {}
             // Telemetry coming back: the board (or cable) is back; the
@@ -643,6 +654,14 @@ impl BoardLink {
             LinkState::Connecting | LinkState::Incompatible { .. } => return,
         }
         if let Some(prev) = self.telem {
+            // The same frame again (a replaying man in the middle, a hung
+            // board re-sending its buffer): no news. It must not restart the
+            // stale timer, or a frozen board reads as a rover standing still
+            // while the speed loop raises the duty.
+            if t.board_time_us == prev.board_time_us || self.telem_seq == Some(seq) {
+                self.stats.repeated_telemetry += 1;
+                return;
+            }
             // A wrapping difference that is negative: the clock went back.
             if (t.board_time_us.wrapping_sub(prev.board_time_us) as i32) < 0 {
                 self.lose(now_s, LostReason::BoardRestarted);
@@ -674,6 +693,7 @@ impl BoardLink {
         }
         self.enc_prev = Some((t.enc_left, t.enc_right));
         self.telem = Some(t);
+        self.telem_seq = Some(seq);
         self.last_telem_s = Some(now_s);
         self.fresh = Some(SensorSample {
             time_s: now_s,
