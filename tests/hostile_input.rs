@@ -7,7 +7,6 @@ use mavlink::Message;
 use proptest::prelude::*;
 use trikepilot::gcs::frame::{Frame, FrameParser};
 use trikepilot::gcs::mav::MavMessage;
-use trikepilot::gcs::mission::WireItem;
 use trikepilot::gcs::server::GcsServer;
 use trikepilot::navigation::geo::GeoPoint;
 use trikepilot::params::{ParamStore, TABLE};
@@ -65,23 +64,8 @@ impl Vehicle {
         let mut out = Vec::new();
         let mut effects = Vec::new();
         for f in frames {
-            let msg = f.decode();
-            if self.gcs.route(0, f, msg.as_ref(), 1, &mut out) {
-                if let Some(w) = WireItem::parse(f) {
-                    self.gcs
-                        .handle_mission_item(self.t, 0, f.header, &w, &mut self.ap, &mut out);
-                } else if let Some(m) = msg {
-                    self.gcs.handle(
-                        self.t,
-                        0,
-                        f.header,
-                        &m,
-                        &mut self.ap,
-                        &mut out,
-                        &mut effects,
-                    );
-                }
-            }
+            self.gcs
+                .dispatch(self.t, 0, f, 1, &mut self.ap, &mut out, &mut effects);
         }
         // A few ticks of the loop and telemetry.
         let mut act = trikepilot::sim::Actuation::default();
@@ -217,4 +201,101 @@ fn parser_memory_is_bounded_under_a_flood_of_garbage() {
             p.buffered()
         );
     }
+}
+
+/// Frames one message's worth of bytes.
+fn parse_all(bytes: &[u8]) -> Vec<Frame> {
+    let mut p = FrameParser::new();
+    let mut out = Vec::new();
+    p.push(bytes, &mut out);
+    out
+}
+
+/// The vehicle's answers to `frames` (sent from system 255, component 190).
+fn answers(v: &mut Vehicle, frames: &[Vec<u8>]) -> Vec<Frame> {
+    let mut out = Vec::new();
+    let mut effects = Vec::new();
+    for bytes in frames {
+        for f in parse_all(bytes) {
+            v.gcs
+                .dispatch(v.t, 0, &f, 1, &mut v.ap, &mut out, &mut effects);
+        }
+    }
+    out.iter().flat_map(|o| parse_all(&o.bytes)).collect()
+}
+
+/// COMMAND_LONG payload: params 1–7, command, target system / component.
+fn command_long(command: u16, target: (u8, u8)) -> Vec<u8> {
+    let mut p = vec![0u8; 28];
+    p.extend_from_slice(&command.to_le_bytes());
+    p.extend_from_slice(&[target.0, target.1, 0]);
+    p
+}
+
+/// COMMAND_INT payload: params 1–4, x, y, z, command, target, frame.
+fn command_int(command: u16, target: (u8, u8), frame: u8) -> Vec<u8> {
+    let mut p = vec![0u8; 28];
+    p.extend_from_slice(&command.to_le_bytes());
+    p.extend_from_slice(&[target.0, target.1, frame, 0, 0]);
+    p
+}
+
+/// (command id, result) of every COMMAND_ACK, read from the raw payload.
+fn command_acks(frames: &[Frame]) -> Vec<(u16, u8)> {
+    frames
+        .iter()
+        .filter(|f| f.msgid == 77)
+        .map(|f| {
+            let p = f.payload();
+            let b = |i: usize| p.get(i).copied().unwrap_or(0);
+            (u16::from_le_bytes([b(0), b(1)]), b(2))
+        })
+        .collect()
+}
+
+const UNSUPPORTED: u8 = 3; // MAV_RESULT_UNSUPPORTED
+
+#[test]
+fn a_command_outside_the_dialect_gets_exactly_one_unsupported_ack() {
+    let mut v = Vehicle::new();
+    let long = frame_bytes(76, 255, 190, 1, &command_long(12345, (1, 1)));
+    assert_eq!(command_acks(&answers(&mut v, &[long])), vec![(12345, UNSUPPORTED)]);
+    let int = frame_bytes(75, 255, 190, 2, &command_int(12345, (1, 0), 6));
+    assert_eq!(command_acks(&answers(&mut v, &[int])), vec![(12345, UNSUPPORTED)]);
+    // A known command (MAV_CMD_COMPONENT_ARM_DISARM) in a frame outside the
+    // dialect: the command cannot be understood either.
+    let int = frame_bytes(75, 255, 190, 3, &command_int(400, (1, 1), 200));
+    assert_eq!(command_acks(&answers(&mut v, &[int])), vec![(400, UNSUPPORTED)]);
+    assert!(!v.ap.armed());
+    // Addressed to another system: forwarded, not answered.
+    let other = frame_bytes(76, 255, 190, 4, &command_long(12345, (7, 1)));
+    assert_eq!(command_acks(&answers(&mut v, &[other])), vec![]);
+}
+
+#[test]
+fn a_mission_item_in_a_frame_outside_the_dialect_is_refused_as_unsupported_frame() {
+    let mut v = Vehicle::new();
+    // MISSION_COUNT: count 2, target 1/1, mission type 0.
+    let count = frame_bytes(44, 255, 190, 1, &[2, 0, 1, 1, 0]);
+    let requests = answers(&mut v, &[count]);
+    assert!(requests.iter().any(|f| f.msgid == 51), "no MISSION_REQUEST_INT");
+    // MISSION_ITEM_INT `seq`, NAV_WAYPOINT, in `frame`.
+    let item = |seq: u16, frame: u8| {
+        let mut p = vec![0u8; 16];
+        p.extend_from_slice(&223_190_000i32.to_le_bytes());
+        p.extend_from_slice(&873_091_000i32.to_le_bytes());
+        p.extend_from_slice(&0f32.to_le_bytes());
+        p.extend_from_slice(&seq.to_le_bytes());
+        p.extend_from_slice(&16u16.to_le_bytes());
+        p.extend_from_slice(&[1, 1, frame, 0, 1, 0]);
+        frame_bytes(73, 255, 190, 2 + seq as u8, &p)
+    };
+    // Item 0 is home, then the waypoint in an unknown frame.
+    let acks: Vec<u8> = answers(&mut v, &[item(0, 6), item(1, 200)])
+        .iter()
+        .filter(|f| f.msgid == 47)
+        .map(|f| f.payload().get(2).copied().unwrap_or(0))
+        .collect();
+    // MAV_MISSION_UNSUPPORTED_FRAME = 2.
+    assert_eq!(acks, vec![2]);
 }

@@ -443,26 +443,15 @@ impl Service {
             if let Some(t) = &self.tlog {
                 t.log(self.tlog_stamp_us(), &frame.raw);
             }
-            let msg = frame.decode();
-            if self
-                .gcs
-                .route(*link, frame, msg.as_ref(), our_sysid, &mut self.out)
-            {
-                if let Some(w) = crate::gcs::mission::WireItem::parse(frame) {
-                    self.gcs
-                        .handle_mission_item(now_s, *link, frame.header, &w, ap, &mut self.out);
-                } else if let Some(m) = msg {
-                    self.gcs.handle(
-                        now_s,
-                        *link,
-                        frame.header,
-                        &m,
-                        ap,
-                        &mut self.out,
-                        &mut self.effects,
-                    );
-                }
-            }
+            self.gcs.dispatch(
+                now_s,
+                *link,
+                frame,
+                our_sysid,
+                ap,
+                &mut self.out,
+                &mut self.effects,
+            );
         }
         if self.inbox_dropped > self.inbox_dropped_logged && now_s >= self.next_drop_log_s {
             self.next_drop_log_s = now_s + 10.0;

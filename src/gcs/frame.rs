@@ -53,6 +53,14 @@ impl Frame {
                     Some(p.get(33).copied().unwrap_or(0)),
                 )
             }
+            // COMMAND_INT / COMMAND_LONG (an out-of-dialect command id) at 30–31.
+            None if self.msgid == 75 || self.msgid == 76 => {
+                let p = self.payload();
+                (
+                    Some(p.get(30).copied().unwrap_or(0)),
+                    Some(p.get(31).copied().unwrap_or(0)),
+                )
+            }
             None => (None, None),
         }
     }

@@ -6,6 +6,7 @@ pub mod mission;
 pub mod server;
 pub mod signing;
 pub mod telemetry;
+pub mod undecoded;
 
 /// The MAVLink dialect used everywhere (ardupilotmega includes common).
 pub use mavlink::dialects::ardupilotmega as mav;

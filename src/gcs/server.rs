@@ -130,7 +130,7 @@ impl GcsServer {
         self.link_clock_s.unwrap_or(vehicle_now_s)
     }
 
-    fn header(&mut self, ap: &Autopilot) -> MavHeader {
+    pub(super) fn header(&mut self, ap: &Autopilot) -> MavHeader {
         let h = MavHeader {
             system_id: ap.params().get(P::SYSID_THISMAV) as u32,
             component_id: COMPONENT_ID,

@@ -214,12 +214,45 @@ impl Signing {
 
     /// Encode a message, signed if a key is installed.
     pub fn encode(&mut self, header: mavlink::MavHeader, msg: &super::mav::MavMessage) -> Vec<u8> {
+        self.encode_patched(header, msg, 0, &[])
+    }
+
+    /// Like [`Signing::encode`], with `patch` written over the payload at
+    /// byte `offset` before the CRC and the signature are computed: for an
+    /// answer that must carry a value the dialect's enums cannot hold (the
+    /// id of a command outside the dialect in COMMAND_ACK). The patch must
+    /// lie within the serialised payload; outside it, it is not applied.
+    pub fn encode_patched(
+        &mut self,
+        header: mavlink::MavHeader,
+        msg: &super::mav::MavMessage,
+        offset: usize,
+        patch: &[u8],
+    ) -> Vec<u8> {
+        use mavlink::Message;
+        let mut raw = MAVLinkV2MessageRaw::new();
+        match &self.key {
+            Some(_) => raw.serialize_message_for_signing(header, msg),
+            None => raw.serialize_message(header, msg),
+        }
+        let len = usize::from(raw.payload_length());
+        if !patch.is_empty() && offset.saturating_add(patch.len()) <= len {
+            // STX + 9 header bytes, then the payload, then the CRC.
+            const PAYLOAD_AT: usize = 10;
+            let buf = raw.as_mut_slice();
+            if let Some(dst) = buf.get_mut(PAYLOAD_AT + offset..PAYLOAD_AT + offset + patch.len()) {
+                dst.copy_from_slice(patch);
+            }
+            let crc = mavlink::calculate_crc(
+                &buf[1..PAYLOAD_AT + len],
+                super::mav::MavMessage::extra_crc(msg.message_id()),
+            );
+            buf[PAYLOAD_AT + len..PAYLOAD_AT + len + 2].copy_from_slice(&crc.to_le_bytes());
+        }
         let Some(k) = &mut self.key else {
-            return super::frame::encode(header, msg);
+            return raw.raw_bytes().to_vec();
         };
         k.timestamp += 1; // every signed frame gets a fresh timestamp
-        let mut raw = MAVLinkV2MessageRaw::new();
-        raw.serialize_message_for_signing(header, msg);
         *raw.signature_link_id_mut() = self.link_id;
         let ts = k.timestamp.to_le_bytes();
         raw.signature_timestamp_bytes_mut()
@@ -260,6 +293,28 @@ mod tests {
         component_id: 190,
         sequence: 0,
     };
+
+    #[test]
+    fn a_patched_frame_carries_the_patch_and_verifies() {
+        let key = key_from_passphrase("trikepilot");
+        let sk = SigningKey {
+            key,
+            timestamp: 1000,
+        };
+        let mut tx = Signing::new(Some(sk));
+        let mut rx = Signing::new(Some(sk));
+        let ack = MavMessage::COMMAND_ACK(COMMAND_ACK_DATA {
+            command: MavCmd::MAV_CMD_NAV_WAYPOINT,
+            result: MavResult::MAV_RESULT_UNSUPPORTED,
+            ..Default::default()
+        });
+        let f = parse(&tx.encode_patched(H, &ack, 0, &12345u16.to_le_bytes()));
+        assert_eq!(&f.payload()[..3], &[0x39, 0x30, 3]);
+        assert_eq!(rx.check(&f, false), Ok(()));
+        // Unsigned, the CRC is recomputed too (the parser accepts the frame).
+        let f = parse(&Signing::new(None).encode_patched(H, &ack, 0, &[7, 0]));
+        assert_eq!(&f.payload()[..2], &[7, 0]);
+    }
 
     #[test]
     fn signed_frames_verify_and_replays_are_dropped() {
