@@ -20,7 +20,7 @@ pub enum WplError {
     Header,
     #[error("line {line}: expected 12 fields, found {found}")]
     Fields { line: usize, found: usize },
-    #[error("line {line}: field {field} ({name}) is not a number: {text:?}")]
+    #[error("line {line}: field {field} ({name}) is not a finite number: {text:?}")]
     Number {
         line: usize,
         field: usize,
@@ -37,9 +37,15 @@ pub enum WplError {
     Item { line: usize, reason: String },
     #[error("the file has no items (not even home)")]
     Empty,
-    #[error("too many items ({0})")]
+    #[error("too many items (more than {0})")]
     TooMany(usize),
+    #[error("too many errors, stopped reading")]
+    TooManyErrors,
 }
+
+/// Errors reported before reading stops: a file of garbage costs a few
+/// lines of log, not one per line.
+pub const MAX_ERRORS: usize = 20;
 
 const NAMES: [&str; 12] = [
     "seq",
@@ -60,6 +66,8 @@ const NAMES: [&str; 12] = [
 pub fn parse(text: &str) -> Result<Vec<MissionItem>, Vec<WplError>> {
     let mut errors = Vec::new();
     let mut items = Vec::new();
+    // Windows editors write a byte-order mark (and CRLF, which `lines` takes).
+    let text = text.strip_prefix('\u{feff}').unwrap_or(text);
     let mut lines = text
         .lines()
         .enumerate()
@@ -69,10 +77,21 @@ pub fn parse(text: &str) -> Result<Vec<MissionItem>, Vec<WplError>> {
         _ => return Err(vec![WplError::Header]),
     }
     let mut parsed = Vec::new();
+    // Counted once per line instead of rescanning the errors for each line.
+    let mut non_sequence_errors = 0usize;
     for (i, raw) in lines {
+        if errors.len() >= MAX_ERRORS {
+            errors.push(WplError::TooManyErrors);
+            return Err(errors);
+        }
+        if parsed.len() >= super::item::MAX_ITEMS {
+            // One more item would not fit: stop, whatever the file's size.
+            return Err(vec![WplError::TooMany(super::item::MAX_ITEMS)]);
+        }
         let line = i + 1;
         let fields: Vec<&str> = raw.split_whitespace().collect();
         if fields.len() != 12 {
+            non_sequence_errors += 1;
             errors.push(WplError::Fields {
                 line,
                 found: fields.len(),
@@ -82,9 +101,11 @@ pub fn parse(text: &str) -> Result<Vec<MissionItem>, Vec<WplError>> {
         let mut nums = [0f64; 12];
         let mut ok = true;
         for (k, f) in fields.iter().enumerate() {
+            // A NaN latitude would become a waypoint on the equator.
             match f.parse::<f64>() {
-                Ok(v) => nums[k] = v,
-                Err(_) => {
+                Ok(v) if v.is_finite() => nums[k] = v,
+                _ => {
+                    non_sequence_errors += 1;
                     errors.push(WplError::Number {
                         line,
                         field: k + 1,
@@ -99,11 +120,7 @@ pub fn parse(text: &str) -> Result<Vec<MissionItem>, Vec<WplError>> {
         if !ok {
             continue;
         }
-        let expected = parsed.len()
-            + errors
-                .iter()
-                .filter(|e| !matches!(e, WplError::Sequence { .. }))
-                .count();
+        let expected = parsed.len() + non_sequence_errors;
         if nums[0] as i64 != expected as i64 || nums[0].fract() != 0.0 {
             errors.push(WplError::Sequence {
                 line,
@@ -137,11 +154,12 @@ pub fn parse(text: &str) -> Result<Vec<MissionItem>, Vec<WplError>> {
     if count == 0 && errors.is_empty() {
         return Err(vec![WplError::Empty]);
     }
-    if count > super::item::MAX_ITEMS {
-        errors.push(WplError::TooMany(count));
-    }
     for (idx, (line, item)) in parsed.into_iter().enumerate() {
         // Home (item 0) is a position with any frame; the rest is validated fully.
+        if errors.len() >= MAX_ERRORS {
+            errors.push(WplError::TooManyErrors);
+            break;
+        }
         if idx > 0 {
             if let Err(e) = item.validate(count) {
                 errors.push(WplError::Item {
@@ -278,5 +296,52 @@ mod tests {
             "{errs:?}"
         );
         assert_eq!(parse("hello"), Err(vec![WplError::Header]));
+    }
+
+    #[test]
+    fn a_nan_or_infinite_number_is_refused_with_its_line() {
+        for (line, bad) in [
+            (2, "0\t1\t0\t16\t0\t0\t0\t0\tnan\t87.3\t40\t1"),
+            (3, "1\t0\t3\t16\t0\t0\t0\t0\tNaN\t87.3\t0\t1"),
+            (3, "1\t0\t3\t16\t0\t0\t0\t0\t22.3\tinf\t0\t1"),
+            (3, "1\t0\t3\t16\t0\t0\t0\t0\t22.3\t87.3\t-inf\t1"),
+        ] {
+            let mut lines = vec!["QGC WPL 110", "0\t1\t0\t16\t0\t0\t0\t0\t22.3\t87.3\t40\t1"];
+            if line == 2 {
+                lines[1] = bad;
+            } else {
+                lines.push(bad);
+            }
+            let errs = parse(&lines.join("\n")).expect_err(bad);
+            assert!(
+                errs.iter().any(|e| matches!(e, WplError::Number { line: l, .. } if *l == line)),
+                "{bad}: {errs:?}"
+            );
+        }
+    }
+
+    #[test]
+    fn errors_are_bounded_and_parsing_stops() {
+        let mut text = String::from("QGC WPL 110\n");
+        for _ in 0..100_000 {
+            text.push_str("bad line\n");
+        }
+        let errs = parse(&text).unwrap_err();
+        assert_eq!(errs.len(), MAX_ERRORS + 1, "{:?}", errs.last());
+        assert_eq!(errs.last(), Some(&WplError::TooManyErrors));
+        // Far more items than a mission holds: refused without reading on.
+        let mut text = String::from("QGC WPL 110\n");
+        for i in 0..super::super::item::MAX_ITEMS + 10 {
+            text.push_str(&format!("{i}\t0\t3\t16\t0\t0\t0\t0\t22.3\t87.3\t0\t1\n"));
+        }
+        let errs = parse(&text).unwrap_err();
+        assert_eq!(errs, vec![WplError::TooMany(super::super::item::MAX_ITEMS)]);
+    }
+
+    #[test]
+    fn a_byte_order_mark_and_crlf_line_ends_are_read() {
+        let text = "\u{feff}QGC WPL 110\r\n0\t1\t0\t16\t0\t0\t0\t0\t22.3\t87.3\t40\t1\r\n1\t0\t3\t16\t0\t0\t0\t0\t22.3001\t87.3\t0\t1\r\n";
+        let items = parse(text).expect("BOM and CRLF");
+        assert_eq!(items.len(), 2);
     }
 }
