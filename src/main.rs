@@ -411,6 +411,7 @@ fn signing_command(cmd: SigningCommand) -> Result<()> {
             let k = SigningKey {
                 key,
                 timestamp: timestamp_from_unix_us(now_us),
+                seen: 0,
             };
             std::fs::create_dir_all(&state_dir)
                 .with_context(|| format!("creating {}", state_dir.display()))?;

@@ -347,11 +347,7 @@ impl Service {
     /// Install the persisted signing key (at start).
     pub fn set_signing(&mut self, key: Option<SigningKey>) {
         let now = self.gcs.signing_now(0.0);
-        self.gcs.signing = Signing::new(key.map(|mut k| {
-            // Never reuse a timestamp: continue from the later of the saved one and the clock.
-            k.timestamp = k.timestamp.max(now);
-            k
-        }));
+        self.gcs.signing = Signing::restore(key, now);
     }
 
     /// A fresh GCS state machine after an autopilot reboot.
@@ -489,6 +485,7 @@ impl Service {
             self.signing_drops_logged = rejected;
         }
         if self.gcs.signing.take_dirty()
+            || self.gcs.signing.take_seen_save_due()
             || (self.gcs.signing.enabled() && now_s >= self.next_signing_save_s)
         {
             self.next_signing_save_s = now_s + SIGNING_SAVE_S;

@@ -23,6 +23,15 @@ const RADIO_STATUS: u32 = 109;
 const SIGNATURE_LEN: usize = 13;
 /// A new stream may start at most this much before our clock (10 µs units).
 const NEW_STREAM_WINDOW: u64 = 60 * 100_000;
+/// A frame may be at most this much ahead of our clock (10 µs units): a
+/// timestamp far in the future would otherwise drag our clock along and
+/// lock out every correctly clocked ground station (near 2^48, until the
+/// 48-bit field wraps).
+pub const FUTURE_WINDOW: u64 = 60 * 100_000;
+/// The largest timestamp the 48-bit signature field holds.
+pub const MAX_TIMESTAMP: u64 = (1 << 48) - 1;
+/// The newest accepted timestamp is saved at most this often (10 µs units).
+const SEEN_SAVE_INTERVAL: u64 = 100_000;
 
 /// Why a frame was dropped.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -30,6 +39,8 @@ pub enum Reject {
     Unsigned,
     BadSignature,
     Replay,
+    /// The timestamp is further ahead of our clock than [`FUTURE_WINDOW`].
+    Future,
 }
 
 /// The key and the persistent part of the signing state.
@@ -38,6 +49,10 @@ pub struct SigningKey {
     pub key: [u8; 32],
     /// The last timestamp used or seen (10 µs since 2015).
     pub timestamp: u64,
+    /// The newest timestamp accepted from any incoming frame: after a
+    /// restart, nothing at or before it is accepted, so that frames
+    /// captured before the restart cannot be replayed.
+    pub seen: u64,
 }
 
 impl SigningKey {
@@ -45,14 +60,15 @@ impl SigningKey {
     pub fn render(&self) -> String {
         let hex: String = self.key.iter().map(|b| format!("{b:02x}")).collect();
         format!(
-            "# MAVLink 2 signing key (keep secret)\nKEY {hex}\nTIMESTAMP {}\n",
-            self.timestamp
+            "# MAVLink 2 signing key (keep secret)\nKEY {hex}\nTIMESTAMP {}\nSEEN {}\n",
+            self.timestamp, self.seen
         )
     }
 
     pub fn parse(text: &str) -> Result<SigningKey, String> {
         let mut key = None;
         let mut ts = 0u64;
+        let mut seen = 0u64;
         for (n, line) in text.lines().enumerate() {
             let line = line.trim();
             if line.is_empty() || line.starts_with('#') {
@@ -71,12 +87,19 @@ impl SigningKey {
                         .parse()
                         .map_err(|_| format!("line {}: bad timestamp", n + 1))?
                 }
+                "SEEN" => {
+                    seen = v
+                        .trim()
+                        .parse()
+                        .map_err(|_| format!("line {}: bad seen timestamp", n + 1))?
+                }
                 other => return Err(format!("line {}: unknown field {other}", n + 1)),
             }
         }
         Ok(SigningKey {
             key: key.ok_or("no KEY line")?,
             timestamp: ts,
+            seen,
         })
     }
 }
@@ -116,6 +139,12 @@ pub struct Signing {
     pub link_id: u8,
     pub rejected: u64,
     dirty: bool,
+    /// Our clock as of the last `tick` / `set_key` / `restore`.
+    clock: Option<u64>,
+    /// Nothing at or before this is accepted (the `seen` restored at boot).
+    floor: u64,
+    /// `seen` as last handed out for saving, and our clock then.
+    seen_saved: (u64, u64),
 }
 
 impl Signing {
@@ -124,6 +153,47 @@ impl Signing {
             key,
             ..Default::default()
         }
+    }
+
+    /// The persisted key at boot, with our clock `now`: the timestamp
+    /// continues from max(stored, now), as the MAVLink signing guide asks,
+    /// and frames at or before the newest one accepted before the restart
+    /// stay refused. A stored value beyond `now` + [`FUTURE_WINDOW`] (a
+    /// file written by a clock that ran away) is pulled back to it.
+    pub fn restore(key: Option<SigningKey>, now: u64) -> Self {
+        let limit = now.saturating_add(FUTURE_WINDOW).min(MAX_TIMESTAMP);
+        let key = key.map(|mut k| {
+            if k.timestamp > limit || k.seen > limit {
+                tracing::error!(
+                    "signing: the stored timestamp is ahead of the clock; continuing from the clock"
+                );
+            }
+            k.timestamp = k.timestamp.min(limit).max(now.min(MAX_TIMESTAMP));
+            k.seen = k.seen.min(limit);
+            k
+        });
+        let floor = key.map_or(0, |k| k.seen);
+        Signing {
+            key,
+            clock: Some(now),
+            floor,
+            seen_saved: (floor, now),
+            ..Default::default()
+        }
+    }
+
+    /// The newest accepted timestamp advanced and has not been handed out
+    /// for saving for a second: save the key now (then it is marked saved).
+    pub fn take_seen_save_due(&mut self) -> bool {
+        let (Some(k), Some(clock)) = (self.key, self.clock) else {
+            return false;
+        };
+        let due = k.seen > self.seen_saved.0
+            && clock.saturating_sub(self.seen_saved.1) >= SEEN_SAVE_INTERVAL;
+        if due {
+            self.seen_saved = (k.seen, clock);
+        }
+        due
     }
 
     pub fn enabled(&self) -> bool {
@@ -140,9 +210,16 @@ impl Signing {
             .filter(|k| k.iter().any(|b| *b != 0))
             .map(|k| SigningKey {
                 key: k,
-                timestamp: initial_timestamp.max(now),
+                timestamp: initial_timestamp
+                    .min(now.saturating_add(FUTURE_WINDOW))
+                    .max(now)
+                    .min(MAX_TIMESTAMP),
+                seen: 0,
             });
         self.streams.clear();
+        self.clock = Some(now);
+        self.floor = 0;
+        self.seen_saved = (0, now);
         self.dirty = true;
     }
 
@@ -153,8 +230,9 @@ impl Signing {
 
     /// Advance our clock to `now` (never backwards).
     pub fn tick(&mut self, now: u64) {
+        self.clock = Some(self.clock.map_or(now, |c| c.max(now)));
         if let Some(k) = &mut self.key {
-            k.timestamp = k.timestamp.max(now);
+            k.timestamp = k.timestamp.max(now).min(MAX_TIMESTAMP);
         }
     }
 
@@ -194,6 +272,17 @@ impl Signing {
             self.rejected += 1;
             return Err(Reject::BadSignature);
         }
+        if self
+            .clock
+            .is_some_and(|c| ts > c.saturating_add(FUTURE_WINDOW))
+        {
+            self.rejected += 1;
+            return Err(Reject::Future);
+        }
+        if ts <= self.floor {
+            self.rejected += 1;
+            return Err(Reject::Replay);
+        }
         match self.streams.get(&stream) {
             Some(last) if ts <= *last => {
                 self.rejected += 1;
@@ -208,6 +297,7 @@ impl Signing {
         self.streams.insert(stream, ts);
         if let Some(key) = &mut self.key {
             key.timestamp = key.timestamp.max(ts);
+            key.seen = key.seen.max(ts);
         }
         Ok(())
     }
@@ -252,7 +342,8 @@ impl Signing {
         let Some(k) = &mut self.key else {
             return raw.raw_bytes().to_vec();
         };
-        k.timestamp += 1; // every signed frame gets a fresh timestamp
+        // Every signed frame gets a fresh timestamp; the 48-bit field never wraps.
+        k.timestamp = (k.timestamp + 1).min(MAX_TIMESTAMP);
         *raw.signature_link_id_mut() = self.link_id;
         let ts = k.timestamp.to_le_bytes();
         raw.signature_timestamp_bytes_mut()
@@ -300,6 +391,7 @@ mod tests {
         let sk = SigningKey {
             key,
             timestamp: 1000,
+            seen: 0,
         };
         let mut tx = Signing::new(Some(sk));
         let mut rx = Signing::new(Some(sk));
@@ -322,10 +414,12 @@ mod tests {
         let mut tx = Signing::new(Some(SigningKey {
             key,
             timestamp: 1000,
+            seen: 0,
         }));
         let mut rx = Signing::new(Some(SigningKey {
             key,
             timestamp: 1000,
+            seen: 0,
         }));
         let a = tx.encode(H, &hb());
         assert!(is_signed(&a));
@@ -343,6 +437,7 @@ mod tests {
         let mut wrong = Signing::new(Some(SigningKey {
             key: key_from_passphrase("other"),
             timestamp: 5000,
+            seen: 0,
         }));
         let c = parse(&wrong.encode(H, &hb()));
         assert_eq!(rx.check(&c, false), Err(Reject::BadSignature));
@@ -364,11 +459,12 @@ mod tests {
     #[test]
     fn a_new_stream_far_in_the_past_is_a_replay() {
         let key = [7u8; 32];
-        let mut old = Signing::new(Some(SigningKey { key, timestamp: 10 }));
+        let mut old = Signing::new(Some(SigningKey { key, timestamp: 10, seen: 0 }));
         let f = parse(&old.encode(H, &hb()));
         let mut rx = Signing::new(Some(SigningKey {
             key,
             timestamp: 10 + 2 * NEW_STREAM_WINDOW,
+            seen: 0,
         }));
         assert_eq!(rx.check(&f, false), Err(Reject::Replay));
     }
@@ -378,6 +474,7 @@ mod tests {
         let k = SigningKey {
             key: key_from_passphrase("x"),
             timestamp: 123456,
+            seen: 0,
         };
         assert_eq!(SigningKey::parse(&k.render()), Ok(k));
         assert!(SigningKey::parse("KEY 12\n").is_err());
@@ -393,5 +490,92 @@ mod tests {
         assert!(!s.enabled());
         s.set_key(Some([1; 32]), 5, 100);
         assert_eq!(s.key().map(|k| k.timestamp), Some(100));
+    }
+
+    /// A signed heartbeat from (link 0, 255, 190) with timestamp `ts`.
+    fn signed_at(key: [u8; 32], ts: u64) -> Frame {
+        let mut tx = Signing::new(Some(SigningKey {
+            key,
+            timestamp: ts - 1,
+            seen: 0,
+        }));
+        parse(&tx.encode(H, &hb()))
+    }
+
+    const NOW: u64 = 377_000_000_000; // about 2027, in 10 µs since 2015
+
+    #[test]
+    fn a_timestamp_far_ahead_is_refused_and_cannot_lock_anyone_out() {
+        let key = key_from_passphrase("trikepilot");
+        let mut rx = Signing::restore(
+            Some(SigningKey {
+                key,
+                timestamp: NOW,
+                seen: 0,
+            }),
+            NOW,
+        );
+        // Near 2^48, and 10 minutes ahead: refused, our clock stays put.
+        for ts in [MAX_TIMESTAMP - 5, NOW + 10 * 60 * 100_000] {
+            let f = signed_at(key, ts);
+            assert_eq!(rx.check(&f, false), Err(Reject::Future), "{ts}");
+        }
+        assert!(rx.key().unwrap().timestamp <= NOW + FUTURE_WINDOW);
+        // A correctly clocked new stream is still welcome.
+        let f = signed_at(key, NOW + 1);
+        assert_eq!(rx.check(&f, false), Ok(()));
+        // A stored timestamp that ran away is pulled back to the clock.
+        let rx = Signing::restore(
+            Some(SigningKey {
+                key,
+                timestamp: MAX_TIMESTAMP - 5,
+                seen: MAX_TIMESTAMP - 5,
+            }),
+            NOW,
+        );
+        assert!(rx.key().unwrap().timestamp <= NOW + FUTURE_WINDOW);
+    }
+
+    #[test]
+    fn the_outgoing_timestamp_never_wraps() {
+        let key = key_from_passphrase("trikepilot");
+        let mut tx = Signing::new(Some(SigningKey {
+            key,
+            timestamp: MAX_TIMESTAMP - 2,
+            seen: 0,
+        }));
+        for _ in 0..5 {
+            let mut raw = MAVLinkV2MessageRaw::new();
+            let bytes = tx.encode(H, &hb());
+            raw.as_mut_slice()[..bytes.len()].copy_from_slice(&bytes);
+            assert!(raw.signature_timestamp() >= MAX_TIMESTAMP - 1);
+        }
+    }
+
+    #[test]
+    fn frames_captured_before_a_restart_are_not_accepted_after_it() {
+        let key = key_from_passphrase("trikepilot");
+        let mut rx = Signing::restore(
+            Some(SigningKey {
+                key,
+                timestamp: NOW,
+                seen: 0,
+            }),
+            NOW,
+        );
+        let old = signed_at(key, NOW - 45 * 100_000);
+        let recent = signed_at(key, NOW - 10 * 100_000);
+        assert_eq!(rx.check(&old, false), Ok(()));
+        assert_eq!(rx.check(&recent, false), Ok(()));
+        rx.tick(NOW + 2 * 100_000);
+        assert!(rx.take_seen_save_due(), "the newest accepted timestamp is saved");
+        assert!(!rx.take_seen_save_due(), "once");
+        // What the vehicle saved, read back after a restart 5 s later.
+        let stored = SigningKey::parse(&rx.key().unwrap().render()).unwrap();
+        let mut after = Signing::restore(Some(stored), NOW + 5 * 100_000);
+        assert_eq!(after.check(&old, false), Err(Reject::Replay));
+        assert_eq!(after.check(&recent, false), Err(Reject::Replay));
+        // The ground station's next frame is accepted.
+        assert_eq!(after.check(&signed_at(key, NOW + 5 * 100_000), false), Ok(()));
     }
 }
