@@ -299,3 +299,30 @@ fn a_mission_item_in_a_frame_outside_the_dialect_is_refused_as_unsupported_frame
     // MAV_MISSION_UNSUPPORTED_FRAME = 2.
     assert_eq!(acks, vec![2]);
 }
+
+#[cfg(unix)]
+#[test]
+fn state_files_that_are_not_regular_files_never_block_nor_fail_open() {
+    use trikepilot::app::service::{load_mission, load_signing, MISSION_FILE, SIGNING_FILE};
+    let dir = tempfile::tempdir().expect("tempdir");
+    // A dangling signing key link refuses to start (it must not read as
+    // "no key", which would start the vehicle unsigned).
+    std::os::unix::fs::symlink(dir.path().join("gone"), dir.path().join(SIGNING_FILE))
+        .expect("symlink");
+    assert!(load_signing(dir.path()).is_err());
+    std::fs::remove_file(dir.path().join(SIGNING_FILE)).expect("rm");
+    // A link to /dev/zero: refused at once, not read forever.
+    std::os::unix::fs::symlink("/dev/zero", dir.path().join(SIGNING_FILE)).expect("symlink");
+    assert!(load_signing(dir.path()).is_err());
+    // A FIFO as the stored mission: start-up does not wait for a writer.
+    let fifo = std::ffi::CString::new(
+        dir.path()
+            .join(MISSION_FILE)
+            .to_str()
+            .expect("utf-8 path"),
+    )
+    .expect("path");
+    // SAFETY: a valid NUL-terminated path.
+    assert_eq!(unsafe { libc::mkfifo(fifo.as_ptr(), 0o600) }, 0);
+    assert_eq!(load_mission(dir.path()), None);
+}

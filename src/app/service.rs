@@ -31,7 +31,7 @@ pub const SIGNING_FILE: &str = "signing.key";
 /// Load the signing key, if one is installed.
 pub fn load_signing(dir: &Path) -> Result<Option<SigningKey>, StateError> {
     let path = dir.join(SIGNING_FILE);
-    match std::fs::read_to_string(&path) {
+    match crate::io::state_file::read_state_file(&path, crate::io::state_file::MAX_KEY_FILE_BYTES) {
         Ok(t) => SigningKey::parse(&t)
             .map(Some)
             .map_err(|e| StateError::Config(format!("{}: {e}", path.display()))),
@@ -48,7 +48,10 @@ pub fn load_signing(dir: &Path) -> Result<Option<SigningKey>, StateError> {
 /// vehicle starts without a mission.
 pub fn load_mission(dir: &Path) -> Option<Vec<MissionItem>> {
     let path = dir.join(MISSION_FILE);
-    let text = match std::fs::read_to_string(&path) {
+    let text = match crate::io::state_file::read_state_file(
+        &path,
+        crate::io::state_file::MAX_STATE_FILE_BYTES,
+    ) {
         Ok(t) => t,
         Err(e) if e.kind() == std::io::ErrorKind::NotFound => return None,
         Err(e) => {
@@ -99,7 +102,7 @@ pub const PARAMS_GOOD_FILE: &str = "params.parm.good";
 
 /// Read a parameter state file and check that it is complete.
 fn read_state_params(path: &Path) -> Result<Option<String>, String> {
-    match std::fs::read_to_string(path) {
+    match crate::io::state_file::read_state_file(path, crate::io::state_file::MAX_STATE_FILE_BYTES) {
         Ok(t) => crate::params::file::check_state(&t)
             .map(|()| Some(t))
             .map_err(|e| e.to_string()),

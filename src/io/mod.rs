@@ -6,4 +6,5 @@ pub mod board_port;
 pub mod links;
 pub mod looplog;
 pub mod persist;
+pub mod state_file;
 pub mod tlog;
