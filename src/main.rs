@@ -621,16 +621,7 @@ fn main() -> Result<()> {
         }
         Command::Signing(cmd) => signing_command(cmd)?,
         Command::Sitl(a) => {
-            let speedup = match a.speedup.to_ascii_uppercase().as_str() {
-                "MAX" => None,
-                s => match s.parse::<f64>() {
-                    Ok(x) if x.is_finite() && x > 0.0 => Some(x),
-                    _ => bail!(
-                        "--speedup {:?}: expected a positive number or MAX",
-                        a.speedup
-                    ),
-                },
-            };
+            let speedup = trikepilot::app::speedup::parse_speedup(&a.speedup)?;
             let opts = trikepilot::app::sitl::SitlOptions {
                 instance: a.instance,
                 speedup,

@@ -10,3 +10,4 @@ pub mod scenario;
 pub mod service;
 pub mod shutdown;
 pub mod sitl;
+pub mod speedup;
