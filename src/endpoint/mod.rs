@@ -235,10 +235,7 @@ impl VehicleEndpoint {
     /// later of the saved one and the vehicle's clock, so none is reused.
     pub fn set_signing(&mut self, key: Option<SigningKey>) {
         let now = self.gcs.signing_now(0.0);
-        self.gcs.signing = Signing::new(key.map(|mut k| {
-            k.timestamp = k.timestamp.max(now);
-            k
-        }));
+        self.gcs.signing = Signing::restore(key, now);
     }
 
     /// What loading the stored state found: a warning for the operator
@@ -533,34 +530,17 @@ impl VehicleEndpoint {
                 self.traffic_in.push(frame.raw.clone());
             }
             let first_reply = self.out.len();
-            let msg = frame.decode();
-            if self
-                .gcs
-                .route(link, &frame, msg.as_ref(), our_sysid, &mut self.out)
-            {
-                let mut effects = Vec::new();
-                if let Some(w) = crate::gcs::mission::WireItem::parse(&frame) {
-                    self.gcs.handle_mission_item(
-                        now_s,
-                        link,
-                        frame.header,
-                        &w,
-                        &mut self.ap,
-                        &mut self.out,
-                    );
-                } else if let Some(m) = msg {
-                    self.gcs.handle(
-                        now_s,
-                        link,
-                        frame.header,
-                        &m,
-                        &mut self.ap,
-                        &mut self.out,
-                        &mut effects,
-                    );
-                }
-                self.effects.extend(effects);
-            }
+            let mut effects = Vec::new();
+            self.gcs.dispatch(
+                now_s,
+                link,
+                &frame,
+                our_sysid,
+                &mut self.ap,
+                &mut self.out,
+                &mut effects,
+            );
+            self.effects.extend(effects);
             self.collect_persistence(Some((link, frame.header, first_reply)));
         }
     }
@@ -613,6 +593,7 @@ impl VehicleEndpoint {
 
     fn save_signing_if_due(&mut self, now_s: f64) {
         if self.gcs.signing.take_dirty()
+            || self.gcs.signing.take_seen_save_due()
             || (self.gcs.signing.enabled() && now_s >= self.next_signing_save_s)
         {
             self.next_signing_save_s = now_s + SIGNING_SAVE_S;
