@@ -222,6 +222,14 @@
 <field name="Range">0.01 5</field>
 <field name="Units">m/s</field>
 </param>
+<param humanName="Curvature reference prefilter time constant" name="Rover:CRV_REF_TC" documentation="Curvature reference prefilter time constant (the feed-forward follows the filtered reference, so the steering loop is not stepped)" user="Standard">
+<field name="Range">0 2</field>
+<field name="Units">s</field>
+</param>
+<param humanName="Expected lag of the measured curvature behind the feed-forward: the PID corrects only the difference from this model" name="Rover:CRV_MODEL_TC" documentation="Expected lag of the measured curvature behind the feed-forward: the PID corrects only the difference from this model" user="Standard">
+<field name="Range">0 2</field>
+<field name="Units">s</field>
+</param>
 <param humanName="Lateral acceleration limit" name="Rover:TURN_MAX_G" documentation="Lateral acceleration limit (curvature is limited to a/v²)" user="Standard">
 <field name="Range">0.05 2</field>
 <field name="Units">g</field>

@@ -221,7 +221,7 @@ pub fn pid_tuning(s: &Snapshot) -> [MavMessage; 3] {
         mk(
             PidTuningAxis::PID_TUNING_YAW,
             o.curvature.curvature_ref_1pm,
-            o.curvature.curvature_ref_1pm - o.curvature.terms.error,
+            o.curvature.curvature_model_1pm - o.curvature.terms.error,
             &o.curvature.terms,
         ),
     ]

@@ -120,6 +120,8 @@ param_table! {
     CRV_FILT: Float = 0.0, [0, 1], "s", NONE, "Curvature loop derivative filter time constant";
     CRV_FF_ENABLE: Int = 1, [0, 1], "", NONE, "Geometric feed-forward atan(L·κ) from the curvature reference";
     CRV_MIN_SPEED: Float = 0.3, [0.01, 5], "m/s", NONE, "Below this speed the measured curvature is not trusted: feed-forward only";
+    CRV_REF_TC: Float = 0.1, [0, 2], "s", NONE, "Curvature reference prefilter time constant (the feed-forward follows the filtered reference, so the steering loop is not stepped)";
+    CRV_MODEL_TC: Float = 0.12, [0, 2], "s", NONE, "Expected lag of the measured curvature behind the feed-forward: the PID corrects only the difference from this model";
     TURN_MAX_G: Float = 0.3, [0.05, 2], "g", NONE, "Lateral acceleration limit (curvature is limited to a/v²)";
     // --- vehicle geometry and sensors -----------------------------------
     VEH_WHEELBASE: Float = 1.0, [0.1, 5], "m", NONE, "Wheelbase L: front wheel to rear axle";

@@ -68,6 +68,8 @@ impl CascadeConfig {
                 max_steer_rad,
                 max_lat_accel_mps2: p.get(P::TURN_MAX_G) * G_MPS2,
                 min_speed_mps: p.get(P::CRV_MIN_SPEED),
+                ref_tc_s: p.get(P::CRV_REF_TC),
+                model_tc_s: p.get(P::CRV_MODEL_TC),
             },
             steering: SteeringConfig {
                 kp: p.get(P::STR_KP),
