@@ -574,7 +574,10 @@ fn main() -> Result<()> {
                 println!("  reference after limits  {:.4} 1/m", r.curvature_ref_1pm);
                 println!("  tracking error (mean)   {:.5} 1/m", r.tracking_error_1pm);
                 println!("  tracking error (RMS)    {:.5} 1/m", r.rms_error_1pm);
-                println!("  settling time (5 %)     {}", opt(r.settling_time_s));
+                println!("  overshoot               {:.1} %", r.overshoot_pct);
+                println!("  rise time (10–90 %)     {}", opt(r.rise_time_s));
+                println!("  settling time (2 %)     {}", opt(r.settling_time_s));
+                println!("  settling time (5 %)     {}", opt(r.settling_time_5pct_s));
             }
         }
         Command::Design(a) => {

@@ -136,6 +136,31 @@ pub struct StepReport {
 /// Warm-up before the step, so the loop starts from its own steady state.
 const WARMUP_S: f64 = 15.0;
 
+/// Time stamps relative to the step: the step instant is the first tick
+/// whose controller sees the new reference (`samples[0]`, t = 0). Its
+/// measurement was taken before any new command acted, so it is the
+/// response's initial value; the command computed there acts from t = 0 to T.
+fn restamp_from_step(samples: &mut [Sample]) {
+    if let Some(t0) = samples.first().map(|s| s.time_s) {
+        for s in samples.iter_mut() {
+            s.time_s -= t0;
+        }
+    }
+}
+
+/// Step metrics of one signal of samples stamped by [`restamp_from_step`]
+/// (one sample every `period_s` from t = 0).
+fn series_metrics(
+    samples: &[Sample],
+    value: impl Fn(&Sample) -> f64,
+    period_s: f64,
+    initial: f64,
+    target: f64,
+) -> StepMetrics {
+    let y: Vec<f64> = samples.iter().map(value).collect();
+    step_metrics(&y, period_s, initial, target)
+}
+
 /// Velocity step `from → to` through the full velocity loop. The reference
 /// acceleration limit is off unless `accel_limit_mps2` is given, so the
 /// figures are the loop's own.
@@ -172,22 +197,14 @@ pub fn velocity_step(
     for _ in 0..warm {
         rig.tick(demand(from_mps));
     }
-    let t0 = rig.sim.time_s();
     let n = (duration_s / rig.period_s).round() as usize;
     let mut samples = Vec::with_capacity(n);
     for _ in 0..n {
-        let mut s = rig.tick(demand(to_mps));
-        s.time_s -= t0;
-        samples.push(s);
+        samples.push(rig.tick(demand(to_mps)));
     }
-    let y: Vec<f64> = samples.iter().map(|s| s.speed_mps).collect();
-    // Samples start one period after the step.
-    let mut y0 = vec![from_mps];
-    y0.extend_from_slice(&y);
-    let m: StepMetrics = step_metrics(&y0, rig.period_s, from_mps, to_mps);
-    let mut yt = vec![from_mps];
-    yt.extend(samples.iter().map(|s| s.true_speed_mps));
-    let mt: StepMetrics = step_metrics(&yt, rig.period_s, from_mps, to_mps);
+    restamp_from_step(&mut samples);
+    let m = series_metrics(&samples, |s| s.speed_mps, rig.period_s, from_mps, to_mps);
+    let mt = series_metrics(&samples, |s| s.true_speed_mps, rig.period_s, from_mps, to_mps);
     Ok(StepReport {
         from_mps,
         to_mps,
@@ -214,8 +231,15 @@ pub struct CurvatureReport {
     pub tracking_error_1pm: f64,
     /// RMS of the same (1/m).
     pub rms_error_1pm: f64,
-    /// Time until the true curvature stays within 5 % of the reference step (s).
+    /// Peak of the true curvature beyond the reference, in % of the step.
+    pub overshoot_pct: f64,
+    /// 10–90 % rise time of the true curvature (s).
+    pub rise_time_s: Option<f64>,
+    /// Time until the true curvature stays within 2 % of the step around the
+    /// reference (s), as for the velocity step.
     pub settling_time_s: Option<f64>,
+    /// The same within 5 % (s), the figure this report gave before the 2 % one.
+    pub settling_time_5pct_s: Option<f64>,
     pub sim_time_s: f64,
     #[serde(skip)]
     pub samples: Vec<Sample>,
@@ -249,24 +273,25 @@ pub fn curvature_step(
             curvature_1pm: 0.0,
         });
     }
-    let t0 = rig.sim.time_s();
+    let initial_1pm = rig.sim.truth().yaw_rate_ccw_rps / rig.sim.truth().speed_mps.max(1e-3);
     let n = (duration_s / rig.period_s).round() as usize;
     let mut samples = Vec::with_capacity(n);
     for _ in 0..n {
-        let mut s = rig.tick(Demand::Track {
+        samples.push(rig.tick(Demand::Track {
             speed_mps,
             curvature_1pm,
-        });
-        s.time_s -= t0;
-        samples.push(s);
+        }));
     }
+    restamp_from_step(&mut samples);
     let k_ref = samples.last().map(|s| s.curvature_ref_1pm).unwrap_or(0.0);
     let tail = &samples[samples.len() - (samples.len() / 5).max(1)..];
     let errs: Vec<f64> = tail.iter().map(|s| k_ref - s.true_curvature_1pm).collect();
     let mean_abs = errs.iter().map(|e| e.abs()).sum::<f64>() / errs.len() as f64;
     let rms = (errs.iter().map(|e| e * e).sum::<f64>() / errs.len() as f64).sqrt();
-    let band = 0.05 * k_ref.abs().max(1e-6);
-    let settling_time_s = match samples
+    let k0 = initial_1pm;
+    let m = series_metrics(&samples, |s| s.true_curvature_1pm, rig.period_s, k0, k_ref);
+    let band = 0.05 * (k_ref - k0).abs().max(1e-6);
+    let settling_time_5pct_s = match samples
         .iter()
         .rposition(|s| (s.true_curvature_1pm - k_ref).abs() > band)
     {
@@ -280,7 +305,10 @@ pub fn curvature_step(
         curvature_ref_1pm: k_ref,
         tracking_error_1pm: mean_abs,
         rms_error_1pm: rms,
-        settling_time_s,
+        overshoot_pct: m.overshoot_pct,
+        rise_time_s: m.rise_time_s,
+        settling_time_s: m.settling_time_s,
+        settling_time_5pct_s,
         sim_time_s: rig.sim.time_s(),
         samples,
     })
@@ -303,6 +331,60 @@ mod tests {
         assert!((r.curvature_ref_1pm - 0.2).abs() < 1e-12);
         assert!(r.tracking_error_1pm < 0.01, "{r:?}");
         assert!(r.settling_time_s.is_some());
+    }
+
+    /// Issue 15 item 4: the proportional kick on top of an exact feed-forward
+    /// made the step overshoot 27 % and settle (2 %) only after 2.35 s.
+    #[test]
+    fn curvature_step_without_overshoot_at_every_speed() {
+        for v in [0.5, 1.0, 2.0, 3.0] {
+            let r = curvature_step(&ParamStore::new(), v, 0.2, 10.0).unwrap();
+            assert!(r.overshoot_pct <= 5.0, "{v} m/s: {r:?}");
+            let t = r.settling_time_s.unwrap();
+            assert!(t <= 1.0, "{v} m/s: 2 % settling {t} s");
+            assert!(r.settling_time_5pct_s.unwrap() <= t);
+        }
+    }
+
+    /// Issue 15 item 6: the figures were one tick late. A hand-made series
+    /// stamped from the step: 10 % (1.1) is crossed halfway between 0.05 s
+    /// (1.0) and 0.10 s (1.2) = 0.075 s; 90 % (1.9) two thirds of the way from
+    /// 0.20 s (1.8) to 0.25 s (1.95) = 0.23333 s; the last sample outside
+    /// ±0.02 is 1.95 at 0.25 s, so it settles at 0.30 s.
+    #[test]
+    fn step_series_is_stamped_from_the_step_instant() {
+        let speeds = [1.0, 1.0, 1.2, 1.5, 1.8, 1.95, 2.0, 2.01, 2.0, 2.0];
+        let mut samples: Vec<Sample> = speeds
+            .iter()
+            .enumerate()
+            .map(|(k, v)| Sample {
+                time_s: 15.05 + k as f64 * 0.05,
+                speed_mps: *v,
+                ..Sample::default()
+            })
+            .collect();
+        restamp_from_step(&mut samples);
+        assert_eq!(samples[0].time_s, 0.0);
+        assert!((samples[5].time_s - 0.25).abs() < 1e-9);
+        let m = series_metrics(&samples, |s| s.speed_mps, 0.05, 1.0, 2.0);
+        assert!((m.rise_time_s.unwrap() - (0.233_333 - 0.075)).abs() < 1e-5, "{m:?}");
+        assert!((m.settling_time_s.unwrap() - 0.30).abs() < 1e-9, "{m:?}");
+        assert!((m.overshoot_pct - 1.0).abs() < 1e-9, "{m:?}");
+    }
+
+    /// In the rig the controller reacts to the step at t = 0 (its first
+    /// sample), and the measured speed cannot have moved there yet.
+    #[test]
+    fn velocity_step_reacts_at_time_zero() {
+        let r = velocity_step(&ParamStore::new(), 1.0, 2.0, 1.0, None).unwrap();
+        let s0 = &r.samples[0];
+        assert_eq!(s0.time_s, 0.0);
+        assert_eq!(s0.speed_ref_mps, 2.0);
+        assert!((s0.true_speed_mps - 1.0).abs() < 0.01, "{s0:?}");
+        // The 0.3 s dead time: the true speed has not left 1 m/s at 0.30 s
+        // (the command from t = 0 reaches the wheel only then).
+        let at = |t: f64| r.samples.iter().find(|s| (s.time_s - t).abs() < 1e-6).unwrap();
+        assert!((at(0.30).true_speed_mps - 1.0).abs() < 0.005, "{:?}", at(0.30));
     }
 
     #[test]
