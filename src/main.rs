@@ -720,6 +720,9 @@ fn main() -> Result<()> {
                     "  worst waypoint miss  {:.3} m over {} waypoints",
                     r.max_wp_miss_m, r.waypoints
                 );
+                for (seq, miss_m) in &r.passed {
+                    println!("  passed waypoint #{seq} {miss_m:.2} m away (outside its acceptance radius)");
+                }
             }
         }
         Command::Sim(SimCommand::Experiment(a)) => {

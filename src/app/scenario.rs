@@ -419,6 +419,9 @@ pub struct MissionReport {
     pub wp_miss_m: Vec<f64>,
     /// Waypoints reached, in the order the vehicle reported them.
     pub reached: Vec<usize>,
+    /// Waypoints counted as reached on passing them outside their acceptance
+    /// radius: (mission index, distance when passed in m), as reported.
+    pub passed: Vec<(usize, f64)>,
     pub waypoints: usize,
 }
 
@@ -473,6 +476,7 @@ pub fn run_mission(
     let mut n_sq = 0usize;
     let mut max_x: f64 = 0.0;
     let mut reached = Vec::new();
+    let mut passed = Vec::new();
     let mut t = 0.0;
     let mut armed = false;
     let mut completed = false;
@@ -497,6 +501,7 @@ pub fn run_mission(
                         leg_start = *w;
                     }
                 }
+                crate::vehicle::nav::NavEvent::Passed { seq, miss_m } => passed.push((seq, miss_m)),
                 crate::vehicle::nav::NavEvent::Complete => completed = true,
                 _ => {}
             }
@@ -546,6 +551,7 @@ pub fn run_mission(
         max_wp_miss_m: miss.iter().cloned().fold(0.0, f64::max),
         wp_miss_m: miss,
         reached,
+        passed,
         waypoints: wps.len(),
     })
 }

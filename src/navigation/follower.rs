@@ -257,6 +257,23 @@ impl Follower {
                 dist_ahead += s.length();
             }
         }
+        // A point the rover cannot turn onto at this speed. The turning
+        // circle of radius R tangent to the heading holds every point at a
+        // distance below 2 R sin|α| (α the point's bearing off the heading):
+        // such a point is orbited, never reached. Slow so that R = v²/a_lat
+        // fits, but not below the speed at which the steering limit sets the
+        // radius (slower would not turn tighter; the point is then passed).
+        if let Segment::Line { b, .. } = seg {
+            let to_end = (b.0 - pos.0, b.1 - pos.1);
+            let d = norm(to_end);
+            let sin_alpha = wrap(to_end.1.atan2(to_end.0) - heading_ccw).sin().abs();
+            if d > 1e-3 && sin_alpha > 1e-3 {
+                let a = self.cfg.max_lat_accel_mps2.max(0.1);
+                let v_fit = (a * d / (2.0 * sin_alpha)).sqrt();
+                let v_floor = (a / self.cfg.max_curvature_1pm.max(1e-3)).sqrt();
+                v = v.min(v_fit.max(v_floor));
+            }
+        }
         let remaining = if beyond_end {
             0.0
         } else {
@@ -400,5 +417,35 @@ mod tests {
         );
         // 5 m before the stop: at most 5/2.5 = 2 m/s; 1 m before: 0.4 m/s.
         assert!((f.update((19.0, 0.0), 0.0, 1.0, 2.0).speed_mps - 0.4).abs() < 1e-9);
+    }
+
+    /// Issue 15 item 1: a point too close to the side for the turning
+    /// circle at speed was orbited at full speed.
+    #[test]
+    fn slows_for_a_point_inside_the_turning_circle() {
+        let leg_to = |to: Vec2| Leg {
+            from: (0.0, 0.0),
+            to,
+            next: None,
+            radius_m: 1.0,
+            stop: false,
+        };
+        let mut f = Follower::new(cfg());
+        // 2 m away, 30° off the heading: v = sqrt(2.94·2/(2·0.5)) = 2.4249 m/s.
+        let p = (2.0 * 30f64.to_radians().cos(), 2.0 * 30f64.to_radians().sin());
+        f.set_leg(leg_to(p), 3.0);
+        let v = f.update((0.0, 0.0), 0.0, 3.0, 3.0).speed_mps;
+        assert!((v - (2.94f64 * 2.0).sqrt()).abs() < 1e-9, "{v}");
+        // 3 m abeam: sqrt(2.94·3/2) = 2.10 m/s is below the speed at which the
+        // steering limit sets the radius, sqrt(2.94/0.577) = 2.2573 m/s.
+        f.set_leg(leg_to((0.0, 3.0)), 3.0);
+        let v = f.update((0.0, 0.0), 0.0, 3.0, 3.0).speed_mps;
+        assert!((v - (2.94f64 / 0.577).sqrt()).abs() < 1e-9, "{v}");
+        // 10 m abeam fits at 3 m/s (needs 3.83 m/s to be a problem).
+        f.set_leg(leg_to((0.0, 10.0)), 3.0);
+        assert_eq!(f.update((0.0, 0.0), 0.0, 3.0, 3.0).speed_mps, 3.0);
+        // Straight ahead: no limit.
+        f.set_leg(leg_to((5.0, 0.0)), 3.0);
+        assert_eq!(f.update((0.0, 0.0), 0.0, 3.0, 3.0).speed_mps, 3.0);
     }
 }

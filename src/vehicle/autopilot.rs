@@ -471,6 +471,11 @@ impl Autopilot {
             _ => self.nav.stop(),
         }
         self.mode = mode;
+        // As ArduPilot: every mode change drops a DO_CHANGE_SPEED, so the new
+        // mode drives at its own default (WP_SPEED, else CRUISE_SPEED) and a
+        // speed set for one task cannot carry into the next. A mission's own
+        // DO_CHANGE_SPEED items still apply inside AUTO.
+        self.speed_override_mps = None;
         self.state_generation += 1;
         self.say(Severity::Info, format!("Mode {}", mode.name()));
         Ok(())
@@ -907,6 +912,10 @@ impl Autopilot {
         for e in std::mem::take(&mut self.nav.events) {
             match e {
                 NavEvent::Reached(n) => self.say(Severity::Info, format!("Reached waypoint #{n}")),
+                NavEvent::Passed { seq, miss_m } => self.say(
+                    Severity::Warning,
+                    format!("Passed waypoint #{seq} {miss_m:.2} m away"),
+                ),
                 NavEvent::Complete => self.say(Severity::Info, "Mission complete"),
                 NavEvent::Current(_) => {}
             }
@@ -966,6 +975,31 @@ mod tests {
         // Forced arming overrides.
         ap.arm(true).unwrap();
         assert!(ap.armed());
+    }
+
+    /// Issue 15 item 1: a speed set in GUIDED carried into AUTO.
+    #[test]
+    fn a_mode_change_drops_the_speed_override() {
+        let mut ap = Autopilot::new(ParamStore::new(), GeoPoint::new(0.0, 0.0, 0.0), 0.0);
+        ap.step(0.0, Some(&sample(0.0)));
+        ap.arm(false).unwrap();
+        ap.set_mode(Mode::Guided).unwrap();
+        ap.change_speed(3.0).unwrap();
+        assert_eq!(ap.speed_override_mps(), Some(3.0));
+        assert_eq!(ap.cruise_speed(), 3.0);
+        // Setting the mode it is already in is no change.
+        ap.set_mode(Mode::Guided).unwrap();
+        assert_eq!(ap.speed_override_mps(), Some(3.0));
+        ap.set_mode(Mode::Hold).unwrap();
+        assert_eq!(ap.speed_override_mps(), None);
+        let p = ParamStore::new();
+        let default = if p.get(P::WP_SPEED) > 0.0 {
+            p.get(P::WP_SPEED)
+        } else {
+            p.get(P::CRUISE_SPEED)
+        };
+        assert_eq!(ap.cruise_speed(), default);
+        assert!(default < 3.0);
     }
 
     #[test]

@@ -28,6 +28,10 @@ pub const GUIDED_VELOCITY_TIMEOUT_S: f64 = 3.0;
 pub enum NavEvent {
     Current(usize),
     Reached(usize),
+    /// The waypoint was counted as reached on crossing the line through it
+    /// (perpendicular to the leg) outside its acceptance radius, this far
+    /// from it (m). Comes just before its `Reached`.
+    Passed { seq: usize, miss_m: f64 },
     Complete,
 }
 
@@ -382,6 +386,12 @@ impl Navigator {
                     cruise,
                 );
                 if out.reached && (!stop || out.settled || out.dist_to_wp_m <= radius) {
+                    if out.dist_to_wp_m > radius {
+                        self.events.push(NavEvent::Passed {
+                            seq,
+                            miss_m: out.dist_to_wp_m,
+                        });
+                    }
                     let ev = self.seq.arrived(&self.mission, now_s, here);
                     self.take_seq_events(ev, pose);
                 }
@@ -391,5 +401,65 @@ impl Navigator {
         let ev = self.seq.update(&self.mission, now_s, dist, here);
         self.take_seq_events(ev, pose);
         out
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::f64::consts::FRAC_PI_2;
+
+    fn cfg() -> FollowerConfig {
+        FollowerConfig {
+            lookahead_min_m: 1.5,
+            look_time_s: 0.6,
+            max_lat_accel_mps2: 2.94,
+            max_curvature_1pm: 0.577,
+            stop_time_s: 2.5,
+            preview_s: 0.3,
+            wp_radius_m: 1.0,
+            pure_pursuit: false,
+        }
+    }
+
+    /// Issue 15 item 1: a waypoint passed 3 m to the side counts as reached
+    /// on crossing the line through it, and the miss is reported.
+    #[test]
+    fn a_waypoint_passed_outside_its_radius_is_reached_and_reported() {
+        let origin = GeoPoint::new(22.319, 87.3091, 0.0);
+        let at = |n: f64, e: f64| {
+            let g = origin.offset(n, e);
+            MissionItem::waypoint(g.lat_deg, g.lon_deg)
+        };
+        let items = vec![at(0.0, 0.0), at(20.0, 0.0), at(20.0, 20.0)];
+        let mut nav = Navigator::new(origin, cfg());
+        let pose = |n: f64, e: f64| Pose {
+            pos: (e, n),
+            heading_ccw: FRAC_PI_2,
+            speed_mps: 2.0,
+            geo: origin.offset(n, e),
+        };
+        nav.set_mission(items, 0.0, &pose(0.0, 0.0));
+        nav.start_auto(0.0, &pose(0.0, 0.0), 1);
+        nav.events.clear();
+        // Drive North 3 m East of the leg, in 0.5 m steps, up to 20.5 m.
+        for k in 0..=41 {
+            let n = k as f64 * 0.5;
+            nav.update(k as f64 * 0.25, &pose(n, 3.0), None, 2.0, 2.0, 1.0);
+        }
+        let passed: Vec<_> = nav
+            .events
+            .iter()
+            .filter_map(|e| match e {
+                NavEvent::Passed { seq, miss_m } => Some((*seq, *miss_m)),
+                _ => None,
+            })
+            .collect();
+        assert_eq!(passed.len(), 1, "{:?}", nav.events);
+        assert_eq!(passed[0].0, 1);
+        // Crossed the line at 20 m North, 3 m beside the waypoint.
+        assert!((passed[0].1 - 3.0).abs() < 0.01, "{passed:?}");
+        assert!(nav.events.contains(&NavEvent::Reached(1)));
+        assert_eq!(nav.current_seq(), 2);
     }
 }
