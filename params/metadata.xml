@@ -70,6 +70,9 @@
 <field name="Range">0 20</field>
 <field name="Units">m/s/s</field>
 </param>
+<param humanName="Braking feed-forward along the VEL_DECEL_MAX ramp when the board can reverse" name="Rover:VEL_BRAKE_FF" documentation="Braking feed-forward along the VEL_DECEL_MAX ramp when the board can reverse (VEL_DUTY_MIN &lt; 0), from the VEL_SM_* plant model" user="Standard">
+<field name="Range">0 1</field>
+</param>
 <param humanName="Highest speed any mode may ask for" name="Rover:VEL_SPEED_MAX" documentation="Highest speed any mode may ask for (the motor&apos;s linear range)" user="Standard">
 <field name="Range">0.1 10</field>
 <field name="Units">m/s</field>

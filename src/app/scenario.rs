@@ -387,6 +387,39 @@ mod tests {
         assert!((at(0.30).true_speed_mps - 1.0).abs() < 0.005, "{:?}", at(0.30));
     }
 
+    /// Distance (m) and time (s) until the true speed first falls below 0.1 m/s.
+    fn stopping(r: &StepReport) -> (f64, f64) {
+        let mut d = 0.0;
+        for s in &r.samples {
+            if s.true_speed_mps < 0.1 {
+                return (d, s.time_s);
+            }
+            d += s.true_speed_mps * 0.05;
+        }
+        (d, f64::INFINITY)
+    }
+
+    /// Issue 15 item 3: with a board that can reverse, the stop from 2 m/s
+    /// (HOLD's demand, at the default VEL_DECEL_MAX of 3 m/s²) took 4.5 s
+    /// and 2.9 m: the PID lagged the ramp inside the motor's dead zone.
+    #[test]
+    fn braking_stops_from_2_mps_within_3_s_and_2_5_m() {
+        let mut p = ParamStore::new();
+        p.set(P::VEL_DUTY_MIN, -1.0).unwrap();
+        let decel = p.get(P::VEL_DECEL_MAX);
+        let r = velocity_step(&p, 2.0, 0.0, 8.0, Some(decel)).unwrap();
+        let (d, t) = stopping(&r);
+        assert!(t <= 3.0 && d <= 2.5, "{t} s, {d} m");
+        // It stops, it does not reverse away.
+        let min = r.samples.iter().map(|s| s.true_speed_mps).fold(f64::INFINITY, f64::min);
+        assert!(min > -0.05, "{min}");
+        assert!(r.samples.last().unwrap().true_speed_mps.abs() < 0.02);
+        // A board that cannot reverse still coasts (the figures in docs/safety.md).
+        let r = velocity_step(&ParamStore::new(), 2.0, 0.0, 10.0, Some(decel)).unwrap();
+        let (_, t) = stopping(&r);
+        assert!(t > 5.0, "{t} s");
+    }
+
     #[test]
     fn deterministic() {
         let a = velocity_step(&ParamStore::new(), 1.0, 2.0, 3.0, None).unwrap();

@@ -33,6 +33,13 @@ pub struct VelocityConfig {
     /// Reference acceleration / deceleration limits (m/s²; 0 = none).
     pub accel_max_mps2: f64,
     pub decel_max_mps2: f64,
+    /// Braking feed-forward (s): while the shaped reference falls under the
+    /// deceleration limit on a board that can reverse, the feed-forward adds
+    /// the voltage whose steady speed is `v + this · dv/dt`, what the plant
+    /// needs to follow the ramp (its effective time constant
+    /// `1/p1 + 1/p2 − 1/z`). Without it the PID alone lagged the ramp inside
+    /// the motor's dead zone and a stop from 2 m/s took 4.6 s. 0: off.
+    pub brake_ff_s: f64,
     pub speed_max_mps: f64,
     /// Smith-predictor delay compensation around this model (`None`: the plain PID).
     pub smith: Option<super::smith::SmithModel>,
@@ -344,7 +351,20 @@ impl VelocityLoop {
                 self.pid.set_gains(PidGains { kp, ki, kd, ..g });
             }
         }
-        let ff = self.feed_forward_v(shaped);
+        let braking = c.duty_min < 0.0
+            && !speeding_up
+            && limit > 0.0
+            && shaped.abs() < prev.abs()
+            && dt_s > 0.0
+            && c.gain_mps_per_v > 0.0;
+        // Braking: drive the motor at the voltage whose steady speed is where
+        // the plant must head to follow the ramp, `v + τ dv/dt` (through the
+        // map, so its dead zone is crossed: a voltage inside it brakes nothing).
+        let ff = if braking {
+            self.feed_forward_v(shaped + c.brake_ff_s * (shaped - prev) / dt_s)
+        } else {
+            self.feed_forward_v(shaped)
+        };
         // Anti-windup on the total: the PID may only use what the duty range leaves.
         let mut lo = (c.duty_min * bus - ff).max(-c.pid_max_v);
         if c.smith.is_some() && c.duty_min >= 0.0 && c.ff != FeedForward::Off {
@@ -384,7 +404,12 @@ impl VelocityLoop {
             shaped
         };
         let correction = self.pid.step(reference - measured - predicted, dt_s);
-        let voltage = ff + correction;
+        let mut voltage = ff + correction;
+        if c.duty_min < 0.0 && c.brake_ff_s > 0.0 && shaped == 0.0 && voltage * measured < 0.0 {
+            // The ramp is over but the rover still rolls: the PID's braking
+            // voltage starts at the dead zone, or it would only coast.
+            voltage -= measured.signum() * self.dead_zone_v();
+        }
         let duty = (voltage / bus).clamp(c.duty_min, c.duty_max);
         let model_input = self.smith_input_v(duty * bus);
         if let Some(s) = &mut self.smith {
@@ -422,6 +447,7 @@ mod tests {
             duty_max: 1.0,
             accel_max_mps2: 0.0,
             decel_max_mps2: 0.0,
+            brake_ff_s: 0.0,
             speed_max_mps: 4.0,
             smith: None,
             setpoint_weight: 1.0,
@@ -441,6 +467,40 @@ mod tests {
         let mut c = cfg();
         c.duty_min = -1.0;
         assert!((VelocityLoop::new(c).feed_forward_v(-1.0) + 11.0).abs() < 1e-12);
+    }
+
+    /// Issue 15 item 3: braking along the deceleration ramp. At 2 m/s,
+    /// decelerating at 2 m/s² for one 0.05 s period: the reference falls to
+    /// 1.9 m/s; the plant must head for 1.9 − 2.116 · 2 = −2.332 m/s, which
+    /// the map gives at −(11 + (2.332 − 1)/0.3) = −15.44 V; the PID adds
+    /// 10 · (1.9 − 2.0) = −1 V (+ its integrator, 5 · 0.05 · (−0.05) = −0.0125 V).
+    #[test]
+    fn braking_feed_forward_follows_the_deceleration_ramp() {
+        let c = VelocityConfig {
+            duty_min: -1.0,
+            decel_max_mps2: 2.0,
+            brake_ff_s: 2.116,
+            ..cfg()
+        };
+        let mut l = VelocityLoop::new(c);
+        l.step(2.0, 2.0, 24.0, 0.05);
+        let out = l.step(0.0, 2.0, 24.0, 0.05);
+        assert!((out.speed_ref_mps - 1.9).abs() < 1e-12);
+        let ff = -(11.0 + (2.116 * 2.0 - 1.9 - 1.0) / 0.3);
+        let want = ff - 1.0 - 0.0125;
+        assert!((out.voltage_v - want).abs() < 1e-9, "{} vs {want}", out.voltage_v);
+        assert!((want + 16.4525).abs() < 1e-3);
+        // A board that cannot reverse coasts: no braking term.
+        let mut l = VelocityLoop::new(VelocityConfig { duty_min: 0.0, ..c });
+        l.step(2.0, 2.0, 24.0, 0.05);
+        let out = l.step(0.0, 2.0, 24.0, 0.05);
+        assert!((out.voltage_v - (14.0 - 1.0 - 0.0125)).abs() < 1e-9, "{}", out.voltage_v);
+        // The ramp over, still rolling at 0.5 m/s: the PID's −5 V braking
+        // starts at the 7.667 V dead zone.
+        let mut l = VelocityLoop::new(VelocityConfig { decel_max_mps2: 0.0, ..c });
+        let out = l.step(0.0, 0.5, 24.0, 0.05);
+        let dz = 11.0 - 1.0 / 0.3;
+        assert!((out.voltage_v - (-5.0 - 0.0625 - dz)).abs() < 1e-9, "{}", out.voltage_v);
     }
 
     #[test]

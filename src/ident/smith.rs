@@ -691,6 +691,7 @@ mod tests {
             duty_max: 1.0,
             accel_max_mps2: 0.0,
             decel_max_mps2: 0.0,
+            brake_ff_s: 0.0,
             speed_max_mps: 10.0,
             smith: Some(SmithModel {
                 linear_max_v: 1e3,

@@ -79,6 +79,7 @@ param_table! {
     VEL_DUTY_MAX: Float = 1.0, [0, 1], "", NONE, "Highest BLDC duty";
     VEL_ACCEL_MAX: Float = 2.0, [0, 20], "m/s/s", NONE, "Speed reference acceleration limit (0: none)";
     VEL_DECEL_MAX: Float = 3.0, [0, 20], "m/s/s", NONE, "Speed reference deceleration limit (0: none)";
+    VEL_BRAKE_FF: Int = 1, [0, 1], "", NONE, "Braking feed-forward along the VEL_DECEL_MAX ramp when the board can reverse (VEL_DUTY_MIN < 0), from the VEL_SM_* plant model";
     VEL_SPEED_MAX: Float = 4.0, [0.1, 10], "m/s", NONE, "Highest speed any mode may ask for (the motor's linear range)";
     BATT_NOMINAL_V: Float = 48.0, [1, 100], "V", NONE, "Bus voltage assumed when the board does not report one";
     VEL_SMITH: Int = 0, [0, 1], "", NONE, "Velocity loop delay compensation: 1 runs a Smith predictor (PI with VEL_KP, VEL_KI around the VEL_SM_* model; VEL_KD unused)";

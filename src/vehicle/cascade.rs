@@ -45,6 +45,15 @@ impl CascadeConfig {
                 duty_max: p.get(P::VEL_DUTY_MAX),
                 accel_max_mps2: p.get(P::VEL_ACCEL_MAX),
                 decel_max_mps2: p.get(P::VEL_DECEL_MAX),
+                // The plant model's effective time constant for a ramp:
+                // G⁻¹ of a ramp a·t needs (v + a (1/p1 + 1/p2 − 1/z)) / K.
+                brake_ff_s: if p.get(P::VEL_BRAKE_FF) != 0.0 {
+                    (1.0 / p.get(P::VEL_SM_POLE1) + 1.0 / p.get(P::VEL_SM_POLE2)
+                        - 1.0 / p.get(P::VEL_SM_ZERO))
+                    .max(0.0)
+                } else {
+                    0.0
+                },
                 speed_max_mps: p.get(P::VEL_SPEED_MAX),
                 smith: (p.get(P::VEL_SMITH) != 0.0).then(|| crate::control::smith::SmithModel {
                     dc_gain_mps_per_v: p.get(P::VEL_SM_GAIN),
