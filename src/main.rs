@@ -754,6 +754,9 @@ fn main() -> Result<()> {
                 file.display(),
                 items.len().saturating_sub(1)
             );
+            for w in trikepilot::mission::mission_warnings(&items) {
+                println!("warning: {w}");
+            }
         }
         Command::Mission(MissionCommand::Import { file, output }) => {
             let text = std::fs::read_to_string(&file)

@@ -259,3 +259,57 @@ mod tests {
         );
     }
 }
+
+/// Latitude beyond which a mission point is warned about (deg): about 11 km
+/// from a pole, where legs planned on one local plane bend around the pole.
+pub const POLE_WARN_LAT_DEG: f64 = 89.9;
+
+/// Things in a valid mission a user probably did not mean, for `mission
+/// check`: a positioned item at exactly latitude 0, longitude 0 (which the
+/// rover takes as "here", its position when the item starts), and points
+/// near a pole. Item 0 (home) is not checked for 0,0.
+pub fn mission_warnings(items: &[MissionItem]) -> Vec<String> {
+    let mut out = Vec::new();
+    for (n, it) in items.iter().enumerate() {
+        let Some(cmd) = it.kind() else { continue };
+        if !cmd.has_position() {
+            continue;
+        }
+        if n > 0 && it.x == 0 && it.y == 0 {
+            out.push(format!(
+                "item {n}: latitude 0, longitude 0 is taken as the rover's position when the item starts, not the point 0°N 0°E"
+            ));
+        } else if it.lat_deg().abs() > POLE_WARN_LAT_DEG {
+            out.push(format!(
+                "item {n}: latitude {:.5}° is within {:.0} km of a pole; legs there are not driven as straight lines",
+                it.lat_deg(),
+                (90.0 - it.lat_deg().abs()) * 111.32
+            ));
+        }
+    }
+    out
+}
+
+#[cfg(test)]
+mod warning_tests {
+    use super::*;
+
+    /// Issue 15 item 8: a 0,0 waypoint was silently taken as "here".
+    #[test]
+    fn warns_about_zero_zero_and_polar_points() {
+        let items = vec![
+            MissionItem::waypoint(22.319, 87.3091),
+            MissionItem::waypoint(22.3192, 87.3091),
+            MissionItem::waypoint(0.0, 0.0),
+            MissionItem::waypoint(89.95, 10.0),
+        ];
+        let w = mission_warnings(&items);
+        assert_eq!(w.len(), 2, "{w:?}");
+        assert!(w[0].starts_with("item 2: latitude 0, longitude 0"), "{w:?}");
+        // 0.05° from the pole: 5.566 km, printed as 6 km.
+        assert!(w[1].starts_with("item 3: latitude 89.95000°"), "{w:?}");
+        assert!(w[1].contains("within 6 km"), "{w:?}");
+        // Home at 0,0 is not warned about.
+        assert!(mission_warnings(&[MissionItem::waypoint(0.0, 0.0)]).is_empty());
+    }
+}

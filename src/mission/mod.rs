@@ -7,5 +7,5 @@ pub mod plan;
 pub mod sequencer;
 pub mod wpl;
 
-pub use item::{Command, ItemError, MissionItem, MAX_ITEMS};
+pub use item::{mission_warnings, Command, ItemError, MissionItem, MAX_ITEMS};
 pub use sequencer::{NavTarget, Sequencer, SequencerEvent};
