@@ -70,6 +70,9 @@
 <field name="Range">0 20</field>
 <field name="Units">m/s/s</field>
 </param>
+<param humanName="Braking feed-forward along the VEL_DECEL_MAX ramp when the board can reverse" name="Rover:VEL_BRAKE_FF" documentation="Braking feed-forward along the VEL_DECEL_MAX ramp when the board can reverse (VEL_DUTY_MIN &lt; 0), from the VEL_SM_* plant model" user="Standard">
+<field name="Range">0 1</field>
+</param>
 <param humanName="Highest speed any mode may ask for" name="Rover:VEL_SPEED_MAX" documentation="Highest speed any mode may ask for (the motor&apos;s linear range)" user="Standard">
 <field name="Range">0.1 10</field>
 <field name="Units">m/s</field>
@@ -221,6 +224,14 @@
 <param humanName="Below this speed the measured curvature is not trusted: feed-forward only" name="Rover:CRV_MIN_SPEED" documentation="Below this speed the measured curvature is not trusted: feed-forward only" user="Standard">
 <field name="Range">0.01 5</field>
 <field name="Units">m/s</field>
+</param>
+<param humanName="Curvature reference prefilter time constant" name="Rover:CRV_REF_TC" documentation="Curvature reference prefilter time constant (the feed-forward follows the filtered reference, so the steering loop is not stepped)" user="Standard">
+<field name="Range">0 2</field>
+<field name="Units">s</field>
+</param>
+<param humanName="Expected lag of the measured curvature behind the feed-forward: the PID corrects only the difference from this model" name="Rover:CRV_MODEL_TC" documentation="Expected lag of the measured curvature behind the feed-forward: the PID corrects only the difference from this model" user="Standard">
+<field name="Range">0 2</field>
+<field name="Units">s</field>
 </param>
 <param humanName="Lateral acceleration limit" name="Rover:TURN_MAX_G" documentation="Lateral acceleration limit (curvature is limited to a/v²)" user="Standard">
 <field name="Range">0.05 2</field>

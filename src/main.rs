@@ -575,7 +575,10 @@ fn main() -> Result<()> {
                 println!("  reference after limits  {:.4} 1/m", r.curvature_ref_1pm);
                 println!("  tracking error (mean)   {:.5} 1/m", r.tracking_error_1pm);
                 println!("  tracking error (RMS)    {:.5} 1/m", r.rms_error_1pm);
-                println!("  settling time (5 %)     {}", opt(r.settling_time_s));
+                println!("  overshoot               {:.1} %", r.overshoot_pct);
+                println!("  rise time (10–90 %)     {}", opt(r.rise_time_s));
+                println!("  settling time (2 %)     {}", opt(r.settling_time_s));
+                println!("  settling time (5 %)     {}", opt(r.settling_time_5pct_s));
             }
         }
         Command::Design(a) => {
@@ -709,6 +712,9 @@ fn main() -> Result<()> {
                     "  worst waypoint miss  {:.3} m over {} waypoints",
                     r.max_wp_miss_m, r.waypoints
                 );
+                for (seq, miss_m) in &r.passed {
+                    println!("  passed waypoint #{seq} {miss_m:.2} m away (outside its acceptance radius)");
+                }
             }
         }
         Command::Sim(SimCommand::Experiment(a)) => {
@@ -740,6 +746,9 @@ fn main() -> Result<()> {
                 file.display(),
                 items.len().saturating_sub(1)
             );
+            for w in trikepilot::mission::mission_warnings(&items) {
+                println!("warning: {w}");
+            }
         }
         Command::Mission(MissionCommand::Import { file, output }) => {
             let text = std::fs::read_to_string(&file)

@@ -45,6 +45,15 @@ impl CascadeConfig {
                 duty_max: p.get(P::VEL_DUTY_MAX),
                 accel_max_mps2: p.get(P::VEL_ACCEL_MAX),
                 decel_max_mps2: p.get(P::VEL_DECEL_MAX),
+                // The plant model's effective time constant for a ramp:
+                // G⁻¹ of a ramp a·t needs (v + a (1/p1 + 1/p2 − 1/z)) / K.
+                brake_ff_s: if p.get(P::VEL_BRAKE_FF) != 0.0 {
+                    (1.0 / p.get(P::VEL_SM_POLE1) + 1.0 / p.get(P::VEL_SM_POLE2)
+                        - 1.0 / p.get(P::VEL_SM_ZERO))
+                    .max(0.0)
+                } else {
+                    0.0
+                },
                 speed_max_mps: p.get(P::VEL_SPEED_MAX),
                 smith: (p.get(P::VEL_SMITH) != 0.0).then(|| crate::control::smith::SmithModel {
                     dc_gain_mps_per_v: p.get(P::VEL_SM_GAIN),
@@ -68,6 +77,8 @@ impl CascadeConfig {
                 max_steer_rad,
                 max_lat_accel_mps2: p.get(P::TURN_MAX_G) * G_MPS2,
                 min_speed_mps: p.get(P::CRV_MIN_SPEED),
+                ref_tc_s: p.get(P::CRV_REF_TC),
+                model_tc_s: p.get(P::CRV_MODEL_TC),
             },
             steering: SteeringConfig {
                 kp: p.get(P::STR_KP),
