@@ -353,6 +353,64 @@
 <field name="Units">MB</field>
 <field name="RebootRequired">True</field>
 </param>
+<param humanName="Position estimator: 0 wheel odometry only" name="Rover:EK3_ENABLE" documentation="Position estimator: 0 wheel odometry only (dead reckoning from home, indoors or without GNSS), 1 fuse GNSS with the wheel odometry (docs/estimation.md)" user="Standard">
+<field name="Range">0 1</field>
+</param>
+<param humanName="GNSS horizontal position noise, 1σ, used when the receiver reports no accuracy" name="Rover:EK3_POSNE_M_NSE" documentation="GNSS horizontal position noise, 1σ, used when the receiver reports no accuracy" user="Standard">
+<field name="Range">0.01 100</field>
+<field name="Units">m</field>
+</param>
+<param humanName="GNSS velocity noise, 1σ, used when the receiver reports no speed accuracy" name="Rover:EK3_VELNE_M_NSE" documentation="GNSS velocity noise, 1σ, used when the receiver reports no speed accuracy" user="Standard">
+<field name="Range">0.01 10</field>
+<field name="Units">m/s</field>
+</param>
+<param humanName="GNSS position innovation gate in hundredths of a standard deviation" name="Rover:EK3_POS_I_GATE" documentation="GNSS position innovation gate in hundredths of a standard deviation (500: a fix more than 5σ from the prediction is rejected)" user="Standard">
+<field name="Range">100 1000</field>
+<field name="Units">%</field>
+</param>
+<param humanName="GNSS velocity innovation gate in hundredths of a standard deviation" name="Rover:EK3_VEL_I_GATE" documentation="GNSS velocity innovation gate in hundredths of a standard deviation" user="Standard">
+<field name="Range">100 1000</field>
+<field name="Units">%</field>
+</param>
+<param humanName="Odometry distance noise: the 1σ error of the distance rolled grows by this per √metre" name="Rover:EK_ODO_NSE" documentation="Odometry distance noise: the 1σ error of the distance rolled grows by this per √metre (slip the scale state does not explain)" user="Standard">
+<field name="Range">0 1</field>
+<field name="Units">m/√m</field>
+</param>
+<param humanName="Odometry heading noise: the 1σ heading error grows by this per √metre rolled" name="Rover:EK_YAW_NSE" documentation="Odometry heading noise: the 1σ heading error grows by this per √metre rolled" user="Standard">
+<field name="Range">0 1</field>
+<field name="Units">rad/√m</field>
+</param>
+<param humanName="Sideways position noise: the 1σ grows by this per √metre rolled" name="Rover:EK_LAT_NSE" documentation="Sideways position noise: the 1σ grows by this per √metre rolled (lateral slip the wheels do not see)" user="Standard">
+<field name="Range">0 1</field>
+<field name="Units">m/√m</field>
+</param>
+<param humanName="Random walk of the odometry scale" name="Rover:EK_SCALE_NSE" documentation="Random walk of the odometry scale (grip changing along the ground), per √metre rolled" user="Standard">
+<field name="Range">0 0.1</field>
+<field name="Units">1/√m</field>
+</param>
+<param humanName="Random walk of the odometry heading drift" name="Rover:EK_CRV_NSE" documentation="Random walk of the odometry heading drift (curvature bias, e.g. a wheel-radius mismatch), per √metre rolled" user="Standard">
+<field name="Range">0 0.1</field>
+<field name="Units">rad/m/√m</field>
+</param>
+<param humanName="Time constant over which a GNSS correction reaches the pose navigation uses, so that fixes never make it jump" name="Rover:EK_OUT_TC" documentation="Time constant over which a GNSS correction reaches the pose navigation uses, so that fixes never make it jump (0: at once)" user="Standard">
+<field name="Range">0 10</field>
+<field name="Units">s</field>
+</param>
+<param humanName="GNSS positions rejected by the gate for this long: the estimate is reset onto them" name="Rover:EK_RESET_TIME" documentation="GNSS positions rejected by the gate for this long: the estimate is reset onto them (a real divergence rather than a glitch)" user="Standard">
+<field name="Range">1 120</field>
+<field name="Units">s</field>
+</param>
+<param humanName="The estimate is usable while its horizontal position error, 1σ, is below this" name="Rover:EK_POS_MAX" documentation="The estimate is usable while its horizontal position error, 1σ, is below this" user="Standard">
+<field name="Range">0.05 100</field>
+<field name="Units">m</field>
+</param>
+<param humanName="The estimate is usable while a GNSS position was fused within this time" name="Rover:EK_GPS_TIMEOUT" documentation="The estimate is usable while a GNSS position was fused within this time (dead reckoning bridges outages up to it)" user="Standard">
+<field name="Range">1 3600</field>
+<field name="Units">s</field>
+</param>
+<param humanName="Estimate-lost failsafe" name="Rover:FS_EKF_ACTION" documentation="Estimate-lost failsafe (EK3_ENABLE 1, in AUTO, GUIDED and RTL): 0 off, 1 HOLD, 2 report only" user="Standard">
+<field name="Range">0 2</field>
+</param>
 <param humanName="Arming checks: 1 all enabled" name="Rover:ARMING_CHECK" documentation="Arming checks: 1 all enabled (ArduPilot&apos;s meaning; they cannot be disabled)" user="Advanced">
 <field name="Range">1 1</field>
 <field name="ReadOnly">True</field>
@@ -472,6 +530,93 @@
 </param>
 <param humanName="Simulated motor board: probability that a byte on the serial line is corrupted, each direction" name="SIM_BRD_CORRUPT" documentation="Simulated motor board: probability that a byte on the serial line is corrupted, each direction" user="Advanced">
 <field name="Range">0 0.1</field>
+<field name="RebootRequired">True</field>
+</param>
+<param humanName="Extra rear-wheel slip in patches of lower grip: each SIM_PATCH_LEN stretch of ground has, with probability 0.3, up to this much more slip" name="SIM_SLIP_PATCH" documentation="Extra rear-wheel slip in patches of lower grip: each SIM_PATCH_LEN stretch of ground has, with probability 0.3, up to this much more slip (seeded)" user="Advanced">
+<field name="Range">0 0.5</field>
+<field name="RebootRequired">True</field>
+</param>
+<param humanName="Length of a stretch of ground with one grip" name="SIM_PATCH_LEN" documentation="Length of a stretch of ground with one grip (SIM_SLIP_PATCH)" user="Advanced">
+<field name="Range">0.5 1000</field>
+<field name="Units">m</field>
+<field name="RebootRequired">True</field>
+</param>
+<param humanName="Lateral slip in turns: the rover drifts outwards at this many m/s per m/s² of lateral acceleration" name="SIM_SLIP_LAT" documentation="Lateral slip in turns: the rover drifts outwards at this many m/s per m/s² of lateral acceleration" user="Advanced">
+<field name="Range">0 0.2</field>
+<field name="Units">s</field>
+<field name="RebootRequired">True</field>
+</param>
+<param humanName="Left/right rear-wheel radius mismatch" name="SIM_WHL_R_ERR" documentation="Left/right rear-wheel radius mismatch (fraction): the left wheel is larger by half of it, the right smaller, than WHL_RADIUS assumes" user="Advanced">
+<field name="Range">-0.05 0.05</field>
+<field name="RebootRequired">True</field>
+</param>
+<param humanName="Terrain undulation: amplitude of the road-slope disturbance on the velocity plant, as an equivalent motor voltage" name="SIM_UNDUL_V" documentation="Terrain undulation: amplitude of the road-slope disturbance on the velocity plant, as an equivalent motor voltage" user="Advanced">
+<field name="Range">0 20</field>
+<field name="Units">V</field>
+<field name="RebootRequired">True</field>
+</param>
+<param humanName="Terrain undulation wavelength along the path" name="SIM_UNDUL_LEN" documentation="Terrain undulation wavelength along the path" user="Advanced">
+<field name="Range">0.5 1000</field>
+<field name="Units">m</field>
+<field name="RebootRequired">True</field>
+</param>
+<param humanName="Simulated GNSS receiver fix type: 0 none, 3 3D fix, 5 RTK float, 6 RTK fixed" name="SIM_GPS_TYPE" documentation="Simulated GNSS receiver fix type: 0 none, 3 3D fix, 5 RTK float, 6 RTK fixed (MAVLink GPS_FIX_TYPE)" user="Advanced">
+<field name="Range">0 6</field>
+<field name="RebootRequired">True</field>
+</param>
+<param humanName="Simulated GNSS update rate" name="SIM_GPS_HZ" documentation="Simulated GNSS update rate" user="Advanced">
+<field name="Range">1 20</field>
+<field name="Units">Hz</field>
+<field name="RebootRequired">True</field>
+</param>
+<param humanName="Simulated GNSS latency: a fix arrives this long after its measurement epoch" name="SIM_GPS_LAG" documentation="Simulated GNSS latency: a fix arrives this long after its measurement epoch" user="Advanced">
+<field name="Range">0 1</field>
+<field name="Units">s</field>
+<field name="RebootRequired">True</field>
+</param>
+<param humanName="Simulated GNSS horizontal white noise, 1σ per axis" name="SIM_GPS_NOISE" documentation="Simulated GNSS horizontal white noise, 1σ per axis" user="Advanced">
+<field name="Range">0 20</field>
+<field name="Units">m</field>
+<field name="RebootRequired">True</field>
+</param>
+<param humanName="Simulated GNSS slowly wandering bias, 1σ per axis" name="SIM_GPS_BIAS" documentation="Simulated GNSS slowly wandering bias, 1σ per axis (first-order Gauss-Markov)" user="Advanced">
+<field name="Range">0 20</field>
+<field name="Units">m</field>
+<field name="RebootRequired">True</field>
+</param>
+<param humanName="Correlation time of the simulated GNSS bias wander" name="SIM_GPS_BIAS_TC" documentation="Correlation time of the simulated GNSS bias wander" user="Advanced">
+<field name="Range">1 3600</field>
+<field name="Units">s</field>
+<field name="RebootRequired">True</field>
+</param>
+<param humanName="Simulated GNSS velocity noise, 1σ per axis" name="SIM_GPS_VNOISE" documentation="Simulated GNSS velocity noise, 1σ per axis" user="Advanced">
+<field name="Range">0 5</field>
+<field name="Units">m/s</field>
+<field name="RebootRequired">True</field>
+</param>
+<param humanName="Simulated GNSS outage start time" name="SIM_GPS_OUT_T" documentation="Simulated GNSS outage start time (0: no outage)" user="Advanced">
+<field name="Range">0 1000000</field>
+<field name="Units">s</field>
+<field name="RebootRequired">True</field>
+</param>
+<param humanName="Simulated GNSS outage duration" name="SIM_GPS_OUT_LEN" documentation="Simulated GNSS outage duration" user="Advanced">
+<field name="Range">0 1000000</field>
+<field name="Units">s</field>
+<field name="RebootRequired">True</field>
+</param>
+<param humanName="Simulated GNSS glitch start time" name="SIM_GPS_GLT_T" documentation="Simulated GNSS glitch start time (0: no glitch)" user="Advanced">
+<field name="Range">0 1000000</field>
+<field name="Units">s</field>
+<field name="RebootRequired">True</field>
+</param>
+<param humanName="Simulated GNSS glitch duration" name="SIM_GPS_GLT_LEN" documentation="Simulated GNSS glitch duration" user="Advanced">
+<field name="Range">0 1000</field>
+<field name="Units">s</field>
+<field name="RebootRequired">True</field>
+</param>
+<param humanName="Simulated GNSS glitch: the reported position jumps this far North for SIM_GPS_GLT_LEN" name="SIM_GPS_GLT_M" documentation="Simulated GNSS glitch: the reported position jumps this far North for SIM_GPS_GLT_LEN" user="Advanced">
+<field name="Range">0 1000</field>
+<field name="Units">m</field>
 <field name="RebootRequired">True</field>
 </param>
 </parameters>

@@ -151,3 +151,32 @@ fn jumps_repeat_as_counted() {
     // The file jumps back to item 2 twice: the loop's waypoints are reached three times.
     assert_eq!(r.reached, vec![2, 3, 5, 6, 2, 3, 5, 6, 2, 3, 5, 6, 9]);
 }
+
+/// The shipped simulator worlds load cleanly and are the worlds their
+/// comments describe.
+#[test]
+fn simulator_world_files_load() {
+    let load = |f: &str| {
+        let mut store = ParamStore::new();
+        let errors = store.apply_text(&read(f));
+        assert!(errors.is_empty(), "{f}: {errors:?}");
+        store
+    };
+    let ideal = load("params/sim-ideal.parm");
+    for p in [P::SIM_SLIP, P::SIM_SLIP_PATCH, P::SIM_SLIP_LAT, P::SIM_WHL_R_ERR, P::SIM_UNDUL_V, P::SIM_SPEED_NOISE, P::SIM_GPS_TYPE, P::EK3_ENABLE] {
+        assert_eq!(ideal.get(p), 0.0, "{p:?}");
+    }
+    let rtk = load("params/sim-rtk.parm");
+    assert_eq!(rtk.get(P::SIM_GPS_TYPE), 6.0);
+    assert_eq!(rtk.get(P::SIM_GPS_NOISE), 0.02);
+    assert_eq!(rtk.get(P::SIM_SLIP), 0.02);
+    assert_eq!(rtk.get(P::EK3_ENABLE), 1.0);
+    let gnss = load("params/sim-gnss.parm");
+    assert_eq!(gnss.get(P::SIM_GPS_TYPE), 3.0);
+    assert_eq!(gnss.get(P::SIM_GPS_NOISE), 1.5);
+    assert_eq!(gnss.get(P::SIM_GPS_BIAS), 0.5);
+    // Same ground in both outdoor worlds.
+    for p in [P::SIM_SLIP, P::SIM_SLIP_PATCH, P::SIM_SLIP_LAT, P::SIM_WHL_R_ERR, P::SIM_UNDUL_V] {
+        assert_eq!(rtk.get(p), gnss.get(p), "{p:?}");
+    }
+}

@@ -14,7 +14,7 @@ use crate::control::lti::LtiError;
 use crate::params::{ParamStore, P};
 pub use crate::interfaces::{Actuation, SensorSample};
 use rand::rngs::SmallRng;
-use rand::SeedableRng;
+use rand::{Rng, SeedableRng};
 use rand_distr::{Distribution, Normal};
 
 /// Model constants (SI); built from the `SIM_*` parameters.
@@ -37,6 +37,18 @@ pub struct SimConfig {
     pub speed_noise_mps: f64,
     /// Rear-wheel slip fraction: the encoders under-read by this share.
     pub slip: f64,
+    /// Extra slip in patches of lower grip (fraction, the most a patch adds).
+    pub slip_patch: f64,
+    /// Length of one stretch of ground with one grip (m).
+    pub patch_len_m: f64,
+    /// Outward drift in turns per lateral acceleration ((m/s)/(m/s²) = s).
+    pub slip_lat_s: f64,
+    /// Left/right wheel radius mismatch (fraction): left larger by half, right smaller.
+    pub wheel_radius_err: f64,
+    /// Road-slope disturbance amplitude, as an equivalent motor voltage (V).
+    pub undulation_v: f64,
+    /// Wavelength of the undulation along the path (m).
+    pub undulation_len_m: f64,
     pub seed: u64,
     /// Integration step (s).
     pub step_s: f64,
@@ -72,6 +84,12 @@ impl SimConfig {
             counts_per_rev: p.get(P::SIM_ENC_CPR),
             speed_noise_mps: p.get(P::SIM_SPEED_NOISE),
             slip: p.get(P::SIM_SLIP),
+            slip_patch: p.get(P::SIM_SLIP_PATCH),
+            patch_len_m: p.get(P::SIM_PATCH_LEN),
+            slip_lat_s: p.get(P::SIM_SLIP_LAT),
+            wheel_radius_err: p.get(P::SIM_WHL_R_ERR),
+            undulation_v: p.get(P::SIM_UNDUL_V),
+            undulation_len_m: p.get(P::SIM_UNDUL_LEN),
             seed: p.get(P::SIM_SEED) as u64,
             step_s: p.get(P::SIM_STEP),
         }
@@ -122,9 +140,15 @@ pub struct RoverSim {
     steering: SteeringActuator,
     truth: Truth,
     time_s: f64,
-    /// Exact rolled distance of each rear wheel (m), before quantisation.
+    /// Distance each rear encoder has seen (m), after slip and radius
+    /// error, before quantisation.
     left_m: f64,
     right_m: f64,
+    /// Distance driven along the path (m): where on the ground the rover is,
+    /// for the grip patches and the undulation.
+    path_m: f64,
+    /// The stretch of ground the rover is on and its extra slip.
+    patch: (i64, f64),
     rng: SmallRng,
     noise: Option<Normal<f64>>,
     faults: SimFaults,
@@ -160,6 +184,8 @@ impl RoverSim {
             time_s: 0.0,
             left_m: 0.0,
             right_m: 0.0,
+            path_m: 0.0,
+            patch: (0, f64::NAN),
             rng: SmallRng::seed_from_u64(cfg.seed),
             noise,
             faults: SimFaults::default(),
@@ -196,7 +222,7 @@ impl RoverSim {
 
     fn counts(&self, distance_m: f64) -> i32 {
         let per_count = std::f64::consts::TAU * self.cfg.wheel_radius_m / self.cfg.counts_per_rev;
-        let c = (distance_m * (1.0 - self.cfg.slip) / per_count).floor();
+        let c = (distance_m / per_count).floor();
         // A 32-bit hardware counter wraps; so does ours.
         (c.rem_euclid(4_294_967_296.0) as u64 as u32) as i32
     }
@@ -225,6 +251,41 @@ impl RoverSim {
         }
     }
 
+    /// Distance driven along the path so far (m).
+    pub fn path_m(&self) -> f64 {
+        self.path_m
+    }
+
+    /// Extra slip of the stretch of ground under the rover: each stretch of
+    /// `patch_len_m` draws its grip from a generator seeded by the stretch's
+    /// index, so the ground is the same on every run and the draw does not
+    /// disturb the other random streams.
+    fn patch_slip(&mut self) -> f64 {
+        if self.cfg.slip_patch <= 0.0 {
+            return 0.0;
+        }
+        let idx = (self.path_m / self.cfg.patch_len_m.max(0.1)).floor() as i64;
+        if idx != self.patch.0 || self.patch.1.is_nan() {
+            let mut r = SmallRng::seed_from_u64(
+                self.cfg.seed ^ (idx as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15),
+            );
+            let low_grip = r.gen_bool(0.3);
+            let depth: f64 = r.gen_range(0.0..=1.0);
+            self.patch = (idx, if low_grip { depth * self.cfg.slip_patch } else { 0.0 });
+        }
+        self.patch.1
+    }
+
+    /// The equivalent motor voltage of the road slope at the rover (V).
+    fn slope_v(&self) -> f64 {
+        if self.cfg.undulation_v <= 0.0 {
+            return 0.0;
+        }
+        let k = std::f64::consts::TAU / self.cfg.undulation_len_m.max(0.1);
+        // Two incommensurate waves, so the road does not repeat every lap.
+        self.cfg.undulation_v * (0.7 * (k * self.path_m).sin() + 0.3 * (2.718 * k * self.path_m + 1.0).sin())
+    }
+
     /// The current sensor readings.
     pub fn sample(&self) -> SensorSample {
         SensorSample {
@@ -248,9 +309,12 @@ impl RoverSim {
         } else {
             0.0
         };
-        let voltage = duty * self.cfg.bus_v;
+        let drive_v = duty * self.cfg.bus_v;
         let mut remaining = dt_s.max(0.0);
         while remaining > 1e-12 {
+            // The road slope under the rover acts like a voltage taken off
+            // (uphill) or added (downhill) at the motor.
+            let voltage = drive_v - self.slope_v();
             // The plant is discretised at exactly step_s; a shorter final slice
             // still advances it a full step (the autopilot period is a multiple).
             let h = self.cfg.step_s.min(remaining);
@@ -267,17 +331,24 @@ impl RoverSim {
             let delta = self.steering.step(act.steer_cmd, h);
             let vx = v_f * delta.cos();
             let omega = v_f * delta.sin() / self.cfg.wheelbase_m;
+            // Lateral slip: outwards (to the right in a left turn), in
+            // proportion to the lateral acceleration vx·ω.
+            let v_out = self.cfg.slip_lat_s * vx * omega;
             let t = &mut self.truth;
             let yaw_mid = t.yaw_rad - 0.5 * omega * h;
-            t.north_m += vx * h * yaw_mid.cos();
-            t.east_m += vx * h * yaw_mid.sin();
+            t.north_m += (vx * yaw_mid.cos() - v_out * yaw_mid.sin()) * h;
+            t.east_m += (vx * yaw_mid.sin() + v_out * yaw_mid.cos()) * h;
             t.yaw_rad = crate::estimation::odometry::wrap_pi(t.yaw_rad - omega * h);
             t.front_speed_mps = v_f;
             t.speed_mps = vx;
             t.yaw_rate_ccw_rps = omega;
             t.steer_rad = delta;
-            self.left_m += (vx - omega * self.cfg.track_m / 2.0) * h;
-            self.right_m += (vx + omega * self.cfg.track_m / 2.0) * h;
+            let read = 1.0 - self.cfg.slip - self.patch_slip();
+            let e = self.cfg.wheel_radius_err;
+            // A larger wheel turns fewer times over the same ground.
+            self.left_m += (vx - omega * self.cfg.track_m / 2.0) * h * read / (1.0 + 0.5 * e);
+            self.right_m += (vx + omega * self.cfg.track_m / 2.0) * h * read / (1.0 - 0.5 * e);
+            self.path_m += vx.abs() * h;
             self.time_s += h;
         }
         if self.faults.encoder_glitch {
@@ -360,5 +431,75 @@ mod tests {
         let mut other = cfg;
         other.seed = 2;
         assert_ne!(run(cfg), run(other));
+    }
+
+    fn drive(cfg: SimConfig, steer: f64, secs: f64) -> RoverSim {
+        let mut sim = RoverSim::new(cfg).unwrap();
+        sim.settle_at_speed(11.0);
+        let act = Actuation {
+            duty: 11.0 / 48.0,
+            steer_cmd: steer,
+        };
+        for _ in 0..(secs / 0.05) as usize {
+            sim.step(&act, 0.05);
+        }
+        sim
+    }
+
+    #[test]
+    fn radius_mismatch_reads_as_a_turn() {
+        let mut cfg = SimConfig::default();
+        cfg.wheel_radius_err = 0.01;
+        let sim = drive(cfg, 0.0, 10.0);
+        let s = sim.sample();
+        // Truly straight, but the larger left wheel counts 1 % fewer turns.
+        assert!(sim.truth().east_m.abs() < 1e-9);
+        let ratio = s.left_counts as f64 / s.right_counts as f64;
+        assert!((ratio - 0.995 / 1.005).abs() < 2e-4, "{ratio}");
+    }
+
+    #[test]
+    fn slip_patches_are_seeded_and_bounded() {
+        let mut cfg = SimConfig::default();
+        cfg.slip = 0.02;
+        cfg.slip_patch = 0.05;
+        cfg.patch_len_m = 2.0;
+        let a = drive(cfg, 0.0, 60.0);
+        let b = drive(cfg, 0.0, 60.0);
+        assert_eq!(a.sample(), b.sample());
+        let per_count = std::f64::consts::TAU * 0.15 / 2048.0;
+        let read = a.sample().left_counts as f64 * per_count / a.truth().north_m;
+        // 2 % always, up to 5 % more on 30 % of the ground: 0.9725 expected
+        // (0.98 without the patches).
+        assert!(read < 0.978 && read > 0.955, "{read}");
+        cfg.seed = 7;
+        assert_ne!(drive(cfg, 0.0, 60.0).sample(), a.sample());
+    }
+
+    #[test]
+    fn lateral_slip_drifts_outwards() {
+        let ideal = drive(SimConfig::default(), 0.3, 6.0);
+        let mut cfg = SimConfig::default();
+        cfg.slip_lat_s = 0.05;
+        let slipping = drive(cfg, 0.3, 6.0);
+        // Same encoder counts, a wider circle: farther from its centre.
+        assert_eq!(ideal.sample().left_counts, slipping.sample().left_counts);
+        let r = |s: &RoverSim| {
+            // Left turn from heading North at the origin: centre to the West.
+            let radius = 1.0 / ideal.truth().steer_rad.tan();
+            (s.truth().north_m).hypot(s.truth().east_m + radius)
+        };
+        assert!(r(&slipping) > r(&ideal) + 0.02, "{} {}", r(&slipping), r(&ideal));
+    }
+
+    #[test]
+    fn undulation_disturbs_the_speed() {
+        let mut cfg = SimConfig::default();
+        cfg.undulation_v = 2.0;
+        let flat = drive(SimConfig::default(), 0.0, 20.0);
+        let hilly = drive(cfg, 0.0, 20.0);
+        // Open loop, the speed now depends on the slope under the rover.
+        assert!((flat.truth().speed_mps - 1.0).abs() < 1e-3);
+        assert!((hilly.truth().speed_mps - 1.0).abs() > 0.02, "{}", hilly.truth().speed_mps);
     }
 }

@@ -1,0 +1,812 @@
+//! GNSS + wheel-odometry fusion: a five-state extended Kalman filter.
+//!
+//! State `x = [N, E, ψ, k, c]`: the rear-axle midpoint North and East of
+//! the origin (m), the heading clockwise from North (rad), the odometry
+//! scale `k` (true distance per distance the encoders report: 1/(1 − slip))
+//! and the odometry's curvature bias `c` (rad/m, counter-clockwise: the
+//! heading drift a left/right wheel-radius mismatch gives, which grows with
+//! distance, not time). The wheels drive the prediction every tick; GNSS
+//! positions (and velocities) correct it at their measurement epoch through
+//! a buffer of past states, so the receiver's latency costs no accuracy.
+//! Innovations are gated (a glitch is rejected), the covariance grows while
+//! fixes are missing, and a separate output state takes corrections in over
+//! `EK_OUT_TC`, so the navigator never sees the estimate jump. The
+//! equations and the reasons for this design are in `docs/estimation.md`.
+//!
+//! No allocation after construction: the buffer is a fixed ring.
+
+use super::odometry::wrap_pi;
+use crate::interfaces::{FixType, GnssFix};
+use crate::navigation::geo::GeoPoint;
+use crate::params::{ParamStore, P};
+use nalgebra::{Matrix2, SMatrix, SVector, Vector2};
+
+type V5 = SVector<f64, 5>;
+type M5 = SMatrix<f64, 5, 5>;
+type M25 = SMatrix<f64, 2, 5>;
+type M52 = SMatrix<f64, 5, 2>;
+
+const IN: usize = 0;
+const IE: usize = 1;
+const IPSI: usize = 2;
+const IK: usize = 3;
+const IC: usize = 4;
+
+/// Past ticks kept for fusing late fixes: 12.8 s at the default 0.05 s
+/// loop, 1.28 s at the fastest 0.005 s one, either above any receiver's
+/// latency.
+pub const HISTORY: usize = 256;
+
+/// A fix farther than this from the origin is absurd for a rover mission (m).
+const MAX_RANGE_M: f64 = 100_000.0;
+/// A fix stamped later than this after the latest tick is refused (s).
+const MAX_FUTURE_S: f64 = 0.5;
+/// Faster than any rover (m/s).
+const MAX_SPEED_MPS: f64 = 50.0;
+
+/// Filter tuning; built from the `EK*` parameters.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct EkfConfig {
+    pub pos_noise_m: f64,
+    pub vel_noise_mps: f64,
+    /// Innovation gates in standard deviations.
+    pub pos_gate_sd: f64,
+    pub vel_gate_sd: f64,
+    pub odo_rw_m_per_sqrt_m: f64,
+    pub yaw_rw_rad_per_sqrt_m: f64,
+    pub lat_rw_m_per_sqrt_m: f64,
+    pub scale_rw_per_sqrt_m: f64,
+    pub crv_rw_per_sqrt_m: f64,
+    pub output_tc_s: f64,
+    pub reset_time_s: f64,
+    pub usable_pos_sd_m: f64,
+    pub gnss_timeout_s: f64,
+}
+
+impl EkfConfig {
+    pub fn from_params(p: &ParamStore) -> Self {
+        EkfConfig {
+            pos_noise_m: p.get(P::EK3_POSNE_M_NSE),
+            vel_noise_mps: p.get(P::EK3_VELNE_M_NSE),
+            pos_gate_sd: p.get(P::EK3_POS_I_GATE) / 100.0,
+            vel_gate_sd: p.get(P::EK3_VEL_I_GATE) / 100.0,
+            odo_rw_m_per_sqrt_m: p.get(P::EK_ODO_NSE),
+            yaw_rw_rad_per_sqrt_m: p.get(P::EK_YAW_NSE),
+            lat_rw_m_per_sqrt_m: p.get(P::EK_LAT_NSE),
+            scale_rw_per_sqrt_m: p.get(P::EK_SCALE_NSE),
+            crv_rw_per_sqrt_m: p.get(P::EK_CRV_NSE),
+            output_tc_s: p.get(P::EK_OUT_TC),
+            reset_time_s: p.get(P::EK_RESET_TIME),
+            usable_pos_sd_m: p.get(P::EK_POS_MAX),
+            gnss_timeout_s: p.get(P::EK_GPS_TIMEOUT),
+        }
+    }
+}
+
+impl Default for EkfConfig {
+    fn default() -> Self {
+        EkfConfig::from_params(&ParamStore::new())
+    }
+}
+
+/// Why a fix was not used.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum FixRejection {
+    /// No 3D position in it.
+    NoPosition,
+    /// Not a number, out of range, or an absurd accuracy or speed.
+    Invalid,
+    /// Farther than any rover mission from the origin.
+    TooFar,
+    /// Older than the buffer of past states, or stamped in the future.
+    OutOfTime,
+    /// Its innovation fell outside the gate (a glitch).
+    Gated,
+}
+
+/// One odometry increment between ticks.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+struct Input {
+    /// Distance the encoders report (m), mean of the two wheels.
+    ds_m: f64,
+    /// Heading change the encoders report, counter-clockwise (rad).
+    dtheta_rad: f64,
+    dt_s: f64,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Entry {
+    time_s: f64,
+    input: Input,
+    x: V5,
+    p: M5,
+}
+
+/// What the filter tells the rest of the vehicle.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct EkfStatus {
+    /// At least one GNSS position fused.
+    pub aligned: bool,
+    /// Good enough to navigate on (see [`Ekf::usable`]).
+    pub usable: bool,
+    /// Horizontal position error, 1σ (m).
+    pub pos_sd_m: f64,
+    /// Heading error, 1σ (rad).
+    pub yaw_sd_rad: f64,
+    /// Odometry scale and curvature bias learned so far.
+    pub scale: f64,
+    pub curvature_bias_rad_per_m: f64,
+    /// Last innovation test ratios (innovation over gate; > 1: rejected).
+    pub pos_test_ratio: f64,
+    pub vel_test_ratio: f64,
+    /// Time of the last fused GNSS position (s).
+    pub last_pos_fused_s: Option<f64>,
+    pub fused: u32,
+    pub rejected: u32,
+}
+
+/// The filter. Feed it [`Ekf::predict`] every tick and [`Ekf::fuse_gnss`]
+/// on every fix; read the pose from [`Ekf::output`].
+#[derive(Debug, Clone)]
+pub struct Ekf {
+    cfg: EkfConfig,
+    origin: GeoPoint,
+    track_m: f64,
+    x: V5,
+    p: M5,
+    /// Correction not yet passed on to the output (N, E, ψ).
+    out_offset: (f64, f64, f64),
+    speed_mps: f64,
+    history: Vec<Entry>,
+    /// Index of the oldest entry and the number held.
+    head: usize,
+    len: usize,
+    last_distances: Option<(f64, f64)>,
+    now_s: f64,
+    first_reject_s: Option<f64>,
+    status: EkfStatus,
+}
+
+/// Initial 1σ: the rover starts where it is told (home) within a metre,
+/// with the heading it is placed at within ~6°, odometry scale within 5 %.
+const P0_POS_M: f64 = 1.0;
+const P0_YAW_RAD: f64 = 0.1;
+const P0_SCALE: f64 = 0.05;
+const P0_CRV: f64 = 0.005;
+
+impl Ekf {
+    pub fn new(cfg: EkfConfig, origin: GeoPoint, track_m: f64) -> Self {
+        let blank = Entry {
+            time_s: 0.0,
+            input: Input::default(),
+            x: V5::zeros(),
+            p: M5::zeros(),
+        };
+        let mut e = Ekf {
+            cfg,
+            origin,
+            track_m: if track_m > 0.0 { track_m } else { 1.0 },
+            x: V5::zeros(),
+            p: M5::zeros(),
+            out_offset: (0.0, 0.0, 0.0),
+            speed_mps: 0.0,
+            history: vec![blank; HISTORY],
+            head: 0,
+            len: 0,
+            last_distances: None,
+            now_s: 0.0,
+            first_reject_s: None,
+            status: EkfStatus {
+                aligned: false,
+                usable: false,
+                pos_sd_m: P0_POS_M,
+                yaw_sd_rad: P0_YAW_RAD,
+                scale: 1.0,
+                curvature_bias_rad_per_m: 0.0,
+                pos_test_ratio: 0.0,
+                vel_test_ratio: 0.0,
+                last_pos_fused_s: None,
+                fused: 0,
+                rejected: 0,
+            },
+        };
+        e.reset_pose(0.0, 0.0, 0.0);
+        e
+    }
+
+    pub fn set_config(&mut self, cfg: EkfConfig, track_m: f64) {
+        self.cfg = cfg;
+        if track_m > 0.0 {
+            self.track_m = track_m;
+        }
+    }
+
+    /// Start over at a pose (North, East of the origin; heading clockwise
+    /// from North), forgetting what was learned and the history.
+    pub fn reset_pose(&mut self, north_m: f64, east_m: f64, yaw_rad: f64) {
+        self.x = V5::from([north_m, east_m, wrap_pi(yaw_rad), 1.0, 0.0]);
+        self.p = M5::from_diagonal(&V5::from([
+            P0_POS_M * P0_POS_M,
+            P0_POS_M * P0_POS_M,
+            P0_YAW_RAD * P0_YAW_RAD,
+            P0_SCALE * P0_SCALE,
+            P0_CRV * P0_CRV,
+        ]));
+        self.out_offset = (0.0, 0.0, 0.0);
+        self.len = 0;
+        self.first_reject_s = None;
+        self.status.aligned = false;
+        self.status.last_pos_fused_s = None;
+        self.refresh_status();
+    }
+
+    /// One tick: the cumulative distances each rear wheel has rolled (m)
+    /// by `now_s`. The first call only takes the reference.
+    pub fn predict(&mut self, now_s: f64, left_distance_m: f64, right_distance_m: f64) {
+        let (dl, dr) = match self.last_distances {
+            Some((l, r)) => (left_distance_m - l, right_distance_m - r),
+            None => (0.0, 0.0),
+        };
+        self.last_distances = Some((left_distance_m, right_distance_m));
+        let dt_s = if now_s > self.now_s { now_s - self.now_s } else { 0.0 };
+        self.now_s = now_s;
+        let ok = |v: f64| if v.is_finite() { v } else { 0.0 };
+        let input = Input {
+            ds_m: ok(0.5 * (dl + dr)),
+            dtheta_rad: ok((dr - dl) / self.track_m),
+            dt_s,
+        };
+        let (x0, p0) = (self.x, self.p);
+        let (x, p) = self.propagate(&x0, &p0, &input);
+        self.x = x;
+        self.p = p;
+        self.speed_mps = if dt_s > 0.0 { x[IK] * input.ds_m / dt_s } else { 0.0 };
+        // The output takes in what is left of the corrections.
+        if self.cfg.output_tc_s > 0.0 && dt_s > 0.0 {
+            let a = (-dt_s / self.cfg.output_tc_s).exp();
+            let o = &mut self.out_offset;
+            *o = (o.0 * a, o.1 * a, o.2 * a);
+        } else {
+            self.out_offset = (0.0, 0.0, 0.0);
+        }
+        self.push(Entry {
+            time_s: now_s,
+            input,
+            x,
+            p,
+        });
+        self.refresh_status();
+    }
+
+    /// The motion model and its covariance, one odometry increment.
+    fn propagate(&self, x: &V5, p: &M5, u: &Input) -> (V5, M5) {
+        let ds = u.ds_m;
+        let (psi, k, c) = (x[IPSI], x[IK], x[IC]);
+        let dth = u.dtheta_rad + c * ds;
+        let psi_m = psi - 0.5 * dth;
+        let (s, co) = psi_m.sin_cos();
+        let mut xn = *x;
+        xn[IN] += k * ds * co;
+        xn[IE] += k * ds * s;
+        xn[IPSI] = wrap_pi(psi - dth);
+        let mut f = M5::identity();
+        f[(IN, IPSI)] = -k * ds * s;
+        f[(IN, IK)] = ds * co;
+        f[(IN, IC)] = 0.5 * k * ds * ds * s;
+        f[(IE, IPSI)] = k * ds * co;
+        f[(IE, IK)] = ds * s;
+        f[(IE, IC)] = -0.5 * k * ds * ds * co;
+        f[(IPSI, IC)] = -ds;
+        let d = ds.abs();
+        let c = &self.cfg;
+        // Noise in the reported distance (along the track), in the reported
+        // heading change, sideways slip (across the track), and the random
+        // walks of the scale and the curvature bias, all per metre rolled.
+        // Independent from tick to tick, so each variance grows with the
+        // distance (a random walk), whatever the loop rate.
+        let q_ds = c.odo_rw_m_per_sqrt_m.powi(2) * d;
+        let q_th = c.yaw_rw_rad_per_sqrt_m.powi(2) * d;
+        let q_lat = c.lat_rw_m_per_sqrt_m.powi(2) * d;
+        let mut q = M5::zeros();
+        let along = Vector2::new(co, s) * k;
+        let across = Vector2::new(-s, co);
+        let th = V5::from([0.5 * k * ds * s, -0.5 * k * ds * co, -1.0, 0.0, 0.0]);
+        for i in 0..2 {
+            for j in 0..2 {
+                q[(i, j)] += q_ds * along[i] * along[j] + q_lat * across[i] * across[j];
+            }
+        }
+        q += th * th.transpose() * q_th;
+        q[(IK, IK)] += c.scale_rw_per_sqrt_m.powi(2) * d;
+        q[(IC, IC)] += c.crv_rw_per_sqrt_m.powi(2) * d;
+        let mut pn = f * p * f.transpose() + q;
+        pn = 0.5 * (pn + pn.transpose());
+        (xn, pn)
+    }
+
+    fn push(&mut self, e: Entry) {
+        let n = self.history.len();
+        let idx = (self.head + self.len) % n;
+        if let Some(slot) = self.history.get_mut(idx) {
+            *slot = e;
+        }
+        if self.len < n {
+            self.len += 1;
+        } else {
+            self.head = (self.head + 1) % n;
+        }
+    }
+
+    fn at(&self, i: usize) -> Option<&Entry> {
+        self.history.get((self.head + i) % self.history.len())
+    }
+
+    /// Check a fix before anything is done with it.
+    fn check(&self, fix: &GnssFix) -> Result<(f64, f64), FixRejection> {
+        if !fix.fix_type.has_position() {
+            return Err(FixRejection::NoPosition);
+        }
+        let finite_pos = |v: Option<f64>| v.is_none_or(|a| a.is_finite() && a > 0.0 && a < 1000.0);
+        if !fix.position.is_valid()
+            || !fix.time_s.is_finite()
+            || !finite_pos(fix.h_acc_m)
+            || !finite_pos(fix.speed_acc_mps)
+            || fix.vel_ne_mps.is_some_and(|(n, e)| !(n.hypot(e) < MAX_SPEED_MPS))
+        {
+            return Err(FixRejection::Invalid);
+        }
+        let (n, e) = self.origin.ne_to(&fix.position);
+        if !(n.hypot(e) < MAX_RANGE_M) {
+            return Err(FixRejection::TooFar);
+        }
+        if fix.time_s > self.now_s + MAX_FUTURE_S {
+            return Err(FixRejection::OutOfTime);
+        }
+        Ok((n, e))
+    }
+
+    /// Fuse one receiver fix at its epoch `fix.time_s`: the state of that
+    /// time is corrected and the ticks since are replayed on top of it.
+    pub fn fuse_gnss(&mut self, fix: &GnssFix) -> Result<(), FixRejection> {
+        let r = self.fuse_inner(fix);
+        if r.is_err() {
+            self.status.rejected = self.status.rejected.saturating_add(1);
+        }
+        self.refresh_status();
+        r
+    }
+
+    fn fuse_inner(&mut self, fix: &GnssFix) -> Result<(), FixRejection> {
+        let (n, e) = self.check(fix)?;
+        // The newest tick at or before the epoch (half a tick of slack).
+        let mut j = None;
+        for i in (0..self.len).rev() {
+            if let Some(en) = self.at(i) {
+                if en.time_s <= fix.time_s + 0.5 * en.input.dt_s.max(1e-6) {
+                    j = Some(i);
+                    break;
+                }
+            }
+        }
+        let j = match (j, self.len) {
+            (Some(j), _) => j,
+            // Nothing yet: fuse on the current state.
+            (None, 0) => {
+                return self.fuse_at_current(fix, n, e);
+            }
+            (None, _) => return Err(FixRejection::OutOfTime),
+        };
+        let Some(entry) = self.at(j).copied() else {
+            return Err(FixRejection::OutOfTime);
+        };
+        let before = self.x;
+        let (mut x, mut p) = (entry.x, entry.p);
+        let speed = if entry.input.dt_s > 0.0 { entry.input.ds_m / entry.input.dt_s } else { 0.0 };
+        let accepted = self.update(&mut x, &mut p, fix, n, e, speed)?;
+        // Replay the ticks after the epoch on the corrected state.
+        let idx = (self.head + j) % self.history.len();
+        if let Some(slot) = self.history.get_mut(idx) {
+            slot.x = x;
+            slot.p = p;
+        }
+        for i in (j + 1)..self.len {
+            let Some(en) = self.at(i).copied() else { break };
+            let (xn, pn) = self.propagate(&x, &p, &en.input);
+            x = xn;
+            p = pn;
+            let idx = (self.head + i) % self.history.len();
+            if let Some(slot) = self.history.get_mut(idx) {
+                slot.x = x;
+                slot.p = p;
+            }
+        }
+        self.x = x;
+        self.p = p;
+        self.absorb_jump(&before);
+        if accepted {
+            Ok(())
+        } else {
+            Err(FixRejection::Gated)
+        }
+    }
+
+    fn fuse_at_current(&mut self, fix: &GnssFix, n: f64, e: f64) -> Result<(), FixRejection> {
+        let before = self.x;
+        let (mut x, mut p) = (self.x, self.p);
+        let accepted = self.update(&mut x, &mut p, fix, n, e, 0.0)?;
+        self.x = x;
+        self.p = p;
+        self.absorb_jump(&before);
+        if accepted {
+            Ok(())
+        } else {
+            Err(FixRejection::Gated)
+        }
+    }
+
+    /// A correction moves the filter; the output keeps its place and is
+    /// pulled over to it in `predict`.
+    fn absorb_jump(&mut self, before: &V5) {
+        let o = &mut self.out_offset;
+        o.0 -= self.x[IN] - before[IN];
+        o.1 -= self.x[IE] - before[IE];
+        o.2 = wrap_pi(o.2 - wrap_pi(self.x[IPSI] - before[IPSI]));
+    }
+
+    /// Position then velocity update on `(x, p)`; `Ok(true)` when the
+    /// position was accepted. A position rejected for longer than
+    /// `EK_RESET_TIME` resets the position onto the fix.
+    fn update(
+        &mut self,
+        x: &mut V5,
+        p: &mut M5,
+        fix: &GnssFix,
+        n: f64,
+        e: f64,
+        odo_speed_mps: f64,
+    ) -> Result<bool, FixRejection> {
+        let sd = fix.h_acc_m.unwrap_or(self.cfg.pos_noise_m).max(0.005);
+        let r = Matrix2::identity() * (sd * sd);
+        let mut h = M25::zeros();
+        h[(0, IN)] = 1.0;
+        h[(1, IE)] = 1.0;
+        let y = Vector2::new(n - x[IN], e - x[IE]);
+        let (ok, ratio) = kalman(x, p, &h, &y, &r, self.cfg.pos_gate_sd);
+        self.status.pos_test_ratio = ratio;
+        if ok {
+            self.first_reject_s = None;
+            self.status.aligned = true;
+            self.status.last_pos_fused_s = Some(fix.time_s);
+            self.status.fused = self.status.fused.saturating_add(1);
+        } else {
+            let since = *self.first_reject_s.get_or_insert(fix.time_s);
+            if fix.time_s - since >= self.cfg.reset_time_s {
+                // Not a glitch: the estimate is wrong. Start again on the fix.
+                x[IN] = n;
+                x[IE] = e;
+                for i in 0..5 {
+                    p[(IN, i)] = 0.0;
+                    p[(i, IN)] = 0.0;
+                    p[(IE, i)] = 0.0;
+                    p[(i, IE)] = 0.0;
+                }
+                p[(IN, IN)] = sd * sd;
+                p[(IE, IE)] = sd * sd;
+                self.first_reject_s = None;
+                self.status.last_pos_fused_s = Some(fix.time_s);
+                return Ok(true);
+            }
+            return Ok(false);
+        }
+        if let Some((vn, ve)) = fix.vel_ne_mps {
+            let vsd = fix.speed_acc_mps.unwrap_or(self.cfg.vel_noise_mps).max(0.01);
+            let rv = Matrix2::identity() * (vsd * vsd);
+            let (s, co) = x[IPSI].sin_cos();
+            let k = x[IK];
+            let v = odo_speed_mps;
+            let mut hv = M25::zeros();
+            hv[(0, IPSI)] = -k * v * s;
+            hv[(0, IK)] = v * co;
+            hv[(1, IPSI)] = k * v * co;
+            hv[(1, IK)] = v * s;
+            let yv = Vector2::new(vn - k * v * co, ve - k * v * s);
+            let (_, vratio) = kalman(x, p, &hv, &yv, &rv, self.cfg.vel_gate_sd);
+            self.status.vel_test_ratio = vratio;
+        }
+        Ok(true)
+    }
+
+    fn refresh_status(&mut self) {
+        let pos_sd = (self.p[(IN, IN)] + self.p[(IE, IE)]).max(0.0).sqrt();
+        let s = &mut self.status;
+        s.pos_sd_m = pos_sd;
+        s.yaw_sd_rad = self.p[(IPSI, IPSI)].max(0.0).sqrt();
+        s.scale = self.x[IK];
+        s.curvature_bias_rad_per_m = self.x[IC];
+        let recent = s
+            .last_pos_fused_s
+            .is_some_and(|t| self.now_s - t <= self.cfg.gnss_timeout_s);
+        s.usable = s.aligned && recent && pos_sd <= self.cfg.usable_pos_sd_m && pos_sd.is_finite();
+    }
+
+    /// Good enough to navigate on: aligned to GNSS, a position fused within
+    /// `EK_GPS_TIMEOUT`, and the position error below `EK_POS_MAX`.
+    pub fn usable(&self) -> bool {
+        self.status.usable
+    }
+
+    pub fn status(&self) -> &EkfStatus {
+        &self.status
+    }
+
+    /// The filter's own state (N, E, ψ): where the last fix put it.
+    pub fn filter_pose(&self) -> (f64, f64, f64) {
+        (self.x[IN], self.x[IE], self.x[IPSI])
+    }
+
+    /// The pose for navigation and telemetry (N, E of the origin in m,
+    /// heading clockwise from North): the filter's, less the part of the
+    /// recent corrections not yet passed on.
+    pub fn output(&self) -> (f64, f64, f64) {
+        let o = self.out_offset;
+        (self.x[IN] + o.0, self.x[IE] + o.1, wrap_pi(self.x[IPSI] + o.2))
+    }
+
+    /// Speed over ground of the rear-axle midpoint (m/s): the odometry's
+    /// times the learned scale.
+    pub fn speed_mps(&self) -> f64 {
+        self.speed_mps
+    }
+
+    /// Variances (N, E, ψ, k, c).
+    pub fn variances(&self) -> [f64; 5] {
+        [self.p[(0, 0)], self.p[(1, 1)], self.p[(2, 2)], self.p[(3, 3)], self.p[(4, 4)]]
+    }
+
+    pub fn origin(&self) -> GeoPoint {
+        self.origin
+    }
+
+    /// Whether a fix type is one the filter fuses.
+    pub fn fuses(fix_type: FixType) -> bool {
+        fix_type.has_position()
+    }
+}
+
+/// A gated Kalman update with a 2-D measurement, Joseph form. Returns
+/// (accepted, test ratio √(yᵀS⁻¹y)/gate).
+fn kalman(x: &mut V5, p: &mut M5, h: &M25, y: &Vector2<f64>, r: &Matrix2<f64>, gate_sd: f64) -> (bool, f64) {
+    let s = h * *p * h.transpose() + r;
+    let Some(si) = s.try_inverse() else {
+        return (false, f64::INFINITY);
+    };
+    let nis = (y.transpose() * si * y)[(0, 0)];
+    let ratio = if gate_sd > 0.0 { nis.max(0.0).sqrt() / gate_sd } else { f64::INFINITY };
+    if !(ratio <= 1.0) {
+        return (false, ratio);
+    }
+    let k: M52 = *p * h.transpose() * si;
+    let dx = k * y;
+    *x += dx;
+    x[IPSI] = wrap_pi(x[IPSI]);
+    let ikh = M5::identity() - k * h;
+    let pn = ikh * *p * ikh.transpose() + k * r * k.transpose();
+    *p = 0.5 * (pn + pn.transpose());
+    (true, ratio)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const ORIGIN: GeoPoint = GeoPoint {
+        lat_deg: 45.0,
+        lon_deg: 7.0,
+        alt_m: 0.0,
+    };
+
+    fn fix_at(t: f64, n: f64, e: f64, sd: f64) -> GnssFix {
+        GnssFix {
+            time_s: t,
+            fix_type: FixType::RtkFixed,
+            position: ORIGIN.offset(n, e),
+            h_acc_m: Some(sd),
+            satellites: 20,
+            ..GnssFix::default()
+        }
+    }
+
+    /// Drive North at `speed` for `secs` with the encoders reading `read`
+    /// of the true distance; fixes from `fix_from` (or never) every 0.1 s
+    /// with no latency. Returns the filter and the true North.
+    fn drive_north(read: f64, speed: f64, secs: f64, fixes: bool) -> (Ekf, f64) {
+        let mut f = Ekf::new(EkfConfig::default(), ORIGIN, 0.7);
+        f.predict(0.0, 0.0, 0.0);
+        let dt = 0.05;
+        let mut truth = 0.0;
+        for k in 1..=(secs / dt).round() as usize {
+            let t = k as f64 * dt;
+            truth += speed * dt;
+            f.predict(t, truth * read, truth * read);
+            if fixes && k % 2 == 0 {
+                f.fuse_gnss(&fix_at(t, truth, 0.0, 0.02)).unwrap();
+            }
+        }
+        (f, truth)
+    }
+
+    #[test]
+    fn learns_the_slip_scale() {
+        // The encoders see 2 % less than the ground: k = 1/0.98 = 1.0204.
+        let (f, truth) = drive_north(0.98, 2.0, 60.0, true);
+        assert!((f.status().scale - 1.0 / 0.98).abs() < 0.002, "{:?}", f.status());
+        assert!((f.output().0 - truth).abs() < 0.05);
+        // Its uncertainty shrank from the initial 5 %.
+        assert!(f.variances()[3].sqrt() < 0.005);
+    }
+
+    #[test]
+    fn scale_is_not_observable_standing_still() {
+        let (f, _) = drive_north(0.98, 0.0, 30.0, true);
+        assert_eq!(f.status().scale, 1.0);
+        assert!((f.variances()[3].sqrt() - P0_SCALE).abs() < 1e-9);
+    }
+
+    #[test]
+    fn covariance_grows_in_an_outage_and_dead_reckons_with_the_learned_scale() {
+        let (mut f, mut truth) = drive_north(0.98, 2.0, 60.0, true);
+        let sd0 = f.status().pos_sd_m;
+        let mut t = 60.0;
+        let mut last_sd = sd0;
+        // 30 s without fixes: 60 m driven.
+        for _ in 0..600 {
+            t += 0.05;
+            truth += 0.1;
+            f.predict(t, truth * 0.98, truth * 0.98);
+            let sd = f.status().pos_sd_m;
+            assert!(sd >= last_sd - 1e-12);
+            last_sd = sd;
+        }
+        assert!(last_sd > 5.0 * sd0, "{sd0} → {last_sd}");
+        // Mostly the heading: its random walk (0.001 rad/√m) and what is
+        // left of the curvature bias, seen sideways over 60 m.
+        assert!(last_sd > 0.3 && last_sd < 1.5, "{last_sd} {:?} {:?}", f.variances(), f.status());
+        // With the scale learned the error is far below 2 % of 60 m (1.2 m).
+        assert!((f.output().0 - truth).abs() < 0.1, "{}", f.output().0 - truth);
+    }
+
+    #[test]
+    fn a_ten_metre_glitch_is_gated() {
+        let (mut f, mut truth) = drive_north(1.0, 1.0, 30.0, true);
+        let mut t = 30.0;
+        let mut worst: f64 = 0.0;
+        for k in 1..=40 {
+            t += 0.05;
+            truth += 0.05;
+            f.predict(t, truth, truth);
+            if k % 2 == 0 {
+                let r = f.fuse_gnss(&fix_at(t, truth + 10.0, 0.0, 0.02));
+                assert_eq!(r, Err(FixRejection::Gated));
+            }
+            worst = worst.max((f.output().0 - truth).abs());
+        }
+        assert!(worst < 0.05, "{worst}");
+        assert!(f.status().pos_test_ratio > 1.0);
+        assert!(f.fuse_gnss(&fix_at(t, truth, 0.0, 0.02)).is_ok());
+    }
+
+    #[test]
+    fn a_lasting_disagreement_resets_onto_gnss() {
+        let (mut f, mut truth) = drive_north(1.0, 1.0, 10.0, true);
+        let mut t = 10.0;
+        for k in 1..=200 {
+            t += 0.05;
+            truth += 0.05;
+            f.predict(t, truth, truth);
+            if k % 2 == 0 {
+                let _ = f.fuse_gnss(&fix_at(t, truth + 10.0, 0.0, 0.02));
+            }
+        }
+        // EK_RESET_TIME 5 s: the filter now believes the receiver.
+        assert!((f.filter_pose().0 - (truth + 10.0)).abs() < 0.1);
+    }
+
+    #[test]
+    fn delayed_fix_is_fused_at_its_epoch() {
+        // Standing still at N = 0 until t = 1, then 2 m/s North. A fix of
+        // N = 0 stamped t = 1 (true then) arrives at t = 1.5, when the rover
+        // is 1 m on. Fused at its epoch it confirms the past; fused as if
+        // current it would drag the estimate 1 m back.
+        let mk = || {
+            let mut f = Ekf::new(EkfConfig::default(), ORIGIN, 0.7);
+            f.predict(0.0, 0.0, 0.0);
+            let mut t = 0.0;
+            let mut d = 0.0;
+            for _ in 0..30 {
+                t += 0.05;
+                if t > 1.0 + 1e-9 {
+                    d += 0.1;
+                }
+                f.predict(t, d, d);
+            }
+            (f, t, d)
+        };
+        let (mut f, t, d) = mk();
+        assert!((t - 1.5).abs() < 1e-9 && (d - 1.0).abs() < 1e-9);
+        f.fuse_gnss(&fix_at(1.0, 0.0, 0.0, 0.02)).unwrap();
+        assert!((f.filter_pose().0 - 1.0).abs() < 0.01, "{:?}", f.filter_pose());
+        let (mut g, ..) = mk();
+        g.fuse_gnss(&fix_at(1.5, 0.0, 0.0, 0.02)).unwrap();
+        assert!(g.filter_pose().0 < 0.05, "{:?}", g.filter_pose());
+    }
+
+    #[test]
+    fn absurd_fixes_are_refused() {
+        let mut f = Ekf::new(EkfConfig::default(), ORIGIN, 0.7);
+        f.predict(0.0, 0.0, 0.0);
+        f.predict(0.05, 0.0, 0.0);
+        let good = fix_at(0.05, 0.0, 0.0, 0.02);
+        let mut nan = good;
+        nan.position.lat_deg = f64::NAN;
+        assert_eq!(f.fuse_gnss(&nan), Err(FixRejection::Invalid));
+        let mut acc = good;
+        acc.h_acc_m = Some(f64::INFINITY);
+        assert_eq!(f.fuse_gnss(&acc), Err(FixRejection::Invalid));
+        let mut fast = good;
+        fast.vel_ne_mps = Some((f64::NAN, 0.0));
+        assert_eq!(f.fuse_gnss(&fast), Err(FixRejection::Invalid));
+        let far = fix_at(0.05, 500_000.0, 0.0, 0.02);
+        assert_eq!(f.fuse_gnss(&far), Err(FixRejection::TooFar));
+        let mut nofix = good;
+        nofix.fix_type = FixType::NoFix;
+        assert_eq!(f.fuse_gnss(&nofix), Err(FixRejection::NoPosition));
+        let future = fix_at(10.0, 0.0, 0.0, 0.02);
+        assert_eq!(f.fuse_gnss(&future), Err(FixRejection::OutOfTime));
+        assert_eq!(f.status().rejected, 6);
+        assert!(!f.usable());
+        assert_eq!(f.filter_pose(), (0.0, 0.0, 0.0));
+        assert!(f.fuse_gnss(&good).is_ok());
+        assert!(f.usable());
+    }
+
+    #[test]
+    fn output_takes_a_correction_in_smoothly() {
+        // Start 0.5 m off: the filter jumps onto the fix, the output moves
+        // by at most dt/τ of the remaining correction per tick.
+        let mut f = Ekf::new(EkfConfig::default(), ORIGIN, 0.7);
+        f.predict(0.0, 0.0, 0.0);
+        f.fuse_gnss(&fix_at(0.0, 0.5, 0.0, 0.02)).unwrap();
+        assert!((f.filter_pose().0 - 0.5).abs() < 0.01);
+        assert!(f.output().0.abs() < 1e-9);
+        let mut last = 0.0;
+        for k in 1..=100 {
+            f.predict(k as f64 * 0.05, 0.0, 0.0);
+            let now = f.output().0;
+            assert!(now - last <= 0.5 * 0.05 + 1e-9);
+            last = now;
+        }
+        assert!((last - f.filter_pose().0).abs() < 0.01);
+    }
+
+    #[test]
+    fn learns_a_curvature_bias() {
+        // Left wheel reads 0.5 % less: the odometry sees a slow left turn
+        // while the rover drives straight North; GNSS says straight.
+        let mut f = Ekf::new(EkfConfig::default(), ORIGIN, 0.7);
+        f.predict(0.0, 0.0, 0.0);
+        let mut truth = 0.0;
+        for k in 1..=2400 {
+            let t = k as f64 * 0.05;
+            truth += 0.1;
+            f.predict(t, truth * 0.995, truth);
+            if k % 2 == 0 {
+                f.fuse_gnss(&fix_at(t, truth, 0.0, 0.02)).unwrap();
+            }
+        }
+        // Reported ccw turn per metre: (1 − 0.995)/0.7 ≈ 0.00716 rad/m, so
+        // the bias is its opposite.
+        let c = f.status().curvature_bias_rad_per_m;
+        assert!((c + 0.005 / 0.7 / (1.0 - 0.0025)).abs() < 0.0005, "{c}");
+        assert!(f.filter_pose().2.abs() < 0.01);
+    }
+}
