@@ -717,6 +717,10 @@ fn main() -> Result<()> {
                     "  worst waypoint miss  {:.3} m over {} waypoints",
                     r.max_wp_miss_m, r.waypoints
                 );
+                println!(
+                    "  estimate vs truth    RMS {:.3} m, max {:.3} m ({} GNSS fixes, {} refused)",
+                    r.est_err_rms_m, r.est_err_max_m, r.gnss_fixes, r.gnss_rejected
+                );
             }
         }
         Command::Sim(SimCommand::Experiment(a)) => {

@@ -338,7 +338,43 @@ pub struct MissionReport {
     /// Waypoints reached, in the order the vehicle reported them.
     pub reached: Vec<usize>,
     pub waypoints: usize,
+    /// The same figures, named for what they are: the path the rover
+    /// really drove (the simulator's truth) against the mission, whatever
+    /// the vehicle believed.
+    pub true_rms_xtrack_m: f64,
+    pub true_max_xtrack_m: f64,
+    pub true_max_wp_miss_m: f64,
+    /// Where the vehicle believed it was (the pose navigation used)
+    /// against the truth, over the whole run (m).
+    pub est_err_rms_m: f64,
+    pub est_err_max_m: f64,
+    /// Largest change of the estimate's error from one tick to the next
+    /// (m): how far a correction ever moved the pose at once.
+    pub est_max_step_m: f64,
+    /// GNSS fixes the simulated receiver delivered, and how many of them
+    /// the estimator refused (glitches, gated).
+    pub gnss_fixes: u32,
+    pub gnss_rejected: u32,
+    /// Truth, estimate and fixes over the run (not in the JSON).
+    #[serde(skip)]
+    pub track: Vec<TrackPoint>,
 }
+
+/// One tick of a mission run, for plots and tests.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct TrackPoint {
+    pub time_s: f64,
+    pub true_ne_m: (f64, f64),
+    pub est_ne_m: (f64, f64),
+    /// A fix that arrived this tick (its position, N/E of home).
+    pub fix_ne_m: Option<(f64, f64)>,
+    /// Distance rolled so far (truth) (m).
+    pub path_m: f64,
+}
+
+/// How long a mission run waits for a usable estimate before arming anyway
+/// (and being refused with the reason) (s).
+const ESTIMATE_WAIT_S: f64 = 30.0;
 
 /// Drive a mission headless in lockstep: the full autopilot (odometry,
 /// loops, navigation, mission logic) against the simulator.
@@ -372,6 +408,11 @@ pub fn run_mission(
     sim.set_pose(0.0, 0.0, yaw);
     let mut ap = Autopilot::new(params.clone(), home, yaw);
     ap.load_mission(items.clone());
+    let mut gnss = crate::sim::SimGnss::new(crate::sim::GnssConfig::from_params(params), home);
+    let mut track = Vec::with_capacity((max_sim_s / period).min(200_000.0).max(0.0) as usize);
+    let (mut err_sq, mut err_n, mut err_max, mut step_max) = (0.0, 0usize, 0.0f64, 0.0f64);
+    let mut last_err: Option<(f64, f64)> = None;
+    let mut fixes = 0u32;
     let mut act = Actuation::default();
     let started = std::time::Instant::now();
     // Waypoint positions (local N, E) in mission order.
@@ -400,12 +441,40 @@ pub fn run_mission(
     while t < max_sim_s {
         let sample = sim.step(&act, period);
         t += period;
+        let fix = gnss.update(t, sim.truth());
+        if let Some(f) = &fix {
+            ap.gnss_fix(f);
+            fixes += 1;
+        }
         act = ap.step(t, Some(&sample));
-        if !armed {
+        // With GNSS fusion on, the rover waits (as an operator would) until
+        // the estimate is usable; a world without fixes never gets there.
+        let ready = !ap.estimator_on() || ap.ekf().usable();
+        if !armed && (ready || t > ESTIMATE_WAIT_S) {
             ap.arm(false).map_err(|r| ScenarioError::Invalid(r.0))?;
             ap.set_mode(Mode::Auto)
                 .map_err(|r| ScenarioError::Invalid(r.0))?;
             armed = true;
+        }
+        {
+            let tr = sim.truth();
+            let snap = ap.snapshot();
+            let e = (snap.north_m - tr.north_m, snap.east_m - tr.east_m);
+            let d = e.0.hypot(e.1);
+            err_sq += d * d;
+            err_n += 1;
+            err_max = err_max.max(d);
+            if let Some(l) = last_err {
+                step_max = step_max.max((e.0 - l.0).hypot(e.1 - l.1));
+            }
+            last_err = Some(e);
+            track.push(TrackPoint {
+                time_s: t,
+                true_ne_m: (tr.north_m, tr.east_m),
+                est_ne_m: (snap.north_m, snap.east_m),
+                fix_ne_m: fix.map(|f| home.ne_to(&f.position)),
+                path_m: sim.path_m(),
+            });
         }
         for e in ap.drain_nav_events() {
             match e {
@@ -450,7 +519,18 @@ pub fn run_mission(
         }
     }
     let wall = started.elapsed().as_secs_f64();
+    let rms_x = if n_sq > 0 { (sq / n_sq as f64).sqrt() } else { 0.0 };
+    let max_miss = miss.iter().cloned().fold(0.0, f64::max);
     Ok(MissionReport {
+        true_rms_xtrack_m: rms_x,
+        true_max_xtrack_m: max_x,
+        true_max_wp_miss_m: max_miss,
+        est_err_rms_m: if err_n > 0 { (err_sq / err_n as f64).sqrt() } else { 0.0 },
+        est_err_max_m: err_max,
+        est_max_step_m: step_max,
+        gnss_fixes: fixes,
+        gnss_rejected: ap.ekf().status().rejected,
+        track,
         completed,
         sim_time_s: t,
         wall_time_s: wall,

@@ -2,7 +2,8 @@
 //!
 //! State `x = [N, E, ψ, k, c]`: the rear-axle midpoint North and East of
 //! the origin (m), the heading clockwise from North (rad), the odometry
-//! scale `k` (true distance per distance the encoders report: 1/(1 − slip))
+//! scale `k` (true distance and turn per distance and turn the encoders
+//! report: 1/(1 − slip))
 //! and the odometry's curvature bias `c` (rad/m, counter-clockwise: the
 //! heading drift a left/right wheel-radius mismatch gives, which grows with
 //! distance, not time). The wheels drive the prediction every tick; GNSS
@@ -282,7 +283,9 @@ impl Ekf {
     fn propagate(&self, x: &V5, p: &M5, u: &Input) -> (V5, M5) {
         let ds = u.ds_m;
         let (psi, k, c) = (x[IPSI], x[IK], x[IC]);
-        let dth = u.dtheta_rad + c * ds;
+        // Slipping rear wheels under-read the turn as much as the distance,
+        // so the scale applies to both.
+        let dth = k * u.dtheta_rad + c * ds;
         let psi_m = psi - 0.5 * dth;
         let (s, co) = psi_m.sin_cos();
         let mut xn = *x;
@@ -291,11 +294,12 @@ impl Ekf {
         xn[IPSI] = wrap_pi(psi - dth);
         let mut f = M5::identity();
         f[(IN, IPSI)] = -k * ds * s;
-        f[(IN, IK)] = ds * co;
+        f[(IN, IK)] = ds * co + 0.5 * k * ds * u.dtheta_rad * s;
         f[(IN, IC)] = 0.5 * k * ds * ds * s;
         f[(IE, IPSI)] = k * ds * co;
-        f[(IE, IK)] = ds * s;
+        f[(IE, IK)] = ds * s - 0.5 * k * ds * u.dtheta_rad * co;
         f[(IE, IC)] = -0.5 * k * ds * ds * co;
+        f[(IPSI, IK)] = -u.dtheta_rad;
         f[(IPSI, IC)] = -ds;
         let d = ds.abs();
         let c = &self.cfg;
@@ -310,7 +314,7 @@ impl Ekf {
         let mut q = M5::zeros();
         let along = Vector2::new(co, s) * k;
         let across = Vector2::new(-s, co);
-        let th = V5::from([0.5 * k * ds * s, -0.5 * k * ds * co, -1.0, 0.0, 0.0]);
+        let th = V5::from([0.5 * k * k * ds * s, -0.5 * k * k * ds * co, -k, 0.0, 0.0]);
         for i in 0..2 {
             for j in 0..2 {
                 q[(i, j)] += q_ds * along[i] * along[j] + q_lat * across[i] * across[j];

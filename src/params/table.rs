@@ -169,7 +169,7 @@ param_table! {
     EK_ODO_NSE: Float = 0.02, [0, 1], "m/√m", NONE, "Odometry distance noise: the 1σ error of the distance rolled grows by this per √metre (slip the scale state does not explain)";
     EK_YAW_NSE: Float = 0.001, [0, 1], "rad/√m", NONE, "Odometry heading noise: the 1σ heading error grows by this per √metre rolled";
     EK_LAT_NSE: Float = 0.005, [0, 1], "m/√m", NONE, "Sideways position noise: the 1σ grows by this per √metre rolled (lateral slip the wheels do not see)";
-    EK_SCALE_NSE: Float = 0.0005, [0, 0.1], "1/√m", NONE, "Random walk of the odometry scale (grip changing along the ground), per √metre rolled";
+    EK_SCALE_NSE: Float = 0.0001, [0, 0.1], "1/√m", NONE, "Random walk of the odometry scale (grip changing along the ground), per √metre rolled";
     EK_CRV_NSE: Float = 0.0001, [0, 0.1], "rad/m/√m", NONE, "Random walk of the odometry heading drift (curvature bias, e.g. a wheel-radius mismatch), per √metre rolled";
     EK_OUT_TC: Float = 1.0, [0, 10], "s", NONE, "Time constant over which a GNSS correction reaches the pose navigation uses, so that fixes never make it jump (0: at once)";
     EK_RESET_TIME: Float = 5.0, [1, 120], "s", NONE, "GNSS positions rejected by the gate for this long: the estimate is reset onto them (a real divergence rather than a glitch)";

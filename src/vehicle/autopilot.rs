@@ -18,6 +18,8 @@ use crate::vehicle::failsafe::{
     Action as FsAction, Config as FsConfig, Event as FsEvent, Failsafes, Inputs as FsInputs,
     Kind as FsKind,
 };
+use crate::estimation::{Ekf, EkfConfig};
+use crate::interfaces::GnssFix;
 use std::collections::VecDeque;
 
 /// Severity of a status message (MAVLink's MAV_SEVERITY numbering).
@@ -147,6 +149,10 @@ pub struct Autopilot {
     failsafes: Failsafes,
     /// An open-loop identification experiment in progress (MANUAL mode).
     experiment: Option<Experiment>,
+    /// GNSS + odometry fusion; where the vehicle is when `EK3_ENABLE` is 1.
+    ekf: Ekf,
+    /// The receiver's latest solution (for GPS_RAW_INT), when one arrived.
+    last_fix: Option<GnssFix>,
 }
 
 fn failsafe_config(p: &ParamStore) -> FsConfig {
@@ -170,6 +176,13 @@ fn failsafe_config(p: &ParamStore) -> FsConfig {
         fence_type: p.get(P::FENCE_TYPE) as u8,
         fence_radius_m: p.get(P::FENCE_RADIUS),
         fence_action: FsAction::from_param(p.get(P::FENCE_ACTION)),
+        ekf_enable: p.get(P::EK3_ENABLE) != 0.0 && p.get(P::FS_EKF_ACTION) != 0.0,
+        // FS_EKF_ACTION: ArduPilot Rover's numbers, 1 HOLD, 2 report only.
+        ekf_action: if p.get(P::FS_EKF_ACTION) == 1.0 {
+            FsAction::Hold
+        } else {
+            FsAction::None
+        },
     }
 }
 
@@ -191,8 +204,10 @@ impl Autopilot {
     pub fn new(params: ParamStore, origin: GeoPoint, initial_yaw_rad: f64) -> Self {
         let cascade_cfg = CascadeConfig::from_params(&params);
         let nav = Navigator::new(origin, follower_config(&params, &cascade_cfg));
+        let mut ekf = Ekf::new(EkfConfig::from_params(&params), origin, cascade_cfg.odometry.track_m);
         let mut cascade = Cascade::new(cascade_cfg);
         cascade.odometry.set_pose(0.0, 0.0, initial_yaw_rad);
+        ekf.reset_pose(0.0, 0.0, initial_yaw_rad);
         Autopilot {
             cfg_generation: params.generation(),
             params,
@@ -217,6 +232,8 @@ impl Autopilot {
             nav_events: Vec::new(),
             failsafes: Failsafes::new(),
             experiment: None,
+            ekf,
+            last_fix: None,
         }
     }
 
@@ -283,8 +300,10 @@ impl Autopilot {
     fn apply_params(&mut self) {
         if self.params.generation() != self.cfg_generation {
             self.cfg_generation = self.params.generation();
-            self.cascade
-                .set_config(CascadeConfig::from_params(&self.params));
+            let c = CascadeConfig::from_params(&self.params);
+            self.ekf
+                .set_config(EkfConfig::from_params(&self.params), c.odometry.track_m);
+            self.cascade.set_config(c);
         }
     }
 
@@ -360,7 +379,60 @@ impl Autopilot {
         if self.mode == Mode::Auto && !self.nav.has_mission() {
             out.push("AUTO with no mission".to_string());
         }
+        if self.mode.is_autonomous() && self.estimator_on() && !self.ekf.usable() {
+            out.push(self.estimate_problem());
+        }
         out
+    }
+
+    /// GNSS fusion selected (`EK3_ENABLE` 1).
+    pub fn estimator_on(&self) -> bool {
+        self.params.get(P::EK3_ENABLE) != 0.0
+    }
+
+    /// Why the estimate is not usable, for the operator.
+    fn estimate_problem(&self) -> String {
+        let st = self.ekf.status();
+        match self.last_fix {
+            None => "no GNSS (EK3_ENABLE 1 needs a receiver)".to_string(),
+            Some(f) if !f.fix_type.has_position() => "GNSS has no 3D fix".to_string(),
+            _ if !st.aligned => "position estimate not aligned to GNSS yet".to_string(),
+            _ => format!("position estimate not usable (error {:.1} m)", st.pos_sd_m),
+        }
+    }
+
+    /// A fix from the GNSS receiver (the driver or the simulator), at any
+    /// time between ticks; fused at its own epoch when GNSS fusion is on.
+    pub fn gnss_fix(&mut self, fix: &GnssFix) {
+        self.last_fix = Some(*fix);
+        if self.estimator_on() {
+            // A refusal is counted in the filter's status; a glitch simply
+            // does not move the estimate.
+            let _ = self.ekf.fuse_gnss(fix);
+        }
+    }
+
+    /// The receiver's latest solution.
+    pub fn gnss(&self) -> Option<&GnssFix> {
+        self.last_fix.as_ref()
+    }
+
+    /// The GNSS + odometry filter.
+    pub fn ekf(&self) -> &Ekf {
+        &self.ekf
+    }
+
+    /// Where the vehicle believes it is (North, East of the origin in m,
+    /// heading clockwise from North): the filter's output with GNSS fusion
+    /// on (without fixes it dead-reckons the same odometry, with the scale
+    /// it learned), else the odometry.
+    fn local_pose(&self) -> (f64, f64, f64) {
+        if self.estimator_on() {
+            self.ekf.output()
+        } else {
+            let s = self.cascade.state();
+            (s.north_m, s.east_m, s.yaw_rad)
+        }
     }
 
     /// Horizontal distance from home (m; `None` without a home).
@@ -451,6 +523,10 @@ impl Autopilot {
     pub fn set_mode(&mut self, mode: Mode) -> Result<(), Refusal> {
         if mode == self.mode && !(mode == Mode::Auto && self.nav.mission_complete()) {
             return Ok(());
+        }
+        if mode.is_autonomous() && self.estimator_on() && !self.ekf.usable() {
+            let why = self.estimate_problem();
+            return Err(self.refuse(&format!("Mode change to {} refused: {why}", mode.name())));
         }
         let pose = self.pose();
         match mode {
@@ -664,11 +740,11 @@ impl Autopilot {
     }
 
     fn pose(&self) -> Pose {
-        let s = self.cascade.state();
+        let (n, e, yaw) = self.local_pose();
         Pose {
-            pos: (s.east_m, s.north_m),
-            heading_ccw: crate::navigation::path::wrap(std::f64::consts::FRAC_PI_2 - s.yaw_rad),
-            speed_mps: s.speed_mps,
+            pos: (e, n),
+            heading_ccw: crate::navigation::path::wrap(std::f64::consts::FRAC_PI_2 - yaw),
+            speed_mps: self.cascade.state().speed_mps,
             geo: self.position(),
         }
     }
@@ -738,8 +814,8 @@ impl Autopilot {
 
     /// Current position as a geographic point.
     pub fn position(&self) -> GeoPoint {
-        let s = self.cascade.state();
-        self.origin.offset(s.north_m, s.east_m)
+        let (n, e, _) = self.local_pose();
+        self.origin.offset(n, e)
     }
 
     // ----- the loop ------------------------------------------------------
@@ -766,6 +842,9 @@ impl Autopilot {
             self.last_steer_rad = s.steer_angle_rad;
             self.cascade.sense(s, if since > 0.0 { since } else { dt });
         }
+        let st = self.cascade.state();
+        self.ekf
+            .predict(now_s, st.left_distance_m, st.right_distance_m);
         self.check_failsafes(sample.is_some());
         let healthy = self.board_healthy() && !self.failsafes.is_active(FsKind::Encoder);
         let demand = if !self.armed || !healthy {
@@ -798,6 +877,7 @@ impl Autopilot {
             duty_cmd: self.cascade.last().actuation.duty,
             bus_voltage_v: self.board.bus_voltage_v,
             home_distance_m: self.home_distance_m(),
+            estimate_usable: self.ekf.usable(),
         };
         for e in self.failsafes.update(&cfg, &inputs) {
             match e {
@@ -921,14 +1001,15 @@ impl Autopilot {
 
     pub fn snapshot(&self) -> Snapshot {
         let s = self.cascade.state();
+        let (north_m, east_m, yaw_rad) = self.local_pose();
         Snapshot {
             time_s: self.time_s,
             mode: self.mode,
             armed: self.armed,
             position: self.position(),
-            north_m: s.north_m,
-            east_m: s.east_m,
-            yaw_rad: s.yaw_rad,
+            north_m,
+            east_m,
+            yaw_rad,
             yaw_rate_ccw_rps: s.yaw_rate_ccw_rps,
             speed_mps: s.speed_mps,
             steer_rad: self.last_steer_rad,

@@ -40,6 +40,9 @@ pub enum Kind {
     OperatorInput,
     /// Beyond the circular geofence around home.
     Fence,
+    /// The position estimate is no longer usable (GNSS lost too long, or
+    /// its error too large) while navigating on it.
+    Estimate,
 }
 
 impl Kind {
@@ -52,6 +55,7 @@ impl Kind {
             Kind::BatteryCritical => "Battery critical",
             Kind::OperatorInput => "Operator input lost",
             Kind::Fence => "Geofence breach",
+            Kind::Estimate => "Position estimate lost",
         }
     }
 }
@@ -94,6 +98,9 @@ pub struct Config {
     pub fence_type: u8,
     pub fence_radius_m: f64,
     pub fence_action: Action,
+    /// The estimate-lost monitor is on (`EK3_ENABLE` 1, `FS_EKF_ACTION` not 0).
+    pub ekf_enable: bool,
+    pub ekf_action: Action,
 }
 
 /// `FENCE_TYPE` bit of the circle around home (ArduPilot's numbering).
@@ -135,6 +142,8 @@ pub struct Inputs {
     pub bus_voltage_v: Option<f64>,
     /// Horizontal distance from home (m; `None` without a home).
     pub home_distance_m: Option<f64>,
+    /// The position estimate is usable (aligned, recent GNSS, small error).
+    pub estimate_usable: bool,
 }
 
 /// How long a condition must hold before it counts.
@@ -226,7 +235,20 @@ impl Failsafes {
         self.battery(cfg, i, &mut ev);
         self.operator(cfg, i, &mut ev);
         self.fence(cfg, i, &mut ev);
+        self.estimate(cfg, i, &mut ev);
         ev
+    }
+
+    /// The estimate stops being usable while the vehicle navigates on it
+    /// (armed in AUTO, GUIDED or RTL). Once raised it stays until the
+    /// estimate is usable again, whatever mode its action chose.
+    fn estimate(&mut self, cfg: &Config, i: &Inputs, ev: &mut Vec<Event>) {
+        let navigating = i.armed && matches!(i.mode, Mode::Auto | Mode::Guided | Mode::Rtl);
+        let lost = cfg.ekf_enable
+            && !i.estimate_usable
+            && (navigating || self.is_active(Kind::Estimate));
+        let detail = || "GNSS lost or position error too large".to_string();
+        self.set(Kind::Estimate, lost, cfg.ekf_action, detail, ev);
     }
 
     /// The circle of `fence_radius_m` around home. The action is taken once,
@@ -458,6 +480,8 @@ mod tests {
             fence_type: FENCE_CIRCLE,
             fence_radius_m: 50.0,
             fence_action: Action::Rtl,
+            ekf_enable: false,
+            ekf_action: Action::Hold,
         }
     }
 
@@ -475,7 +499,51 @@ mod tests {
             duty_cmd: 0.3,
             bus_voltage_v: Some(48.0),
             home_distance_m: Some(0.0),
+            estimate_usable: true,
         }
+    }
+
+    #[test]
+    fn estimate_lost_while_navigating_holds_until_usable_again() {
+        let c = Config {
+            ekf_enable: true,
+            ..cfg()
+        };
+        let mut f = Failsafes::new();
+        // Not navigating (MANUAL): no failsafe.
+        let ev = run(&mut f, &c, 0.0, 1.0, |t| Inputs {
+            mode: Mode::Manual,
+            estimate_usable: false,
+            ..inputs(t)
+        });
+        assert!(ev.is_empty(), "{ev:?}");
+        let ev = run(&mut f, &c, 1.0, 2.0, |t| Inputs {
+            estimate_usable: false,
+            ..inputs(t)
+        });
+        assert!(
+            matches!(ev.as_slice(), [Event::Triggered { kind: Kind::Estimate, action: Action::Hold, .. }]),
+            "{ev:?}"
+        );
+        // In HOLD now (its action): still lost, stays raised.
+        let ev = run(&mut f, &c, 2.0, 3.0, |t| Inputs {
+            mode: Mode::Hold,
+            estimate_usable: false,
+            ..inputs(t)
+        });
+        assert!(ev.is_empty() && f.is_active(Kind::Estimate));
+        let ev = run(&mut f, &c, 3.0, 3.0, |t| Inputs {
+            mode: Mode::Hold,
+            ..inputs(t)
+        });
+        assert_eq!(ev, vec![Event::Cleared { kind: Kind::Estimate }]);
+        // Off: nothing, however lost.
+        let mut g = Failsafes::new();
+        let ev = run(&mut g, &cfg(), 0.0, 2.0, |t| Inputs {
+            estimate_usable: false,
+            ..inputs(t)
+        });
+        assert!(ev.is_empty());
     }
 
     fn run(
