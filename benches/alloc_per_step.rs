@@ -88,4 +88,39 @@ fn main() {
         sim_allocs as f64 / steps as f64
     );
     println!("  mission complete: {}", ls.ap.mission_complete());
+    estimator(hour_ticks);
+}
+
+/// The GNSS + odometry filter alone over the same number of ticks, a
+/// 0.15 s late fix every other tick: its steady state allocates nothing.
+fn estimator(ticks: usize) {
+    use trikepilot::estimation::{Ekf, EkfConfig};
+    use trikepilot::interfaces::{FixType, GnssFix};
+    use trikepilot::navigation::geo::GeoPoint;
+    let origin = GeoPoint::new(45.0, 7.0, 0.0);
+    let mut f = Ekf::new(EkfConfig::default(), origin, 0.7);
+    let mut allocs = 0u64;
+    let mut d = 0.0;
+    for k in 0..ticks {
+        let t = k as f64 * 0.05;
+        d += 0.1;
+        let a0 = ALLOCS.load(Relaxed);
+        f.predict(t, d, d);
+        if k % 2 == 0 && t > 0.15 {
+            let fix = GnssFix {
+                time_s: t - 0.15,
+                fix_type: FixType::RtkFixed,
+                position: origin.offset(d - 0.3, 0.0),
+                h_acc_m: Some(0.02),
+                ..GnssFix::default()
+            };
+            let _ = f.fuse_gnss(&fix);
+        }
+        allocs += ALLOCS.load(Relaxed) - a0;
+    }
+    println!(
+        "  estimator:      {ticks:>6} ticks with fixes, allocations {allocs} ({:.4} per tick); {} fused",
+        allocs as f64 / ticks.max(1) as f64,
+        f.status().fused
+    );
 }
