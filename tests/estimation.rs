@@ -119,6 +119,7 @@ fn outage_dead_reckons_and_recovers_without_a_jump() {
             jump = jump.max((d1.0 - d0.0).hypot(d1.1 - d0.1));
         }
     }
+    eprintln!("outage: error {e_end:.3} m after {driven:.1} m, largest step after it {jump:.4} m");
     assert!(jump <= 0.5 * 0.5, "jump {jump:.3} m");
     // And it converges back onto the truth.
     assert!(err(&at(t0 + len + 30.0)) < 0.1);
@@ -139,6 +140,7 @@ fn ten_metre_glitch_is_rejected() {
         .filter(|tp| tp.time_s >= t0 && tp.time_s < t0 + 30.0)
         .map(err)
         .fold(0.0, f64::max);
+    eprintln!("glitch: largest estimate error {worst:.3} m, {} fixes refused", r.gnss_rejected);
     assert!(worst <= 0.3 * 0.5, "{worst:.3} m");
     // Every glitched fix was refused: 2 s at 10 Hz.
     assert!(r.gnss_rejected >= 19 && r.gnss_rejected <= 21, "{}", r.gnss_rejected);
