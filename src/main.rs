@@ -206,6 +206,9 @@ struct MissionArgs {
     /// Print one JSON object.
     #[arg(long)]
     json: bool,
+    /// Draw the true path, the estimate and the GNSS fixes seen from above (SVG).
+    #[arg(long)]
+    plot: Option<PathBuf>,
 }
 
 #[derive(Args)]
@@ -693,6 +696,11 @@ fn main() -> Result<()> {
             let p = load_params(a.params.as_ref())?;
             let items = read_mission(&a.file)?;
             let r = scenario::run_mission(&p, items, a.max_time)?;
+            if let Some(path) = &a.plot {
+                let title = format!("{}: truth, estimate and GNSS fixes", a.file.display());
+                trikepilot::app::plot::plot_track_svg(path, &r.track, &title)
+                    .map_err(|e| anyhow::anyhow!("plotting {}: {e}", path.display()))?;
+            }
             if a.json {
                 println!("{}", serde_json::to_string(&r)?);
             } else {
