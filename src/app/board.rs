@@ -58,6 +58,8 @@ impl BoardPipe {
 #[derive(Debug, Clone)]
 pub struct SimBackend {
     pub board: SimBoard,
+    /// The simulated GNSS receiver, on the rover's true position.
+    gnss: Option<crate::sim::SimGnss>,
     /// Vehicle time at which the board's clock read 0 (s).
     epoch_s: f64,
 }
@@ -70,6 +72,7 @@ impl SimBackend {
         sim.set_pose(0.0, 0.0, heading_rad);
         Ok(SimBackend {
             board: SimBoard::new(sim, SimBoardConfig::from_params(params)),
+            gnss: None,
             epoch_s: now_s,
         })
     }
@@ -91,6 +94,18 @@ impl SimBackend {
         self.board.advance_to(end - self.epoch_s);
         let out = self.board.take_output();
         vehicle.handle_board_bytes(end, &out);
+        // The receiver sees where the rover truly is; its fixes reach the
+        // autopilot (with their epoch) like a GNSS driver's would.
+        let gnss = self.gnss.get_or_insert_with(|| {
+            let ap = vehicle.autopilot();
+            crate::sim::SimGnss::new(
+                crate::sim::GnssConfig::from_params(ap.params()),
+                ap.snapshot().origin,
+            )
+        });
+        if let Some(fix) = gnss.update(end, self.board.sim().truth()) {
+            vehicle.autopilot_mut().gnss_fix(&fix);
+        }
     }
 }
 

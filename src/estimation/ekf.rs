@@ -215,6 +215,10 @@ impl Ekf {
         e
     }
 
+    pub fn config(&self) -> &EkfConfig {
+        &self.cfg
+    }
+
     pub fn set_config(&mut self, cfg: EkfConfig, track_m: f64) {
         self.cfg = cfg;
         if track_m > 0.0 {

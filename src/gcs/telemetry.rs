@@ -173,6 +173,9 @@ pub fn battery_status(s: &Snapshot) -> MavMessage {
 /// GPS_RAW_INT with the odometry position: ground stations wait for a fix
 /// before they offer missions, and the position here is as good as a fix.
 pub fn gps_raw_int(s: &Snapshot) -> MavMessage {
+    if let Some(f) = &s.gnss {
+        return gps_raw_from_fix(f);
+    }
     MavMessage::GPS_RAW_INT(GPS_RAW_INT_DATA {
         time_usec: (s.time_s * 1e6) as u64,
         lat: deg_e7(s.position.lat_deg),
@@ -184,6 +187,56 @@ pub fn gps_raw_int(s: &Snapshot) -> MavMessage {
         cog: ((heading_deg(s.yaw_rad) * 100.0).round() as u32 % 36000) as u16,
         fix_type: GpsFixType::GPS_FIX_TYPE_3D_FIX,
         satellites_visible: 10,
+        ..Default::default()
+    })
+}
+
+/// GPS_RAW_INT from the receiver's own solution (fix type, satellites,
+/// accuracy), as ArduPilot sends it.
+fn gps_raw_from_fix(f: &crate::interfaces::GnssFix) -> MavMessage {
+    use crate::interfaces::FixType;
+    let fix_type = match f.fix_type {
+        FixType::NoGps => GpsFixType::GPS_FIX_TYPE_NO_GPS,
+        FixType::NoFix => GpsFixType::GPS_FIX_TYPE_NO_FIX,
+        FixType::Fix2d => GpsFixType::GPS_FIX_TYPE_2D_FIX,
+        FixType::Fix3d => GpsFixType::GPS_FIX_TYPE_3D_FIX,
+        FixType::Dgps => GpsFixType::GPS_FIX_TYPE_DGPS,
+        FixType::RtkFloat => GpsFixType::GPS_FIX_TYPE_RTK_FLOAT,
+        FixType::RtkFixed => GpsFixType::GPS_FIX_TYPE_RTK_FIXED,
+    };
+    let valid = f.fix_type.has_position() && f.position.is_valid();
+    // Dilutions in hundredths, UINT16_MAX when unknown.
+    let dop = |v: Option<f64>| {
+        v.filter(|x| x.is_finite() && *x >= 0.0)
+            .map(|x| (x * 100.0).round().min(65534.0) as u16)
+            .unwrap_or(u16::MAX)
+    };
+    let (vel, cog) = match f.vel_ne_mps.filter(|(n, e)| n.is_finite() && e.is_finite()) {
+        Some((n, e)) => (
+            (n.hypot(e) * 100.0).round().min(65534.0) as u16,
+            ((e.atan2(n).to_degrees().rem_euclid(360.0) * 100.0).round() as u32 % 36000) as u16,
+        ),
+        None => (u16::MAX, u16::MAX),
+    };
+    let mm = |v: Option<f64>| {
+        v.filter(|x| x.is_finite() && *x >= 0.0)
+            .map(|x| (x * 1000.0).round().min(4.0e9) as u32)
+            .unwrap_or(0)
+    };
+    MavMessage::GPS_RAW_INT(GPS_RAW_INT_DATA {
+        time_usec: (f.time_s.max(0.0) * 1e6) as u64,
+        lat: if valid { deg_e7(f.position.lat_deg) } else { 0 },
+        lon: if valid { deg_e7(f.position.lon_deg) } else { 0 },
+        alt: if valid { (f.position.alt_m * 1000.0) as i32 } else { 0 },
+        eph: dop(f.hdop),
+        epv: u16::MAX,
+        vel,
+        cog,
+        fix_type,
+        satellites_visible: f.satellites,
+        h_acc: mm(f.h_acc_m),
+        v_acc: mm(f.v_acc_m),
+        vel_acc: mm(f.speed_acc_mps),
         ..Default::default()
     })
 }
@@ -259,4 +312,41 @@ pub fn nav_controller_output(n: &crate::navigation::follower::NavOutput) -> MavM
             0
         },
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::interfaces::{FixType, GnssFix};
+    use crate::navigation::geo::GeoPoint;
+
+    #[test]
+    fn gps_raw_int_reports_the_receiver_not_the_odometry() {
+        let fix = GnssFix {
+            time_s: 12.5,
+            fix_type: FixType::RtkFixed,
+            position: GeoPoint::new(45.5, 7.25, 300.0),
+            vel_ne_mps: Some((0.0, 2.0)),
+            h_acc_m: Some(0.02),
+            hdop: Some(0.8),
+            satellites: 18,
+            ..GnssFix::default()
+        };
+        let MavMessage::GPS_RAW_INT(m) = gps_raw_from_fix(&fix) else {
+            panic!("not GPS_RAW_INT");
+        };
+        assert_eq!(m.fix_type, GpsFixType::GPS_FIX_TYPE_RTK_FIXED);
+        assert_eq!((m.lat, m.lon, m.alt), (455_000_000, 72_500_000, 300_000));
+        assert_eq!((m.satellites_visible, m.eph, m.h_acc), (18, 80, 20));
+        // 2 m/s due East.
+        assert_eq!((m.vel, m.cog), (200, 9000));
+        assert_eq!(m.time_usec, 12_500_000);
+        let mut none = fix;
+        none.fix_type = FixType::NoFix;
+        none.position.lat_deg = f64::NAN;
+        let MavMessage::GPS_RAW_INT(m) = gps_raw_from_fix(&none) else {
+            panic!("not GPS_RAW_INT");
+        };
+        assert_eq!((m.fix_type, m.lat, m.lon), (GpsFixType::GPS_FIX_TYPE_NO_FIX, 0, 0));
+    }
 }

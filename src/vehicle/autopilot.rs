@@ -116,6 +116,8 @@ pub struct Snapshot {
     pub output: CascadeOutput,
     pub left_distance_m: f64,
     pub right_distance_m: f64,
+    /// The GNSS receiver's latest solution, when one arrived.
+    pub gnss: Option<GnssFix>,
 }
 
 /// Sensor data older than this counts as stale (s).
@@ -275,10 +277,7 @@ impl Autopilot {
         if self.params.generation() != self.cfg_generation {
             self.cfg_generation = self.params.generation();
             let cfg = VehicleConfig::from_params(&self.params);
-            self.ekf.set_config(
-                EkfConfig::from_params(&self.params),
-                cfg.cascade.odometry.track_m,
-            );
+            self.ekf.set_config(cfg.ekf, cfg.cascade.odometry.track_m);
             if cfg.cascade != self.cfg.cascade {
                 self.cascade.set_config(cfg.cascade);
             }
@@ -307,6 +306,7 @@ impl Autopilot {
             cascade: *self.cascade.config(),
             follower: *self.nav.config(),
             failsafe: self.cfg.failsafe,
+            ekf: *self.ekf.config(),
         }
     }
 
@@ -1025,6 +1025,7 @@ impl Autopilot {
             output: *self.cascade.last(),
             left_distance_m: s.left_distance_m,
             right_distance_m: s.right_distance_m,
+            gnss: self.last_fix,
         }
     }
 }

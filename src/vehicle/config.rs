@@ -1,7 +1,7 @@
 //! Every stage's configuration, built from the parameters in one place and
 //! handed to the stages whenever a parameter changes (as PX4's rover
 //! modules refresh on a parameter update): the control cascade, the path
-//! follower, the failsafes. A stage never reads the parameter store itself,
+//! follower, the failsafes, the estimator. A stage never reads the parameter store itself,
 //! so a live parameter cannot be forgotten by one of them.
 
 use super::cascade::CascadeConfig;
@@ -15,6 +15,8 @@ pub struct VehicleConfig {
     pub cascade: CascadeConfig,
     pub follower: FollowerConfig,
     pub failsafe: FsConfig,
+    /// The GNSS + odometry filter's tuning.
+    pub ekf: crate::estimation::EkfConfig,
 }
 
 impl VehicleConfig {
@@ -23,6 +25,7 @@ impl VehicleConfig {
         VehicleConfig {
             follower: follower_config(p, &cascade),
             failsafe: failsafe_config(p),
+            ekf: crate::estimation::EkfConfig::from_params(p),
             cascade,
         }
     }
