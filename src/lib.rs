@@ -11,6 +11,7 @@ pub mod board;
 pub mod control;
 pub mod estimation;
 pub mod gcs;
+pub mod gnss;
 pub mod ident;
 pub mod interfaces;
 pub mod io;
