@@ -52,6 +52,84 @@ enum Command {
     Run(RunArgs),
     /// The simulated motor board on a pseudo-terminal, for `run --board`.
     SimBoard(SimBoardArgs),
+    /// A simulated GNSS receiver (UBX or NMEA) on a pseudo-terminal, for `run --gnss`.
+    SimGnss(SimGnssArgs),
+}
+
+/// The simulated GNSS receiver and its faults.
+#[derive(Args)]
+struct GnssReceiverArgs {
+    /// Protocol the receiver speaks: ubx or nmea.
+    #[arg(long = "protocol", id = "gnss_protocol", default_value = "ubx", value_parser = trikepilot::app::gnss_sim::parse_protocol)]
+    protocol: trikepilot::gnss::Protocol,
+    /// The receiver's baud; a port set to another one reads garbage.
+    #[arg(long = "baud", id = "gnss_baud", default_value_t = 115_200)]
+    baud: u32,
+    /// Epochs per second.
+    #[arg(long, default_value_t = 5.0)]
+    rate: f64,
+    /// Never a fix.
+    #[arg(long)]
+    no_fix: bool,
+    /// No fix from this many seconds after start …
+    #[arg(long)]
+    outage_at: Option<f64>,
+    /// … for this long (default: for good).
+    #[arg(long)]
+    outage_for: Option<f64>,
+    /// The position jumps --glitch-m North from this many seconds after start …
+    #[arg(long)]
+    glitch_at: Option<f64>,
+    /// … for this long (default: 5 s).
+    #[arg(long, default_value_t = 5.0)]
+    glitch_for: f64,
+    /// Size of the glitch (m).
+    #[arg(long, default_value_t = 50.0, allow_hyphen_values = true)]
+    glitch_m: f64,
+    /// Random garbage bytes per second between messages.
+    #[arg(long, default_value_t = 0.0)]
+    garbage: f64,
+}
+
+impl GnssReceiverArgs {
+    fn config(&self, seed: u64) -> trikepilot::sim::gnss_receiver::SimReceiverConfig {
+        trikepilot::sim::gnss_receiver::SimReceiverConfig {
+            protocol: self.protocol,
+            rate_hz: self.rate,
+            baud: self.baud,
+            faults: trikepilot::app::gnss_sim::faults(
+                self.no_fix,
+                self.outage_at,
+                self.outage_for,
+                self.glitch_at,
+                Some(self.glitch_for),
+                self.glitch_m,
+                self.garbage,
+            ),
+            seed,
+        }
+    }
+}
+
+#[derive(Args)]
+struct SimGnssArgs {
+    /// Serve on a pseudo-terminal (the only transport) and print its path.
+    #[arg(long)]
+    pty: bool,
+    /// Where the receiver is: LAT,LON,ALT,HEADING (heading unused).
+    #[arg(long, allow_hyphen_values = true)]
+    home: Option<trikepilot::app::sitl::Home>,
+    /// Drive a straight line from home at this speed (m/s) …
+    #[arg(long, default_value_t = 0.0)]
+    speed: f64,
+    /// … on this course (deg from North).
+    #[arg(long, default_value_t = 0.0, allow_hyphen_values = true)]
+    course: f64,
+    /// Also reachable under this path (re-pointed on every re-plug).
+    #[arg(long)]
+    symlink: Option<PathBuf>,
+    #[command(flatten)]
+    receiver: GnssReceiverArgs,
 }
 
 #[derive(Args)]
@@ -179,6 +257,21 @@ struct SimBoardArgs {
     /// Also reachable under this path (a symbolic link to the terminal).
     #[arg(long)]
     symlink: Option<PathBuf>,
+    /// Also a simulated GNSS receiver on the rover, on a second terminal (`GNSS_PTY …`).
+    #[arg(long)]
+    gnss_pty: bool,
+    /// Where the simulated rover starts on Earth: LAT,LON,ALT,HEADING (as `run --home`).
+    #[arg(long, allow_hyphen_values = true)]
+    home: Option<trikepilot::app::sitl::Home>,
+    /// The GNSS terminal also reachable under this path.
+    #[arg(long)]
+    gnss_symlink: Option<PathBuf>,
+    /// Protocol of the GNSS receiver: ubx or nmea.
+    #[arg(long, default_value = "ubx", value_parser = trikepilot::app::gnss_sim::parse_protocol)]
+    gnss_protocol: trikepilot::gnss::Protocol,
+    /// The GNSS receiver's baud.
+    #[arg(long, default_value_t = 115_200)]
+    gnss_baud: u32,
 }
 
 #[derive(Subcommand)]
@@ -686,8 +779,32 @@ fn main() -> Result<()> {
                     for_s: a.disconnect_for,
                 },
                 symlink: a.symlink,
+                gnss: a.gnss_pty.then(|| board_sim::BoardGnss {
+                    receiver: trikepilot::sim::gnss_receiver::SimReceiverConfig {
+                        protocol: a.gnss_protocol,
+                        baud: a.gnss_baud,
+                        seed: 0x6e55 ^ u64::from(a.instance),
+                        ..Default::default()
+                    },
+                    home: a.home.unwrap_or_default().point,
+                    symlink: a.gnss_symlink,
+                }),
             };
             board_sim::run(&opts, &p, &mut std::io::stdout())?;
+        }
+        Command::SimGnss(a) => {
+            use trikepilot::app::gnss_sim::{self, GnssSimOptions};
+            if !a.pty {
+                bail!("sim-gnss: only --pty is supported");
+            }
+            let opts = GnssSimOptions {
+                receiver: a.receiver.config(1),
+                home: a.home.unwrap_or_default().point,
+                speed_mps: a.speed,
+                course_deg: a.course,
+                symlink: a.symlink,
+            };
+            gnss_sim::run(&opts, &mut std::io::stdout())?;
         }
         Command::Sim(SimCommand::Mission(a)) => {
             let p = load_params(a.params.as_ref())?;

@@ -10,6 +10,12 @@
 //! standard input, one per line, change the injected faults while running:
 //! `disconnect`, `connect`, `stall`, `unstall`, `drop F`, `corrupt F`,
 //! `status`.
+//!
+//! With `--gnss-pty` a second terminal carries a simulated GNSS receiver on
+//! the same simulated rover (`GNSS_PTY <device path>` follows the `PTY`
+//! line), so that `run --board … --gnss …` navigates on fixes that follow
+//! the rover; `gnss-disconnect`, `gnss-connect` (which prints the new
+//! `GNSS_PTY`), `gnss-nofix` and `gnss-fix` act on it.
 
 use crate::board::{FaultInjection, SimBoard, SimBoardConfig};
 use crate::params::ParamStore;
@@ -61,6 +67,18 @@ pub struct BoardSimOptions {
     pub disconnect: Window,
     /// Also make the device reachable under this path (a symbolic link),
     /// so a restarted simulated board keeps the same name.
+    pub symlink: Option<PathBuf>,
+    /// A simulated GNSS receiver on a second terminal.
+    pub gnss: Option<BoardGnss>,
+}
+
+/// The GNSS receiver riding on the simulated rover.
+#[derive(Debug, Clone)]
+pub struct BoardGnss {
+    pub receiver: crate::sim::gnss_receiver::SimReceiverConfig,
+    /// Where the rover's simulated North/East origin is on Earth.
+    pub home: crate::navigation::geo::GeoPoint,
+    /// Also reachable under this path (re-pointed on every re-plug).
     pub symlink: Option<PathBuf>,
 }
 
@@ -124,6 +142,21 @@ pub fn run(
         symlink(&path, link)?;
     }
     writeln!(out, "PTY {path}")?;
+    let mut gnss = match &opts.gnss {
+        Some(g) => {
+            super::gnss_sim::check_faults(&g.receiver.faults)
+                .map_err(|e| BoardSimError::Config(e.to_string()))?;
+            let rx = crate::sim::gnss_receiver::SimReceiver::new(
+                g.receiver,
+                Box::new(crate::sim::gnss_receiver::IdealReceiver::default()),
+            );
+            let pty = super::gnss_sim::GnssPty::open(rx, g.symlink.clone())
+                .map_err(|e| BoardSimError::Config(e.to_string()))?;
+            writeln!(out, "GNSS_PTY {}", pty.path())?;
+            Some((pty, g.home))
+        }
+        None => None,
+    };
     out.flush()?;
     tracing::info!(
         "simulated motor board {:#010x} on {path}{}",
@@ -148,6 +181,17 @@ pub fn run(
     loop {
         let now = t0.elapsed().as_secs_f64();
         while let Ok(line) = commands.try_recv() {
+            if let Some(rest) = line.trim().strip_prefix("gnss-") {
+                match gnss.as_mut() {
+                    Some((pty, _)) => {
+                        super::gnss_sim::command(rest, pty, out, board.time_s())
+                            .map_err(|e| BoardSimError::Config(e.to_string()))?;
+                    }
+                    None => writeln!(out, "ERR no --gnss-pty")?,
+                }
+                out.flush()?;
+                continue;
+            }
             match command(&line, &mut manual) {
                 Ok(()) => {}
                 Err(e) => writeln!(out, "ERR {e}")?,
@@ -217,6 +261,16 @@ pub fn run(
             // A full terminal loses the frame, as a board skips a frame
             // while its transmitter is busy.
             let _ = master.write_all(&bytes);
+        }
+
+        if let Some((pty, home)) = gnss.as_mut() {
+            let t = board.sim().truth();
+            let truth = crate::sim::gnss_receiver::ReceiverTruth {
+                position: home.offset(t.north_m, t.east_m),
+                vel_ne_mps: (t.speed_mps * t.yaw_rad.cos(), t.speed_mps * t.yaw_rad.sin()),
+            };
+            pty.service(board.time_s(), &truth)
+                .map_err(|e| BoardSimError::Config(e.to_string()))?;
         }
 
         let now_obs = Observed::of(&board);

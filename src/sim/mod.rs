@@ -3,6 +3,7 @@
 //! front-steered, front-driven tricycle and the rear-wheel encoders.
 //! Deterministic and seeded: the same seed and inputs give the same run.
 
+pub mod gnss_receiver;
 pub mod motor;
 pub mod rover;
 pub mod steering;

@@ -1,0 +1,484 @@
+//! A simulated GNSS receiver behind its serial protocol, sans-IO: the
+//! simulated world's truth in, the bytes a real receiver would send out
+//! (UBX NAV-PVT or NMEA GGA/RMC/VTG/GST, once per epoch), and the bytes the
+//! autopilot writes to it in (CFG-VALSET is acknowledged, RTCM 3 frames
+//! count as corrections and turn the fix into RTK).
+//!
+//! How truth becomes a solution is a [`ReceiverModel`], so that a model
+//! with noise, latency and glitches can replace [`IdealReceiver`]. The
+//! faults of `sim-gnss` (no fix, outage, glitch, garbage bytes) are applied
+//! on top of the model.
+
+use rand::rngs::SmallRng;
+use rand::{Rng, SeedableRng};
+use ublox::{FixedBuffer, Parser};
+
+use crate::gnss::detect::Protocol;
+use crate::gnss::{nmea, ubx};
+use crate::interfaces::{FixType, GnssFix};
+use crate::navigation::geo::GeoPoint;
+
+/// What the receiver's antenna really does.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct ReceiverTruth {
+    pub position: GeoPoint,
+    /// Velocity North, East (m/s).
+    pub vel_ne_mps: (f64, f64),
+}
+
+/// Truth → the receiver's solution for one epoch.
+pub trait ReceiverModel: Send {
+    /// `corrections_age_s`: how long ago the last RTCM message reached the
+    /// receiver, if ever.
+    fn solution(
+        &mut self,
+        now_s: f64,
+        truth: &ReceiverTruth,
+        corrections_age_s: Option<f64>,
+    ) -> GnssFix;
+}
+
+/// Corrections older than this no longer give RTK (s).
+pub const RTK_MAX_AGE_S: f64 = 10.0;
+
+/// Truth as measured, with the accuracy a receiver would claim: 1.5 m
+/// stand-alone, 2 cm with fresh RTK corrections.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct IdealReceiver {
+    pub satellites: u8,
+}
+
+impl Default for IdealReceiver {
+    fn default() -> Self {
+        IdealReceiver { satellites: 16 }
+    }
+}
+
+impl ReceiverModel for IdealReceiver {
+    fn solution(&mut self, now_s: f64, truth: &ReceiverTruth, age: Option<f64>) -> GnssFix {
+        let rtk = age.filter(|a| *a <= RTK_MAX_AGE_S);
+        let (fix_type, h_acc) = match rtk {
+            Some(_) => (FixType::RtkFixed, 0.02),
+            None => (FixType::Fix3d, 1.5),
+        };
+        GnssFix {
+            time_s: now_s,
+            fix_type,
+            position: truth.position,
+            vel_ne_mps: Some(truth.vel_ne_mps),
+            h_acc_m: Some(h_acc),
+            v_acc_m: Some(h_acc * 1.5),
+            speed_acc_mps: Some(0.1),
+            hdop: Some(0.8),
+            satellites: self.satellites,
+            correction_age_s: rtk,
+            heading_rad: None,
+        }
+    }
+}
+
+/// A window of time: from `at_s` for `for_s` (forever if `None`).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct FaultWindow {
+    pub at_s: Option<f64>,
+    pub for_s: Option<f64>,
+}
+
+impl FaultWindow {
+    pub fn active(&self, t: f64) -> bool {
+        self.at_s
+            .is_some_and(|a| t >= a && self.for_s.is_none_or(|d| t < a + d))
+    }
+}
+
+/// Faults applied on top of the model.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct ReceiverFaults {
+    /// Never a fix (satellites not visible).
+    pub no_fix: bool,
+    /// No fix during this window (the receiver still talks).
+    pub outage: FaultWindow,
+    /// The position jumps this far North during this window (m).
+    pub glitch: FaultWindow,
+    pub glitch_m: f64,
+    /// Random garbage bytes per second between messages.
+    pub garbage_bytes_per_s: f64,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SimReceiverConfig {
+    pub protocol: Protocol,
+    /// Epochs per second.
+    pub rate_hz: f64,
+    /// The receiver's own baud (what the port must be set to).
+    pub baud: u32,
+    pub faults: ReceiverFaults,
+    pub seed: u64,
+}
+
+impl Default for SimReceiverConfig {
+    fn default() -> Self {
+        SimReceiverConfig {
+            protocol: Protocol::Ubx,
+            rate_hz: 5.0,
+            baud: 115_200,
+            faults: ReceiverFaults::default(),
+            seed: 1,
+        }
+    }
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct SimReceiverStats {
+    pub epochs: u64,
+    pub rtcm_messages: u64,
+    pub rtcm_bytes: u64,
+    pub config_acks: u64,
+    pub garbage_bytes: u64,
+}
+
+/// GPS time of week at t = 0 (ms) and the UTC it stands for: Thursday
+/// 2026-12-17 12:00:00.
+const TOW0_MS: u32 = 4 * 86_400_000 + 12 * 3_600_000;
+const UTC0_S_OF_DAY: f64 = 12.0 * 3600.0;
+const DATE: &str = "171226";
+
+pub struct SimReceiver {
+    cfg: SimReceiverConfig,
+    model: Box<dyn ReceiverModel>,
+    next_epoch_s: f64,
+    last_rtcm_s: Option<f64>,
+    rx: Parser<FixedBuffer<2048>>,
+    rng: SmallRng,
+    garbage_debt: f64,
+    last_s: Option<f64>,
+    out: Vec<u8>,
+    stats: SimReceiverStats,
+    last_fix: Option<GnssFix>,
+}
+
+impl SimReceiver {
+    pub fn new(mut cfg: SimReceiverConfig, model: Box<dyn ReceiverModel>) -> Self {
+        if !(cfg.rate_hz.is_finite() && cfg.rate_hz > 0.0) {
+            cfg.rate_hz = 5.0;
+        }
+        SimReceiver {
+            rng: SmallRng::seed_from_u64(cfg.seed),
+            cfg,
+            model,
+            next_epoch_s: 0.0,
+            last_rtcm_s: None,
+            rx: Parser::with_fixed_buffer(),
+            garbage_debt: 0.0,
+            last_s: None,
+            out: Vec::new(),
+            stats: SimReceiverStats::default(),
+            last_fix: None,
+        }
+    }
+
+    pub fn config(&self) -> &SimReceiverConfig {
+        &self.cfg
+    }
+
+    pub fn set_faults(&mut self, f: ReceiverFaults) {
+        self.cfg.faults = f;
+    }
+
+    pub fn stats(&self) -> SimReceiverStats {
+        self.stats
+    }
+
+    /// The solution of the last epoch sent.
+    pub fn last_fix(&self) -> Option<&GnssFix> {
+        self.last_fix.as_ref()
+    }
+
+    /// Bytes from the autopilot: CFG-VALSET is acknowledged (in UBX), RTCM
+    /// 3 frames are corrections.
+    pub fn on_bytes(&mut self, now_s: f64, bytes: &[u8]) {
+        let mut it = self.rx.consume_ubx_rtcm(bytes);
+        let mut acks = 0u64;
+        let mut rtcm = Vec::new();
+        while let Some(p) = it.next() {
+            match p {
+                Ok(ublox::AnyPacketRef::Ubx(_)) => acks += 1,
+                Ok(ublox::AnyPacketRef::Rtcm(r)) => rtcm.push(r.data.len()),
+                _ => {}
+            }
+        }
+        for n in rtcm {
+            self.stats.rtcm_messages += 1;
+            self.stats.rtcm_bytes += n as u64;
+            self.last_rtcm_s = Some(now_s);
+        }
+        if self.cfg.protocol == Protocol::Ubx {
+            for _ in 0..acks {
+                self.stats.config_acks += 1;
+                self.out
+                    .extend(ubx::encode_ack(ubx::CLASS_CFG, ubx::ID_CFG_VALSET, true));
+            }
+        }
+    }
+
+    /// Advance to `now_s` with the truth at that time; returns what the
+    /// receiver sends by then (empty between epochs).
+    pub fn step(&mut self, now_s: f64, truth: &ReceiverTruth) -> Vec<u8> {
+        let f = self.cfg.faults;
+        let dt = self.last_s.map_or(0.0, |t| (now_s - t).max(0.0));
+        self.last_s = Some(now_s);
+        if f.garbage_bytes_per_s > 0.0 {
+            self.garbage_debt += f.garbage_bytes_per_s * dt;
+            let n = self.garbage_debt.floor();
+            self.garbage_debt -= n;
+            for _ in 0..n as u64 {
+                let b: u8 = self.rng.gen();
+                self.out.push(b);
+                self.stats.garbage_bytes += 1;
+            }
+        }
+        if now_s >= self.next_epoch_s {
+            let period = 1.0 / self.cfg.rate_hz;
+            // Epochs on the receiver's grid, as a real one keeps.
+            self.next_epoch_s = ((now_s / period).floor() + 1.0) * period;
+            let epoch_s = (now_s / period).floor() * period;
+            let mut t = *truth;
+            if f.glitch.active(now_s) {
+                t.position = t.position.offset(f.glitch_m, 0.0);
+            }
+            let age = self.last_rtcm_s.map(|r| now_s - r);
+            let mut fix = self.model.solution(now_s, &t, age);
+            if f.no_fix || f.outage.active(now_s) {
+                fix.fix_type = FixType::NoFix;
+                fix.satellites = fix.satellites.min(3);
+                fix.correction_age_s = None;
+            }
+            let bytes = match self.cfg.protocol {
+                Protocol::Ubx => {
+                    let itow = TOW0_MS.wrapping_add((epoch_s * 1000.0).round() as u32);
+                    let s_of_day = (UTC0_S_OF_DAY + epoch_s) as u64;
+                    let utc = ubx::UtcTime {
+                        year: 2026,
+                        month: 12,
+                        day: 17,
+                        hour: (s_of_day / 3600 % 24) as u8,
+                        min: (s_of_day / 60 % 60) as u8,
+                        sec: (s_of_day % 60) as u8,
+                    };
+                    ubx::encode_nav_pvt(&fix, itow, utc)
+                }
+                Protocol::Nmea => {
+                    nmea::encode_epoch(&fix, UTC0_S_OF_DAY + epoch_s, DATE).into_bytes()
+                }
+            };
+            self.out.extend(bytes);
+            self.stats.epochs += 1;
+            self.last_fix = Some(fix);
+        }
+        std::mem::take(&mut self.out)
+    }
+
+    /// When the next epoch is due (s), for a caller that sleeps.
+    pub fn next_epoch_s(&self) -> f64 {
+        self.next_epoch_s
+    }
+}
+
+/// What a byte stream sent at `true_baud` looks like to a port set to
+/// `port_baud`: the same bytes when they agree, otherwise as many random
+/// bytes as the port would frame in that time, as on a real wire.
+pub fn at_wrong_baud(bytes: &[u8], true_baud: u32, port_baud: u32, rng: &mut impl Rng) -> Vec<u8> {
+    if true_baud == port_baud || bytes.is_empty() {
+        return bytes.to_vec();
+    }
+    let n = (bytes.len() as u64 * u64::from(port_baud) / u64::from(true_baud.max(1))).max(1);
+    (0..n.min(1 << 16)).map(|_| rng.gen()).collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::gnss::driver::{DriverConfig, GnssDriver};
+    use crate::gnss::rtcm;
+
+    fn truth() -> ReceiverTruth {
+        ReceiverTruth {
+            position: GeoPoint::new(22.3190, 87.3091, 40.0),
+            vel_ne_mps: (1.0, 0.5),
+        }
+    }
+
+    fn run(
+        protocol: Protocol,
+        faults: ReceiverFaults,
+        seconds: f64,
+    ) -> (GnssDriver, SimReceiver, Vec<GnssFix>) {
+        let mut rx = SimReceiver::new(
+            SimReceiverConfig {
+                protocol,
+                faults,
+                ..SimReceiverConfig::default()
+            },
+            Box::new(IdealReceiver::default()),
+        );
+        let mut d = GnssDriver::new(DriverConfig {
+            baud: Some(115_200),
+            ..DriverConfig::default()
+        });
+        d.on_port_opened(0.0);
+        let mut fixes = Vec::new();
+        let mut t = 0.0;
+        while t < seconds {
+            while let Some(b) = d.poll_transmit(t) {
+                rx.on_bytes(t, &b);
+            }
+            let bytes = rx.step(t, &truth());
+            d.on_bytes(t, &bytes);
+            d.update(t);
+            while let Some(f) = d.poll_fix() {
+                fixes.push(f);
+            }
+            t += 0.01;
+        }
+        (d, rx, fixes)
+    }
+
+    #[test]
+    fn the_driver_reads_the_simulated_receiver_in_both_protocols() {
+        for p in [Protocol::Ubx, Protocol::Nmea] {
+            let (d, rx, fixes) = run(p, ReceiverFaults::default(), 3.0);
+            assert_eq!(d.detected().map(|x| x.0), Some(p));
+            assert!(fixes.len() >= 13, "{p:?}: {} fixes", fixes.len());
+            let f = fixes.last().unwrap();
+            assert_eq!(f.fix_type, FixType::Fix3d);
+            let (n, e) = truth().position.ne_to(&f.position);
+            assert!(n.hypot(e) < 0.05, "{p:?}: {n} {e}");
+            if p == Protocol::Ubx {
+                assert!(rx.stats().config_acks >= 1);
+                assert!(d.stats().config_acked >= 1);
+            }
+        }
+    }
+
+    #[test]
+    fn corrections_through_the_driver_give_rtk() {
+        let mut rx = SimReceiver::new(
+            SimReceiverConfig::default(),
+            Box::new(IdealReceiver::default()),
+        );
+        let mut d = GnssDriver::new(DriverConfig::default());
+        d.on_port_opened(0.0);
+        // An RTCM 3 frame (1005, zero payload is enough for framing).
+        let mut frame = vec![0xD3, 0x00, 0x13];
+        frame.extend([0u8; 19]);
+        frame.extend([0u8; 3]);
+        let mut r = rtcm::RtcmReassembler::new();
+        let m = r.on_fragment(0, &frame).unwrap();
+        let mut last = None;
+        let mut t = 0.0;
+        while t < 2.0 {
+            if (t * 100.0) as u32 % 50 == 0 {
+                d.queue_rtcm(&m);
+            }
+            while let Some(b) = d.poll_transmit(t) {
+                rx.on_bytes(t, &b);
+            }
+            d.on_bytes(t, &rx.step(t, &truth()));
+            d.update(t);
+            while let Some(f) = d.poll_fix() {
+                last = Some(f);
+            }
+            t += 0.01;
+        }
+        assert!(rx.stats().rtcm_messages >= 1);
+        let f = last.unwrap();
+        assert_eq!(f.fix_type, FixType::RtkFixed);
+        assert!(f.correction_age_s.is_some());
+    }
+
+    #[test]
+    fn faults() {
+        let outage = ReceiverFaults {
+            outage: FaultWindow {
+                at_s: Some(1.0),
+                for_s: Some(1.0),
+            },
+            ..ReceiverFaults::default()
+        };
+        let (_, _, fixes) = run(Protocol::Ubx, outage, 3.0);
+        let during: Vec<_> = fixes
+            .iter()
+            .filter(|f| f.time_s > 1.05 && f.time_s < 1.95)
+            .collect();
+        assert!(!during.is_empty() && during.iter().all(|f| f.fix_type == FixType::NoFix));
+        assert_eq!(fixes.last().unwrap().fix_type, FixType::Fix3d);
+
+        let glitch = ReceiverFaults {
+            glitch: FaultWindow {
+                at_s: Some(1.0),
+                for_s: Some(0.5),
+            },
+            glitch_m: 25.0,
+            ..ReceiverFaults::default()
+        };
+        let (_, _, fixes) = run(Protocol::Nmea, glitch, 2.0);
+        let jumped = fixes
+            .iter()
+            .filter(|f| {
+                let (n, _) = truth().position.ne_to(&f.position);
+                (n - 25.0).abs() < 0.1
+            })
+            .count();
+        assert!(jumped >= 2, "{jumped}");
+
+        let garbage = ReceiverFaults {
+            garbage_bytes_per_s: 2000.0,
+            ..ReceiverFaults::default()
+        };
+        let (d, rx, fixes) = run(Protocol::Ubx, garbage, 3.0);
+        assert!(rx.stats().garbage_bytes > 5000);
+        assert!(fixes.len() >= 10, "{}", fixes.len());
+        assert!(d.detected().is_some());
+
+        let (_, _, fixes) = run(
+            Protocol::Ubx,
+            ReceiverFaults {
+                no_fix: true,
+                ..Default::default()
+            },
+            2.0,
+        );
+        assert!(fixes.iter().all(|f| f.fix_type == FixType::NoFix));
+    }
+
+    #[test]
+    fn wrong_baud_is_garbage_and_the_search_finds_the_right_one() {
+        let mut rng = SmallRng::seed_from_u64(3);
+        assert_eq!(at_wrong_baud(b"abc", 9600, 9600, &mut rng), b"abc");
+        assert_eq!(at_wrong_baud(&[0; 100], 9600, 19_200, &mut rng).len(), 200);
+        let mut rx = SimReceiver::new(
+            SimReceiverConfig {
+                baud: 57_600,
+                ..SimReceiverConfig::default()
+            },
+            Box::new(IdealReceiver::default()),
+        );
+        let mut d = GnssDriver::new(DriverConfig::default());
+        d.on_port_opened(0.0);
+        let mut port_baud = d.baud();
+        let mut t = 0.0;
+        while t < 20.0 && d.detected().is_none() {
+            while let Some(b) = d.poll_transmit(t) {
+                rx.on_bytes(t, &at_wrong_baud(&b, port_baud, 57_600, &mut rng));
+            }
+            let bytes = rx.step(t, &truth());
+            d.on_bytes(t, &at_wrong_baud(&bytes, 57_600, port_baud, &mut rng));
+            d.update(t);
+            if let Some(b) = d.poll_baud() {
+                port_baud = b;
+            }
+            t += 0.01;
+        }
+        assert_eq!(d.detected(), Some((Protocol::Ubx, 57_600)));
+    }
+}
