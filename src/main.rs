@@ -208,6 +208,9 @@ struct RunArgs {
     /// Motor board serial port, PORT[:BAUD] (default 115200 baud).
     #[arg(long)]
     board: trikepilot::io::board_port::PortSpec,
+    /// GNSS receiver serial port, DEVICE[:BAUD] (without a baud, UBX or NMEA and the baud are detected); a /dev/serial/by-id/… link survives re-enumeration.
+    #[arg(long)]
+    gnss: Option<trikepilot::io::gnss_port::GnssPortSpec>,
     /// MAVLink links.
     #[arg(long = "link")]
     links: Vec<trikepilot::io::links::LinkArg>,
@@ -746,6 +749,7 @@ fn main() -> Result<()> {
         Command::Run(a) => {
             let opts = trikepilot::app::run::RunOptions {
                 board: a.board,
+                gnss: a.gnss,
                 links: a.links,
                 state_dir: a
                     .state_dir

@@ -2,6 +2,7 @@
 
 pub mod board;
 pub mod board_sim;
+pub mod gnss;
 pub mod gnss_sim;
 pub mod pacing;
 pub mod plot;

@@ -38,6 +38,8 @@ pub enum RunError {
 pub struct RunOptions {
     /// The motor board's serial port.
     pub board: PortSpec,
+    /// The GNSS receiver's serial port, if any.
+    pub gnss: Option<crate::io::gnss_port::GnssPortSpec>,
     /// MAVLink links.
     pub links: Vec<LinkArg>,
     /// Where parameters and other state persist.
@@ -110,6 +112,14 @@ pub async fn run(opts: RunOptions) -> Result<(), RunError> {
         period
     );
     let mut port = board_port::spawn(opts.board.clone());
+    let (mut gnss, mut gnss_events) = match &opts.gnss {
+        Some(spec) => {
+            tracing::info!("GNSS receiver on {spec}");
+            let (g, ev) = super::gnss::GnssEdge::spawn(spec);
+            (Some(g), Some(ev))
+        }
+        None => (None, None),
+    };
     let yaw = opts.home.heading_deg.to_radians();
     let mut ap = Autopilot::new(params, opts.home.point, yaw);
     if let Some(items) = load_mission(&opts.state_dir) {
@@ -171,7 +181,19 @@ pub async fn run(opts: RunOptions) -> Result<(), RunError> {
                 svc.drain_events(&mut ev_rx);
                 svc.respond(secs(Instant::now()), &mut ap);
             }
+            Some(ev) = next_gnss_event(&mut gnss_events) => {
+                if let (Some(g), ev) = (gnss.as_mut(), ev) {
+                    let at = match &ev {
+                        PortEvent::Bytes { at, .. } => Some(secs(*at)),
+                        _ => None,
+                    };
+                    g.on_event(secs(Instant::now()), at, ev);
+                }
+            }
             _ = tokio::time::sleep_until(tokio::time::Instant::from_std(wake)) => {}
+        }
+        if let Some(g) = gnss.as_mut() {
+            g.service(secs(Instant::now()), &mut ap);
         }
         let started = Instant::now();
         let now = secs(started);
@@ -259,6 +281,14 @@ pub async fn run(opts: RunOptions) -> Result<(), RunError> {
     tokio::time::sleep(Duration::from_millis(50)).await;
     drop(ev_tx);
     Ok(())
+}
+
+/// The next event of the GNSS port; never, without one.
+async fn next_gnss_event(rx: &mut Option<mpsc::Receiver<PortEvent>>) -> Option<PortEvent> {
+    match rx {
+        Some(r) => r.recv().await,
+        None => std::future::pending().await,
+    }
 }
 
 #[cfg(test)]

@@ -280,7 +280,7 @@ impl GcsServer {
             0 => vec![tm::heartbeat(&s, Self::system_status(ap))],
             1 => vec![self.sys_status(ap)],
             2 => vec![tm::system_time(&s, self.unix_epoch_us)],
-            24 => vec![tm::gps_raw_int(&s)],
+            24 => vec![tm::gps_raw_int(&s, ap.gnss().latest())],
             30 => vec![tm::attitude(&s)],
             32 => vec![tm::local_position_ned(&s)],
             33 => vec![tm::global_position_int(&s)],
@@ -403,6 +403,12 @@ impl GcsServer {
         }
         if ap.operator_input_fresh() {
             health |= S::MAV_SYS_STATUS_SENSOR_RC_RECEIVER;
+        }
+        if ap.gnss().present() {
+            present |= S::MAV_SYS_STATUS_SENSOR_GPS;
+            if ap.gnss().healthy() {
+                health |= S::MAV_SYS_STATUS_SENSOR_GPS;
+            }
         }
         if ap.armed() || ap.prearm_failures().is_empty() {
             health |= S::MAV_SYS_STATUS_PREARM_CHECK;
@@ -647,6 +653,7 @@ impl GcsServer {
             }
             MavMessage::SET_POSITION_TARGET_GLOBAL_INT(t) => self.position_target_global(t, ap),
             MavMessage::SET_POSITION_TARGET_LOCAL_NED(t) => self.position_target_local(t, ap),
+            MavMessage::GPS_RTCM_DATA(d) => ap.gnss_mut().on_rtcm_data(d.flags, d.len, &d.data),
             _ => {}
         }
     }

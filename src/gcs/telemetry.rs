@@ -170,9 +170,51 @@ pub fn battery_status(s: &Snapshot) -> MavMessage {
     })
 }
 
-/// GPS_RAW_INT with the odometry position: ground stations wait for a fix
-/// before they offer missions, and the position here is as good as a fix.
-pub fn gps_raw_int(s: &Snapshot) -> MavMessage {
+/// GPS_RAW_INT: the receiver's latest fix (fix type, accuracy, RTK
+/// correction age) when there is a receiver; otherwise the odometry
+/// position, reported as a 3D fix: ground stations wait for a fix before
+/// they offer missions, and without a receiver the position here is as
+/// good as one.
+pub fn gps_raw_int(s: &Snapshot, fix: Option<&crate::interfaces::GnssFix>) -> MavMessage {
+    if let Some(f) = fix {
+        let (vn, ve) = f.vel_ne_mps.unwrap_or((0.0, 0.0));
+        let cm =
+            |v: Option<f64>| v.map_or(u32::MAX, |x| (x * 1000.0).round().clamp(0.0, 4e9) as u32);
+        return MavMessage::GPS_RAW_INT(GPS_RAW_INT_DATA {
+            time_usec: (f.time_s.max(0.0) * 1e6) as u64,
+            lat: deg_e7(f.position.lat_deg),
+            lon: deg_e7(f.position.lon_deg),
+            alt: (f.position.alt_m * 1000.0).round().clamp(-2e9, 2e9) as i32,
+            eph: f
+                .hdop
+                .map_or(u16::MAX, |d| (d * 100.0).round().clamp(0.0, 65534.0) as u16),
+            epv: u16::MAX,
+            vel: (vn.hypot(ve) * 100.0).round().clamp(0.0, 65534.0) as u16,
+            cog: if f.vel_ne_mps.is_some() {
+                ((ve.atan2(vn).to_degrees().rem_euclid(360.0) * 100.0).round() as u32 % 36000)
+                    as u16
+            } else {
+                u16::MAX
+            },
+            fix_type: {
+                use crate::interfaces::FixType as F;
+                match f.fix_type {
+                    F::NoGps => GpsFixType::GPS_FIX_TYPE_NO_GPS,
+                    F::NoFix => GpsFixType::GPS_FIX_TYPE_NO_FIX,
+                    F::Fix2d => GpsFixType::GPS_FIX_TYPE_2D_FIX,
+                    F::Fix3d => GpsFixType::GPS_FIX_TYPE_3D_FIX,
+                    F::Dgps => GpsFixType::GPS_FIX_TYPE_DGPS,
+                    F::RtkFloat => GpsFixType::GPS_FIX_TYPE_RTK_FLOAT,
+                    F::RtkFixed => GpsFixType::GPS_FIX_TYPE_RTK_FIXED,
+                }
+            },
+            satellites_visible: f.satellites,
+            h_acc: cm(f.h_acc_m),
+            v_acc: cm(f.v_acc_m),
+            vel_acc: cm(f.speed_acc_mps),
+            ..Default::default()
+        });
+    }
     MavMessage::GPS_RAW_INT(GPS_RAW_INT_DATA {
         time_usec: (s.time_s * 1e6) as u64,
         lat: deg_e7(s.position.lat_deg),

@@ -10,9 +10,11 @@ pub mod driver;
 pub mod input;
 pub mod nmea;
 pub mod rtcm;
+pub mod status;
 pub mod ubx;
 
 pub use detect::{DetectConfig, DetectEvent, Detector, Protocol, AUTO_BAUDS};
 pub use driver::{DriverConfig, DriverStats, GnssDriver, GnssHealth, GpsType};
 pub use input::{from_gps_input, GpsInputError};
 pub use rtcm::{RtcmReassembler, RtcmStats};
+pub use status::GnssInputs;

@@ -129,17 +129,40 @@ fn open(spec: &PortSpec) -> serialport::Result<Box<dyn serialport::SerialPort>> 
         .open()
 }
 
+/// Resolve `path` (a `/dev/serial/by-id/…` link, or any device path) to
+/// the device it names now, logging when that changed since `last`. Called
+/// before every (re)open: a USB adapter that re-enumerates under another
+/// name is found again through its stable link, and the log says which
+/// device the link led to. A path that names nothing is an error (the
+/// device is unplugged).
+pub fn resolve_device(
+    path: &str,
+    last: &mut Option<std::path::PathBuf>,
+) -> std::io::Result<std::path::PathBuf> {
+    let dev = std::fs::canonicalize(path)?;
+    if last.as_ref() != Some(&dev) {
+        if dev.as_os_str() != path {
+            tracing::info!("serial port {path} is {}", dev.display());
+        }
+        *last = Some(dev.clone());
+    }
+    Ok(dev)
+}
+
 fn reader(
     spec: PortSpec,
     events: mpsc::Sender<PortEvent>,
     to_writer: std_mpsc::Sender<Option<Box<dyn serialport::SerialPort>>>,
 ) {
     let mut warned = false;
+    let mut device = None;
     loop {
         if events.is_closed() {
             return;
         }
-        let mut port = match open(&spec) {
+        let mut port = match resolve_device(&spec.path, &mut device)
+            .and_then(|_| open(&spec).map_err(std::io::Error::from))
+        {
             Ok(p) => p,
             Err(e) => {
                 if !warned {
@@ -254,5 +277,32 @@ mod tests {
         assert!("/dev/ttyUSB0:99999999999".parse::<PortSpec>().is_err());
         assert!(":115200".parse::<PortSpec>().is_err());
         assert!("".parse::<PortSpec>().is_err());
+    }
+
+    #[test]
+    fn a_link_is_resolved_again_on_every_open() {
+        let dir = tempfile::tempdir().unwrap();
+        let a = dir.path().join("ttyUSB0");
+        let b = dir.path().join("ttyUSB1");
+        std::fs::write(&a, b"").unwrap();
+        std::fs::write(&b, b"").unwrap();
+        let link = dir.path().join("usb-FTDI_board-if00-port0");
+        std::os::unix::fs::symlink(&a, &link).unwrap();
+        let link_s = link.to_str().unwrap();
+        let mut last = None;
+        assert_eq!(
+            resolve_device(link_s, &mut last).unwrap(),
+            a.canonicalize().unwrap()
+        );
+        // Unplugged: the link is gone.
+        std::fs::remove_file(&link).unwrap();
+        assert!(resolve_device(link_s, &mut last).is_err());
+        // Re-plugged under another name: the new link leads there.
+        std::os::unix::fs::symlink(&b, &link).unwrap();
+        assert_eq!(
+            resolve_device(link_s, &mut last).unwrap(),
+            b.canonicalize().unwrap()
+        );
+        assert_eq!(last, Some(b.canonicalize().unwrap()));
     }
 }

@@ -149,6 +149,7 @@ pub struct SimReceiver {
     next_epoch_s: f64,
     last_rtcm_s: Option<f64>,
     rx: Parser<FixedBuffer<2048>>,
+    rtcm: Rtcm3Scanner,
     rng: SmallRng,
     garbage_debt: f64,
     last_s: Option<f64>,
@@ -169,6 +170,7 @@ impl SimReceiver {
             next_epoch_s: 0.0,
             last_rtcm_s: None,
             rx: Parser::with_fixed_buffer(),
+            rtcm: Rtcm3Scanner::default(),
             garbage_debt: 0.0,
             last_s: None,
             out: Vec::new(),
@@ -197,17 +199,14 @@ impl SimReceiver {
     /// Bytes from the autopilot: CFG-VALSET is acknowledged (in UBX), RTCM
     /// 3 frames are corrections.
     pub fn on_bytes(&mut self, now_s: f64, bytes: &[u8]) {
-        let mut it = self.rx.consume_ubx_rtcm(bytes);
+        let mut it = self.rx.consume_ubx(bytes);
         let mut acks = 0u64;
-        let mut rtcm = Vec::new();
         while let Some(p) = it.next() {
-            match p {
-                Ok(ublox::AnyPacketRef::Ubx(_)) => acks += 1,
-                Ok(ublox::AnyPacketRef::Rtcm(r)) => rtcm.push(r.data.len()),
-                _ => {}
+            if p.is_ok() {
+                acks += 1;
             }
         }
-        for n in rtcm {
+        for n in self.rtcm.on_bytes(bytes) {
             self.stats.rtcm_messages += 1;
             self.stats.rtcm_bytes += n as u64;
             self.last_rtcm_s = Some(now_s);
@@ -282,6 +281,78 @@ impl SimReceiver {
     pub fn next_epoch_s(&self) -> f64 {
         self.next_epoch_s
     }
+}
+
+/// RTCM 3 framing as a receiver checks it: 0xD3, 6 zero bits, a 10-bit
+/// length, the payload and a CRC-24Q; only frames with a good CRC count
+/// (garbage from a wrong baud contains 0xD3 bytes too).
+#[derive(Debug, Default)]
+struct Rtcm3Scanner {
+    buf: Vec<u8>,
+}
+
+fn crc24q(data: &[u8]) -> u32 {
+    let mut crc = 0u32;
+    for &b in data {
+        crc ^= u32::from(b) << 16;
+        for _ in 0..8 {
+            crc <<= 1;
+            if crc & 0x0100_0000 != 0 {
+                crc ^= 0x0186_4CFB;
+            }
+        }
+    }
+    crc & 0x00FF_FFFF
+}
+
+impl Rtcm3Scanner {
+    /// Feed bytes; returns the lengths of the good frames completed.
+    fn on_bytes(&mut self, bytes: &[u8]) -> Vec<usize> {
+        let mut found = Vec::new();
+        self.buf.extend_from_slice(bytes);
+        loop {
+            let Some(start) = self.buf.iter().position(|&b| b == 0xD3) else {
+                self.buf.clear();
+                break;
+            };
+            self.buf.drain(..start);
+            let (Some(&h1), Some(&h2)) = (self.buf.get(1), self.buf.get(2)) else {
+                break;
+            };
+            if h1 & 0xFC != 0 {
+                self.buf.drain(..1);
+                continue;
+            }
+            let len = (usize::from(h1 & 0x03) << 8) | usize::from(h2);
+            let Some(frame) = self.buf.get(..len + 6) else {
+                break;
+            };
+            let (body, crc) = frame.split_at(len + 3);
+            let got = crc.iter().fold(0u32, |a, &b| (a << 8) | u32::from(b));
+            if crc24q(body) == got {
+                found.push(len + 6);
+                self.buf.drain(..len + 6);
+            } else {
+                self.buf.drain(..1);
+            }
+        }
+        // A frame is at most 1029 bytes.
+        if self.buf.len() > 2048 {
+            self.buf.clear();
+        }
+        found
+    }
+}
+
+/// An RTCM 3 frame around `payload` (for tests and the end-to-end test's
+/// injector): header, payload, CRC-24Q.
+pub fn rtcm3_frame(payload: &[u8]) -> Vec<u8> {
+    let len = payload.len().min(1023);
+    let mut f = vec![0xD3, (len >> 8) as u8 & 0x03, (len & 0xFF) as u8];
+    f.extend_from_slice(&payload[..len]);
+    let crc = crc24q(&f);
+    f.extend_from_slice(&[(crc >> 16) as u8, (crc >> 8) as u8, crc as u8]);
+    f
 }
 
 /// What a byte stream sent at `true_baud` looks like to a port set to
@@ -368,10 +439,19 @@ mod tests {
         );
         let mut d = GnssDriver::new(DriverConfig::default());
         d.on_port_opened(0.0);
-        // An RTCM 3 frame (1005, zero payload is enough for framing).
-        let mut frame = vec![0xD3, 0x00, 0x13];
-        frame.extend([0u8; 19]);
-        frame.extend([0u8; 3]);
+        // An RTCM 3 frame (the size of a 1005 station message).
+        let frame = rtcm3_frame(&[
+            0x3E, 0xD0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0,
+        ]);
+        // Garbage with 0xD3 bytes and a frame with a bad CRC do not count.
+        let mut bad = frame.clone();
+        bad[5] ^= 1;
+        let mut sc = Rtcm3Scanner::default();
+        assert!(sc.on_bytes(&[0xD3, 0x00, 0x01, 0xD3, 0x55]).is_empty());
+        assert!(sc.on_bytes(&bad).is_empty());
+        assert_eq!(sc.on_bytes(&frame), vec![25]);
+        // Known CRC-24Q: "123456789" → 0xCDE703.
+        assert_eq!(crc24q(b"123456789"), 0xCD_E703);
         let mut r = rtcm::RtcmReassembler::new();
         let m = r.on_fragment(0, &frame).unwrap();
         let mut last = None;

@@ -133,6 +133,8 @@ pub struct Autopilot {
     board: BoardHealth,
     /// The board link's last report; `None` until the first one.
     board_link: Option<BoardStatus>,
+    /// The GNSS receiver's latest fix, health and pending corrections.
+    gnss: crate::gnss::GnssInputs,
     last_steer_rad: f64,
     time_s: f64,
     last_step_s: Option<f64>,
@@ -205,6 +207,7 @@ impl Autopilot {
             speed_override_mps: None,
             board: BoardHealth::default(),
             board_link: None,
+            gnss: crate::gnss::GnssInputs::default(),
             last_steer_rad: 0.0,
             time_s: 0.0,
             last_step_s: None,
@@ -416,6 +419,33 @@ impl Autopilot {
         self.board.drop_rate_comm =
             (status.drop_rate * 10_000.0).round().clamp(0.0, 10_000.0) as u16;
         self.board_link = Some(status);
+    }
+
+    /// A fix from the GNSS receiver (kept for `GPS_RAW_INT`).
+    pub fn gnss_fix(&mut self, fix: &crate::interfaces::GnssFix) {
+        self.gnss.set_fix(*fix);
+    }
+
+    /// The receiver link's health, every tick, from the code that owns
+    /// it; STATUSTEXT on its transitions.
+    pub fn gnss_status(&mut self, healthy: bool, problem: Option<String>) {
+        if let Some((ok, text)) = self.gnss.set_status(healthy, problem) {
+            let sev = if ok {
+                Severity::Info
+            } else {
+                Severity::Critical
+            };
+            self.say(sev, text);
+        }
+    }
+
+    pub fn gnss(&self) -> &crate::gnss::GnssInputs {
+        &self.gnss
+    }
+
+    /// For `GPS_RTCM_DATA`, and to take the corrections for the receiver.
+    pub fn gnss_mut(&mut self) -> &mut crate::gnss::GnssInputs {
+        &mut self.gnss
     }
 
     pub fn arm(&mut self, force: bool) -> Result<(), Refusal> {

@@ -1,0 +1,274 @@
+//! The GNSS receiver's serial port at the edge, as `io::board_port` is the
+//! motor board's: a reader thread that opens the port, passes received
+//! bytes on with their arrival time, reports the port closed when it fails
+//! and keeps reopening it; a writer thread for configuration and RTCM
+//! corrections. The baud changes on the driver's request (the receiver's
+//! baud is searched for). The path is resolved again on every (re)open, so
+//! a `/dev/serial/by-id/…` link finds a USB adapter that came back under
+//! another name.
+
+use std::io::{Read, Write};
+use std::sync::mpsc as std_mpsc;
+use std::time::{Duration, Instant};
+use thiserror::Error;
+use tokio::sync::mpsc;
+
+pub use super::board_port::resolve_device;
+
+/// Interval between attempts to (re)open the port.
+const REOPEN_INTERVAL: Duration = Duration::from_millis(250);
+/// Read timeout: the longest a read blocks, so the reader notices a
+/// closed channel.
+const READ_TIMEOUT: Duration = Duration::from_millis(20);
+
+/// `DEVICE[:BAUD]` as given to `--gnss`; without a baud it is searched for.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct GnssPortSpec {
+    pub path: String,
+    pub baud: Option<u32>,
+}
+
+#[derive(Debug, Error, PartialEq, Eq)]
+pub enum GnssPortSpecError {
+    #[error("GNSS port {0:?}: empty device path")]
+    Empty(String),
+    #[error("GNSS port {0:?}: bad baud rate")]
+    Baud(String),
+}
+
+impl std::str::FromStr for GnssPortSpec {
+    type Err = GnssPortSpecError;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        let (path, baud) = match s.rsplit_once(':') {
+            Some((p, b)) if !b.is_empty() && b.bytes().all(|c| c.is_ascii_digit()) => {
+                let baud = b
+                    .parse::<u32>()
+                    .ok()
+                    .filter(|&v| v > 0)
+                    .ok_or_else(|| GnssPortSpecError::Baud(s.into()))?;
+                (p, Some(baud))
+            }
+            _ => (s, None),
+        };
+        if path.is_empty() {
+            return Err(GnssPortSpecError::Empty(s.into()));
+        }
+        Ok(GnssPortSpec {
+            path: path.into(),
+            baud,
+        })
+    }
+}
+
+impl std::fmt::Display for GnssPortSpec {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self.baud {
+            Some(b) => write!(f, "{}:{b}", self.path),
+            None => write!(f, "{} (baud searched)", self.path),
+        }
+    }
+}
+
+pub use super::board_port::PortEvent;
+
+/// The core's handle on the port.
+pub struct GnssPort {
+    pub events: mpsc::Receiver<PortEvent>,
+    tx: mpsc::UnboundedSender<Vec<u8>>,
+    baud: std_mpsc::Sender<u32>,
+}
+
+impl GnssPort {
+    /// Queue bytes for the port.
+    pub fn send(&self, bytes: Vec<u8>) {
+        // The writer only stops when the process does.
+        let _ = self.tx.send(bytes);
+    }
+
+    /// Switch the port to this baud (now, and on every reopen).
+    pub fn set_baud(&self, baud: u32) {
+        let _ = self.baud.send(baud);
+    }
+}
+
+/// Start the port threads at `baud`. Opening failures are not errors: the
+/// reader keeps trying (the receiver may be plugged in later).
+pub fn spawn(path: String, baud: u32) -> GnssPort {
+    let (ev_tx, ev_rx) = mpsc::channel::<PortEvent>(256);
+    let (out_tx, out_rx) = mpsc::unbounded_channel::<Vec<u8>>();
+    let (baud_tx, baud_rx) = std_mpsc::channel::<u32>();
+    let (port_tx, port_rx) = std_mpsc::channel::<Option<Box<dyn serialport::SerialPort>>>();
+    let spec = Spec { path, baud };
+    std::thread::Builder::new()
+        .name("gnss-rx".into())
+        .spawn(move || reader(spec, ev_tx, port_tx, baud_rx))
+        .ok();
+    std::thread::Builder::new()
+        .name("gnss-tx".into())
+        .spawn(move || writer(out_rx, port_rx))
+        .ok();
+    GnssPort {
+        events: ev_rx,
+        tx: out_tx,
+        baud: baud_tx,
+    }
+}
+
+struct Spec {
+    path: String,
+    baud: u32,
+}
+
+impl std::fmt::Display for Spec {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{}:{}", self.path, self.baud)
+    }
+}
+
+fn open(spec: &Spec) -> serialport::Result<Box<dyn serialport::SerialPort>> {
+    serialport::new(spec.path.as_str(), spec.baud)
+        .data_bits(serialport::DataBits::Eight)
+        .parity(serialport::Parity::None)
+        .stop_bits(serialport::StopBits::One)
+        .flow_control(serialport::FlowControl::None)
+        .timeout(READ_TIMEOUT)
+        .open()
+}
+
+fn reader(
+    mut spec: Spec,
+    events: mpsc::Sender<PortEvent>,
+    to_writer: std_mpsc::Sender<Option<Box<dyn serialport::SerialPort>>>,
+    bauds: std_mpsc::Receiver<u32>,
+) {
+    let mut warned = false;
+    let mut device = None;
+    loop {
+        if events.is_closed() {
+            return;
+        }
+        while let Ok(b) = bauds.try_recv() {
+            spec.baud = b;
+        }
+        let mut port = match resolve_device(&spec.path, &mut device)
+            .and_then(|_| open(&spec).map_err(std::io::Error::from))
+        {
+            Ok(p) => p,
+            Err(e) => {
+                if !warned {
+                    tracing::warn!("GNSS port {spec}: {e}; retrying");
+                    warned = true;
+                }
+                std::thread::sleep(REOPEN_INTERVAL);
+                continue;
+            }
+        };
+        warned = false;
+        // Whatever the driver still holds is from before: drop it.
+        let _ = port.clear(serialport::ClearBuffer::All);
+        match port.try_clone() {
+            Ok(w) => {
+                if to_writer.send(Some(w)).is_err() {
+                    return;
+                }
+            }
+            Err(e) => {
+                tracing::warn!("GNSS port {spec}: cannot share the port: {e}");
+                std::thread::sleep(REOPEN_INTERVAL);
+                continue;
+            }
+        }
+        tracing::info!("GNSS port {spec} open");
+        if events.blocking_send(PortEvent::Opened).is_err() {
+            return;
+        }
+        let mut buf = [0u8; 512];
+        let why = loop {
+            while let Ok(b) = bauds.try_recv() {
+                if b != spec.baud {
+                    spec.baud = b;
+                    if let Err(e) = port.set_baud_rate(b) {
+                        tracing::warn!("GNSS port {}: cannot set {b} baud: {e}", spec.path);
+                    }
+                }
+            }
+            match port.read(&mut buf) {
+                // A read that polls readable and returns nothing: hang-up.
+                Ok(0) => break "end of file (hang-up)".to_string(),
+                Ok(n) => {
+                    let ev = PortEvent::Bytes {
+                        at: Instant::now(),
+                        bytes: buf[..n].to_vec(),
+                    };
+                    if events.blocking_send(ev).is_err() {
+                        return;
+                    }
+                }
+                Err(e) if e.kind() == std::io::ErrorKind::TimedOut => {
+                    if events.is_closed() {
+                        return;
+                    }
+                }
+                Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
+                Err(e) => break e.to_string(),
+            }
+        };
+        drop(port);
+        // The writer lets go of its handle too, so the device can be
+        // reopened (the port is opened exclusively).
+        if to_writer.send(None).is_err() {
+            return;
+        }
+        tracing::warn!("GNSS port {spec} closed: {why}");
+        if events.blocking_send(PortEvent::Closed { why }).is_err() {
+            return;
+        }
+        std::thread::sleep(REOPEN_INTERVAL);
+    }
+}
+
+fn writer(
+    mut out: mpsc::UnboundedReceiver<Vec<u8>>,
+    ports: std_mpsc::Receiver<Option<Box<dyn serialport::SerialPort>>>,
+) {
+    let mut port: Option<Box<dyn serialport::SerialPort>> = None;
+    while let Some(bytes) = out.blocking_recv() {
+        // The reader hands over every port it opens, and `None` when the
+        // port failed.
+        while let Ok(p) = ports.try_recv() {
+            port = p;
+        }
+        if let Some(p) = port.as_mut() {
+            if p.write_all(&bytes).and_then(|_| p.flush()).is_err() {
+                // The reader notices too and reopens.
+                port = None;
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn parses_gnss_port_specs() {
+        assert_eq!(
+            "/dev/serial/by-id/usb-u-blox_AG_-_www.u-blox.com_u-blox_GNSS_receiver-if00".parse(),
+            Ok(GnssPortSpec {
+                path: "/dev/serial/by-id/usb-u-blox_AG_-_www.u-blox.com_u-blox_GNSS_receiver-if00"
+                    .into(),
+                baud: None
+            })
+        );
+        assert_eq!(
+            "/dev/ttyACM0:38400".parse(),
+            Ok(GnssPortSpec {
+                path: "/dev/ttyACM0".into(),
+                baud: Some(38_400)
+            })
+        );
+        assert!("/dev/ttyACM0:0".parse::<GnssPortSpec>().is_err());
+        assert!(":9600".parse::<GnssPortSpec>().is_err());
+    }
+}
