@@ -15,7 +15,8 @@
 //! the same simulated rover (`GNSS_PTY <device path>` follows the `PTY`
 //! line), so that `run --board … --gnss …` navigates on fixes that follow
 //! the rover; `gnss-disconnect`, `gnss-connect` (which prints the new
-//! `GNSS_PTY`), `gnss-nofix` and `gnss-fix` act on it.
+//! `GNSS_PTY`), `gnss-nofix`, `gnss-fix` and `gnss-status` (a `GNSS_STATUS`
+//! line) act on it.
 
 use crate::board::{FaultInjection, SimBoard, SimBoardConfig};
 use crate::params::ParamStore;
@@ -184,8 +185,12 @@ pub fn run(
             if let Some(rest) = line.trim().strip_prefix("gnss-") {
                 match gnss.as_mut() {
                     Some((pty, _)) => {
-                        super::gnss_sim::command(rest, pty, out, board.time_s())
+                        let t = board.time_s();
+                        let status = super::gnss_sim::command(rest, pty, out, t)
                             .map_err(|e| BoardSimError::Config(e.to_string()))?;
+                        if status {
+                            writeln!(out, "{}", super::gnss_sim::status_line(t, pty))?;
+                        }
                     }
                     None => writeln!(out, "ERR no --gnss-pty")?,
                 }
