@@ -12,6 +12,7 @@ pub mod control;
 pub mod endpoint;
 pub mod estimation;
 pub mod gcs;
+pub mod gnss;
 pub mod ident;
 pub mod interfaces;
 pub mod io;

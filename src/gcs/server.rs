@@ -531,6 +531,12 @@ impl GcsServer {
         if ap.state_save_problem().is_none() {
             health |= S::MAV_SYS_STATUS_LOGGING;
         }
+        if ap.gnss_inputs().present() {
+            present |= S::MAV_SYS_STATUS_SENSOR_GPS;
+            if ap.gnss_inputs().healthy() {
+                health |= S::MAV_SYS_STATUS_SENSOR_GPS;
+            }
+        }
         if ap.armed() || ap.prearm_failures().is_empty() {
             health |= S::MAV_SYS_STATUS_PREARM_CHECK;
         }
@@ -789,6 +795,7 @@ impl GcsServer {
             }
             MavMessage::SET_POSITION_TARGET_GLOBAL_INT(t) => self.position_target_global(t, ap),
             MavMessage::SET_POSITION_TARGET_LOCAL_NED(t) => self.position_target_local(t, ap),
+            MavMessage::GPS_RTCM_DATA(d) => ap.gnss_inputs_mut().on_rtcm_data(d.flags, d.len, &d.data),
             _ => {}
         }
     }

@@ -111,6 +111,7 @@ impl GcsServer {
             bytes: self
                 .signing
                 .encode_patched(h, &ack, ACK_COMMAND_AT, &cmd.command.to_le_bytes()),
+            class: super::server::Traffic::Reply,
         });
     }
 }

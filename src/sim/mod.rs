@@ -8,6 +8,7 @@
 //! Deterministic and seeded: the same seed and inputs give the same run.
 
 pub mod gnss;
+pub mod gnss_receiver;
 pub mod motor;
 pub mod rover;
 pub mod steering;
