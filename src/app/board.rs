@@ -106,6 +106,15 @@ impl SimBackend {
         if let Some(fix) = gnss.update(end, self.board.sim().truth()) {
             vehicle.autopilot_mut().gnss_fix(&fix);
         }
+        let t = *self.board.sim().truth();
+        let ap = vehicle.autopilot_mut();
+        let origin = ap.snapshot().origin;
+        ap.set_ground_truth(crate::interfaces::GroundTruth {
+            position: origin.offset(t.north_m, t.east_m),
+            yaw_rad: t.yaw_rad,
+            speed_mps: t.speed_mps,
+            yaw_rate_cw_rps: -t.yaw_rate_ccw_rps,
+        });
     }
 }
 

@@ -430,6 +430,14 @@ impl GcsServer {
                 Some(m) => vec![m],
                 None => return false,
             },
+            164 => match &s.truth {
+                Some(t) => vec![tm::simstate(t)],
+                None => return false,
+            },
+            108 => match &s.truth {
+                Some(t) => vec![tm::sim_state(t)],
+                None => return false,
+            },
             _ => return false,
         };
         for m in &msgs {

@@ -15,6 +15,8 @@ pub const DEFAULT_STREAMS: &[(u32, f64)] = &[
     (74, 0.25),  // VFR_HUD
     (147, 1.0),  // BATTERY_STATUS
     (162, 1.0),  // FENCE_STATUS (only sent while the fence is enforced)
+    (164, 0.25), // SIMSTATE: the simulator's truth (SITL only)
+    (108, 0.25), // SIM_STATE: the same, in the common dialect (SITL only)
     (194, -1.0), // PID_TUNING: off until asked for
     (242, 5.0),  // HOME_POSITION
     (245, -1.0), // EXTENDED_SYS_STATE: off until asked for (MAVSDK asks)

@@ -6,6 +6,8 @@
 
 pub mod board;
 pub mod gnss;
+pub mod truth;
 
 pub use board::{Actuation, SensorSample};
 pub use gnss::{FixType, GnssFix};
+pub use truth::GroundTruth;

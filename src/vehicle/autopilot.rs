@@ -118,6 +118,8 @@ pub struct Snapshot {
     pub right_distance_m: f64,
     /// The GNSS receiver's latest solution, when one arrived.
     pub gnss: Option<GnssFix>,
+    /// The simulator's truth (SITL only).
+    pub truth: Option<crate::interfaces::GroundTruth>,
 }
 
 /// Sensor data older than this counts as stale (s).
@@ -159,6 +161,8 @@ pub struct Autopilot {
     ekf: Ekf,
     /// The receiver's latest solution (for GPS_RAW_INT), when one arrived.
     last_fix: Option<GnssFix>,
+    /// The simulator's truth, published in SITL (SIMSTATE, SIM_STATE).
+    truth: Option<crate::interfaces::GroundTruth>,
     /// Why the vehicle's state cannot be saved (a full or read-only disk):
     /// arming is refused until a save succeeds.
     state_save_problem: Option<String>,
@@ -201,6 +205,7 @@ impl Autopilot {
             experiment: None,
             ekf,
             last_fix: None,
+            truth: None,
             state_save_problem: None,
         }
     }
@@ -420,6 +425,12 @@ impl Autopilot {
             // does not move the estimate.
             let _ = self.ekf.fuse_gnss(fix);
         }
+    }
+
+    /// Where the simulated rover really is (SITL only), for telemetry;
+    /// nothing in the vehicle decides on it.
+    pub fn set_ground_truth(&mut self, truth: crate::interfaces::GroundTruth) {
+        self.truth = Some(truth);
     }
 
     /// The receiver's latest solution.
@@ -1062,6 +1073,7 @@ impl Autopilot {
             left_distance_m: s.left_distance_m,
             right_distance_m: s.right_distance_m,
             gnss: self.last_fix,
+            truth: self.truth,
         }
     }
 }
