@@ -29,7 +29,10 @@ const FORBIDDEN: &[(&str, &str)] = &[
     ("std::thread", "threads belong to io/ and app/"),
     ("Instant", "the core takes the time as an argument"),
     ("SystemTime", "the core takes the time as an argument"),
-    ("std::fs", "files belong to io/ (and the state loaders in app/)"),
+    (
+        "std::fs",
+        "files belong to io/ (and the state loaders in app/)",
+    ),
     ("File::open", "files belong to io/"),
     ("serialport", "serial ports belong to io/"),
 ];
@@ -116,8 +119,11 @@ fn the_check_catches_a_clock_in_a_core_module() {
     )
     .expect("write");
     std::fs::create_dir_all(dir.path().join("io")).expect("mkdir");
-    std::fs::write(dir.path().join("io").join("x.rs"), "use tokio::net::TcpStream;\n")
-        .expect("write");
+    std::fs::write(
+        dir.path().join("io").join("x.rs"),
+        "use tokio::net::TcpStream;\n",
+    )
+    .expect("write");
     let found = violations(dir.path());
     assert_eq!(found.len(), 2, "{found:?}");
     assert!(found[0].starts_with("src/control/pid.rs:2: uses Instant"));

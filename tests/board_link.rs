@@ -165,7 +165,10 @@ fn stale_telemetry_is_a_fault_and_drive_goes_to_zero() {
         .expect("stale telemetry not detected");
     // Three loop periods (150 ms; at least max(3 / 40 Hz, 100 ms)) plus
     // one tick of granularity.
-    assert!(lost_after <= 3.0 * PERIOD + 2.0 * PERIOD + 1e-9, "{lost_after}");
+    assert!(
+        lost_after <= 3.0 * PERIOD + 2.0 * PERIOD + 1e-9,
+        "{lost_after}"
+    );
     assert!(matches!(
         r.pipe.link.state(),
         LinkState::Lost {
@@ -499,10 +502,7 @@ fn frozen_telemetry_is_stale_and_cuts_the_motor() {
     assert!(r.said("Motor board lost: telemetry stale"), "{:?}", r.texts);
     assert!(!r.ap.armed());
     assert_eq!(r.ap.mode(), Mode::Hold);
-    let sent = sent_by_link(
-        &mut r.pipe.link,
-        (0..20).map(|i| r.t + f64::from(i) * 0.01),
-    );
+    let sent = sent_by_link(&mut r.pipe.link, (0..20).map(|i| r.t + f64::from(i) * 0.01));
     assert!(sent.iter().all(|(_, m)| match m {
         ToBoard::Drive(d) => d.duty == 0.0 && !d.armed,
         _ => true,

@@ -13,14 +13,16 @@ fn repo(p: &str) -> PathBuf {
 
 fn world(name: &str) -> ParamStore {
     let mut p = ParamStore::new();
-    let text = std::fs::read_to_string(repo(&format!("params/sim-{name}.parm"))).expect("world file");
+    let text =
+        std::fs::read_to_string(repo(&format!("params/sim-{name}.parm"))).expect("world file");
     let errors = p.apply_text(&text);
     assert!(errors.is_empty(), "{errors:?}");
     p
 }
 
 fn mission(name: &str) -> Vec<trikepilot::mission::MissionItem> {
-    let text = std::fs::read_to_string(repo(&format!("missions/{name}.waypoints"))).expect("mission");
+    let text =
+        std::fs::read_to_string(repo(&format!("missions/{name}.waypoints"))).expect("mission");
     wpl::parse(&text).expect("parses")
 }
 
@@ -53,7 +55,11 @@ fn rtk_square_tracks_to_centimetres() {
     let again = run(&p, "square_20m", 600.0);
     assert_eq!(
         (r.sim_time_s, r.true_rms_xtrack_m, r.est_err_max_m),
-        (again.sim_time_s, again.true_rms_xtrack_m, again.est_err_max_m)
+        (
+            again.sim_time_s,
+            again.true_rms_xtrack_m,
+            again.est_err_max_m
+        )
     );
 }
 
@@ -109,13 +115,22 @@ fn outage_dead_reckons_and_recovers_without_a_jump() {
         "no fixes in the outage"
     );
     let e_end = err(&end);
-    assert!(e_end <= 0.02 * driven * 0.7, "error {e_end:.3} m after {driven:.1} m");
+    assert!(
+        e_end <= 0.02 * driven * 0.7,
+        "error {e_end:.3} m after {driven:.1} m"
+    );
     // Fixes back: the estimate's error changes smoothly from tick to tick.
     let mut jump: f64 = 0.0;
     for w in r.track.windows(2) {
         if w[1].time_s >= t0 + len && w[1].time_s < t0 + len + 20.0 {
-            let d0 = (w[0].est_ne_m.0 - w[0].true_ne_m.0, w[0].est_ne_m.1 - w[0].true_ne_m.1);
-            let d1 = (w[1].est_ne_m.0 - w[1].true_ne_m.0, w[1].est_ne_m.1 - w[1].true_ne_m.1);
+            let d0 = (
+                w[0].est_ne_m.0 - w[0].true_ne_m.0,
+                w[0].est_ne_m.1 - w[0].true_ne_m.1,
+            );
+            let d1 = (
+                w[1].est_ne_m.0 - w[1].true_ne_m.0,
+                w[1].est_ne_m.1 - w[1].true_ne_m.1,
+            );
             jump = jump.max((d1.0 - d0.0).hypot(d1.1 - d0.1));
         }
     }
@@ -140,10 +155,17 @@ fn ten_metre_glitch_is_rejected() {
         .filter(|tp| tp.time_s >= t0 && tp.time_s < t0 + 30.0)
         .map(err)
         .fold(0.0, f64::max);
-    eprintln!("glitch: largest estimate error {worst:.3} m, {} fixes refused", r.gnss_rejected);
+    eprintln!(
+        "glitch: largest estimate error {worst:.3} m, {} fixes refused",
+        r.gnss_rejected
+    );
     assert!(worst <= 0.3 * 0.5, "{worst:.3} m");
     // Every glitched fix was refused: 2 s at 10 Hz.
-    assert!(r.gnss_rejected >= 19 && r.gnss_rejected <= 21, "{}", r.gnss_rejected);
+    assert!(
+        r.gnss_rejected >= 19 && r.gnss_rejected <= 21,
+        "{}",
+        r.gnss_rejected
+    );
 }
 
 /// Without a receiver, GNSS fusion refuses AUTO with the reason, rather

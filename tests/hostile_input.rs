@@ -259,13 +259,22 @@ const UNSUPPORTED: u8 = 3; // MAV_RESULT_UNSUPPORTED
 fn a_command_outside_the_dialect_gets_exactly_one_unsupported_ack() {
     let mut v = Vehicle::new();
     let long = frame_bytes(76, 255, 190, 1, &command_long(12345, (1, 1)));
-    assert_eq!(command_acks(&answers(&mut v, &[long])), vec![(12345, UNSUPPORTED)]);
+    assert_eq!(
+        command_acks(&answers(&mut v, &[long])),
+        vec![(12345, UNSUPPORTED)]
+    );
     let int = frame_bytes(75, 255, 190, 2, &command_int(12345, (1, 0), 6));
-    assert_eq!(command_acks(&answers(&mut v, &[int])), vec![(12345, UNSUPPORTED)]);
+    assert_eq!(
+        command_acks(&answers(&mut v, &[int])),
+        vec![(12345, UNSUPPORTED)]
+    );
     // A known command (MAV_CMD_COMPONENT_ARM_DISARM) in a frame outside the
     // dialect: the command cannot be understood either.
     let int = frame_bytes(75, 255, 190, 3, &command_int(400, (1, 1), 200));
-    assert_eq!(command_acks(&answers(&mut v, &[int])), vec![(400, UNSUPPORTED)]);
+    assert_eq!(
+        command_acks(&answers(&mut v, &[int])),
+        vec![(400, UNSUPPORTED)]
+    );
     assert!(!v.ap.armed());
     // Addressed to another system: forwarded, not answered.
     let other = frame_bytes(76, 255, 190, 4, &command_long(12345, (7, 1)));
@@ -278,7 +287,10 @@ fn a_mission_item_in_a_frame_outside_the_dialect_is_refused_as_unsupported_frame
     // MISSION_COUNT: count 2, target 1/1, mission type 0.
     let count = frame_bytes(44, 255, 190, 1, &[2, 0, 1, 1, 0]);
     let requests = answers(&mut v, &[count]);
-    assert!(requests.iter().any(|f| f.msgid == 51), "no MISSION_REQUEST_INT");
+    assert!(
+        requests.iter().any(|f| f.msgid == 51),
+        "no MISSION_REQUEST_INT"
+    );
     // MISSION_ITEM_INT `seq`, NAV_WAYPOINT, in `frame`.
     let item = |seq: u16, frame: u8| {
         let mut p = vec![0u8; 16];
@@ -315,13 +327,8 @@ fn state_files_that_are_not_regular_files_never_block_nor_fail_open() {
     std::os::unix::fs::symlink("/dev/zero", dir.path().join(SIGNING_FILE)).expect("symlink");
     assert!(load_signing(dir.path()).is_err());
     // A FIFO as the stored mission: start-up does not wait for a writer.
-    let fifo = std::ffi::CString::new(
-        dir.path()
-            .join(MISSION_FILE)
-            .to_str()
-            .expect("utf-8 path"),
-    )
-    .expect("path");
+    let fifo = std::ffi::CString::new(dir.path().join(MISSION_FILE).to_str().expect("utf-8 path"))
+        .expect("path");
     // SAFETY: a valid NUL-terminated path.
     assert_eq!(unsafe { libc::mkfifo(fifo.as_ptr(), 0o600) }, 0);
     assert_eq!(load_mission(dir.path()), None);

@@ -163,7 +163,16 @@ fn simulator_world_files_load() {
         store
     };
     let ideal = load("params/sim-ideal.parm");
-    for p in [P::SIM_SLIP, P::SIM_SLIP_PATCH, P::SIM_SLIP_LAT, P::SIM_WHL_R_ERR, P::SIM_UNDUL_V, P::SIM_SPEED_NOISE, P::SIM_GPS_TYPE, P::EK3_ENABLE] {
+    for p in [
+        P::SIM_SLIP,
+        P::SIM_SLIP_PATCH,
+        P::SIM_SLIP_LAT,
+        P::SIM_WHL_R_ERR,
+        P::SIM_UNDUL_V,
+        P::SIM_SPEED_NOISE,
+        P::SIM_GPS_TYPE,
+        P::EK3_ENABLE,
+    ] {
         assert_eq!(ideal.get(p), 0.0, "{p:?}");
     }
     let rtk = load("params/sim-rtk.parm");
@@ -176,7 +185,13 @@ fn simulator_world_files_load() {
     assert_eq!(gnss.get(P::SIM_GPS_NOISE), 1.5);
     assert_eq!(gnss.get(P::SIM_GPS_BIAS), 0.5);
     // Same ground in both outdoor worlds.
-    for p in [P::SIM_SLIP, P::SIM_SLIP_PATCH, P::SIM_SLIP_LAT, P::SIM_WHL_R_ERR, P::SIM_UNDUL_V] {
+    for p in [
+        P::SIM_SLIP,
+        P::SIM_SLIP_PATCH,
+        P::SIM_SLIP_LAT,
+        P::SIM_WHL_R_ERR,
+        P::SIM_UNDUL_V,
+    ] {
         assert_eq!(rtk.get(p), gnss.get(p), "{p:?}");
     }
 }

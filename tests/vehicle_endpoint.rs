@@ -7,8 +7,8 @@
 use trikepilot::app::board::SimBackend;
 use trikepilot::endpoint::{PersistRequest, StateFile, VehicleEndpoint};
 use trikepilot::gcs::frame::{encode, FrameParser};
-use trikepilot::gcs::server::Dest;
 use trikepilot::gcs::mav::*;
+use trikepilot::gcs::server::Dest;
 use trikepilot::navigation::geo::GeoPoint;
 use trikepilot::params::{ParamKind, ParamStore, TABLE};
 
@@ -155,14 +155,12 @@ impl Rig {
             target_component: 1,
             ..Default::default()
         }));
-        self.take()
-            .into_iter()
-            .find_map(|m| match m {
-                MavMessage::COMMAND_ACK(a) if a.command == MavCmd::MAV_CMD_COMPONENT_ARM_DISARM => {
-                    Some(a.result)
-                }
-                _ => None,
-            })
+        self.take().into_iter().find_map(|m| match m {
+            MavMessage::COMMAND_ACK(a) if a.command == MavCmd::MAV_CMD_COMPONENT_ARM_DISARM => {
+                Some(a.result)
+            }
+            _ => None,
+        })
     }
 
     fn arm(&mut self) -> MavResult {
@@ -210,7 +208,9 @@ fn the_param_echo_waits_until_the_value_is_on_disk() {
     assert_eq!(r.pending.len(), 1);
     assert_eq!(r.pending[0].file, StateFile::Params);
     let stored = String::from_utf8(r.pending[0].contents.clone().unwrap_or_default()).unwrap();
-    assert!(stored.lines().any(|l| l.starts_with("VEL_KP") && l.contains('3')));
+    assert!(stored
+        .lines()
+        .any(|l| l.starts_with("VEL_KP") && l.contains('3')));
     // The value is already in use by the loop.
     assert_eq!(r.v.autopilot().config().cascade.velocity.kp, 3.0);
     r.complete(true);
@@ -308,7 +308,10 @@ fn the_mission_ack_waits_for_the_disk_and_a_failed_save_answers_an_error() {
     let mut r = Rig::connected();
     r.take();
     let msgs = upload(&mut r, &[(22.3192, 87.3091)]);
-    assert!(mission_acks(&msgs).is_empty(), "no ACK before the disk confirms");
+    assert!(
+        mission_acks(&msgs).is_empty(),
+        "no ACK before the disk confirms"
+    );
     assert!(r.pending.iter().any(|p| p.file == StateFile::Mission));
     r.complete(true);
     assert_eq!(
@@ -378,9 +381,9 @@ fn read_where_used(name: &str, r: &mut Rig, value: f64) -> Option<bool> {
         // The heartbeat's system id.
         "SYSID_THISMAV" => {
             r.run(1.2);
-            r.got.iter().any(|(sys, m)| {
-                *sys as f64 == value && matches!(m, MavMessage::HEARTBEAT(_))
-            })
+            r.got
+                .iter()
+                .any(|(sys, m)| *sys as f64 == value && matches!(m, MavMessage::HEARTBEAT(_)))
         }
         // With enforcement, only SYSID_MYGCS may arm: we are 255.
         "SYSID_ENFORCE" => {
@@ -438,9 +441,13 @@ fn every_live_parameter_reaches_its_consumer() {
         r.param_set(d.name, value, d.kind);
         r.complete(true);
         r.tick();
-        let echo = param_values(&r.got.iter().map(|(_, m)| m.clone()).collect::<Vec<_>>(), d.name);
+        let echo = param_values(
+            &r.got.iter().map(|(_, m)| m.clone()).collect::<Vec<_>>(),
+            d.name,
+        );
         assert!(
-            echo.iter().any(|e| (*e as f64 - value).abs() < 1e-3 * value.abs().max(1.0)),
+            echo.iter()
+                .any(|e| (*e as f64 - value).abs() < 1e-3 * value.abs().max(1.0)),
             "{}: no echo of {value} ({echo:?})",
             d.name
         );
@@ -470,14 +477,16 @@ fn nav_algo_changes_the_path_without_a_reboot() {
     r.complete(true);
     r.tick();
     assert!(r.v.autopilot().config().follower.pure_pursuit);
-    assert!(r.v.autopilot().nav_config().pure_pursuit, "the navigator runs with it");
+    assert!(
+        r.v.autopilot().nav_config().pure_pursuit,
+        "the navigator runs with it"
+    );
 }
 
 #[test]
 fn unreadable_stored_parameters_refuse_arming_until_a_set_is_saved() {
     let mut r = Rig::connected();
-    r.v
-        .boot_problem(Some("Stored parameters unreadable".into()), true);
+    r.v.boot_problem(Some("Stored parameters unreadable".into()), true);
     r.tick();
     assert!(texts(&r.take())
         .iter()
@@ -525,8 +534,15 @@ fn stream_rates_belong_to_the_link_that_asked() {
     );
     r.routed.clear();
     r.run(4.0);
-    assert!(positions_on(&r.routed, 0) >= 12, "the operator's link keeps its telemetry");
-    assert_eq!(positions_on(&r.routed, 1), 0, "the stranger's own link is quiet");
+    assert!(
+        positions_on(&r.routed, 0) >= 12,
+        "the operator's link keeps its telemetry"
+    );
+    assert_eq!(
+        positions_on(&r.routed, 1),
+        0,
+        "the stranger's own link is quiet"
+    );
 }
 
 #[test]
@@ -580,8 +596,14 @@ fn at_a_high_speed_up_telemetry_is_capped_in_wall_clock_time() {
         .count();
     let positions = positions_on(&r.routed, 0);
     // Uncapped that would be 50 heartbeats and 200 positions.
-    assert!(heartbeats <= 2, "{heartbeats} heartbeats in 0.1 s of wall time");
-    assert!(positions <= 6, "{positions} GLOBAL_POSITION_INT in 0.1 s of wall time");
+    assert!(
+        heartbeats <= 2,
+        "{heartbeats} heartbeats in 0.1 s of wall time"
+    );
+    assert!(
+        positions <= 6,
+        "{positions} GLOBAL_POSITION_INT in 0.1 s of wall time"
+    );
     assert!(heartbeats >= 1 && positions >= 1);
     // A command is still answered at once.
     assert_eq!(r.arm(), MavResult::MAV_RESULT_ACCEPTED);

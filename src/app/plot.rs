@@ -144,13 +144,21 @@ pub fn plot_track_svg(
 ) -> Result<(), String> {
     let root = SVGBackend::new(path, (800, 800)).into_drawing_area();
     root.fill(&WHITE).map_err(|e| e.to_string())?;
-    let truth: Vec<(f64, f64)> = track.iter().map(|p| (p.true_ne_m.1, p.true_ne_m.0)).collect();
+    let truth: Vec<(f64, f64)> = track
+        .iter()
+        .map(|p| (p.true_ne_m.1, p.true_ne_m.0))
+        .collect();
     let est: Vec<(f64, f64)> = track.iter().map(|p| (p.est_ne_m.1, p.est_ne_m.0)).collect();
     let fixes: Vec<(f64, f64)> = track
         .iter()
         .filter_map(|p| p.fix_ne_m.map(|(n, e)| (e, n)))
         .collect();
-    let (mut lo_e, mut hi_e, mut lo_n, mut hi_n) = (f64::INFINITY, f64::NEG_INFINITY, f64::INFINITY, f64::NEG_INFINITY);
+    let (mut lo_e, mut hi_e, mut lo_n, mut hi_n) = (
+        f64::INFINITY,
+        f64::NEG_INFINITY,
+        f64::INFINITY,
+        f64::NEG_INFINITY,
+    );
     for (e, n) in truth.iter().chain(est.iter()).chain(fixes.iter()) {
         if e.is_finite() && n.is_finite() {
             lo_e = lo_e.min(*e);
@@ -179,7 +187,11 @@ pub fn plot_track_svg(
         .draw()
         .map_err(|e| e.to_string())?;
     chart
-        .draw_series(fixes.iter().map(|p| Circle::new(*p, 2, RED.mix(0.5).filled())))
+        .draw_series(
+            fixes
+                .iter()
+                .map(|p| Circle::new(*p, 2, RED.mix(0.5).filled())),
+        )
         .map_err(|e| e.to_string())?
         .label("GNSS fixes")
         .legend(|(x, y)| Circle::new((x + 10, y), 3, RED.filled()));

@@ -103,10 +103,7 @@ pub fn start_loop_log(state_dir: &Path, p: &ParamStore) -> Option<LoopLogger> {
 impl Runtime {
     /// Boot from the state directory. `events` is the channel the links
     /// feed; the state writer reports on it too.
-    pub fn boot(
-        opts: BootOptions,
-        events: mpsc::Sender<LinkEvent>,
-    ) -> Result<Runtime, StateError> {
+    pub fn boot(opts: BootOptions, events: mpsc::Sender<LinkEvent>) -> Result<Runtime, StateError> {
         std::fs::create_dir_all(&opts.state_dir).map_err(|e| {
             StateError::Config(format!(
                 "cannot create state dir {}: {e}",
@@ -127,7 +124,9 @@ impl Runtime {
         if signing.is_some() {
             tracing::info!(
                 "MAVLink signing: on (key in {})",
-                opts.state_dir.join(StateFile::Signing.file_name()).display()
+                opts.state_dir
+                    .join(StateFile::Signing.file_name())
+                    .display()
             );
         }
         let tlog = match &opts.tlog {
@@ -153,7 +152,10 @@ impl Runtime {
         endpoint.record_traffic(tlog.is_some());
         match &opts.mission {
             Some(items) => {
-                tracing::info!("mission: {} items given at start", items.len().saturating_sub(1));
+                tracing::info!(
+                    "mission: {} items given at start",
+                    items.len().saturating_sub(1)
+                );
                 endpoint.set_mission(items.clone());
             }
             None => {
@@ -419,12 +421,21 @@ mod tests {
         for _ in 0..7 {
             dispatch(&links, &[tm(b"hb.")]);
         }
-        dispatch(&links, &[tm(b"pos."), out(Dest::Link(3), b"ack."), tm(b"att.")]);
-        let got: Vec<Vec<u8>> = std::iter::from_fn(|| rx.try_recv().ok().map(|b| b.to_vec())).collect();
+        dispatch(
+            &links,
+            &[tm(b"pos."), out(Dest::Link(3), b"ack."), tm(b"att.")],
+        );
+        let got: Vec<Vec<u8>> =
+            std::iter::from_fn(|| rx.try_recv().ok().map(|b| b.to_vec())).collect();
         assert_eq!(got.len(), 8);
-        assert_eq!(got[7], b"ack.".to_vec(), "the reply got through, the telemetry did not");
+        assert_eq!(
+            got[7],
+            b"ack.".to_vec(),
+            "the reply got through, the telemetry did not"
+        );
         // A link with room still gets everything.
-        let all: Vec<Vec<u8>> = std::iter::from_fn(|| fast.try_recv().ok().map(|b| b.to_vec())).collect();
+        let all: Vec<Vec<u8>> =
+            std::iter::from_fn(|| fast.try_recv().ok().map(|b| b.to_vec())).collect();
         assert_eq!(all.last().map(|v| v.as_slice()), Some(&b"pos.att."[..]));
     }
 
@@ -440,8 +451,13 @@ mod tests {
             dispatch(&links, &[fwd(b"flood.")]);
         }
         dispatch(&links, &[fwd(b"more."), out(Dest::Link(5), b"ack.")]);
-        let got: Vec<Vec<u8>> = std::iter::from_fn(|| rx.try_recv().ok().map(|b| b.to_vec())).collect();
-        assert_eq!(got.len(), FORWARD_QUEUE_MAX + 2, "forwarding stopped once behind");
+        let got: Vec<Vec<u8>> =
+            std::iter::from_fn(|| rx.try_recv().ok().map(|b| b.to_vec())).collect();
+        assert_eq!(
+            got.len(),
+            FORWARD_QUEUE_MAX + 2,
+            "forwarding stopped once behind"
+        );
         assert_eq!(got.last().unwrap(), &b"ack.".to_vec());
     }
 

@@ -204,7 +204,13 @@ pub fn velocity_step(
     }
     restamp_from_step(&mut samples);
     let m = series_metrics(&samples, |s| s.speed_mps, rig.period_s, from_mps, to_mps);
-    let mt = series_metrics(&samples, |s| s.true_speed_mps, rig.period_s, from_mps, to_mps);
+    let mt = series_metrics(
+        &samples,
+        |s| s.true_speed_mps,
+        rig.period_s,
+        from_mps,
+        to_mps,
+    );
     Ok(StepReport {
         from_mps,
         to_mps,
@@ -367,7 +373,10 @@ mod tests {
         assert_eq!(samples[0].time_s, 0.0);
         assert!((samples[5].time_s - 0.25).abs() < 1e-9);
         let m = series_metrics(&samples, |s| s.speed_mps, 0.05, 1.0, 2.0);
-        assert!((m.rise_time_s.unwrap() - (0.233_333 - 0.075)).abs() < 1e-5, "{m:?}");
+        assert!(
+            (m.rise_time_s.unwrap() - (0.233_333 - 0.075)).abs() < 1e-5,
+            "{m:?}"
+        );
         assert!((m.settling_time_s.unwrap() - 0.30).abs() < 1e-9, "{m:?}");
         assert!((m.overshoot_pct - 1.0).abs() < 1e-9, "{m:?}");
     }
@@ -383,8 +392,17 @@ mod tests {
         assert!((s0.true_speed_mps - 1.0).abs() < 0.01, "{s0:?}");
         // The 0.3 s dead time: the true speed has not left 1 m/s at 0.30 s
         // (the command from t = 0 reaches the wheel only then).
-        let at = |t: f64| r.samples.iter().find(|s| (s.time_s - t).abs() < 1e-6).unwrap();
-        assert!((at(0.30).true_speed_mps - 1.0).abs() < 0.005, "{:?}", at(0.30));
+        let at = |t: f64| {
+            r.samples
+                .iter()
+                .find(|s| (s.time_s - t).abs() < 1e-6)
+                .unwrap()
+        };
+        assert!(
+            (at(0.30).true_speed_mps - 1.0).abs() < 0.005,
+            "{:?}",
+            at(0.30)
+        );
     }
 
     /// Distance (m) and time (s) until the true speed first falls below 0.1 m/s.
@@ -411,7 +429,11 @@ mod tests {
         let (d, t) = stopping(&r);
         assert!(t <= 3.0 && d <= 2.5, "{t} s, {d} m");
         // It stops, it does not reverse away.
-        let min = r.samples.iter().map(|s| s.true_speed_mps).fold(f64::INFINITY, f64::min);
+        let min = r
+            .samples
+            .iter()
+            .map(|s| s.true_speed_mps)
+            .fold(f64::INFINITY, f64::min);
         assert!(min > -0.05, "{min}");
         assert!(r.samples.last().unwrap().true_speed_mps.abs() < 0.02);
         // A board that cannot reverse still coasts (the figures in docs/safety.md).
@@ -639,13 +661,21 @@ pub fn run_mission(
         }
     }
     let wall = started.elapsed().as_secs_f64();
-    let rms_x = if n_sq > 0 { (sq / n_sq as f64).sqrt() } else { 0.0 };
+    let rms_x = if n_sq > 0 {
+        (sq / n_sq as f64).sqrt()
+    } else {
+        0.0
+    };
     let max_miss = miss.iter().cloned().fold(0.0, f64::max);
     Ok(MissionReport {
         true_rms_xtrack_m: rms_x,
         true_max_xtrack_m: max_x,
         true_max_wp_miss_m: max_miss,
-        est_err_rms_m: if err_n > 0 { (err_sq / err_n as f64).sqrt() } else { 0.0 },
+        est_err_rms_m: if err_n > 0 {
+            (err_sq / err_n as f64).sqrt()
+        } else {
+            0.0
+        },
         est_err_max_m: err_max,
         est_max_step_m: step_max,
         gnss_fixes: fixes,

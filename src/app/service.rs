@@ -102,7 +102,8 @@ pub const PARAMS_GOOD_FILE: &str = "params.parm.good";
 
 /// Read a parameter state file and check that it is complete.
 fn read_state_params(path: &Path) -> Result<Option<String>, String> {
-    match crate::io::state_file::read_state_file(path, crate::io::state_file::MAX_STATE_FILE_BYTES) {
+    match crate::io::state_file::read_state_file(path, crate::io::state_file::MAX_STATE_FILE_BYTES)
+    {
         Ok(t) => crate::params::file::check_state(&t)
             .map(|()| Some(t))
             .map_err(|e| e.to_string()),
@@ -156,9 +157,8 @@ pub fn load_state(
                 match read_state_params(&good) {
                     Ok(Some(text)) => {
                         let (store, _) = ParamStore::from_state_text(&text);
-                        let msg = format!(
-                            "Stored parameters damaged ({why}): loaded the last good copy"
-                        );
+                        let msg =
+                            format!("Stored parameters damaged ({why}): loaded the last good copy");
                         tracing::error!("{msg} ({})", good.display());
                         // Written back at once so that the next boot finds it.
                         store.save_state(&path)?;
@@ -174,8 +174,9 @@ pub fn load_state(
                             Err(e) => format!("the last good copy cannot be used either: {e}"),
                             _ => "no good copy".to_string(),
                         };
-                        let msg =
-                            format!("Stored parameters unreadable ({why}; {about}): defaults in use");
+                        let msg = format!(
+                            "Stored parameters unreadable ({why}; {about}): defaults in use"
+                        );
                         tracing::error!("{msg}");
                         warning = Some(msg);
                         unreadable = true;

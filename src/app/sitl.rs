@@ -2,10 +2,10 @@
 //! the wall clock (or faster), serving MAVLink the way ArduPilot's SITL
 //! does: a TCP server on 5760+10·N and UDP to 14550+10·N.
 
+use super::board::SimBackend;
 use super::runtime::{BootOptions, Runtime, TickOutcome};
 use super::service::{Pacer, StateError, MAX_FRAMES_PER_TICK};
 use super::shutdown::Shutdown;
-use super::board::SimBackend;
 use crate::io::links::{self, LinkArg, LinkEvent, LinkSpec};
 use crate::navigation::geo::GeoPoint;
 use crate::params::P;
@@ -188,9 +188,8 @@ pub async fn run(opts: SitlOptions) -> Result<(), SitlError> {
         loop {
             // A backlog of received frames (a flood) is worked through in
             // slices until shortly before the tick, within a budget.
-            let budget_left = |rt: &Runtime| {
-                rt.endpoint.frames_handled() - handled_before < MAX_FRAMES_PER_TICK
-            };
+            let budget_left =
+                |rt: &Runtime| rt.endpoint.frames_handled() - handled_before < MAX_FRAMES_PER_TICK;
             while rt.endpoint.backlog() > 0 && !pacer.is_near(pace_s) && budget_left(&rt) {
                 rt.drain_events(time_s, &mut ev_rx);
                 rt.respond(time_s);

@@ -79,8 +79,10 @@ impl LinkConfig {
         } else {
             0.05
         };
-        let timeout_ms = (5.0 * period_s * 1000.0)
-            .clamp(f64::from(DEFAULT_CMD_TIMEOUT_MS), f64::from(MAX_CMD_TIMEOUT_MS));
+        let timeout_ms = (5.0 * period_s * 1000.0).clamp(
+            f64::from(DEFAULT_CMD_TIMEOUT_MS),
+            f64::from(MAX_CMD_TIMEOUT_MS),
+        );
         let rate = (2.0 / period_s).round().clamp(10.0, 100.0);
         let stale_s = (3.0 * period_s).max(3.0 / rate).max(0.1);
         LinkConfig {

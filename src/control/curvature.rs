@@ -145,9 +145,14 @@ impl CurvatureLoop {
         // After a reset the filters start where the rover is (its measured
         // curvature, else the reference), so a mode change does not jump.
         let start = measured.map(|k| k.clamp(-k_max, k_max)).unwrap_or(k_ref);
-        let filtered = lag(self.filtered_1pm.unwrap_or(start), k_ref, c.ref_tc_s, dt_s)
-            .clamp(-k_max, k_max);
-        let model = lag(self.model_1pm.unwrap_or(start), filtered, c.model_tc_s, dt_s);
+        let filtered =
+            lag(self.filtered_1pm.unwrap_or(start), k_ref, c.ref_tc_s, dt_s).clamp(-k_max, k_max);
+        let model = lag(
+            self.model_1pm.unwrap_or(start),
+            filtered,
+            c.model_tc_s,
+            dt_s,
+        );
         self.filtered_1pm = Some(filtered);
         self.model_1pm = Some(model);
         let ff = if c.ff_enable {
@@ -247,7 +252,11 @@ mod tests {
         assert!((out.curvature_model_1pm - model).abs() < 1e-12);
         assert!((out.terms.error - model).abs() < 1e-12);
         assert!((out.steer_ref_rad - (filtered.atan() + 0.3 * model)).abs() < 1e-12);
-        assert!((out.steer_ref_rad - 0.072450).abs() < 1e-5, "{}", out.steer_ref_rad);
+        assert!(
+            (out.steer_ref_rad - 0.072450).abs() < 1e-5,
+            "{}",
+            out.steer_ref_rad
+        );
         // The reported reference is the limited target, not the filtered one.
         assert_eq!(out.curvature_ref_1pm, 0.2);
         // After a reset the filters restart from the measured curvature.

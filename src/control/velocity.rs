@@ -488,19 +488,34 @@ mod tests {
         assert!((out.speed_ref_mps - 1.9).abs() < 1e-12);
         let ff = -(11.0 + (2.116 * 2.0 - 1.9 - 1.0) / 0.3);
         let want = ff - 1.0 - 0.0125;
-        assert!((out.voltage_v - want).abs() < 1e-9, "{} vs {want}", out.voltage_v);
+        assert!(
+            (out.voltage_v - want).abs() < 1e-9,
+            "{} vs {want}",
+            out.voltage_v
+        );
         assert!((want + 16.4525).abs() < 1e-3);
         // A board that cannot reverse coasts: no braking term.
         let mut l = VelocityLoop::new(VelocityConfig { duty_min: 0.0, ..c });
         l.step(2.0, 2.0, 24.0, 0.05);
         let out = l.step(0.0, 2.0, 24.0, 0.05);
-        assert!((out.voltage_v - (14.0 - 1.0 - 0.0125)).abs() < 1e-9, "{}", out.voltage_v);
+        assert!(
+            (out.voltage_v - (14.0 - 1.0 - 0.0125)).abs() < 1e-9,
+            "{}",
+            out.voltage_v
+        );
         // The ramp over, still rolling at 0.5 m/s: the PID's −5 V braking
         // starts at the 7.667 V dead zone.
-        let mut l = VelocityLoop::new(VelocityConfig { decel_max_mps2: 0.0, ..c });
+        let mut l = VelocityLoop::new(VelocityConfig {
+            decel_max_mps2: 0.0,
+            ..c
+        });
         let out = l.step(0.0, 0.5, 24.0, 0.05);
         let dz = 11.0 - 1.0 / 0.3;
-        assert!((out.voltage_v - (-5.0 - 0.0625 - dz)).abs() < 1e-9, "{}", out.voltage_v);
+        assert!(
+            (out.voltage_v - (-5.0 - 0.0625 - dz)).abs() < 1e-9,
+            "{}",
+            out.voltage_v
+        );
     }
 
     #[test]

@@ -324,8 +324,10 @@ impl VehicleEndpoint {
                     self.params_unreadable = false;
                 }
                 if had_error {
-                    self.ap
-                        .say(Severity::Notice, format!("{} saved again", file.file_name()));
+                    self.ap.say(
+                        Severity::Notice,
+                        format!("{} saved again", file.file_name()),
+                    );
                 }
                 for h in done {
                     self.out.extend(h.frames);
@@ -574,7 +576,8 @@ impl VehicleEndpoint {
     fn request(&mut self, file: StateFile, contents: Option<Vec<u8>>) -> (u64, StateFile) {
         let id = self.next_persist_id;
         self.next_persist_id += 1;
-        self.persist.push_back(PersistRequest { id, file, contents });
+        self.persist
+            .push_back(PersistRequest { id, file, contents });
         (id, file)
     }
 

@@ -253,7 +253,11 @@ impl Ekf {
             None => (0.0, 0.0),
         };
         self.last_distances = Some((left_distance_m, right_distance_m));
-        let dt_s = if now_s > self.now_s { now_s - self.now_s } else { 0.0 };
+        let dt_s = if now_s > self.now_s {
+            now_s - self.now_s
+        } else {
+            0.0
+        };
         self.now_s = now_s;
         let ok = |v: f64| if v.is_finite() { v } else { 0.0 };
         let input = Input {
@@ -265,7 +269,11 @@ impl Ekf {
         let (x, p) = self.propagate(&x0, &p0, &input);
         self.x = x;
         self.p = p;
-        self.speed_mps = if dt_s > 0.0 { x[IK] * input.ds_m / dt_s } else { 0.0 };
+        self.speed_mps = if dt_s > 0.0 {
+            x[IK] * input.ds_m / dt_s
+        } else {
+            0.0
+        };
         // The output takes in what is left of the corrections.
         if self.cfg.output_tc_s > 0.0 && dt_s > 0.0 {
             let a = (-dt_s / self.cfg.output_tc_s).exp();
@@ -359,7 +367,9 @@ impl Ekf {
             || !fix.time_s.is_finite()
             || !finite_pos(fix.h_acc_m)
             || !finite_pos(fix.speed_acc_mps)
-            || fix.vel_ne_mps.is_some_and(|(n, e)| !(n.hypot(e) < MAX_SPEED_MPS))
+            || fix
+                .vel_ne_mps
+                .is_some_and(|(n, e)| !(n.hypot(e) < MAX_SPEED_MPS))
         {
             return Err(FixRejection::Invalid);
         }
@@ -409,7 +419,11 @@ impl Ekf {
         };
         let before = self.x;
         let (mut x, mut p) = (entry.x, entry.p);
-        let speed = if entry.input.dt_s > 0.0 { entry.input.ds_m / entry.input.dt_s } else { 0.0 };
+        let speed = if entry.input.dt_s > 0.0 {
+            entry.input.ds_m / entry.input.dt_s
+        } else {
+            0.0
+        };
         let accepted = self.update(&mut x, &mut p, fix, n, e, speed)?;
         // Replay the ticks after the epoch on the corrected state.
         let idx = (self.head + j) % self.history.len();
@@ -507,7 +521,10 @@ impl Ekf {
             return Ok(false);
         }
         if let Some((vn, ve)) = fix.vel_ne_mps {
-            let vsd = fix.speed_acc_mps.unwrap_or(self.cfg.vel_noise_mps).max(0.01);
+            let vsd = fix
+                .speed_acc_mps
+                .unwrap_or(self.cfg.vel_noise_mps)
+                .max(0.01);
             let rv = Matrix2::identity() * (vsd * vsd);
             let (s, co) = x[IPSI].sin_cos();
             let k = x[IK];
@@ -557,7 +574,11 @@ impl Ekf {
     /// recent corrections not yet passed on.
     pub fn output(&self) -> (f64, f64, f64) {
         let o = self.out_offset;
-        (self.x[IN] + o.0, self.x[IE] + o.1, wrap_pi(self.x[IPSI] + o.2))
+        (
+            self.x[IN] + o.0,
+            self.x[IE] + o.1,
+            wrap_pi(self.x[IPSI] + o.2),
+        )
     }
 
     /// Speed over ground of the rear-axle midpoint (m/s): the odometry's
@@ -568,7 +589,13 @@ impl Ekf {
 
     /// Variances (N, E, ψ, k, c).
     pub fn variances(&self) -> [f64; 5] {
-        [self.p[(0, 0)], self.p[(1, 1)], self.p[(2, 2)], self.p[(3, 3)], self.p[(4, 4)]]
+        [
+            self.p[(0, 0)],
+            self.p[(1, 1)],
+            self.p[(2, 2)],
+            self.p[(3, 3)],
+            self.p[(4, 4)],
+        ]
     }
 
     pub fn origin(&self) -> GeoPoint {
@@ -583,13 +610,24 @@ impl Ekf {
 
 /// A gated Kalman update with a 2-D measurement, Joseph form. Returns
 /// (accepted, test ratio √(yᵀS⁻¹y)/gate).
-fn kalman(x: &mut V5, p: &mut M5, h: &M25, y: &Vector2<f64>, r: &Matrix2<f64>, gate_sd: f64) -> (bool, f64) {
+fn kalman(
+    x: &mut V5,
+    p: &mut M5,
+    h: &M25,
+    y: &Vector2<f64>,
+    r: &Matrix2<f64>,
+    gate_sd: f64,
+) -> (bool, f64) {
     let s = h * *p * h.transpose() + r;
     let Some(si) = s.try_inverse() else {
         return (false, f64::INFINITY);
     };
     let nis = (y.transpose() * si * y)[(0, 0)];
-    let ratio = if gate_sd > 0.0 { nis.max(0.0).sqrt() / gate_sd } else { f64::INFINITY };
+    let ratio = if gate_sd > 0.0 {
+        nis.max(0.0).sqrt() / gate_sd
+    } else {
+        f64::INFINITY
+    };
     if !(ratio <= 1.0) {
         return (false, ratio);
     }
@@ -647,7 +685,11 @@ mod tests {
     fn learns_the_slip_scale() {
         // The encoders see 2 % less than the ground: k = 1/0.98 = 1.0204.
         let (f, truth) = drive_north(0.98, 2.0, 60.0, true);
-        assert!((f.status().scale - 1.0 / 0.98).abs() < 0.002, "{:?}", f.status());
+        assert!(
+            (f.status().scale - 1.0 / 0.98).abs() < 0.002,
+            "{:?}",
+            f.status()
+        );
         assert!((f.output().0 - truth).abs() < 0.05);
         // Its uncertainty shrank from the initial 5 %.
         assert!(f.variances()[3].sqrt() < 0.005);
@@ -678,9 +720,18 @@ mod tests {
         assert!(last_sd > 5.0 * sd0, "{sd0} → {last_sd}");
         // Mostly the heading: its random walk (0.001 rad/√m) and what is
         // left of the curvature bias, seen sideways over 60 m.
-        assert!(last_sd > 0.3 && last_sd < 1.5, "{last_sd} {:?} {:?}", f.variances(), f.status());
+        assert!(
+            last_sd > 0.3 && last_sd < 1.5,
+            "{last_sd} {:?} {:?}",
+            f.variances(),
+            f.status()
+        );
         // With the scale learned the error is far below 2 % of 60 m (1.2 m).
-        assert!((f.output().0 - truth).abs() < 0.1, "{}", f.output().0 - truth);
+        assert!(
+            (f.output().0 - truth).abs() < 0.1,
+            "{}",
+            f.output().0 - truth
+        );
     }
 
     #[test]
@@ -742,7 +793,11 @@ mod tests {
         let (mut f, t, d) = mk();
         assert!((t - 1.5).abs() < 1e-9 && (d - 1.0).abs() < 1e-9);
         f.fuse_gnss(&fix_at(1.0, 0.0, 0.0, 0.02)).unwrap();
-        assert!((f.filter_pose().0 - 1.0).abs() < 0.01, "{:?}", f.filter_pose());
+        assert!(
+            (f.filter_pose().0 - 1.0).abs() < 0.01,
+            "{:?}",
+            f.filter_pose()
+        );
         let (mut g, ..) = mk();
         g.fuse_gnss(&fix_at(1.5, 0.0, 0.0, 0.02)).unwrap();
         assert!(g.filter_pose().0 < 0.05, "{:?}", g.filter_pose());

@@ -176,7 +176,10 @@ impl GcsServer {
         let Some(wall) = self.link_clock_s else {
             return true;
         };
-        let last = self.wall_sent.entry((link, id)).or_insert(f64::NEG_INFINITY);
+        let last = self
+            .wall_sent
+            .entry((link, id))
+            .or_insert(f64::NEG_INFINITY);
         if wall - *last >= min_s {
             *last = wall;
             true
@@ -803,7 +806,9 @@ impl GcsServer {
             }
             MavMessage::SET_POSITION_TARGET_GLOBAL_INT(t) => self.position_target_global(t, ap),
             MavMessage::SET_POSITION_TARGET_LOCAL_NED(t) => self.position_target_local(t, ap),
-            MavMessage::GPS_RTCM_DATA(d) => ap.gnss_inputs_mut().on_rtcm_data(d.flags, d.len, &d.data),
+            MavMessage::GPS_RTCM_DATA(d) => {
+                ap.gnss_inputs_mut().on_rtcm_data(d.flags, d.len, &d.data)
+            }
             _ => {}
         }
     }

@@ -459,7 +459,11 @@ mod tests {
     #[test]
     fn a_new_stream_far_in_the_past_is_a_replay() {
         let key = [7u8; 32];
-        let mut old = Signing::new(Some(SigningKey { key, timestamp: 10, seen: 0 }));
+        let mut old = Signing::new(Some(SigningKey {
+            key,
+            timestamp: 10,
+            seen: 0,
+        }));
         let f = parse(&old.encode(H, &hb()));
         let mut rx = Signing::new(Some(SigningKey {
             key,
@@ -568,7 +572,10 @@ mod tests {
         assert_eq!(rx.check(&old, false), Ok(()));
         assert_eq!(rx.check(&recent, false), Ok(()));
         rx.tick(NOW + 2 * 100_000);
-        assert!(rx.take_seen_save_due(), "the newest accepted timestamp is saved");
+        assert!(
+            rx.take_seen_save_due(),
+            "the newest accepted timestamp is saved"
+        );
         assert!(!rx.take_seen_save_due(), "once");
         // What the vehicle saved, read back after a restart 5 s later.
         let stored = SigningKey::parse(&rx.key().unwrap().render()).unwrap();
@@ -576,6 +583,9 @@ mod tests {
         assert_eq!(after.check(&old, false), Err(Reject::Replay));
         assert_eq!(after.check(&recent, false), Err(Reject::Replay));
         // The ground station's next frame is accepted.
-        assert_eq!(after.check(&signed_at(key, NOW + 5 * 100_000), false), Ok(()));
+        assert_eq!(
+            after.check(&signed_at(key, NOW + 5 * 100_000), false),
+            Ok(())
+        );
     }
 }

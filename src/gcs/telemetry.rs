@@ -227,7 +227,11 @@ fn gps_raw_from_fix(f: &crate::interfaces::GnssFix) -> MavMessage {
         time_usec: (f.time_s.max(0.0) * 1e6) as u64,
         lat: if valid { deg_e7(f.position.lat_deg) } else { 0 },
         lon: if valid { deg_e7(f.position.lon_deg) } else { 0 },
-        alt: if valid { (f.position.alt_m * 1000.0) as i32 } else { 0 },
+        alt: if valid {
+            (f.position.alt_m * 1000.0) as i32
+        } else {
+            0
+        },
         eph: dop(f.hdop),
         epv: u16::MAX,
         vel,
@@ -347,7 +351,10 @@ mod tests {
         let MavMessage::GPS_RAW_INT(m) = gps_raw_from_fix(&none) else {
             panic!("not GPS_RAW_INT");
         };
-        assert_eq!((m.fix_type, m.lat, m.lon), (GpsFixType::GPS_FIX_TYPE_NO_FIX, 0, 0));
+        assert_eq!(
+            (m.fix_type, m.lat, m.lon),
+            (GpsFixType::GPS_FIX_TYPE_NO_FIX, 0, 0)
+        );
     }
 }
 

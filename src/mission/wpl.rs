@@ -314,7 +314,8 @@ mod tests {
             }
             let errs = parse(&lines.join("\n")).expect_err(bad);
             assert!(
-                errs.iter().any(|e| matches!(e, WplError::Number { line: l, .. } if *l == line)),
+                errs.iter()
+                    .any(|e| matches!(e, WplError::Number { line: l, .. } if *l == line)),
                 "{bad}: {errs:?}"
             );
         }

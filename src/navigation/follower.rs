@@ -437,7 +437,10 @@ mod tests {
         };
         let mut f = Follower::new(cfg());
         // 2 m away, 30° off the heading: v = sqrt(2.94·2/(2·0.5)) = 2.4249 m/s.
-        let p = (2.0 * 30f64.to_radians().cos(), 2.0 * 30f64.to_radians().sin());
+        let p = (
+            2.0 * 30f64.to_radians().cos(),
+            2.0 * 30f64.to_radians().sin(),
+        );
         f.set_leg(leg_to(p), 3.0);
         let v = f.update((0.0, 0.0), 0.0, 3.0, 3.0).speed_mps;
         assert!((v - (2.94f64 * 2.0).sqrt()).abs() < 1e-9, "{v}");

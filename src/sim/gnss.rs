@@ -68,11 +68,15 @@ impl GnssConfig {
     }
 
     fn in_outage(&self, t: f64) -> bool {
-        self.outage_start_s > 0.0 && t >= self.outage_start_s && t < self.outage_start_s + self.outage_len_s
+        self.outage_start_s > 0.0
+            && t >= self.outage_start_s
+            && t < self.outage_start_s + self.outage_len_s
     }
 
     fn in_glitch(&self, t: f64) -> bool {
-        self.glitch_start_s > 0.0 && t >= self.glitch_start_s && t < self.glitch_start_s + self.glitch_len_s
+        self.glitch_start_s > 0.0
+            && t >= self.glitch_start_s
+            && t < self.glitch_start_s + self.glitch_len_s
     }
 }
 
@@ -139,7 +143,9 @@ impl SimGnss {
             self.measure(now_s, truth);
         }
         match self.in_flight.front() {
-            Some((arrive, _)) if *arrive <= now_s + 1e-9 => self.in_flight.pop_front().map(|(_, f)| f),
+            Some((arrive, _)) if *arrive <= now_s + 1e-9 => {
+                self.in_flight.pop_front().map(|(_, f)| f)
+            }
             _ => None,
         }
     }
@@ -159,13 +165,24 @@ impl SimGnss {
         if self.cfg.in_outage(now_s) || self.in_flight.len() >= MAX_IN_FLIGHT {
             return;
         }
-        let glitch = if self.cfg.in_glitch(now_s) { self.cfg.glitch_m } else { 0.0 };
+        let glitch = if self.cfg.in_glitch(now_s) {
+            self.cfg.glitch_m
+        } else {
+            0.0
+        };
         let err_n = self.bias_ne_m.0 + self.cfg.noise_m * nn + glitch;
         let err_e = self.bias_ne_m.1 + self.cfg.noise_m * ne;
         self.last_error_ne_m = Some((err_n, err_e));
-        let pos = self.origin.offset(truth.north_m + err_n, truth.east_m + err_e);
-        let h_acc = (self.cfg.noise_m.powi(2) + self.cfg.bias_m.powi(2)).sqrt().max(0.01);
-        let (v_n, v_e) = (truth.speed_mps * truth.yaw_rad.cos(), truth.speed_mps * truth.yaw_rad.sin());
+        let pos = self
+            .origin
+            .offset(truth.north_m + err_n, truth.east_m + err_e);
+        let h_acc = (self.cfg.noise_m.powi(2) + self.cfg.bias_m.powi(2))
+            .sqrt()
+            .max(0.01);
+        let (v_n, v_e) = (
+            truth.speed_mps * truth.yaw_rad.cos(),
+            truth.speed_mps * truth.yaw_rad.sin(),
+        );
         let fix = GnssFix {
             time_s: now_s,
             fix_type: self.cfg.fix_type,
@@ -185,7 +202,8 @@ impl SimGnss {
             },
             heading_rad: None,
         };
-        self.in_flight.push_back((now_s + self.cfg.latency_s.max(0.0), fix));
+        self.in_flight
+            .push_back((now_s + self.cfg.latency_s.max(0.0), fix));
     }
 }
 
@@ -246,12 +264,20 @@ mod tests {
         c.glitch_len_s = 2.0;
         c.glitch_m = 10.0;
         let fixes = run(c, 30.0);
-        assert!(!fixes.iter().any(|(_, f)| f.time_s >= 10.0 && f.time_s < 15.0));
-        assert!(fixes.iter().any(|(_, f)| f.time_s >= 15.0 && f.time_s < 15.2));
+        assert!(!fixes
+            .iter()
+            .any(|(_, f)| f.time_s >= 10.0 && f.time_s < 15.0));
+        assert!(fixes
+            .iter()
+            .any(|(_, f)| f.time_s >= 15.0 && f.time_s < 15.2));
         let o = GeoPoint::new(45.0, 7.0, 0.0);
         for (_, f) in &fixes {
             let n = o.ne_to(&f.position).0;
-            let expect = if f.time_s >= 20.0 - 1e-9 && f.time_s < 22.0 { 10.0 } else { 0.0 };
+            let expect = if f.time_s >= 20.0 - 1e-9 && f.time_s < 22.0 {
+                10.0
+            } else {
+                0.0
+            };
             assert!((n - expect).abs() < 1e-6, "{} {n}", f.time_s);
         }
     }

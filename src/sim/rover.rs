@@ -11,8 +11,8 @@
 use super::motor::{MotorMap, VelocityPlant};
 use super::steering::SteeringActuator;
 use crate::control::lti::LtiError;
-use crate::params::{ParamStore, P};
 pub use crate::interfaces::{Actuation, SensorSample};
+use crate::params::{ParamStore, P};
 use rand::rngs::SmallRng;
 use rand::{Rng, SeedableRng};
 use rand_distr::{Distribution, Normal};
@@ -271,7 +271,14 @@ impl RoverSim {
             );
             let low_grip = r.gen_bool(0.3);
             let depth: f64 = r.gen_range(0.0..=1.0);
-            self.patch = (idx, if low_grip { depth * self.cfg.slip_patch } else { 0.0 });
+            self.patch = (
+                idx,
+                if low_grip {
+                    depth * self.cfg.slip_patch
+                } else {
+                    0.0
+                },
+            );
         }
         self.patch.1
     }
@@ -283,7 +290,8 @@ impl RoverSim {
         }
         let k = std::f64::consts::TAU / self.cfg.undulation_len_m.max(0.1);
         // Two incommensurate waves, so the road does not repeat every lap.
-        self.cfg.undulation_v * (0.7 * (k * self.path_m).sin() + 0.3 * (2.718 * k * self.path_m + 1.0).sin())
+        self.cfg.undulation_v
+            * (0.7 * (k * self.path_m).sin() + 0.3 * (2.718 * k * self.path_m + 1.0).sin())
     }
 
     /// The current sensor readings.
@@ -489,7 +497,12 @@ mod tests {
             let radius = 1.0 / ideal.truth().steer_rad.tan();
             (s.truth().north_m).hypot(s.truth().east_m + radius)
         };
-        assert!(r(&slipping) > r(&ideal) + 0.02, "{} {}", r(&slipping), r(&ideal));
+        assert!(
+            r(&slipping) > r(&ideal) + 0.02,
+            "{} {}",
+            r(&slipping),
+            r(&ideal)
+        );
     }
 
     #[test]
@@ -500,6 +513,10 @@ mod tests {
         let hilly = drive(cfg, 0.0, 20.0);
         // Open loop, the speed now depends on the slope under the rover.
         assert!((flat.truth().speed_mps - 1.0).abs() < 1e-3);
-        assert!((hilly.truth().speed_mps - 1.0).abs() > 0.02, "{}", hilly.truth().speed_mps);
+        assert!(
+            (hilly.truth().speed_mps - 1.0).abs() > 0.02,
+            "{}",
+            hilly.truth().speed_mps
+        );
     }
 }

@@ -9,17 +9,16 @@ use super::config::VehicleConfig;
 use super::experiment::{Experiment, ExperimentSpec, Phase as ExperimentPhase};
 use super::modes::Mode;
 use super::nav::{GuidedTarget, NavEvent, Navigator, Pose, GUIDED_VELOCITY_TIMEOUT_S};
+use crate::estimation::{Ekf, EkfConfig};
+use crate::interfaces::GnssFix;
+use crate::interfaces::{Actuation, SensorSample};
 use crate::mission::MissionItem;
 use crate::navigation::geo::GeoPoint;
 use crate::params::file::ValueError;
 use crate::params::{ParamStore, P};
-use crate::interfaces::{Actuation, SensorSample};
 use crate::vehicle::failsafe::{
-    Action as FsAction, Event as FsEvent, Failsafes, Inputs as FsInputs,
-    Kind as FsKind,
+    Action as FsAction, Event as FsEvent, Failsafes, Inputs as FsInputs, Kind as FsKind,
 };
-use crate::estimation::{Ekf, EkfConfig};
-use crate::interfaces::GnssFix;
 use std::collections::VecDeque;
 
 /// Severity of a status message (MAVLink's MAV_SEVERITY numbering).
@@ -174,7 +173,11 @@ impl Autopilot {
         let cfg = VehicleConfig::from_params(&params);
         let nav = Navigator::new(origin, cfg.follower);
         let mut cascade = Cascade::new(cfg.cascade);
-        let mut ekf = Ekf::new(EkfConfig::from_params(&params), origin, cfg.cascade.odometry.track_m);
+        let mut ekf = Ekf::new(
+            EkfConfig::from_params(&params),
+            origin,
+            cfg.cascade.odometry.track_m,
+        );
         cascade.odometry.set_pose(0.0, 0.0, initial_yaw_rad);
         ekf.reset_pose(0.0, 0.0, initial_yaw_rad);
         Autopilot {

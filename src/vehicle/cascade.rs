@@ -9,8 +9,8 @@ use crate::control::velocity::{
     FeedForward, GainSchedule, SchedulePoint, VelocityConfig, VelocityLoop, VelocityOutput,
 };
 use crate::estimation::odometry::{Odometry, OdometryConfig, OdometryState};
-use crate::params::{ParamStore, P};
 use crate::interfaces::{Actuation, SensorSample};
+use crate::params::{ParamStore, P};
 
 const G_MPS2: f64 = 9.80665;
 

@@ -107,7 +107,10 @@ pub struct Config {
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum EncoderFault {
     /// A wheel speed no rover of this kind reaches (or not a number).
-    ImpossibleSpeed { left_mps: f64, right_mps: f64 },
+    ImpossibleSpeed {
+        left_mps: f64,
+        right_mps: f64,
+    },
     LeftNotCounting,
     RightNotCounting,
     /// A left/right difference the steering angle does not explain.
@@ -291,9 +294,8 @@ impl Failsafes {
     /// estimate is usable again, whatever mode its action chose.
     fn estimate(&mut self, cfg: &Config, i: &Inputs, ev: &mut Vec<Event>) {
         let navigating = i.armed && matches!(i.mode, Mode::Auto | Mode::Guided | Mode::Rtl);
-        let lost = cfg.ekf_enable
-            && !i.estimate_usable
-            && (navigating || self.is_active(Kind::Estimate));
+        let lost =
+            cfg.ekf_enable && !i.estimate_usable && (navigating || self.is_active(Kind::Estimate));
         let detail = || "GNSS lost or position error too large".to_string();
         self.set(Kind::Estimate, lost, cfg.ekf_action, detail, ev);
     }
@@ -572,7 +574,14 @@ mod tests {
             ..inputs(t)
         });
         assert!(
-            matches!(ev.as_slice(), [Event::Triggered { kind: Kind::Estimate, action: Action::Hold, .. }]),
+            matches!(
+                ev.as_slice(),
+                [Event::Triggered {
+                    kind: Kind::Estimate,
+                    action: Action::Hold,
+                    ..
+                }]
+            ),
             "{ev:?}"
         );
         // In HOLD now (its action): still lost, stays raised.
@@ -586,7 +595,12 @@ mod tests {
             mode: Mode::Hold,
             ..inputs(t)
         });
-        assert_eq!(ev, vec![Event::Cleared { kind: Kind::Estimate }]);
+        assert_eq!(
+            ev,
+            vec![Event::Cleared {
+                kind: Kind::Estimate
+            }]
+        );
         // Off: nothing, however lost.
         let mut g = Failsafes::new();
         let ev = run(&mut g, &cfg(), 0.0, 2.0, |t| Inputs {

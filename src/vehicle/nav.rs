@@ -31,7 +31,10 @@ pub enum NavEvent {
     /// The waypoint was counted as reached on crossing the line through it
     /// (perpendicular to the leg) outside its acceptance radius, this far
     /// from it (m). Comes just before its `Reached`.
-    Passed { seq: usize, miss_m: f64 },
+    Passed {
+        seq: usize,
+        miss_m: f64,
+    },
     Complete,
 }
 
