@@ -293,6 +293,11 @@ impl Runtime {
         Ok(outcome)
     }
 
+    /// The telemetry log's time stamp for vehicle time `now_s` (µs since 1970).
+    fn tlog_stamp_us(&self) -> u64 {
+        self.unix_epoch_us + (self.now_s.max(0.0) * 1e6) as u64
+    }
+
     /// Persist everything now and wait until it is on disk.
     pub fn save_now(&mut self) {
         self.endpoint.persist_all();
@@ -313,7 +318,7 @@ impl Runtime {
         }
         if let Some(out) = self.endpoint.poll_link_transmit() {
             if let Some(t) = &self.tlog {
-                let stamp = self.unix_epoch_us + (self.now_s.max(0.0) * 1e6) as u64;
+                let stamp = self.tlog_stamp_us();
                 for o in &out {
                     t.log(stamp, &o.bytes);
                 }
@@ -321,7 +326,7 @@ impl Runtime {
             dispatch(&self.link_tx, &out);
         }
         if let Some(t) = &self.tlog {
-            let stamp = self.unix_epoch_us + (self.now_s.max(0.0) * 1e6) as u64;
+            let stamp = self.tlog_stamp_us();
             for raw in self.endpoint.poll_traffic_in() {
                 t.log(stamp, &raw);
             }

@@ -16,7 +16,7 @@ use tokio::sync::mpsc;
 pub const DEFAULT_BAUD: u32 = 115_200;
 
 /// Interval between attempts to (re)open the port.
-const REOPEN_INTERVAL: Duration = Duration::from_millis(250);
+pub(crate) const REOPEN_INTERVAL: Duration = Duration::from_millis(250);
 /// Read timeout: the longest a read blocks, so the reader notices a
 /// closed channel.
 const READ_TIMEOUT: Duration = Duration::from_millis(20);
@@ -229,7 +229,9 @@ fn reader(
     }
 }
 
-fn writer(
+/// The write half of a serial port (the board's or the GNSS receiver's):
+/// bytes from the loop, to whichever port the reader last opened.
+pub(crate) fn writer(
     mut out: mpsc::UnboundedReceiver<Vec<u8>>,
     ports: std_mpsc::Receiver<Option<Box<dyn serialport::SerialPort>>>,
 ) {

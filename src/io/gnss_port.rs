@@ -7,7 +7,7 @@
 //! a `/dev/serial/by-id/…` link finds a USB adapter that came back under
 //! another name.
 
-use std::io::{Read, Write};
+use std::io::Read;
 use std::sync::mpsc as std_mpsc;
 use std::time::{Duration, Instant};
 use thiserror::Error;
@@ -15,8 +15,8 @@ use tokio::sync::mpsc;
 
 pub use super::board_port::resolve_device;
 
-/// Interval between attempts to (re)open the port.
-const REOPEN_INTERVAL: Duration = Duration::from_millis(250);
+// The write half and the reopen interval are the board port's.
+use super::board_port::{writer, REOPEN_INTERVAL};
 /// Read timeout: the longest a read blocks, so the reader notices a
 /// closed channel.
 const READ_TIMEOUT: Duration = Duration::from_millis(20);
@@ -224,26 +224,6 @@ fn reader(
             return;
         }
         std::thread::sleep(REOPEN_INTERVAL);
-    }
-}
-
-fn writer(
-    mut out: mpsc::UnboundedReceiver<Vec<u8>>,
-    ports: std_mpsc::Receiver<Option<Box<dyn serialport::SerialPort>>>,
-) {
-    let mut port: Option<Box<dyn serialport::SerialPort>> = None;
-    while let Some(bytes) = out.blocking_recv() {
-        // The reader hands over every port it opens, and `None` when the
-        // port failed.
-        while let Ok(p) = ports.try_recv() {
-            port = p;
-        }
-        if let Some(p) = port.as_mut() {
-            if p.write_all(&bytes).and_then(|_| p.flush()).is_err() {
-                // The reader notices too and reopens.
-                port = None;
-            }
-        }
     }
 }
 
