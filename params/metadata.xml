@@ -419,6 +419,20 @@
 <field name="Range">1 3600</field>
 <field name="Units">s</field>
 </param>
+<param humanName="GNSS receiver" name="Rover:GPS_TYPE" documentation="GNSS receiver (ArduPilot&apos;s numbers): 0 none, 1 auto-detect UBX or NMEA and the baud, 2 u-blox UBX, 5 NMEA 0183, 14 MAVLink GPS_INPUT from a companion computer" user="Standard">
+<field name="Range">0 14</field>
+</param>
+<param humanName="1: configure a u-blox receiver at start" name="Rover:GPS_AUTO_CONFIG" documentation="1: configure a u-blox receiver at start (CFG-VALSET: rate and NAV-PVT output); 0: use it as it is configured" user="Standard">
+<field name="Range">0 1</field>
+</param>
+<param humanName="Navigation rate asked of a u-blox receiver" name="Rover:GPS_RATE_MS" documentation="Navigation rate asked of a u-blox receiver (200: 5 Hz; RTK receivers do 100: 10 Hz)" user="Standard">
+<field name="Range">50 1000</field>
+<field name="Units">ms</field>
+</param>
+<param humanName="Time from the receiver&apos;s measurement to its message arriving, compensated by the estimator" name="Rover:GPS_DELAY_MS" documentation="Time from the receiver&apos;s measurement to its message arriving, compensated by the estimator (0: the protocol&apos;s typical delay, 120 ms UBX, 200 ms NMEA)" user="Standard">
+<field name="Range">0 1000</field>
+<field name="Units">ms</field>
+</param>
 <param humanName="Estimate-lost failsafe" name="Rover:FS_EKF_ACTION" documentation="Estimate-lost failsafe (EK3_ENABLE 1, in AUTO, GUIDED and RTL): 0 off, 1 HOLD, 2 report only" user="Standard">
 <field name="Range">0 2</field>
 </param>

@@ -14,9 +14,9 @@ use trikepilot::params::{self, ParamStore};
     about = "Autopilot for a front-steered, front-driven tricycle rover"
 )]
 struct Cli {
-    /// Log level (error, warn, info, debug, trace); RUST_LOG overrides.
-    #[arg(long, global = true, default_value = "info")]
-    log: String,
+    /// Log level (error, warn, info, debug, trace; default info, or the rover file's); RUST_LOG overrides.
+    #[arg(long, global = true)]
+    log: Option<String>,
     #[command(subcommand)]
     command: Command,
 }
@@ -50,6 +50,9 @@ enum Command {
     Sitl(SitlArgs),
     /// The autopilot on the rover, driving the motor board.
     Run(RunArgs),
+    /// The rover's configuration file (`run --config FILE`).
+    #[command(subcommand)]
+    Config(ConfigCommand),
     /// The simulated motor board on a pseudo-terminal, for `run --board`.
     SimBoard(SimBoardArgs),
     /// A simulated GNSS receiver (UBX or NMEA) on a pseudo-terminal, for `run --gnss`.
@@ -205,9 +208,12 @@ struct SitlArgs {
 
 #[derive(Args)]
 struct RunArgs {
-    /// Motor board serial port, PORT[:BAUD] (default 115200 baud).
+    /// The rover's configuration file (config/rover.toml is an example); options given here override it.
     #[arg(long)]
-    board: trikepilot::io::board_port::PortSpec,
+    config: Option<PathBuf>,
+    /// Motor board serial port, PORT[:BAUD] (default 115200 baud); required without --config.
+    #[arg(long)]
+    board: Option<trikepilot::io::board_port::PortSpec>,
     /// GNSS receiver serial port, DEVICE[:BAUD] (without a baud, UBX or NMEA and the baud are detected); a /dev/serial/by-id/… link survives re-enumeration.
     #[arg(long)]
     gnss: Option<trikepilot::io::gnss_port::GnssPortSpec>,
@@ -309,7 +315,7 @@ struct MissionArgs {
 
 #[derive(Args)]
 struct Common {
-    /// Parameter file applied over the defaults.
+    /// Parameter file applied over the rig's ideal world (no slip, flat ground; params/sim-ideal.parm).
     #[arg(long)]
     params: Option<PathBuf>,
     /// Write the time series as CSV.
@@ -350,6 +356,12 @@ struct CurvatureArgs {
     curvature: f64,
     #[command(flatten)]
     common: Common,
+}
+
+#[derive(Subcommand)]
+enum ConfigCommand {
+    /// Check a rover configuration file: every problem with its line and column.
+    Check { file: PathBuf },
 }
 
 #[derive(Subcommand)]
@@ -558,8 +570,19 @@ fn restrict_permissions(path: &std::path::Path) {
     let _ = path;
 }
 
+/// The defaults (the RTK world, as on SITL) with a parameter file over them.
 fn load_params(path: Option<&PathBuf>) -> Result<ParamStore> {
-    let mut store = ParamStore::new();
+    load_params_over(ParamStore::new(), path)
+}
+
+/// The test rig of the loop and identification tools (`sim step`, `sim
+/// curvature`, `sim experiment`): the ideal world, so their figures are the
+/// loops' own; `--params params/sim-rtk.parm` puts the rig on real ground.
+fn load_rig_params(path: Option<&PathBuf>) -> Result<ParamStore> {
+    load_params_over(params::World::Ideal.params(), path)
+}
+
+fn load_params_over(mut store: ParamStore, path: Option<&PathBuf>) -> Result<ParamStore> {
     if let Some(p) = path {
         let text =
             std::fs::read_to_string(p).with_context(|| format!("reading {}", p.display()))?;
@@ -619,15 +642,27 @@ fn write_outputs(
 
 fn main() -> Result<()> {
     let cli = Cli::parse();
+    // The rover file is read before logging starts: it may set the level.
+    let rover_file = match &cli.command {
+        Command::Run(RunArgs {
+            config: Some(path), ..
+        }) => Some(trikepilot::app::rover_config::load(path)?),
+        _ => None,
+    };
+    let level = cli
+        .log
+        .clone()
+        .or_else(|| rover_file.as_ref().and_then(|c| c.log_level.clone()))
+        .unwrap_or_else(|| "info".to_string());
     let filter = tracing_subscriber::EnvFilter::try_from_default_env()
-        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new(&cli.log));
+        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new(&level));
     tracing_subscriber::fmt()
         .with_env_filter(filter)
         .with_writer(std::io::stderr)
         .init();
     match cli.command {
         Command::Sim(SimCommand::Step(a)) => {
-            let mut p = load_params(a.common.params.as_ref())?;
+            let mut p = load_rig_params(a.common.params.as_ref())?;
             apply_model(&mut p, a.common.model.as_ref())?;
             let r = scenario::velocity_step(&p, a.from, a.to, a.common.duration, a.accel_limit)?;
             write_outputs(
@@ -658,7 +693,7 @@ fn main() -> Result<()> {
             }
         }
         Command::Sim(SimCommand::Curvature(a)) => {
-            let mut p = load_params(a.common.params.as_ref())?;
+            let mut p = load_rig_params(a.common.params.as_ref())?;
             apply_model(&mut p, a.common.model.as_ref())?;
             let r = scenario::curvature_step(&p, a.speed, a.curvature, a.common.duration)?;
             write_outputs(
@@ -744,16 +779,39 @@ fn main() -> Result<()> {
                 .build()?;
             rt.block_on(trikepilot::app::sitl::run(opts))?;
         }
+        Command::Config(ConfigCommand::Check { file }) => {
+            let c = trikepilot::app::rover_config::load(&file)?;
+            println!("{}: ok: {}", file.display(), c.summary());
+        }
         Command::Run(a) => {
+            // The command line over the rover file.
+            let file = rover_file;
+            let board = match (a.board, file.as_ref().map(|c| c.board.clone())) {
+                (Some(b), _) | (None, Some(b)) => b,
+                (None, None) => bail!("run: give --board PORT[:BAUD] or --config FILE"),
+            };
+            let links = if a.links.is_empty() {
+                file.as_ref().map(|c| c.links.clone()).unwrap_or_default()
+            } else {
+                a.links
+            };
             let opts = trikepilot::app::run::RunOptions {
-                board: a.board,
-                gnss: a.gnss,
-                links: a.links,
+                board,
+                gnss: a
+                    .gnss
+                    .or_else(|| file.as_ref().and_then(|c| c.gnss.clone())),
+                links,
                 state_dir: a
                     .state_dir
+                    .or_else(|| file.as_ref().and_then(|c| c.state_dir.clone()))
                     .unwrap_or_else(|| PathBuf::from("trikepilot-state").join("run")),
-                home: a.home.unwrap_or_default(),
-                tlog: a.tlog,
+                home: a
+                    .home
+                    .or_else(|| file.as_ref().and_then(|c| c.home))
+                    .unwrap_or_default(),
+                tlog: a
+                    .tlog
+                    .or_else(|| file.as_ref().and_then(|c| c.tlog.clone())),
                 pacing_log_s: a.pacing_log,
             };
             let rt = tokio::runtime::Builder::new_multi_thread()
@@ -851,7 +909,7 @@ fn main() -> Result<()> {
             }
         }
         Command::Sim(SimCommand::Experiment(a)) => {
-            trikepilot::ident::cli::experiment(&a, load_params(a.params.as_ref())?)?
+            trikepilot::ident::cli::experiment(&a, load_rig_params(a.params.as_ref())?)?
         }
         Command::Identify(a) => trikepilot::ident::cli::identify(&a)?,
         Command::Linearity(a) => trikepilot::ident::cli::linearity(&a)?,

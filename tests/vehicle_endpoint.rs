@@ -410,6 +410,14 @@ fn read_where_used(name: &str, r: &mut Rig, value: f64) -> Option<bool> {
     })
 }
 
+/// What every stage runs with, as the stages hold it: the autopilot's and
+/// the GNSS driver's, which lives in the endpoint.
+fn stages(r: &Rig) -> String {
+    let mut c = r.v.autopilot().stage_configs();
+    c.gnss = *r.v.gnss_driver().config();
+    format!("{c:?}")
+}
+
 #[test]
 fn every_live_parameter_reaches_its_consumer() {
     let mut missed = Vec::new();
@@ -430,7 +438,7 @@ fn every_live_parameter_reaches_its_consumer() {
         }
         r.complete(true);
         r.tick();
-        let before = format!("{:?}", r.v.autopilot().stage_configs());
+        let before = stages(&r);
         let value = match d.name {
             // Only a stop inside STR_MAX_DEG limits the steering.
             "STR_STOP_DEG" => 20.0,
@@ -451,7 +459,7 @@ fn every_live_parameter_reaches_its_consumer() {
             "{}: no echo of {value} ({echo:?})",
             d.name
         );
-        let after = format!("{:?}", r.v.autopilot().stage_configs());
+        let after = stages(&r);
         if before != after {
             continue;
         }

@@ -55,11 +55,12 @@ impl BoardPipe {
 /// SITL's board backend: the simulated rover behind the real motor-board
 /// protocol, in memory, exchanging bytes with a [`VehicleEndpoint`] in
 /// lockstep every tick. (The rover's backend is a serial port.)
-#[derive(Debug, Clone)]
+#[derive(Debug)]
 pub struct SimBackend {
     pub board: SimBoard,
-    /// The simulated GNSS receiver, on the rover's true position.
-    gnss: Option<crate::sim::SimGnss>,
+    /// The simulated GNSS receiver, on the rover's true position, wired to
+    /// the vehicle's driver in memory.
+    gnss: Option<crate::sim::gnss_receiver::WiredGnss>,
     /// Vehicle time at which the board's clock read 0 (s).
     epoch_s: f64,
 }
@@ -94,17 +95,29 @@ impl SimBackend {
         self.board.advance_to(end - self.epoch_s);
         let out = self.board.take_output();
         vehicle.handle_board_bytes(end, &out);
-        // The receiver sees where the rover truly is; its fixes reach the
-        // autopilot (with their epoch) like a GNSS driver's would.
-        let gnss = self.gnss.get_or_insert_with(|| {
-            let ap = vehicle.autopilot();
-            crate::sim::SimGnss::new(
-                crate::sim::GnssConfig::from_params(ap.params()),
-                ap.snapshot().origin,
-            )
-        });
-        if let Some(fix) = gnss.update(end, self.board.sim().truth()) {
-            vehicle.autopilot_mut().gnss_fix(&fix);
+        // The receiver sees where the rover truly is; it speaks UBX to the
+        // vehicle's GNSS driver, as a receiver on the rover's port does.
+        let gnss = match &mut self.gnss {
+            Some(g) => g,
+            None => {
+                let ap = vehicle.autopilot();
+                let g = crate::sim::gnss_receiver::WiredGnss::new(
+                    crate::sim::GnssConfig::from_params(ap.params()),
+                    ap.snapshot().origin,
+                );
+                if g.present() {
+                    vehicle.gnss_port_opened(now_s);
+                }
+                self.gnss.insert(g)
+            }
+        };
+        if gnss.present() {
+            while let Some(b) = vehicle.poll_gnss_transmit(now_s) {
+                gnss.on_bytes(&b);
+            }
+            for (at_s, bytes) in gnss.step(end, self.board.sim().truth()) {
+                vehicle.handle_gnss_bytes(at_s, &bytes);
+            }
         }
         let t = *self.board.sim().truth();
         let ap = vehicle.autopilot_mut();

@@ -6,6 +6,7 @@ pub mod gnss;
 pub mod gnss_sim;
 pub mod pacing;
 pub mod plot;
+pub mod rover_config;
 pub mod run;
 pub mod runtime;
 pub mod scenario;

@@ -102,11 +102,20 @@ pub async fn run(opts: RunOptions) -> Result<(), RunError> {
         rt.params_source,
         rt.endpoint.period_s()
     );
+    {
+        let p = rt.endpoint.autopilot().params();
+        let gps_type = p.get(P::GPS_TYPE);
+        if opts.gnss.is_none() && p.get(P::EK3_ENABLE) != 0.0 && gps_type != 14.0 {
+            tracing::warn!(
+                "EK3_ENABLE is 1 (fuse GNSS) but no --gnss receiver is given: AUTO, GUIDED and RTL will be refused; set EK3_ENABLE 0 to navigate on wheel odometry"
+            );
+        }
+    }
     let mut port = board_port::spawn(opts.board.clone());
     let (mut gnss, mut gnss_events) = match &opts.gnss {
         Some(spec) => {
             tracing::info!("GNSS receiver on {spec}");
-            let (g, ev) = super::gnss::GnssEdge::spawn(spec);
+            let (g, ev) = super::gnss::GnssEdge::spawn(spec, &mut rt.endpoint);
             (Some(g), Some(ev))
         }
         None => (None, None),
@@ -160,13 +169,13 @@ pub async fn run(opts: RunOptions) -> Result<(), RunError> {
                         PortEvent::Bytes { at, .. } => Some(secs(*at)),
                         _ => None,
                     };
-                    g.on_event(secs(Instant::now()), at, ev);
+                    g.on_event(secs(Instant::now()), at, ev, &mut rt.endpoint);
                 }
             }
             _ = tokio::time::sleep_until(tokio::time::Instant::from_std(wake)) => {}
         }
         if let Some(g) = gnss.as_mut() {
-            g.service(secs(Instant::now()), rt.endpoint.autopilot_mut());
+            g.service(secs(Instant::now()), &mut rt.endpoint);
         }
         let started = Instant::now();
         let now = secs(started);

@@ -323,17 +323,18 @@ pub fn curvature_step(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::params::World;
 
     #[test]
     fn velocity_step_tracks() {
-        let r = velocity_step(&ParamStore::new(), 1.0, 2.0, 10.0, None).unwrap();
+        let r = velocity_step(&World::Ideal.params(), 1.0, 2.0, 10.0, None).unwrap();
         assert!(r.steady_state_error.abs() < 0.02, "{r:?}");
         assert!(r.rise_time_s.is_some());
     }
 
     #[test]
     fn curvature_step_tracks() {
-        let r = curvature_step(&ParamStore::new(), 2.0, 0.2, 10.0).unwrap();
+        let r = curvature_step(&World::Ideal.params(), 2.0, 0.2, 10.0).unwrap();
         assert!((r.curvature_ref_1pm - 0.2).abs() < 1e-12);
         assert!(r.tracking_error_1pm < 0.01, "{r:?}");
         assert!(r.settling_time_s.is_some());
@@ -344,7 +345,7 @@ mod tests {
     #[test]
     fn curvature_step_without_overshoot_at_every_speed() {
         for v in [0.5, 1.0, 2.0, 3.0] {
-            let r = curvature_step(&ParamStore::new(), v, 0.2, 10.0).unwrap();
+            let r = curvature_step(&World::Ideal.params(), v, 0.2, 10.0).unwrap();
             assert!(r.overshoot_pct <= 5.0, "{v} m/s: {r:?}");
             let t = r.settling_time_s.unwrap();
             assert!(t <= 1.0, "{v} m/s: 2 % settling {t} s");
@@ -385,7 +386,7 @@ mod tests {
     /// sample), and the measured speed cannot have moved there yet.
     #[test]
     fn velocity_step_reacts_at_time_zero() {
-        let r = velocity_step(&ParamStore::new(), 1.0, 2.0, 1.0, None).unwrap();
+        let r = velocity_step(&World::Ideal.params(), 1.0, 2.0, 1.0, None).unwrap();
         let s0 = &r.samples[0];
         assert_eq!(s0.time_s, 0.0);
         assert_eq!(s0.speed_ref_mps, 2.0);
@@ -422,7 +423,7 @@ mod tests {
     /// and 2.9 m: the PID lagged the ramp inside the motor's dead zone.
     #[test]
     fn braking_stops_from_2_mps_within_3_s_and_2_5_m() {
-        let mut p = ParamStore::new();
+        let mut p = World::Ideal.params();
         p.set(P::VEL_DUTY_MIN, -1.0).unwrap();
         let decel = p.get(P::VEL_DECEL_MAX);
         let r = velocity_step(&p, 2.0, 0.0, 8.0, Some(decel)).unwrap();
@@ -437,23 +438,23 @@ mod tests {
         assert!(min > -0.05, "{min}");
         assert!(r.samples.last().unwrap().true_speed_mps.abs() < 0.02);
         // A board that cannot reverse still coasts (the figures in docs/safety.md).
-        let r = velocity_step(&ParamStore::new(), 2.0, 0.0, 10.0, Some(decel)).unwrap();
+        let r = velocity_step(&World::Ideal.params(), 2.0, 0.0, 10.0, Some(decel)).unwrap();
         let (_, t) = stopping(&r);
         assert!(t > 5.0, "{t} s");
     }
 
     #[test]
     fn deterministic() {
-        let a = velocity_step(&ParamStore::new(), 1.0, 2.0, 3.0, None).unwrap();
-        let b = velocity_step(&ParamStore::new(), 1.0, 2.0, 3.0, None).unwrap();
+        let a = velocity_step(&World::Ideal.params(), 1.0, 2.0, 3.0, None).unwrap();
+        let b = velocity_step(&World::Ideal.params(), 1.0, 2.0, 3.0, None).unwrap();
         assert_eq!(a.samples, b.samples);
     }
 
     #[test]
     fn rejects_bad_requests() {
-        assert!(velocity_step(&ParamStore::new(), 1.0, 50.0, 10.0, None).is_err());
-        assert!(curvature_step(&ParamStore::new(), 0.0, 0.2, 10.0).is_err());
-        assert!(velocity_step(&ParamStore::new(), f64::NAN, 1.0, 10.0, None).is_err());
+        assert!(velocity_step(&World::Ideal.params(), 1.0, 50.0, 10.0, None).is_err());
+        assert!(curvature_step(&World::Ideal.params(), 0.0, 0.2, 10.0).is_err());
+        assert!(velocity_step(&World::Ideal.params(), f64::NAN, 1.0, 10.0, None).is_err());
     }
 }
 
@@ -548,7 +549,16 @@ pub fn run_mission(
     sim.set_pose(0.0, 0.0, yaw);
     let mut ap = Autopilot::new(params.clone(), home, yaw);
     ap.load_mission(items.clone());
-    let mut gnss = crate::sim::SimGnss::new(crate::sim::GnssConfig::from_params(params), home);
+    // The world's receiver on an in-memory wire to the same driver the
+    // rover and SITL use (detection, UBX decoding, delay compensation).
+    let mut gnss = crate::sim::gnss_receiver::WiredGnss::new(
+        crate::sim::GnssConfig::from_params(params),
+        home,
+    );
+    let mut driver = crate::gnss::GnssDriver::new(ap.config().gnss);
+    if gnss.present() {
+        driver.on_port_opened(0.0);
+    }
     let mut track = Vec::with_capacity((max_sim_s / period).min(200_000.0).max(0.0) as usize);
     let (mut err_sq, mut err_n, mut err_max, mut step_max) = (0.0, 0usize, 0.0f64, 0.0f64);
     let mut last_err: Option<(f64, f64)> = None;
@@ -582,10 +592,20 @@ pub fn run_mission(
     while t < max_sim_s {
         let sample = sim.step(&act, period);
         t += period;
-        let fix = gnss.update(t, sim.truth());
-        if let Some(f) = &fix {
-            ap.gnss_fix(f);
-            fixes += 1;
+        let mut fix = None;
+        if gnss.present() {
+            while let Some(b) = driver.poll_transmit(t) {
+                gnss.on_bytes(&b);
+            }
+            for (at_s, bytes) in gnss.step(t, sim.truth()) {
+                driver.on_bytes(at_s, &bytes);
+            }
+            driver.update(t);
+            while let Some(f) = driver.poll_fix() {
+                ap.gnss_fix(&f);
+                fixes += 1;
+                fix = Some(f);
+            }
         }
         act = ap.step(t, Some(&sample));
         // With GNSS fusion on, the rover waits (as an operator would) until

@@ -20,6 +20,7 @@ use crate::board::{BoardLink, LinkConfig};
 use crate::gcs::frame::Frame;
 use crate::gcs::server::{Dest, Effect, GcsServer, LinkId, Outgoing};
 use crate::gcs::signing::{Signing, SigningKey};
+use crate::gnss::{GnssDriver, GpsType};
 use crate::interfaces::SensorSample;
 use crate::mission::{wpl, MissionItem};
 use crate::navigation::geo::GeoPoint;
@@ -147,6 +148,13 @@ pub struct VehicleEndpoint {
     ap: Autopilot,
     gcs: GcsServer,
     board: BoardLink,
+    /// The GNSS receiver's driver (its port, if any, is the runtime's).
+    gnss: GnssDriver,
+    /// The GNSS port's fixed baud (`--gnss DEVICE:BAUD`); `None`: search.
+    gnss_baud: Option<u32>,
+    /// The runtime has a GNSS port (open now or before).
+    gnss_port: bool,
+    gnss_port_open: bool,
     inbox: Inbox,
     trusted: HashSet<LinkId>,
     out: Vec<Outgoing>,
@@ -175,8 +183,13 @@ impl VehicleEndpoint {
     /// at `unix_epoch_us` (the wall clock when vehicle time was 0).
     pub fn new(params: ParamStore, home: GeoPoint, heading_rad: f64, unix_epoch_us: u64) -> Self {
         let period_s = params.get(P::LOOP_PERIOD);
+        let ap = Autopilot::new(params, home, heading_rad);
         VehicleEndpoint {
-            ap: Autopilot::new(params, home, heading_rad),
+            gnss: GnssDriver::new(ap.config().gnss.clone()),
+            gnss_baud: None,
+            gnss_port: false,
+            gnss_port_open: false,
+            ap,
             gcs: GcsServer::new(unix_epoch_us),
             board: BoardLink::new(board_link_config(period_s)),
             inbox: Inbox::default(),
@@ -224,6 +237,12 @@ impl VehicleEndpoint {
         }
         self.board = BoardLink::new(board_link_config(period_s));
         self.board.port_opened(now_s);
+        let mut gnss_cfg = self.ap.config().gnss.clone();
+        gnss_cfg.baud = self.gnss_baud;
+        self.gnss = GnssDriver::new(gnss_cfg);
+        if self.gnss_port_open {
+            self.gnss.on_port_opened(now_s);
+        }
         self.next_signing_save_s = now_s + SIGNING_SAVE_S;
         self.inbox.clear();
         self.last_tick_s = None;
@@ -299,6 +318,31 @@ impl VehicleEndpoint {
     /// Bytes from the motor board's serial line.
     pub fn handle_board_bytes(&mut self, now_s: f64, bytes: &[u8]) {
         self.board.on_bytes(now_s, bytes);
+    }
+
+    /// The GNSS port's fixed baud, if the rover's configuration gives one
+    /// (else the driver searches, as ArduPilot's `GPS_TYPE` 1 does).
+    pub fn set_gnss_baud(&mut self, baud: Option<u32>) {
+        self.gnss_baud = baud;
+        let mut cfg = self.ap.config().gnss.clone();
+        cfg.baud = baud;
+        self.gnss.set_config(cfg);
+    }
+
+    /// Bytes read from the GNSS receiver's port at `now_s`.
+    pub fn handle_gnss_bytes(&mut self, now_s: f64, bytes: &[u8]) {
+        self.gnss.on_bytes(now_s, bytes);
+    }
+
+    pub fn gnss_port_opened(&mut self, now_s: f64) {
+        self.gnss_port = true;
+        self.gnss_port_open = true;
+        self.gnss.on_port_opened(now_s);
+    }
+
+    pub fn gnss_port_closed(&mut self, now_s: f64, why: impl Into<String>) {
+        self.gnss_port_open = false;
+        self.gnss.on_port_closed(now_s, &why.into());
     }
 
     pub fn board_port_opened(&mut self, now_s: f64) {
@@ -403,10 +447,12 @@ impl VehicleEndpoint {
     }
 
     /// One control tick at `now_s`: the frames received since the last
-    /// tick, then the board link's health and latest sample into the
-    /// autopilot, its command back to the link, then telemetry.
+    /// tick, the GNSS receiver's fixes, then the board link's health and
+    /// latest sample into the autopilot, its command back to the link,
+    /// then telemetry.
     pub fn step(&mut self, now_s: f64) {
         self.process_frames(now_s, TICK_BUDGET);
+        self.service_gnss(now_s);
         control_tick(&mut self.ap, &mut self.board, now_s);
         self.gcs.tick(now_s, &mut self.ap, &mut self.out);
         self.collect_persistence(None);
@@ -429,6 +475,16 @@ impl VehicleEndpoint {
     /// Bytes for the motor board.
     pub fn poll_board_transmit(&mut self, now_s: f64) -> Option<Vec<u8>> {
         self.board.poll_transmit(now_s)
+    }
+
+    /// Bytes for the GNSS receiver (its configuration, RTCM corrections).
+    pub fn poll_gnss_transmit(&mut self, now_s: f64) -> Option<Vec<u8>> {
+        self.gnss.poll_transmit(now_s)
+    }
+
+    /// The baud the GNSS port should switch to (the driver's search).
+    pub fn poll_gnss_baud(&mut self) -> Option<u32> {
+        self.gnss.poll_baud()
     }
 
     /// State to write to disk (then report with [`VehicleEndpoint::persist_done`]).
@@ -480,6 +536,42 @@ impl VehicleEndpoint {
 
     pub fn board_link(&self) -> &BoardLink {
         &self.board
+    }
+
+    pub fn gnss_driver(&self) -> &GnssDriver {
+        &self.gnss
+    }
+
+    /// The receiver's settings follow the parameters; corrections and
+    /// `GPS_INPUT` fixes from the ground station go to the driver, its
+    /// fixes and health to the autopilot.
+    fn service_gnss(&mut self, now_s: f64) {
+        let cfg = &self.ap.config().gnss;
+        if cfg.gps_type != self.gnss.config().gps_type
+            || cfg.rate_hz != self.gnss.config().rate_hz
+            || cfg.auto_config != self.gnss.config().auto_config
+            || cfg.delay_s != self.gnss.config().delay_s
+        {
+            let mut cfg = cfg.clone();
+            cfg.baud = self.gnss_baud;
+            self.gnss.set_config(cfg);
+        }
+        let inputs = self.ap.gnss_inputs_mut();
+        while let Some(m) = inputs.take_rtcm() {
+            self.gnss.queue_rtcm(&m);
+        }
+        while let Some(f) = inputs.take_gps_input() {
+            self.gnss.on_gps_input(f);
+        }
+        self.gnss.update(now_s);
+        while let Some(fix) = self.gnss.poll_fix() {
+            self.ap.gnss_fix(&fix);
+        }
+        let by_mavlink = self.gnss.config().gps_type == GpsType::Mav;
+        if (self.gnss_port || by_mavlink) && self.gnss.config().gps_type != GpsType::None {
+            let healthy = self.gnss.health(now_s).is_healthy();
+            self.ap.gnss_status(healthy, self.gnss.problem(now_s));
+        }
     }
 
     pub fn gcs(&self) -> &GcsServer {

@@ -1,6 +1,8 @@
 //! State estimation from the rover's own sensors.
 
 pub mod ekf;
+pub mod health;
 pub mod odometry;
 
 pub use ekf::{Ekf, EkfConfig, EkfStatus, FixRejection};
+pub use health::{EstimateHealth, PositionSource};

@@ -429,6 +429,7 @@ impl GcsServer {
                 return true;
             }
             9000 => vec![tm::wheel_distance(&s)],
+            193 => vec![tm::ekf_status_report(&ap.estimate_health())],
             162 => match Self::fence_status_msg(ap) {
                 Some(m) => vec![m],
                 None => return false,
@@ -529,9 +530,13 @@ impl GcsServer {
             health.remove(S::MAV_SYS_STATUS_GEOFENCE);
         }
         if board {
-            health |= S::MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS
-                | S::MAV_SYS_STATUS_AHRS
-                | S::MAV_SYS_STATUS_SENSOR_YAW_POSITION;
+            health |= S::MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS;
+            // The attitude and heading come from the odometry (and the
+            // filter): healthy while the board reports and, with GNSS
+            // fusion, while the estimate is usable and not glitching.
+            if ap.estimate_health().healthy() {
+                health |= S::MAV_SYS_STATUS_AHRS | S::MAV_SYS_STATUS_SENSOR_YAW_POSITION;
+            }
         }
         if snap.board.bus_voltage_v.is_some() && board {
             health |= S::MAV_SYS_STATUS_SENSOR_BATTERY;
@@ -808,6 +813,15 @@ impl GcsServer {
             MavMessage::SET_POSITION_TARGET_LOCAL_NED(t) => self.position_target_local(t, ap),
             MavMessage::GPS_RTCM_DATA(d) => {
                 ap.gnss_inputs_mut().on_rtcm_data(d.flags, d.len, &d.data)
+            }
+            MavMessage::GPS_INPUT(d) => {
+                let first = ap.gnss_inputs().gps_input_refused() == 0;
+                if let Err(e) = ap.gnss_inputs_mut().on_gps_input(now_s, d) {
+                    // Once, not at the companion's rate.
+                    if first {
+                        ap.say(Severity::Warning, format!("{e}; dropped"));
+                    }
+                }
             }
             _ => {}
         }

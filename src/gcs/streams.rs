@@ -15,6 +15,7 @@ pub const DEFAULT_STREAMS: &[(u32, f64)] = &[
     (74, 0.25),  // VFR_HUD
     (147, 1.0),  // BATTERY_STATUS
     (162, 1.0),  // FENCE_STATUS (only sent while the fence is enforced)
+    (193, 1.0),  // EKF_STATUS_REPORT: the position estimate's health
     (164, 0.25), // SIMSTATE: the simulator's truth (SITL only)
     (108, 0.25), // SIM_STATE: the same, in the common dialect (SITL only)
     (194, -1.0), // PID_TUNING: off until asked for
@@ -118,14 +119,14 @@ impl Streams {
 /// ArduPilot's REQUEST_DATA_STREAM groups, mapped to our messages.
 pub fn data_stream_group(stream_id: u8) -> &'static [u32] {
     match stream_id {
-        0 => &[1, 2, 24, 30, 32, 33, 36, 42, 62, 74, 147, 162, 9000], // ALL
-        1 => &[24],                                                   // RAW_SENSORS
-        2 => &[1, 42, 62],                                            // EXTENDED_STATUS
-        3 => &[36],                                                   // RC_CHANNELS
-        6 => &[32, 33],                                               // POSITION
-        10 => &[30],                                                  // EXTRA1
-        11 => &[74],                                                  // EXTRA2
-        12 => &[2, 147, 162, 9000],                                   // EXTRA3
+        0 => &[1, 2, 24, 30, 32, 33, 36, 42, 62, 74, 147, 162, 193, 9000], // ALL
+        1 => &[24],                                                        // RAW_SENSORS
+        2 => &[1, 42, 62],                                                 // EXTENDED_STATUS
+        3 => &[36],                                                        // RC_CHANNELS
+        6 => &[32, 33],                                                    // POSITION
+        10 => &[30],                                                       // EXTRA1
+        11 => &[74],                                                       // EXTRA2
+        12 => &[2, 147, 162, 193, 9000],                                   // EXTRA3
         _ => &[],
     }
 }

@@ -245,6 +245,53 @@ fn gps_raw_from_fix(f: &crate::interfaces::GnssFix) -> MavMessage {
     })
 }
 
+/// EKF_STATUS_REPORT as ArduPilot sends it: flags for what the estimate can
+/// be used for, and the innovation test ratios (0.5 is a warning, 1 the
+/// gate) in the variance fields, which ground stations draw as bars.
+pub fn ekf_status_report(h: &crate::estimation::EstimateHealth) -> MavMessage {
+    use crate::estimation::PositionSource;
+    use EkfStatusFlags as F;
+    // The rover is on the ground: attitude is level, vertical speed zero,
+    // and heading comes from the same estimate as the position.
+    let mut flags = F::EKF_ATTITUDE | F::EKF_VELOCITY_VERT | F::EKF_POS_VERT_ABS;
+    match h.source {
+        PositionSource::Odometry => {
+            // Dead reckoning from home: relative position, never absolute.
+            flags |= F::EKF_VELOCITY_HORIZ | F::EKF_POS_HORIZ_REL | F::EKF_PRED_POS_HORIZ_REL;
+        }
+        PositionSource::Fused if !h.aligned => {
+            flags = F::EKF_UNINITIALIZED | F::EKF_ATTITUDE;
+        }
+        PositionSource::Fused => {
+            flags |= F::EKF_VELOCITY_HORIZ | F::EKF_POS_HORIZ_REL | F::EKF_PRED_POS_HORIZ_REL;
+            if h.usable {
+                flags |= F::EKF_POS_HORIZ_ABS | F::EKF_PRED_POS_HORIZ_ABS;
+            } else {
+                flags |= F::EKF_CONST_POS_MODE;
+            }
+            if h.glitching {
+                flags |= F::EKF_GPS_GLITCHING;
+            }
+        }
+    }
+    let ratio = |r: f64| {
+        if r.is_finite() {
+            r.clamp(0.0, 100.0) as f32
+        } else {
+            0.0
+        }
+    };
+    MavMessage::EKF_STATUS_REPORT(EKF_STATUS_REPORT_DATA {
+        velocity_variance: ratio(h.vel_test_ratio),
+        pos_horiz_variance: ratio(h.pos_test_ratio),
+        pos_vert_variance: 0.0,
+        compass_variance: 0.0,
+        terrain_alt_variance: 0.0,
+        flags,
+        airspeed_variance: 0.0,
+    })
+}
+
 /// PID_TUNING for the three loops. Axis ids: velocity → ACCZ (ArduPilot
 /// Rover reports its speed controller there), steering angle → STEER,
 /// curvature → YAW.
@@ -323,6 +370,54 @@ mod tests {
     use super::*;
     use crate::interfaces::{FixType, GnssFix};
     use crate::navigation::geo::GeoPoint;
+
+    #[test]
+    fn ekf_status_report_flags_follow_the_estimate() {
+        use crate::estimation::{EstimateHealth, PositionSource};
+        use EkfStatusFlags as F;
+        let flags = |h: &EstimateHealth| match ekf_status_report(h) {
+            MavMessage::EKF_STATUS_REPORT(m) => m,
+            _ => panic!("not EKF_STATUS_REPORT"),
+        };
+        let odo = flags(&EstimateHealth::odometry());
+        assert!(odo.flags.contains(F::EKF_POS_HORIZ_REL));
+        assert!(!odo.flags.contains(F::EKF_POS_HORIZ_ABS));
+        let good = EstimateHealth {
+            source: PositionSource::Fused,
+            aligned: true,
+            usable: true,
+            glitching: false,
+            pos_test_ratio: 0.3,
+            vel_test_ratio: 0.2,
+            pos_sd_m: 0.02,
+        };
+        let m = flags(&good);
+        assert!(m
+            .flags
+            .contains(F::EKF_POS_HORIZ_ABS | F::EKF_PRED_POS_HORIZ_ABS));
+        assert!(!m.flags.contains(F::EKF_GPS_GLITCHING));
+        assert!((m.pos_horiz_variance - 0.3).abs() < 1e-6);
+        let glitch = flags(&EstimateHealth {
+            glitching: true,
+            pos_test_ratio: 4.0,
+            ..good
+        });
+        assert!(glitch.flags.contains(F::EKF_GPS_GLITCHING));
+        assert!((glitch.pos_horiz_variance - 4.0).abs() < 1e-6);
+        let lost = flags(&EstimateHealth {
+            usable: false,
+            ..good
+        });
+        assert!(!lost.flags.contains(F::EKF_POS_HORIZ_ABS));
+        assert!(lost.flags.contains(F::EKF_CONST_POS_MODE));
+        let unaligned = flags(&EstimateHealth {
+            aligned: false,
+            usable: false,
+            ..good
+        });
+        assert!(unaligned.flags.contains(F::EKF_UNINITIALIZED));
+        assert!(!unaligned.flags.contains(F::EKF_POS_HORIZ_REL));
+    }
 
     #[test]
     fn gps_raw_int_reports_the_receiver_not_the_odometry() {

@@ -50,7 +50,7 @@ impl GpsType {
     }
 }
 
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub struct DriverConfig {
     pub gps_type: GpsType,
     /// The port's fixed baud; `None`: search [`AUTO_BAUDS`].
@@ -67,6 +67,34 @@ pub struct DriverConfig {
     /// Most bytes waiting for the port; older corrections are dropped
     /// beyond it (a correction that waited that long is useless anyway).
     pub tx_queue_bytes: usize,
+    /// Measurement-to-arrival delay (s); `None`: the protocol's typical one.
+    pub delay_s: Option<f64>,
+}
+
+/// Typical delay from a receiver's measurement epoch to its message on the
+/// port (s), as ArduPilot assumes when `GPS_DELAY_MS` is 0.
+pub const UBX_DELAY_S: f64 = 0.12;
+pub const NMEA_DELAY_S: f64 = 0.2;
+
+impl DriverConfig {
+    /// The driver's configuration from `GPS_TYPE`, `GPS_AUTO_CONFIG`,
+    /// `GPS_RATE_MS` and `GPS_DELAY_MS`, with the port's fixed baud (from
+    /// the command line or the rover file). An unsupported `GPS_TYPE` is
+    /// returned as the error (the vehicle refuses to arm on it).
+    pub fn from_params(p: &crate::params::ParamStore, baud: Option<u32>) -> Result<Self, i64> {
+        use crate::params::P;
+        let gps_type =
+            GpsType::from_param(p.get(P::GPS_TYPE)).ok_or(p.get(P::GPS_TYPE).round() as i64)?;
+        let delay_ms = p.get(P::GPS_DELAY_MS);
+        Ok(DriverConfig {
+            gps_type,
+            baud,
+            rate_hz: 1000.0 / p.get(P::GPS_RATE_MS).max(1.0),
+            auto_config: p.get(P::GPS_AUTO_CONFIG) != 0.0,
+            delay_s: (delay_ms > 0.0).then_some(delay_ms / 1000.0),
+            ..DriverConfig::default()
+        })
+    }
 }
 
 impl Default for DriverConfig {
@@ -79,6 +107,7 @@ impl Default for DriverConfig {
             stale_s: 1.0,
             lost_s: 2.0,
             tx_queue_bytes: 8192,
+            delay_s: None,
         }
     }
 }
@@ -223,6 +252,42 @@ impl GnssDriver {
         &self.cfg
     }
 
+    /// New settings (a parameter changed). A new receiver type or baud
+    /// starts the search again; a new rate is sent to a configured u-blox.
+    pub fn set_config(&mut self, cfg: DriverConfig) {
+        if cfg == self.cfg {
+            return;
+        }
+        let restart = cfg.gps_type != self.cfg.gps_type || cfg.baud != self.cfg.baud;
+        let reconfigure =
+            cfg.rate_hz != self.cfg.rate_hz || (cfg.auto_config && !self.cfg.auto_config);
+        if restart {
+            let port_open = self.port_open;
+            let stats = self.stats();
+            let (latest, close_reason) = (self.latest, self.close_reason.take());
+            *self = GnssDriver::new(cfg);
+            self.stats = stats;
+            self.past_ubx = stats.ubx;
+            self.past_nmea = stats.nmea;
+            self.stats.ubx = UbxStats::default();
+            self.stats.nmea = NmeaStats::default();
+            self.latest = latest;
+            self.close_reason = close_reason;
+            self.port_open = port_open;
+            return;
+        }
+        self.cfg = cfg;
+        if reconfigure
+            && self.cfg.auto_config
+            && self.active.is_some_and(|(p, _)| p == Protocol::Ubx)
+        {
+            self.configured = false;
+            self.config_tries = 0;
+            self.next_config_s = None;
+            self.queue_config();
+        }
+    }
+
     /// The baud the port should be opened at now.
     pub fn baud(&self) -> u32 {
         self.active
@@ -321,7 +386,7 @@ impl GnssDriver {
         }
         for e in ubx_events {
             match e {
-                UbxEvent::Fix { fix, .. } => self.push_fix(now_s, fix),
+                UbxEvent::Fix { fix, .. } => self.push_serial_fix(now_s, fix),
                 UbxEvent::Ack { class, id, ack } => {
                     if class == ubx::CLASS_CFG && id == ubx::ID_CFG_VALSET && !self.configured {
                         self.configured = true;
@@ -338,12 +403,27 @@ impl GnssDriver {
             }
         }
         for f in nmea_fixes {
-            self.push_fix(now_s, f);
+            self.push_serial_fix(now_s, f);
         }
     }
 
-    fn push_fix(&mut self, now_s: f64, mut fix: GnssFix) {
-        fix.time_s = now_s;
+    /// The delay compensated for the receiver found (s).
+    pub fn delay_s(&self) -> f64 {
+        self.cfg.delay_s.unwrap_or(match self.active {
+            Some((Protocol::Nmea, _)) => NMEA_DELAY_S,
+            _ => UBX_DELAY_S,
+        })
+    }
+
+    /// A fix read at `now_s`; it was measured one receiver delay earlier,
+    /// and the estimator fuses it at that epoch.
+    fn push_serial_fix(&mut self, now_s: f64, fix: GnssFix) {
+        let delay = self.delay_s();
+        self.push_fix(now_s - delay, fix);
+    }
+
+    fn push_fix(&mut self, epoch_s: f64, mut fix: GnssFix) {
+        fix.time_s = epoch_s;
         self.stats.fixes += 1;
         self.latest = Some(fix);
         if self.fixes.len() >= MAX_QUEUED_FIXES {
@@ -577,7 +657,13 @@ mod tests {
         assert_eq!(d.detected(), Some((Protocol::Ubx, 9600)));
         d.on_bytes(0.2, &pvt(FixType::RtkFixed));
         let f = std::iter::from_fn(|| d.poll_fix()).last().unwrap();
-        assert_eq!((f.fix_type, f.time_s), (FixType::RtkFixed, 0.2));
+        // Stamped at its epoch: the arrival less the UBX delay.
+        assert_eq!(f.fix_type, FixType::RtkFixed);
+        assert!(
+            (f.time_s - (0.2 - UBX_DELAY_S)).abs() < 1e-12,
+            "{}",
+            f.time_s
+        );
         assert_eq!(d.health(0.3), GnssHealth::Fix(FixType::RtkFixed));
         assert!(d.health(0.3).is_healthy());
         assert_eq!(d.problem(0.3), None);

@@ -21,7 +21,13 @@ pub struct GnssInputs {
     rtcm: RtcmReassembler,
     outbox: VecDeque<Vec<u8>>,
     outbox_dropped: u64,
+    /// Fixes from MAVLink `GPS_INPUT`, for the driver (`GPS_TYPE` 14).
+    gps_input: VecDeque<GnssFix>,
+    gps_input_refused: u64,
 }
+
+/// `GPS_INPUT` fixes held between ticks (a companion sends 5–10 a second).
+const MAX_GPS_INPUT: usize = 8;
 
 impl GnssInputs {
     /// The latest fix from the receiver.
@@ -79,6 +85,37 @@ impl GnssInputs {
             }
             self.outbox.push_back(msg);
         }
+    }
+
+    /// One `GPS_INPUT` at `now_s`; a malformed one is counted and dropped.
+    pub fn on_gps_input(
+        &mut self,
+        now_s: f64,
+        m: &mavlink::dialects::ardupilotmega::GPS_INPUT_DATA,
+    ) -> Result<(), super::GpsInputError> {
+        match super::from_gps_input(now_s, m) {
+            Ok(fix) => {
+                if self.gps_input.len() >= MAX_GPS_INPUT {
+                    self.gps_input.pop_front();
+                }
+                self.gps_input.push_back(fix);
+                Ok(())
+            }
+            Err(e) => {
+                self.gps_input_refused += 1;
+                Err(e)
+            }
+        }
+    }
+
+    /// Next `GPS_INPUT` fix for the driver.
+    pub fn take_gps_input(&mut self) -> Option<GnssFix> {
+        self.gps_input.pop_front()
+    }
+
+    /// `GPS_INPUT` messages refused as malformed.
+    pub fn gps_input_refused(&self) -> u64 {
+        self.gps_input_refused
     }
 
     /// Next complete correction for the receiver.

@@ -55,7 +55,7 @@ pub struct ExperimentArgs {
     /// Noise seed (also the PRBS phase).
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
-    /// Parameter file applied over the defaults (SIM_* shape the plant).
+    /// Parameter file applied over the rig's ideal world (params/sim-ideal.parm; SIM_* shape the plant).
     #[arg(long)]
     pub params: Option<PathBuf>,
     /// Model file whose parameters replace the simulator's plant.

@@ -135,7 +135,8 @@ impl Default for ExperimentOptions {
             noise_mps: 0.0,
             seed: 1,
             speed_source: SpeedSource::Truth,
-            params: ParamStore::new(),
+            // The rig: the identified plant alone (the paper's experiment).
+            params: crate::params::World::Ideal.params(),
         }
     }
 }

@@ -314,7 +314,7 @@ mod tests {
     /// saturates towards 3.5 m/s, so that the local gain falls from 0.3 at
     /// 1 m/s to 0.25 at 2 m/s and 0.11 at 3 m/s.
     pub(crate) fn narrow_plant() -> ParamStore {
-        let mut p = ParamStore::new();
+        let mut p = crate::params::World::Ideal.params();
         p.set(P::SIM_LIN_V, 0.0).unwrap();
         p.set(P::SIM_SPEED_MAX, 3.5).unwrap();
         p

@@ -5,6 +5,8 @@ pub mod file;
 pub mod metadata;
 pub mod store;
 pub mod table;
+pub mod worlds;
 
 pub use store::{ParamError, ParamStore};
 pub use table::{ParamDef, ParamKind, P, TABLE};
+pub use worlds::World;

@@ -164,7 +164,7 @@ param_table! {
     LOG_LOOP: Int = 1, [0, 1], "", REBOOT, "1: record every control tick to <state dir>/logs (loop-NNNNNN.tplog; `trikepilot log export`)";
     LOG_MAX_MB: Float = 16.0, [0.1, 1000], "MB", REBOOT, "Size at which the loop log starts a new file (the 8 newest are kept)";
     // --- estimation (GNSS + wheel odometry) ------------------------------
-    EK3_ENABLE: Int = 0, [0, 1], "", NONE, "Position estimator: 0 wheel odometry only (dead reckoning from home, indoors or without GNSS), 1 fuse GNSS with the wheel odometry (docs/estimation.md)";
+    EK3_ENABLE: Int = 1, [0, 1], "", NONE, "Position estimator: 0 wheel odometry only (dead reckoning from home, indoors or without GNSS), 1 fuse GNSS with the wheel odometry (docs/estimation.md)";
     EK3_POSNE_M_NSE: Float = 0.5, [0.01, 100], "m", NONE, "GNSS horizontal position noise, 1σ, used when the receiver reports no accuracy";
     EK3_VELNE_M_NSE: Float = 0.3, [0.01, 10], "m/s", NONE, "GNSS velocity noise, 1σ, used when the receiver reports no speed accuracy";
     EK3_POS_I_GATE: Int = 500, [100, 1000], "%", NONE, "GNSS position innovation gate in hundredths of a standard deviation (500: a fix more than 5σ from the prediction is rejected)";
@@ -178,6 +178,11 @@ param_table! {
     EK_RESET_TIME: Float = 5.0, [1, 120], "s", NONE, "GNSS positions rejected by the gate for this long: the estimate is reset onto them (a real divergence rather than a glitch)";
     EK_POS_MAX: Float = 2.0, [0.05, 100], "m", NONE, "The estimate is usable while its horizontal position error, 1σ, is below this";
     EK_GPS_TIMEOUT: Float = 90.0, [1, 3600], "s", NONE, "The estimate is usable while a GNSS position was fused within this time (dead reckoning bridges outages up to it)";
+    // --- GNSS receiver ----------------------------------------------------
+    GPS_TYPE: Int = 1, [0, 14], "", NONE, "GNSS receiver (ArduPilot's numbers): 0 none, 1 auto-detect UBX or NMEA and the baud, 2 u-blox UBX, 5 NMEA 0183, 14 MAVLink GPS_INPUT from a companion computer";
+    GPS_AUTO_CONFIG: Int = 1, [0, 1], "", NONE, "1: configure a u-blox receiver at start (CFG-VALSET: rate and NAV-PVT output); 0: use it as it is configured";
+    GPS_RATE_MS: Int = 200, [50, 1000], "ms", NONE, "Navigation rate asked of a u-blox receiver (200: 5 Hz; RTK receivers do 100: 10 Hz)";
+    GPS_DELAY_MS: Int = 0, [0, 1000], "ms", NONE, "Time from the receiver's measurement to its message arriving, compensated by the estimator (0: the protocol's typical delay, 120 ms UBX, 200 ms NMEA)";
     FS_EKF_ACTION: Int = 1, [0, 2], "", NONE, "Estimate-lost failsafe (EK3_ENABLE 1, in AUTO, GUIDED and RTL): 0 off, 1 HOLD, 2 report only";
     // --- arming ---------------------------------------------------------
     ARMING_CHECK: Int = 1, [1, 1], "", RO, "Arming checks: 1 all enabled (ArduPilot's meaning; they cannot be disabled)";
@@ -201,22 +206,22 @@ param_table! {
     SIM_WHL_RADIUS: Float = 0.15, [0.01, 1], "m", REBOOT, "Simulated rear wheel radius";
     SIM_ENC_CPR: Float = 2048, [1, 1000000], "counts/rev", REBOOT, "Simulated encoder counts per revolution";
     SIM_SPEED_NOISE: Float = 0.0, [0, 1], "m/s", REBOOT, "Standard deviation of speed disturbance noise";
-    SIM_SLIP: Float = 0.0, [0, 0.5], "", REBOOT, "Fraction of rear-wheel slip (encoders under-read by up to this)";
+    SIM_SLIP: Float = 0.02, [0, 0.5], "", REBOOT, "Fraction of rear-wheel slip (encoders under-read by up to this)";
     SIM_SEED: Int = 1, [0, 2147483647], "", REBOOT, "Random seed of the simulator";
     SIM_STEP: Float = 0.005, [0.0005, 0.05], "s", REBOOT, "Simulator integration step";
     SIM_BRD_DROP: Float = 0.0, [0, 1], "", REBOOT, "Simulated motor board: fraction of frames lost on the serial line, each direction";
     SIM_BRD_CORRUPT: Float = 0.0, [0, 0.1], "", REBOOT, "Simulated motor board: probability that a byte on the serial line is corrupted, each direction";
-    SIM_SLIP_PATCH: Float = 0.0, [0, 0.5], "", REBOOT, "Extra rear-wheel slip in patches of lower grip: each SIM_PATCH_LEN stretch of ground has, with probability 0.3, up to this much more slip (seeded)";
+    SIM_SLIP_PATCH: Float = 0.02, [0, 0.5], "", REBOOT, "Extra rear-wheel slip in patches of lower grip: each SIM_PATCH_LEN stretch of ground has, with probability 0.3, up to this much more slip (seeded)";
     SIM_PATCH_LEN: Float = 5.0, [0.5, 1000], "m", REBOOT, "Length of a stretch of ground with one grip (SIM_SLIP_PATCH)";
-    SIM_SLIP_LAT: Float = 0.0, [0, 0.2], "s", REBOOT, "Lateral slip in turns: the rover drifts outwards at this many m/s per m/s² of lateral acceleration";
-    SIM_WHL_R_ERR: Float = 0.0, [-0.05, 0.05], "", REBOOT, "Left/right rear-wheel radius mismatch (fraction): the left wheel is larger by half of it, the right smaller, than WHL_RADIUS assumes";
-    SIM_UNDUL_V: Float = 0.0, [0, 20], "V", REBOOT, "Terrain undulation: amplitude of the road-slope disturbance on the velocity plant, as an equivalent motor voltage";
+    SIM_SLIP_LAT: Float = 0.005, [0, 0.2], "s", REBOOT, "Lateral slip in turns: the rover drifts outwards at this many m/s per m/s² of lateral acceleration";
+    SIM_WHL_R_ERR: Float = 0.005, [-0.05, 0.05], "", REBOOT, "Left/right rear-wheel radius mismatch (fraction): the left wheel is larger by half of it, the right smaller, than WHL_RADIUS assumes";
+    SIM_UNDUL_V: Float = 1.0, [0, 20], "V", REBOOT, "Terrain undulation: amplitude of the road-slope disturbance on the velocity plant, as an equivalent motor voltage";
     SIM_UNDUL_LEN: Float = 8.0, [0.5, 1000], "m", REBOOT, "Terrain undulation wavelength along the path";
     SIM_GPS_TYPE: Int = 6, [0, 6], "", REBOOT, "Simulated GNSS receiver fix type: 0 none, 3 3D fix, 5 RTK float, 6 RTK fixed (MAVLink GPS_FIX_TYPE)";
     SIM_GPS_HZ: Float = 10.0, [1, 20], "Hz", REBOOT, "Simulated GNSS update rate";
-    SIM_GPS_LAG: Float = 0.15, [0, 1], "s", REBOOT, "Simulated GNSS latency: a fix arrives this long after its measurement epoch";
+    SIM_GPS_LAG: Float = 0.12, [0, 1], "s", REBOOT, "Simulated GNSS latency: a fix arrives this long after its measurement epoch";
     SIM_GPS_NOISE: Float = 0.02, [0, 20], "m", REBOOT, "Simulated GNSS horizontal white noise, 1σ per axis";
-    SIM_GPS_BIAS: Float = 0.0, [0, 20], "m", REBOOT, "Simulated GNSS slowly wandering bias, 1σ per axis (first-order Gauss-Markov)";
+    SIM_GPS_BIAS: Float = 0.01, [0, 20], "m", REBOOT, "Simulated GNSS slowly wandering bias, 1σ per axis (first-order Gauss-Markov)";
     SIM_GPS_BIAS_TC: Float = 60.0, [1, 3600], "s", REBOOT, "Correlation time of the simulated GNSS bias wander";
     SIM_GPS_VNOISE: Float = 0.05, [0, 5], "m/s", REBOOT, "Simulated GNSS velocity noise, 1σ per axis";
     SIM_GPS_OUT_T: Float = 0.0, [0, 1000000], "s", REBOOT, "Simulated GNSS outage start time (0: no outage)";

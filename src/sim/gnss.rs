@@ -130,6 +130,12 @@ impl SimGnss {
     /// the fix that arrives now, if one does (at most one per call: with the
     /// receiver's rate below the loop's, none is ever held back long).
     pub fn update(&mut self, now_s: f64, truth: &Truth) -> Option<GnssFix> {
+        self.update_timed(now_s, truth).map(|(_, f)| f)
+    }
+
+    /// [`SimGnss::update`] with the fix's arrival time (s): between `now_s`
+    /// less one call's step and `now_s`, as a port's reader would stamp it.
+    pub fn update_timed(&mut self, now_s: f64, truth: &Truth) -> Option<(f64, GnssFix)> {
         if self.cfg.fix_type == FixType::NoGps || !(self.cfg.rate_hz > 0.0) {
             return None;
         }
@@ -143,9 +149,7 @@ impl SimGnss {
             self.measure(now_s, truth);
         }
         match self.in_flight.front() {
-            Some((arrive, _)) if *arrive <= now_s + 1e-9 => {
-                self.in_flight.pop_front().map(|(_, f)| f)
-            }
+            Some((arrive, _)) if *arrive <= now_s + 1e-9 => self.in_flight.pop_front(),
             _ => None,
         }
     }

@@ -143,6 +143,27 @@ const TOW0_MS: u32 = 4 * 86_400_000 + 12 * 3_600_000;
 const UTC0_S_OF_DAY: f64 = 12.0 * 3600.0;
 const DATE: &str = "171226";
 
+/// What a receiver sends for one epoch at `epoch_s` of simulated time: a
+/// UBX NAV-PVT, or NMEA GGA/RMC/VTG/GST.
+pub fn epoch_bytes(protocol: Protocol, fix: &GnssFix, epoch_s: f64) -> Vec<u8> {
+    match protocol {
+        Protocol::Ubx => {
+            let itow = TOW0_MS.wrapping_add((epoch_s.max(0.0) * 1000.0).round() as u32);
+            let s_of_day = (UTC0_S_OF_DAY + epoch_s.max(0.0)) as u64;
+            let utc = ubx::UtcTime {
+                year: 2026,
+                month: 12,
+                day: 17,
+                hour: (s_of_day / 3600 % 24) as u8,
+                min: (s_of_day / 60 % 60) as u8,
+                sec: (s_of_day % 60) as u8,
+            };
+            ubx::encode_nav_pvt(fix, itow, utc)
+        }
+        Protocol::Nmea => nmea::encode_epoch(fix, UTC0_S_OF_DAY + epoch_s, DATE).into_bytes(),
+    }
+}
+
 pub struct SimReceiver {
     cfg: SimReceiverConfig,
     model: Box<dyn ReceiverModel>,
@@ -252,24 +273,7 @@ impl SimReceiver {
                 fix.satellites = fix.satellites.min(3);
                 fix.correction_age_s = None;
             }
-            let bytes = match self.cfg.protocol {
-                Protocol::Ubx => {
-                    let itow = TOW0_MS.wrapping_add((epoch_s * 1000.0).round() as u32);
-                    let s_of_day = (UTC0_S_OF_DAY + epoch_s) as u64;
-                    let utc = ubx::UtcTime {
-                        year: 2026,
-                        month: 12,
-                        day: 17,
-                        hour: (s_of_day / 3600 % 24) as u8,
-                        min: (s_of_day / 60 % 60) as u8,
-                        sec: (s_of_day % 60) as u8,
-                    };
-                    ubx::encode_nav_pvt(&fix, itow, utc)
-                }
-                Protocol::Nmea => {
-                    nmea::encode_epoch(&fix, UTC0_S_OF_DAY + epoch_s, DATE).into_bytes()
-                }
-            };
+            let bytes = epoch_bytes(self.cfg.protocol, &fix, epoch_s);
             self.out.extend(bytes);
             self.stats.epochs += 1;
             self.last_fix = Some(fix);
@@ -488,7 +492,10 @@ mod tests {
         let (_, _, fixes) = run(Protocol::Ubx, outage, 3.0);
         let during: Vec<_> = fixes
             .iter()
-            .filter(|f| f.time_s > 1.05 && f.time_s < 1.95)
+            // The driver stamps each fix one UBX delay before it arrived.
+            .map(|f| (f.time_s + crate::gnss::driver::UBX_DELAY_S, f))
+            .filter(|(t, _)| *t > 1.05 && *t < 1.95)
+            .map(|(_, f)| f)
             .collect();
         assert!(!during.is_empty() && during.iter().all(|f| f.fix_type == FixType::NoFix));
         assert_eq!(fixes.last().unwrap().fix_type, FixType::Fix3d);
@@ -560,5 +567,76 @@ mod tests {
             t += 0.01;
         }
         assert_eq!(d.detected(), Some((Protocol::Ubx, 57_600)));
+    }
+}
+
+/// The simulated world's receiver ([`super::SimGnss`]: noise, bias wander,
+/// latency, outages, glitches) speaking UBX on an in-memory wire, so that
+/// SITL and the headless scenarios read it through the same driver as the
+/// rover reads a real one. CFG-VALSET is acknowledged; RTCM is consumed
+/// (the world's fix type is set by `SIM_GPS_TYPE`).
+pub struct WiredGnss {
+    gnss: super::SimGnss,
+    rx: Parser<FixedBuffer<2048>>,
+    acks: Vec<u8>,
+}
+
+impl std::fmt::Debug for WiredGnss {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("WiredGnss")
+            .field("config", self.gnss.config())
+            .finish_non_exhaustive()
+    }
+}
+
+impl WiredGnss {
+    pub fn new(cfg: super::GnssConfig, origin: GeoPoint) -> Self {
+        WiredGnss {
+            gnss: super::SimGnss::new(cfg, origin),
+            rx: Parser::with_fixed_buffer(),
+            acks: Vec::new(),
+        }
+    }
+
+    /// A receiver is fitted in this world (`SIM_GPS_TYPE` not 0).
+    pub fn present(&self) -> bool {
+        self.gnss.config().fix_type != FixType::NoGps && self.gnss.config().rate_hz > 0.0
+    }
+
+    /// Advance to `now_s` with the truth then; what reaches the autopilot
+    /// by now, each with the time it arrived: acknowledgements, and a
+    /// NAV-PVT whose epoch is one latency before its arrival.
+    pub fn step(&mut self, now_s: f64, truth: &super::Truth) -> Vec<(f64, Vec<u8>)> {
+        let mut out = Vec::new();
+        if !self.acks.is_empty() {
+            out.push((now_s, std::mem::take(&mut self.acks)));
+        }
+        if let Some((arrive_s, fix)) = self.gnss.update_timed(now_s, truth) {
+            out.push((
+                arrive_s.min(now_s),
+                epoch_bytes(Protocol::Ubx, &fix, fix.time_s),
+            ));
+        }
+        out
+    }
+
+    /// Bytes the autopilot wrote to the receiver.
+    pub fn on_bytes(&mut self, bytes: &[u8]) {
+        let mut it = self.rx.consume_ubx(bytes);
+        let mut n = 0;
+        while let Some(p) = it.next() {
+            if p.is_ok() {
+                n += 1;
+            }
+        }
+        for _ in 0..n {
+            self.acks
+                .extend(ubx::encode_ack(ubx::CLASS_CFG, ubx::ID_CFG_VALSET, true));
+        }
+    }
+
+    /// The error of the most recently measured fix (N, E) (m).
+    pub fn last_error_ne_m(&self) -> Option<(f64, f64)> {
+        self.gnss.last_error_ne_m()
     }
 }

@@ -370,9 +370,14 @@ impl RoverSim {
 mod tests {
     use super::*;
 
+    /// The perfect world: the tests below measure the plant, not the ground.
+    fn ideal() -> SimConfig {
+        SimConfig::from_params(&crate::params::World::Ideal.params())
+    }
+
     #[test]
     fn straight_run_counts_match_distance() {
-        let mut sim = RoverSim::new(SimConfig::default()).unwrap();
+        let mut sim = RoverSim::new(ideal()).unwrap();
         sim.settle_at_speed(11.0);
         let act = Actuation {
             duty: 11.0 / 48.0,
@@ -392,7 +397,7 @@ mod tests {
 
     #[test]
     fn steady_turn_has_tricycle_curvature() {
-        let mut sim = RoverSim::new(SimConfig::default()).unwrap();
+        let mut sim = RoverSim::new(ideal()).unwrap();
         sim.settle_at_speed(11.0);
         // Steer left until ~0.2 rad, then hold.
         while sim.truth().steer_rad < 0.2 {
@@ -419,7 +424,7 @@ mod tests {
 
     #[test]
     fn same_seed_same_run() {
-        let mut cfg = SimConfig::default();
+        let mut cfg = ideal();
         cfg.speed_noise_mps = 0.05;
         let run = |cfg: SimConfig| {
             let mut sim = RoverSim::new(cfg).unwrap();
@@ -456,7 +461,7 @@ mod tests {
 
     #[test]
     fn radius_mismatch_reads_as_a_turn() {
-        let mut cfg = SimConfig::default();
+        let mut cfg = ideal();
         cfg.wheel_radius_err = 0.01;
         let sim = drive(cfg, 0.0, 10.0);
         let s = sim.sample();
@@ -468,7 +473,7 @@ mod tests {
 
     #[test]
     fn slip_patches_are_seeded_and_bounded() {
-        let mut cfg = SimConfig::default();
+        let mut cfg = ideal();
         cfg.slip = 0.02;
         cfg.slip_patch = 0.05;
         cfg.patch_len_m = 2.0;
@@ -486,30 +491,30 @@ mod tests {
 
     #[test]
     fn lateral_slip_drifts_outwards() {
-        let ideal = drive(SimConfig::default(), 0.3, 6.0);
-        let mut cfg = SimConfig::default();
+        let gripping = drive(ideal(), 0.3, 6.0);
+        let mut cfg = ideal();
         cfg.slip_lat_s = 0.05;
         let slipping = drive(cfg, 0.3, 6.0);
         // Same encoder counts, a wider circle: farther from its centre.
-        assert_eq!(ideal.sample().left_counts, slipping.sample().left_counts);
+        assert_eq!(gripping.sample().left_counts, slipping.sample().left_counts);
         let r = |s: &RoverSim| {
             // Left turn from heading North at the origin: centre to the West.
-            let radius = 1.0 / ideal.truth().steer_rad.tan();
+            let radius = 1.0 / gripping.truth().steer_rad.tan();
             (s.truth().north_m).hypot(s.truth().east_m + radius)
         };
         assert!(
-            r(&slipping) > r(&ideal) + 0.02,
+            r(&slipping) > r(&gripping) + 0.02,
             "{} {}",
             r(&slipping),
-            r(&ideal)
+            r(&gripping)
         );
     }
 
     #[test]
     fn undulation_disturbs_the_speed() {
-        let mut cfg = SimConfig::default();
+        let mut cfg = ideal();
         cfg.undulation_v = 2.0;
-        let flat = drive(SimConfig::default(), 0.0, 20.0);
+        let flat = drive(ideal(), 0.0, 20.0);
         let hilly = drive(cfg, 0.0, 20.0);
         // Open loop, the speed now depends on the slope under the rover.
         assert!((flat.truth().speed_mps - 1.0).abs() < 1e-3);

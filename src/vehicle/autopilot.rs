@@ -318,6 +318,10 @@ impl Autopilot {
             follower: *self.nav.config(),
             failsafe: self.cfg.failsafe,
             ekf: *self.ekf.config(),
+            // The driver lives in the vehicle endpoint, which holds its own
+            // copy (`VehicleEndpoint::gnss_driver`).
+            gnss: self.cfg.gnss,
+            gps_type_unsupported: self.cfg.gps_type_unsupported,
         }
     }
 
@@ -399,6 +403,9 @@ impl Autopilot {
         if self.mode.is_autonomous() && self.estimator_on() && !self.ekf.usable() {
             out.push(self.estimate_problem());
         }
+        if let Some(t) = self.cfg.gps_type_unsupported {
+            out.push(format!("GPS_TYPE {t} is not supported (0, 1, 2, 5 or 14)"));
+        }
         out
     }
 
@@ -444,6 +451,24 @@ impl Autopilot {
     /// The GNSS + odometry filter.
     pub fn ekf(&self) -> &Ekf {
         &self.ekf
+    }
+
+    /// The health of the position the vehicle navigates on.
+    pub fn estimate_health(&self) -> crate::estimation::EstimateHealth {
+        use crate::estimation::{EstimateHealth, PositionSource};
+        if !self.estimator_on() {
+            return EstimateHealth::odometry();
+        }
+        let st = self.ekf.status();
+        EstimateHealth {
+            source: PositionSource::Fused,
+            aligned: st.aligned,
+            usable: self.ekf.usable(),
+            glitching: st.aligned && st.pos_test_ratio > 1.0,
+            pos_test_ratio: st.pos_test_ratio,
+            vel_test_ratio: st.vel_test_ratio,
+            pos_sd_m: st.pos_sd_m,
+        }
     }
 
     /// Where the vehicle believes it is (North, East of the origin in m,
@@ -1110,7 +1135,11 @@ mod tests {
     /// Issue 15 item 1: a speed set in GUIDED carried into AUTO.
     #[test]
     fn a_mode_change_drops_the_speed_override() {
-        let mut ap = Autopilot::new(ParamStore::new(), GeoPoint::new(0.0, 0.0, 0.0), 0.0);
+        let mut ap = Autopilot::new(
+            crate::params::World::Ideal.params(),
+            GeoPoint::new(0.0, 0.0, 0.0),
+            0.0,
+        );
         ap.step(0.0, Some(&sample(0.0)));
         ap.arm(false).unwrap();
         ap.set_mode(Mode::Guided).unwrap();
@@ -1214,7 +1243,7 @@ mod tests {
     #[test]
     fn experiment_runs_armed_only_and_returns_to_hold() {
         use crate::vehicle::experiment::{ExperimentKind, ExperimentSpec, Phase};
-        let params = ParamStore::new();
+        let params = crate::params::World::Ideal.params();
         let mut sim =
             crate::sim::RoverSim::new(crate::sim::SimConfig::from_params(&params)).unwrap();
         let mut ap = Autopilot::new(params, GeoPoint::new(0.0, 0.0, 0.0), 0.0);

@@ -17,6 +17,11 @@ pub struct VehicleConfig {
     pub failsafe: FsConfig,
     /// The GNSS + odometry filter's tuning.
     pub ekf: crate::estimation::EkfConfig,
+    /// The GNSS receiver driver's settings (the port's baud is the
+    /// runtime's, so it is left open here).
+    pub gnss: crate::gnss::DriverConfig,
+    /// A `GPS_TYPE` this autopilot has no driver for (refuses arming).
+    pub gps_type_unsupported: Option<i64>,
 }
 
 impl VehicleConfig {
@@ -26,6 +31,8 @@ impl VehicleConfig {
             follower: follower_config(p, &cascade),
             failsafe: failsafe_config(p),
             ekf: crate::estimation::EkfConfig::from_params(p),
+            gnss: crate::gnss::DriverConfig::from_params(p, None).unwrap_or_default(),
+            gps_type_unsupported: crate::gnss::DriverConfig::from_params(p, None).err(),
             cascade,
         }
     }

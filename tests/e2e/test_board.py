@@ -21,7 +21,7 @@ from pathlib import Path
 import pytest
 
 from conftest import (
-    AUTO, BIN, HOLD, MANUAL, armed, command_long, connect, heartbeat_where, mark, mavlink,
+    AUTO, BIN, HOLD, MANUAL, armed, command_long, connect, heartbeat_where, mark, mavlink, param_set,
     port_accepts, pump, recv, set_mode_cmd, statustext_after, wait_heartbeat,
 )
 
@@ -126,11 +126,15 @@ class SimBoard:
 class Rover:
     """One `trikepilot run --board … --link tcpin:…` process."""
 
-    def __init__(self, board_path, state_dir, log_path, home=None):
-        self.port = free_tcp_port()
+    def __init__(self, board_path, state_dir, log_path, home=None, config=None, port=None):
+        self.port = port or free_tcp_port()
         self.log_path = Path(log_path)
-        self.args = [str(BIN), "run", "--board", str(board_path),
-                     "--link", f"tcpin:127.0.0.1:{self.port}", "--state-dir", str(state_dir)]
+        if config is not None:
+            # Everything from the rover file.
+            self.args = [str(BIN), "run", "--config", str(config)]
+        else:
+            self.args = [str(BIN), "run", "--board", str(board_path),
+                         "--link", f"tcpin:127.0.0.1:{self.port}", "--state-dir", str(state_dir)]
         if home is not None:
             self.args.append("--home=" + ",".join(str(x) for x in home))
         with open(self.log_path, "ab") as log:
@@ -264,6 +268,35 @@ def test_run_records_the_loop_log_as_sitl_does(tmp_path, procs):
     rows = [l for l in out.stdout.splitlines()[1:] if l.strip()]
     # About 20 ticks a second for the 2 s (and more) that it ran.
     assert len(rows) >= 30, f"{len(rows)} rows"
+
+
+def test_run_takes_everything_from_the_rover_file(tmp_path, procs):
+    # `run --config rover.toml`: board port, links, state dir and log level
+    # from one file, checked first by `config check`.
+    board = SimBoard(tmp_path / "board.log")
+    procs.append(board)
+    port = free_tcp_port()
+    state = tmp_path / "state"
+    cfg = tmp_path / "rover.toml"
+    cfg.write_text(f'board = "{board.path}"\nstate_dir = "{state}"\n\n'
+                   f'[[link]]\nurl = "tcpin:127.0.0.1:{port}"\n\n[log]\nlevel = "debug"\n')
+    check = subprocess.run([str(BIN), "config", "check", str(cfg)], capture_output=True, text=True, timeout=30)
+    assert check.returncode == 0 and ": ok:" in check.stdout, check.stdout + check.stderr
+    rover = Rover(None, None, tmp_path / "run.log", config=cfg, port=port)
+    procs.append(rover)
+    conn = rover.connect()
+    assert wait_board_healthy(conn) is not None, rover.log_tail()
+    rover.stop()
+    assert (state / "params.parm").exists(), rover.log_tail()
+    assert "DEBUG" in rover.log_tail(200000), "the file's log level was not applied"
+
+    # A broken file: refused at once, with the line of each problem.
+    bad = tmp_path / "bad.toml"
+    bad.write_text(f'board = "{board.path}"\nstate_dir = "{state}"\n[[link]]\nurl = "tcpin:nowhere"\n')
+    for cmd in (["config", "check", str(bad)], ["run", "--config", str(bad)]):
+        out = subprocess.run([str(BIN), *cmd], capture_output=True, text=True, timeout=30)
+        assert out.returncode != 0, cmd
+        assert f"{bad}:4:7:" in out.stderr, out.stderr
 
 
 def test_cable_pull_mid_drive_stops_motor_holds_reports_and_recovers(tmp_path, procs):
@@ -408,6 +441,8 @@ def test_mission_with_a_cable_pull_on_the_way(tmp_path, procs):
     rover = Rover(board.path, tmp_path / "state", tmp_path / "run.log", home=HOME)
     procs.append(rover)
     conn = rover.connect()
+    # This rover has no GNSS receiver: it navigates on wheel odometry.
+    assert param_set(conn, "EK3_ENABLE", 0) is not None
     assert upload_mission(conn, [offset(12, 0), offset(24, 8)]), "mission upload failed"
     assert wait_board_healthy(conn) is not None
     ack = arm(conn)

@@ -7,7 +7,7 @@ import json
 import subprocess
 
 from conftest import (
-    BIN, HOLD, MANUAL, command_long, heartbeat_where, mark, mavlink, param_set, recv,
+    BIN, HOLD, MANUAL, REPO, command_long, heartbeat_where, mark, mavlink, param_set, recv,
 )
 
 INSTANCE = 50
@@ -36,7 +36,9 @@ def loop_rows(state_dir):
 
 def test_experiment_over_mavlink_identifies_the_plant(sitl_factory, tmp_path):
     defaults = tmp_path / "exp.parm"
-    defaults.write_text(f"EXP_SETTLE {SETTLE_S}\n")
+    # The paper's identification experiment: the plant alone, on flat ground.
+    ideal = (REPO / "params" / "sim-ideal.parm").read_text()
+    defaults.write_text(ideal + f"\nEXP_SETTLE {SETTLE_S}\n")
     s = sitl_factory(INSTANCE, speedup=SPEEDUP, defaults=defaults)
     s.start(wipe=True)
     c = s.connect()
