@@ -616,3 +616,108 @@ fn at_a_high_speed_up_telemetry_is_capped_in_wall_clock_time() {
     // A command is still answered at once.
     assert_eq!(r.arm(), MavResult::MAV_RESULT_ACCEPTED);
 }
+
+/// The simulated receiver speaks UBX to the endpoint's GNSS driver: the
+/// ground station sees the receiver's fix in GPS_RAW_INT, and the
+/// EKF_STATUS_REPORT says the position is absolute once fixes are fused;
+/// without a receiver (odometry only) it is relative.
+#[test]
+fn the_simulated_receiver_reaches_the_estimate_through_the_driver() {
+    let mut r = Rig::connected();
+    r.run(2.0);
+    let d = r.v.gnss_driver();
+    assert_eq!(
+        d.detected().map(|(p, _)| p),
+        Some(trikepilot::gnss::Protocol::Ubx),
+        "{:?}",
+        d.stats()
+    );
+    assert!(d.stats().fixes >= 15, "{:?}", d.stats());
+    assert!(r.v.autopilot().ekf().usable());
+    let got = r.take();
+    let gps = got.iter().rev().find_map(|m| match m {
+        MavMessage::GPS_RAW_INT(g) => Some(g.clone()),
+        _ => None,
+    });
+    let gps = gps.expect("GPS_RAW_INT");
+    assert_eq!(gps.fix_type, GpsFixType::GPS_FIX_TYPE_RTK_FIXED);
+    let ekf = got.iter().rev().find_map(|m| match m {
+        MavMessage::EKF_STATUS_REPORT(e) => Some(e.clone()),
+        _ => None,
+    });
+    let ekf = ekf.expect("EKF_STATUS_REPORT streamed");
+    assert!(ekf.flags.contains(EkfStatusFlags::EKF_POS_HORIZ_ABS), "{:?}", ekf.flags);
+    let sys = got.iter().rev().find_map(|m| match m {
+        MavMessage::SYS_STATUS(s) => Some(s.clone()),
+        _ => None,
+    });
+    let sys = sys.expect("SYS_STATUS");
+    assert!(sys
+        .onboard_control_sensors_health
+        .contains(MavSysStatusSensor::MAV_SYS_STATUS_AHRS | MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_GPS));
+
+    // The ideal world has no receiver: odometry only, a relative position.
+    let mut r = Rig::new(trikepilot::params::World::Ideal.params());
+    r.run(3.0);
+    assert_eq!(r.v.gnss_driver().stats().fixes, 0);
+    let ekf = r.take().into_iter().rev().find_map(|m| match m {
+        MavMessage::EKF_STATUS_REPORT(e) => Some(e),
+        _ => None,
+    });
+    let ekf = ekf.expect("EKF_STATUS_REPORT streamed");
+    assert!(ekf.flags.contains(EkfStatusFlags::EKF_POS_HORIZ_REL));
+    assert!(!ekf.flags.contains(EkfStatusFlags::EKF_POS_HORIZ_ABS));
+}
+
+/// GPS_TYPE 14: fixes from a companion computer's GPS_INPUT go through the
+/// driver to the estimate; a malformed one is refused with one text.
+#[test]
+fn gps_input_from_a_companion_feeds_the_estimate() {
+    let mut p = trikepilot::params::World::Ideal.params();
+    p.set(trikepilot::params::P::EK3_ENABLE, 1.0).unwrap();
+    p.set(trikepilot::params::P::GPS_TYPE, 14.0).unwrap();
+    let mut r = Rig::new(p);
+    r.run(2.0);
+    assert!(!r.v.autopilot().ekf().usable(), "no fix yet");
+    let input = |lat: i32| {
+        MavMessage::GPS_INPUT(GPS_INPUT_DATA {
+            time_usec: 0,
+            time_week_ms: 0,
+            lat,
+            lon: (HOME.lon_deg * 1e7) as i32,
+            alt: 40.0,
+            hdop: 0.8,
+            vdop: 1.0,
+            vn: 0.0,
+            ve: 0.0,
+            vd: 0.0,
+            speed_accuracy: 0.1,
+            horiz_accuracy: 0.05,
+            vert_accuracy: 0.1,
+            ignore_flags: GpsInputIgnoreFlags::empty(),
+            time_week: 0,
+            gps_id: 0,
+            fix_type: GpsFixType::GPS_FIX_TYPE_RTK_FIXED,
+            satellites_visible: 14,
+            ..Default::default()
+        })
+    };
+    for _ in 0..20 {
+        r.send(input((HOME.lat_deg * 1e7) as i32));
+        r.run(0.1);
+    }
+    assert!(r.v.autopilot().ekf().usable(), "{:?}", r.v.autopilot().ekf().status());
+    assert_eq!(r.v.autopilot().gnss().map(|f| f.satellites), Some(14));
+    r.take();
+    r.send(input(i32::MAX));
+    r.run(0.1);
+    let texts: Vec<String> = r
+        .take()
+        .into_iter()
+        .filter_map(|m| match m {
+            MavMessage::STATUSTEXT(t) => Some(t.text.to_str().unwrap_or("").to_string()),
+            _ => None,
+        })
+        .collect();
+    assert!(texts.iter().any(|t| t.starts_with("GPS_INPUT")), "{texts:?}");
+}
