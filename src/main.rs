@@ -472,7 +472,7 @@ fn export_params(from: Option<&PathBuf>) -> Result<ParamStore> {
     } else {
         from.clone()
     };
-    match ParamStore::load(&path)? {
+    match trikepilot::io::param_files::load(&path)? {
         Some((store, warnings)) => {
             for w in &warnings {
                 eprintln!("{}: skipped: {w}", path.display());
@@ -527,7 +527,7 @@ fn signing_command(cmd: SigningCommand) -> Result<()> {
             std::fs::create_dir_all(&state_dir)
                 .with_context(|| format!("creating {}", state_dir.display()))?;
             let path = state_dir.join(SIGNING_FILE);
-            trikepilot::params::store::atomic_write(&path, k.render().as_bytes())
+            trikepilot::io::param_files::atomic_write(&path, k.render().as_bytes())
                 .with_context(|| format!("writing {}", path.display()))?;
             restrict_permissions(&path);
             println!("signing key installed in {}", path.display());

@@ -39,7 +39,7 @@ const FORBIDDEN: &[(&str, &str)] = &[
 
 /// Core files that still do file I/O, with the reason; to be moved to io/.
 /// Keep this list short: it may only shrink.
-const KNOWN_FILE_IO: &[&str] = &["params/store.rs"];
+const KNOWN_FILE_IO: &[&str] = &[];
 
 fn rust_files(dir: &Path, out: &mut Vec<PathBuf>) {
     let Ok(entries) = std::fs::read_dir(dir) else {
@@ -127,4 +127,65 @@ fn the_check_catches_a_clock_in_a_core_module() {
     let found = violations(dir.path());
     assert_eq!(found.len(), 2, "{found:?}");
     assert!(found[0].starts_with("src/control/pid.rs:2: uses Instant"));
+}
+
+/// Layers below `app/` that must not reach up into it (the runtime is
+/// built on them, not the other way round).
+const BELOW_APP: &[&str] = &[
+    "board",
+    "control",
+    "endpoint",
+    "estimation",
+    "gcs",
+    "gnss",
+    "interfaces",
+    "io",
+    "mission",
+    "navigation",
+    "params",
+    "sim",
+    "vehicle",
+];
+
+/// Files below `app/` that still import from it, with the reason; may only shrink.
+const KNOWN_UPWARD: &[&str] = &[];
+
+fn upward_imports(src: &Path) -> Vec<String> {
+    let mut found = Vec::new();
+    for module in BELOW_APP {
+        let mut files = Vec::new();
+        rust_files(&src.join(module), &mut files);
+        for f in files {
+            let rel = f
+                .strip_prefix(src)
+                .map(|p| p.to_string_lossy().replace('\\', "/"))
+                .unwrap_or_default();
+            if KNOWN_UPWARD.contains(&rel.as_str()) {
+                continue;
+            }
+            let text = std::fs::read_to_string(&f).unwrap_or_default();
+            for (line_no, code) in code_lines(&text) {
+                if code.contains("crate::app::") || code.contains("super::super::app") {
+                    found.push(format!("src/{rel}:{line_no}: imports from app/"));
+                }
+            }
+        }
+    }
+    found
+}
+
+#[test]
+fn io_and_the_core_do_not_import_from_app() {
+    let src = Path::new(env!("CARGO_MANIFEST_DIR")).join("src");
+    let found = upward_imports(&src);
+    assert!(found.is_empty(), "{}", found.join("\n"));
+    // The check itself can fail.
+    let dir = tempfile::tempdir().expect("tempdir");
+    std::fs::create_dir_all(dir.path().join("io")).expect("mkdir");
+    std::fs::write(
+        dir.path().join("io").join("x.rs"),
+        "fn f() { crate::app::pacing::go(); }\n",
+    )
+    .expect("write");
+    assert_eq!(upward_imports(dir.path()).len(), 1);
 }

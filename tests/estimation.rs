@@ -102,8 +102,8 @@ fn outage_dead_reckons_and_recovers_without_a_jump() {
             .copied()
             .expect("in the run")
     };
-    // The last fix before the outage arrives 0.15 s after its epoch; the
-    // first after it ends, 0.15 s after the end.
+    // The last fix before the outage arrives 0.12 s after its epoch; the
+    // first after it ends, 0.12 s after the end.
     let start = at(t0 + 0.2);
     let end = at(t0 + len + 0.1);
     let driven = end.path_m - start.path_m;

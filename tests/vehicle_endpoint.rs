@@ -646,15 +646,19 @@ fn the_simulated_receiver_reaches_the_estimate_through_the_driver() {
         _ => None,
     });
     let ekf = ekf.expect("EKF_STATUS_REPORT streamed");
-    assert!(ekf.flags.contains(EkfStatusFlags::EKF_POS_HORIZ_ABS), "{:?}", ekf.flags);
+    assert!(
+        ekf.flags.contains(EkfStatusFlags::EKF_POS_HORIZ_ABS),
+        "{:?}",
+        ekf.flags
+    );
     let sys = got.iter().rev().find_map(|m| match m {
         MavMessage::SYS_STATUS(s) => Some(s.clone()),
         _ => None,
     });
     let sys = sys.expect("SYS_STATUS");
-    assert!(sys
-        .onboard_control_sensors_health
-        .contains(MavSysStatusSensor::MAV_SYS_STATUS_AHRS | MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_GPS));
+    assert!(sys.onboard_control_sensors_health.contains(
+        MavSysStatusSensor::MAV_SYS_STATUS_AHRS | MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_GPS
+    ));
 
     // The ideal world has no receiver: odometry only, a relative position.
     let mut r = Rig::new(trikepilot::params::World::Ideal.params());
@@ -706,7 +710,11 @@ fn gps_input_from_a_companion_feeds_the_estimate() {
         r.send(input((HOME.lat_deg * 1e7) as i32));
         r.run(0.1);
     }
-    assert!(r.v.autopilot().ekf().usable(), "{:?}", r.v.autopilot().ekf().status());
+    assert!(
+        r.v.autopilot().ekf().usable(),
+        "{:?}",
+        r.v.autopilot().ekf().status()
+    );
     assert_eq!(r.v.autopilot().gnss().map(|f| f.satellites), Some(14));
     r.take();
     r.send(input(i32::MAX));
@@ -719,5 +727,8 @@ fn gps_input_from_a_companion_feeds_the_estimate() {
             _ => None,
         })
         .collect();
-    assert!(texts.iter().any(|t| t.starts_with("GPS_INPUT")), "{texts:?}");
+    assert!(
+        texts.iter().any(|t| t.starts_with("GPS_INPUT")),
+        "{texts:?}"
+    );
 }

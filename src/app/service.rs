@@ -19,7 +19,7 @@ pub enum StateError {
     #[error("{0}")]
     Config(String),
     #[error("state: {0}")]
-    Params(#[from] crate::params::ParamError),
+    Params(#[from] crate::io::param_files::ParamError),
 }
 
 pub const PARAMS_FILE: &str = "params.parm";
@@ -135,7 +135,7 @@ pub fn load_state(
                 for w in warnings {
                     tracing::warn!("{}: {w}", path.display());
                 }
-                if let Err(e) = crate::params::store::atomic_write(&good, text.as_bytes()) {
+                if let Err(e) = crate::io::param_files::atomic_write(&good, text.as_bytes()) {
                     tracing::warn!("cannot keep a good copy as {}: {e}", good.display());
                 }
                 return Ok(LoadedParams {
@@ -161,7 +161,7 @@ pub fn load_state(
                             format!("Stored parameters damaged ({why}): loaded the last good copy");
                         tracing::error!("{msg} ({})", good.display());
                         // Written back at once so that the next boot finds it.
-                        store.save_state(&path)?;
+                        crate::io::param_files::save_state(&store, &path)?;
                         return Ok(LoadedParams {
                             store,
                             source: format!("{} (last good copy)", good.display()),
@@ -206,7 +206,7 @@ pub fn load_state(
     if !unreadable {
         // A damaged file stays aside (as .bad) until the operator changes a
         // parameter; a fresh state dir is written now.
-        store.save_state(&path)?;
+        crate::io::param_files::save_state(&store, &path)?;
     }
     Ok(LoadedParams {
         store,
@@ -371,7 +371,7 @@ mod tests {
     fn with_fence(dir: &Path) {
         let mut s = ParamStore::new();
         s.set(P::FENCE_ENABLE, 1.0).unwrap();
-        s.save_state(&dir.join(PARAMS_FILE)).unwrap();
+        crate::io::param_files::save_state(&s, &dir.join(PARAMS_FILE)).unwrap();
     }
 
     #[test]

@@ -138,6 +138,11 @@ struct Held {
     header: MavHeader,
 }
 
+/// Time a newly opened GNSS port gets to find its receiver and a fix before
+/// the vehicle reports it unhealthy (s); a cold receiver can take longer,
+/// and is then reported.
+pub const GNSS_GRACE_S: f64 = 3.0;
+
 /// Link settings of the motor board for a control loop of period
 /// `period_s`, the same on the rover and in SITL.
 pub fn board_link_config(period_s: f64) -> LinkConfig {
@@ -155,6 +160,9 @@ pub struct VehicleEndpoint {
     /// The runtime has a GNSS port (open now or before).
     gnss_port: bool,
     gnss_port_open: bool,
+    /// When the GNSS port last opened: a receiver gets [`GNSS_GRACE_S`] to
+    /// be found and report a fix before it is called unhealthy.
+    gnss_opened_s: Option<f64>,
     inbox: Inbox,
     trusted: HashSet<LinkId>,
     out: Vec<Outgoing>,
@@ -189,6 +197,7 @@ impl VehicleEndpoint {
             gnss_baud: None,
             gnss_port: false,
             gnss_port_open: false,
+            gnss_opened_s: None,
             ap,
             gcs: GcsServer::new(unix_epoch_us),
             board: BoardLink::new(board_link_config(period_s)),
@@ -337,6 +346,7 @@ impl VehicleEndpoint {
     pub fn gnss_port_opened(&mut self, now_s: f64) {
         self.gnss_port = true;
         self.gnss_port_open = true;
+        self.gnss_opened_s = Some(now_s);
         self.gnss.on_port_opened(now_s);
     }
 
@@ -570,7 +580,13 @@ impl VehicleEndpoint {
         let by_mavlink = self.gnss.config().gps_type == GpsType::Mav;
         if (self.gnss_port || by_mavlink) && self.gnss.config().gps_type != GpsType::None {
             let healthy = self.gnss.health(now_s).is_healthy();
-            self.ap.gnss_status(healthy, self.gnss.problem(now_s));
+            // Just plugged in: no alarm before the receiver had time to
+            // be found and to report (a closed port is reported at once).
+            let settling =
+                self.gnss_port_open && self.gnss_opened_s.is_some_and(|t| now_s - t < GNSS_GRACE_S);
+            if healthy || !settling {
+                self.ap.gnss_status(healthy, self.gnss.problem(now_s));
+            }
         }
     }
 

@@ -102,14 +102,14 @@ pub fn spawn(spec: PortSpec) -> BoardPort {
     std::thread::Builder::new()
         .name("board-rx".into())
         .spawn(move || {
-            crate::app::pacing::request_short_slice();
+            super::sched::request_short_slice();
             reader(spec, ev_tx, port_tx)
         })
         .ok();
     std::thread::Builder::new()
         .name("board-tx".into())
         .spawn(move || {
-            crate::app::pacing::request_short_slice();
+            super::sched::request_short_slice();
             writer(out_rx, port_rx)
         })
         .ok();

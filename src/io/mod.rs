@@ -6,6 +6,8 @@ pub mod board_port;
 pub mod gnss_port;
 pub mod links;
 pub mod looplog;
+pub mod param_files;
 pub mod persist;
+pub mod sched;
 pub mod state_file;
 pub mod tlog;

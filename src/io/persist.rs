@@ -5,8 +5,8 @@
 //! ticket is reported back, so that the vehicle confirms a change to the
 //! ground station only when it would survive a power cut.
 
+use super::param_files::atomic_write;
 use crate::endpoint::StateFile;
-use crate::params::store::atomic_write;
 use std::collections::HashMap;
 use std::path::PathBuf;
 use std::sync::mpsc;

@@ -7,6 +7,6 @@ pub mod store;
 pub mod table;
 pub mod worlds;
 
-pub use store::{ParamError, ParamStore};
+pub use store::ParamStore;
 pub use table::{ParamDef, ParamKind, P, TABLE};
 pub use worlds::World;
