@@ -508,3 +508,47 @@ fn frozen_telemetry_is_stale_and_cuts_the_motor() {
         _ => true,
     }));
 }
+
+/// A board-side frame with the sequence number `seq`, as a board (or a man
+/// in the middle) would put it on the line.
+fn board_frame(msg: &trikepilot::board::FromBoard, seq: u16) -> Vec<u8> {
+    trikepilot::board::encode(msg, seq)
+}
+
+#[test]
+fn a_nack_not_configured_holds_disarms_and_stays_disarmed() {
+    // The board says it is not configured (it restarted, or someone on the
+    // line says so): the driver re-handshakes within a period, but the
+    // vehicle must not drive on as if nothing happened.
+    use trikepilot::board::{FromBoard, Nack, NackReason};
+    let mut r = Rig::new(SimBoardConfig::default());
+    r.tick();
+    r.tick();
+    r.ap.arm(false).expect("arm");
+    r.drive(1.0, 0.5);
+    assert!(r.pipe.board.armed());
+    assert!(r.pipe.board.duty_applied() > 0.4);
+    r.texts.clear();
+    let nack = FromBoard::Nack(Nack {
+        rejected_seq: 0,
+        rejected_type: 0x02,
+        reason: NackReason::NotConfigured,
+    });
+    r.pipe.link.on_bytes(r.t, &board_frame(&nack, 40_000));
+    r.drive(PERIOD, 0.5);
+    assert!(r.said("Motor board lost: board restarted"), "{:?}", r.texts);
+    assert!(!r.ap.armed());
+    assert_eq!(r.ap.mode(), Mode::Hold);
+    // The link is back in a few periods; the vehicle stays disarmed and the
+    // board is never armed again without the operator.
+    let mut board_armed = false;
+    for _ in 0..40 {
+        r.drive(PERIOD, 0.5);
+        board_armed |= r.pipe.board.armed() || r.pipe.board.duty_applied() != 0.0;
+    }
+    assert!(r.pipe.link.healthy(), "{:?}", r.pipe.link.state());
+    assert!(!r.ap.armed());
+    assert_eq!(r.ap.mode(), Mode::Hold);
+    assert!(!board_armed, "the board was armed again by itself");
+    assert_eq!(r.pipe.link.stats(r.t).losses, 1);
+}

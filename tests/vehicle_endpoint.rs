@@ -608,3 +608,86 @@ fn at_a_high_speed_up_telemetry_is_capped_in_wall_clock_time() {
     // A command is still answered at once.
     assert_eq!(r.arm(), MavResult::MAV_RESULT_ACCEPTED);
 }
+
+fn system_statuses(msgs: &[MavMessage]) -> Vec<MavState> {
+    msgs.iter()
+        .filter_map(|m| match m {
+            MavMessage::HEARTBEAT(h) => Some(h.system_status),
+            _ => None,
+        })
+        .collect()
+}
+
+#[test]
+fn a_lost_board_is_a_failsafe_critical_in_the_heartbeat_and_cleared_when_back() {
+    let mut r = Rig::connected();
+    assert_eq!(r.arm(), MavResult::MAV_RESULT_ACCEPTED);
+    r.run(1.0);
+    r.take();
+    let mut f = r.board.board.faults_injected();
+    f.stall_telemetry = true;
+    r.board.board.set_faults(f);
+    r.run(2.0);
+    let got = r.take();
+    let said = texts(&got);
+    assert!(
+        said.iter()
+            .any(|t| t == "Failsafe: Motor board lost: telemetry stale"),
+        "{said:?}"
+    );
+    let status = system_statuses(&got);
+    assert!(status.contains(&MavState::MAV_STATE_CRITICAL), "{status:?}");
+    assert!(!r.v.autopilot().armed());
+    // The board comes back: the failsafe clears, the vehicle stays disarmed.
+    r.board.board.set_faults(Default::default());
+    r.run(4.0);
+    let got = r.take();
+    let said = texts(&got);
+    assert!(
+        said.iter()
+            .any(|t| t == "Failsafe cleared: Motor board lost"),
+        "{said:?}"
+    );
+    assert!(said.iter().any(|t| t.starts_with("Motor board connected")));
+    let status = system_statuses(&got);
+    assert_eq!(
+        status.last(),
+        Some(&MavState::MAV_STATE_STANDBY),
+        "{status:?}"
+    );
+    assert!(!r.v.autopilot().armed());
+}
+
+#[test]
+fn a_board_lost_and_back_between_two_ticks_is_still_reported_critical() {
+    // A Nack NotConfigured: the link re-handshakes within one period, but
+    // the failsafe stays raised for a second, so that heartbeats show it.
+    use trikepilot::board::{encode as board_encode, FromBoard, Nack, NackReason};
+    let mut r = Rig::connected();
+    assert_eq!(r.arm(), MavResult::MAV_RESULT_ACCEPTED);
+    r.run(1.0);
+    r.take();
+    let nack = FromBoard::Nack(Nack {
+        rejected_seq: 0,
+        rejected_type: 0x02,
+        reason: NackReason::NotConfigured,
+    });
+    r.v.handle_board_bytes(r.t, &board_encode(&nack, 40_000));
+    r.run(3.0);
+    let got = r.take();
+    let said = texts(&got);
+    assert!(
+        said.iter()
+            .any(|t| t == "Failsafe: Motor board lost: board restarted"),
+        "{said:?}"
+    );
+    assert!(
+        said.iter()
+            .any(|t| t == "Failsafe cleared: Motor board lost"),
+        "{said:?}"
+    );
+    let status = system_statuses(&got);
+    assert!(status.contains(&MavState::MAV_STATE_CRITICAL), "{status:?}");
+    assert!(!r.v.autopilot().armed());
+    assert_eq!(r.v.autopilot().mode(), trikepilot::vehicle::Mode::Hold);
+}

@@ -293,6 +293,10 @@ pub struct BoardLink {
     buckets: VecDeque<DropBucket>,
     bucket_base: (u64, u64),
     stats: LinkStats,
+    /// The latest loss of a connected board not yet taken by the vehicle:
+    /// a loss the driver recovers from within one tick (a Nack
+    /// NotConfigured answered by a fresh handshake) must still be seen.
+    unreported_loss: Option<LostReason>,
 }
 
 impl Default for BoardLink {
@@ -334,6 +338,7 @@ impl BoardLink {
             buckets: VecDeque::with_capacity(DROP_BUCKETS + 1),
             bucket_base: (0, 0),
             stats: LinkStats::default(),
+            unreported_loss: None,
         }
     }
 
@@ -386,6 +391,13 @@ impl BoardLink {
     /// sees a jump.
     pub fn take_sample(&mut self) -> Option<SensorSample> {
         self.fresh.take()
+    }
+
+    /// Why a connected board was lost since the previous call, if it was,
+    /// even when the link has recovered since (the vehicle acts on every
+    /// loss, not only on those it happens to see at a tick).
+    pub fn take_loss(&mut self) -> Option<LostReason> {
+        self.unreported_loss.take()
     }
 
     /// A sample is waiting for [`BoardLink::take_sample`].
@@ -585,6 +597,7 @@ impl BoardLink {
     fn lose(&mut self, now_s: f64, reason: LostReason) {
         if matches!(self.state, LinkState::Connected(_)) {
             self.stats.losses += 1;
+            self.unreported_loss = Some(reason.clone());
         }
         self.state = LinkState::Lost {
             reason,

@@ -622,7 +622,9 @@ fn mission_bytes(ap: &Autopilot) -> Option<Vec<u8>> {
 /// unless the board is healthy).
 pub fn control_tick(ap: &mut Autopilot, link: &mut BoardLink, now_s: f64) {
     link.update(now_s);
-    ap.board_status(board_status(link, now_s));
+    let mut status = board_status(link, now_s);
+    status.lost = link.take_loss().map(|why| why.to_string());
+    ap.board_status(status);
     let sample: Option<SensorSample> = link.take_sample();
     let act = ap.step(now_s, sample.as_ref());
     link.set_drive(act.duty, act.steer_cmd, ap.armed());
@@ -639,6 +641,7 @@ pub fn board_status(link: &BoardLink, now_s: f64) -> BoardStatus {
         encoder_cpr: info.map(|i| i.encoder_cpr),
         errors_comm: stats.receive_errors(),
         drop_rate: stats.drop_rate,
+        lost: None,
     }
 }
 

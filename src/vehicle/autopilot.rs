@@ -94,6 +94,10 @@ pub struct BoardStatus {
     pub errors_comm: u64,
     /// Recent share of frames lost or corrupted (0 … 1).
     pub drop_rate: f64,
+    /// Why a connected board was lost since the previous report, if it
+    /// was, even if the link is healthy again (a fresh handshake after a
+    /// Nack NotConfigured takes less than a tick).
+    pub lost: Option<String>,
 }
 
 /// A telemetry snapshot of everything the ground station shows.
@@ -489,24 +493,28 @@ impl Autopilot {
     }
 
     /// The board link's report for this tick. On the transitions: the
-    /// board lost (STATUSTEXT, HOLD, disarm) and back (STATUSTEXT; the
-    /// vehicle stays disarmed). Keeps the link counters for SYS_STATUS.
+    /// board lost (the board failsafe: STATUSTEXT, CRITICAL, HOLD, disarm)
+    /// and back (STATUSTEXT; the vehicle stays disarmed). A loss the link
+    /// recovered from between two ticks counts as a loss too. Keeps the
+    /// link counters for SYS_STATUS.
     pub fn board_status(&mut self, status: BoardStatus) {
         let was_healthy = self.board_link.as_ref().is_some_and(|b| b.healthy);
-        if status.healthy && !was_healthy {
+        let lost = status.lost.is_some() || (was_healthy && !status.healthy);
+        if lost {
+            self.board_lost();
+        }
+        let detail = || match (&status.lost, &status.problem) {
+            (Some(why), _) => why.clone(),
+            (None, Some(p)) => p.strip_prefix("lost: ").unwrap_or(p).to_string(),
+            (None, None) => "unhealthy".to_string(),
+        };
+        let events = self
+            .failsafes
+            .board(self.time_s, status.healthy, lost, detail);
+        self.act_on_failsafes(events);
+        if status.healthy && (!was_healthy || status.lost.is_some()) {
             let id = status.identity.as_deref().unwrap_or("unknown board");
             self.say(Severity::Info, format!("Motor board connected: {id}"));
-        } else if !status.healthy && was_healthy {
-            // The board's watchdog has cut (or will cut) the motor; the link
-            // sends duty 0. The vehicle holds and disarms, so that it only
-            // moves again after the operator arms it with the board back.
-            let why = status.problem.as_deref().unwrap_or("unhealthy");
-            self.say(Severity::Critical, format!("Motor board {why}"));
-            self.board_lost();
-            if self.mode != Mode::Hold {
-                let _ = self.set_mode(Mode::Hold);
-            }
-            let _ = self.disarm(true);
         }
         self.board.errors_comm = status.errors_comm.min(u64::from(u16::MAX)) as u16;
         self.board.drop_rate_comm =
@@ -931,7 +939,13 @@ impl Autopilot {
             home_distance_m: self.home_distance_m(),
             estimate_usable: self.ekf.usable(),
         };
-        for e in self.failsafes.update(&cfg, &inputs) {
+        let events = self.failsafes.update(&cfg, &inputs);
+        self.act_on_failsafes(events);
+    }
+
+    /// Tell the operator what changed and carry out the actions.
+    fn act_on_failsafes(&mut self, events: Vec<FsEvent>) {
+        for e in events {
             match e {
                 FsEvent::Triggered {
                     kind,
@@ -943,6 +957,17 @@ impl Autopilot {
                         format!("Failsafe: {}: {detail}", kind.name()),
                     );
                     self.state_generation += 1;
+                    if kind == FsKind::Board {
+                        // The board's watchdog has cut (or will cut) the
+                        // motor; the link sends duty 0. The vehicle holds
+                        // and disarms, so that it only moves again after
+                        // the operator arms it with the board back.
+                        if self.mode != Mode::Hold {
+                            let _ = self.set_mode(Mode::Hold);
+                        }
+                        let _ = self.disarm(true);
+                        continue;
+                    }
                     if !self.armed {
                         continue;
                     }

@@ -2,8 +2,9 @@
 //! watches one thing (GCS heartbeats, encoders, stall, battery, operator
 //! input, the geofence), raises an event on trigger and on recovery, and says what the
 //! autopilot should do; the autopilot carries the action out and reports it.
-//! Board loss is handled by the autopilot itself (motors off at once), since
-//! without the board there is nothing to monitor.
+//! The motor board's monitor is fed by the autopilot from the board link's
+//! report ([`Failsafes::board`]) rather than from [`Inputs`], since the
+//! link decides what a lost board is (`docs/motor-board-protocol.md` §15).
 
 use crate::vehicle::Mode;
 
@@ -43,6 +44,9 @@ pub enum Kind {
     /// The position estimate is no longer usable (GNSS lost too long, or
     /// its error too large) while navigating on it.
     Estimate,
+    /// The motor board, healthy before, is not any more (or was lost and
+    /// came back between two ticks).
+    Board,
 }
 
 impl Kind {
@@ -56,6 +60,7 @@ impl Kind {
             Kind::OperatorInput => "Operator input lost",
             Kind::Fence => "Geofence breach",
             Kind::Estimate => "Position estimate lost",
+            Kind::Board => "Motor board lost",
         }
     }
 }
@@ -203,6 +208,10 @@ const STOPPED_MPS: f64 = 0.02;
 const MOVING_MPS: f64 = 0.3;
 /// Duty above which a stall is suspected.
 const STALL_DUTY: f64 = 0.15;
+/// The board failsafe clears after the board has been healthy this long
+/// (s), so that a loss the link recovers from at once is still seen as
+/// CRITICAL in a heartbeat, and a flaky cable does not flap.
+pub const BOARD_CLEAR_S: f64 = 1.0;
 
 #[derive(Debug, Clone, Default)]
 pub struct Failsafes {
@@ -216,6 +225,10 @@ pub struct Failsafes {
     operator_seen_armed: bool,
     fence_breaches: u16,
     fence_breach_s: Option<f64>,
+    /// The board has been healthy once (before, an absent board is only a
+    /// pre-arm failure).
+    board_seen: bool,
+    board_ok_since: Option<f64>,
 }
 
 impl Failsafes {
@@ -271,7 +284,12 @@ impl Failsafes {
         self.active.retain(|k| {
             matches!(
                 k,
-                Kind::Encoder | Kind::BatteryLow | Kind::BatteryCritical | Kind::Gcs | Kind::Fence
+                Kind::Encoder
+                    | Kind::BatteryLow
+                    | Kind::BatteryCritical
+                    | Kind::Gcs
+                    | Kind::Fence
+                    | Kind::Board
             )
         });
     }
@@ -286,6 +304,41 @@ impl Failsafes {
         self.operator(cfg, i, &mut ev);
         self.fence(cfg, i, &mut ev);
         self.estimate(cfg, i, &mut ev);
+        ev
+    }
+
+    /// The motor board at `now_s`: `healthy` as the link reports it now,
+    /// `lost` if the link lost a connected board since the last report
+    /// (even if it is healthy again). Raised once the board had been
+    /// healthy; cleared after [`BOARD_CLEAR_S`] healthy without a new loss.
+    /// Its action is always HOLD and disarm (the autopilot carries it out).
+    pub fn board(
+        &mut self,
+        now_s: f64,
+        healthy: bool,
+        lost: bool,
+        detail: impl FnOnce() -> String,
+    ) -> Vec<Event> {
+        let mut ev = Vec::new();
+        if healthy && !lost {
+            self.board_seen = true;
+            if self.is_active(Kind::Board) {
+                let since = *self.board_ok_since.get_or_insert(now_s);
+                if now_s - since >= BOARD_CLEAR_S - 1e-9 {
+                    self.board_ok_since = None;
+                    self.set(Kind::Board, false, Action::Disarm, String::new, &mut ev);
+                }
+            }
+        } else {
+            self.board_ok_since = None;
+            if self.board_seen {
+                self.set(Kind::Board, true, Action::Disarm, detail, &mut ev);
+            }
+            if healthy {
+                // Lost and back between two ticks: the clearing time starts now.
+                self.board_ok_since = Some(now_s);
+            }
+        }
         ev
     }
 
@@ -914,5 +967,48 @@ mod tests {
             ..inputs(t)
         });
         assert!(ev.is_empty(), "{ev:?}");
+    }
+
+    #[test]
+    fn board_loss_is_raised_once_seen_and_clears_after_a_healthy_second() {
+        let mut f = Failsafes::new();
+        // Never healthy yet (booting): no failsafe, only the pre-arm check.
+        assert!(f.board(0.0, false, false, || "x".into()).is_empty());
+        assert!(f.board(0.05, true, false, || "x".into()).is_empty());
+        let ev = f.board(0.1, false, true, || "telemetry stale".into());
+        assert!(
+            matches!(&ev[..], [Event::Triggered { kind: Kind::Board, detail, .. }] if detail == "telemetry stale"),
+            "{ev:?}"
+        );
+        assert!(f.board(0.15, false, false, || "x".into()).is_empty());
+        // Healthy again: cleared only after BOARD_CLEAR_S.
+        let mut t = 0.2;
+        let mut cleared_at = None;
+        while t < 3.0 {
+            if !f.board(t, true, false, || "x".into()).is_empty() {
+                cleared_at.get_or_insert(t);
+            }
+            t += 0.05;
+        }
+        let at = cleared_at.expect("cleared");
+        assert!((at - 0.2 - BOARD_CLEAR_S).abs() < 0.06, "{at}");
+        // Lost and back between two ticks: raised, and the clock starts again.
+        let ev = f.board(3.0, true, true, || "board restarted".into());
+        assert!(
+            matches!(
+                &ev[..],
+                [Event::Triggered {
+                    kind: Kind::Board,
+                    ..
+                }]
+            ),
+            "{ev:?}"
+        );
+        assert!(f.board(3.5, true, false, || "x".into()).is_empty());
+        assert!(f.is_active(Kind::Board));
+        assert_eq!(
+            f.board(4.0, true, false, || "x".into()),
+            vec![Event::Cleared { kind: Kind::Board }]
+        );
     }
 }

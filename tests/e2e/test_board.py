@@ -210,7 +210,7 @@ def arm_and_drive(conn, board):
 
 def assert_fault_handled(conn, m0, board=None):
     """After a fault (since mark m0): reported, HOLD, disarmed, motor health cleared, arming refused."""
-    txt = statustext_after(conn, m0, timeout=3, cond=lambda m: m.text.startswith("Motor board lost"))
+    txt = statustext_after(conn, m0, timeout=3, cond=lambda m: "Motor board lost" in m.text)
     assert txt is not None, "no STATUSTEXT about the lost motor board"
     assert txt.severity <= mavlink.MAV_SEVERITY_CRITICAL, txt
     hb = heartbeat_where(conn, lambda h: h.custom_mode == HOLD and not armed(h), timeout=3, since=m0)
