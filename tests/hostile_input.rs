@@ -333,3 +333,29 @@ fn state_files_that_are_not_regular_files_never_block_nor_fail_open() {
     assert_eq!(unsafe { libc::mkfifo(fifo.as_ptr(), 0o600) }, 0);
     assert_eq!(load_mission(dir.path()), None);
 }
+
+#[test]
+fn a_parameter_file_of_bad_lines_costs_a_bounded_number_of_errors() {
+    // 200,000 bad lines, as a user file and as the stored state: a few
+    // errors (each one a log line at start-up), not one per line.
+    let text = "NO_SUCH_PARAM 1\n".repeat(200_000);
+    let (entries, errors) = trikepilot::params::file::parse(&text, false);
+    assert!(entries.is_empty());
+    assert!(errors.len() <= 25, "{} errors", errors.len());
+    let (_, warnings) = ParamStore::from_state_text(&text);
+    assert!(warnings.len() <= 25, "{} warnings", warnings.len());
+    let mut store = ParamStore::new();
+    assert!(store.apply_text(&text).len() <= 25);
+}
+
+#[test]
+fn a_parameter_given_twice_in_a_file_is_an_error_naming_both_lines() {
+    let mut store = ParamStore::new();
+    let errors = store.apply_text("VEL_KP 1\n# a comment\nVEL_KP 2\n");
+    assert_eq!(errors.len(), 1, "{errors:?}");
+    let e = errors[0].to_string();
+    assert!(
+        e.contains("line 3") && e.contains("line 1") && e.contains("VEL_KP"),
+        "{e}"
+    );
+}

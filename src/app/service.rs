@@ -104,9 +104,19 @@ pub const PARAMS_GOOD_FILE: &str = "params.parm.good";
 fn read_state_params(path: &Path) -> Result<Option<String>, String> {
     match crate::io::state_file::read_state_file(path, crate::io::state_file::MAX_STATE_FILE_BYTES)
     {
-        Ok(t) => crate::params::file::check_state(&t)
-            .map(|()| Some(t))
-            .map_err(|e| e.to_string()),
+        Ok(t) => {
+            crate::params::file::check_state(&t).map_err(|e| e.to_string())?;
+            // Lines in the right form but not ours (unknown names, values
+            // out of range, repeats): a few are a file of another version;
+            // so many that reading stopped, a file that cannot be trusted.
+            let (_, errors) = crate::params::file::parse(&t, true);
+            if let Some(e @ crate::params::file::ParmLineError::TooManyErrors { .. }) =
+                errors.last()
+            {
+                return Err(e.to_string());
+            }
+            Ok(Some(t))
+        }
         Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(None),
         Err(e) => Err(e.to_string()),
     }
@@ -191,8 +201,11 @@ pub fn load_state(
     }
     let mut source = "built-in defaults".to_string();
     if let Some(d) = defaults {
-        let text = std::fs::read_to_string(d)
-            .map_err(|e| StateError::Config(format!("cannot read {}: {e}", d.display())))?;
+        // Bounded like the state files: a link to /dev/zero must not fill
+        // the memory.
+        let text =
+            crate::io::state_file::read_state_file(d, crate::io::state_file::MAX_STATE_FILE_BYTES)
+                .map_err(|e| StateError::Config(format!("cannot read {}: {e}", d.display())))?;
         let errors = store.apply_text(&text);
         if !errors.is_empty() {
             let list: Vec<String> = errors
@@ -224,6 +237,8 @@ pub struct Pacer {
     sim_origin: f64,
     /// Wakes the waiting thread when a link event arrives.
     waker: Option<(std::thread::ThreadId, Waker)>,
+    /// A stop request ends a wait at once, whatever the pacing.
+    stop: Option<super::shutdown::Shutdown>,
 }
 
 /// A waker that unparks a thread, for waiting on the event channel and a
@@ -246,7 +261,18 @@ impl Pacer {
             wall_origin: Instant::now(),
             sim_origin: 0.0,
             waker: None,
+            stop: None,
         }
+    }
+
+    /// End every wait as soon as `stop` is requested (a slow pacing would
+    /// otherwise hold SIGTERM for up to a whole tick).
+    pub fn stop_on(&mut self, stop: super::shutdown::Shutdown) {
+        self.stop = Some(stop);
+    }
+
+    fn stop_requested(&self) -> bool {
+        self.stop.as_ref().is_some_and(|s| s.requested())
     }
 
     /// When simulated time `sim_s` is due on the wall clock (`None`: unpaced).
@@ -319,6 +345,9 @@ impl Pacer {
         };
         let waker = self.thread_waker();
         let mut cx = Context::from_waker(&waker);
+        if let Some(stop) = &self.stop {
+            stop.wake_this_thread();
+        }
         // Polled outside the runtime's cooperative budget: this loop never
         // yields to the runtime, so a budget would run out.
         let mut recv = std::pin::pin!(tokio::task::unconstrained(std::future::poll_fn(|cx| {
@@ -327,7 +356,7 @@ impl Pacer {
         let mut open = true;
         loop {
             let now = Instant::now();
-            if now >= due {
+            if now >= due || self.stop_requested() {
                 return None;
             }
             // Two steps: to shortly before the tick, then to the tick: on a
@@ -346,7 +375,8 @@ impl Pacer {
                     Poll::Pending => std::thread::park_timeout(stop.min(events_until) - now),
                 }
             } else {
-                std::thread::sleep(stop - now);
+                // Parked rather than asleep: a stop request unparks it.
+                std::thread::park_timeout(stop - now);
             }
         }
     }
@@ -367,6 +397,35 @@ pub const MAX_FRAMES_PER_TICK: u64 = 2048;
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_stop_request_ends_the_wait_for_a_slow_tick_at_once() {
+        let rt = tokio::runtime::Builder::new_current_thread()
+            .enable_all()
+            .build()
+            .unwrap();
+        let (_tx, mut rx) = mpsc::channel::<LinkEvent>(4);
+        let stop = super::super::shutdown::Shutdown::default();
+        // One tick of 0.2 s at 0.1×: due 2 s after the start.
+        let mut pacer = Pacer::new(Some(0.1));
+        pacer.stop_on(stop.clone());
+        let requester = {
+            let stop = stop.clone();
+            std::thread::spawn(move || {
+                std::thread::sleep(Duration::from_millis(50));
+                stop.request();
+            })
+        };
+        let t0 = Instant::now();
+        // Without answering events too (a flood's budget spent): the loop
+        // sleeps, and must still wake for the stop.
+        let got = rt.block_on(pacer.wait(0.2, &mut rx, false, false));
+        let took = t0.elapsed();
+        requester.join().unwrap();
+        assert!(got.is_none());
+        assert!(took < Duration::from_millis(500), "{took:?}");
+        assert!(stop.requested());
+    }
 
     fn with_fence(dir: &Path) {
         let mut s = ParamStore::new();
@@ -419,5 +478,57 @@ mod tests {
         assert_eq!(loaded.store.get(P::SYSID_THISMAV), 3.0);
         let text = std::fs::read_to_string(dir.path().join(PARAMS_FILE)).unwrap();
         assert!(crate::params::file::check_state(&text).is_ok());
+    }
+
+    #[test]
+    fn a_state_file_of_many_bad_lines_is_untrusted_and_read_quickly() {
+        let dir = tempfile::tempdir().unwrap();
+        with_fence(dir.path());
+        load_state(dir.path(), None, false, 1).unwrap();
+        // The right shape and a matching end marker, but 400,000 unknown
+        // names (and one value that matters): it must not cost one log line
+        // per line, nor be taken as the stored set.
+        let n = 400_000;
+        let mut text = String::with_capacity(n * 16);
+        for k in 0..n {
+            text.push_str(&format!("BAD_{k} 1\n"));
+        }
+        text.push_str("FENCE_ENABLE 0\n");
+        text.push_str(&format!("# end of trikepilot parameters: {}\n", n + 1));
+        assert!(crate::params::file::check_state(&text).is_ok());
+        std::fs::write(dir.path().join(PARAMS_FILE), &text).unwrap();
+        let t0 = Instant::now();
+        let loaded = load_state(dir.path(), None, false, 1).unwrap();
+        let took = t0.elapsed();
+        assert!(took < Duration::from_secs(1), "{took:?}");
+        assert_eq!(loaded.store.get(P::FENCE_ENABLE), 1.0, "the last good copy");
+        let w = loaded.warning.expect("the operator is told");
+        assert!(w.contains("too many errors"), "{w}");
+    }
+
+    #[test]
+    fn a_defaults_file_of_bad_lines_is_refused_with_a_bounded_message() {
+        let dir = tempfile::tempdir().unwrap();
+        let defaults = dir.path().join("defaults.parm");
+        std::fs::write(
+            &defaults,
+            "VEL_KP 1\nVEL_KP 2\n".to_string() + &"x\n".repeat(100_000),
+        )
+        .unwrap();
+        let state = dir.path().join("state");
+        std::fs::create_dir(&state).unwrap();
+        let err = match load_state(&state, Some(&defaults), false, 1) {
+            Err(StateError::Config(m)) => m,
+            other => panic!("{:?}", other.map(|l| l.source)),
+        };
+        assert!(
+            err.contains("line 2: VEL_KP given again (first on line 1)"),
+            "{err}"
+        );
+        assert!(err.contains("too many errors"), "{err}");
+        assert!(
+            err.lines().count() <= crate::params::file::MAX_ERRORS + 1,
+            "{err}"
+        );
     }
 }

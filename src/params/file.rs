@@ -35,7 +35,22 @@ pub enum ParmLineError {
     },
     #[error("line {line}: {name} is read-only")]
     ReadOnly { line: usize, name: String },
+    /// Which value was meant is unclear (MAVProxy would take the last one
+    /// silently); the first is kept.
+    #[error("line {line}: {name} given again (first on line {first})")]
+    Duplicate {
+        line: usize,
+        name: String,
+        first: usize,
+    },
+    #[error("line {line}: too many errors ({MAX_ERRORS}), stopped reading")]
+    TooManyErrors { line: usize },
 }
+
+/// Errors reported before reading stops (as for mission files): a file of
+/// garbage costs a few lines of log and a few microseconds, not one line
+/// per line of the file.
+pub const MAX_ERRORS: usize = 20;
 
 /// One parsed, validated assignment.
 #[derive(Debug, Clone, PartialEq)]
@@ -82,11 +97,20 @@ pub enum ValueError {
 /// (with its line number); the caller decides whether problems are fatal.
 /// Read-only parameters are accepted only if `allow_read_only` (the
 /// persisted state file carries them; user files may not change them).
+/// A parameter given twice is an error (the first value is kept). After
+/// [`MAX_ERRORS`] problems reading stops with
+/// [`ParmLineError::TooManyErrors`]: the rest of the file is not read.
 pub fn parse(text: &str, allow_read_only: bool) -> (Vec<ParmEntry>, Vec<ParmLineError>) {
     let mut entries = Vec::new();
     let mut errors = Vec::new();
+    // The line each parameter was first given on, by table index.
+    let mut seen: Vec<Option<usize>> = vec![None; TABLE.len()];
     for (i, raw) in text.lines().enumerate() {
         let line = i + 1;
+        if errors.len() >= MAX_ERRORS {
+            errors.push(ParmLineError::TooManyErrors { line });
+            break;
+        }
         let body = raw.split('#').next().unwrap_or("").trim();
         if body.is_empty() {
             continue;
@@ -130,6 +154,15 @@ pub fn parse(text: &str, allow_read_only: bool) -> (Vec<ParmEntry>, Vec<ParmLine
             });
             continue;
         }
+        if let Some(first) = seen[index] {
+            errors.push(ParmLineError::Duplicate {
+                line,
+                name: name.into(),
+                first,
+            });
+            continue;
+        }
+        seen[index] = Some(line);
         match validate(index, value) {
             Ok(v) => entries.push(ParmEntry {
                 line,
@@ -419,6 +452,56 @@ mod tests {
             errors[6],
             ParmLineError::OutOfRange { line: 7, .. }
         ));
+    }
+
+    #[test]
+    fn a_parameter_given_twice_is_an_error_naming_both_lines() {
+        let text = "VEL_KP 1\nVEL_KI 0.5\n# VEL_KP 7\nVEL_KP 2\n";
+        let (entries, errors) = parse(text, false);
+        assert_eq!(
+            errors,
+            vec![ParmLineError::Duplicate {
+                line: 4,
+                name: "VEL_KP".into(),
+                first: 1
+            }]
+        );
+        assert_eq!(
+            errors[0].to_string(),
+            "line 4: VEL_KP given again (first on line 1)"
+        );
+        // The first value is kept.
+        assert!(entries
+            .iter()
+            .any(|e| e.index == P::VEL_KP as usize && e.value == 1.0));
+        assert_eq!(entries.len(), 2);
+    }
+
+    #[test]
+    fn errors_are_bounded_and_reading_stops() {
+        // 8 MB of bad lines, the largest state file read: a bounded number
+        // of errors, and quickly.
+        let mut text = String::new();
+        while text.len() < 8 << 20 {
+            text.push_str("NO_SUCH_PARAM 1\n");
+        }
+        let t0 = std::time::Instant::now();
+        let (entries, errors) = parse(&text, true);
+        let took = t0.elapsed();
+        assert!(entries.is_empty());
+        assert_eq!(errors.len(), MAX_ERRORS + 1, "{:?}", errors.last());
+        assert_eq!(
+            errors.last(),
+            Some(&ParmLineError::TooManyErrors {
+                line: MAX_ERRORS + 1
+            })
+        );
+        assert!(took < std::time::Duration::from_millis(100), "{took:?}");
+        // A valid line repeated: duplicates count as errors too.
+        let text = "VEL_KP 1\n".repeat(500_000);
+        let (entries, errors) = parse(&text, false);
+        assert_eq!(entries.len(), 1);
+        assert_eq!(errors.len(), MAX_ERRORS + 1);
     }
 
     #[test]
