@@ -2,7 +2,7 @@
 
 use anyhow::{bail, Context, Result};
 use clap::{Args, Parser, Subcommand};
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use trikepilot::app::plot::{plot_svg, PlotKind};
 use trikepilot::app::scenario;
 use trikepilot::params::{self, ParamStore};
@@ -171,7 +171,7 @@ struct DesignArgs {
 
 #[derive(Args)]
 struct SitlArgs {
-    /// Instance number: adds 10·N to the ports; the system id defaults to N+1.
+    /// Instance number, 0 to 253: adds 10·N to the ports; the system id defaults to N+1 (255 is left to the ground station).
     #[arg(long, default_value_t = 0)]
     instance: u16,
     /// Simulated seconds per wall second, or MAX to run as fast as possible.
@@ -205,7 +205,7 @@ struct SitlArgs {
 
 #[derive(Args)]
 struct RunArgs {
-    /// Motor board serial port, PORT[:BAUD] (default 115200 baud).
+    /// Motor board serial port, PORT[:BAUD] (default 115200 baud). Letters and digits after the last ':' are the baud and must be a number (PORT:abc is an error); ':' followed by other characters, as in /dev/serial/by-path names, stays part of the path.
     #[arg(long)]
     board: trikepilot::io::board_port::PortSpec,
     /// GNSS receiver serial port, DEVICE[:BAUD] (without a baud, UBX or NMEA and the baud are detected); a /dev/serial/by-id/… link survives re-enumeration.
@@ -561,17 +561,37 @@ fn restrict_permissions(path: &std::path::Path) {
 fn load_params(path: Option<&PathBuf>) -> Result<ParamStore> {
     let mut store = ParamStore::new();
     if let Some(p) = path {
-        let text =
-            std::fs::read_to_string(p).with_context(|| format!("reading {}", p.display()))?;
+        let text = read_param_file(p)?;
         let errors = store.apply_text(&text);
         if !errors.is_empty() {
             for e in &errors {
                 eprintln!("{}: {e}", p.display());
             }
-            bail!("{} has {} invalid line(s)", p.display(), errors.len());
+            bail!("{} has {}", p.display(), count_errors(&errors));
         }
     }
     Ok(store)
+}
+
+/// A parameter file given on the command line, bounded in size like the
+/// state files (a link to `/dev/zero` must not fill the memory).
+fn read_param_file(path: &Path) -> Result<String> {
+    trikepilot::io::state_file::read_state_file(
+        path,
+        trikepilot::io::state_file::MAX_STATE_FILE_BYTES,
+    )
+    .with_context(|| format!("reading {}", path.display()))
+}
+
+/// "3 invalid line(s)", or "more than 20 invalid lines" when reading stopped.
+fn count_errors(errors: &[params::file::ParmLineError]) -> String {
+    match errors.last() {
+        Some(params::file::ParmLineError::TooManyErrors { .. }) => format!(
+            "more than {} invalid lines (reading stopped)",
+            params::file::MAX_ERRORS
+        ),
+        _ => format!("{} invalid line(s)", errors.len()),
+    }
 }
 
 fn apply_model(p: &mut ParamStore, model: Option<&PathBuf>) -> Result<()> {
@@ -621,9 +641,13 @@ fn main() -> Result<()> {
     let cli = Cli::parse();
     let filter = tracing_subscriber::EnvFilter::try_from_default_env()
         .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new(&cli.log));
+    // Colour codes only for a terminal: a service's journal or a log file
+    // gets plain text.
+    let ansi = std::io::IsTerminal::is_terminal(&std::io::stderr());
     tracing_subscriber::fmt()
         .with_env_filter(filter)
         .with_writer(std::io::stderr)
+        .with_ansi(ansi)
         .init();
     match cli.command {
         Command::Sim(SimCommand::Step(a)) => {
@@ -916,14 +940,13 @@ fn main() -> Result<()> {
         Command::Params(ParamsCommand::Defaults) => print!("{}", params::file::render_documented()),
         Command::Params(ParamsCommand::Doc) => print!("{}", params::file::render_markdown()),
         Command::Params(ParamsCommand::Check { file }) => {
-            let text = std::fs::read_to_string(&file)
-                .with_context(|| format!("reading {}", file.display()))?;
+            let text = read_param_file(&file)?;
             let (entries, errors) = params::file::parse(&text, false);
             for e in &errors {
                 println!("{}: {e}", file.display());
             }
             if !errors.is_empty() {
-                bail!("{}: {} error(s)", file.display(), errors.len());
+                bail!("{}: {}", file.display(), count_errors(&errors));
             }
             println!(
                 "{}: {} parameter(s), all valid",

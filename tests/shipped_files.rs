@@ -195,3 +195,24 @@ fn simulator_world_files_load() {
         assert_eq!(rtk.get(p), gnss.get(p), "{p:?}");
     }
 }
+
+#[test]
+fn the_safety_documents_known_limits_agree_with_the_parameters() {
+    // The known limits must not deny a feature the vehicle has: with the
+    // FENCE_* parameters in the table there is a geofence to describe.
+    let doc = read("docs/safety.md");
+    let limits = doc
+        .split("## Known limits")
+        .nth(1)
+        .expect("a Known limits section");
+    let limits = limits.split("\n## ").next().unwrap_or(limits);
+    let has_fence = ["FENCE_ENABLE", "FENCE_TYPE", "FENCE_RADIUS", "FENCE_ACTION"]
+        .iter()
+        .all(|n| trikepilot::params::table::find(n).is_some());
+    assert!(has_fence);
+    assert!(
+        !limits.to_lowercase().contains("no geofence"),
+        "docs/safety.md says there is no geofence:\n{limits}"
+    );
+    assert!(limits.contains("FENCE_TYPE"), "{limits}");
+}

@@ -691,3 +691,48 @@ fn a_board_lost_and_back_between_two_ticks_is_still_reported_critical() {
     assert!(!r.v.autopilot().armed());
     assert_eq!(r.v.autopilot().mode(), trikepilot::vehicle::Mode::Hold);
 }
+
+#[test]
+fn a_nan_message_interval_is_denied_as_an_invalid_parameter() {
+    let mut r = Rig::connected();
+    for (id, interval) in [
+        (33.0, f32::NAN),
+        (f32::NAN, 100_000.0),
+        (33.0, f32::INFINITY),
+    ] {
+        r.take();
+        r.routed.clear();
+        r.send(MavMessage::COMMAND_LONG(COMMAND_LONG_DATA {
+            param1: id,
+            param2: interval,
+            command: MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL,
+            target_system: 1,
+            target_component: 1,
+            ..Default::default()
+        }));
+        // Status texts go out with the next tick.
+        r.tick();
+        let got = r.take();
+        let acks: Vec<MavResult> = got
+            .iter()
+            .filter_map(|m| match m {
+                MavMessage::COMMAND_ACK(a) => Some(a.result),
+                _ => None,
+            })
+            .collect();
+        assert_eq!(acks, vec![MavResult::MAV_RESULT_DENIED], "{id} {interval}");
+        let said = texts(&got);
+        assert!(
+            said.iter().any(|t| t.contains("invalid parameter")),
+            "{id} {interval}: {said:?}"
+        );
+        assert!(
+            !said.iter().any(|t| t.contains("cannot be streamed")),
+            "{id} {interval}: {said:?}"
+        );
+        // The stream is unchanged.
+        r.routed.clear();
+        r.run(2.0);
+        assert!(positions_on(&r.routed, 0) >= 6);
+    }
+}

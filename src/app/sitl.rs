@@ -103,6 +103,23 @@ fn read_mission_file(f: &std::path::Path) -> Result<Vec<crate::mission::MissionI
     })
 }
 
+/// Instances get system id N + 1; the highest is 253 (id 254), since 255
+/// is the usual ground station's id and above it ids do not exist: two
+/// instances must never share an id, nor one take the ground station's.
+pub const MAX_INSTANCE: u16 = 253;
+
+/// The system id of a fresh state dir of instance `instance`.
+pub fn instance_sysid(instance: u16) -> Result<u8, SitlError> {
+    if instance > MAX_INSTANCE {
+        return Err(SitlError::Config(format!(
+            "--instance {instance}: the system id would be {}, but instances run from 0 to \
+             {MAX_INSTANCE} (system ids 1 to 254; 255 is the ground station's)",
+            u32::from(instance) + 1
+        )));
+    }
+    Ok((instance + 1) as u8)
+}
+
 /// Run SITL until the process is stopped.
 pub async fn run(opts: SitlOptions) -> Result<(), SitlError> {
     let offset = 10 * opts.instance as u32;
@@ -114,7 +131,7 @@ pub async fn run(opts: SitlOptions) -> Result<(), SitlError> {
             opts.instance
         )));
     }
-    let sysid = (opts.instance as u32 + 1).min(255) as u8;
+    let sysid = instance_sysid(opts.instance)?;
     let start_mission = opts.mission.as_deref().map(read_mission_file).transpose()?;
     let (ev_tx, mut ev_rx) = mpsc::channel::<LinkEvent>(1024);
     let mut rt = Runtime::boot(
@@ -159,6 +176,7 @@ pub async fn run(opts: SitlOptions) -> Result<(), SitlError> {
     let mut sim = SimBackend::boot(rt.endpoint.autopilot().params(), heading_rad, 0.0)?;
     let shutdown = Shutdown::listen();
     let mut pacer = Pacer::new(opts.speedup);
+    pacer.stop_on(shutdown.clone());
     // Vehicle time: simulated seconds since the last (re)boot; the pacer's
     // clock runs on across reboots.
     let mut time_s = 0.0;
@@ -206,6 +224,10 @@ pub async fn run(opts: SitlOptions) -> Result<(), SitlError> {
                 break;
             }
         }
+        if shutdown.requested() {
+            // Stop at once, without the tick that was due.
+            continue;
+        }
         if let (Some((stats, every)), Some(due), Some(x)) = (pacing.as_mut(), due, opts.speedup) {
             let period = std::time::Duration::from_secs_f64(period_s / x);
             stats.record(due, std::time::Instant::now(), period);
@@ -220,6 +242,27 @@ pub async fn run(opts: SitlOptions) -> Result<(), SitlError> {
         if rt.tick(time_s)? == TickOutcome::Rebooted {
             time_s = 0.0;
             sim = SimBackend::boot(rt.endpoint.autopilot().params(), heading_rad, 0.0)?;
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn instances_never_share_a_system_id_nor_take_the_ground_stations() {
+        assert_eq!(instance_sysid(0).unwrap(), 1);
+        assert_eq!(instance_sysid(MAX_INSTANCE).unwrap(), 254);
+        let ids: std::collections::HashSet<u8> = (0..=MAX_INSTANCE)
+            .map(|i| instance_sysid(i).unwrap())
+            .collect();
+        assert_eq!(ids.len(), usize::from(MAX_INSTANCE) + 1);
+        assert!(!ids.contains(&255));
+        for bad in [254, 255, 1000, u16::MAX] {
+            let e = instance_sysid(bad).unwrap_err().to_string();
+            assert!(e.contains(&format!("--instance {bad}")), "{e}");
+            assert!(e.contains("0 to 253"), "{e}");
         }
     }
 }

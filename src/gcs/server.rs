@@ -1095,13 +1095,22 @@ impl GcsServer {
                 MAV_RESULT_ACCEPTED
             }
             MAV_CMD_SET_MESSAGE_INTERVAL => {
-                let id = a.p[0];
-                if id.is_finite()
-                    && id >= 0.0
-                    && self
-                        .streams_of_mut(link)
-                        .set_interval_us(id as u32, a.p[1] as f64, now_s)
-                {
+                let (id, interval_us) = (a.p[0], a.p[1]);
+                if !(id.is_finite() && id >= 0.0 && id.fract() == 0.0 && interval_us.is_finite()) {
+                    // Not a question of what can be streamed: the request
+                    // itself is invalid (a NaN, an infinity, a fraction).
+                    ap.say(
+                        Severity::Warning,
+                        format!(
+                            "Message interval refused: invalid parameter (message {id}, interval {interval_us} us)"
+                        ),
+                    );
+                    MAV_RESULT_DENIED
+                } else if self.streams_of_mut(link).set_interval_us(
+                    id as u32,
+                    f64::from(interval_us),
+                    now_s,
+                ) {
                     MAV_RESULT_ACCEPTED
                 } else {
                     ap.say(

@@ -21,7 +21,13 @@ pub(crate) const REOPEN_INTERVAL: Duration = Duration::from_millis(250);
 /// closed channel.
 const READ_TIMEOUT: Duration = Duration::from_millis(20);
 
-/// `PORT[:BAUD]` as given to `--board`.
+/// `PORT[:BAUD]` as given to `--board`. What follows the last `:` is the
+/// baud when it is made of letters and digits only (`115200`; `abc` and
+/// `115k` are refused as bad baud rates, not taken as part of the path).
+/// Anything else after a `:` (a `/`, `-`, `.` or `_`, as in
+/// `/dev/serial/by-path/pci-0000:00:14.0-usb-0:1:1.0-port0`) is part of
+/// the path. A path that itself ends in `:word` is given with its baud:
+/// `PATH:word:115200`.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct PortSpec {
     pub path: String,
@@ -32,20 +38,21 @@ pub struct PortSpec {
 pub enum PortSpecError {
     #[error("board port {0:?}: empty device path")]
     Empty(String),
-    #[error("board port {0:?}: bad baud rate")]
-    Baud(String),
+    #[error("board port {spec:?}: bad baud rate {baud:?} (expected a whole number of bits per second, e.g. 115200)")]
+    Baud { spec: String, baud: String },
 }
 
 impl std::str::FromStr for PortSpec {
     type Err = PortSpecError;
     fn from_str(s: &str) -> Result<Self, Self::Err> {
         let (path, baud) = match s.rsplit_once(':') {
-            Some((p, b)) if !b.is_empty() && b.bytes().all(|c| c.is_ascii_digit()) => {
-                let baud = b
-                    .parse::<u32>()
-                    .ok()
-                    .filter(|&v| v > 0)
-                    .ok_or_else(|| PortSpecError::Baud(s.into()))?;
+            Some((p, b)) if !b.is_empty() && b.bytes().all(|c| c.is_ascii_alphanumeric()) => {
+                let baud = b.parse::<u32>().ok().filter(|&v| v > 0).ok_or_else(|| {
+                    PortSpecError::Baud {
+                        spec: s.into(),
+                        baud: b.into(),
+                    }
+                })?;
                 (p, baud)
             }
             _ => (s, DEFAULT_BAUD),
@@ -279,6 +286,48 @@ mod tests {
         assert!("/dev/ttyUSB0:99999999999".parse::<PortSpec>().is_err());
         assert!(":115200".parse::<PortSpec>().is_err());
         assert!("".parse::<PortSpec>().is_err());
+    }
+
+    #[test]
+    fn a_bad_baud_after_the_colon_is_an_error_not_a_path() {
+        for (spec, baud) in [
+            ("/dev/null:abc", "abc"),
+            ("/dev/ttyUSB0:115k", "115k"),
+            ("/dev/ttyUSB0:0", "0"),
+        ] {
+            assert_eq!(
+                spec.parse::<PortSpec>(),
+                Err(PortSpecError::Baud {
+                    spec: spec.into(),
+                    baud: baud.into()
+                })
+            );
+        }
+        let e = "/dev/null:abc".parse::<PortSpec>().unwrap_err().to_string();
+        assert!(e.contains("bad baud rate \"abc\""), "{e}");
+        // Colons inside a device path stay part of it.
+        let by_path = "/dev/serial/by-path/pci-0000:00:14.0-usb-0:1:1.0-port0";
+        assert_eq!(
+            by_path.parse(),
+            Ok(PortSpec {
+                path: by_path.into(),
+                baud: DEFAULT_BAUD
+            })
+        );
+        assert_eq!(
+            format!("{by_path}:57600")
+                .parse::<PortSpec>()
+                .map(|p| p.path),
+            Ok(by_path.to_string())
+        );
+        // A path that ends in `:word` is given with its baud.
+        assert_eq!(
+            "/dev/odd:abc:9600".parse(),
+            Ok(PortSpec {
+                path: "/dev/odd:abc".into(),
+                baud: 9600
+            })
+        );
     }
 
     #[test]

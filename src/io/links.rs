@@ -34,6 +34,10 @@ pub enum LinkSpecError {
     Syntax(String),
     #[error("link {0:?}: bad baud rate")]
     Baud(String),
+    #[error("link {arg:?}: unknown option {option:?} after the link (the only one is `trusted`)")]
+    UnknownOption { arg: String, option: String },
+    #[error("link {0:?}: `trusted` given more than once")]
+    RepeatedOption(String),
 }
 
 impl std::str::FromStr for LinkSpec {
@@ -182,16 +186,29 @@ pub struct LinkArg {
 impl std::str::FromStr for LinkArg {
     type Err = LinkSpecError;
     fn from_str(s: &str) -> Result<Self, Self::Err> {
-        match s.strip_suffix(",trusted") {
-            Some(rest) => Ok(LinkArg {
-                spec: rest.parse()?,
-                trusted: true,
-            }),
-            None => Ok(LinkArg {
-                spec: s.parse()?,
-                trusted: false,
-            }),
+        // The options after the first comma are checked first, so that an
+        // error names the part that is wrong, not the link before it.
+        let (spec, options) = match s.split_once(',') {
+            Some((spec, options)) => (spec, options.split(',').collect::<Vec<_>>()),
+            None => (s, Vec::new()),
+        };
+        let mut trusted = false;
+        for option in options {
+            match option.trim() {
+                "trusted" if trusted => return Err(LinkSpecError::RepeatedOption(s.into())),
+                "trusted" => trusted = true,
+                other => {
+                    return Err(LinkSpecError::UnknownOption {
+                        arg: s.into(),
+                        option: other.into(),
+                    })
+                }
+            }
         }
+        Ok(LinkArg {
+            spec: spec.parse()?,
+            trusted,
+        })
     }
 }
 
@@ -519,6 +536,41 @@ mod tests {
         assert!("bogus:1:2".parse::<LinkSpec>().is_err());
         assert!("tcpin:nohost".parse::<LinkSpec>().is_err());
         assert!("serial:/dev/x:fast".parse::<LinkSpec>().is_err());
+    }
+
+    #[test]
+    fn a_link_arguments_error_names_the_part_that_is_wrong() {
+        assert_eq!(
+            "tcpin:127.0.0.1:5760,trusted".parse(),
+            Ok(LinkArg {
+                spec: LinkSpec::TcpIn("127.0.0.1:5760".into()),
+                trusted: true
+            })
+        );
+        let twice = "tcpin:127.0.0.1:5760,trusted,trusted";
+        assert_eq!(
+            twice.parse::<LinkArg>(),
+            Err(LinkSpecError::RepeatedOption(twice.into()))
+        );
+        let e = twice.parse::<LinkArg>().unwrap_err().to_string();
+        assert!(e.contains("`trusted` given more than once"), "{e}");
+        assert!(!e.contains("KIND:HOST:PORT"), "{e}");
+        let e = "serial:/dev/ttyAMA0:57600,trusted,trusted"
+            .parse::<LinkArg>()
+            .unwrap_err();
+        assert!(matches!(e, LinkSpecError::RepeatedOption(_)), "{e}");
+        let e = "udpout:127.0.0.1:14550,trustd"
+            .parse::<LinkArg>()
+            .unwrap_err();
+        assert_eq!(
+            e.to_string(),
+            "link \"udpout:127.0.0.1:14550,trustd\": unknown option \"trustd\" after the link (the only one is `trusted`)"
+        );
+        // A bad link with a good option still names the link.
+        assert!(matches!(
+            "tcpin:nohost,trusted".parse::<LinkArg>(),
+            Err(LinkSpecError::Syntax(s)) if s == "tcpin:nohost"
+        ));
     }
 
     /// A v2 frame with `len` payload bytes (signed: with a signature).

@@ -1,0 +1,161 @@
+//! Bad command lines through the binary: each is refused at once with an
+//! error that names what is wrong, instead of starting with a surprise (a
+//! system id shared with the ground station, a baud taken as a path). And
+//! the log is plain text when stderr is not a terminal.
+
+use std::io::{BufRead, BufReader};
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+/// Run trikepilot with `args`; it must exit within `limit` (a process still
+/// running then is killed and the test fails: it took the bad input).
+fn run_briefly(args: &[&str], limit: Duration) -> (Option<i32>, String) {
+    let mut child = Command::new(env!("CARGO_BIN_EXE_trikepilot"))
+        .args(args)
+        .stdin(Stdio::null())
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("start trikepilot");
+    let start = Instant::now();
+    let status = loop {
+        if let Some(s) = child.try_wait().expect("wait") {
+            break Some(s);
+        }
+        if start.elapsed() > limit {
+            stop(&mut child);
+            break None;
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    };
+    let mut err = String::new();
+    if let Some(mut e) = child.stderr.take() {
+        let _ = std::io::Read::read_to_string(&mut e, &mut err);
+    }
+    (status.and_then(|s| s.code()), err)
+}
+
+fn stop(child: &mut Child) {
+    let _ = child.kill();
+    let _ = child.wait();
+}
+
+fn refused(args: &[&str], needle: &str) {
+    let (code, err) = run_briefly(args, Duration::from_secs(5));
+    assert!(
+        code.is_some_and(|c| c != 0),
+        "trikepilot {args:?} was not refused (exit {code:?}): {err}"
+    );
+    assert!(err.contains(needle), "trikepilot {args:?}: {err}");
+}
+
+#[test]
+fn instances_whose_system_id_is_the_ground_stations_are_refused() {
+    let dir = tempfile::tempdir().expect("temp dir");
+    let state = dir.path().to_str().expect("utf-8 path");
+    for instance in ["254", "255"] {
+        refused(
+            &[
+                "sitl",
+                "--instance",
+                instance,
+                "--state-dir",
+                state,
+                "--speedup",
+                "MAX",
+            ],
+            &format!("--instance {instance}: the system id would be"),
+        );
+    }
+}
+
+#[test]
+fn a_bad_baud_after_the_board_port_is_refused() {
+    let dir = tempfile::tempdir().expect("temp dir");
+    let state = dir.path().to_str().expect("utf-8 path");
+    refused(
+        &["run", "--board", "/dev/null:abc", "--state-dir", state],
+        "bad baud rate \"abc\"",
+    );
+}
+
+#[test]
+fn trusted_twice_names_the_option_not_the_link() {
+    let dir = tempfile::tempdir().expect("temp dir");
+    let state = dir.path().to_str().expect("utf-8 path");
+    let (code, err) = run_briefly(
+        &[
+            "sitl",
+            "--instance",
+            "61",
+            "--state-dir",
+            state,
+            "--link",
+            "tcpin:127.0.0.1:6400,trusted,trusted",
+        ],
+        Duration::from_secs(5),
+    );
+    assert!(code.is_some_and(|c| c != 0), "{code:?} {err}");
+    assert!(err.contains("`trusted` given more than once"), "{err}");
+    assert!(!err.contains("KIND:HOST:PORT"), "{err}");
+}
+
+#[test]
+fn the_log_has_no_colour_codes_when_stderr_is_not_a_terminal() {
+    let dir = tempfile::tempdir().expect("temp dir");
+    let state = dir.path().to_str().expect("utf-8 path");
+    let mut child = Command::new(env!("CARGO_BIN_EXE_trikepilot"))
+        .args([
+            "sitl",
+            "--instance",
+            "62",
+            "--state-dir",
+            state,
+            "--speedup",
+            "MAX",
+        ])
+        .stdin(Stdio::null())
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("start trikepilot");
+    let Some(stderr) = child.stderr.take() else {
+        stop(&mut child);
+        panic!("no stderr");
+    };
+    // The start-up line, within a few seconds (read on a thread, so that a
+    // silent process cannot hang the test).
+    let (tx, rx) = std::sync::mpsc::channel();
+    std::thread::spawn(move || {
+        for line in BufReader::new(stderr).lines().map_while(Result::ok) {
+            if tx.send(line).is_err() {
+                break;
+            }
+        }
+    });
+    let deadline = Instant::now() + Duration::from_secs(10);
+    let mut lines = Vec::new();
+    while Instant::now() < deadline {
+        match rx.recv_timeout(Duration::from_millis(100)) {
+            Ok(l) => {
+                let done = l.contains("trikepilot sitl: system id");
+                lines.push(l);
+                if done {
+                    break;
+                }
+            }
+            Err(std::sync::mpsc::RecvTimeoutError::Timeout) => {}
+            Err(_) => break,
+        }
+    }
+    stop(&mut child);
+    assert!(
+        lines
+            .iter()
+            .any(|l| l.contains("trikepilot sitl: system id")),
+        "{lines:?}"
+    );
+    for l in &lines {
+        assert!(!l.contains('\u{1b}'), "colour codes in {l:?}");
+    }
+}
