@@ -1,7 +1,8 @@
 //! The command-line tools of the identification pipeline (`sim experiment`,
 //! `identify`, `linearity`, `tune`, `design --structure smith-pi`): argument
 //! definitions and their runs. Results go to stdout; progress of long runs
-//! goes to stderr, and only when stderr is a terminal.
+//! goes to stderr: redrawn on a terminal, otherwise a line every few
+//! seconds.
 
 use super::experiment::{run_experiment, Excitation, ExperimentOptions, SpeedSource};
 use super::linearity::{self, LinearityOptions};
@@ -159,17 +160,56 @@ pub struct TuneArgs {
     pub json: bool,
 }
 
-/// A progress callback that redraws one stderr line, only on a terminal.
+/// How often a long run reports on stderr when stderr is not a terminal
+/// (a script, a service's journal): without it a 200,000-row `identify`
+/// ran for half a minute without a word.
+const PROGRESS_EVERY_S: f64 = 3.0;
+
+/// The lines a long stage prints when stderr is not a terminal, decided
+/// from the time it has run (so that the rule is tested without a clock):
+/// one at most every [`PROGRESS_EVERY_S`], and one at the end if it ran
+/// that long. A short run prints nothing.
+#[derive(Debug, Clone)]
+struct ProgressLines {
+    label: &'static str,
+    last_s: f64,
+}
+
+impl ProgressLines {
+    fn new(label: &'static str) -> Self {
+        ProgressLines { label, last_s: 0.0 }
+    }
+
+    fn update(&mut self, elapsed_s: f64, done: usize, total: usize) -> Option<String> {
+        let label = self.label;
+        if done >= total {
+            (elapsed_s >= PROGRESS_EVERY_S)
+                .then(|| format!("{label} {done}/{total} done in {elapsed_s:.1} s"))
+        } else if elapsed_s - self.last_s >= PROGRESS_EVERY_S {
+            self.last_s = elapsed_s;
+            Some(format!("{label} {done}/{total} ({elapsed_s:.0} s)"))
+        } else {
+            None
+        }
+    }
+}
+
+/// A progress callback on stderr: on a terminal one line redrawn at every
+/// step; otherwise a line every few seconds of a long stage.
 pub fn progress(label: &'static str) -> impl FnMut(usize, usize) {
     let tty = std::io::stderr().is_terminal();
+    let start = std::time::Instant::now();
+    let mut lines = ProgressLines::new(label);
     move |done, total| {
+        let mut e = std::io::stderr();
         if tty {
-            let mut e = std::io::stderr();
             let _ = write!(e, "\r{label} {done}/{total}");
             if done >= total {
                 let _ = writeln!(e);
             }
             let _ = e.flush();
+        } else if let Some(line) = lines.update(start.elapsed().as_secs_f64(), done, total) {
+            let _ = writeln!(e, "{line}");
         }
     }
 }
@@ -275,9 +315,28 @@ struct IdentifyJson<'a> {
 }
 
 fn identify_log(path: &Path, opts: &IdentOpts) -> Result<(ExperimentLog, IdentReport), IdentError> {
+    let start = std::time::Instant::now();
     let log = read_log(path)?;
+    let read_s = start.elapsed().as_secs_f64();
     let mut prog = progress("delay search");
-    let report = run_identify(&log, &opts.options()?, &mut prog)?;
+    // When the grid ended, to tell the search from the refinement after it.
+    let mut searched_s = read_s;
+    let mut on_step = |done: usize, total: usize| {
+        prog(done, total);
+        searched_s = start.elapsed().as_secs_f64();
+    };
+    let report = run_identify(&log, &opts.options()?, &mut on_step)?;
+    let total_s = start.elapsed().as_secs_f64();
+    if total_s >= PROGRESS_EVERY_S {
+        // Where a long run's time went, for the operator and for tuning
+        // the search.
+        eprintln!(
+            "identify: {} rows; read {read_s:.1} s, delay search {:.1} s, refinement and report {:.1} s; {total_s:.1} s in all",
+            log.rows.len(),
+            searched_s - read_s,
+            total_s - searched_s
+        );
+    }
     Ok((log, report))
 }
 
@@ -628,4 +687,34 @@ pub fn tune(a: &TuneArgs) -> Result<(), IdentError> {
     );
     print!("{lines}");
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_long_stage_reports_every_few_seconds_and_a_short_one_stays_quiet() {
+        // 41 delay candidates, one every 1.5 s: 60 s in all.
+        let mut p = ProgressLines::new("delay search");
+        let lines: Vec<(f64, String)> = (1..=41)
+            .filter_map(|k| {
+                let t = 1.5 * k as f64;
+                p.update(t, k, 41).map(|l| (t, l))
+            })
+            .collect();
+        // One every 3 s while it runs, and the end.
+        assert_eq!(lines.len(), 21, "{lines:?}");
+        for w in lines[..20].windows(2) {
+            assert!(w[1].0 - w[0].0 >= PROGRESS_EVERY_S - 1e-9, "{lines:?}");
+        }
+        assert_eq!(lines[0].1, "delay search 2/41 (3 s)");
+        assert_eq!(
+            lines.last().map(|l| l.1.as_str()),
+            Some("delay search 41/41 done in 61.5 s")
+        );
+        // The same stage done in under PROGRESS_EVERY_S: nothing.
+        let mut q = ProgressLines::new("delay search");
+        assert!((1..=41).all(|k| q.update(0.05 * k as f64, k, 41).is_none()));
+    }
 }
