@@ -285,6 +285,10 @@
 <field name="Range">0 2</field>
 <field name="Units">s</field>
 </param>
+<param humanName="Speed through a corner too sharp for an inside fillet within the acceptance radius: the rover slows to this, drives through the corner and turns near the steering limit onto the next leg" name="Rover:NAV_TURN_SPEED" documentation="Speed through a corner too sharp for an inside fillet within the acceptance radius: the rover slows to this, drives through the corner and turns near the steering limit onto the next leg" user="Standard">
+<field name="Range">0.1 10</field>
+<field name="Units">m/s</field>
+</param>
 <param humanName="Path follower: 0 fillets + curvature feed-forward + approach-angle law" name="Rover:NAV_ALGO" documentation="Path follower: 0 fillets + curvature feed-forward + approach-angle law (docs/navigation.md), 1 pure pursuit (baseline, for comparison)" user="Standard">
 <field name="Range">0 1</field>
 </param>

@@ -838,6 +838,10 @@ fn main() -> Result<()> {
                     r.rms_xtrack_m, r.max_xtrack_m
                 );
                 println!(
+                    "  cross-track 20–80 % of each leg: worst leg RMS {:.3} m, max {:.3} m",
+                    r.true_leg_rms_xtrack_m, r.true_leg_max_xtrack_m
+                );
+                println!(
                     "  worst waypoint miss  {:.3} m over {} waypoints",
                     r.max_wp_miss_m, r.waypoints
                 );

@@ -142,6 +142,35 @@ fn square_meets_the_tracking_target_and_is_deterministic() {
     );
 }
 
+/// The corner missions are what their names say: 20 m legs turning by the
+/// named angle, alternately left and right (their goal is tested in
+/// tests/sharp_corners.rs).
+#[test]
+fn corner_missions_turn_by_their_named_angle() {
+    use trikepilot::navigation::geo::GeoPoint;
+    for angle in [90.0, 120.0, 135.0, 150.0, 170.0f64] {
+        let f = format!("missions/corners_{angle:03}.waypoints");
+        let items = wpl::parse(&read(&f)).expect("parses");
+        let home = GeoPoint::new(items[0].lat_deg(), items[0].lon_deg(), 0.0);
+        let pts: Vec<(f64, f64)> = items
+            .iter()
+            .map(|i| home.ne_to(&GeoPoint::new(i.lat_deg(), i.lon_deg(), 0.0)))
+            .collect();
+        assert_eq!(pts.len(), 6, "{f}");
+        let mut sign = 0.0;
+        for w in pts.windows(3) {
+            let d1 = (w[1].0 - w[0].0, w[1].1 - w[0].1);
+            let d2 = (w[2].0 - w[1].0, w[2].1 - w[1].1);
+            // 6-decimal degrees: legs within 0.15 m, angles within 0.5°.
+            assert!((d1.0.hypot(d1.1) - 20.0).abs() < 0.15, "{f}");
+            let turn = (d1.0 * d2.1 - d1.1 * d2.0).atan2(d1.0 * d2.0 + d1.1 * d2.1);
+            assert!((turn.abs().to_degrees() - angle).abs() < 0.5, "{f}: {turn}");
+            assert!(turn.signum() != sign, "{f}: turns alternate");
+            sign = turn.signum();
+        }
+    }
+}
+
 #[test]
 fn jumps_repeat_as_counted() {
     let p = ParamStore::new();

@@ -484,6 +484,14 @@ pub struct MissionReport {
     pub true_rms_xtrack_m: f64,
     pub true_max_xtrack_m: f64,
     pub true_max_wp_miss_m: f64,
+    /// The straight parts as the sharp-corner goal counts them: from 20 %
+    /// into each leg to 20 % before its end, so the rover must be back on
+    /// the line 20 % into the leg after a corner. RMS of the true
+    /// cross-track per leg, the worst leg's (m), and the largest (m).
+    pub true_leg_rms_xtrack_m: f64,
+    pub true_leg_max_xtrack_m: f64,
+    /// That RMS for each leg, in the order driven (m).
+    pub true_legs_rms_xtrack_m: Vec<f64>,
     /// Where the vehicle believed it was (the pose navigation used)
     /// against the truth, over the whole run (m).
     pub est_err_rms_m: f64,
@@ -571,6 +579,10 @@ pub fn run_mission(
     let mut sq = 0.0;
     let mut n_sq = 0usize;
     let mut max_x: f64 = 0.0;
+    // Per leg, 20–80 %: (sum of squares, samples), and the largest.
+    let (mut leg_sq, mut leg_n) = (0.0, 0usize);
+    let mut leg_max = 0.0f64;
+    let mut legs_rms = Vec::new();
     let mut reached = Vec::new();
     let mut passed = Vec::new();
     let mut t = 0.0;
@@ -621,6 +633,10 @@ pub fn run_mission(
             match e {
                 crate::vehicle::nav::NavEvent::Reached(n) => {
                     reached.push(n);
+                    if leg_n > 0 {
+                        legs_rms.push((leg_sq / leg_n as f64).sqrt());
+                    }
+                    (leg_sq, leg_n) = (0.0, 0);
                     if let Some((_, w)) = wps.iter().find(|(k, _)| *k == n) {
                         leg_start = *w;
                     }
@@ -653,6 +669,11 @@ pub fn run_mission(
                         n_sq += 1;
                         max_x = max_x.max(x.abs());
                     }
+                    if along > 0.2 * len && along < 0.8 * len {
+                        leg_sq += x * x;
+                        leg_n += 1;
+                        leg_max = leg_max.max(x.abs());
+                    }
                 }
             }
         }
@@ -667,7 +688,13 @@ pub fn run_mission(
         0.0
     };
     let max_miss = miss.iter().cloned().fold(0.0, f64::max);
+    if leg_n > 0 {
+        legs_rms.push((leg_sq / leg_n as f64).sqrt());
+    }
     Ok(MissionReport {
+        true_leg_rms_xtrack_m: legs_rms.iter().cloned().fold(0.0, f64::max),
+        true_leg_max_xtrack_m: leg_max,
+        true_legs_rms_xtrack_m: legs_rms,
         true_rms_xtrack_m: rms_x,
         true_max_xtrack_m: max_x,
         true_max_wp_miss_m: max_miss,

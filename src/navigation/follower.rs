@@ -16,7 +16,7 @@
 //! errors this is `e'' + 2ζω e' + ω² e = 0` in distance travelled, with the
 //! spatial frequency set from the look-ahead distance.
 
-use super::path::{fillet, norm, wrap, Segment, Vec2};
+use super::path::{corner, norm, wrap, Segment, Vec2};
 use std::f64::consts::PI;
 
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -37,6 +37,12 @@ pub struct FollowerConfig {
     pub preview_s: f64,
     /// Default acceptance radius (m).
     pub wp_radius_m: f64,
+    /// Speed for a corner too sharp for an inside fillet within the
+    /// acceptance radius (m/s): the rover slows to this before the corner,
+    /// drives through it and turns near the steering limit onto the next
+    /// leg (the steering has to swing from lock to lock there, and the
+    /// distance it travels meanwhile is the error it makes).
+    pub turn_speed_mps: f64,
     /// Use the pure-pursuit baseline instead (no fillets, no feed-forward),
     /// kept so that the choice can be measured (`NAV_ALGO` = 1).
     pub pure_pursuit: bool,
@@ -76,9 +82,12 @@ pub struct Follower {
     cfg: FollowerConfig,
     leg: Option<Leg>,
     segments: Vec<Segment>,
+    /// Speed limit of each segment (m/s; infinite on the legs' lines).
+    limits: Vec<f64>,
     seg_idx: usize,
-    /// Arc carried over from the previous corner (we may still be on it).
-    carry: Option<Segment>,
+    /// Whether the path ends in a corner towards `leg.next`, whose unfinished
+    /// part the next leg takes over.
+    has_corner: bool,
     reached_once: bool,
 }
 
@@ -88,8 +97,9 @@ impl Follower {
             cfg,
             leg: None,
             segments: Vec::new(),
+            limits: Vec::new(),
             seg_idx: 0,
-            carry: None,
+            has_corner: false,
             reached_once: false,
         }
     }
@@ -110,7 +120,8 @@ impl Follower {
     pub fn clear(&mut self) {
         self.leg = None;
         self.segments.clear();
-        self.carry = None;
+        self.limits.clear();
+        self.has_corner = false;
     }
 
     /// Fillet radius preferred at cruise speed `v`.
@@ -120,54 +131,83 @@ impl Follower {
         geometric.max(lateral)
     }
 
-    /// Start following a new leg. If the previous leg ended in a fillet
-    /// towards this one, the fillet is kept at the front of the path.
+    /// The radius corners are driven at when the rover slows for them: the
+    /// steering limit's with 15 % kept for the feedback.
+    fn turn_radius(&self) -> f64 {
+        1.15 / self.cfg.max_curvature_1pm.max(1e-3)
+    }
+
+    /// Start following a new leg. If the previous leg ended in a corner
+    /// towards this one, the part of it not yet driven is kept at the front
+    /// of the path.
     pub fn set_leg(&mut self, leg: Leg, cruise_mps: f64) {
-        let carry = match (&self.leg, self.segments.last()) {
-            (Some(old), Some(arc @ Segment::Arc { .. }))
-                if old.next.is_some() && old.to == leg.from =>
-            {
-                Some(*arc)
+        let carry_from = match &self.leg {
+            Some(old) if self.has_corner && old.to == leg.from && old.next == Some(leg.to) => {
+                Some(self.seg_idx.min(self.segments.len()))
             }
             _ => None,
         };
-        // The path is rebuilt in place: no allocation once the vector has grown.
+        // The path is rebuilt in place: no allocation once the vectors have grown.
         let mut segs = std::mem::take(&mut self.segments);
-        segs.clear();
-        let mut start = leg.from;
-        if let Some(arc) = carry {
-            segs.push(arc);
-            start = arc.end();
+        let mut limits = std::mem::take(&mut self.limits);
+        match carry_from {
+            Some(k) => {
+                segs.drain(..k);
+                limits.drain(..k);
+            }
+            None => {
+                segs.clear();
+                limits.clear();
+            }
         }
+        let start = segs.last().map_or(leg.from, |s| s.end());
         let mut end = leg.to;
-        let mut entry_arc = None;
+        let mut turn = None;
         if let (Some(next), false, false) = (leg.next, leg.stop, self.cfg.pure_pursuit) {
-            if let Some(f) = fillet(
+            let l_in = norm((leg.to.0 - leg.from.0, leg.to.1 - leg.from.1));
+            let l_out = norm((next.0 - leg.to.0, next.1 - leg.to.1));
+            turn = corner(
                 leg.from,
                 leg.to,
                 next,
                 self.preferred_radius(cruise_mps),
+                self.turn_radius(),
                 0.9 * leg.radius_m,
-            ) {
-                end = f.entry;
-                entry_arc = Some(f.arc);
+                0.15 * l_in.min(l_out),
+            );
+            if let Some(c) = &turn {
+                end = c.entry;
             }
         }
         if norm((end.0 - start.0, end.1 - start.1)) > 1e-6 {
             segs.push(Segment::Line { a: start, b: end });
+            limits.push(f64::INFINITY);
         }
-        if let Some(a) = entry_arc {
-            segs.push(a);
+        let a_lat = self.cfg.max_lat_accel_mps2.max(0.1);
+        if let Some(c) = &turn {
+            for p in c.pieces.as_slice() {
+                let mut lim = match p {
+                    Segment::Arc { radius, .. } => (a_lat * radius).sqrt(),
+                    Segment::Line { .. } => f64::INFINITY,
+                };
+                if !c.fillet {
+                    lim = lim.min(self.cfg.turn_speed_mps.max(0.1));
+                }
+                segs.push(*p);
+                limits.push(lim);
+            }
         }
         if segs.is_empty() {
             segs.push(Segment::Line {
                 a: leg.from,
                 b: leg.to,
             });
+            limits.push(f64::INFINITY);
         }
         self.segments = segs;
+        self.limits = limits;
         self.seg_idx = 0;
-        self.carry = carry;
+        self.has_corner = turn.is_some();
         self.leg = Some(leg);
         self.reached_once = false;
     }
@@ -253,10 +293,10 @@ impl Follower {
         let mut v = cruise_mps.max(0.0);
         let mut dist_ahead = seg.length() - proj.along_m;
         for (k, s) in self.segments.iter().enumerate().skip(self.seg_idx) {
-            if let Segment::Arc { radius, .. } = s {
-                let v_arc = (self.cfg.max_lat_accel_mps2 * radius).sqrt();
+            let limit = self.limits.get(k).copied().unwrap_or(f64::INFINITY);
+            if limit.is_finite() {
                 let d = if k == self.seg_idx { 0.0 } else { dist_ahead };
-                v = v.min(v_arc + d / tau);
+                v = v.min(limit + d / tau);
             }
             if k > self.seg_idx {
                 dist_ahead += s.length();
@@ -335,6 +375,7 @@ mod tests {
             stop_time_s: 2.5,
             preview_s: 0.3,
             wp_radius_m: 1.0,
+            turn_speed_mps: 1.0,
             pure_pursuit: false,
         }
     }
@@ -422,6 +463,54 @@ mod tests {
         );
         // 5 m before the stop: at most 5/2.5 = 2 m/s; 1 m before: 0.4 m/s.
         assert!((f.update((19.0, 0.0), 0.0, 1.0, 2.0).speed_mps - 0.4).abs() < 1e-9);
+    }
+
+    /// Issue 15 item 2: before a corner too sharp for a fillet the speed
+    /// falls to NAV_TURN_SPEED at 1 m/s per NAV_STOP_TIME metres, and the
+    /// turn is planned from the incoming line onto the next leg.
+    #[test]
+    fn slows_for_a_sharp_corner() {
+        let mut f = Follower::new(cfg());
+        let h = 150f64.to_radians();
+        f.set_leg(
+            Leg {
+                from: (0.0, 0.0),
+                to: (20.0, 0.0),
+                next: Some((20.0 + 20.0 * h.cos(), 20.0 * h.sin())),
+                radius_m: 1.0,
+                stop: false,
+            },
+            3.0,
+        );
+        // Line, then the turn's pieces.
+        assert!(f.segments.len() >= 3, "{:?}", f.segments);
+        let Segment::Line { b: entry, .. } = f.segments[0] else {
+            panic!("{:?}", f.segments[0]);
+        };
+        assert!(
+            entry.1 == 0.0 && (17.0..=20.0).contains(&entry.0),
+            "{entry:?}"
+        );
+        // 2.5 m before the turn: 1 + 2.5/2.5 = 2 m/s; 10 m before: cruise.
+        let v = f.update((entry.0 - 2.5, 0.0), 0.0, 3.0, 3.0).speed_mps;
+        assert!((v - 2.0).abs() < 1e-9, "{v}");
+        assert_eq!(
+            f.update((entry.0 - 10.0, 0.0), 0.0, 3.0, 3.0).speed_mps,
+            3.0
+        );
+        // The 90° corner keeps its fillet at the lateral-acceleration speed.
+        let mut f = Follower::new(cfg());
+        f.set_leg(
+            Leg {
+                from: (0.0, 0.0),
+                to: (20.0, 0.0),
+                next: Some((20.0, 20.0)),
+                radius_m: 1.0,
+                stop: false,
+            },
+            3.0,
+        );
+        assert_eq!(f.segments.len(), 2);
     }
 
     /// Issue 15 item 1: a point too close to the side for the turning

@@ -230,6 +230,256 @@ pub fn fillet(
     })
 }
 
+/// Angle in [0, 2π), with values a hair below 2π taken as 0 (so that a
+/// sweep that should vanish does not become a full circle).
+fn wrap_2pi(a: f64) -> f64 {
+    let w = a.rem_euclid(2.0 * PI);
+    if w > 2.0 * PI - 1e-9 {
+        0.0
+    } else {
+        w
+    }
+}
+
+/// Left normal of heading `h` (rad, CCW from East).
+fn left_of(h: f64) -> Vec2 {
+    (-h.sin(), h.cos())
+}
+
+/// At most three path pieces, in driving order (no allocation).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Pieces {
+    pub segs: [Segment; 3],
+    pub n: usize,
+}
+
+impl Pieces {
+    fn new() -> Self {
+        let nil = Segment::Line {
+            a: (0.0, 0.0),
+            b: (0.0, 0.0),
+        };
+        Pieces {
+            segs: [nil; 3],
+            n: 0,
+        }
+    }
+
+    /// Add a piece unless it has no length.
+    fn push(&mut self, s: Segment) {
+        if s.length() > 1e-9 && self.n < 3 {
+            self.segs[self.n] = s;
+            self.n += 1;
+        }
+    }
+
+    pub fn as_slice(&self) -> &[Segment] {
+        &self.segs[..self.n]
+    }
+
+    pub fn length(&self) -> f64 {
+        self.as_slice().iter().map(Segment::length).sum()
+    }
+}
+
+/// The arc of `radius` around `center` from `from` (a point on it),
+/// sweeping `sweep` (positive CCW).
+fn arc_from(center: Vec2, radius: f64, from: Vec2, sweep: f64) -> Segment {
+    let r = sub(from, center);
+    Segment::Arc {
+        center,
+        radius,
+        start: r.1.atan2(r.0),
+        sweep,
+    }
+}
+
+/// The shortest path of bounded curvature (radius at least `radius`) from
+/// pose (`p0`, heading `h0`) to (`p1`, `h1`), driving forwards only: one
+/// of Dubins' six words LSL, RSR, LSR, RSL, LRL, RLR (arcs of `radius` and
+/// a straight line, or three arcs). Why: it is the tightest way a rover
+/// that cannot turn on the spot can be put on a given line at a given
+/// point, which is what a corner sharper than an inside fillet allows
+/// needs. `None` only for a non-positive radius.
+pub fn dubins(p0: Vec2, h0: f64, p1: Vec2, h1: f64, radius: f64) -> Option<Pieces> {
+    if !(radius > 0.0 && radius.is_finite()) {
+        return None;
+    }
+    let r = radius;
+    let mut best: Option<Pieces> = None;
+    let mut consider = |p: Pieces| {
+        if best
+            .as_ref()
+            .map_or(true, |b| p.length() < b.length() - 1e-12)
+        {
+            best = Some(p);
+        }
+    };
+    // side: +1 left (CCW), −1 right. A circle's centre is r to that side.
+    let centre = |p: Vec2, h: f64, side: f64| add(p, scale(left_of(h), side * r));
+    // Point of a circle (centre c, side) where the heading is `h`.
+    let at_heading = |c: Vec2, h: f64, side: f64| sub(c, scale(left_of(h), side * r));
+    // Sweep turning `side` from heading `a` to heading `b`.
+    let sweep = |a: f64, b: f64, side: f64| side * wrap_2pi(side * (b - a));
+    for s0 in [1.0, -1.0] {
+        let c0 = centre(p0, h0, s0);
+        for s1 in [1.0, -1.0] {
+            let c1 = centre(p1, h1, s1);
+            let dc = sub(c1, c0);
+            let d = norm(dc);
+            let alpha = dc.1.atan2(dc.0);
+            // Circle – straight – circle.
+            let phi = if s0 == s1 {
+                Some(alpha)
+            } else if d >= 2.0 * r {
+                // cross(u, dc) = −2 r s0 (derived from the tangent condition).
+                Some(alpha + s0 * (2.0 * r / d).asin())
+            } else {
+                None
+            };
+            if let Some(phi) = phi {
+                let q0 = at_heading(c0, phi, s0);
+                let q1 = at_heading(c1, phi, s1);
+                let mut p = Pieces::new();
+                p.push(arc_from(c0, r, p0, sweep(h0, phi, s0)));
+                p.push(Segment::Line { a: q0, b: q1 });
+                p.push(arc_from(c1, r, q1, sweep(phi, h1, s1)));
+                consider(p);
+            }
+            // Circle – circle – circle (both end circles on the same side).
+            if s0 == s1 && d < 4.0 * r && d > 1e-12 {
+                let beta = (d / (4.0 * r)).acos();
+                for k in [1.0, -1.0] {
+                    let a = alpha + k * beta;
+                    let cm = add(c0, (2.0 * r * a.cos(), 2.0 * r * a.sin()));
+                    let t1 = scale(add(c0, cm), 0.5);
+                    let t2 = scale(add(cm, c1), 0.5);
+                    // Heading on circle c0 at t1: left_of(h)·side·r = c0 − t1.
+                    let heading = |c: Vec2, t: Vec2, side: f64| {
+                        let n = scale(sub(c, t), side / r);
+                        // left_of(h) = (−sin h, cos h)
+                        (-n.0).atan2(n.1)
+                    };
+                    let g1 = heading(c0, t1, s0);
+                    let g2 = heading(c1, t2, s1);
+                    let mut p = Pieces::new();
+                    p.push(arc_from(c0, r, p0, sweep(h0, g1, s0)));
+                    p.push(arc_from(cm, r, t1, sweep(g1, g2, -s0)));
+                    p.push(arc_from(c1, r, t2, sweep(g2, h1, s1)));
+                    consider(p);
+                }
+            }
+        }
+    }
+    best
+}
+
+/// How a corner is driven.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Corner {
+    /// The pieces after the incoming line, in driving order.
+    pub pieces: Pieces,
+    /// Where the incoming line ends.
+    pub entry: Vec2,
+    /// Where the path is back on the outgoing line.
+    pub exit: Vec2,
+    /// True for an inside fillet; false for a turn at the rover's radius
+    /// (which the rover slows for).
+    pub fillet: bool,
+}
+
+/// The corner at `corner` between `prev → corner` and `corner → next`, for
+/// a rover that must pass within `max_miss_m` of the corner and turns no
+/// tighter than `radius_m`: the inside fillet of `preferred_m` (shrunk for
+/// the miss, but never below `radius_m`) when it passes close enough;
+/// otherwise the shortest turn of `radius_m` from the incoming line onto
+/// the outgoing one that passes within half `max_miss_m` of the corner
+/// (the rover drives it near its steering limit, so with more margin), leaving
+/// and joining the lines at most `max_reach_m` from the corner (for the
+/// sharpest corners, through the corner and back). A corner sharper than about 95° (at the
+/// default radius and acceptance radius) is of the second kind: a fillet
+/// that passes within the acceptance radius would be tighter than the
+/// rover can steer, and the rover would swing wide. `None` for a
+/// straight-through corner, a reversal or degenerate legs.
+pub fn corner(
+    prev: Vec2,
+    corner: Vec2,
+    next: Vec2,
+    preferred_m: f64,
+    radius_m: f64,
+    max_miss_m: f64,
+    max_reach_m: f64,
+) -> Option<Corner> {
+    let d1 = sub(corner, prev);
+    let d2 = sub(next, corner);
+    let (l1, l2) = (norm(d1), norm(d2));
+    if l1 < 1e-6 || l2 < 1e-6 || !(radius_m > 0.0) {
+        return None;
+    }
+    let h1 = d1.1.atan2(d1.0);
+    let h2 = d2.1.atan2(d2.0);
+    let turn = wrap(h2 - h1);
+    if turn.abs() < 1e-3 {
+        return None;
+    }
+    if turn.abs() < PI - 1e-3 {
+        if let Some(f) = fillet(prev, corner, next, preferred_m.max(radius_m), max_miss_m) {
+            if f.radius >= radius_m - 1e-9 {
+                let mut pieces = Pieces::new();
+                pieces.push(f.arc);
+                return Some(Corner {
+                    pieces,
+                    entry: f.entry,
+                    exit: f.exit,
+                    fillet: true,
+                });
+            }
+        }
+    }
+    // Otherwise the shortest turn at `radius_m` from the incoming line onto
+    // the outgoing one that passes close enough to the corner: try leaving
+    // and joining points along both lines.
+    let u1 = scale(d1, 1.0 / l1);
+    let u2 = scale(d2, 1.0 / l2);
+    let (reach_in, reach_out) = (
+        max_reach_m.clamp(0.0, 0.5 * l1),
+        max_reach_m.clamp(0.0, 0.5 * l2),
+    );
+    let steps = 12;
+    let mut best: Option<(f64, Pieces, Vec2, Vec2)> = None;
+    for i in 0..=steps {
+        let a = reach_in * i as f64 / steps as f64;
+        let entry = sub(corner, scale(u1, a));
+        for k in 0..=steps {
+            let b = reach_out * k as f64 / steps as f64;
+            let exit = add(corner, scale(u2, b));
+            let Some(p) = dubins(entry, h1, exit, h2, radius_m) else {
+                continue;
+            };
+            // What the turn adds to driving the two lines.
+            let cost = p.length() - a - b;
+            if best.as_ref().is_some_and(|(c, ..)| cost >= *c - 1e-9) {
+                continue;
+            }
+            let miss = p
+                .as_slice()
+                .iter()
+                .map(|s| s.project(corner).distance_m)
+                .fold(f64::INFINITY, f64::min);
+            // Leaving at the corner, the path passes through it.
+            if i == 0 || miss <= 0.5 * max_miss_m {
+                best = Some((cost, p, entry, exit));
+            }
+        }
+    }
+    best.map(|(_, pieces, entry, exit)| Corner {
+        pieces,
+        entry,
+        exit,
+        fillet: false,
+    })
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -264,6 +514,135 @@ mod tests {
         // The miss limit shrinks the radius.
         let f = fillet((0.0, 0.0), (10.0, 0.0), (10.0, 10.0), 2.0, 0.5).unwrap();
         assert!((f.corner_miss_m - 0.5).abs() < 1e-9);
+    }
+
+    /// Heading of a piece at its start and end (rad).
+    fn headings(s: &Segment) -> (f64, f64) {
+        let h = |at: f64| s.project(s.point_at(at)).heading_rad;
+        (h(0.0), h(s.length()))
+    }
+
+    /// Pieces join end to start with the same heading.
+    fn assert_continuous(p: &[Segment], from: Vec2, h0: f64, to: Vec2, h1: f64) {
+        let mut at = from;
+        let mut h = h0;
+        for s in p {
+            let start = s.point_at(0.0);
+            assert!(norm(sub(start, at)) < 1e-9, "{start:?} vs {at:?} in {p:?}");
+            let (a, b) = headings(s);
+            assert!(wrap(a - h).abs() < 1e-9, "heading {a} vs {h} in {p:?}");
+            at = s.end();
+            h = b;
+        }
+        assert!(norm(sub(at, to)) < 1e-9, "ends at {at:?}, not {to:?}");
+        assert!(wrap(h - h1).abs() < 1e-9, "ends heading {h}, not {h1}");
+    }
+
+    #[test]
+    fn dubins_words() {
+        // Straight ahead: one line of 10 m.
+        let p = dubins((0.0, 0.0), 0.0, (10.0, 0.0), 0.0, 1.0).unwrap();
+        assert_eq!(p.n, 1);
+        assert!((p.length() - 10.0).abs() < 1e-9);
+        // A U-turn onto the parallel line 2r to the left: half a circle.
+        let p = dubins((0.0, 0.0), 0.0, (0.0, 3.0), PI, 1.5).unwrap();
+        assert_eq!(p.n, 1);
+        assert!((p.length() - PI * 1.5).abs() < 1e-9);
+        assert_continuous(p.as_slice(), (0.0, 0.0), 0.0, (0.0, 3.0), PI);
+        // Back through the same point the other way: right 60°, left 300°,
+        // right 60° (the centres form an equilateral triangle), 7π/3 · r.
+        let p = dubins((0.0, 0.0), 0.0, (0.0, 0.0), PI, 2.0).unwrap();
+        assert_eq!(p.n, 3);
+        assert!((p.length() - 7.0 * PI / 3.0 * 2.0).abs() < 1e-9, "{p:?}");
+        assert_continuous(p.as_slice(), (0.0, 0.0), 0.0, (0.0, 0.0), PI);
+        // (Its mirror image, left 60°, right 300°, left 60°, is as long.)
+        let k: Vec<f64> = p.as_slice().iter().map(Segment::curvature).collect();
+        assert!(k == [-0.5, 0.5, -0.5] || k == [0.5, -0.5, 0.5], "{k:?}");
+        let sweeps: Vec<f64> = p.as_slice().iter().map(|s| s.length() / 2.0).collect();
+        for (s, want) in sweeps.iter().zip([PI / 3.0, 5.0 * PI / 3.0, PI / 3.0]) {
+            assert!((s - want).abs() < 1e-9, "{sweeps:?}");
+        }
+        // A sideways step 1 m left over 10 m: an S (left, line, right),
+        // longer than 10 m but by little.
+        let p = dubins((0.0, 0.0), 0.0, (10.0, 1.0), 0.0, 2.0).unwrap();
+        assert_eq!(p.n, 3);
+        assert!(p.segs[0].curvature() > 0.0 && p.segs[2].curvature() < 0.0);
+        assert!(p.length() > 10.0 && p.length() < 10.1, "{}", p.length());
+        assert_continuous(p.as_slice(), (0.0, 0.0), 0.0, (10.0, 1.0), 0.0);
+        assert!(dubins((0.0, 0.0), 0.0, (1.0, 0.0), 0.0, 0.0).is_none());
+    }
+
+    /// Issue 15 item 2: a corner sharper than an inside fillet within the
+    /// acceptance radius allows is driven through, then turned at the
+    /// rover's radius back onto the outgoing line.
+    #[test]
+    fn sharp_corners_are_driven_through_and_rejoin_the_next_leg() {
+        let r = 2.0;
+        // 90°: the 2 m fillet passes 0.83 m from the corner, inside 0.9 m.
+        let c = corner((-20.0, 0.0), (0.0, 0.0), (0.0, 20.0), r, r, 0.9, 3.0).unwrap();
+        assert!(c.fillet);
+        assert!((c.entry.0 + 2.0).abs() < 1e-9 && (c.exit.1 - 2.0).abs() < 1e-9);
+        // 95°: the fillet would pass 2·(1/cos 47.5° − 1) = 0.96 m away.
+        for turn_deg in [95.0f64, 120.0, 135.0, 150.0, 170.0, 180.0] {
+            let h2 = turn_deg.to_radians();
+            let next = (20.0 * h2.cos(), 20.0 * h2.sin());
+            let c = corner((-20.0, 0.0), (0.0, 0.0), next, r, r, 0.9, 3.0).unwrap();
+            assert!(!c.fillet, "{turn_deg}");
+            // It leaves the incoming line at most 3 m before the corner.
+            assert!(c.entry.1 == 0.0 && (-3.0 - 1e-9..=0.0).contains(&c.entry.0));
+            let miss = c
+                .pieces
+                .as_slice()
+                .iter()
+                .map(|s| s.project((0.0, 0.0)).distance_m)
+                .fold(f64::INFINITY, f64::min);
+            assert!(miss <= 0.45, "{turn_deg}: {miss}");
+            // The exit is on the outgoing line, at most 3 m along it.
+            let along = c.exit.0 * h2.cos() + c.exit.1 * h2.sin();
+            let off = c.exit.1 * h2.cos() - c.exit.0 * h2.sin();
+            assert!(off.abs() < 1e-9 && (-1e-9..=3.0 + 1e-9).contains(&along));
+            assert_continuous(c.pieces.as_slice(), c.entry, 0.0, c.exit, h2);
+            for p in c.pieces.as_slice() {
+                assert!(p.curvature().abs() <= 1.0 / r + 1e-12);
+            }
+            // Shorter (counting the outgoing line it covers) than the
+            // loop back through the corner itself, and than 7π/3 · r.
+            let lap = dubins((0.0, 0.0), 0.0, (0.0, 0.0), h2, r).unwrap().length();
+            assert!(
+                c.pieces.length() - along + c.entry.0 <= lap + 1e-9,
+                "{turn_deg}"
+            );
+            assert!(lap <= 7.0 * PI / 3.0 * r + 1e-9, "{turn_deg}: {lap}");
+            eprintln!(
+                "{turn_deg}: {:.3} m, entry {:.3} exit {along:.3} m miss {miss:.3}",
+                c.pieces.length(),
+                c.entry.0
+            );
+        }
+        // Left and right are mirror images.
+        let h2 = -150f64.to_radians();
+        let c = corner(
+            (-20.0, 0.0),
+            (0.0, 0.0),
+            (20.0 * h2.cos(), 20.0 * h2.sin()),
+            r,
+            r,
+            0.9,
+            3.0,
+        )
+        .unwrap();
+        let m = corner(
+            (-20.0, 0.0),
+            (0.0, 0.0),
+            (20.0 * h2.cos(), -20.0 * h2.sin()),
+            r,
+            r,
+            0.9,
+            3.0,
+        )
+        .unwrap();
+        assert!((c.pieces.length() - m.pieces.length()).abs() < 1e-9);
+        assert!((c.exit.1 + m.exit.1).abs() < 1e-9);
     }
 
     #[test]

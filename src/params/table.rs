@@ -138,6 +138,7 @@ param_table! {
     NAV_LOOK_TIME: Float = 0.6, [0, 5], "s", NONE, "Look-ahead time: look-ahead grows by speed × this";
     NAV_STOP_TIME: Float = 2.5, [0.1, 20], "s", NONE, "Stopping slope: speed falls 1 m/s per this many metres before a stop (a rover without brakes coasts with the motor's slow time constant)";
     NAV_PREVIEW: Float = 0.3, [0, 2], "s", NONE, "Curvature feed-forward preview time (steering lag compensation)";
+    NAV_TURN_SPEED: Float = 1.0, [0.1, 10], "m/s", NONE, "Speed through a corner too sharp for an inside fillet within the acceptance radius: the rover slows to this, drives through the corner and turns near the steering limit onto the next leg";
     NAV_ALGO: Int = 0, [0, 1], "", NONE, "Path follower: 0 fillets + curvature feed-forward + approach-angle law (docs/navigation.md), 1 pure pursuit (baseline, for comparison)";
     // --- failsafes ------------------------------------------------------
     FS_GCS_ENABLE: Int = 0, [0, 2], "", NONE, "GCS failsafe: 0 off, 1 on, 2 on but continue in AUTO";

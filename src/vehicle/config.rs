@@ -92,6 +92,7 @@ fn follower_config(p: &ParamStore, c: &CascadeConfig) -> FollowerConfig {
         preview_s: p.get(P::NAV_PREVIEW),
         pure_pursuit: NavAlgorithm::from_param(p.get(P::NAV_ALGO)) == NavAlgorithm::PurePursuit,
         wp_radius_m: p.get(P::WP_RADIUS),
+        turn_speed_mps: p.get(P::NAV_TURN_SPEED),
     }
 }
 

@@ -426,6 +426,7 @@ mod tests {
             stop_time_s: 2.5,
             preview_s: 0.3,
             wp_radius_m: 1.0,
+            turn_speed_mps: 1.0,
             pure_pursuit: false,
         }
     }
