@@ -714,7 +714,30 @@ fn main() -> Result<()> {
                 opts.crossover_rad_s = a.crossover;
             }
             opts.ki = a.ki;
-            let report = design(&opts)?;
+            let mut report = design(&opts)?;
+            // Large signal: these gains in the simulator's perfect world
+            // (its own motor, not the design's model), with the shipped limits.
+            use trikepilot::params::P;
+            let mut sim = ParamStore::new();
+            for e in sim.apply_text(include_str!("../params/sim-ideal.parm")) {
+                report
+                    .warnings
+                    .push(format!("params/sim-ideal.parm: {e:?}"));
+            }
+            let gains = [
+                (P::VEL_KP, report.kp),
+                (P::VEL_KI, report.ki),
+                (P::VEL_KD, report.kd),
+            ];
+            match gains
+                .iter()
+                .try_for_each(|(p, v)| sim.set(*p, *v).map(|_| ()))
+            {
+                Ok(()) => report.large_signal = scenario::large_signal_steps(&sim)?,
+                Err(e) => report
+                    .warnings
+                    .push(format!("large-signal steps not run: {e}")),
+            }
             if a.json {
                 println!("{}", serde_json::to_string(&report)?);
             } else {

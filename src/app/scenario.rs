@@ -226,6 +226,56 @@ pub fn velocity_step(
     })
 }
 
+/// The large-signal steps `design` reports (m/s): from rest, up through
+/// the motor's range, and a large step down.
+pub const LARGE_SIGNAL_STEPS: [(f64, f64); 4] = [(0.0, 1.0), (1.0, 2.0), (2.0, 3.0), (3.0, 1.0)];
+
+/// The velocity loop of `params` on the large-signal steps, on the
+/// simulator's true speed, reference limits off (as `sim step`), with the
+/// limit that binds: the duty range (the bus voltage at the top; at the
+/// bottom, for a board that cannot reverse, coasting), else the motor's
+/// saturation above `VEL_LIN_MAX_V`, else none.
+pub fn large_signal_steps(
+    params: &ParamStore,
+) -> Result<Vec<crate::control::design::LargeSignalStep>, ScenarioError> {
+    let bus_v = params.get(P::SIM_BATT_V);
+    let (duty_min, duty_max) = (params.get(P::VEL_DUTY_MIN), params.get(P::VEL_DUTY_MAX));
+    let lin_max_v = params.get(P::VEL_LIN_MAX_V);
+    LARGE_SIGNAL_STEPS
+        .iter()
+        .map(|&(from, to)| {
+            let r = velocity_step(params, from, to, 10.0, None)?;
+            let duties = r.samples.iter().map(|s| s.duty);
+            let hi = duties.clone().fold(f64::NEG_INFINITY, f64::max);
+            let lo = duties.fold(f64::INFINITY, f64::min);
+            let binding = if hi >= duty_max - 1e-9 {
+                format!("duty at VEL_DUTY_MAX {duty_max} (the {bus_v} V bus)")
+            } else if lo <= duty_min + 1e-9 && to < from {
+                if duty_min >= 0.0 {
+                    "duty at 0: the board cannot reverse (VEL_DUTY_MIN 0), the rover coasts down"
+                        .to_string()
+                } else {
+                    format!("duty at VEL_DUTY_MIN {duty_min}")
+                }
+            } else if hi * bus_v > lin_max_v {
+                format!("motor saturation above VEL_LIN_MAX_V {lin_max_v} V")
+            } else {
+                "none".to_string()
+            };
+            Ok(crate::control::design::LargeSignalStep {
+                from_mps: from,
+                to_mps: to,
+                rise_time_s: r.true_rise_time_s,
+                overshoot_pct: r.true_overshoot_pct,
+                settling_time_s: r.true_settling_time_s,
+                max_voltage_v: hi * bus_v,
+                min_voltage_v: lo * bus_v,
+                binding_limit: binding,
+            })
+        })
+        .collect()
+}
+
 /// Result of a curvature step.
 #[derive(Debug, Clone, Serialize)]
 pub struct CurvatureReport {
@@ -440,6 +490,43 @@ mod tests {
         let r = velocity_step(&ParamStore::new(), 2.0, 0.0, 10.0, Some(decel)).unwrap();
         let (_, t) = stopping(&r);
         assert!(t > 5.0, "{t} s");
+    }
+
+    /// Issue 15 item 5: the design's step figures are small-signal. On the
+    /// 1 → 2 m/s step the shipped PID's first output jumps by
+    /// Kp + Kd/T + Ki·T/2 = 13 + 0.35/0.05 + 5.72·0.025 = 20.14 V on top of
+    /// the 11 V of 1 m/s, past the linear range's 21 V; the 3 → 1 m/s step
+    /// on a board that cannot reverse only coasts.
+    #[test]
+    fn large_signal_steps_name_the_binding_limit() {
+        // The perfect world, whatever the simulator's defaults become.
+        let ideal = || {
+            let mut p = ParamStore::new();
+            assert!(p
+                .apply_text(include_str!("../../params/sim-ideal.parm"))
+                .is_empty());
+            p
+        };
+        let p = ideal();
+        let steps = large_signal_steps(&p).unwrap();
+        let got: Vec<(f64, f64)> = steps.iter().map(|s| (s.from_mps, s.to_mps)).collect();
+        assert_eq!(got, LARGE_SIGNAL_STEPS.to_vec());
+        let up = &steps[1];
+        assert!((up.max_voltage_v - (11.0 + 20.143)).abs() < 0.3, "{up:?}");
+        for s in &steps[..3] {
+            assert!(s.binding_limit.contains("saturation"), "{s:?}");
+        }
+        assert!(steps[3].binding_limit.contains("coasts"), "{:?}", steps[3]);
+        // The figures are the true-speed ones of the same step.
+        let r = velocity_step(&p, 2.0, 3.0, 10.0, None).unwrap();
+        assert_eq!(steps[2].settling_time_s, r.true_settling_time_s);
+        assert_eq!(steps[2].overshoot_pct, r.true_overshoot_pct);
+        // A board that can reverse brakes instead of coasting.
+        let mut p = ideal();
+        p.set(P::VEL_DUTY_MIN, -1.0).unwrap();
+        let down = &large_signal_steps(&p).unwrap()[3];
+        assert!(!down.binding_limit.contains("coasts"), "{down:?}");
+        assert!(down.min_voltage_v < 0.0, "{down:?}");
     }
 
     #[test]

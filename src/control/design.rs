@@ -233,6 +233,27 @@ pub struct DesignReport {
     pub search: Option<SearchSummary>,
     pub inputs: DesignInputs,
     pub warnings: Vec<String>,
+    /// The figures above are small-signal; these are the same gains in the
+    /// nonlinear simulator with its real limits (duty range, dead zone,
+    /// saturation), filled in by the caller that owns the simulator. Empty
+    /// when not measured.
+    pub large_signal: Vec<LargeSignalStep>,
+}
+
+/// One large-signal velocity step, on the simulator's true speed.
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct LargeSignalStep {
+    pub from_mps: f64,
+    pub to_mps: f64,
+    pub rise_time_s: Option<f64>,
+    pub overshoot_pct: f64,
+    /// 2 % settling time (s).
+    pub settling_time_s: Option<f64>,
+    /// Highest and lowest motor voltage asked for (V).
+    pub max_voltage_v: f64,
+    pub min_voltage_v: f64,
+    /// The limit that binds during the step, or "none" (stays linear).
+    pub binding_limit: String,
 }
 
 fn finite_or_null<S: Serializer>(v: &f64, s: S) -> Result<S::Ok, S::Error> {
@@ -346,6 +367,22 @@ impl DesignReport {
                 }
             ));
             s.push_str(&format!("  criterion: {}\n", k.criterion));
+        }
+        if !self.large_signal.is_empty() {
+            s.push_str("large signal (nonlinear simulator, true speed, reference limits off)\n");
+            for l in &self.large_signal {
+                s.push_str(&format!(
+                    "  {:.0} → {:.0} m/s     rise {}, overshoot {:.2} %, settling 2 % {}, voltage {:.1}…{:.1} V, binds: {}\n",
+                    l.from_mps,
+                    l.to_mps,
+                    fmt_opt(l.rise_time_s, "s"),
+                    l.overshoot_pct,
+                    fmt_opt(l.settling_time_s, "s"),
+                    l.min_voltage_v,
+                    l.max_voltage_v,
+                    l.binding_limit
+                ));
+            }
         }
         if self.warnings.is_empty() {
             s.push_str("warnings         none\n");
@@ -1377,6 +1414,7 @@ pub fn design(opts: &DesignOptions) -> Result<DesignReport, DesignError> {
             ki_given: opts.ki,
         },
         warnings,
+        large_signal: Vec::new(),
     })
 }
 
