@@ -756,8 +756,9 @@ pub fn run_mission(
         let _ = ap.drain_texts().count();
         let tr = *sim.truth();
         for (k, (_, w)) in wps.iter().enumerate() {
-            let d = (tr.north_m - w.0).hypot(tr.east_m - w.1);
-            miss[k] = miss[k].min(d);
+            // Squared here, the root taken once at the end.
+            let (dn, de) = (tr.north_m - w.0, tr.east_m - w.1);
+            miss[k] = miss[k].min(dn * dn + de * de);
         }
         // Cross-track against the leg being driven (last waypoint reached → current target).
         let cur = ap.mission_current();
@@ -789,6 +790,9 @@ pub fn run_mission(
         }
     }
     let wall = started.elapsed().as_secs_f64();
+    for m in miss.iter_mut() {
+        *m = m.sqrt();
+    }
     let rms_x = if n_sq > 0 {
         (sq / n_sq as f64).sqrt()
     } else {

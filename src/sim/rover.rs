@@ -284,14 +284,16 @@ impl RoverSim {
     }
 
     /// The equivalent motor voltage of the road slope at the rover (V).
-    fn slope_v(&self) -> f64 {
-        if self.cfg.undulation_v <= 0.0 {
-            return 0.0;
-        }
-        let k = std::f64::consts::TAU / self.cfg.undulation_len_m.max(0.1);
+    /// Wavenumber of the undulation (rad/m).
+    fn undulation_k(&self) -> f64 {
+        std::f64::consts::TAU / self.cfg.undulation_len_m.max(0.1)
+    }
+
+    /// Phases of the two undulation waves at path length `path_m`.
+    fn undulation_phases(&self, path_m: f64) -> (f64, f64) {
+        let k = self.undulation_k();
         // Two incommensurate waves, so the road does not repeat every lap.
-        self.cfg.undulation_v
-            * (0.7 * (k * self.path_m).sin() + 0.3 * (2.718 * k * self.path_m + 1.0).sin())
+        (k * path_m, 2.718 * k * path_m + 1.0)
     }
 
     /// The current sensor readings.
@@ -319,10 +321,29 @@ impl RoverSim {
         };
         let drive_v = duty * self.cfg.bus_v;
         let mut remaining = dt_s.max(0.0);
+        // Sines and cosines are taken once per call and turned by the small
+        // angle of each integration step (`turn`): the same numbers to
+        // ~1e-15, at a tenth of the cost of calling sin and cos every step.
+        let mut yaw_sc = self.truth.yaw_rad.sin_cos();
+        let mut steer_rad = self.steering.angle_rad();
+        let mut steer_sc = steer_rad.sin_cos();
+        let undulating = self.cfg.undulation_v > 0.0;
+        let (ph1, ph2) = self.undulation_phases(self.path_m);
+        let (mut wave1, mut wave2) = if undulating {
+            (ph1.sin_cos(), ph2.sin_cos())
+        } else {
+            ((0.0, 1.0), (0.0, 1.0))
+        };
+        let k_undul = self.undulation_k();
         while remaining > 1e-12 {
             // The road slope under the rover acts like a voltage taken off
             // (uphill) or added (downhill) at the motor.
-            let voltage = drive_v - self.slope_v();
+            let slope_v = if undulating {
+                self.cfg.undulation_v * (0.7 * wave1.0 + 0.3 * wave2.0)
+            } else {
+                0.0
+            };
+            let voltage = drive_v - slope_v;
             // The plant is discretised at exactly step_s; a shorter final slice
             // still advances it a full step (the autopilot period is a multiple).
             let h = self.cfg.step_s.min(remaining);
@@ -337,16 +358,24 @@ impl RoverSim {
                 v_f = 0.0;
             }
             let delta = self.steering.step(act.steer_cmd, h);
-            let vx = v_f * delta.cos();
-            let omega = v_f * delta.sin() / self.cfg.wheelbase_m;
+            steer_sc = turn(steer_sc, delta - steer_rad);
+            steer_rad = delta;
+            let vx = v_f * steer_sc.1;
+            let omega = v_f * steer_sc.0 / self.cfg.wheelbase_m;
             // Lateral slip: outwards (to the right in a left turn), in
             // proportion to the lateral acceleration vx·ω.
             let v_out = self.cfg.slip_lat_s * vx * omega;
             let t = &mut self.truth;
-            let yaw_mid = t.yaw_rad - 0.5 * omega * h;
-            t.north_m += (vx * yaw_mid.cos() - v_out * yaw_mid.sin()) * h;
-            t.east_m += (vx * yaw_mid.sin() + v_out * yaw_mid.cos()) * h;
+            let (sin_mid, cos_mid) = turn(yaw_sc, -0.5 * omega * h);
+            t.north_m += (vx * cos_mid - v_out * sin_mid) * h;
+            t.east_m += (vx * sin_mid + v_out * cos_mid) * h;
             t.yaw_rad = crate::estimation::odometry::wrap_pi(t.yaw_rad - omega * h);
+            yaw_sc = turn(yaw_sc, -omega * h);
+            if undulating {
+                let ds = k_undul * vx.abs() * h;
+                wave1 = turn(wave1, ds);
+                wave2 = turn(wave2, 2.718 * ds);
+            }
             t.front_speed_mps = v_f;
             t.speed_mps = vx;
             t.yaw_rate_ccw_rps = omega;
@@ -366,9 +395,43 @@ impl RoverSim {
     }
 }
 
+/// (sin, cos) of an angle turned by `dx` rad: the angle-addition formulas
+/// with the sine and cosine of a small `dx` from their series (exact to
+/// rounding below 0.02 rad), or from `sin_cos` for a larger one.
+fn turn((s, c): (f64, f64), dx: f64) -> (f64, f64) {
+    let (sd, cd) = if dx.abs() < 0.02 {
+        let x2 = dx * dx;
+        (
+            dx * (1.0 - x2 / 6.0 * (1.0 - x2 / 20.0 * (1.0 - x2 / 42.0))),
+            1.0 - x2 / 2.0 * (1.0 - x2 / 12.0 * (1.0 - x2 / 30.0)),
+        )
+    } else {
+        dx.sin_cos()
+    };
+    (s * cd + c * sd, c * cd - s * sd)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn turning_by_small_angles_matches_sin_and_cos() {
+        let mut sc = 0.3f64.sin_cos();
+        let mut a = 0.3f64;
+        for k in 0..10_000 {
+            let dx = 0.019 * ((k as f64) * 0.37).sin();
+            sc = turn(sc, dx);
+            a += dx;
+        }
+        let (s, c) = a.sin_cos();
+        assert!(
+            (sc.0 - s).abs() < 1e-12 && (sc.1 - c).abs() < 1e-12,
+            "{sc:?} vs {s}, {c}"
+        );
+        let big = turn((0.0, 1.0), 1.0);
+        assert!((big.0 - 1f64.sin()).abs() < 1e-15 && (big.1 - 1f64.cos()).abs() < 1e-15);
+    }
 
     /// The perfect world: the tests below measure the plant, not the ground.
     fn ideal() -> SimConfig {
