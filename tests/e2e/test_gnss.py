@@ -168,3 +168,55 @@ def test_mission_with_rtk_and_a_receiver_pull(tmp_path, procs):  # noqa: F811
     st = board.wait_line(r"^GNSS_STATUS .*rtcm_messages=(\d+)", since=b2)
     assert st is not None and int(st.group(1)) >= 4, board.text()
     assert [m for m in conn.history[m0:] if m.get_type() == "STATUSTEXT" and m.text == "Reached waypoint #2"]
+
+
+class UdpRtcm:
+    """A base station's RTCM 3 stream into MAVProxy's DGPS module, over UDP
+    as a local NTRIP client or base receiver would send it."""
+
+    def __init__(self, port):
+        import socket
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.addr = ("127.0.0.1", port)
+        self.next = 0.0
+        self.seq = 0
+
+    def tick(self):
+        if time.monotonic() < self.next:
+            return
+        self.next = time.monotonic() + 0.5
+        self.sock.sendto(rtcm3(bytes((i * 5 + self.seq) & 0xFF for i in range(250))), self.addr)
+        self.seq += 1
+
+
+def test_mavproxy_dgps_module_brings_the_receiver_to_rtk(tmp_path, procs):  # noqa: F811
+    # The path a MAVProxy user takes: `module load DGPS`, RTCM on its UDP
+    # port, GPS_RTCM_DATA to the rover, written to the receiver: RTK fixed.
+    from test_mavproxy import MavProxy
+    link = tmp_path / "usb-u-blox_GNSS_receiver-if00"
+    board = SimBoard(tmp_path / "board.log", "--gnss-pty", "--gnss-symlink", link,
+                     "--home=" + ",".join(str(x) for x in HOME))
+    procs.append(board)
+    assert board.wait_line(r"^GNSS_PTY (\S+)$") is not None, board.text()
+    rover = GnssRover(board.path, link, tmp_path / "state", tmp_path / "run.log")
+    procs.append(rover)
+    conn = rover.connect()
+    idle = Rtk(conn)
+    idle.next = float("inf")  # this client sends no corrections itself
+    fix = wait(conn, idle, fix_type_at_least(3), 15)
+    assert fix is not None and fix.fix_type < 5, "no plain 3D fix before corrections"
+    mp = MavProxy(rover.port, tmp_path / "mavproxy")
+    try:
+        mp.send("module load DGPS")
+        m = mp.expect(r"DGPS: Listening for RTCM packets on UDP://127\.0\.0\.1:(\d+)", 20)
+        base = UdpRtcm(int(m.group(1)))
+        rtk_fix = wait(conn, base, fix_type_at_least(6), 20)
+        assert rtk_fix is not None, "no RTK fix from MAVProxy's corrections:\n" + mp.text()[-2000:]
+    finally:
+        mp.stop()
+    b = board.mark()
+    board.command("gnss-status")
+    # Whole frames with good CRCs arrived: 256 bytes each (250 + framing).
+    st = board.wait_line(r"^GNSS_STATUS .*rtcm_messages=(\d+) rtcm_bytes=(\d+)", since=b)
+    assert st is not None and int(st.group(1)) >= 1, board.text()
+    assert int(st.group(2)) == 256 * int(st.group(1)), st.group(0)

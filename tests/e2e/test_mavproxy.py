@@ -69,6 +69,15 @@ class MavProxy:
                     return t
         return None
 
+    def last_time_of(self, pattern):
+        """When the last line matching `pattern` was printed."""
+        rx = re.compile(pattern)
+        with self._lock:
+            for line, t in zip(reversed(self.lines), reversed(self.times)):
+                if rx.search(line):
+                    return t
+        return None
+
     def mark(self):
         with self._lock:
             return len(self.lines)
@@ -213,6 +222,11 @@ def test_wp_load_list_and_save_give_the_file_back(mavproxy, vehicle, mission, tm
     mavproxy.expect(r"Received \d+ parameters", timeout=30)
     text = mission.read_text()
     n = len(wpl_rows(text))
+    # MAVProxy prints a STATUSTEXT equal to the previous one only 2 s after
+    # it; missions of the same length give the same "Mission received".
+    last = mavproxy.last_time_of(r"Mission received")
+    if last is not None:
+        time.sleep(max(0.0, last + 2.2 - time.monotonic()))
     m0 = mavproxy.mark()
     mavproxy.send(f"wp load {mission}")
     mavproxy.expect(rf"Sent all {n} waypoints", since=m0)
