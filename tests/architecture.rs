@@ -72,22 +72,31 @@ fn code_lines(text: &str) -> Vec<(usize, String)> {
     out
 }
 
-fn violations(src: &Path) -> Vec<String> {
-    let mut found = Vec::new();
-    for module in CORE {
-        let mut files = Vec::new();
-        let dir = src.join(module);
-        rust_files(&dir, &mut files);
-        let single = src.join(format!("{module}.rs"));
-        if single.exists() {
-            files.push(single);
-        }
-        for f in files {
+/// The files of `module` under `src` (a folder, or a single `module.rs`),
+/// each with its path relative to `src` and its text.
+fn module_files(src: &Path, module: &str) -> Vec<(String, String)> {
+    let mut files = Vec::new();
+    rust_files(&src.join(module), &mut files);
+    let single = src.join(format!("{module}.rs"));
+    if single.exists() {
+        files.push(single);
+    }
+    files
+        .into_iter()
+        .map(|f| {
             let rel = f
                 .strip_prefix(src)
                 .map(|p| p.to_string_lossy().replace('\\', "/"))
                 .unwrap_or_default();
-            let text = std::fs::read_to_string(&f).unwrap_or_default();
+            (rel, std::fs::read_to_string(&f).unwrap_or_default())
+        })
+        .collect()
+}
+
+fn violations(src: &Path) -> Vec<String> {
+    let mut found = Vec::new();
+    for module in CORE {
+        for (rel, text) in module_files(src, module) {
             for (line_no, code) in code_lines(&text) {
                 for (pat, why) in FORBIDDEN {
                     let file_io = *pat == "std::fs" || *pat == "File::open";
@@ -153,17 +162,10 @@ const KNOWN_UPWARD: &[&str] = &[];
 fn upward_imports(src: &Path) -> Vec<String> {
     let mut found = Vec::new();
     for module in BELOW_APP {
-        let mut files = Vec::new();
-        rust_files(&src.join(module), &mut files);
-        for f in files {
-            let rel = f
-                .strip_prefix(src)
-                .map(|p| p.to_string_lossy().replace('\\', "/"))
-                .unwrap_or_default();
+        for (rel, text) in module_files(src, module) {
             if KNOWN_UPWARD.contains(&rel.as_str()) {
                 continue;
             }
-            let text = std::fs::read_to_string(&f).unwrap_or_default();
             for (line_no, code) in code_lines(&text) {
                 if code.contains("crate::app::") || code.contains("super::super::app") {
                     found.push(format!("src/{rel}:{line_no}: imports from app/"));

@@ -325,7 +325,20 @@ fn identify_log(path: &Path, opts: &IdentOpts) -> Result<(ExperimentLog, IdentRe
         prog(done, total);
         searched_s = start.elapsed().as_secs_f64();
     };
-    let report = run_identify(&log, &opts.options()?, &mut on_step)?;
+    let options = opts.options()?;
+    let mut report = run_identify(&log, &options, &mut on_step)?;
+    // Is the answer the plant's? Outside the linear range it is the motor's
+    // dead zone or saturation; a lower order that fits as well says the
+    // extra pole and zero are artefacts.
+    let range = super::checks::LinearRange::from_params(&ParamStore::new());
+    if let Some(c) = super::checks::check_range(&log, range) {
+        report.warnings.push(c.warning());
+    }
+    if let Some(w) =
+        super::checks::compare_lower_order(&log, &report, &options).and_then(|c| c.warning(&report))
+    {
+        report.warnings.push(w);
+    }
     let total_s = start.elapsed().as_secs_f64();
     if total_s >= PROGRESS_EVERY_S {
         // Where a long run's time went, for the operator and for tuning

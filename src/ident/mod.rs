@@ -8,6 +8,7 @@
 //! input files end in an [`IdentError`] (with the line number where there is
 //! one); nothing panics on outside data.
 
+pub mod checks;
 pub mod cli;
 pub mod experiment;
 pub mod figures;

@@ -48,21 +48,23 @@ mod tests {
     use super::*;
     use crate::params::P;
 
+    /// What makes a world: the ground's errors, the receiver, the estimator.
+    const WORLD_PARAMS: &[P] = &[
+        P::SIM_SLIP,
+        P::SIM_SLIP_PATCH,
+        P::SIM_SLIP_LAT,
+        P::SIM_WHL_R_ERR,
+        P::SIM_UNDUL_V,
+        P::SIM_GPS_TYPE,
+        P::EK3_ENABLE,
+    ];
+
     #[test]
     fn the_defaults_are_the_rtk_world() {
         let defaults = ParamStore::new();
         let rtk = World::Rtk.params();
-        for p in [
-            P::SIM_SLIP,
-            P::SIM_SLIP_PATCH,
-            P::SIM_SLIP_LAT,
-            P::SIM_WHL_R_ERR,
-            P::SIM_UNDUL_V,
-            P::SIM_GPS_TYPE,
-            P::SIM_GPS_NOISE,
-            P::SIM_GPS_BIAS,
-            P::EK3_ENABLE,
-        ] {
+        let more = [P::SIM_GPS_NOISE, P::SIM_GPS_BIAS, P::SIM_GPS_LAG];
+        for &p in WORLD_PARAMS.iter().chain(&more) {
             assert_eq!(defaults.get(p), rtk.get(p), "{p:?}");
         }
         assert!(World::Rtk.apply(&mut ParamStore::new()).is_empty());
@@ -71,15 +73,7 @@ mod tests {
     #[test]
     fn the_ideal_world_has_no_errors() {
         let ideal = World::Ideal.params();
-        for p in [
-            P::SIM_SLIP,
-            P::SIM_SLIP_PATCH,
-            P::SIM_SLIP_LAT,
-            P::SIM_WHL_R_ERR,
-            P::SIM_UNDUL_V,
-            P::SIM_GPS_TYPE,
-            P::EK3_ENABLE,
-        ] {
+        for &p in WORLD_PARAMS {
             assert_eq!(ideal.get(p), 0.0, "{p:?}");
         }
     }

@@ -15,7 +15,7 @@ import time
 import pytest
 
 from conftest import (
-    AUTO, REPO, command_long, mark, mavlink, param_set, param_value, pump, recv, set_mode_cmd,
+    AUTO, REPO, command_long, mark, mavlink, param_read, param_set, param_value, pump, recv, set_mode_cmd,
 )
 from test_mission import download, read_wpl, same_items, upload, waypoint
 
@@ -135,7 +135,12 @@ def test_keeps_driving_under_attack(sitl_factory):
     assert hb.custom_mode == AUTO and hb.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED
     assert rss_max < rss0 + 30_000, f"memory grew from {rss0} kB to {rss_max} kB"
     # Nothing stored was changed by the absurd values, and the mission is intact.
-    assert param_value(c, "CRUISE_SPEED") == pytest.approx(2.0)
+    # The attack's flood of another system's heartbeats was routed to this
+    # client too: on a loaded machine pymavlink still parses that backlog for
+    # seconds after the attack, so the answer is given time to come through.
+    pv = param_read(c, "CRUISE_SPEED", timeout=15.0)
+    assert pv is not None, "no PARAM_VALUE for CRUISE_SPEED after the attack"
+    assert pv.param_value == pytest.approx(2.0)
     same_items(download(c), read_wpl(MISSION))
 
 
