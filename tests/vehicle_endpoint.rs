@@ -635,6 +635,17 @@ fn the_simulated_receiver_reaches_the_estimate_through_the_driver() {
     assert!(d.stats().fixes >= 15, "{:?}", d.stats());
     assert!(r.v.autopilot().ekf().usable());
     let got = r.take();
+    // Just plugged in, the receiver had time to be found and to report: no
+    // alarm at start (there was a CRITICAL "GNSS: no 3D fix" every boot).
+    let alarms: Vec<String> = got
+        .iter()
+        .filter_map(|m| match m {
+            MavMessage::STATUSTEXT(t) => Some(t.text.to_str().unwrap_or("").to_string()),
+            _ => None,
+        })
+        .filter(|t| t.starts_with("GNSS: no"))
+        .collect();
+    assert!(alarms.is_empty(), "{alarms:?}");
     let gps = got.iter().rev().find_map(|m| match m {
         MavMessage::GPS_RAW_INT(g) => Some(g.clone()),
         _ => None,

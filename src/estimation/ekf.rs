@@ -442,23 +442,22 @@ impl Ekf {
                 slot.p = p;
             }
         }
-        self.x = x;
-        self.p = p;
-        self.absorb_jump(&before);
-        if accepted {
-            Ok(())
-        } else {
-            Err(FixRejection::Gated)
-        }
+        self.commit(x, p, &before, accepted)
     }
 
     fn fuse_at_current(&mut self, fix: &GnssFix, n: f64, e: f64) -> Result<(), FixRejection> {
         let before = self.x;
         let (mut x, mut p) = (self.x, self.p);
         let accepted = self.update(&mut x, &mut p, fix, n, e, 0.0)?;
+        self.commit(x, p, &before, accepted)
+    }
+
+    /// Take the corrected state, the output keeping its place (see
+    /// `absorb_jump`); a gated fix is reported as refused.
+    fn commit(&mut self, x: V5, p: M5, before: &V5, accepted: bool) -> Result<(), FixRejection> {
         self.x = x;
         self.p = p;
-        self.absorb_jump(&before);
+        self.absorb_jump(before);
         if accepted {
             Ok(())
         } else {

@@ -6,7 +6,7 @@
 //! The writer writes what the core sends; bytes sent while the port is
 //! closed are lost, as on a pulled cable.
 
-use std::io::{Read, Write};
+use std::io::Write;
 use std::sync::mpsc as std_mpsc;
 use std::time::{Duration, Instant};
 use thiserror::Error;
@@ -126,14 +126,139 @@ pub fn spawn(spec: PortSpec) -> BoardPort {
     }
 }
 
-fn open(spec: &PortSpec) -> serialport::Result<Box<dyn serialport::SerialPort>> {
-    serialport::new(spec.path.as_str(), spec.baud)
+/// A serial port, 8N1 without flow control, reads timing out after
+/// [`READ_TIMEOUT`] so the reader notices a closed event channel.
+fn open_8n1(path: &str, baud: u32) -> serialport::Result<Box<dyn serialport::SerialPort>> {
+    serialport::new(path, baud)
         .data_bits(serialport::DataBits::Eight)
         .parity(serialport::Parity::None)
         .stop_bits(serialport::StopBits::One)
         .flow_control(serialport::FlowControl::None)
         .timeout(READ_TIMEOUT)
         .open()
+}
+
+/// The channel on which a reader hands the writer its half of the port
+/// (`None`: the port closed, let go of it).
+pub(crate) type WriterHandoff = std_mpsc::Sender<Option<Box<dyn serialport::SerialPort>>>;
+
+/// What one attempt to (re)open a port gave its reader.
+pub(crate) enum Attempt {
+    Open(Box<dyn serialport::SerialPort>),
+    /// Not there (yet): waited [`REOPEN_INTERVAL`], try again.
+    Retry,
+    /// The vehicle is gone: the reader ends.
+    Stop,
+}
+
+/// One attempt of a reader thread (`what` names the port in the log): the
+/// device path resolved again, opened, stale bytes dropped, the writer
+/// given its half and the vehicle told. A failure is logged once per outage.
+pub(crate) fn reopen(
+    what: &str,
+    label: &dyn std::fmt::Display,
+    path: &str,
+    baud: u32,
+    device: &mut Option<std::path::PathBuf>,
+    warned: &mut bool,
+    to_writer: &WriterHandoff,
+    events: &mpsc::Sender<PortEvent>,
+) -> Attempt {
+    let port = match resolve_device(path, device)
+        .and_then(|_| open_8n1(path, baud).map_err(std::io::Error::from))
+    {
+        Ok(p) => p,
+        Err(e) => {
+            if !*warned {
+                tracing::warn!("{what} {label}: {e}; retrying");
+                *warned = true;
+            }
+            std::thread::sleep(REOPEN_INTERVAL);
+            return Attempt::Retry;
+        }
+    };
+    *warned = false;
+    // Whatever the driver still holds is from before: drop it.
+    let _ = port.clear(serialport::ClearBuffer::All);
+    match port.try_clone() {
+        Ok(w) => {
+            if to_writer.send(Some(w)).is_err() {
+                return Attempt::Stop;
+            }
+        }
+        Err(e) => {
+            tracing::warn!("{what} {label}: cannot share the port: {e}");
+            std::thread::sleep(REOPEN_INTERVAL);
+            return Attempt::Retry;
+        }
+    }
+    tracing::info!("{what} {label} open");
+    if events.blocking_send(PortEvent::Opened).is_err() {
+        return Attempt::Stop;
+    }
+    Attempt::Open(port)
+}
+
+/// What one read of an open port gave its reader.
+pub(crate) enum ReadOutcome {
+    /// Bytes passed on, or nothing within the timeout: read on.
+    More,
+    /// The port failed: close it, with the reason.
+    Failed(String),
+    Stop,
+}
+
+/// One read: bytes go to the vehicle stamped with the time it returned.
+pub(crate) fn read_once(
+    port: &mut dyn serialport::SerialPort,
+    buf: &mut [u8],
+    events: &mpsc::Sender<PortEvent>,
+) -> ReadOutcome {
+    match port.read(buf) {
+        // A read that polls readable and returns nothing: hang-up.
+        Ok(0) => ReadOutcome::Failed("end of file (hang-up)".to_string()),
+        Ok(n) => {
+            let ev = PortEvent::Bytes {
+                at: Instant::now(),
+                bytes: buf[..n].to_vec(),
+            };
+            if events.blocking_send(ev).is_err() {
+                ReadOutcome::Stop
+            } else {
+                ReadOutcome::More
+            }
+        }
+        Err(e) if e.kind() == std::io::ErrorKind::TimedOut => {
+            if events.is_closed() {
+                ReadOutcome::Stop
+            } else {
+                ReadOutcome::More
+            }
+        }
+        Err(e) if e.kind() == std::io::ErrorKind::Interrupted => ReadOutcome::More,
+        Err(e) => ReadOutcome::Failed(e.to_string()),
+    }
+}
+
+/// The port failed: the writer lets go of its handle too, so the device
+/// can be reopened (ports are opened exclusively), and the vehicle is
+/// told. Returns false when the reader should end.
+pub(crate) fn closed(
+    what: &str,
+    label: &dyn std::fmt::Display,
+    why: String,
+    to_writer: &WriterHandoff,
+    events: &mpsc::Sender<PortEvent>,
+) -> bool {
+    if to_writer.send(None).is_err() {
+        return false;
+    }
+    tracing::warn!("{what} {label} closed: {why}");
+    if events.blocking_send(PortEvent::Closed { why }).is_err() {
+        return false;
+    }
+    std::thread::sleep(REOPEN_INTERVAL);
+    true
 }
 
 /// Resolve `path` (a `/dev/serial/by-id/…` link, or any device path) to
@@ -156,83 +281,41 @@ pub fn resolve_device(
     Ok(dev)
 }
 
-fn reader(
-    spec: PortSpec,
-    events: mpsc::Sender<PortEvent>,
-    to_writer: std_mpsc::Sender<Option<Box<dyn serialport::SerialPort>>>,
-) {
+fn reader(spec: PortSpec, events: mpsc::Sender<PortEvent>, to_writer: WriterHandoff) {
+    const WHAT: &str = "motor board port";
     let mut warned = false;
     let mut device = None;
     loop {
         if events.is_closed() {
             return;
         }
-        let mut port = match resolve_device(&spec.path, &mut device)
-            .and_then(|_| open(&spec).map_err(std::io::Error::from))
-        {
-            Ok(p) => p,
-            Err(e) => {
-                if !warned {
-                    tracing::warn!("motor board port {spec}: {e}; retrying");
-                    warned = true;
-                }
-                std::thread::sleep(REOPEN_INTERVAL);
-                continue;
-            }
+        let attempt = reopen(
+            WHAT,
+            &spec,
+            &spec.path,
+            spec.baud,
+            &mut device,
+            &mut warned,
+            &to_writer,
+            &events,
+        );
+        let mut port = match attempt {
+            Attempt::Open(p) => p,
+            Attempt::Retry => continue,
+            Attempt::Stop => return,
         };
-        warned = false;
-        // Whatever the driver still holds is from before: drop it.
-        let _ = port.clear(serialport::ClearBuffer::All);
-        match port.try_clone() {
-            Ok(w) => {
-                if to_writer.send(Some(w)).is_err() {
-                    return;
-                }
-            }
-            Err(e) => {
-                tracing::warn!("motor board port {spec}: cannot share the port: {e}");
-                std::thread::sleep(REOPEN_INTERVAL);
-                continue;
-            }
-        }
-        tracing::info!("motor board port {spec} open");
-        if events.blocking_send(PortEvent::Opened).is_err() {
-            return;
-        }
         let mut buf = [0u8; 512];
         let why = loop {
-            match port.read(&mut buf) {
-                // A read that polls readable and returns nothing: hang-up.
-                Ok(0) => break "end of file (hang-up)".to_string(),
-                Ok(n) => {
-                    let ev = PortEvent::Bytes {
-                        at: Instant::now(),
-                        bytes: buf[..n].to_vec(),
-                    };
-                    if events.blocking_send(ev).is_err() {
-                        return;
-                    }
-                }
-                Err(e) if e.kind() == std::io::ErrorKind::TimedOut => {
-                    if events.is_closed() {
-                        return;
-                    }
-                }
-                Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
-                Err(e) => break e.to_string(),
+            match read_once(port.as_mut(), &mut buf, &events) {
+                ReadOutcome::More => {}
+                ReadOutcome::Failed(why) => break why,
+                ReadOutcome::Stop => return,
             }
         };
         drop(port);
-        // The writer lets go of its handle too, so the device can be
-        // reopened (the port is opened exclusively).
-        if to_writer.send(None).is_err() {
+        if !closed(WHAT, &spec, why, &to_writer, &events) {
             return;
         }
-        tracing::warn!("motor board port {spec} closed: {why}");
-        if events.blocking_send(PortEvent::Closed { why }).is_err() {
-            return;
-        }
-        std::thread::sleep(REOPEN_INTERVAL);
     }
 }
 

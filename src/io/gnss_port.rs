@@ -7,19 +7,14 @@
 //! a `/dev/serial/by-id/…` link finds a USB adapter that came back under
 //! another name.
 
-use std::io::Read;
 use std::sync::mpsc as std_mpsc;
-use std::time::{Duration, Instant};
 use thiserror::Error;
 use tokio::sync::mpsc;
 
 pub use super::board_port::resolve_device;
 
 // The write half and the reopen interval are the board port's.
-use super::board_port::{writer, REOPEN_INTERVAL};
-/// Read timeout: the longest a read blocks, so the reader notices a
-/// closed channel.
-const READ_TIMEOUT: Duration = Duration::from_millis(20);
+use super::board_port::{closed, read_once, reopen, writer, Attempt, ReadOutcome, WriterHandoff};
 
 /// `DEVICE[:BAUD]` as given to `--gnss`; without a baud it is searched for.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -125,22 +120,13 @@ impl std::fmt::Display for Spec {
     }
 }
 
-fn open(spec: &Spec) -> serialport::Result<Box<dyn serialport::SerialPort>> {
-    serialport::new(spec.path.as_str(), spec.baud)
-        .data_bits(serialport::DataBits::Eight)
-        .parity(serialport::Parity::None)
-        .stop_bits(serialport::StopBits::One)
-        .flow_control(serialport::FlowControl::None)
-        .timeout(READ_TIMEOUT)
-        .open()
-}
-
 fn reader(
     mut spec: Spec,
     events: mpsc::Sender<PortEvent>,
-    to_writer: std_mpsc::Sender<Option<Box<dyn serialport::SerialPort>>>,
+    to_writer: WriterHandoff,
     bauds: std_mpsc::Receiver<u32>,
 ) {
+    const WHAT: &str = "GNSS port";
     let mut warned = false;
     let mut device = None;
     loop {
@@ -150,80 +136,42 @@ fn reader(
         while let Ok(b) = bauds.try_recv() {
             spec.baud = b;
         }
-        let mut port = match resolve_device(&spec.path, &mut device)
-            .and_then(|_| open(&spec).map_err(std::io::Error::from))
-        {
-            Ok(p) => p,
-            Err(e) => {
-                if !warned {
-                    tracing::warn!("GNSS port {spec}: {e}; retrying");
-                    warned = true;
-                }
-                std::thread::sleep(REOPEN_INTERVAL);
-                continue;
-            }
+        let attempt = reopen(
+            WHAT,
+            &spec,
+            &spec.path,
+            spec.baud,
+            &mut device,
+            &mut warned,
+            &to_writer,
+            &events,
+        );
+        let mut port = match attempt {
+            Attempt::Open(p) => p,
+            Attempt::Retry => continue,
+            Attempt::Stop => return,
         };
-        warned = false;
-        // Whatever the driver still holds is from before: drop it.
-        let _ = port.clear(serialport::ClearBuffer::All);
-        match port.try_clone() {
-            Ok(w) => {
-                if to_writer.send(Some(w)).is_err() {
-                    return;
-                }
-            }
-            Err(e) => {
-                tracing::warn!("GNSS port {spec}: cannot share the port: {e}");
-                std::thread::sleep(REOPEN_INTERVAL);
-                continue;
-            }
-        }
-        tracing::info!("GNSS port {spec} open");
-        if events.blocking_send(PortEvent::Opened).is_err() {
-            return;
-        }
         let mut buf = [0u8; 512];
         let why = loop {
+            // The driver's baud search, between reads.
             while let Ok(b) = bauds.try_recv() {
                 if b != spec.baud {
                     spec.baud = b;
                     if let Err(e) = port.set_baud_rate(b) {
-                        tracing::warn!("GNSS port {}: cannot set {b} baud: {e}", spec.path);
+                        tracing::warn!("{WHAT} {}: cannot set {b} baud: {e}", spec.path);
                     }
                 }
             }
-            match port.read(&mut buf) {
-                // A read that polls readable and returns nothing: hang-up.
-                Ok(0) => break "end of file (hang-up)".to_string(),
-                Ok(n) => {
-                    let ev = PortEvent::Bytes {
-                        at: Instant::now(),
-                        bytes: buf[..n].to_vec(),
-                    };
-                    if events.blocking_send(ev).is_err() {
-                        return;
-                    }
-                }
-                Err(e) if e.kind() == std::io::ErrorKind::TimedOut => {
-                    if events.is_closed() {
-                        return;
-                    }
-                }
-                Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
-                Err(e) => break e.to_string(),
+            match read_once(port.as_mut(), &mut buf, &events) {
+                ReadOutcome::More => {}
+                ReadOutcome::Failed(why) => break why,
+                ReadOutcome::Stop => return,
             }
         };
         drop(port);
-        // The writer lets go of its handle too, so the device can be
-        // reopened (the port is opened exclusively).
-        if to_writer.send(None).is_err() {
+        if !closed(WHAT, &spec, why, &to_writer, &events) {
             return;
         }
-        tracing::warn!("GNSS port {spec} closed: {why}");
-        if events.blocking_send(PortEvent::Closed { why }).is_err() {
-            return;
-        }
-        std::thread::sleep(REOPEN_INTERVAL);
     }
 }
 

@@ -362,22 +362,29 @@ impl Follower {
     }
 }
 
+/// The follower at the default parameters, for tests here and in the
+/// navigator's.
+#[cfg(test)]
+pub(crate) fn test_config() -> FollowerConfig {
+    FollowerConfig {
+        lookahead_min_m: 1.5,
+        look_time_s: 0.6,
+        max_lat_accel_mps2: 2.94,
+        max_curvature_1pm: 0.577,
+        stop_time_s: 2.5,
+        preview_s: 0.3,
+        wp_radius_m: 1.0,
+        turn_speed_mps: 1.0,
+        pure_pursuit: false,
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
 
     fn cfg() -> FollowerConfig {
-        FollowerConfig {
-            lookahead_min_m: 1.5,
-            look_time_s: 0.6,
-            max_lat_accel_mps2: 2.94,
-            max_curvature_1pm: 0.577,
-            stop_time_s: 2.5,
-            preview_s: 0.3,
-            wp_radius_m: 1.0,
-            turn_speed_mps: 1.0,
-            pure_pursuit: false,
-        }
+        test_config()
     }
 
     /// Kinematic unicycle driven by the follower (perfect loops).

@@ -418,17 +418,7 @@ mod tests {
     use std::f64::consts::FRAC_PI_2;
 
     fn cfg() -> FollowerConfig {
-        FollowerConfig {
-            lookahead_min_m: 1.5,
-            look_time_s: 0.6,
-            max_lat_accel_mps2: 2.94,
-            max_curvature_1pm: 0.577,
-            stop_time_s: 2.5,
-            preview_s: 0.3,
-            wp_radius_m: 1.0,
-            turn_speed_mps: 1.0,
-            pure_pursuit: false,
-        }
+        crate::navigation::follower::test_config()
     }
 
     /// Issue 15 item 1: a waypoint passed 3 m to the side counts as reached
