@@ -157,11 +157,10 @@ pub struct VehicleEndpoint {
     gnss: GnssDriver,
     /// The GNSS port's fixed baud (`--gnss DEVICE:BAUD`); `None`: search.
     gnss_baud: Option<u32>,
-    /// The runtime has a GNSS port (open now or before).
-    gnss_port: bool,
     gnss_port_open: bool,
-    /// When the GNSS port last opened: a receiver gets [`GNSS_GRACE_S`] to
-    /// be found and report a fix before it is called unhealthy.
+    /// When the GNSS port last opened (`None`: the runtime has none): a
+    /// receiver gets [`GNSS_GRACE_S`] to be found and report a fix before
+    /// it is called unhealthy.
     gnss_opened_s: Option<f64>,
     inbox: Inbox,
     trusted: HashSet<LinkId>,
@@ -193,9 +192,8 @@ impl VehicleEndpoint {
         let period_s = params.get(P::LOOP_PERIOD);
         let ap = Autopilot::new(params, home, heading_rad);
         VehicleEndpoint {
-            gnss: GnssDriver::new(ap.config().gnss.clone()),
+            gnss: GnssDriver::new(ap.config().gnss),
             gnss_baud: None,
-            gnss_port: false,
             gnss_port_open: false,
             gnss_opened_s: None,
             ap,
@@ -246,7 +244,7 @@ impl VehicleEndpoint {
         }
         self.board = BoardLink::new(board_link_config(period_s));
         self.board.port_opened(now_s);
-        let mut gnss_cfg = self.ap.config().gnss.clone();
+        let mut gnss_cfg = self.ap.config().gnss;
         gnss_cfg.baud = self.gnss_baud;
         self.gnss = GnssDriver::new(gnss_cfg);
         if self.gnss_port_open {
@@ -333,8 +331,14 @@ impl VehicleEndpoint {
     /// (else the driver searches, as ArduPilot's `GPS_TYPE` 1 does).
     pub fn set_gnss_baud(&mut self, baud: Option<u32>) {
         self.gnss_baud = baud;
-        let mut cfg = self.ap.config().gnss.clone();
-        cfg.baud = baud;
+        self.refresh_gnss_config();
+    }
+
+    /// The driver's settings from the parameters and the port's baud (the
+    /// driver ignores an unchanged configuration).
+    fn refresh_gnss_config(&mut self) {
+        let mut cfg = self.ap.config().gnss;
+        cfg.baud = self.gnss_baud;
         self.gnss.set_config(cfg);
     }
 
@@ -344,7 +348,6 @@ impl VehicleEndpoint {
     }
 
     pub fn gnss_port_opened(&mut self, now_s: f64) {
-        self.gnss_port = true;
         self.gnss_port_open = true;
         self.gnss_opened_s = Some(now_s);
         self.gnss.on_port_opened(now_s);
@@ -556,16 +559,7 @@ impl VehicleEndpoint {
     /// `GPS_INPUT` fixes from the ground station go to the driver, its
     /// fixes and health to the autopilot.
     fn service_gnss(&mut self, now_s: f64) {
-        let cfg = &self.ap.config().gnss;
-        if cfg.gps_type != self.gnss.config().gps_type
-            || cfg.rate_hz != self.gnss.config().rate_hz
-            || cfg.auto_config != self.gnss.config().auto_config
-            || cfg.delay_s != self.gnss.config().delay_s
-        {
-            let mut cfg = cfg.clone();
-            cfg.baud = self.gnss_baud;
-            self.gnss.set_config(cfg);
-        }
+        self.refresh_gnss_config();
         let inputs = self.ap.gnss_inputs_mut();
         while let Some(m) = inputs.take_rtcm() {
             self.gnss.queue_rtcm(&m);
@@ -578,7 +572,8 @@ impl VehicleEndpoint {
             self.ap.gnss_fix(&fix);
         }
         let by_mavlink = self.gnss.config().gps_type == GpsType::Mav;
-        if (self.gnss_port || by_mavlink) && self.gnss.config().gps_type != GpsType::None {
+        let has_port = self.gnss_opened_s.is_some();
+        if (has_port || by_mavlink) && self.gnss.config().gps_type != GpsType::None {
             let healthy = self.gnss.health(now_s).is_healthy();
             // Just plugged in: no alarm before the receiver had time to
             // be found and to report (a closed port is reported at once).
