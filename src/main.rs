@@ -660,8 +660,28 @@ fn write_outputs(
     Ok(())
 }
 
+/// The one-shot commands behave like other Unix tools when their reader
+/// goes away (`trikepilot params doc | head`): they end quietly on SIGPIPE.
+/// Rust ignores SIGPIPE, so the write would fail and `println!` panic. The
+/// long-running commands keep ignoring it: a closed pipe there is an error
+/// to handle, never a reason to stop driving.
+fn end_quietly_when_the_reader_goes(command: &Command) {
+    if matches!(
+        command,
+        Command::Run(_) | Command::Sitl(_) | Command::SimBoard(_) | Command::SimGnss(_)
+    ) {
+        return;
+    }
+    // SAFETY: restores the default disposition of one signal at start-up,
+    // before any other thread exists; no handler is installed.
+    unsafe {
+        libc::signal(libc::SIGPIPE, libc::SIG_DFL);
+    }
+}
+
 fn main() -> Result<()> {
     let cli = Cli::parse();
+    end_quietly_when_the_reader_goes(&cli.command);
     // The rover file is read before logging starts: it may set the level.
     let rover_file = match &cli.command {
         Command::Run(RunArgs {

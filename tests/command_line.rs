@@ -159,3 +159,26 @@ fn the_log_has_no_colour_codes_when_stderr_is_not_a_terminal() {
         assert!(!l.contains('\u{1b}'), "colour codes in {l:?}");
     }
 }
+
+/// A report piped into a reader that goes away (`| head`) ends quietly, as
+/// other Unix tools do, instead of panicking on the failed write.
+#[test]
+fn a_report_whose_reader_goes_away_ends_without_a_panic() {
+    use std::os::unix::process::ExitStatusExt;
+    let mut child = Command::new(env!("CARGO_BIN_EXE_trikepilot"))
+        .args(["params", "doc"])
+        .stdin(Stdio::null())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("start trikepilot");
+    // The reader is gone before the first write.
+    drop(child.stdout.take());
+    let mut err = String::new();
+    if let Some(mut e) = child.stderr.take() {
+        let _ = std::io::Read::read_to_string(&mut e, &mut err);
+    }
+    let status = child.wait().expect("wait");
+    assert!(!err.contains("panicked"), "{err}");
+    assert_eq!(status.signal(), Some(libc::SIGPIPE), "{status:?}: {err}");
+}

@@ -720,12 +720,14 @@ pub fn run_mission(
             let tr = sim.truth();
             let snap = ap.snapshot();
             let e = (snap.north_m - tr.north_m, snap.east_m - tr.east_m);
-            let d = e.0.hypot(e.1);
-            err_sq += d * d;
+            let d_sq = e.0 * e.0 + e.1 * e.1;
+            let d = d_sq.sqrt();
+            err_sq += d_sq;
             err_n += 1;
             err_max = err_max.max(d);
             if let Some(l) = last_err {
-                step_max = step_max.max((e.0 - l.0).hypot(e.1 - l.1));
+                let (sn, se) = (e.0 - l.0, e.1 - l.1);
+                step_max = step_max.max((sn * sn + se * se).sqrt());
             }
             last_err = Some(e);
             track.push(TrackPoint {
@@ -767,7 +769,7 @@ pub fn run_mission(
                 let a = leg_start;
                 let b = wps[pos].1;
                 let (dn, de) = (b.0 - a.0, b.1 - a.1);
-                let len = dn.hypot(de);
+                let len = (dn * dn + de * de).sqrt();
                 if len > 1e-6 {
                     let (rn, re) = (tr.north_m - a.0, tr.east_m - a.1);
                     let along = (rn * dn + re * de) / len;

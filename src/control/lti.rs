@@ -286,9 +286,21 @@ impl DiscreteModel {
         let u_new = self.history.front().copied().unwrap_or(u); // u[k−N]
                                                                 // x ← Φ x + Γa u_old + Γb u_new, in place (same arithmetic as the
                                                                 // matrix expression, without its temporaries).
-        self.phi.mul_to(&self.x, &mut self.next);
-        for i in 0..self.next.nrows() {
-            self.next[i] = self.next[i] + self.gamma_a[i] * u_old + self.gamma_b[i] * u_new;
+                                                                // Φ x summed column by column, as nalgebra's product does, without its
+                                                                // generic dispatch: this runs for every simulator sub-step.
+        let n = self.x.nrows();
+        let (phi, x, ga, gb) = (
+            self.phi.as_slice(),
+            self.x.as_slice(),
+            self.gamma_a.as_slice(),
+            self.gamma_b.as_slice(),
+        );
+        for (i, next) in self.next.as_mut_slice().iter_mut().enumerate() {
+            let mut v = phi[i] * x[0];
+            for j in 1..n {
+                v += phi[i + j * n] * x[j];
+            }
+            *next = v + ga[i] * u_old + gb[i] * u_new;
         }
         std::mem::swap(&mut self.x, &mut self.next);
         self.output()

@@ -157,6 +157,9 @@ pub struct Ekf {
     p: M5,
     /// Correction not yet passed on to the output (N, E, ψ).
     out_offset: (f64, f64, f64),
+    /// The output's decay factor for the last tick length: (dt, e^(−dt/τ)),
+    /// so that a steady loop takes no exponential per tick.
+    out_decay: (f64, f64),
     speed_mps: f64,
     history: Vec<Entry>,
     /// Index of the oldest entry and the number held.
@@ -190,6 +193,7 @@ impl Ekf {
             x: V5::zeros(),
             p: M5::zeros(),
             out_offset: (0.0, 0.0, 0.0),
+            out_decay: (f64::NAN, 1.0),
             speed_mps: 0.0,
             history: vec![blank; HISTORY],
             head: 0,
@@ -221,6 +225,7 @@ impl Ekf {
 
     pub fn set_config(&mut self, cfg: EkfConfig, track_m: f64) {
         self.cfg = cfg;
+        self.out_decay = (f64::NAN, 1.0);
         if track_m > 0.0 {
             self.track_m = track_m;
         }
@@ -276,7 +281,10 @@ impl Ekf {
         };
         // The output takes in what is left of the corrections.
         if self.cfg.output_tc_s > 0.0 && dt_s > 0.0 {
-            let a = (-dt_s / self.cfg.output_tc_s).exp();
+            if self.out_decay.0 != dt_s {
+                self.out_decay = (dt_s, (-dt_s / self.cfg.output_tc_s).exp());
+            }
+            let a = self.out_decay.1;
             let o = &mut self.out_offset;
             *o = (o.0 * a, o.1 * a, o.2 * a);
         } else {
@@ -304,15 +312,20 @@ impl Ekf {
         xn[IN] += k * ds * co;
         xn[IE] += k * ds * s;
         xn[IPSI] = wrap_pi(psi - dth);
-        let mut f = M5::identity();
-        f[(IN, IPSI)] = -k * ds * s;
-        f[(IN, IK)] = ds * co + 0.5 * k * ds * u.dtheta_rad * s;
-        f[(IN, IC)] = 0.5 * k * ds * ds * s;
-        f[(IE, IPSI)] = k * ds * co;
-        f[(IE, IK)] = ds * s - 0.5 * k * ds * u.dtheta_rad * co;
-        f[(IE, IC)] = -0.5 * k * ds * ds * co;
-        f[(IPSI, IK)] = -u.dtheta_rad;
-        f[(IPSI, IC)] = -ds;
+        // F = I + G, with G non-zero only in rows N, E, ψ and columns ψ, k, c.
+        let g: [[f64; 3]; 3] = [
+            [
+                -k * ds * s,
+                ds * co + 0.5 * k * ds * u.dtheta_rad * s,
+                0.5 * k * ds * ds * s,
+            ],
+            [
+                k * ds * co,
+                ds * s - 0.5 * k * ds * u.dtheta_rad * co,
+                -0.5 * k * ds * ds * co,
+            ],
+            [0.0, -u.dtheta_rad, -ds],
+        ];
         let d = ds.abs();
         let c = &self.cfg;
         // Noise in the reported distance (along the track), in the reported
@@ -335,7 +348,7 @@ impl Ekf {
         q += th * th.transpose() * q_th;
         q[(IK, IK)] += c.scale_rw_per_sqrt_m.powi(2) * d;
         q[(IC, IC)] += c.crv_rw_per_sqrt_m.powi(2) * d;
-        let mut pn = f * p * f.transpose() + q;
+        let mut pn = transition_covariance(p, &g) + q;
         pn = 0.5 * (pn + pn.transpose());
         (xn, pn)
     }
@@ -607,8 +620,44 @@ impl Ekf {
     }
 }
 
+/// `F P Fᵀ` for `F = I + G`, where `G` (3 × 3 here) holds the only
+/// non-zero entries, rows N, E, ψ by columns ψ, k, c: the rows, then the
+/// columns, of those three states are mixed; the rest is copied. A fifth of
+/// the work of two dense 5 × 5 products, run for every tick.
+fn transition_covariance(p: &M5, g: &[[f64; 3]; 3]) -> M5 {
+    const ROWS: [usize; 3] = [IN, IE, IPSI];
+    const COLS: [usize; 3] = [IPSI, IK, IC];
+    // A = F P: row r of A is row r of P plus Σ g[r][j] · row COLS[j] of P.
+    let mut a = *p;
+    for (ri, &r) in ROWS.iter().enumerate() {
+        for col in 0..5 {
+            let mut v = p[(r, col)];
+            for (j, &c) in COLS.iter().enumerate() {
+                v += g[ri][j] * p[(c, col)];
+            }
+            a[(r, col)] = v;
+        }
+    }
+    // F P Fᵀ = A Fᵀ: column r is column r of A plus Σ g[r][j] · column COLS[j].
+    let mut out = a;
+    for (ri, &r) in ROWS.iter().enumerate() {
+        for row in 0..5 {
+            let mut v = a[(row, r)];
+            for (j, &c) in COLS.iter().enumerate() {
+                v += g[ri][j] * a[(row, c)];
+            }
+            out[(row, r)] = v;
+        }
+    }
+    out
+}
+
 /// A gated Kalman update with a 2-D measurement, Joseph form. Returns
 /// (accepted, test ratio √(yᵀS⁻¹y)/gate).
+///
+/// The Joseph form `(I − KH) P (I − KH)ᵀ + K R Kᵀ` is evaluated expanded,
+/// `P − K Aᵀ − A Kᵀ + K S Kᵀ` with `A = P Hᵀ` and `S = H P Hᵀ + R`: the
+/// same for any gain `K`, with 5 × 2 products in place of 5 × 5 ones.
 fn kalman(
     x: &mut V5,
     p: &mut M5,
@@ -617,7 +666,8 @@ fn kalman(
     r: &Matrix2<f64>,
     gate_sd: f64,
 ) -> (bool, f64) {
-    let s = h * *p * h.transpose() + r;
+    let a: M52 = *p * h.transpose();
+    let s = h * a + r;
     let Some(si) = s.try_inverse() else {
         return (false, f64::INFINITY);
     };
@@ -630,12 +680,12 @@ fn kalman(
     if !(ratio <= 1.0) {
         return (false, ratio);
     }
-    let k: M52 = *p * h.transpose() * si;
+    let k: M52 = a * si;
     let dx = k * y;
     *x += dx;
     x[IPSI] = wrap_pi(x[IPSI]);
-    let ikh = M5::identity() - k * h;
-    let pn = ikh * *p * ikh.transpose() + k * r * k.transpose();
+    let ka = k * a.transpose();
+    let pn = *p - ka - ka.transpose() + (k * s) * k.transpose();
     *p = 0.5 * (pn + pn.transpose());
     (true, ratio)
 }
@@ -643,6 +693,50 @@ fn kalman(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A covariance to test the algebra on: symmetric, positive definite,
+    /// every entry different.
+    fn spd() -> M5 {
+        let b = M5::from_fn(|i, j| {
+            ((i * 7 + j * 3) as f64 * 0.37).sin() + if i == j { 2.0 } else { 0.0 }
+        });
+        b * b.transpose()
+    }
+
+    #[test]
+    fn sparse_transition_matches_the_dense_product() {
+        let p = spd();
+        let g = [[0.3, -1.2, 0.05], [0.7, 0.4, -0.02], [0.0, -0.01, -0.05]];
+        let mut f = M5::identity();
+        for (ri, r) in [IN, IE, IPSI].into_iter().enumerate() {
+            for (j, c) in [IPSI, IK, IC].into_iter().enumerate() {
+                f[(r, c)] += g[ri][j];
+            }
+        }
+        let dense = f * p * f.transpose();
+        let sparse = transition_covariance(&p, &g);
+        assert!((dense - sparse).abs().max() < 1e-12, "{dense} vs {sparse}");
+    }
+
+    #[test]
+    fn expanded_joseph_update_matches_the_textbook_form() {
+        let p0 = spd();
+        let mut h = M25::zeros();
+        h[(0, IN)] = 1.0;
+        h[(1, IE)] = 1.0;
+        h[(1, IPSI)] = 0.4;
+        let r = Matrix2::new(0.5, 0.1, 0.1, 0.3);
+        let y = Vector2::new(0.2, -0.1);
+        let (mut x, mut p) = (V5::zeros(), p0);
+        let (ok, _) = kalman(&mut x, &mut p, &h, &y, &r, 100.0);
+        assert!(ok);
+        let s = h * p0 * h.transpose() + r;
+        let k = p0 * h.transpose() * s.try_inverse().unwrap();
+        let ikh = M5::identity() - k * h;
+        let joseph = ikh * p0 * ikh.transpose() + k * r * k.transpose();
+        assert!((joseph - p).abs().max() < 1e-12, "{joseph} vs {p}");
+        assert!((k * y - x).abs().max() < 1e-12);
+    }
 
     const ORIGIN: GeoPoint = GeoPoint {
         lat_deg: 45.0,

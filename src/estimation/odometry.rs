@@ -54,6 +54,11 @@ pub struct Odometry {
 
 /// Wrap an angle to (−π, π].
 pub fn wrap_pi(a: f64) -> f64 {
+    // Nearly every call is already in range: skip the division then (it is
+    // called for every simulator sub-step and every estimator tick).
+    if a > -std::f64::consts::PI && a <= std::f64::consts::PI {
+        return a;
+    }
     let two_pi = std::f64::consts::TAU;
     let mut x = (a + std::f64::consts::PI).rem_euclid(two_pi) - std::f64::consts::PI;
     if x <= -std::f64::consts::PI {

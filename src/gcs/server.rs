@@ -405,6 +405,10 @@ impl GcsServer {
             1 => vec![self.sys_status(ap)],
             2 => vec![tm::system_time(&s, self.unix_epoch_us)],
             24 => vec![tm::gps_raw_int(&s)],
+            127 => match tm::gps_rtk(&s) {
+                Some(m) => vec![m],
+                None => return false,
+            },
             30 => vec![tm::attitude(&s)],
             32 => vec![tm::local_position_ned(&s)],
             33 => vec![tm::global_position_int(&s)],

@@ -6,6 +6,7 @@ pub const DEFAULT_STREAMS: &[(u32, f64)] = &[
     (1, 1.0),    // SYS_STATUS
     (2, 1.0),    // SYSTEM_TIME
     (24, 1.0),   // GPS_RAW_INT
+    (127, 1.0),  // GPS_RTK: the correction age (only while the receiver has one)
     (30, 0.25),  // ATTITUDE
     (32, 0.25),  // LOCAL_POSITION_NED
     (33, 0.25),  // GLOBAL_POSITION_INT
@@ -119,14 +120,16 @@ impl Streams {
 /// ArduPilot's REQUEST_DATA_STREAM groups, mapped to our messages.
 pub fn data_stream_group(stream_id: u8) -> &'static [u32] {
     match stream_id {
-        0 => &[1, 2, 24, 30, 32, 33, 36, 42, 62, 74, 147, 162, 193, 9000], // ALL
-        1 => &[24],                                                        // RAW_SENSORS
-        2 => &[1, 42, 62],                                                 // EXTENDED_STATUS
-        3 => &[36],                                                        // RC_CHANNELS
-        6 => &[32, 33],                                                    // POSITION
-        10 => &[30],                                                       // EXTRA1
-        11 => &[74],                                                       // EXTRA2
-        12 => &[2, 147, 162, 193, 9000],                                   // EXTRA3
+        0 => &[
+            1, 2, 24, 127, 30, 32, 33, 36, 42, 62, 74, 147, 162, 193, 9000,
+        ], // ALL
+        1 => &[24],                      // RAW_SENSORS
+        2 => &[1, 42, 62, 127],          // EXTENDED_STATUS
+        3 => &[36],                      // RC_CHANNELS
+        6 => &[32, 33],                  // POSITION
+        10 => &[30],                     // EXTRA1
+        11 => &[74],                     // EXTRA2
+        12 => &[2, 147, 162, 193, 9000], // EXTRA3
         _ => &[],
     }
 }

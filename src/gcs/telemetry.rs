@@ -245,6 +245,35 @@ fn gps_raw_from_fix(f: &crate::interfaces::GnssFix) -> MavMessage {
     })
 }
 
+/// GPS_RTK (#127) while the receiver reports a correction age: GPS_RAW_INT
+/// has no field for it, so the age of the RTK/DGPS corrections travels
+/// here, as `time_usec` of GPS_RAW_INT (the fix) less
+/// `time_last_baseline_ms` (when the corrections it used were current),
+/// both on the vehicle's boot clock. No baseline is reported (the rover has
+/// no moving base), so the baseline fields are zero and `accuracy` is the
+/// fix's horizontal accuracy (mm). Without a correction age, nothing is
+/// sent.
+pub fn gps_rtk(s: &Snapshot) -> Option<MavMessage> {
+    let f = s.gnss.as_ref()?;
+    let age_s = f.correction_age_s.filter(|a| a.is_finite() && *a >= 0.0)?;
+    if !f.time_s.is_finite() {
+        return None;
+    }
+    let corrections_ms = ((f.time_s - age_s).max(0.0) * 1000.0)
+        .round()
+        .min(u32::MAX as f64);
+    Some(MavMessage::GPS_RTK(GPS_RTK_DATA {
+        time_last_baseline_ms: corrections_ms as u32,
+        nsats: f.satellites,
+        accuracy: f
+            .h_acc_m
+            .filter(|a| a.is_finite() && *a >= 0.0)
+            .map_or(0, |a| (a * 1000.0).round().min(4.0e9) as u32),
+        baseline_coords_type: RtkBaselineCoordinateSystem::RTK_BASELINE_COORDINATE_SYSTEM_NED,
+        ..Default::default()
+    }))
+}
+
 /// EKF_STATUS_REPORT as ArduPilot sends it: flags for what the estimate can
 /// be used for, and the innovation test ratios (0.5 is a warning, 1 the
 /// gate) in the variance fields, which ground stations draw as bars.
@@ -417,6 +446,47 @@ mod tests {
         });
         assert!(unaligned.flags.contains(F::EKF_UNINITIALIZED));
         assert!(!unaligned.flags.contains(F::EKF_POS_HORIZ_REL));
+    }
+
+    /// Issue 17: the correction age reaches the ground station (fix time
+    /// less the time of the corrections), and only while there is one.
+    #[test]
+    fn gps_rtk_carries_the_correction_age() {
+        let fix = GnssFix {
+            time_s: 12.5,
+            fix_type: FixType::RtkFixed,
+            position: GeoPoint::new(45.5, 7.25, 300.0),
+            h_acc_m: Some(0.014),
+            satellites: 18,
+            correction_age_s: Some(1.2),
+            ..GnssFix::default()
+        };
+        let mut s = crate::vehicle::Autopilot::new(
+            crate::params::ParamStore::new(),
+            GeoPoint::new(45.5, 7.25, 300.0),
+            0.0,
+        )
+        .snapshot();
+        s.gnss = Some(fix);
+        let Some(MavMessage::GPS_RTK(m)) = gps_rtk(&s) else {
+            panic!("no GPS_RTK with a correction age");
+        };
+        assert_eq!(m.time_last_baseline_ms, 11_300);
+        assert_eq!((m.nsats, m.accuracy), (18, 14));
+        let MavMessage::GPS_RAW_INT(raw) = gps_raw_from_fix(&fix) else {
+            panic!("not GPS_RAW_INT");
+        };
+        let age_ms = raw.time_usec / 1000 - m.time_last_baseline_ms as u64;
+        assert_eq!(age_ms, 1_200);
+        // A 3D fix without corrections sends nothing.
+        s.gnss = Some(GnssFix {
+            correction_age_s: None,
+            fix_type: FixType::Fix3d,
+            ..fix
+        });
+        assert!(gps_rtk(&s).is_none());
+        s.gnss = None;
+        assert!(gps_rtk(&s).is_none());
     }
 
     #[test]

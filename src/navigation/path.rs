@@ -21,8 +21,11 @@ fn dot(a: Vec2, b: Vec2) -> f64 {
 fn cross(a: Vec2, b: Vec2) -> f64 {
     a.0 * b.1 - a.1 * b.0
 }
+/// Length of a vector (m). Positions here are metres to kilometres, far
+/// from where `hypot`'s overflow guard matters, and it costs several times
+/// the square root on every tick.
 pub fn norm(a: Vec2) -> f64 {
-    a.0.hypot(a.1)
+    (a.0 * a.0 + a.1 * a.1).sqrt()
 }
 
 /// Wrap to (−π, π].

@@ -396,14 +396,22 @@ impl RoverSim {
 }
 
 /// (sin, cos) of an angle turned by `dx` rad: the angle-addition formulas
-/// with the sine and cosine of a small `dx` from their series (exact to
-/// rounding below 0.02 rad), or from `sin_cos` for a larger one.
+/// with the sine and cosine of a small `dx` from their Taylor series (the
+/// first omitted terms, x¹¹/11! and x¹⁰/10!, are below 1e-20 under 0.05 rad),
+/// or from `sin_cos` for a larger one. The second undulation wave turns by
+/// 0.02–0.03 rad per step at 2–3 m/s, so the bound must sit above that.
 fn turn((s, c): (f64, f64), dx: f64) -> (f64, f64) {
-    let (sd, cd) = if dx.abs() < 0.02 {
+    let (sd, cd) = if dx.abs() < 0.05 {
         let x2 = dx * dx;
         (
-            dx * (1.0 - x2 / 6.0 * (1.0 - x2 / 20.0 * (1.0 - x2 / 42.0))),
-            1.0 - x2 / 2.0 * (1.0 - x2 / 12.0 * (1.0 - x2 / 30.0)),
+            dx * (1.0
+                - x2 * (1.0 / 6.0)
+                    * (1.0
+                        - x2 * (1.0 / 20.0)
+                            * (1.0 - x2 * (1.0 / 42.0) * (1.0 - x2 * (1.0 / 72.0))))),
+            1.0 - x2
+                * 0.5
+                * (1.0 - x2 * (1.0 / 12.0) * (1.0 - x2 * (1.0 / 30.0) * (1.0 - x2 * (1.0 / 56.0)))),
         )
     } else {
         dx.sin_cos()
@@ -420,7 +428,7 @@ mod tests {
         let mut sc = 0.3f64.sin_cos();
         let mut a = 0.3f64;
         for k in 0..10_000 {
-            let dx = 0.019 * ((k as f64) * 0.37).sin();
+            let dx = 0.049 * ((k as f64) * 0.37).sin();
             sc = turn(sc, dx);
             a += dx;
         }
@@ -428,6 +436,11 @@ mod tests {
         assert!(
             (sc.0 - s).abs() < 1e-12 && (sc.1 - c).abs() < 1e-12,
             "{sc:?} vs {s}, {c}"
+        );
+        // One step just under the bound is exact to rounding.
+        let near = turn((0.0, 1.0), 0.0499);
+        assert!(
+            (near.0 - 0.0499f64.sin()).abs() < 2e-17 && (near.1 - 0.0499f64.cos()).abs() < 2e-16
         );
         let big = turn((0.0, 1.0), 1.0);
         assert!((big.0 - 1f64.sin()).abs() < 1e-15 && (big.1 - 1f64.cos()).abs() < 1e-15);

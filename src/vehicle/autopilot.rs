@@ -138,6 +138,9 @@ pub struct Autopilot {
     armed: bool,
     origin: GeoPoint,
     home: Option<GeoPoint>,
+    /// Home in the local frame (m north, east of the origin), kept with
+    /// `home` so that the distance from home needs no trigonometry per tick.
+    home_ne_m: Option<(f64, f64)>,
     operator: Option<OperatorInput>,
     /// DO_CHANGE_SPEED override for the autonomous modes (m/s).
     speed_override_mps: Option<f64>,
@@ -193,6 +196,7 @@ impl Autopilot {
             armed: false,
             origin,
             home: Some(origin),
+            home_ne_m: Some((0.0, 0.0)),
             operator: None,
             speed_override_mps: None,
             board: BoardHealth::default(),
@@ -490,9 +494,10 @@ impl Autopilot {
 
     /// Horizontal distance from home (m; `None` without a home).
     pub fn home_distance_m(&self) -> Option<f64> {
-        let home = self.home?;
-        let (n, e) = home.ne_to(&self.position());
-        let d = n.hypot(e);
+        let (hn, he) = self.home_ne_m?;
+        let (n, e, _) = self.local_pose();
+        let (dn, de) = (n - hn, e - he);
+        let d = (dn * dn + de * de).sqrt();
         d.is_finite().then_some(d)
     }
 
@@ -893,6 +898,7 @@ impl Autopilot {
             return Err(Refusal("Set home refused: invalid position".into()));
         }
         self.home = Some(home);
+        self.home_ne_m = Some(self.origin.ne_to(&home));
         self.say(Severity::Info, "Home position set");
         Ok(())
     }

@@ -139,6 +139,13 @@ def test_mission_with_rtk_and_a_receiver_pull(tmp_path, procs):  # noqa: F811
     rtk_fix = wait(conn, rtk, fix_type_at_least(6), 10)
     assert rtk_fix is not None, "no RTK fix after GPS_RTCM_DATA"
     assert abs(rtk_fix.lat / 1e7 - HOME[0]) < 1e-4 and abs(rtk_fix.lon / 1e7 - HOME[1]) < 1e-4
+    # The correction age travels in GPS_RTK (GPS_RAW_INT has no field for it):
+    # the fix's time less the time of the corrections it used.
+    rtk_status = wait(conn, rtk, lambda m: m.get_type() == "GPS_RTK", 5)
+    assert rtk_status is not None, "no GPS_RTK with the correction age"
+    raw = conn.messages["GPS_RAW_INT"]
+    age_ms = raw.time_usec // 1000 - rtk_status.time_last_baseline_ms
+    assert 0 <= age_ms <= 5000, f"correction age {age_ms} ms"
 
     assert upload_mission(conn, [offset(12, 0), offset(24, 8)]), "mission upload failed"
     assert wait_board_healthy(conn) is not None
