@@ -9,6 +9,7 @@ disarm and refuse to arm, and the vehicle must recover once the board is
 back (it stays disarmed in HOLD until the operator arms again).
 """
 
+import contextlib
 import math
 import re
 import signal
@@ -38,6 +39,18 @@ def free_tcp_port():
         return s.getsockname()[1]
 
 
+@contextlib.contextmanager
+def stopped_on_failure(process):
+    """Stop `process` if the block fails: a process whose start failed never
+    reaches the test's `procs` list, and would otherwise outlive the test
+    (holding its pty or port for the next one)."""
+    try:
+        yield
+    except BaseException:
+        process.stop()
+        raise
+
+
 class SimBoard:
     """One `trikepilot sim-board --pty` process; its stdout lines are kept."""
 
@@ -56,8 +69,10 @@ class SimBoard:
         self.lock = threading.Lock()
         self.reader = threading.Thread(target=self._read, daemon=True)
         self.reader.start()
-        m = self.wait_line(r"^PTY (\S+)$", timeout=10)
-        assert m is not None, f"sim-board printed no PTY line: {self.lines[:5]}"
+        # A start that fails is not handed to the test's cleanup: stop it here.
+        with stopped_on_failure(self):
+            m = self.wait_line(r"^PTY (\S+)$", timeout=10)
+            assert m is not None, f"sim-board printed no PTY line: {self.lines[:5]}"
         self.path = m.group(1)
 
     def _read(self):
@@ -142,11 +157,12 @@ class Rover:
             log.flush()
             self.proc = subprocess.Popen(self.args, stdin=subprocess.DEVNULL, stdout=log, stderr=log,
                                          start_new_session=True)
-        deadline = time.monotonic() + 10
-        while not port_accepts(self.port):
-            assert self.proc.poll() is None, f"run exited with {self.proc.returncode}:\n{self.log_tail()}"
-            assert time.monotonic() < deadline, f"run not listening on {self.port}:\n{self.log_tail()}"
-            time.sleep(0.05)
+        with stopped_on_failure(self):
+            deadline = time.monotonic() + 10
+            while not port_accepts(self.port):
+                assert self.proc.poll() is None, f"run exited with {self.proc.returncode}:\n{self.log_tail()}"
+                assert time.monotonic() < deadline, f"run not listening on {self.port}:\n{self.log_tail()}"
+                time.sleep(0.05)
 
     def connect(self):
         conn = connect(self.port, target_system=1)

@@ -14,7 +14,7 @@ import time
 from pathlib import Path
 
 from conftest import AUTO, BIN, mark, mavlink, port_accepts, recv, set_mode_cmd, statustext_after
-from test_board import HOME, SimBoard, arm, free_tcp_port, offset, procs, upload_mission, wait_board_healthy  # noqa: F401
+from test_board import HOME, SimBoard, stopped_on_failure, arm, free_tcp_port, offset, procs, upload_mission, wait_board_healthy  # noqa: F401
 
 GPS = mavlink.MAV_SYS_STATUS_SENSOR_GPS
 
@@ -31,11 +31,12 @@ class GnssRover:
         with open(self.log_path, "ab") as log:
             self.proc = subprocess.Popen(self.args, stdin=subprocess.DEVNULL, stdout=log, stderr=log,
                                          start_new_session=True)
-        deadline = time.monotonic() + 10
-        while not port_accepts(self.port):
-            assert self.proc.poll() is None, f"run exited with {self.proc.returncode}"
-            assert time.monotonic() < deadline, "run not listening"
-            time.sleep(0.05)
+        with stopped_on_failure(self):
+            deadline = time.monotonic() + 10
+            while not port_accepts(self.port):
+                assert self.proc.poll() is None, f"run exited with {self.proc.returncode}"
+                assert time.monotonic() < deadline, "run not listening"
+                time.sleep(0.05)
 
     def connect(self):
         from conftest import command_long, connect, wait_heartbeat
