@@ -493,8 +493,8 @@
 <field name="Units">m/s</field>
 <field name="RebootRequired">True</field>
 </param>
-<param humanName="Bus voltage" name="SIM_BATT_V" documentation="Bus voltage (live: lower it to test the battery failsafe)" user="Advanced">
-<field name="Range">1 100</field>
+<param humanName="Bus voltage" name="SIM_BATT_V" documentation="Bus voltage (live: lower it to test the battery failsafe); at most 65 V, what the board protocol carries (u16 in mV)" user="Advanced">
+<field name="Range">1 65</field>
 <field name="Units">V</field>
 </param>
 <param humanName="Injected faults" name="SIM_FAULT" documentation="Injected faults (bits, live): 1 left encoder stuck, 2 right encoder stuck, 4 encoder glitch, 8 rover blocked" user="Advanced">

@@ -1099,6 +1099,16 @@ mod tests {
     use super::*;
     use proptest::prelude::*;
 
+    /// The simulated bus voltage can never exceed what the telemetry frame
+    /// carries (u16 in mV): above it, the board would report 65.5 V while
+    /// the simulator drives with more, and the battery failsafe would see a
+    /// voltage that is not the rover's.
+    #[test]
+    fn the_simulated_bus_voltage_fits_the_telemetry_field() {
+        let def = crate::params::P::SIM_BATT_V.def();
+        assert!(f64::from(u16::MAX) / f64::from(VOLT_SCALE) >= def.max, "{}", def.max);
+    }
+
     /// Strip the delimiters and undo COBS.
     fn body_of(wire: &[u8]) -> Vec<u8> {
         assert_eq!(wire.first(), Some(&0));

@@ -197,7 +197,7 @@ param_table! {
     SIM_OP_SPEED: Float = 1.0, [0, 10], "m/s", REBOOT, "Operating-point speed of the static motor map";
     SIM_LIN_V: Float = 10.0, [0, 48], "V", REBOOT, "Width of the linear range above the operating point";
     SIM_SPEED_MAX: Float = 5.0, [0.1, 20], "m/s", REBOOT, "Speed the saturating motor approaches";
-    SIM_BATT_V: Float = 48.0, [1, 100], "V", NONE, "Bus voltage (live: lower it to test the battery failsafe)";
+    SIM_BATT_V: Float = 48.0, [1, 65], "V", NONE, "Bus voltage (live: lower it to test the battery failsafe); at most 65 V, what the board protocol carries (u16 in mV)";
     SIM_FAULT: Int = 0, [0, 15], "", NONE, "Injected faults (bits, live): 1 left encoder stuck, 2 right encoder stuck, 4 encoder glitch, 8 rover blocked";
     SIM_STR_RATE: Float = 120.0, [1, 1000], "deg/s", REBOOT, "Steering motor top rate at full command";
     SIM_STR_TAU: Float = 0.05, [0, 1], "s", REBOOT, "Steering motor time constant";
