@@ -214,7 +214,7 @@ struct RunArgs {
     /// Motor board serial port, PORT[:BAUD] (default 115200 baud); required without --config. Letters and digits after the last ':' are the baud and must be a number (PORT:abc is an error); ':' followed by other characters, as in /dev/serial/by-path names, stays part of the path.
     #[arg(long)]
     board: Option<trikepilot::io::board_port::PortSpec>,
-    /// GNSS receiver serial port, DEVICE[:BAUD] (without a baud, UBX or NMEA and the baud are detected); a /dev/serial/by-id/… link survives re-enumeration.
+    /// GNSS receiver serial port, DEVICE[:BAUD] (without a baud, UBX or NMEA and the baud are detected); a /dev/serial/by-id/… link survives re-enumeration. The baud after the last ':' is read as for --board (DEVICE:abc is an error).
     #[arg(long)]
     gnss: Option<trikepilot::io::gnss_port::GnssPortSpec>,
     /// MAVLink links.

@@ -1106,7 +1106,11 @@ mod tests {
     #[test]
     fn the_simulated_bus_voltage_fits_the_telemetry_field() {
         let def = crate::params::P::SIM_BATT_V.def();
-        assert!(f64::from(u16::MAX) / f64::from(VOLT_SCALE) >= def.max, "{}", def.max);
+        assert!(
+            f64::from(u16::MAX) / f64::from(VOLT_SCALE) >= def.max,
+            "{}",
+            def.max
+        );
     }
 
     /// Strip the delimiters and undo COBS.

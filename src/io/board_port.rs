@@ -42,27 +42,36 @@ pub enum PortSpecError {
     Baud { spec: String, baud: String },
 }
 
+/// `PATH[:BAUD]` split for a serial port option: letters and digits after
+/// the last ':' are the baud and must be a positive whole number (`PATH:abc`
+/// is an error, `Err(baud text)`); a ':' followed by anything else stays in
+/// the path, as in `/dev/serial/by-path/…-usb-0:1.2:1.0-port0`. Shared by
+/// the board's and the GNSS receiver's ports, so both read alike.
+pub(crate) fn split_path_and_baud(s: &str) -> Result<(&str, Option<u32>), &str> {
+    match s.rsplit_once(':') {
+        Some((p, b)) if !b.is_empty() && b.bytes().all(|c| c.is_ascii_alphanumeric()) => {
+            match b.parse::<u32>().ok().filter(|&v| v > 0) {
+                Some(baud) => Ok((p, Some(baud))),
+                None => Err(b),
+            }
+        }
+        _ => Ok((s, None)),
+    }
+}
+
 impl std::str::FromStr for PortSpec {
     type Err = PortSpecError;
     fn from_str(s: &str) -> Result<Self, Self::Err> {
-        let (path, baud) = match s.rsplit_once(':') {
-            Some((p, b)) if !b.is_empty() && b.bytes().all(|c| c.is_ascii_alphanumeric()) => {
-                let baud = b.parse::<u32>().ok().filter(|&v| v > 0).ok_or_else(|| {
-                    PortSpecError::Baud {
-                        spec: s.into(),
-                        baud: b.into(),
-                    }
-                })?;
-                (p, baud)
-            }
-            _ => (s, DEFAULT_BAUD),
-        };
+        let (path, baud) = split_path_and_baud(s).map_err(|b| PortSpecError::Baud {
+            spec: s.into(),
+            baud: b.into(),
+        })?;
         if path.is_empty() {
             return Err(PortSpecError::Empty(s.into()));
         }
         Ok(PortSpec {
             path: path.into(),
-            baud,
+            baud: baud.unwrap_or(DEFAULT_BAUD),
         })
     }
 }

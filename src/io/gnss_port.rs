@@ -27,24 +27,18 @@ pub struct GnssPortSpec {
 pub enum GnssPortSpecError {
     #[error("GNSS port {0:?}: empty device path")]
     Empty(String),
-    #[error("GNSS port {0:?}: bad baud rate")]
-    Baud(String),
+    #[error("GNSS port {spec:?}: bad baud rate {baud:?} (expected a whole number of bits per second, e.g. 115200, or no ':BAUD' to search for it)")]
+    Baud { spec: String, baud: String },
 }
 
 impl std::str::FromStr for GnssPortSpec {
     type Err = GnssPortSpecError;
     fn from_str(s: &str) -> Result<Self, Self::Err> {
-        let (path, baud) = match s.rsplit_once(':') {
-            Some((p, b)) if !b.is_empty() && b.bytes().all(|c| c.is_ascii_digit()) => {
-                let baud = b
-                    .parse::<u32>()
-                    .ok()
-                    .filter(|&v| v > 0)
-                    .ok_or_else(|| GnssPortSpecError::Baud(s.into()))?;
-                (p, Some(baud))
-            }
-            _ => (s, None),
-        };
+        let (path, baud) =
+            super::board_port::split_path_and_baud(s).map_err(|b| GnssPortSpecError::Baud {
+                spec: s.into(),
+                baud: b.into(),
+            })?;
         if path.is_empty() {
             return Err(GnssPortSpecError::Empty(s.into()));
         }
@@ -198,5 +192,21 @@ mod tests {
         );
         assert!("/dev/ttyACM0:0".parse::<GnssPortSpec>().is_err());
         assert!(":9600".parse::<GnssPortSpec>().is_err());
+        // As for the board: letters after the last ':' are a bad baud, not a
+        // path; other characters after a ':' stay in the path.
+        assert_eq!(
+            "/dev/ttyACM0:abc".parse::<GnssPortSpec>(),
+            Err(GnssPortSpecError::Baud {
+                spec: "/dev/ttyACM0:abc".into(),
+                baud: "abc".into()
+            })
+        );
+        assert_eq!(
+            "/dev/serial/by-path/pci-0000:00:14.0-usb-0:1.2:1.0".parse(),
+            Ok(GnssPortSpec {
+                path: "/dev/serial/by-path/pci-0000:00:14.0-usb-0:1.2:1.0".into(),
+                baud: None
+            })
+        );
     }
 }
