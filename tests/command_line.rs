@@ -165,15 +165,17 @@ fn the_log_has_no_colour_codes_when_stderr_is_not_a_terminal() {
 #[test]
 fn a_report_whose_reader_goes_away_ends_without_a_panic() {
     use std::os::unix::process::ExitStatusExt;
+    // The reader is gone before the process starts, so its first write
+    // meets a closed pipe whatever the scheduling.
+    let (reader, writer) = std::io::pipe().expect("pipe");
+    drop(reader);
     let mut child = Command::new(env!("CARGO_BIN_EXE_trikepilot"))
         .args(["params", "doc"])
         .stdin(Stdio::null())
-        .stdout(Stdio::piped())
+        .stdout(writer)
         .stderr(Stdio::piped())
         .spawn()
         .expect("start trikepilot");
-    // The reader is gone before the first write.
-    drop(child.stdout.take());
     let mut err = String::new();
     if let Some(mut e) = child.stderr.take() {
         let _ = std::io::Read::read_to_string(&mut e, &mut err);
