@@ -189,6 +189,10 @@ pub struct GnssDriver {
     past_nmea: NmeaStats,
     stats: DriverStats,
     close_reason: Option<String>,
+    /// The decoders' output, kept between reads so that a fix (5–10 Hz)
+    /// costs no allocation.
+    ubx_scratch: Vec<UbxEvent>,
+    nmea_scratch: Vec<GnssFix>,
 }
 
 fn add_ubx(a: UbxStats, b: UbxStats) -> UbxStats {
@@ -245,6 +249,8 @@ impl GnssDriver {
             past_nmea: NmeaStats::default(),
             stats: DriverStats::default(),
             close_reason: None,
+            ubx_scratch: Vec::new(),
+            nmea_scratch: Vec::new(),
         }
     }
 
@@ -366,8 +372,10 @@ impl GnssDriver {
             }
             self.detector_events(now_s);
         }
-        let mut ubx_events = Vec::new();
-        let mut nmea_fixes = Vec::new();
+        let mut ubx_events = std::mem::take(&mut self.ubx_scratch);
+        let mut nmea_fixes = std::mem::take(&mut self.nmea_scratch);
+        ubx_events.clear();
+        nmea_fixes.clear();
         let valid = match self.decoder.as_mut() {
             Some(Decoder::Ubx(d)) => {
                 let before = d.stats().frames_ok;
@@ -384,7 +392,7 @@ impl GnssDriver {
         if valid {
             self.last_valid_s = Some(now_s);
         }
-        for e in ubx_events {
+        for e in ubx_events.drain(..) {
             match e {
                 UbxEvent::Fix { fix, .. } => self.push_serial_fix(now_s, fix),
                 UbxEvent::Ack { class, id, ack } => {
@@ -402,9 +410,11 @@ impl GnssDriver {
                 }
             }
         }
-        for f in nmea_fixes {
+        for f in nmea_fixes.drain(..) {
             self.push_serial_fix(now_s, f);
         }
+        self.ubx_scratch = ubx_events;
+        self.nmea_scratch = nmea_fixes;
     }
 
     /// The delay compensated for the receiver found (s).
@@ -643,6 +653,27 @@ mod tests {
 
     fn drain_tx(d: &mut GnssDriver) -> Vec<Vec<u8>> {
         std::iter::from_fn(|| d.poll_transmit(0.0)).collect()
+    }
+
+    /// The decoders' output buffer is kept from read to read: after the
+    /// first fixes, a fix costs no allocation for it.
+    #[test]
+    fn decoded_events_reuse_one_buffer() {
+        let mut d = GnssDriver::new(DriverConfig::default());
+        d.on_port_opened(0.0);
+        d.on_bytes(0.1, &pvt(FixType::Fix3d));
+        d.on_bytes(0.2, &pvt(FixType::Fix3d));
+        let (ptr, cap) = (d.ubx_scratch.as_ptr(), d.ubx_scratch.capacity());
+        assert!(cap > 0);
+        for k in 3..50 {
+            d.on_bytes(0.1 * k as f64, &pvt(FixType::Fix3d));
+            while d.poll_fix().is_some() {}
+        }
+        assert_eq!(
+            (d.ubx_scratch.as_ptr(), d.ubx_scratch.capacity()),
+            (ptr, cap)
+        );
+        assert!(d.ubx_scratch.is_empty());
     }
 
     #[test]
