@@ -916,6 +916,7 @@ fn main() -> Result<()> {
                     home: a.home.unwrap_or_default().point,
                     symlink: a.gnss_symlink,
                 }),
+                start_heading_rad: a.home.unwrap_or_default().heading_deg.to_radians(),
             };
             board_sim::run(&opts, &p, &mut std::io::stdout())?;
         }

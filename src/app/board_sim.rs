@@ -71,6 +71,9 @@ pub struct BoardSimOptions {
     pub symlink: Option<PathBuf>,
     /// A simulated GNSS receiver on a second terminal.
     pub gnss: Option<BoardGnss>,
+    /// The simulated rover's true heading at the start (rad, clockwise from
+    /// North), from `--home`, so that it faces where `run --home` says.
+    pub start_heading_rad: f64,
 }
 
 /// The GNSS receiver riding on the simulated rover.
@@ -100,6 +103,16 @@ fn check_fraction(name: &str, v: Option<f64>) -> Result<(), BoardSimError> {
     }
 }
 
+/// The simulated rover at its start: at the origin, facing `--home`'s
+/// heading.
+fn start_rover(opts: &BoardSimOptions, params: &ParamStore) -> Result<RoverSim, BoardSimError> {
+    let mut sim = RoverSim::new(SimConfig::from_params(params))?;
+    if opts.start_heading_rad.is_finite() {
+        sim.set_pose(0.0, 0.0, opts.start_heading_rad);
+    }
+    Ok(sim)
+}
+
 /// Run the simulated board until the process is stopped. `out` receives
 /// the `PTY`, `EVENT` and `STATUS` lines.
 pub fn run(
@@ -127,7 +140,7 @@ pub fn run(
         cfg.faults.corrupt = c;
     }
     let base_faults = cfg.faults;
-    let sim = RoverSim::new(SimConfig::from_params(params))?;
+    let sim = start_rover(opts, params)?;
     let mut board = SimBoard::new(sim, cfg);
 
     let (mut master, slave) = TTYPort::pair()?;
@@ -415,6 +428,20 @@ impl Observed {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// `sim-board --home …,90` starts the simulated rover facing East, as
+    /// `run --home …,90` believes it does.
+    #[test]
+    fn the_simulated_rover_faces_the_home_heading() {
+        let opts = BoardSimOptions {
+            start_heading_rad: 90f64.to_radians(),
+            ..Default::default()
+        };
+        let sim = start_rover(&opts, &crate::params::World::Ideal.params()).unwrap();
+        assert!((sim.truth().yaw_rad - std::f64::consts::FRAC_PI_2).abs() < 1e-12);
+        let north = start_rover(&BoardSimOptions::default(), &ParamStore::new()).unwrap();
+        assert_eq!(north.truth().yaw_rad, 0.0);
+    }
 
     #[test]
     fn commands_change_the_faults() {
