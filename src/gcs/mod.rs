@@ -1,5 +1,6 @@
 //! MAVLink protocols as sans-IO state machines.
 
+pub mod command;
 pub mod frame;
 pub mod guided;
 pub mod mission;

@@ -5,15 +5,13 @@
 //! encoded frames come out addressed to links. It also routes: a message
 //! for another system or component is forwarded, not acted on.
 
+use super::command::{self, CmdArgs, Rejected};
 use super::frame::Frame;
 use super::mav::*;
 use super::streams::{data_stream_group, Streams};
 use super::telemetry as tm;
-use crate::navigation::geo::GeoPoint;
 use crate::params::{ParamKind, P, TABLE};
-use crate::vehicle::autopilot::FORCE_ARM_MAGIC;
-use crate::vehicle::experiment::{ExperimentKind, ExperimentSpec};
-use crate::vehicle::{Autopilot, Mode, Severity};
+use crate::vehicle::{Applied, Autopilot, Mode, RefusalReason, Severity, VehicleCommand};
 use mavlink::MavHeader;
 use std::collections::HashMap;
 
@@ -117,17 +115,6 @@ fn param_value_msg(index: usize, value: f64) -> MavMessage {
             ParamKind::Int => MavParamType::MAV_PARAM_TYPE_INT32,
         },
     })
-}
-
-/// Arguments of COMMAND_LONG and COMMAND_INT in one shape.
-#[derive(Debug, Clone, Copy)]
-struct CmdArgs {
-    p: [f32; 4],
-    /// Latitude or x (degrees for global frames).
-    x: f64,
-    /// Longitude or y.
-    y: f64,
-    z: f32,
 }
 
 impl GcsServer {
@@ -694,36 +681,27 @@ impl GcsServer {
             }
             MavMessage::PARAM_SET(s) => self.param_set(ap, reply, header, s, out),
             MavMessage::COMMAND_LONG(c) => {
-                let args = CmdArgs {
-                    p: [c.param1, c.param2, c.param3, c.param4],
-                    x: c.param5 as f64,
-                    y: c.param6 as f64,
-                    z: c.param7,
+                let mut ctx = CommandCtx {
+                    now_s,
+                    link,
+                    args: CmdArgs::from_long(c),
+                    ap,
+                    out,
+                    effects,
                 };
-                let result = self.command(now_s, link, c.command, args, false, ap, out, effects);
+                let result = self.command(c.command, &mut ctx);
                 self.ack(ap, reply, header, c.command, result, out);
             }
             MavMessage::COMMAND_INT(c) => {
-                let global = !matches!(
-                    c.frame,
-                    MavFrame::MAV_FRAME_LOCAL_NED
-                        | MavFrame::MAV_FRAME_LOCAL_ENU
-                        | MavFrame::MAV_FRAME_BODY_NED
-                        | MavFrame::MAV_FRAME_LOCAL_OFFSET_NED
-                        | MavFrame::MAV_FRAME_BODY_OFFSET_NED
-                );
-                let (x, y) = if global {
-                    (c.x as f64 * 1e-7, c.y as f64 * 1e-7)
-                } else {
-                    (c.x as f64, c.y as f64)
+                let mut ctx = CommandCtx {
+                    now_s,
+                    link,
+                    args: CmdArgs::from_int(c),
+                    ap,
+                    out,
+                    effects,
                 };
-                let args = CmdArgs {
-                    p: [c.param1, c.param2, c.param3, c.param4],
-                    x,
-                    y,
-                    z: c.z,
-                };
-                let result = self.command(now_s, link, c.command, args, true, ap, out, effects);
+                let result = self.command(c.command, &mut ctx);
                 self.ack(ap, reply, header, c.command, result, out);
             }
             MavMessage::SET_MODE(m) => match Mode::from_custom_mode(m.custom_mode) {
@@ -956,337 +934,183 @@ impl GcsServer {
         self.send(ap, dest, &msg, out);
     }
 
-    #[allow(clippy::too_many_arguments)]
-    fn command(
-        &mut self,
-        now_s: f64,
-        link: LinkId,
-        cmd: MavCmd,
-        a: CmdArgs,
-        _is_int: bool,
-        ap: &mut Autopilot,
-        out: &mut Vec<Outgoing>,
-        effects: &mut Vec<Effect>,
-    ) -> MavResult {
-        use MavCmd::*;
-        use MavResult::*;
-        let reply = Dest::Link(link);
-        let refused = |ap: &mut Autopilot, r: crate::vehicle::Refusal| {
-            // The refusal text is already queued by the autopilot where it has one.
-            tracing::debug!("refused: {r}");
-            let _ = ap;
-            MAV_RESULT_DENIED
+    /// One COMMAND_LONG / COMMAND_INT: translated through the table into a
+    /// vehicle command the vehicle decides on, or answered here if it is
+    /// protocol only. Returns the COMMAND_ACK result.
+    fn command(&mut self, cmd: MavCmd, c: &mut CommandCtx<'_>) -> MavResult {
+        let outcome = if let Some(translate) = command::translator(cmd) {
+            match translate(&c.args) {
+                Ok(Some(vc)) => return self.apply(vc, c),
+                Ok(None) => Ok(()),
+                Err(r) => Err(r),
+            }
+        } else if let Some(answer) = protocol_handler(cmd) {
+            answer(self, c)
+        } else {
+            Err(Rejected::Unsupported(cmd))
         };
-        match cmd {
-            MAV_CMD_COMPONENT_ARM_DISARM => {
-                let force = (a.p[1] - FORCE_ARM_MAGIC).abs() < 0.5;
-                if a.p[0] == 1.0 {
-                    match ap.arm(force) {
-                        Ok(()) => MAV_RESULT_ACCEPTED,
-                        Err(_) => MAV_RESULT_FAILED,
-                    }
-                } else if a.p[0] == 0.0 {
-                    match ap.disarm(force) {
-                        Ok(()) => MAV_RESULT_ACCEPTED,
-                        Err(_) => MAV_RESULT_FAILED,
-                    }
-                } else {
-                    ap.say(
-                        Severity::Warning,
-                        format!("Arm/disarm refused: param1 {} is neither 0 nor 1", a.p[0]),
-                    );
-                    MAV_RESULT_DENIED
+        match outcome {
+            Ok(()) => MavResult::MAV_RESULT_ACCEPTED,
+            Err(r) => {
+                if let Some(severity) = r.severity() {
+                    c.ap.say(severity, r.to_string());
                 }
-            }
-            MAV_CMD_DO_SET_MODE => {
-                let custom = a.p[1];
-                if !custom.is_finite() || custom < 0.0 {
-                    ap.say(
-                        Severity::Warning,
-                        "Mode change refused: invalid mode number",
-                    );
-                    return MAV_RESULT_DENIED;
-                }
-                match Mode::from_custom_mode(custom as u32) {
-                    Some(m) => match ap.set_mode(m) {
-                        Ok(()) => MAV_RESULT_ACCEPTED,
-                        Err(r) => refused(ap, r),
-                    },
-                    None => {
-                        ap.say(
-                            Severity::Warning,
-                            format!("Mode change refused: unknown mode {}", custom as u32),
-                        );
-                        MAV_RESULT_DENIED
-                    }
-                }
-            }
-            MAV_CMD_DO_SET_STANDARD_MODE => {
-                let m = match a.p[0] as u32 {
-                    1 => Some(Mode::Hold),
-                    5 => Some(Mode::Rtl),
-                    6 => Some(Mode::Auto),
-                    _ => None,
-                };
-                match m {
-                    Some(m) => match ap.set_mode(m) {
-                        Ok(()) => MAV_RESULT_ACCEPTED,
-                        Err(r) => refused(ap, r),
-                    },
-                    None => {
-                        ap.say(
-                            Severity::Warning,
-                            format!("Standard mode {} is not supported", a.p[0]),
-                        );
-                        MAV_RESULT_UNSUPPORTED
-                    }
-                }
-            }
-            MAV_CMD_NAV_RETURN_TO_LAUNCH => match ap.set_mode(Mode::Rtl) {
-                Ok(()) => MAV_RESULT_ACCEPTED,
-                Err(r) => refused(ap, r),
-            },
-            MAV_CMD_MISSION_START => {
-                let first = if a.p[0].is_finite() && a.p[0] > 0.0 {
-                    a.p[0] as usize
-                } else {
-                    0
-                };
-                match ap.mission_start(first) {
-                    Ok(()) => MAV_RESULT_ACCEPTED,
-                    Err(r) => refused(ap, r),
-                }
-            }
-            MAV_CMD_DO_SET_MISSION_CURRENT => {
-                let seq = a.p[0];
-                if !seq.is_finite() || seq < 0.0 || seq > u16::MAX as f32 {
-                    return MAV_RESULT_DENIED;
-                }
-                if self.mission_set_current(seq as u16, ap, out) {
-                    MAV_RESULT_ACCEPTED
-                } else {
-                    MAV_RESULT_DENIED
-                }
-            }
-            MAV_CMD_DO_REPOSITION => {
-                // ArduPilot Rover: allowed in GUIDED, or with the change-mode flag.
-                let change_mode = a.p[1].is_finite() && (a.p[1] as u32) & 1 != 0;
-                if ap.mode() != Mode::Guided && !change_mode {
-                    ap.say(Severity::Warning, "Reposition refused: not in GUIDED");
-                    return MAV_RESULT_DENIED;
-                }
-                let target = GeoPoint::new(a.x, a.y, a.z as f64);
-                if !target.is_valid() || (a.x == 0.0 && a.y == 0.0) {
-                    ap.say(Severity::Warning, "Reposition refused: invalid position");
-                    return MAV_RESULT_DENIED;
-                }
-                if ap.mode() != Mode::Guided {
-                    if let Err(r) = ap.set_mode(Mode::Guided) {
-                        return refused(ap, r);
-                    }
-                }
-                if a.p[0].is_finite() && a.p[0] > 0.0 {
-                    let _ = ap.change_speed(a.p[0] as f64);
-                }
-                match ap.guided_goto(target) {
-                    Ok(()) => MAV_RESULT_ACCEPTED,
-                    Err(r) => refused(ap, r),
-                }
-            }
-            MAV_CMD_REQUEST_MESSAGE => {
-                let id = a.p[0];
-                if !id.is_finite() || id < 0.0 {
-                    return MAV_RESULT_DENIED;
-                }
-                if self.send_message(id as u32, a.p[1].max(0.0) as u32, reply, ap, out) {
-                    MAV_RESULT_ACCEPTED
-                } else {
-                    MAV_RESULT_UNSUPPORTED
-                }
-            }
-            MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES => {
-                self.send(ap, reply, &autopilot_version(), out);
-                MAV_RESULT_ACCEPTED
-            }
-            MAV_CMD_SET_MESSAGE_INTERVAL => {
-                let (id, interval_us) = (a.p[0], a.p[1]);
-                if !(id.is_finite() && id >= 0.0 && id.fract() == 0.0 && interval_us.is_finite()) {
-                    // Not a question of what can be streamed: the request
-                    // itself is invalid (a NaN, an infinity, a fraction).
-                    ap.say(
-                        Severity::Warning,
-                        format!(
-                            "Message interval refused: invalid parameter (message {id}, interval {interval_us} us)"
-                        ),
-                    );
-                    MAV_RESULT_DENIED
-                } else if self.streams_of_mut(link).set_interval_us(
-                    id as u32,
-                    f64::from(interval_us),
-                    now_s,
-                ) {
-                    MAV_RESULT_ACCEPTED
-                } else {
-                    ap.say(
-                        Severity::Warning,
-                        format!("Message {} cannot be streamed", a.p[0]),
-                    );
-                    MAV_RESULT_DENIED
-                }
-            }
-            MAV_CMD_GET_MESSAGE_INTERVAL => {
-                let id = a.p[0].max(0.0) as u32;
-                let msg = MavMessage::MESSAGE_INTERVAL(MESSAGE_INTERVAL_DATA {
-                    interval_us: self.streams_of(link).interval_us(id),
-                    message_id: id as u16,
-                });
-                self.send(ap, reply, &msg, out);
-                MAV_RESULT_ACCEPTED
-            }
-            MAV_CMD_DO_FENCE_ENABLE => {
-                // param1: 0 disable, 1 enable (2, "disable the floor only",
-                // means nothing to a rover). Kept in FENCE_ENABLE, so it
-                // survives a reboot and ground stations see the change.
-                let v = match a.p[0] as i32 {
-                    0 => 0.0,
-                    1 => 1.0,
-                    2 => return MAV_RESULT_ACCEPTED,
-                    _ => return MAV_RESULT_DENIED,
-                };
-                let index = P::FENCE_ENABLE as usize;
-                match ap.set_param(index, v) {
-                    Ok(v) => {
-                        ap.say(
-                            Severity::Info,
-                            if v != 0.0 {
-                                "Fence enabled"
-                            } else {
-                                "Fence disabled"
-                            },
-                        );
-                        self.send(ap, Dest::All, &param_value_msg(index, v), out);
-                        MAV_RESULT_ACCEPTED
-                    }
-                    Err(_) => MAV_RESULT_FAILED,
-                }
-            }
-            MAV_CMD_DO_CHANGE_SPEED => {
-                let speed = a.p[1] as f64;
-                if speed == -1.0 {
-                    return MAV_RESULT_ACCEPTED;
-                }
-                match ap.change_speed(speed) {
-                    Ok(()) => MAV_RESULT_ACCEPTED,
-                    Err(r) => {
-                        ap.say(Severity::Warning, r.0.clone());
-                        MAV_RESULT_DENIED
-                    }
-                }
-            }
-            MAV_CMD_DO_SET_HOME => {
-                let home = if a.p[0] == 1.0 {
-                    ap.position()
-                } else {
-                    GeoPoint::new(a.x, a.y, a.z as f64)
-                };
-                if home.lat_deg == 0.0 && home.lon_deg == 0.0 && a.p[0] != 1.0 {
-                    ap.say(Severity::Warning, "Set home refused: no position given");
-                    return MAV_RESULT_DENIED;
-                }
-                match ap.set_home(home) {
-                    Ok(()) => {
-                        if let Some(m) = tm::home_position(&ap.snapshot()) {
-                            self.send(ap, Dest::All, &m, out);
-                        }
-                        MAV_RESULT_ACCEPTED
-                    }
-                    Err(r) => {
-                        ap.say(Severity::Warning, r.0.clone());
-                        MAV_RESULT_DENIED
-                    }
-                }
-            }
-            MAV_CMD_GET_HOME_POSITION => {
-                if self.send_message(242, 0, reply, ap, out) {
-                    MAV_RESULT_ACCEPTED
-                } else {
-                    MAV_RESULT_FAILED
-                }
-            }
-            MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN => {
-                let action = a.p[0] as i32;
-                if action == 0 {
-                    return MAV_RESULT_ACCEPTED;
-                }
-                if action != 1 {
-                    ap.say(
-                        Severity::Warning,
-                        "Only an autopilot reboot (param1 = 1) is supported",
-                    );
-                    return MAV_RESULT_UNSUPPORTED;
-                }
-                if ap.armed() {
-                    ap.say(Severity::Warning, "Reboot refused: vehicle is armed");
-                    return MAV_RESULT_DENIED;
-                }
-                ap.say(Severity::Notice, "Rebooting");
-                effects.push(Effect::Reboot);
-                MAV_RESULT_ACCEPTED
-            }
-            MAV_CMD_USER_1 => {
-                // Open-loop experiment: param1 kind (1 step, 2 ramp, 3 sine,
-                // 4 PRBS), param2 amplitude V, param3 frequency Hz, param4
-                // duration s, param5 operating-point V (0: VEL_OP_V),
-                // param6 offset V (sine, PRBS).
-                let Some(kind) = ExperimentKind::from_number(a.p[0] as f64) else {
-                    ap.say(
-                        Severity::Warning,
-                        format!(
-                            "Experiment refused: kind {} is not 1 step, 2 ramp, 3 sine or 4 PRBS",
-                            a.p[0]
-                        ),
-                    );
-                    return MAV_RESULT_DENIED;
-                };
-                let op = a.x;
-                let spec = ExperimentSpec {
-                    kind,
-                    amplitude_v: a.p[1] as f64,
-                    frequency_hz: a.p[2] as f64,
-                    duration_s: a.p[3] as f64,
-                    operating_v: if op > 0.0 {
-                        op
-                    } else {
-                        ap.params().get(crate::params::P::VEL_OP_V)
-                    },
-                    offset_v: if a.y.is_finite() { a.y } else { 0.0 },
-                    settle_s: ap.params().get(crate::params::P::EXP_SETTLE),
-                };
-                match ap.start_experiment(spec) {
-                    Ok(()) => MAV_RESULT_ACCEPTED,
-                    Err(r) => refused(ap, r),
-                }
-            }
-            MAV_CMD_RUN_PREARM_CHECKS => {
-                let failures = ap.prearm_failures();
-                if failures.is_empty() {
-                    ap.say(Severity::Info, "PreArm: all checks passed");
-                } else {
-                    for f in failures {
-                        ap.say(Severity::Critical, format!("PreArm: {f}"));
-                    }
-                }
-                MAV_RESULT_ACCEPTED
-            }
-            other => {
-                ap.say(
-                    Severity::Warning,
-                    format!("Command {other:?} is not supported"),
-                );
-                MAV_RESULT_UNSUPPORTED
+                r.result()
             }
         }
     }
+
+    /// The vehicle decides; its answer becomes the ACK's result and what
+    /// ground stations should hear of the change. The vehicle has told the
+    /// operator why it refused.
+    fn apply(&mut self, vc: VehicleCommand, c: &mut CommandCtx<'_>) -> MavResult {
+        match c.ap.apply(vc) {
+            Ok(Applied::Done) => {}
+            Ok(Applied::HomeSet) => {
+                if let Some(m) = tm::home_position(&c.ap.snapshot()) {
+                    self.send(c.ap, Dest::All, &m, c.out);
+                }
+            }
+            Ok(Applied::ParamChanged { index, value }) => {
+                self.send(c.ap, Dest::All, &param_value_msg(index, value), c.out);
+            }
+            Ok(Applied::PrearmChecked(failures)) => {
+                if failures.is_empty() {
+                    c.ap.say(Severity::Info, "PreArm: all checks passed");
+                }
+                for f in failures {
+                    let r = RefusalReason::PreArm(f);
+                    c.ap.say(r.severity(), r.to_string());
+                }
+            }
+            Err(r) => {
+                tracing::debug!("refused: {r}");
+                return command::refusal_result(&r);
+            }
+        }
+        MavResult::MAV_RESULT_ACCEPTED
+    }
+
+    /// MAV_CMD_REQUEST_MESSAGE: param1 the message id, param2 its index.
+    fn request_message(&mut self, c: &mut CommandCtx<'_>) -> Result<(), Rejected> {
+        let id = c.args.p[0];
+        if !id.is_finite() || id < 0.0 {
+            return Err(Rejected::InvalidArgument);
+        }
+        let index = c.args.p[1].max(0.0) as u32;
+        if self.send_message(id as u32, index, c.reply(), c.ap, c.out) {
+            Ok(())
+        } else {
+            Err(Rejected::Unavailable)
+        }
+    }
+
+    fn request_autopilot_capabilities(&mut self, c: &mut CommandCtx<'_>) -> Result<(), Rejected> {
+        self.send(c.ap, c.reply(), &autopilot_version(), c.out);
+        Ok(())
+    }
+
+    /// MAV_CMD_SET_MESSAGE_INTERVAL: param1 the message id, param2 the
+    /// interval (µs; −1 off, 0 default), for the link that asked.
+    fn set_message_interval(&mut self, c: &mut CommandCtx<'_>) -> Result<(), Rejected> {
+        let (id, interval_us) = (c.args.p[0], c.args.p[1]);
+        if !(id.is_finite() && id >= 0.0 && id.fract() == 0.0 && interval_us.is_finite()) {
+            // Not a question of what can be streamed: the request itself
+            // is invalid (a NaN, an infinity, a fraction).
+            return Err(Rejected::InvalidInterval { id, interval_us });
+        }
+        if self
+            .streams_of_mut(c.link)
+            .set_interval_us(id as u32, f64::from(interval_us), c.now_s)
+        {
+            Ok(())
+        } else {
+            Err(Rejected::NotStreamable(id))
+        }
+    }
+
+    fn get_message_interval(&mut self, c: &mut CommandCtx<'_>) -> Result<(), Rejected> {
+        let id = c.args.p[0].max(0.0) as u32;
+        let msg = MavMessage::MESSAGE_INTERVAL(MESSAGE_INTERVAL_DATA {
+            interval_us: self.streams_of(c.link).interval_us(id),
+            message_id: id as u16,
+        });
+        self.send(c.ap, c.reply(), &msg, c.out);
+        Ok(())
+    }
+
+    fn get_home_position(&mut self, c: &mut CommandCtx<'_>) -> Result<(), Rejected> {
+        if self.send_message(242, 0, c.reply(), c.ap, c.out) {
+            Ok(())
+        } else {
+            Err(Rejected::NoHome)
+        }
+    }
+
+    /// MAV_CMD_DO_SET_MISSION_CURRENT: the mission protocol's, as
+    /// MISSION_SET_CURRENT.
+    fn do_set_mission_current(&mut self, c: &mut CommandCtx<'_>) -> Result<(), Rejected> {
+        let seq = c.args.p[0];
+        if !seq.is_finite() || seq < 0.0 || seq > f32::from(u16::MAX) {
+            return Err(Rejected::InvalidArgument);
+        }
+        if self.mission_set_current(seq as u16, c.ap, c.out) {
+            Ok(())
+        } else {
+            Err(Rejected::InvalidArgument)
+        }
+    }
+
+    /// MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN: param1 1 reboots the autopilot
+    /// (disarmed only), 0 does nothing; the runtime carries it out.
+    fn preflight_reboot_shutdown(&mut self, c: &mut CommandCtx<'_>) -> Result<(), Rejected> {
+        match c.args.p[0] as i32 {
+            0 => return Ok(()),
+            1 => {}
+            _ => return Err(Rejected::OnlyAutopilotReboot),
+        }
+        if c.ap.armed() {
+            return Err(Rejected::RebootArmed);
+        }
+        c.ap.say(Severity::Notice, "Rebooting");
+        c.effects.push(Effect::Reboot);
+        Ok(())
+    }
+}
+
+/// What a protocol-only command is answered with.
+struct CommandCtx<'a> {
+    now_s: f64,
+    link: LinkId,
+    args: CmdArgs,
+    ap: &'a mut Autopilot,
+    out: &'a mut Vec<Outgoing>,
+    effects: &'a mut Vec<Effect>,
+}
+
+impl CommandCtx<'_> {
+    fn reply(&self) -> Dest {
+        Dest::Link(self.link)
+    }
+}
+
+/// A command the MAVLink layer answers itself.
+type ProtocolHandler = fn(&mut GcsServer, &mut CommandCtx<'_>) -> Result<(), Rejected>;
+
+/// The table of protocol-only commands (the vehicle commands' table is
+/// [`command::translator`]).
+fn protocol_handler(cmd: MavCmd) -> Option<ProtocolHandler> {
+    use MavCmd::*;
+    Some(match cmd {
+        MAV_CMD_REQUEST_MESSAGE => GcsServer::request_message,
+        MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES => GcsServer::request_autopilot_capabilities,
+        MAV_CMD_SET_MESSAGE_INTERVAL => GcsServer::set_message_interval,
+        MAV_CMD_GET_MESSAGE_INTERVAL => GcsServer::get_message_interval,
+        MAV_CMD_GET_HOME_POSITION => GcsServer::get_home_position,
+        MAV_CMD_DO_SET_MISSION_CURRENT => GcsServer::do_set_mission_current,
+        MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN => GcsServer::preflight_reboot_shutdown,
+        _ => return None,
+    })
 }
 
 /// Messages that change the vehicle (as opposed to reading it).

@@ -9,6 +9,9 @@ use super::config::VehicleConfig;
 use super::experiment::{Experiment, ExperimentSpec, Phase as ExperimentPhase};
 use super::modes::Mode;
 use super::nav::{GuidedTarget, NavEvent, Navigator, Pose, GUIDED_VELOCITY_TIMEOUT_S};
+use super::refusal::{
+    EstimateProblem, ExperimentBlock, ModeBlock, PrearmFailure, Refusal, RefusalReason,
+};
 use crate::estimation::{Ekf, EkfConfig};
 use crate::interfaces::GnssFix;
 use crate::interfaces::{Actuation, SensorSample};
@@ -39,16 +42,6 @@ pub enum Severity {
 pub struct StatusText {
     pub severity: Severity,
     pub text: String,
-}
-
-/// Why an operation was refused (the text goes to the operator).
-#[derive(Debug, Clone, PartialEq, Eq)]
-pub struct Refusal(pub String);
-
-impl std::fmt::Display for Refusal {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(&self.0)
-    }
 }
 
 /// The magic number in COMPONENT_ARM_DISARM param2 that forces arming/disarming.
@@ -332,35 +325,33 @@ impl Autopilot {
     // ----- arming and modes ----------------------------------------------
 
     /// Reasons arming would be refused now (empty: ready).
-    pub fn prearm_failures(&self) -> Vec<String> {
+    pub fn prearm_failures(&self) -> Vec<PrearmFailure> {
+        use PrearmFailure as F;
         let mut out = Vec::new();
         let p = &self.params;
         match &self.board_link {
-            Some(b) if !b.healthy => out.push(format!(
-                "motor board {}",
-                b.problem.as_deref().unwrap_or("unhealthy")
-            )),
-            _ if !self.board_healthy() => {
-                out.push("motor board not connected or unhealthy".to_string())
-            }
+            Some(b) if !b.healthy => out.push(F::BoardUnhealthy {
+                problem: b.problem.clone(),
+            }),
+            _ if !self.board_healthy() => out.push(F::BoardNotConnected),
             _ => {}
         }
         if let Some(cpr) = self.board_link.as_ref().and_then(|b| b.encoder_cpr) {
             if (f64::from(cpr) - p.get(P::ENC_CPR)).abs() > 0.5 {
-                out.push(format!(
-                    "motor board counts {cpr} per revolution but ENC_CPR is {}",
-                    p.get(P::ENC_CPR)
-                ));
+                out.push(F::EncoderCprMismatch {
+                    board_cpr: cpr,
+                    param_cpr: p.get(P::ENC_CPR),
+                });
             }
         }
         if p.get(P::STR_MAX_DEG) > p.get(P::STR_STOP_DEG) {
-            out.push("STR_MAX_DEG beyond the mechanical stop STR_STOP_DEG".to_string());
+            out.push(F::SteeringBeyondStop);
         }
         if p.get(P::VEL_FF_ENABLE) == 0.0 && p.get(P::VEL_KP) == 0.0 && p.get(P::VEL_KI) == 0.0 {
-            out.push("velocity loop has neither feed-forward nor feedback".to_string());
+            out.push(F::VelocityLoopOpen);
         }
         if p.get(P::CRV_FF_ENABLE) == 0.0 && p.get(P::CRV_KP) == 0.0 && p.get(P::CRV_KI) == 0.0 {
-            out.push("curvature loop has neither feed-forward nor feedback".to_string());
+            out.push(F::CurvatureLoopOpen);
         }
         if p.get(P::VEL_SMITH) != 0.0 {
             // With the predictor on, the loop never asks for more than the top
@@ -369,46 +360,45 @@ impl Autopilot {
                 + (p.get(P::VEL_SPEED_MAX) - p.get(P::VEL_OP_SPEED)) / p.get(P::VEL_GAIN);
             let top_v = p.get(P::VEL_LIN_MAX_V);
             if needed_v > top_v + 1e-6 {
-                out.push(format!(
-                    "VEL_SPEED_MAX needs {needed_v:.1} V, above VEL_LIN_MAX_V {top_v:.1} V (VEL_SMITH 1)"
-                ));
+                out.push(F::TopSpeedOutsideLinearRange { needed_v, top_v });
             }
         }
         if p.get(P::STR_KP) == 0.0 && p.get(P::STR_KI) == 0.0 {
-            out.push("steering loop has no gain".to_string());
+            out.push(F::SteeringNoGain);
         }
         if self.home.is_none() {
-            out.push("home not set".to_string());
+            out.push(F::NoHome);
         }
         if let Some(why) = &self.state_save_problem {
-            out.push(why.clone());
+            out.push(F::StateNotSaved(why.clone()));
         }
         if self.failsafes.is_active(FsKind::Encoder) {
-            out.push("encoder fault".to_string());
+            out.push(F::EncoderFault);
         }
         if self.failsafes.is_active(FsKind::BatteryCritical) {
-            out.push("battery critical".to_string());
+            out.push(F::BatteryCritical);
         }
         let fence = self.cfg.failsafe;
         if fence.fence_polygon() {
-            out.push("FENCE_TYPE asks for a polygon fence, which is not supported".to_string());
+            out.push(F::PolygonFence);
         }
         if let Some(d) = self.home_distance_m().filter(|_| fence.fence_circle()) {
             let r = fence.fence_radius_m;
             if d > r {
-                out.push(format!(
-                    "outside the geofence ({d:.1} m from home, FENCE_RADIUS {r:.1} m)"
-                ));
+                out.push(F::OutsideFence {
+                    distance_m: d,
+                    radius_m: r,
+                });
             }
         }
         if self.mode == Mode::Auto && !self.nav.has_mission() {
-            out.push("AUTO with no mission".to_string());
+            out.push(F::AutoWithoutMission);
         }
         if self.mode.is_autonomous() && self.estimator_on() && !self.ekf.usable() {
-            out.push(self.estimate_problem());
+            out.push(F::Estimate(self.estimate_problem()));
         }
         if let Some(t) = self.cfg.gps_type_unsupported {
-            out.push(format!("GPS_TYPE {t} is not supported (0, 1, 2, 5 or 14)"));
+            out.push(F::GpsTypeUnsupported(t));
         }
         out
     }
@@ -419,13 +409,15 @@ impl Autopilot {
     }
 
     /// Why the estimate is not usable, for the operator.
-    fn estimate_problem(&self) -> String {
+    fn estimate_problem(&self) -> EstimateProblem {
         let st = self.ekf.status();
         match self.last_fix {
-            None => "no GNSS (EK3_ENABLE 1 needs a receiver)".to_string(),
-            Some(f) if !f.fix_type.has_position() => "GNSS has no 3D fix".to_string(),
-            _ if !st.aligned => "position estimate not aligned to GNSS yet".to_string(),
-            _ => format!("position estimate not usable (error {:.1} m)", st.pos_sd_m),
+            None => EstimateProblem::NoGnss,
+            Some(f) if !f.fix_type.has_position() => EstimateProblem::No3dFix,
+            _ if !st.aligned => EstimateProblem::NotAligned,
+            _ => EstimateProblem::NotUsable {
+                pos_sd_m: st.pos_sd_m,
+            },
         }
     }
 
@@ -576,9 +568,7 @@ impl Autopilot {
         }
         if !force {
             if let Some(reason) = self.prearm_failures().into_iter().next() {
-                let msg = format!("PreArm: {reason}");
-                self.say(Severity::Critical, msg.clone());
-                return Err(Refusal(msg));
+                return Err(self.refuse(RefusalReason::PreArm(reason)));
             }
         }
         self.armed = true;
@@ -605,21 +595,27 @@ impl Autopilot {
             return Ok(());
         }
         if mode.is_autonomous() && self.estimator_on() && !self.ekf.usable() {
-            let why = self.estimate_problem();
-            return Err(self.refuse(&format!("Mode change to {} refused: {why}", mode.name())));
+            let why = ModeBlock::Estimate(self.estimate_problem());
+            return Err(self.refuse(RefusalReason::ModeChange { mode, why }));
         }
         let pose = self.pose();
         match mode {
             Mode::Auto => {
                 if !self.nav.has_mission() {
-                    return Err(self.refuse("Mode change to AUTO refused: no mission"));
+                    return Err(self.refuse(RefusalReason::ModeChange {
+                        mode,
+                        why: ModeBlock::NoMission,
+                    }));
                 }
                 let from = if self.nav.mission_complete() { 1 } else { 0 };
                 self.nav.start_auto(self.time_s, &pose, from);
             }
             Mode::Rtl => {
                 if self.home.is_none() {
-                    return Err(self.refuse("Mode change to RTL refused: home not set"));
+                    return Err(self.refuse(RefusalReason::ModeChange {
+                        mode,
+                        why: ModeBlock::NoHome,
+                    }));
                 }
                 self.nav.start_rtl(&pose);
             }
@@ -637,9 +633,11 @@ impl Autopilot {
         Ok(())
     }
 
-    fn refuse(&mut self, msg: &str) -> Refusal {
-        self.say(Severity::Warning, msg.to_string());
-        Refusal(msg.to_string())
+    /// Tell the operator why, and hand the refusal back.
+    fn refuse(&mut self, reason: RefusalReason) -> Refusal {
+        let r = Refusal::from(reason);
+        self.say(r.severity(), r.0.clone());
+        r
     }
 
     // ----- open-loop experiments ----------------------------------------
@@ -650,10 +648,10 @@ impl Autopilot {
     /// exceeds `EXP_SPEED_MAX`, or stops it on any mode change or disarm.
     pub fn start_experiment(&mut self, spec: ExperimentSpec) -> Result<(), Refusal> {
         if !self.armed {
-            return Err(self.refuse("Experiment refused: not armed"));
+            return Err(self.refuse(RefusalReason::Experiment(ExperimentBlock::NotArmed)));
         }
         if !self.board_healthy() {
-            return Err(self.refuse("Experiment refused: motor board not healthy"));
+            return Err(self.refuse(RefusalReason::Experiment(ExperimentBlock::BoardUnhealthy)));
         }
         let bus = self
             .board
@@ -662,7 +660,7 @@ impl Autopilot {
             .unwrap_or(self.params.get(P::BATT_NOMINAL_V));
         let max_v = bus * self.params.get(P::VEL_DUTY_MAX);
         if let Err(why) = spec.check(max_v) {
-            return Err(self.refuse(&format!("Experiment refused: {why}")));
+            return Err(self.refuse(RefusalReason::Experiment(ExperimentBlock::Spec(why))));
         }
         if self.mode != Mode::Manual {
             self.set_mode(Mode::Manual)?;
@@ -760,7 +758,7 @@ impl Autopilot {
 
     pub fn set_mission_current(&mut self, seq: usize) -> Result<(), Refusal> {
         if seq == 0 || seq >= self.nav.mission.len() {
-            return Err(self.refuse(&format!("Set current refused: no mission item {seq}")));
+            return Err(self.refuse(RefusalReason::NoMissionItem { seq }));
         }
         let pose = self.pose();
         self.nav.set_current(seq, self.time_s, &pose);
@@ -770,7 +768,7 @@ impl Autopilot {
     /// MISSION_START: AUTO from `first` (0 = from the start).
     pub fn mission_start(&mut self, first: usize) -> Result<(), Refusal> {
         if !self.nav.has_mission() {
-            return Err(self.refuse("Mission start refused: no mission"));
+            return Err(self.refuse(RefusalReason::MissionStartWithoutMission));
         }
         if self.mode != Mode::Auto {
             self.set_mode(Mode::Auto)?;
@@ -791,10 +789,10 @@ impl Autopilot {
     /// GUIDED position target (SET_POSITION_TARGET_*, DO_REPOSITION, MISSION_ITEM_INT current = 2).
     pub fn guided_goto(&mut self, target: GeoPoint) -> Result<(), Refusal> {
         if !target.is_valid() {
-            return Err(self.refuse("Guided target refused: invalid position"));
+            return Err(self.refuse(RefusalReason::GuidedInvalidPosition));
         }
         if self.mode != Mode::Guided {
-            return Err(self.refuse("Guided target refused: not in GUIDED"));
+            return Err(self.refuse(RefusalReason::NotGuided));
         }
         let pose = self.pose();
         self.nav.set_guided(GuidedTarget::Position(target), &pose);
@@ -804,10 +802,10 @@ impl Autopilot {
     /// GUIDED velocity target (North, East m/s); lapses after 3 s without a refresh.
     pub fn guided_velocity(&mut self, north_mps: f64, east_mps: f64) -> Result<(), Refusal> {
         if !(north_mps.is_finite() && east_mps.is_finite()) {
-            return Err(self.refuse("Guided velocity refused: not a number"));
+            return Err(self.refuse(RefusalReason::GuidedVelocityNotANumber));
         }
         if self.mode != Mode::Guided {
-            return Err(self.refuse("Guided target refused: not in GUIDED"));
+            return Err(self.refuse(RefusalReason::NotGuided));
         }
         let pose = self.pose();
         let max = self.params.get(P::VEL_SPEED_MAX);
@@ -878,9 +876,7 @@ impl Autopilot {
     pub fn change_speed(&mut self, speed_mps: f64) -> Result<(), Refusal> {
         let max = self.params.get(P::VEL_SPEED_MAX);
         if !speed_mps.is_finite() || speed_mps < 0.0 {
-            return Err(Refusal(format!(
-                "Change speed refused: {speed_mps} is not a valid speed"
-            )));
+            return Err(RefusalReason::InvalidSpeed { speed_mps }.into());
         }
         let v = speed_mps.min(max);
         self.speed_override_mps = Some(v);
@@ -890,7 +886,7 @@ impl Autopilot {
 
     pub fn set_home(&mut self, home: GeoPoint) -> Result<(), Refusal> {
         if !home.is_valid() {
-            return Err(Refusal("Set home refused: invalid position".into()));
+            return Err(RefusalReason::InvalidHome.into());
         }
         self.home = Some(home);
         self.say(Severity::Info, "Home position set");
@@ -1219,8 +1215,9 @@ mod tests {
         ap.set_param(P::VEL_LIN_MAX_V as usize, 18.0).unwrap();
         let f = ap.prearm_failures();
         assert!(
-            f.iter()
-                .any(|r| r.contains("needs 21.0 V, above VEL_LIN_MAX_V 18.0 V")),
+            f.iter().any(|r| r
+                .to_string()
+                .contains("needs 21.0 V, above VEL_LIN_MAX_V 18.0 V")),
             "{f:?}"
         );
         ap.set_param(P::VEL_SPEED_MAX as usize, 3.0).unwrap();

@@ -3,13 +3,17 @@
 
 pub mod autopilot;
 pub mod cascade;
+pub mod command;
 pub mod config;
 pub mod experiment;
 pub mod failsafe;
 pub mod modes;
 pub mod nav;
+pub mod refusal;
 
-pub use autopilot::{Autopilot, BoardStatus, Refusal, Severity, Snapshot, StatusText};
+pub use autopilot::{Autopilot, BoardStatus, Severity, Snapshot, StatusText};
 pub use cascade::{Cascade, CascadeConfig, CascadeOutput, Demand};
+pub use command::{Applied, HomeAt, VehicleCommand};
 pub use config::VehicleConfig;
 pub use modes::Mode;
+pub use refusal::{PrearmFailure, Refusal, RefusalReason};

@@ -1,0 +1,269 @@
+//! Why the vehicle will not arm or do what it was asked, as types. The
+//! vehicle decides on these; the text the operator reads is their
+//! `Display`, produced where it leaves for a ground station. The texts are
+//! part of the interface (ground stations and tests match on them), so a
+//! change to one here is a change visible over MAVLink.
+
+use super::autopilot::Severity;
+use super::modes::Mode;
+
+/// A reason arming would be refused now (`Autopilot::prearm_failures`).
+/// Its text follows "PreArm: ".
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum PrearmFailure {
+    /// The board link reports a problem (its own words, or "unhealthy").
+    #[error("motor board {}", .problem.as_deref().unwrap_or("unhealthy"))]
+    BoardUnhealthy { problem: Option<String> },
+    #[error("motor board not connected or unhealthy")]
+    BoardNotConnected,
+    #[error("motor board counts {board_cpr} per revolution but ENC_CPR is {param_cpr}")]
+    EncoderCprMismatch { board_cpr: u16, param_cpr: f64 },
+    #[error("STR_MAX_DEG beyond the mechanical stop STR_STOP_DEG")]
+    SteeringBeyondStop,
+    #[error("velocity loop has neither feed-forward nor feedback")]
+    VelocityLoopOpen,
+    #[error("curvature loop has neither feed-forward nor feedback")]
+    CurvatureLoopOpen,
+    /// With the Smith predictor on, VEL_SPEED_MAX must be reachable inside
+    /// the motor's linear range.
+    #[error("VEL_SPEED_MAX needs {needed_v:.1} V, above VEL_LIN_MAX_V {top_v:.1} V (VEL_SMITH 1)")]
+    TopSpeedOutsideLinearRange { needed_v: f64, top_v: f64 },
+    #[error("steering loop has no gain")]
+    SteeringNoGain,
+    #[error("home not set")]
+    NoHome,
+    /// The state store cannot save (the runtime's words).
+    #[error("{0}")]
+    StateNotSaved(String),
+    #[error("encoder fault")]
+    EncoderFault,
+    #[error("battery critical")]
+    BatteryCritical,
+    #[error("FENCE_TYPE asks for a polygon fence, which is not supported")]
+    PolygonFence,
+    #[error("outside the geofence ({distance_m:.1} m from home, FENCE_RADIUS {radius_m:.1} m)")]
+    OutsideFence { distance_m: f64, radius_m: f64 },
+    #[error("AUTO with no mission")]
+    AutoWithoutMission,
+    #[error("{0}")]
+    Estimate(EstimateProblem),
+    #[error("GPS_TYPE {0} is not supported (0, 1, 2, 5 or 14)")]
+    GpsTypeUnsupported(i64),
+}
+
+/// Why the position estimate cannot be navigated on (GNSS fusion on).
+#[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
+pub enum EstimateProblem {
+    #[error("no GNSS (EK3_ENABLE 1 needs a receiver)")]
+    NoGnss,
+    #[error("GNSS has no 3D fix")]
+    No3dFix,
+    #[error("position estimate not aligned to GNSS yet")]
+    NotAligned,
+    #[error("position estimate not usable (error {pos_sd_m:.1} m)")]
+    NotUsable { pos_sd_m: f64 },
+}
+
+/// Why a mode cannot be entered.
+#[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
+pub enum ModeBlock {
+    #[error("{0}")]
+    Estimate(EstimateProblem),
+    #[error("no mission")]
+    NoMission,
+    #[error("home not set")]
+    NoHome,
+}
+
+/// Why an open-loop experiment cannot start.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum ExperimentBlock {
+    #[error("not armed")]
+    NotArmed,
+    #[error("motor board not healthy")]
+    BoardUnhealthy,
+    /// The specification does not fit (the check's own words).
+    #[error("{0}")]
+    Spec(String),
+}
+
+/// Why the vehicle refused an operation.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum RefusalReason {
+    #[error("PreArm: {0}")]
+    PreArm(PrearmFailure),
+    #[error("Mode change to {} refused: {why}", .mode.name())]
+    ModeChange { mode: Mode, why: ModeBlock },
+    #[error("Experiment refused: {0}")]
+    Experiment(ExperimentBlock),
+    #[error("Set current refused: no mission item {seq}")]
+    NoMissionItem { seq: usize },
+    #[error("Mission start refused: no mission")]
+    MissionStartWithoutMission,
+    #[error("Guided target refused: invalid position")]
+    GuidedInvalidPosition,
+    #[error("Guided target refused: not in GUIDED")]
+    NotGuided,
+    #[error("Guided velocity refused: not a number")]
+    GuidedVelocityNotANumber,
+    #[error("Reposition refused: not in GUIDED")]
+    RepositionNotGuided,
+    #[error("Reposition refused: invalid position")]
+    RepositionInvalidPosition,
+    #[error("Change speed refused: {speed_mps} is not a valid speed")]
+    InvalidSpeed { speed_mps: f64 },
+    #[error("Set home refused: invalid position")]
+    InvalidHome,
+    /// A parameter a command sets refused the value.
+    #[error("{name} refused: {why}")]
+    ParamRefused {
+        name: &'static str,
+        why: crate::params::file::ValueError,
+    },
+}
+
+impl RefusalReason {
+    /// How loudly the operator is told: a failed pre-arm check is critical.
+    pub fn severity(&self) -> Severity {
+        match self {
+            RefusalReason::PreArm(_) => Severity::Critical,
+            _ => Severity::Warning,
+        }
+    }
+}
+
+/// A refusal: its typed reason, and that reason's text in `.0` for
+/// callers that only show it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Refusal(pub String, RefusalReason);
+
+impl Refusal {
+    pub fn reason(&self) -> &RefusalReason {
+        &self.1
+    }
+
+    pub fn severity(&self) -> Severity {
+        self.1.severity()
+    }
+}
+
+impl From<RefusalReason> for Refusal {
+    fn from(reason: RefusalReason) -> Self {
+        Refusal(reason.to_string(), reason)
+    }
+}
+
+impl std::fmt::Display for Refusal {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(&self.0)
+    }
+}
+
+impl std::error::Error for Refusal {}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The texts ground stations and the end-to-end tests match on.
+    #[test]
+    fn texts_are_the_ones_ground_stations_see() {
+        let cases: Vec<(String, &str)> = vec![
+            (
+                RefusalReason::PreArm(PrearmFailure::BoardUnhealthy {
+                    problem: Some("lost: telemetry stale".into()),
+                })
+                .to_string(),
+                "PreArm: motor board lost: telemetry stale",
+            ),
+            (
+                PrearmFailure::BoardUnhealthy { problem: None }.to_string(),
+                "motor board unhealthy",
+            ),
+            (
+                PrearmFailure::BoardNotConnected.to_string(),
+                "motor board not connected or unhealthy",
+            ),
+            (
+                PrearmFailure::EncoderCprMismatch {
+                    board_cpr: 1024,
+                    param_cpr: 4096.0,
+                }
+                .to_string(),
+                "motor board counts 1024 per revolution but ENC_CPR is 4096",
+            ),
+            (
+                PrearmFailure::TopSpeedOutsideLinearRange {
+                    needed_v: 21.0,
+                    top_v: 18.0,
+                }
+                .to_string(),
+                "VEL_SPEED_MAX needs 21.0 V, above VEL_LIN_MAX_V 18.0 V (VEL_SMITH 1)",
+            ),
+            (
+                PrearmFailure::OutsideFence {
+                    distance_m: 50.04,
+                    radius_m: 10.0,
+                }
+                .to_string(),
+                "outside the geofence (50.0 m from home, FENCE_RADIUS 10.0 m)",
+            ),
+            (
+                PrearmFailure::Estimate(EstimateProblem::NotUsable { pos_sd_m: 3.26 }).to_string(),
+                "position estimate not usable (error 3.3 m)",
+            ),
+            (
+                PrearmFailure::GpsTypeUnsupported(9).to_string(),
+                "GPS_TYPE 9 is not supported (0, 1, 2, 5 or 14)",
+            ),
+            (
+                RefusalReason::ModeChange {
+                    mode: Mode::Auto,
+                    why: ModeBlock::NoMission,
+                }
+                .to_string(),
+                "Mode change to AUTO refused: no mission",
+            ),
+            (
+                RefusalReason::ModeChange {
+                    mode: Mode::Rtl,
+                    why: ModeBlock::Estimate(EstimateProblem::NoGnss),
+                }
+                .to_string(),
+                "Mode change to RTL refused: no GNSS (EK3_ENABLE 1 needs a receiver)",
+            ),
+            (
+                RefusalReason::Experiment(ExperimentBlock::NotArmed).to_string(),
+                "Experiment refused: not armed",
+            ),
+            (
+                RefusalReason::NoMissionItem { seq: 7 }.to_string(),
+                "Set current refused: no mission item 7",
+            ),
+            (
+                RefusalReason::InvalidSpeed {
+                    speed_mps: f64::NAN,
+                }
+                .to_string(),
+                "Change speed refused: NaN is not a valid speed",
+            ),
+        ];
+        for (got, want) in cases {
+            assert_eq!(got, want);
+        }
+    }
+
+    #[test]
+    fn a_refusal_carries_its_reason_and_its_text() {
+        let r = Refusal::from(RefusalReason::PreArm(PrearmFailure::NoHome));
+        assert_eq!(r.0, "PreArm: home not set");
+        assert_eq!(r.to_string(), r.0);
+        assert_eq!(r.severity(), Severity::Critical);
+        assert!(matches!(
+            r.reason(),
+            RefusalReason::PreArm(PrearmFailure::NoHome)
+        ));
+        let r = Refusal::from(RefusalReason::NotGuided);
+        assert_eq!(r.severity(), Severity::Warning);
+    }
+}
