@@ -1,8 +1,8 @@
 #![allow(deprecated)]
 //! The whole vehicle endpoint on virtual time, with the simulated board in
 //! memory and a ground station that speaks MAVLink frames: what a
-//! confirmation promises, and that every live parameter reaches its
-//! consumer. No socket, no thread, no clock.
+//! confirmation promises, that every live parameter reaches its consumer,
+//! and what each command is answered with. No socket, no thread, no clock.
 
 use trikepilot::app::board::SimBackend;
 use trikepilot::endpoint::{PersistRequest, StateFile, VehicleEndpoint};
@@ -870,4 +870,271 @@ fn a_nan_message_interval_is_denied_as_an_invalid_parameter() {
         r.run(2.0);
         assert!(positions_on(&r.routed, 0) >= 6);
     }
+}
+
+/// A COMMAND_LONG from the ground station; the ACK's result, and the
+/// STATUSTEXTs and other messages the next tick brings (every write
+/// completed).
+fn command(r: &mut Rig, cmd: MavCmd, p: [f32; 7]) -> (MavResult, Vec<String>, Vec<MavMessage>) {
+    r.take();
+    r.send(MavMessage::COMMAND_LONG(COMMAND_LONG_DATA {
+        param1: p[0],
+        param2: p[1],
+        param3: p[2],
+        param4: p[3],
+        param5: p[4],
+        param6: p[5],
+        param7: p[6],
+        command: cmd,
+        target_system: 1,
+        target_component: 1,
+        confirmation: 0,
+    }));
+    r.tick();
+    // Replies that wait for a change to be on disk (FENCE_ENABLE) go out.
+    r.complete(true);
+    let msgs = r.take();
+    let acks: Vec<MavResult> = msgs
+        .iter()
+        .filter_map(|m| match m {
+            MavMessage::COMMAND_ACK(a) if a.command == cmd => Some(a.result),
+            _ => None,
+        })
+        .collect();
+    assert_eq!(acks.len(), 1, "{cmd:?}: one ACK, got {acks:?}");
+    (acks[0], whole_texts(&msgs), msgs)
+}
+
+/// STATUSTEXTs with the chunks of a long one (same id) joined.
+fn whole_texts(msgs: &[MavMessage]) -> Vec<String> {
+    let mut out: Vec<(u16, String)> = Vec::new();
+    for m in msgs {
+        if let MavMessage::STATUSTEXT(s) = m {
+            let text = String::from_utf8_lossy(&s.text[..])
+                .trim_end_matches('\0')
+                .to_string();
+            match out.last_mut() {
+                Some((id, t)) if s.id != 0 && *id == s.id && s.chunk_seq > 0 => t.push_str(&text),
+                _ => out.push((s.id, text)),
+            }
+        }
+    }
+    out.into_iter().map(|(_, t)| t).collect()
+}
+
+/// Each command through the endpoint: the result of the translation or
+/// of the vehicle's decision, and the text that explains a refusal.
+#[test]
+fn commands_are_answered_with_the_vehicles_decision_and_its_reason() {
+    use MavCmd::*;
+    use MavResult::*;
+    let nan = f32::NAN;
+    let mut r = Rig::connected();
+    let cases: Vec<(MavCmd, [f32; 7], MavResult, Option<&str>)> = vec![
+        (
+            MAV_CMD_COMPONENT_ARM_DISARM,
+            [nan, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+            MAV_RESULT_DENIED,
+            Some("Arm/disarm refused: param1 NaN is neither 0 nor 1"),
+        ),
+        (
+            MAV_CMD_DO_SET_MODE,
+            [1.0, 99.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+            MAV_RESULT_DENIED,
+            Some("Mode change refused: unknown mode 99"),
+        ),
+        (
+            MAV_CMD_DO_SET_MODE,
+            [1.0, nan, 0.0, 0.0, 0.0, 0.0, 0.0],
+            MAV_RESULT_DENIED,
+            Some("Mode change refused: invalid mode number"),
+        ),
+        (
+            MAV_CMD_DO_SET_STANDARD_MODE,
+            [2.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+            MAV_RESULT_UNSUPPORTED,
+            Some("Standard mode 2 is not supported"),
+        ),
+        (
+            MAV_CMD_DO_CHANGE_SPEED,
+            [1.0, nan, -1.0, 0.0, 0.0, 0.0, 0.0],
+            MAV_RESULT_DENIED,
+            Some("Change speed refused: NaN is not a valid speed"),
+        ),
+        (
+            MAV_CMD_DO_CHANGE_SPEED,
+            [1.0, -1.0, -1.0, 0.0, 0.0, 0.0, 0.0],
+            MAV_RESULT_ACCEPTED,
+            None,
+        ),
+        (
+            MAV_CMD_DO_CHANGE_SPEED,
+            [1.0, 1.5, -1.0, 0.0, 0.0, 0.0, 0.0],
+            MAV_RESULT_ACCEPTED,
+            Some("Speed set to 1.50 m/s"),
+        ),
+        (
+            MAV_CMD_DO_SET_HOME,
+            [0.0; 7],
+            MAV_RESULT_DENIED,
+            Some("Set home refused: no position given"),
+        ),
+        (
+            MAV_CMD_DO_SET_HOME,
+            [0.0, 0.0, 0.0, 0.0, nan, 87.3, 40.0],
+            MAV_RESULT_DENIED,
+            Some("Set home refused: invalid position"),
+        ),
+        (
+            MAV_CMD_DO_FENCE_ENABLE,
+            [nan, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+            MAV_RESULT_DENIED,
+            None,
+        ),
+        (
+            MAV_CMD_DO_FENCE_ENABLE,
+            [7.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+            MAV_RESULT_DENIED,
+            None,
+        ),
+        (
+            MAV_CMD_DO_REPOSITION,
+            [-1.0, 0.0, 0.0, 0.0, 22.3192, 87.3091, 40.0],
+            MAV_RESULT_DENIED,
+            Some("Reposition refused: not in GUIDED"),
+        ),
+        (
+            MAV_CMD_SET_MESSAGE_INTERVAL,
+            [nan, 250_000.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+            MAV_RESULT_DENIED,
+            Some("Message interval refused: invalid parameter (message NaN, interval 250000 us)"),
+        ),
+        (
+            MAV_CMD_SET_MESSAGE_INTERVAL,
+            [31.0, 250_000.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+            MAV_RESULT_DENIED,
+            Some("Message 31 cannot be streamed"),
+        ),
+        (
+            MAV_CMD_REQUEST_MESSAGE,
+            [nan, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+            MAV_RESULT_DENIED,
+            None,
+        ),
+        (
+            MAV_CMD_REQUEST_MESSAGE,
+            [31.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+            MAV_RESULT_UNSUPPORTED,
+            None,
+        ),
+        (
+            MAV_CMD_DO_SET_MISSION_CURRENT,
+            [nan, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+            MAV_RESULT_DENIED,
+            None,
+        ),
+        (
+            MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN,
+            [3.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+            MAV_RESULT_UNSUPPORTED,
+            Some("Only an autopilot reboot (param1 = 1) is supported"),
+        ),
+        (
+            MAV_CMD_USER_1,
+            [9.0, 1.0, 0.0, 1.0, 0.0, 0.0, 0.0],
+            MAV_RESULT_DENIED,
+            Some("Experiment refused: kind 9 is not 1 step, 2 ramp, 3 sine or 4 PRBS"),
+        ),
+        (
+            MAV_CMD_USER_1,
+            [1.0, 1.0, 0.0, 1.0, 0.0, 0.0, 0.0],
+            MAV_RESULT_DENIED,
+            Some("Experiment refused: not armed"),
+        ),
+        (
+            MAV_CMD_DO_DIGICAM_CONTROL,
+            [0.0; 7],
+            MAV_RESULT_UNSUPPORTED,
+            Some("Command MAV_CMD_DO_DIGICAM_CONTROL is not supported"),
+        ),
+    ];
+    for (cmd, p, want, text) in cases {
+        let (got, said, _) = command(&mut r, cmd, p);
+        assert_eq!(got, want, "{cmd:?} {p:?}");
+        match text {
+            Some(t) => assert_eq!(said, vec![t.to_string()], "{cmd:?} {p:?}"),
+            None => assert!(said.is_empty(), "{cmd:?} {p:?}: {said:?}"),
+        }
+    }
+    // A NaN does not switch the fence off.
+    let fence = trikepilot::params::P::FENCE_ENABLE;
+    assert_eq!(r.v.autopilot().params().get(fence), 0.0);
+    let (got, said, msgs) = command(
+        &mut r,
+        MAV_CMD_DO_FENCE_ENABLE,
+        [1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+    );
+    assert_eq!(got, MAV_RESULT_ACCEPTED);
+    assert_eq!(said, vec!["Fence enabled".to_string()]);
+    assert_eq!(param_values(&msgs, "FENCE_ENABLE"), vec![1.0]);
+    command(&mut r, MAV_CMD_DO_FENCE_ENABLE, [0.0; 7]);
+    // Home at a given position: accepted, and HOME_POSITION goes out.
+    let (got, said, msgs) = command(
+        &mut r,
+        MAV_CMD_DO_SET_HOME,
+        [0.0, 0.0, 0.0, 0.0, 22.3195, 87.3091, 41.0],
+    );
+    assert_eq!(got, MAV_RESULT_ACCEPTED);
+    assert_eq!(said, vec!["Home position set".to_string()]);
+    assert!(msgs.iter().any(|m| matches!(
+        m,
+        MavMessage::HOME_POSITION(h) if (h.latitude - 223_195_000).abs() <= 1
+    )));
+    // Armed: a reboot is refused.
+    assert_eq!(r.arm(), MAV_RESULT_ACCEPTED);
+    let (got, said, _) = command(
+        &mut r,
+        MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN,
+        [1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+    );
+    assert_eq!(got, MAV_RESULT_DENIED);
+    assert!(
+        said.contains(&"Reboot refused: vehicle is armed".to_string()),
+        "{said:?}"
+    );
+    assert!(r.v.poll_effect().is_none());
+}
+
+/// The pre-arm texts ground stations match on, from the typed failures:
+/// on a refused ARM (FAILED) and on RUN_PREARM_CHECKS.
+#[test]
+fn prearm_failures_read_as_before() {
+    use MavCmd::*;
+    let mut r = Rig::connected();
+    let (got, said, _) = command(&mut r, MAV_CMD_RUN_PREARM_CHECKS, [0.0; 7]);
+    assert_eq!(got, MavResult::MAV_RESULT_ACCEPTED);
+    assert_eq!(said, vec!["PreArm: all checks passed".to_string()]);
+    r.param_set("STR_KP", 0.0, ParamKind::Float);
+    r.param_set("STR_KI", 0.0, ParamKind::Float);
+    r.complete(true);
+    assert_eq!(r.arm(), MavResult::MAV_RESULT_FAILED);
+    r.tick();
+    assert_eq!(
+        texts(&r.take()),
+        vec!["PreArm: steering loop has no gain".to_string()]
+    );
+    let (_, said, msgs) = command(&mut r, MAV_CMD_RUN_PREARM_CHECKS, [0.0; 7]);
+    assert_eq!(said, vec!["PreArm: steering loop has no gain".to_string()]);
+    assert!(msgs.iter().any(|m| matches!(
+        m,
+        MavMessage::STATUSTEXT(s) if s.severity == MavSeverity::MAV_SEVERITY_CRITICAL
+    )));
+    // Forced arming skips the checks (param2 21196).
+    let (got, _, _) = command(
+        &mut r,
+        MAV_CMD_COMPONENT_ARM_DISARM,
+        [1.0, 21196.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+    );
+    assert_eq!(got, MavResult::MAV_RESULT_ACCEPTED);
+    assert!(r.v.autopilot().armed());
 }

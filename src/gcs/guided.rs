@@ -6,7 +6,6 @@
 //! refresh). These messages have no acknowledgement; a refusal is a status text.
 
 use super::mav::*;
-use super::server::GcsServer;
 use crate::navigation::geo::GeoPoint;
 use crate::vehicle::{Autopilot, Mode};
 
@@ -43,113 +42,105 @@ fn body_to_ne(yaw_rad: f64, fwd: f64, right: f64) -> (f64, f64) {
     (fwd * c - right * s, fwd * s + right * c)
 }
 
-impl GcsServer {
-    pub(super) fn position_target_global(
-        &mut self,
-        t: &SET_POSITION_TARGET_GLOBAL_INT_DATA,
-        ap: &mut Autopilot,
+/// SET_POSITION_TARGET_GLOBAL_INT.
+pub fn position_target_global(t: &SET_POSITION_TARGET_GLOBAL_INT_DATA, ap: &mut Autopilot) {
+    if ap.mode() != Mode::Guided {
+        return;
+    }
+    use MavFrame::*;
+    if !matches!(
+        t.coordinate_frame,
+        MAV_FRAME_GLOBAL
+            | MAV_FRAME_GLOBAL_INT
+            | MAV_FRAME_GLOBAL_RELATIVE_ALT
+            | MAV_FRAME_GLOBAL_RELATIVE_ALT_INT
+            | MAV_FRAME_GLOBAL_TERRAIN_ALT
+            | MAV_FRAME_GLOBAL_TERRAIN_ALT_INT
     ) {
-        if ap.mode() != Mode::Guided {
-            return;
+        ap.say(
+            crate::vehicle::Severity::Warning,
+            format!("Position target refused: frame {:?}", t.coordinate_frame),
+        );
+        return;
+    }
+    match decode(
+        t.type_mask.bits(),
+        t.lat_int as f64 * 1e-7,
+        t.lon_int as f64 * 1e-7,
+        t.vx as f64,
+        t.vy as f64,
+    ) {
+        Target::Position {
+            north_m: lat,
+            east_m: lon,
+            ..
+        } => {
+            let _ = ap.guided_goto(GeoPoint::new(lat, lon, t.alt as f64));
         }
-        use MavFrame::*;
-        if !matches!(
-            t.coordinate_frame,
-            MAV_FRAME_GLOBAL
-                | MAV_FRAME_GLOBAL_INT
-                | MAV_FRAME_GLOBAL_RELATIVE_ALT
-                | MAV_FRAME_GLOBAL_RELATIVE_ALT_INT
-                | MAV_FRAME_GLOBAL_TERRAIN_ALT
-                | MAV_FRAME_GLOBAL_TERRAIN_ALT_INT
-        ) {
+        Target::Velocity {
+            north_mps,
+            east_mps,
+        } => {
+            let _ = ap.guided_velocity(north_mps, east_mps);
+        }
+        Target::None => {}
+    }
+}
+
+/// SET_POSITION_TARGET_LOCAL_NED: local, offset or body frame.
+pub fn position_target_local(t: &SET_POSITION_TARGET_LOCAL_NED_DATA, ap: &mut Autopilot) {
+    if ap.mode() != Mode::Guided {
+        return;
+    }
+    use MavFrame::*;
+    let s = ap.snapshot();
+    let target = decode(
+        t.type_mask.bits(),
+        t.x as f64,
+        t.y as f64,
+        t.vx as f64,
+        t.vy as f64,
+    );
+    let (relative, body) = match t.coordinate_frame {
+        MAV_FRAME_LOCAL_NED => (false, false),
+        MAV_FRAME_LOCAL_OFFSET_NED => (true, false),
+        MAV_FRAME_BODY_NED | MAV_FRAME_BODY_OFFSET_NED | MAV_FRAME_BODY_FRD => (true, true),
+        other => {
             ap.say(
                 crate::vehicle::Severity::Warning,
-                format!("Position target refused: frame {:?}", t.coordinate_frame),
+                format!("Position target refused: frame {other:?}"),
             );
             return;
         }
-        match decode(
-            t.type_mask.bits(),
-            t.lat_int as f64 * 1e-7,
-            t.lon_int as f64 * 1e-7,
-            t.vx as f64,
-            t.vy as f64,
-        ) {
-            Target::Position {
-                north_m: lat,
-                east_m: lon,
-                ..
-            } => {
-                let _ = ap.guided_goto(GeoPoint::new(lat, lon, t.alt as f64));
-            }
-            Target::Velocity {
-                north_mps,
-                east_mps,
-            } => {
-                let _ = ap.guided_velocity(north_mps, east_mps);
-            }
-            Target::None => {}
+    };
+    match target {
+        Target::Position {
+            north_m, east_m, ..
+        } => {
+            let (n, e) = if body {
+                body_to_ne(s.yaw_rad, north_m, east_m)
+            } else {
+                (north_m, east_m)
+            };
+            let p = if relative {
+                s.position.offset(n, e)
+            } else {
+                s.origin.offset(n, e)
+            };
+            let _ = ap.guided_goto(p);
         }
-    }
-
-    pub(super) fn position_target_local(
-        &mut self,
-        t: &SET_POSITION_TARGET_LOCAL_NED_DATA,
-        ap: &mut Autopilot,
-    ) {
-        if ap.mode() != Mode::Guided {
-            return;
+        Target::Velocity {
+            north_mps,
+            east_mps,
+        } => {
+            let (n, e) = if body {
+                body_to_ne(s.yaw_rad, north_mps, east_mps)
+            } else {
+                (north_mps, east_mps)
+            };
+            let _ = ap.guided_velocity(n, e);
         }
-        use MavFrame::*;
-        let s = ap.snapshot();
-        let target = decode(
-            t.type_mask.bits(),
-            t.x as f64,
-            t.y as f64,
-            t.vx as f64,
-            t.vy as f64,
-        );
-        let (relative, body) = match t.coordinate_frame {
-            MAV_FRAME_LOCAL_NED => (false, false),
-            MAV_FRAME_LOCAL_OFFSET_NED => (true, false),
-            MAV_FRAME_BODY_NED | MAV_FRAME_BODY_OFFSET_NED | MAV_FRAME_BODY_FRD => (true, true),
-            other => {
-                ap.say(
-                    crate::vehicle::Severity::Warning,
-                    format!("Position target refused: frame {other:?}"),
-                );
-                return;
-            }
-        };
-        match target {
-            Target::Position {
-                north_m, east_m, ..
-            } => {
-                let (n, e) = if body {
-                    body_to_ne(s.yaw_rad, north_m, east_m)
-                } else {
-                    (north_m, east_m)
-                };
-                let p = if relative {
-                    s.position.offset(n, e)
-                } else {
-                    s.origin.offset(n, e)
-                };
-                let _ = ap.guided_goto(p);
-            }
-            Target::Velocity {
-                north_mps,
-                east_mps,
-            } => {
-                let (n, e) = if body {
-                    body_to_ne(s.yaw_rad, north_mps, east_mps)
-                } else {
-                    (north_mps, east_mps)
-                };
-                let _ = ap.guided_velocity(n, e);
-            }
-            Target::None => {}
-        }
+        Target::None => {}
     }
 }
 

@@ -8,14 +8,18 @@
 //! Item 0 is home, as in ArduPilot: on upload it is stored as sent, on
 //! download it carries the current home position.
 //!
+//! [`MissionService`] owns the transfers' state and answers with messages
+//! and where they go ([`Reply`]); the server encodes and sends them, and
+//! gives it the ground station's clock for retries and timeouts.
+//!
 //! Mission items are read straight from the frame's payload rather than via
 //! the dialect's decoder, so that an item with a command or frame number the
 //! dialect does not know is answered with MAV_MISSION_UNSUPPORTED instead of
 //! being dropped (which would stall the upload until its timeout).
 
 use super::frame::Frame;
+use super::link::{Dest, LinkId};
 use super::mav::*;
-use super::server::{Dest, GcsServer, LinkId, Outgoing};
 use crate::mission::{ItemError, MissionItem, MAX_ITEMS};
 use crate::navigation::geo::GeoPoint;
 use crate::vehicle::nav::NavEvent;
@@ -156,6 +160,9 @@ pub fn mission_id(items: &[MissionItem]) -> u32 {
     }
 }
 
+/// A message the mission service answers with, and where it goes.
+pub type Reply = (Dest, MavMessage);
+
 /// An upload in progress.
 #[derive(Debug, Clone)]
 struct Upload {
@@ -169,18 +176,14 @@ struct Upload {
     last_progress_s: f64,
 }
 
-/// Mission-protocol state kept by the GCS server.
+/// The mission protocol: uploads (atomic, with retries and a timeout),
+/// downloads, clearing, the current item. Times are the ground station's
+/// clock (see `GcsServer::set_link_clock`).
 #[derive(Debug, Clone, Default)]
 pub struct MissionService {
     upload: Option<Upload>,
     /// What the last MISSION_CURRENT said, to send another at once on change.
     last_current: Option<(u16, u16, u8)>,
-}
-
-impl MissionService {
-    pub fn uploading(&self) -> bool {
-        self.upload.is_some()
-    }
 }
 
 fn mission_type_of(v: MavMissionType) -> u8 {
@@ -190,57 +193,62 @@ fn mission_type_of(v: MavMissionType) -> u8 {
 const TYPE_MISSION: u8 = 0;
 const TYPE_ALL: u8 = 255;
 
-impl GcsServer {
+fn partner_of(header: MavHeader) -> (u8, u8) {
+    (header.system_id as u8, header.component_id)
+}
+
+fn mission_ack(
+    ap: &Autopilot,
+    dest: Dest,
+    to: (u8, u8),
+    mission_type: u8,
+    result: MavMissionResult,
+) -> Reply {
+    let msg = MavMessage::MISSION_ACK(MISSION_ACK_DATA {
+        target_system: to.0,
+        target_component: to.1,
+        mavtype: result,
+        mission_type: MavMissionType::from_u8(mission_type).unwrap_or_default(),
+        opaque_id: if result == MavMissionResult::MAV_MISSION_ACCEPTED {
+            mission_id(ap.mission())
+        } else {
+            0
+        },
+    });
+    (dest, msg)
+}
+
+impl MissionService {
+    pub fn uploading(&self) -> bool {
+        self.upload.is_some()
+    }
+
     /// The mission an upload delivered could not be saved: the uploader
     /// gets MISSION_ACK ERROR instead of ACCEPTED (the new mission runs, but
     /// would be gone after a restart).
-    pub fn mission_save_failed(
+    pub fn save_failed(
         &mut self,
         ap: &Autopilot,
-        link: super::server::LinkId,
+        link: LinkId,
         from: MavHeader,
-        out: &mut Vec<Outgoing>,
+        out: &mut Vec<Reply>,
     ) {
-        self.mission_ack(
+        out.push(mission_ack(
             ap,
             Dest::Link(link),
-            (from.system_id as u8, from.component_id),
+            partner_of(from),
             TYPE_MISSION,
             MavMissionResult::MAV_MISSION_ERROR,
-            out,
-        );
+        ));
     }
 
-    fn mission_ack(
-        &mut self,
-        ap: &Autopilot,
-        dest: Dest,
-        to: (u8, u8),
-        mission_type: u8,
-        result: MavMissionResult,
-        out: &mut Vec<Outgoing>,
-    ) {
-        let msg = MavMessage::MISSION_ACK(MISSION_ACK_DATA {
-            target_system: to.0,
-            target_component: to.1,
-            mavtype: result,
-            mission_type: MavMissionType::from_u8(mission_type).unwrap_or_default(),
-            opaque_id: if result == MavMissionResult::MAV_MISSION_ACCEPTED {
-                mission_id(ap.mission())
-            } else {
-                0
-            },
-        });
-        self.send(ap, dest, &msg, out);
-    }
-
-    fn request_item(&mut self, ap: &Autopilot, out: &mut Vec<Outgoing>) {
-        let Some(u) = self.mission.upload.as_ref() else {
+    fn request_item(&self, out: &mut Vec<Reply>) {
+        let Some(u) = self.upload.as_ref() else {
             return;
         };
         let seq = u.items.len() as u16;
-        let (to, link, use_int) = (u.partner, u.link, u.use_int);
-        let msg = if use_int {
+        let to = u.partner;
+        let msg = if u.use_int {
             MavMessage::MISSION_REQUEST_INT(MISSION_REQUEST_INT_DATA {
                 seq,
                 target_system: to.0,
@@ -255,113 +263,113 @@ impl GcsServer {
                 mission_type: MavMissionType::MAV_MISSION_TYPE_MISSION,
             })
         };
-        self.send(ap, Dest::Link(link), &msg, out);
+        out.push((Dest::Link(u.link), msg));
     }
 
     /// MISSION_COUNT: start an upload.
-    pub(super) fn mission_count(
+    pub fn count(
         &mut self,
         now_s: f64,
         link: LinkId,
         header: MavHeader,
         m: &MISSION_COUNT_DATA,
         ap: &mut Autopilot,
-        out: &mut Vec<Outgoing>,
+        out: &mut Vec<Reply>,
     ) {
         use MavMissionResult::*;
-        let from = (header.system_id as u8, header.component_id);
+        let from = partner_of(header);
         let reply = Dest::Link(link);
         let mtype = mission_type_of(m.mission_type);
         if mtype != TYPE_MISSION {
-            self.mission_ack(ap, reply, from, mtype, MAV_MISSION_UNSUPPORTED, out);
+            out.push(mission_ack(ap, reply, from, mtype, MAV_MISSION_UNSUPPORTED));
             return;
         }
-        if let Some(u) = &self.mission.upload {
+        if let Some(u) = &self.upload {
             if u.partner != from {
                 // Someone else is mid-upload: refuse, and leave theirs alone.
-                self.mission_ack(ap, reply, from, mtype, MAV_MISSION_DENIED, out);
+                out.push(mission_ack(ap, reply, from, mtype, MAV_MISSION_DENIED));
                 return;
             }
         }
         let count = m.count as usize;
         if count > MAX_ITEMS {
-            self.mission.upload = None;
+            self.upload = None;
             ap.say(
                 Severity::Warning,
                 format!("Mission upload refused: {count} items, at most {MAX_ITEMS}"),
             );
-            self.mission_ack(ap, reply, from, mtype, MAV_MISSION_NO_SPACE, out);
+            out.push(mission_ack(ap, reply, from, mtype, MAV_MISSION_NO_SPACE));
             return;
         }
         if count == 0 {
             // An empty upload clears the mission (keeping home).
-            self.mission.upload = None;
+            self.upload = None;
             ap.set_mission(Vec::new());
-            self.mission_ack(ap, reply, from, mtype, MAV_MISSION_ACCEPTED, out);
+            out.push(mission_ack(ap, reply, from, mtype, MAV_MISSION_ACCEPTED));
             return;
         }
-        let t = self.protocol_time(now_s);
-        self.mission.upload = Some(Upload {
+        self.upload = Some(Upload {
             partner: from,
             link,
             count,
             items: Vec::with_capacity(count),
             use_int: true,
-            last_request_s: t,
-            last_progress_s: t,
+            last_request_s: now_s,
+            last_progress_s: now_s,
         });
-        self.request_item(ap, out);
+        self.request_item(out);
     }
 
-    /// MISSION_ITEM or MISSION_ITEM_INT, parsed from the raw frame.
-    pub fn handle_mission_item(
+    /// MISSION_ITEM or MISSION_ITEM_INT, parsed from the raw frame (the
+    /// caller has checked the sender may control the vehicle).
+    pub fn item(
         &mut self,
         now_s: f64,
         link: LinkId,
         header: MavHeader,
         w: &WireItem,
         ap: &mut Autopilot,
-        out: &mut Vec<Outgoing>,
+        out: &mut Vec<Reply>,
     ) {
         use MavMissionResult::*;
-        let now_s = self.protocol_time(now_s);
-        let from = (header.system_id as u8, header.component_id);
+        let from = partner_of(header);
         let reply = Dest::Link(link);
-        if !self.control_allowed(header, ap) {
-            return;
-        }
         if w.current == 2 {
-            self.guided_item(link, from, w, ap, out);
+            out.push(guided_item(reply, from, w, ap));
             return;
         }
         if w.mission_type != TYPE_MISSION {
-            self.mission_ack(
+            out.push(mission_ack(
                 ap,
                 reply,
                 from,
                 w.mission_type,
                 MAV_MISSION_UNSUPPORTED,
-                out,
-            );
+            ));
             return;
         }
-        let Some(u) = self.mission.upload.as_mut() else {
+        let Some(u) = self.upload.as_mut() else {
             // Not uploading: a late duplicate after the final ACK is ignored,
             // anything else is out of sequence.
             if w.seq as usize + 1 != ap.mission().len() {
-                self.mission_ack(
+                out.push(mission_ack(
                     ap,
                     reply,
                     from,
                     TYPE_MISSION,
                     MAV_MISSION_INVALID_SEQUENCE,
-                    out,
-                );
+                ));
             }
             return;
         };
         if u.partner != from {
-            self.mission_ack(ap, reply, from, TYPE_MISSION, MAV_MISSION_DENIED, out);
+            out.push(mission_ack(
+                ap,
+                reply,
+                from,
+                TYPE_MISSION,
+                MAV_MISSION_DENIED,
+            ));
             return;
         }
         let expected = u.items.len();
@@ -370,7 +378,7 @@ impl GcsServer {
             // future: ignore it and ask again for the one we need.
             if (w.seq as usize) > expected {
                 u.last_request_s = now_s;
-                self.request_item(ap, out);
+                self.request_item(out);
             }
             return;
         }
@@ -401,10 +409,10 @@ impl GcsServer {
         u.last_progress_s = now_s;
         u.last_request_s = now_s;
         if u.items.len() < u.count {
-            self.request_item(ap, out);
+            self.request_item(out);
             return;
         }
-        let Some(done) = self.mission.upload.take() else {
+        let Some(done) = self.upload.take() else {
             return;
         };
         let n = done.count;
@@ -413,57 +421,36 @@ impl GcsServer {
             Severity::Info,
             format!("Mission received: {} items", n.saturating_sub(1)),
         );
-        self.mission_ack(
+        out.push(mission_ack(
             ap,
             Dest::Link(done.link),
             done.partner,
             TYPE_MISSION,
             MAV_MISSION_ACCEPTED,
-            out,
-        );
-        self.mission.last_current = None;
+        ));
+        self.last_current = None;
     }
 
-    fn abort_upload(&mut self, ap: &Autopilot, result: MavMissionResult, out: &mut Vec<Outgoing>) {
-        if let Some(u) = self.mission.upload.take() {
-            self.mission_ack(ap, Dest::Link(u.link), u.partner, TYPE_MISSION, result, out);
+    fn abort_upload(&mut self, ap: &Autopilot, result: MavMissionResult, out: &mut Vec<Reply>) {
+        if let Some(u) = self.upload.take() {
+            out.push(mission_ack(
+                ap,
+                Dest::Link(u.link),
+                u.partner,
+                TYPE_MISSION,
+                result,
+            ));
         }
     }
 
-    /// MISSION_ITEM_INT with current = 2: a GUIDED target, as in ArduPilot.
-    fn guided_item(
-        &mut self,
-        link: LinkId,
-        from: (u8, u8),
-        w: &WireItem,
-        ap: &mut Autopilot,
-        out: &mut Vec<Outgoing>,
-    ) {
-        use MavMissionResult::*;
-        let reply = Dest::Link(link);
-        let target = GeoPoint::new(w.x as f64 * 1e-7, w.y as f64 * 1e-7, w.z as f64);
-        let result = if ap.mode() != Mode::Guided {
-            ap.say(Severity::Warning, "Guided waypoint refused: not in GUIDED");
-            MAV_MISSION_ERROR
-        } else if w.command != 16 {
-            MAV_MISSION_UNSUPPORTED
-        } else {
-            match ap.guided_goto(target) {
-                Ok(()) => MAV_MISSION_ACCEPTED,
-                Err(_) => MAV_MISSION_INVALID_PARAM5_X,
-            }
-        };
-        self.mission_ack(ap, reply, from, TYPE_MISSION, result, out);
-    }
-
     /// MISSION_REQUEST_LIST: start a download.
-    pub(super) fn mission_request_list(
-        &mut self,
+    pub fn request_list(
+        &self,
         link: LinkId,
         header: MavHeader,
         mission_type: MavMissionType,
         ap: &Autopilot,
-        out: &mut Vec<Outgoing>,
+        out: &mut Vec<Reply>,
     ) {
         let mtype = mission_type_of(mission_type);
         let count = if mtype == TYPE_MISSION {
@@ -482,50 +469,37 @@ impl GcsServer {
                 0
             },
         });
-        self.send(ap, Dest::Link(link), &msg, out);
-    }
-
-    /// The stored item `seq` as it goes on the wire (item 0 = current home).
-    fn stored_item(ap: &Autopilot, seq: usize) -> Option<MissionItem> {
-        let items = ap.mission();
-        if seq == 0 {
-            let mut home = items
-                .first()
-                .copied()
-                .unwrap_or(MissionItem::waypoint(0.0, 0.0));
-            home.command = 16;
-            home.frame = crate::mission::item::FRAME_GLOBAL;
-            if let Some(h) = ap.home() {
-                home.x = (h.lat_deg * 1e7).round() as i32;
-                home.y = (h.lon_deg * 1e7).round() as i32;
-                home.z = h.alt_m as f32;
-            }
-            return Some(home);
-        }
-        items.get(seq).copied()
+        out.push((Dest::Link(link), msg));
     }
 
     /// MISSION_REQUEST_INT (or legacy MISSION_REQUEST): send one item.
-    pub(super) fn mission_request(
-        &mut self,
+    #[allow(clippy::too_many_arguments)]
+    pub fn request(
+        &self,
         link: LinkId,
         header: MavHeader,
         seq: u16,
         mission_type: MavMissionType,
         as_int: bool,
         ap: &Autopilot,
-        out: &mut Vec<Outgoing>,
+        out: &mut Vec<Reply>,
     ) {
         use MavMissionResult::*;
-        let from = (header.system_id as u8, header.component_id);
+        let from = partner_of(header);
         let reply = Dest::Link(link);
         let mtype = mission_type_of(mission_type);
         if mtype != TYPE_MISSION {
-            self.mission_ack(ap, reply, from, mtype, MAV_MISSION_UNSUPPORTED, out);
+            out.push(mission_ack(ap, reply, from, mtype, MAV_MISSION_UNSUPPORTED));
             return;
         }
-        let Some(it) = Self::stored_item(ap, seq as usize) else {
-            self.mission_ack(ap, reply, from, mtype, MAV_MISSION_INVALID_SEQUENCE, out);
+        let Some(it) = stored_item(ap, seq as usize) else {
+            out.push(mission_ack(
+                ap,
+                reply,
+                from,
+                mtype,
+                MAV_MISSION_INVALID_SEQUENCE,
+            ));
             return;
         };
         let current = u8::from(seq as usize == ap.mission_current() && seq != 0);
@@ -568,122 +542,76 @@ impl GcsServer {
                 mission_type,
             })
         };
-        self.send(ap, reply, &msg, out);
+        out.push((reply, msg));
     }
 
     /// MISSION_CLEAR_ALL.
-    pub(super) fn mission_clear_all(
+    pub fn clear_all(
         &mut self,
         link: LinkId,
         header: MavHeader,
         mission_type: MavMissionType,
         ap: &mut Autopilot,
-        out: &mut Vec<Outgoing>,
+        out: &mut Vec<Reply>,
     ) {
-        let from = (header.system_id as u8, header.component_id);
+        let from = partner_of(header);
         let mtype = mission_type_of(mission_type);
         if mtype == TYPE_MISSION || mtype == TYPE_ALL {
-            if self
-                .mission
-                .upload
-                .as_ref()
-                .is_some_and(|u| u.partner != from)
-            {
-                self.mission_ack(
+            if self.upload.as_ref().is_some_and(|u| u.partner != from) {
+                out.push(mission_ack(
                     ap,
                     Dest::Link(link),
                     from,
                     mtype,
                     MavMissionResult::MAV_MISSION_DENIED,
-                    out,
-                );
+                ));
                 return;
             }
-            self.mission.upload = None;
+            self.upload = None;
             ap.set_mission(Vec::new());
             ap.say(Severity::Info, "Mission cleared");
         }
         // Fence and rally: there is nothing to clear.
-        self.mission_ack(
+        out.push(mission_ack(
             ap,
             Dest::Link(link),
             from,
             mtype,
             MavMissionResult::MAV_MISSION_ACCEPTED,
-            out,
-        );
+        ));
     }
 
-    /// MISSION_SET_CURRENT (and DO_SET_MISSION_CURRENT through `command`).
-    pub(super) fn mission_set_current(
-        &mut self,
-        seq: u16,
-        ap: &mut Autopilot,
-        out: &mut Vec<Outgoing>,
-    ) -> bool {
+    /// MISSION_SET_CURRENT (and DO_SET_MISSION_CURRENT): every link hears
+    /// the current item, changed or not.
+    pub fn set_current(&mut self, seq: u16, ap: &mut Autopilot, out: &mut Vec<Reply>) -> bool {
         let ok = ap.set_mission_current(seq as usize).is_ok();
-        self.mission.last_current = None;
-        self.send_mission_current(ap, Dest::All, out);
+        self.last_current = None;
+        self.send_current(ap, Dest::All, out);
         ok
     }
 
     /// A ground station ACKed or cancelled; an ACK from our upload partner
     /// with an error is a cancellation.
-    pub(super) fn mission_ack_in(&mut self, header: MavHeader, m: &MISSION_ACK_DATA) {
-        let from = (header.system_id as u8, header.component_id);
-        if self
-            .mission
-            .upload
-            .as_ref()
-            .is_some_and(|u| u.partner == from)
+    pub fn ack_in(&mut self, header: MavHeader, m: &MISSION_ACK_DATA) {
+        let from = partner_of(header);
+        if self.upload.as_ref().is_some_and(|u| u.partner == from)
             && m.mavtype != MavMissionResult::MAV_MISSION_ACCEPTED
         {
-            self.mission.upload = None;
+            self.upload = None;
         }
     }
 
-    pub(super) fn mission_current_msg(ap: &Autopilot) -> MavMessage {
-        let items = ap.mission();
-        let total = items.len().saturating_sub(1) as u16;
-        let state = if items.len() <= 1 {
-            MissionState::MISSION_STATE_NO_MISSION
-        } else if ap.mission_complete() {
-            MissionState::MISSION_STATE_COMPLETE
-        } else if ap.mission_running() {
-            MissionState::MISSION_STATE_ACTIVE
-        } else if ap.mission_current() > 1 {
-            MissionState::MISSION_STATE_PAUSED
-        } else {
-            MissionState::MISSION_STATE_NOT_STARTED
-        };
-        MavMessage::MISSION_CURRENT(MISSION_CURRENT_DATA {
-            seq: ap.mission_current() as u16,
-            total,
-            mission_state: state,
-            mission_mode: u8::from(ap.mode() == Mode::Auto),
-            mission_id: mission_id(items),
-            fence_id: 0,
-            rally_points_id: 0,
-        })
-    }
-
-    pub(super) fn send_mission_current(
-        &mut self,
-        ap: &Autopilot,
-        dest: Dest,
-        out: &mut Vec<Outgoing>,
-    ) {
-        let msg = Self::mission_current_msg(ap);
+    fn send_current(&mut self, ap: &Autopilot, dest: Dest, out: &mut Vec<Reply>) {
+        let msg = current_msg(ap);
         if let MavMessage::MISSION_CURRENT(d) = &msg {
-            self.mission.last_current = Some((d.seq, d.total, d.mission_state as u8));
+            self.last_current = Some((d.seq, d.total, d.mission_state as u8));
         }
-        self.send(ap, dest, &msg, out);
+        out.push((dest, msg));
     }
 
     /// Per tick: upload retries and timeout, reached/current notifications.
-    pub(super) fn mission_tick(&mut self, now_s: f64, ap: &mut Autopilot, out: &mut Vec<Outgoing>) {
-        let now_s = self.protocol_time(now_s);
-        if let Some(u) = self.mission.upload.as_mut() {
+    pub fn tick(&mut self, now_s: f64, ap: &mut Autopilot, out: &mut Vec<Reply>) {
+        if let Some(u) = self.upload.as_mut() {
             if now_s - u.last_progress_s > UPLOAD_TIMEOUT_S {
                 let n = u.items.len();
                 ap.say(
@@ -693,74 +621,369 @@ impl GcsServer {
                 self.abort_upload(ap, MavMissionResult::MAV_MISSION_OPERATION_CANCELLED, out);
             } else if now_s - u.last_request_s > ITEM_RETRY_S {
                 u.last_request_s = now_s;
-                self.request_item(ap, out);
+                self.request_item(out);
             }
         }
         for e in ap.drain_nav_events() {
             if let NavEvent::Reached(seq) = e {
                 let msg =
                     MavMessage::MISSION_ITEM_REACHED(MISSION_ITEM_REACHED_DATA { seq: seq as u16 });
-                self.send(ap, Dest::All, &msg, out);
+                out.push((Dest::All, msg));
             }
         }
-        if let MavMessage::MISSION_CURRENT(d) = Self::mission_current_msg(ap) {
-            if self.mission.last_current != Some((d.seq, d.total, d.mission_state as u8)) {
-                self.send_mission_current(ap, Dest::All, out);
+        if let MavMessage::MISSION_CURRENT(d) = current_msg(ap) {
+            if self.last_current != Some((d.seq, d.total, d.mission_state as u8)) {
+                self.send_current(ap, Dest::All, out);
             }
         }
     }
 }
 
+/// MISSION_ITEM_INT with current = 2: a GUIDED target, as in ArduPilot.
+fn guided_item(reply: Dest, from: (u8, u8), w: &WireItem, ap: &mut Autopilot) -> Reply {
+    use MavMissionResult::*;
+    let target = GeoPoint::new(w.x as f64 * 1e-7, w.y as f64 * 1e-7, w.z as f64);
+    let result = if ap.mode() != Mode::Guided {
+        ap.say(Severity::Warning, "Guided waypoint refused: not in GUIDED");
+        MAV_MISSION_ERROR
+    } else if w.command != 16 {
+        MAV_MISSION_UNSUPPORTED
+    } else {
+        match ap.guided_goto(target) {
+            Ok(()) => MAV_MISSION_ACCEPTED,
+            Err(_) => MAV_MISSION_INVALID_PARAM5_X,
+        }
+    };
+    mission_ack(ap, reply, from, TYPE_MISSION, result)
+}
+
+/// The stored item `seq` as it goes on the wire (item 0 = current home).
+fn stored_item(ap: &Autopilot, seq: usize) -> Option<MissionItem> {
+    let items = ap.mission();
+    if seq == 0 {
+        let mut home = items
+            .first()
+            .copied()
+            .unwrap_or(MissionItem::waypoint(0.0, 0.0));
+        home.command = 16;
+        home.frame = crate::mission::item::FRAME_GLOBAL;
+        if let Some(h) = ap.home() {
+            home.x = (h.lat_deg * 1e7).round() as i32;
+            home.y = (h.lon_deg * 1e7).round() as i32;
+            home.z = h.alt_m as f32;
+        }
+        return Some(home);
+    }
+    items.get(seq).copied()
+}
+
+/// MISSION_CURRENT as it is now.
+pub fn current_msg(ap: &Autopilot) -> MavMessage {
+    let items = ap.mission();
+    let total = items.len().saturating_sub(1) as u16;
+    let state = if items.len() <= 1 {
+        MissionState::MISSION_STATE_NO_MISSION
+    } else if ap.mission_complete() {
+        MissionState::MISSION_STATE_COMPLETE
+    } else if ap.mission_running() {
+        MissionState::MISSION_STATE_ACTIVE
+    } else if ap.mission_current() > 1 {
+        MissionState::MISSION_STATE_PAUSED
+    } else {
+        MissionState::MISSION_STATE_NOT_STARTED
+    };
+    MavMessage::MISSION_CURRENT(MISSION_CURRENT_DATA {
+        seq: ap.mission_current() as u16,
+        total,
+        mission_state: state,
+        mission_mode: u8::from(ap.mode() == Mode::Auto),
+        mission_id: mission_id(items),
+        fence_id: 0,
+        rally_points_id: 0,
+    })
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::params::ParamStore;
 
-    fn upload_started(server: &mut GcsServer, ap: &mut Autopilot, t: f64) {
-        let header = MavHeader {
-            system_id: 255,
-            component_id: 190,
-            sequence: 0,
-        };
-        let count = MavMessage::MISSION_COUNT(MISSION_COUNT_DATA {
-            count: 3,
+    const HOME: GeoPoint = GeoPoint {
+        lat_deg: 22.319,
+        lon_deg: 87.3091,
+        alt_m: 40.0,
+    };
+    const GCS: MavHeader = MavHeader {
+        system_id: 255,
+        component_id: 190,
+        sequence: 0,
+    };
+    const OTHER: MavHeader = MavHeader {
+        system_id: 254,
+        component_id: 190,
+        sequence: 0,
+    };
+
+    fn count(n: u16) -> MISSION_COUNT_DATA {
+        MISSION_COUNT_DATA {
+            count: n,
             target_system: 1,
             target_component: 1,
             mission_type: MavMissionType::MAV_MISSION_TYPE_MISSION,
             opaque_id: 0,
-        });
-        let (mut out, mut fx) = (Vec::new(), Vec::new());
-        server.handle(t, 0, header, &count, ap, &mut out, &mut fx);
-        assert!(server.mission.upload.is_some());
+        }
     }
 
-    fn timed_out(ap: &mut Autopilot) -> bool {
-        ap.drain_texts().any(|m| m.text.contains("timed out"))
+    /// Item `seq` of an upload, as MISSION_ITEM_INT carries it.
+    fn wire(seq: u16, it: MissionItem) -> WireItem {
+        WireItem {
+            is_int: true,
+            params: it.params,
+            x: it.x,
+            y: it.y,
+            x_raw: it.lat_deg(),
+            y_raw: it.lon_deg(),
+            z: it.z,
+            seq,
+            command: it.command,
+            target_system: 1,
+            target_component: 1,
+            frame: it.frame,
+            current: 0,
+            autocontinue: 1,
+            mission_type: TYPE_MISSION,
+        }
+    }
+
+    fn plan() -> Vec<MissionItem> {
+        vec![
+            MissionItem::waypoint(HOME.lat_deg, HOME.lon_deg),
+            MissionItem::waypoint(22.3192, 87.3091),
+            MissionItem::waypoint(22.3192, 87.3094),
+        ]
+    }
+
+    fn requested(out: &[Reply]) -> Vec<u16> {
+        out.iter()
+            .filter_map(|(_, m)| match m {
+                MavMessage::MISSION_REQUEST_INT(r) => Some(r.seq),
+                _ => None,
+            })
+            .collect()
+    }
+
+    fn acks(out: &[Reply]) -> Vec<(Dest, MavMissionResult)> {
+        out.iter()
+            .filter_map(|(d, m)| match m {
+                MavMessage::MISSION_ACK(a) => Some((*d, a.mavtype)),
+                _ => None,
+            })
+            .collect()
+    }
+
+    fn said(ap: &mut Autopilot) -> Vec<String> {
+        ap.drain_texts().map(|t| t.text).collect()
+    }
+
+    /// An autopilot with a one-waypoint mission already stored.
+    fn with_mission() -> Autopilot {
+        let mut ap = Autopilot::new(ParamStore::new(), HOME, 0.0);
+        ap.load_mission(plan()[..2].to_vec());
+        ap
+    }
+
+    #[test]
+    fn upload_then_download() {
+        let mut ap = Autopilot::new(ParamStore::new(), HOME, 0.0);
+        let mut ms = MissionService::default();
+        let mut out = Vec::new();
+        ms.count(0.0, 3, GCS, &count(3), &mut ap, &mut out);
+        assert_eq!(requested(&out), vec![0]);
+        assert_eq!(out[0].0, Dest::Link(3));
+        for (seq, it) in plan().into_iter().enumerate() {
+            out.clear();
+            ms.item(0.1, 3, GCS, &wire(seq as u16, it), &mut ap, &mut out);
+        }
+        assert_eq!(
+            acks(&out),
+            vec![(Dest::Link(3), MavMissionResult::MAV_MISSION_ACCEPTED)]
+        );
+        assert!(!ms.uploading());
+        assert_eq!(ap.mission(), &plan()[..]);
+        assert!(ap.take_mission_dirty(), "the new mission is to be saved");
+        assert!(said(&mut ap).contains(&"Mission received: 2 items".to_string()));
+
+        // Download: the count with the mission's id, then each item.
+        out.clear();
+        ms.request_list(
+            4,
+            GCS,
+            MavMissionType::MAV_MISSION_TYPE_MISSION,
+            &ap,
+            &mut out,
+        );
+        let MavMessage::MISSION_COUNT(c) = &out[0].1 else {
+            panic!("{out:?}");
+        };
+        assert_eq!((c.count, c.opaque_id), (3, mission_id(&plan())));
+        assert_ne!(c.opaque_id, 0);
+        for seq in 0..3u16 {
+            out.clear();
+            let t = MavMissionType::MAV_MISSION_TYPE_MISSION;
+            ms.request(4, GCS, seq, t, true, &ap, &mut out);
+            let MavMessage::MISSION_ITEM_INT(it) = &out[0].1 else {
+                panic!("{out:?}");
+            };
+            assert_eq!(out[0].0, Dest::Link(4));
+            assert_eq!(
+                (it.seq, it.x, it.y),
+                (seq, plan()[seq as usize].x, plan()[seq as usize].y)
+            );
+        }
+        out.clear();
+        let t = MavMissionType::MAV_MISSION_TYPE_MISSION;
+        ms.request(4, GCS, 3, t, true, &ap, &mut out);
+        assert_eq!(
+            acks(&out),
+            vec![(
+                Dest::Link(4),
+                MavMissionResult::MAV_MISSION_INVALID_SEQUENCE
+            )]
+        );
+    }
+
+    #[test]
+    fn a_lost_item_is_asked_again_then_the_upload_times_out() {
+        let mut ap = with_mission();
+        let before = ap.mission().to_vec();
+        let mut ms = MissionService::default();
+        let mut out = Vec::new();
+        ms.count(0.0, 0, GCS, &count(3), &mut ap, &mut out);
+        ms.item(0.1, 0, GCS, &wire(0, plan()[0]), &mut ap, &mut out);
+        assert_eq!(requested(&out), vec![0, 1]);
+        // Item 1 is lost: nothing before ITEM_RETRY_S, then asked again.
+        out.clear();
+        ms.tick(0.1 + ITEM_RETRY_S - 0.05, &mut ap, &mut out);
+        assert!(requested(&out).is_empty(), "{out:?}");
+        ms.tick(0.1 + ITEM_RETRY_S + 0.05, &mut ap, &mut out);
+        assert_eq!(requested(&out), vec![1]);
+        // One from the future is no progress: ask again for the one missing.
+        out.clear();
+        ms.item(1.3, 0, GCS, &wire(2, plan()[2]), &mut ap, &mut out);
+        assert_eq!(requested(&out), vec![1]);
+        // No progress for UPLOAD_TIMEOUT_S since item 0: cancelled, mission unchanged.
+        out.clear();
+        ms.tick(0.1 + UPLOAD_TIMEOUT_S + 0.05, &mut ap, &mut out);
+        assert_eq!(
+            acks(&out),
+            vec![(
+                Dest::Link(0),
+                MavMissionResult::MAV_MISSION_OPERATION_CANCELLED
+            )]
+        );
+        assert!(!ms.uploading());
+        assert_eq!(ap.mission(), &before[..]);
+        assert!(said(&mut ap)
+            .contains(&"Mission upload timed out at item 1; mission unchanged".to_string()));
+    }
+
+    #[test]
+    fn a_partial_or_foreign_upload_changes_nothing() {
+        use MavMissionResult::*;
+        let mut ap = with_mission();
+        let before = ap.mission().to_vec();
+        let mut ms = MissionService::default();
+        let mut out = Vec::new();
+        ms.count(0.0, 0, GCS, &count(3), &mut ap, &mut out);
+        ms.item(0.1, 0, GCS, &wire(0, plan()[0]), &mut ap, &mut out);
+        // Another ground station is refused while this upload runs.
+        out.clear();
+        ms.count(0.2, 1, OTHER, &count(2), &mut ap, &mut out);
+        ms.item(0.2, 1, OTHER, &wire(1, plan()[1]), &mut ap, &mut out);
+        assert_eq!(
+            acks(&out),
+            vec![
+                (Dest::Link(1), MAV_MISSION_DENIED),
+                (Dest::Link(1), MAV_MISSION_DENIED)
+            ]
+        );
+        assert!(ms.uploading());
+        // An item the vehicle cannot fly ends the upload; nothing changed.
+        out.clear();
+        let mut bad = plan()[1];
+        bad.command = 9999;
+        ms.item(0.3, 0, GCS, &wire(1, bad), &mut ap, &mut out);
+        assert_eq!(acks(&out), vec![(Dest::Link(0), MAV_MISSION_UNSUPPORTED)]);
+        assert!(!ms.uploading());
+        assert_eq!(ap.mission(), &before[..]);
+        assert!(!ap.take_mission_dirty());
+        // A cancellation from the uploader drops its upload too.
+        ms.count(1.0, 0, GCS, &count(3), &mut ap, &mut out);
+        assert!(ms.uploading());
+        let cancel = MISSION_ACK_DATA {
+            mavtype: MAV_MISSION_OPERATION_CANCELLED,
+            ..Default::default()
+        };
+        ms.ack_in(OTHER, &cancel);
+        assert!(ms.uploading(), "only the uploader can cancel");
+        ms.ack_in(GCS, &cancel);
+        assert!(!ms.uploading());
+        assert_eq!(ap.mission(), &before[..]);
+    }
+
+    #[test]
+    fn too_many_items_and_clearing() {
+        use MavMissionResult::*;
+        let mut ap = with_mission();
+        let mut ms = MissionService::default();
+        let mut out = Vec::new();
+        ms.count(0.0, 0, GCS, &count(MAX_ITEMS as u16 + 1), &mut ap, &mut out);
+        assert_eq!(acks(&out), vec![(Dest::Link(0), MAV_MISSION_NO_SPACE)]);
+        assert_eq!(ap.mission().len(), 2);
+        out.clear();
+        ms.clear_all(
+            0,
+            GCS,
+            MavMissionType::MAV_MISSION_TYPE_MISSION,
+            &mut ap,
+            &mut out,
+        );
+        assert_eq!(acks(&out), vec![(Dest::Link(0), MAV_MISSION_ACCEPTED)]);
+        assert!(ap.mission().len() <= 1);
+        assert!(said(&mut ap).contains(&"Mission cleared".to_string()));
     }
 
     #[test]
     fn upload_timeout_runs_on_the_ground_station_clock() {
-        use crate::navigation::geo::GeoPoint;
-        use crate::params::ParamStore;
-        let home = GeoPoint::new(22.319, 87.3091, 40.0);
+        use crate::gcs::server::GcsServer;
+        fn upload_started(server: &mut GcsServer, ap: &mut Autopilot, t: f64) {
+            let msg = MavMessage::MISSION_COUNT(count(3));
+            let (mut out, mut fx) = (Vec::new(), Vec::new());
+            server.handle(t, 0, GCS, &msg, ap, &mut out, &mut fx);
+            assert!(server.mission().uploading());
+        }
+        fn timed_out(ap: &mut Autopilot) -> bool {
+            ap.drain_texts().any(|m| m.text.contains("timed out"))
+        }
         // Vehicle time alone (lockstep, tests): 6 s of it without progress.
-        let mut ap = Autopilot::new(ParamStore::new(), home, 0.0);
+        let mut ap = Autopilot::new(ParamStore::new(), HOME, 0.0);
         let mut server = GcsServer::new(0);
         upload_started(&mut server, &mut ap, 0.0);
         let mut out = Vec::new();
         server.tick(UPLOAD_TIMEOUT_S + 0.1, &mut ap, &mut out);
-        assert!(timed_out(&mut ap) && server.mission.upload.is_none());
+        assert!(timed_out(&mut ap) && !server.mission().uploading());
         // With a link clock: 100 s of vehicle time in 1 s of the ground
         // station's (a fast SITL) is no timeout; 6 s of its own is.
-        let mut ap = Autopilot::new(ParamStore::new(), home, 0.0);
+        let mut ap = Autopilot::new(ParamStore::new(), HOME, 0.0);
         let mut server = GcsServer::new(0);
         server.set_link_clock(50.0);
         upload_started(&mut server, &mut ap, 0.0);
         server.set_link_clock(51.0);
         server.tick(100.0, &mut ap, &mut out);
-        assert!(!timed_out(&mut ap) && server.mission.upload.is_some());
+        assert!(!timed_out(&mut ap) && server.mission().uploading());
         server.set_link_clock(50.0 + UPLOAD_TIMEOUT_S + 0.1);
         server.tick(100.05, &mut ap, &mut out);
-        assert!(timed_out(&mut ap) && server.mission.upload.is_none());
+        assert!(timed_out(&mut ap) && !server.mission().uploading());
     }
 
     #[test]

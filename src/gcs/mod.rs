@@ -3,6 +3,7 @@
 pub mod command;
 pub mod frame;
 pub mod guided;
+pub mod link;
 pub mod mission;
 pub mod server;
 pub mod signing;

@@ -7,7 +7,9 @@
 
 use super::command::{self, CmdArgs, Rejected};
 use super::frame::Frame;
+use super::guided;
 use super::mav::*;
+use super::mission::{self, MissionService, Reply, WireItem};
 use super::streams::{data_stream_group, Streams};
 use super::telemetry as tm;
 use crate::params::{ParamKind, P, TABLE};
@@ -15,36 +17,7 @@ use crate::vehicle::{Applied, Autopilot, Mode, RefusalReason, Severity, VehicleC
 use mavlink::MavHeader;
 use std::collections::HashMap;
 
-/// Index of a link (TCP client, UDP peer, serial port) in the I/O layer.
-pub type LinkId = usize;
-
-/// Where an outgoing frame goes.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Dest {
-    All,
-    Link(LinkId),
-    AllExcept(LinkId),
-}
-
-#[derive(Debug, Clone, PartialEq)]
-pub struct Outgoing {
-    pub dest: Dest,
-    pub bytes: Vec<u8>,
-    /// What may be dropped first for a link whose queue is filling.
-    pub class: Traffic,
-}
-
-/// Outgoing traffic by what it is worth to a slow link: replies (ACKs,
-/// PARAM_VALUE, the mission protocol, status texts) are kept longest,
-/// periodic telemetry goes before them, and frames forwarded for other
-/// systems first (a flood from one client must not bury another's replies).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
-pub enum Traffic {
-    #[default]
-    Reply,
-    Telemetry,
-    Forwarded,
-}
+pub use super::link::{Dest, LinkId, Outgoing, Traffic};
 
 /// Requests the I/O layer must carry out.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -90,7 +63,8 @@ pub struct GcsServer {
     /// Last time a GCS heartbeat arrived (s).
     pub last_gcs_heartbeat_s: Option<f64>,
     due: Vec<u32>,
-    pub(super) mission: super::mission::MissionService,
+    /// The mission protocol's transfers.
+    mission: MissionService,
     /// MAVLink 2 signing: checks incoming frames (by the service) and signs ours.
     pub signing: super::signing::Signing,
     /// The ground station's clock (s), for protocol retries and timeouts;
@@ -337,7 +311,8 @@ impl GcsServer {
             }
             self.next_heartbeat_s = (self.next_heartbeat_s + 1.0).max(now_s + 0.5);
         }
-        self.mission_tick(now_s, ap, out);
+        let t = self.protocol_time(now_s);
+        self.mission_do(ap, out, |ms, ap, r| ms.tick(t, ap, r));
         let first_stream = out.len();
         let mut due = std::mem::take(&mut self.due);
         due.clear();
@@ -396,7 +371,7 @@ impl GcsServer {
             32 => vec![tm::local_position_ned(&s)],
             33 => vec![tm::global_position_int(&s)],
             36 => vec![tm::servo_output_raw(&s)],
-            42 => vec![Self::mission_current_msg(ap)],
+            42 => vec![mission::current_msg(ap)],
             62 => vec![tm::nav_controller_output(ap.nav_output())],
             74 => vec![tm::vfr_hud(&s)],
             147 => vec![tm::battery_status(&s)],
@@ -756,23 +731,26 @@ impl GcsServer {
                 }
             }
             MavMessage::FILE_TRANSFER_PROTOCOL(f) => self.ftp_nak(ap, reply, header, f, out),
-            MavMessage::MISSION_COUNT(m) => self.mission_count(now_s, link, header, m, ap, out),
-            MavMessage::MISSION_REQUEST_LIST(m) => {
-                self.mission_request_list(link, header, m.mission_type, ap, out)
+            MavMessage::MISSION_COUNT(m) => {
+                let t = self.protocol_time(now_s);
+                self.mission_do(ap, out, |ms, ap, r| ms.count(t, link, header, m, ap, r))
             }
-            MavMessage::MISSION_REQUEST_INT(m) => {
-                self.mission_request(link, header, m.seq, m.mission_type, true, ap, out)
-            }
-            MavMessage::MISSION_REQUEST(m) => {
-                self.mission_request(link, header, m.seq, m.mission_type, false, ap, out)
-            }
-            MavMessage::MISSION_CLEAR_ALL(m) => {
-                self.mission_clear_all(link, header, m.mission_type, ap, out)
-            }
+            MavMessage::MISSION_REQUEST_LIST(m) => self.mission_do(ap, out, |ms, ap, r| {
+                ms.request_list(link, header, m.mission_type, ap, r)
+            }),
+            MavMessage::MISSION_REQUEST_INT(m) => self.mission_do(ap, out, |ms, ap, r| {
+                ms.request(link, header, m.seq, m.mission_type, true, ap, r)
+            }),
+            MavMessage::MISSION_REQUEST(m) => self.mission_do(ap, out, |ms, ap, r| {
+                ms.request(link, header, m.seq, m.mission_type, false, ap, r)
+            }),
+            MavMessage::MISSION_CLEAR_ALL(m) => self.mission_do(ap, out, |ms, ap, r| {
+                ms.clear_all(link, header, m.mission_type, ap, r)
+            }),
             MavMessage::MISSION_SET_CURRENT(m) => {
                 self.mission_set_current(m.seq, ap, out);
             }
-            MavMessage::MISSION_ACK(m) => self.mission_ack_in(header, m),
+            MavMessage::MISSION_ACK(m) => self.mission.ack_in(header, m),
             MavMessage::SETUP_SIGNING(m) => {
                 if ap.armed() {
                     ap.say(Severity::Warning, "Signing setup refused: vehicle is armed");
@@ -787,8 +765,8 @@ impl GcsServer {
                     }
                 }
             }
-            MavMessage::SET_POSITION_TARGET_GLOBAL_INT(t) => self.position_target_global(t, ap),
-            MavMessage::SET_POSITION_TARGET_LOCAL_NED(t) => self.position_target_local(t, ap),
+            MavMessage::SET_POSITION_TARGET_GLOBAL_INT(t) => guided::position_target_global(t, ap),
+            MavMessage::SET_POSITION_TARGET_LOCAL_NED(t) => guided::position_target_local(t, ap),
             MavMessage::GPS_RTCM_DATA(d) => {
                 ap.gnss_inputs_mut().on_rtcm_data(d.flags, d.len, &d.data)
             }
@@ -803,6 +781,70 @@ impl GcsServer {
             }
             _ => {}
         }
+    }
+
+    /// The mission protocol's state.
+    pub fn mission(&self) -> &MissionService {
+        &self.mission
+    }
+
+    /// Let the mission service answer, and send what it answered with.
+    fn mission_do(
+        &mut self,
+        ap: &mut Autopilot,
+        out: &mut Vec<Outgoing>,
+        f: impl FnOnce(&mut MissionService, &mut Autopilot, &mut Vec<Reply>),
+    ) {
+        let mut replies = Vec::new();
+        f(&mut self.mission, ap, &mut replies);
+        for (dest, msg) in replies {
+            self.send(ap, dest, &msg, out);
+        }
+    }
+
+    /// MISSION_ITEM or MISSION_ITEM_INT, parsed from the raw frame.
+    pub fn handle_mission_item(
+        &mut self,
+        now_s: f64,
+        link: LinkId,
+        header: MavHeader,
+        w: &WireItem,
+        ap: &mut Autopilot,
+        out: &mut Vec<Outgoing>,
+    ) {
+        if !self.control_allowed(header, ap) {
+            return;
+        }
+        let t = self.protocol_time(now_s);
+        self.mission_do(ap, out, |ms, ap, r| ms.item(t, link, header, w, ap, r));
+    }
+
+    /// The mission an upload delivered could not be saved: its uploader
+    /// hears MISSION_ACK ERROR.
+    pub fn mission_save_failed(
+        &mut self,
+        ap: &Autopilot,
+        link: LinkId,
+        from: MavHeader,
+        out: &mut Vec<Outgoing>,
+    ) {
+        let mut replies = Vec::new();
+        self.mission.save_failed(ap, link, from, &mut replies);
+        for (dest, msg) in replies {
+            self.send(ap, dest, &msg, out);
+        }
+    }
+
+    /// MISSION_SET_CURRENT and DO_SET_MISSION_CURRENT.
+    fn mission_set_current(
+        &mut self,
+        seq: u16,
+        ap: &mut Autopilot,
+        out: &mut Vec<Outgoing>,
+    ) -> bool {
+        let mut ok = false;
+        self.mission_do(ap, out, |ms, ap, r| ok = ms.set_current(seq, ap, r));
+        ok
     }
 
     /// We do not serve files: answer every MAVLink FTP request with a NAK
