@@ -1,6 +1,9 @@
 //! Where outgoing frames go and what they are worth to a slow link: the
 //! vocabulary shared by the server and its services.
 
+/// A message a service answers with, and where it goes.
+pub type Reply = (Dest, super::mav::MavMessage);
+
 /// Index of a link (TCP client, UDP peer, serial port) in the I/O layer.
 pub type LinkId = usize;
 

@@ -160,8 +160,7 @@ pub fn mission_id(items: &[MissionItem]) -> u32 {
     }
 }
 
-/// A message the mission service answers with, and where it goes.
-pub type Reply = (Dest, MavMessage);
+pub use super::link::Reply;
 
 /// An upload in progress.
 #[derive(Debug, Clone)]

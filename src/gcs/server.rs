@@ -9,15 +9,16 @@ use super::command::{self, CmdArgs, Rejected};
 use super::frame::Frame;
 use super::guided;
 use super::mav::*;
-use super::mission::{self, MissionService, Reply, WireItem};
+use super::mission::{self, MissionService, WireItem};
+use super::params;
 use super::streams::{data_stream_group, Streams};
 use super::telemetry as tm;
-use crate::params::{ParamKind, P, TABLE};
+use crate::params::{P, TABLE};
 use crate::vehicle::{Applied, Autopilot, Mode, RefusalReason, Severity, VehicleCommand};
 use mavlink::MavHeader;
 use std::collections::HashMap;
 
-pub use super::link::{Dest, LinkId, Outgoing, Traffic};
+pub use super::link::{Dest, LinkId, Outgoing, Reply, Traffic};
 
 /// Requests the I/O layer must carry out.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -70,25 +71,6 @@ pub struct GcsServer {
     /// The ground station's clock (s), for protocol retries and timeouts;
     /// `None`: vehicle time. See [`GcsServer::set_link_clock`].
     link_clock_s: Option<f64>,
-}
-
-fn name_of(id: &mavlink::types::CharArray<16>) -> String {
-    id.to_str().unwrap_or("").trim_end_matches('\0').to_string()
-}
-
-/// Parameter value as it goes on the wire (ArduPilot's C-cast encoding for integers).
-fn param_value_msg(index: usize, value: f64) -> MavMessage {
-    let def = &TABLE[index];
-    MavMessage::PARAM_VALUE(PARAM_VALUE_DATA {
-        param_value: value as f32,
-        param_count: TABLE.len() as u16,
-        param_index: index as u16,
-        param_id: def.name.into(),
-        param_type: match def.kind {
-            ParamKind::Float => MavParamType::MAV_PARAM_TYPE_REAL32,
-            ParamKind::Int => MavParamType::MAV_PARAM_TYPE_INT32,
-        },
-    })
 }
 
 impl GcsServer {
@@ -627,34 +609,20 @@ impl GcsServer {
                 }
             }
             MavMessage::PARAM_REQUEST_LIST(_) => {
-                for i in 0..TABLE.len() {
-                    let v = ap.params().values()[i];
-                    self.send(ap, reply, &param_value_msg(i, v), out);
-                }
+                let mut r = Vec::with_capacity(TABLE.len());
+                params::request_list(ap, reply, &mut r);
+                self.send_replies(ap, r, out);
             }
-            MavMessage::PARAM_REQUEST_READ(r) => {
-                let index = if r.param_index >= 0 {
-                    Some(r.param_index as usize).filter(|i| *i < TABLE.len())
-                } else {
-                    crate::params::table::find(&name_of(&r.param_id))
-                };
-                match index {
-                    Some(i) => {
-                        let v = ap.params().values()[i];
-                        self.send(ap, reply, &param_value_msg(i, v), out);
-                    }
-                    None => self.param_error(
-                        ap,
-                        reply,
-                        header,
-                        &name_of(&r.param_id),
-                        r.param_index,
-                        MavParamError::MAV_PARAM_ERROR_DOES_NOT_EXIST,
-                        out,
-                    ),
-                }
+            MavMessage::PARAM_REQUEST_READ(m) => {
+                let mut r = Vec::new();
+                params::request_read(ap, reply, header, m, &mut r);
+                self.send_replies(ap, r, out);
             }
-            MavMessage::PARAM_SET(s) => self.param_set(ap, reply, header, s, out),
+            MavMessage::PARAM_SET(m) => {
+                let mut r = Vec::new();
+                params::set(ap, reply, header, m, &mut r);
+                self.send_replies(ap, r, out);
+            }
             MavMessage::COMMAND_LONG(c) => {
                 let mut ctx = CommandCtx {
                     now_s,
@@ -797,6 +765,11 @@ impl GcsServer {
     ) {
         let mut replies = Vec::new();
         f(&mut self.mission, ap, &mut replies);
+        self.send_replies(ap, replies, out);
+    }
+
+    /// Encode and send what a service answered with, in order.
+    fn send_replies(&mut self, ap: &Autopilot, replies: Vec<Reply>, out: &mut Vec<Outgoing>) {
         for (dest, msg) in replies {
             self.send(ap, dest, &msg, out);
         }
@@ -830,9 +803,7 @@ impl GcsServer {
     ) {
         let mut replies = Vec::new();
         self.mission.save_failed(ap, link, from, &mut replies);
-        for (dest, msg) in replies {
-            self.send(ap, dest, &msg, out);
-        }
+        self.send_replies(ap, replies, out);
     }
 
     /// MISSION_SET_CURRENT and DO_SET_MISSION_CURRENT.
@@ -884,76 +855,6 @@ impl GcsServer {
             payload,
         });
         self.send(ap, dest, &msg, out);
-    }
-
-    fn param_error(
-        &mut self,
-        ap: &Autopilot,
-        dest: Dest,
-        header: MavHeader,
-        name: &str,
-        index: i16,
-        error: MavParamError,
-        out: &mut Vec<Outgoing>,
-    ) {
-        let msg = MavMessage::PARAM_ERROR(PARAM_ERROR_DATA {
-            param_index: index,
-            target_system: header.system_id as u8,
-            target_component: header.component_id,
-            param_id: name.into(),
-            error,
-        });
-        self.send(ap, dest, &msg, out);
-    }
-
-    fn param_set(
-        &mut self,
-        ap: &mut Autopilot,
-        reply: Dest,
-        header: MavHeader,
-        s: &PARAM_SET_DATA,
-        out: &mut Vec<Outgoing>,
-    ) {
-        use crate::params::file::ValueError;
-        let name = name_of(&s.param_id);
-        let Some(index) = crate::params::table::find(&name) else {
-            ap.say(Severity::Warning, format!("Param {name} does not exist"));
-            self.param_error(
-                ap,
-                reply,
-                header,
-                &name,
-                -1,
-                MavParamError::MAV_PARAM_ERROR_DOES_NOT_EXIST,
-                out,
-            );
-            return;
-        };
-        match ap.set_param(index, s.param_value as f64) {
-            Ok(v) => {
-                // Every link learns the new value.
-                self.send(ap, Dest::All, &param_value_msg(index, v), out);
-            }
-            Err(e) => {
-                let def = &TABLE[index];
-                let error = match e {
-                    ValueError::ReadOnly => MavParamError::MAV_PARAM_ERROR_READ_ONLY,
-                    ValueError::NotInteger => MavParamError::MAV_PARAM_ERROR_TYPE_MISMATCH,
-                    _ => MavParamError::MAV_PARAM_ERROR_VALUE_OUT_OF_RANGE,
-                };
-                let text = match e {
-                    ValueError::OutOfRange { min, max } => format!(
-                        "Param {name} = {} refused: outside [{min}, {max}]",
-                        s.param_value
-                    ),
-                    other => format!("Param {name} = {} refused: {other}", s.param_value),
-                };
-                ap.say(Severity::Warning, text);
-                let current = ap.params().values()[index];
-                self.param_error(ap, reply, header, def.name, index as i16, error, out);
-                self.send(ap, reply, &param_value_msg(index, current), out);
-            }
-        }
     }
 
     fn ack(
@@ -1014,7 +915,7 @@ impl GcsServer {
                 }
             }
             Ok(Applied::ParamChanged { index, value }) => {
-                self.send(c.ap, Dest::All, &param_value_msg(index, value), c.out);
+                self.send(c.ap, Dest::All, &params::value_msg(index, value), c.out);
             }
             Ok(Applied::PrearmChecked(failures)) => {
                 if failures.is_empty() {
