@@ -89,6 +89,9 @@ pub enum Rejected {
     /// A message asked for that cannot be produced now (no text).
     #[error("message not available")]
     Unavailable,
+    /// The vehicle refused, and has said why (no second text).
+    #[error("refused by the vehicle")]
+    RefusedByVehicle,
     /// No home position to send (no text).
     #[error("no home position")]
     NoHome,
@@ -117,7 +120,10 @@ impl Rejected {
     /// How the operator is told (`None`: the ACK says enough).
     pub fn severity(&self) -> Option<Severity> {
         match self {
-            Rejected::InvalidArgument | Rejected::Unavailable | Rejected::NoHome => None,
+            Rejected::InvalidArgument
+            | Rejected::RefusedByVehicle
+            | Rejected::Unavailable
+            | Rejected::NoHome => None,
             _ => Some(Severity::Warning),
         }
     }

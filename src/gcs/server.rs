@@ -1000,7 +1000,7 @@ impl GcsServer {
         if self.mission_set_current(seq as u16, c.ap, c.out) {
             Ok(())
         } else {
-            Err(Rejected::InvalidArgument)
+            Err(Rejected::RefusedByVehicle)
         }
     }
 

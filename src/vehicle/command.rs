@@ -172,9 +172,9 @@ impl Autopilot {
         self.guided_goto(target).map(|()| Applied::Done)
     }
 
-    /// Tell the operator about a refusal the operation itself kept quiet
-    /// about (it is also used where silence is right, e.g. by a mission's
-    /// own speed changes).
+    /// Tell the operator about a refusal the operation keeps quiet about
+    /// (`change_speed` and `set_home` also serve the navigator, whose own
+    /// calls must not speak).
     fn tell(&mut self, r: Refusal) -> Refusal {
         self.say(r.severity(), r.0.clone());
         r
