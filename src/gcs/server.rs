@@ -5,48 +5,20 @@
 //! encoded frames come out addressed to links. It also routes: a message
 //! for another system or component is forwarded, not acted on.
 
+use super::command::{self, CmdArgs, Rejected};
 use super::frame::Frame;
+use super::guided;
 use super::mav::*;
+use super::mission::{self, MissionService, WireItem};
+use super::params;
 use super::streams::{data_stream_group, Streams};
 use super::telemetry as tm;
-use crate::navigation::geo::GeoPoint;
-use crate::params::{ParamKind, P, TABLE};
-use crate::vehicle::autopilot::FORCE_ARM_MAGIC;
-use crate::vehicle::experiment::{ExperimentKind, ExperimentSpec};
-use crate::vehicle::{Autopilot, Mode, Severity};
+use crate::params::{P, TABLE};
+use crate::vehicle::{Applied, Autopilot, Mode, RefusalReason, Severity, VehicleCommand};
 use mavlink::MavHeader;
 use std::collections::HashMap;
 
-/// Index of a link (TCP client, UDP peer, serial port) in the I/O layer.
-pub type LinkId = usize;
-
-/// Where an outgoing frame goes.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Dest {
-    All,
-    Link(LinkId),
-    AllExcept(LinkId),
-}
-
-#[derive(Debug, Clone, PartialEq)]
-pub struct Outgoing {
-    pub dest: Dest,
-    pub bytes: Vec<u8>,
-    /// What may be dropped first for a link whose queue is filling.
-    pub class: Traffic,
-}
-
-/// Outgoing traffic by what it is worth to a slow link: replies (ACKs,
-/// PARAM_VALUE, the mission protocol, status texts) are kept longest,
-/// periodic telemetry goes before them, and frames forwarded for other
-/// systems first (a flood from one client must not bury another's replies).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
-pub enum Traffic {
-    #[default]
-    Reply,
-    Telemetry,
-    Forwarded,
-}
+pub use super::link::{Dest, LinkId, Outgoing, Reply, Traffic};
 
 /// Requests the I/O layer must carry out.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -92,42 +64,13 @@ pub struct GcsServer {
     /// Last time a GCS heartbeat arrived (s).
     pub last_gcs_heartbeat_s: Option<f64>,
     due: Vec<u32>,
-    pub(super) mission: super::mission::MissionService,
+    /// The mission protocol's transfers.
+    mission: MissionService,
     /// MAVLink 2 signing: checks incoming frames (by the service) and signs ours.
     pub signing: super::signing::Signing,
     /// The ground station's clock (s), for protocol retries and timeouts;
     /// `None`: vehicle time. See [`GcsServer::set_link_clock`].
     link_clock_s: Option<f64>,
-}
-
-fn name_of(id: &mavlink::types::CharArray<16>) -> String {
-    id.to_str().unwrap_or("").trim_end_matches('\0').to_string()
-}
-
-/// Parameter value as it goes on the wire (ArduPilot's C-cast encoding for integers).
-fn param_value_msg(index: usize, value: f64) -> MavMessage {
-    let def = &TABLE[index];
-    MavMessage::PARAM_VALUE(PARAM_VALUE_DATA {
-        param_value: value as f32,
-        param_count: TABLE.len() as u16,
-        param_index: index as u16,
-        param_id: def.name.into(),
-        param_type: match def.kind {
-            ParamKind::Float => MavParamType::MAV_PARAM_TYPE_REAL32,
-            ParamKind::Int => MavParamType::MAV_PARAM_TYPE_INT32,
-        },
-    })
-}
-
-/// Arguments of COMMAND_LONG and COMMAND_INT in one shape.
-#[derive(Debug, Clone, Copy)]
-struct CmdArgs {
-    p: [f32; 4],
-    /// Latitude or x (degrees for global frames).
-    x: f64,
-    /// Longitude or y.
-    y: f64,
-    z: f32,
 }
 
 impl GcsServer {
@@ -350,7 +293,8 @@ impl GcsServer {
             }
             self.next_heartbeat_s = (self.next_heartbeat_s + 1.0).max(now_s + 0.5);
         }
-        self.mission_tick(now_s, ap, out);
+        let t = self.protocol_time(now_s);
+        self.mission_do(ap, out, |ms, ap, r| ms.tick(t, ap, r));
         let first_stream = out.len();
         let mut due = std::mem::take(&mut self.due);
         due.clear();
@@ -413,7 +357,7 @@ impl GcsServer {
             32 => vec![tm::local_position_ned(&s)],
             33 => vec![tm::global_position_int(&s)],
             36 => vec![tm::servo_output_raw(&s)],
-            42 => vec![Self::mission_current_msg(ap)],
+            42 => vec![mission::current_msg(ap)],
             62 => vec![tm::nav_controller_output(ap.nav_output())],
             74 => vec![tm::vfr_hud(&s)],
             147 => vec![tm::battery_status(&s)],
@@ -669,65 +613,42 @@ impl GcsServer {
                 }
             }
             MavMessage::PARAM_REQUEST_LIST(_) => {
-                for i in 0..TABLE.len() {
-                    let v = ap.params().values()[i];
-                    self.send(ap, reply, &param_value_msg(i, v), out);
-                }
+                let mut r = Vec::with_capacity(TABLE.len());
+                params::request_list(ap, reply, &mut r);
+                self.send_replies(ap, r, out);
             }
-            MavMessage::PARAM_REQUEST_READ(r) => {
-                let index = if r.param_index >= 0 {
-                    Some(r.param_index as usize).filter(|i| *i < TABLE.len())
-                } else {
-                    crate::params::table::find(&name_of(&r.param_id))
-                };
-                match index {
-                    Some(i) => {
-                        let v = ap.params().values()[i];
-                        self.send(ap, reply, &param_value_msg(i, v), out);
-                    }
-                    None => self.param_error(
-                        ap,
-                        reply,
-                        header,
-                        &name_of(&r.param_id),
-                        r.param_index,
-                        MavParamError::MAV_PARAM_ERROR_DOES_NOT_EXIST,
-                        out,
-                    ),
-                }
+            MavMessage::PARAM_REQUEST_READ(m) => {
+                let mut r = Vec::new();
+                params::request_read(ap, reply, header, m, &mut r);
+                self.send_replies(ap, r, out);
             }
-            MavMessage::PARAM_SET(s) => self.param_set(ap, reply, header, s, out),
+            MavMessage::PARAM_SET(m) => {
+                let mut r = Vec::new();
+                params::set(ap, reply, header, m, &mut r);
+                self.send_replies(ap, r, out);
+            }
             MavMessage::COMMAND_LONG(c) => {
-                let args = CmdArgs {
-                    p: [c.param1, c.param2, c.param3, c.param4],
-                    x: c.param5 as f64,
-                    y: c.param6 as f64,
-                    z: c.param7,
+                let mut ctx = CommandCtx {
+                    now_s,
+                    link,
+                    args: CmdArgs::from_long(c),
+                    ap,
+                    out,
+                    effects,
                 };
-                let result = self.command(now_s, link, c.command, args, false, ap, out, effects);
+                let result = self.command(c.command, &mut ctx);
                 self.ack(ap, reply, header, c.command, result, out);
             }
             MavMessage::COMMAND_INT(c) => {
-                let global = !matches!(
-                    c.frame,
-                    MavFrame::MAV_FRAME_LOCAL_NED
-                        | MavFrame::MAV_FRAME_LOCAL_ENU
-                        | MavFrame::MAV_FRAME_BODY_NED
-                        | MavFrame::MAV_FRAME_LOCAL_OFFSET_NED
-                        | MavFrame::MAV_FRAME_BODY_OFFSET_NED
-                );
-                let (x, y) = if global {
-                    (c.x as f64 * 1e-7, c.y as f64 * 1e-7)
-                } else {
-                    (c.x as f64, c.y as f64)
+                let mut ctx = CommandCtx {
+                    now_s,
+                    link,
+                    args: CmdArgs::from_int(c),
+                    ap,
+                    out,
+                    effects,
                 };
-                let args = CmdArgs {
-                    p: [c.param1, c.param2, c.param3, c.param4],
-                    x,
-                    y,
-                    z: c.z,
-                };
-                let result = self.command(now_s, link, c.command, args, true, ap, out, effects);
+                let result = self.command(c.command, &mut ctx);
                 self.ack(ap, reply, header, c.command, result, out);
             }
             MavMessage::SET_MODE(m) => match Mode::from_custom_mode(m.custom_mode) {
@@ -782,23 +703,26 @@ impl GcsServer {
                 }
             }
             MavMessage::FILE_TRANSFER_PROTOCOL(f) => self.ftp_nak(ap, reply, header, f, out),
-            MavMessage::MISSION_COUNT(m) => self.mission_count(now_s, link, header, m, ap, out),
-            MavMessage::MISSION_REQUEST_LIST(m) => {
-                self.mission_request_list(link, header, m.mission_type, ap, out)
+            MavMessage::MISSION_COUNT(m) => {
+                let t = self.protocol_time(now_s);
+                self.mission_do(ap, out, |ms, ap, r| ms.count(t, link, header, m, ap, r))
             }
-            MavMessage::MISSION_REQUEST_INT(m) => {
-                self.mission_request(link, header, m.seq, m.mission_type, true, ap, out)
-            }
-            MavMessage::MISSION_REQUEST(m) => {
-                self.mission_request(link, header, m.seq, m.mission_type, false, ap, out)
-            }
-            MavMessage::MISSION_CLEAR_ALL(m) => {
-                self.mission_clear_all(link, header, m.mission_type, ap, out)
-            }
+            MavMessage::MISSION_REQUEST_LIST(m) => self.mission_do(ap, out, |ms, ap, r| {
+                ms.request_list(link, header, m.mission_type, ap, r)
+            }),
+            MavMessage::MISSION_REQUEST_INT(m) => self.mission_do(ap, out, |ms, ap, r| {
+                ms.request(link, header, m.seq, m.mission_type, true, ap, r)
+            }),
+            MavMessage::MISSION_REQUEST(m) => self.mission_do(ap, out, |ms, ap, r| {
+                ms.request(link, header, m.seq, m.mission_type, false, ap, r)
+            }),
+            MavMessage::MISSION_CLEAR_ALL(m) => self.mission_do(ap, out, |ms, ap, r| {
+                ms.clear_all(link, header, m.mission_type, ap, r)
+            }),
             MavMessage::MISSION_SET_CURRENT(m) => {
                 self.mission_set_current(m.seq, ap, out);
             }
-            MavMessage::MISSION_ACK(m) => self.mission_ack_in(header, m),
+            MavMessage::MISSION_ACK(m) => self.mission.ack_in(header, m),
             MavMessage::SETUP_SIGNING(m) => {
                 if ap.armed() {
                     ap.say(Severity::Warning, "Signing setup refused: vehicle is armed");
@@ -813,8 +737,8 @@ impl GcsServer {
                     }
                 }
             }
-            MavMessage::SET_POSITION_TARGET_GLOBAL_INT(t) => self.position_target_global(t, ap),
-            MavMessage::SET_POSITION_TARGET_LOCAL_NED(t) => self.position_target_local(t, ap),
+            MavMessage::SET_POSITION_TARGET_GLOBAL_INT(t) => guided::position_target_global(t, ap),
+            MavMessage::SET_POSITION_TARGET_LOCAL_NED(t) => guided::position_target_local(t, ap),
             MavMessage::GPS_RTCM_DATA(d) => {
                 ap.gnss_inputs_mut().on_rtcm_data(d.flags, d.len, &d.data)
             }
@@ -829,6 +753,73 @@ impl GcsServer {
             }
             _ => {}
         }
+    }
+
+    /// The mission protocol's state.
+    pub fn mission(&self) -> &MissionService {
+        &self.mission
+    }
+
+    /// Let the mission service answer, and send what it answered with.
+    fn mission_do(
+        &mut self,
+        ap: &mut Autopilot,
+        out: &mut Vec<Outgoing>,
+        f: impl FnOnce(&mut MissionService, &mut Autopilot, &mut Vec<Reply>),
+    ) {
+        let mut replies = Vec::new();
+        f(&mut self.mission, ap, &mut replies);
+        self.send_replies(ap, replies, out);
+    }
+
+    /// Encode and send what a service answered with, in order.
+    fn send_replies(&mut self, ap: &Autopilot, replies: Vec<Reply>, out: &mut Vec<Outgoing>) {
+        for (dest, msg) in replies {
+            self.send(ap, dest, &msg, out);
+        }
+    }
+
+    /// MISSION_ITEM or MISSION_ITEM_INT, parsed from the raw frame.
+    pub fn handle_mission_item(
+        &mut self,
+        now_s: f64,
+        link: LinkId,
+        header: MavHeader,
+        w: &WireItem,
+        ap: &mut Autopilot,
+        out: &mut Vec<Outgoing>,
+    ) {
+        if !self.control_allowed(header, ap) {
+            return;
+        }
+        let t = self.protocol_time(now_s);
+        self.mission_do(ap, out, |ms, ap, r| ms.item(t, link, header, w, ap, r));
+    }
+
+    /// The mission an upload delivered could not be saved: its uploader
+    /// hears MISSION_ACK ERROR.
+    pub fn mission_save_failed(
+        &mut self,
+        ap: &Autopilot,
+        link: LinkId,
+        from: MavHeader,
+        out: &mut Vec<Outgoing>,
+    ) {
+        let mut replies = Vec::new();
+        self.mission.save_failed(ap, link, from, &mut replies);
+        self.send_replies(ap, replies, out);
+    }
+
+    /// MISSION_SET_CURRENT and DO_SET_MISSION_CURRENT.
+    fn mission_set_current(
+        &mut self,
+        seq: u16,
+        ap: &mut Autopilot,
+        out: &mut Vec<Outgoing>,
+    ) -> bool {
+        let mut ok = false;
+        self.mission_do(ap, out, |ms, ap, r| ok = ms.set_current(seq, ap, r));
+        ok
     }
 
     /// We do not serve files: answer every MAVLink FTP request with a NAK
@@ -870,76 +861,6 @@ impl GcsServer {
         self.send(ap, dest, &msg, out);
     }
 
-    fn param_error(
-        &mut self,
-        ap: &Autopilot,
-        dest: Dest,
-        header: MavHeader,
-        name: &str,
-        index: i16,
-        error: MavParamError,
-        out: &mut Vec<Outgoing>,
-    ) {
-        let msg = MavMessage::PARAM_ERROR(PARAM_ERROR_DATA {
-            param_index: index,
-            target_system: header.system_id as u8,
-            target_component: header.component_id,
-            param_id: name.into(),
-            error,
-        });
-        self.send(ap, dest, &msg, out);
-    }
-
-    fn param_set(
-        &mut self,
-        ap: &mut Autopilot,
-        reply: Dest,
-        header: MavHeader,
-        s: &PARAM_SET_DATA,
-        out: &mut Vec<Outgoing>,
-    ) {
-        use crate::params::file::ValueError;
-        let name = name_of(&s.param_id);
-        let Some(index) = crate::params::table::find(&name) else {
-            ap.say(Severity::Warning, format!("Param {name} does not exist"));
-            self.param_error(
-                ap,
-                reply,
-                header,
-                &name,
-                -1,
-                MavParamError::MAV_PARAM_ERROR_DOES_NOT_EXIST,
-                out,
-            );
-            return;
-        };
-        match ap.set_param(index, s.param_value as f64) {
-            Ok(v) => {
-                // Every link learns the new value.
-                self.send(ap, Dest::All, &param_value_msg(index, v), out);
-            }
-            Err(e) => {
-                let def = &TABLE[index];
-                let error = match e {
-                    ValueError::ReadOnly => MavParamError::MAV_PARAM_ERROR_READ_ONLY,
-                    ValueError::NotInteger => MavParamError::MAV_PARAM_ERROR_TYPE_MISMATCH,
-                    _ => MavParamError::MAV_PARAM_ERROR_VALUE_OUT_OF_RANGE,
-                };
-                let text = match e {
-                    ValueError::OutOfRange { min, max } => format!(
-                        "Param {name} = {} refused: outside [{min}, {max}]",
-                        s.param_value
-                    ),
-                    other => format!("Param {name} = {} refused: {other}", s.param_value),
-                };
-                ap.say(Severity::Warning, text);
-                let current = ap.params().values()[index];
-                self.param_error(ap, reply, header, def.name, index as i16, error, out);
-                self.send(ap, reply, &param_value_msg(index, current), out);
-            }
-        }
-    }
-
     fn ack(
         &mut self,
         ap: &Autopilot,
@@ -960,337 +881,183 @@ impl GcsServer {
         self.send(ap, dest, &msg, out);
     }
 
-    #[allow(clippy::too_many_arguments)]
-    fn command(
-        &mut self,
-        now_s: f64,
-        link: LinkId,
-        cmd: MavCmd,
-        a: CmdArgs,
-        _is_int: bool,
-        ap: &mut Autopilot,
-        out: &mut Vec<Outgoing>,
-        effects: &mut Vec<Effect>,
-    ) -> MavResult {
-        use MavCmd::*;
-        use MavResult::*;
-        let reply = Dest::Link(link);
-        let refused = |ap: &mut Autopilot, r: crate::vehicle::Refusal| {
-            // The refusal text is already queued by the autopilot where it has one.
-            tracing::debug!("refused: {r}");
-            let _ = ap;
-            MAV_RESULT_DENIED
+    /// One COMMAND_LONG / COMMAND_INT: translated through the table into a
+    /// vehicle command the vehicle decides on, or answered here if it is
+    /// protocol only. Returns the COMMAND_ACK result.
+    fn command(&mut self, cmd: MavCmd, c: &mut CommandCtx<'_>) -> MavResult {
+        let outcome = if let Some(translate) = command::translator(cmd) {
+            match translate(&c.args) {
+                Ok(Some(vc)) => return self.apply(vc, c),
+                Ok(None) => Ok(()),
+                Err(r) => Err(r),
+            }
+        } else if let Some(answer) = protocol_handler(cmd) {
+            answer(self, c)
+        } else {
+            Err(Rejected::Unsupported(cmd))
         };
-        match cmd {
-            MAV_CMD_COMPONENT_ARM_DISARM => {
-                let force = (a.p[1] - FORCE_ARM_MAGIC).abs() < 0.5;
-                if a.p[0] == 1.0 {
-                    match ap.arm(force) {
-                        Ok(()) => MAV_RESULT_ACCEPTED,
-                        Err(_) => MAV_RESULT_FAILED,
-                    }
-                } else if a.p[0] == 0.0 {
-                    match ap.disarm(force) {
-                        Ok(()) => MAV_RESULT_ACCEPTED,
-                        Err(_) => MAV_RESULT_FAILED,
-                    }
-                } else {
-                    ap.say(
-                        Severity::Warning,
-                        format!("Arm/disarm refused: param1 {} is neither 0 nor 1", a.p[0]),
-                    );
-                    MAV_RESULT_DENIED
+        match outcome {
+            Ok(()) => MavResult::MAV_RESULT_ACCEPTED,
+            Err(r) => {
+                if let Some(severity) = r.severity() {
+                    c.ap.say(severity, r.to_string());
                 }
-            }
-            MAV_CMD_DO_SET_MODE => {
-                let custom = a.p[1];
-                if !custom.is_finite() || custom < 0.0 {
-                    ap.say(
-                        Severity::Warning,
-                        "Mode change refused: invalid mode number",
-                    );
-                    return MAV_RESULT_DENIED;
-                }
-                match Mode::from_custom_mode(custom as u32) {
-                    Some(m) => match ap.set_mode(m) {
-                        Ok(()) => MAV_RESULT_ACCEPTED,
-                        Err(r) => refused(ap, r),
-                    },
-                    None => {
-                        ap.say(
-                            Severity::Warning,
-                            format!("Mode change refused: unknown mode {}", custom as u32),
-                        );
-                        MAV_RESULT_DENIED
-                    }
-                }
-            }
-            MAV_CMD_DO_SET_STANDARD_MODE => {
-                let m = match a.p[0] as u32 {
-                    1 => Some(Mode::Hold),
-                    5 => Some(Mode::Rtl),
-                    6 => Some(Mode::Auto),
-                    _ => None,
-                };
-                match m {
-                    Some(m) => match ap.set_mode(m) {
-                        Ok(()) => MAV_RESULT_ACCEPTED,
-                        Err(r) => refused(ap, r),
-                    },
-                    None => {
-                        ap.say(
-                            Severity::Warning,
-                            format!("Standard mode {} is not supported", a.p[0]),
-                        );
-                        MAV_RESULT_UNSUPPORTED
-                    }
-                }
-            }
-            MAV_CMD_NAV_RETURN_TO_LAUNCH => match ap.set_mode(Mode::Rtl) {
-                Ok(()) => MAV_RESULT_ACCEPTED,
-                Err(r) => refused(ap, r),
-            },
-            MAV_CMD_MISSION_START => {
-                let first = if a.p[0].is_finite() && a.p[0] > 0.0 {
-                    a.p[0] as usize
-                } else {
-                    0
-                };
-                match ap.mission_start(first) {
-                    Ok(()) => MAV_RESULT_ACCEPTED,
-                    Err(r) => refused(ap, r),
-                }
-            }
-            MAV_CMD_DO_SET_MISSION_CURRENT => {
-                let seq = a.p[0];
-                if !seq.is_finite() || seq < 0.0 || seq > u16::MAX as f32 {
-                    return MAV_RESULT_DENIED;
-                }
-                if self.mission_set_current(seq as u16, ap, out) {
-                    MAV_RESULT_ACCEPTED
-                } else {
-                    MAV_RESULT_DENIED
-                }
-            }
-            MAV_CMD_DO_REPOSITION => {
-                // ArduPilot Rover: allowed in GUIDED, or with the change-mode flag.
-                let change_mode = a.p[1].is_finite() && (a.p[1] as u32) & 1 != 0;
-                if ap.mode() != Mode::Guided && !change_mode {
-                    ap.say(Severity::Warning, "Reposition refused: not in GUIDED");
-                    return MAV_RESULT_DENIED;
-                }
-                let target = GeoPoint::new(a.x, a.y, a.z as f64);
-                if !target.is_valid() || (a.x == 0.0 && a.y == 0.0) {
-                    ap.say(Severity::Warning, "Reposition refused: invalid position");
-                    return MAV_RESULT_DENIED;
-                }
-                if ap.mode() != Mode::Guided {
-                    if let Err(r) = ap.set_mode(Mode::Guided) {
-                        return refused(ap, r);
-                    }
-                }
-                if a.p[0].is_finite() && a.p[0] > 0.0 {
-                    let _ = ap.change_speed(a.p[0] as f64);
-                }
-                match ap.guided_goto(target) {
-                    Ok(()) => MAV_RESULT_ACCEPTED,
-                    Err(r) => refused(ap, r),
-                }
-            }
-            MAV_CMD_REQUEST_MESSAGE => {
-                let id = a.p[0];
-                if !id.is_finite() || id < 0.0 {
-                    return MAV_RESULT_DENIED;
-                }
-                if self.send_message(id as u32, a.p[1].max(0.0) as u32, reply, ap, out) {
-                    MAV_RESULT_ACCEPTED
-                } else {
-                    MAV_RESULT_UNSUPPORTED
-                }
-            }
-            MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES => {
-                self.send(ap, reply, &autopilot_version(), out);
-                MAV_RESULT_ACCEPTED
-            }
-            MAV_CMD_SET_MESSAGE_INTERVAL => {
-                let (id, interval_us) = (a.p[0], a.p[1]);
-                if !(id.is_finite() && id >= 0.0 && id.fract() == 0.0 && interval_us.is_finite()) {
-                    // Not a question of what can be streamed: the request
-                    // itself is invalid (a NaN, an infinity, a fraction).
-                    ap.say(
-                        Severity::Warning,
-                        format!(
-                            "Message interval refused: invalid parameter (message {id}, interval {interval_us} us)"
-                        ),
-                    );
-                    MAV_RESULT_DENIED
-                } else if self.streams_of_mut(link).set_interval_us(
-                    id as u32,
-                    f64::from(interval_us),
-                    now_s,
-                ) {
-                    MAV_RESULT_ACCEPTED
-                } else {
-                    ap.say(
-                        Severity::Warning,
-                        format!("Message {} cannot be streamed", a.p[0]),
-                    );
-                    MAV_RESULT_DENIED
-                }
-            }
-            MAV_CMD_GET_MESSAGE_INTERVAL => {
-                let id = a.p[0].max(0.0) as u32;
-                let msg = MavMessage::MESSAGE_INTERVAL(MESSAGE_INTERVAL_DATA {
-                    interval_us: self.streams_of(link).interval_us(id),
-                    message_id: id as u16,
-                });
-                self.send(ap, reply, &msg, out);
-                MAV_RESULT_ACCEPTED
-            }
-            MAV_CMD_DO_FENCE_ENABLE => {
-                // param1: 0 disable, 1 enable (2, "disable the floor only",
-                // means nothing to a rover). Kept in FENCE_ENABLE, so it
-                // survives a reboot and ground stations see the change.
-                let v = match a.p[0] as i32 {
-                    0 => 0.0,
-                    1 => 1.0,
-                    2 => return MAV_RESULT_ACCEPTED,
-                    _ => return MAV_RESULT_DENIED,
-                };
-                let index = P::FENCE_ENABLE as usize;
-                match ap.set_param(index, v) {
-                    Ok(v) => {
-                        ap.say(
-                            Severity::Info,
-                            if v != 0.0 {
-                                "Fence enabled"
-                            } else {
-                                "Fence disabled"
-                            },
-                        );
-                        self.send(ap, Dest::All, &param_value_msg(index, v), out);
-                        MAV_RESULT_ACCEPTED
-                    }
-                    Err(_) => MAV_RESULT_FAILED,
-                }
-            }
-            MAV_CMD_DO_CHANGE_SPEED => {
-                let speed = a.p[1] as f64;
-                if speed == -1.0 {
-                    return MAV_RESULT_ACCEPTED;
-                }
-                match ap.change_speed(speed) {
-                    Ok(()) => MAV_RESULT_ACCEPTED,
-                    Err(r) => {
-                        ap.say(Severity::Warning, r.0.clone());
-                        MAV_RESULT_DENIED
-                    }
-                }
-            }
-            MAV_CMD_DO_SET_HOME => {
-                let home = if a.p[0] == 1.0 {
-                    ap.position()
-                } else {
-                    GeoPoint::new(a.x, a.y, a.z as f64)
-                };
-                if home.lat_deg == 0.0 && home.lon_deg == 0.0 && a.p[0] != 1.0 {
-                    ap.say(Severity::Warning, "Set home refused: no position given");
-                    return MAV_RESULT_DENIED;
-                }
-                match ap.set_home(home) {
-                    Ok(()) => {
-                        if let Some(m) = tm::home_position(&ap.snapshot()) {
-                            self.send(ap, Dest::All, &m, out);
-                        }
-                        MAV_RESULT_ACCEPTED
-                    }
-                    Err(r) => {
-                        ap.say(Severity::Warning, r.0.clone());
-                        MAV_RESULT_DENIED
-                    }
-                }
-            }
-            MAV_CMD_GET_HOME_POSITION => {
-                if self.send_message(242, 0, reply, ap, out) {
-                    MAV_RESULT_ACCEPTED
-                } else {
-                    MAV_RESULT_FAILED
-                }
-            }
-            MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN => {
-                let action = a.p[0] as i32;
-                if action == 0 {
-                    return MAV_RESULT_ACCEPTED;
-                }
-                if action != 1 {
-                    ap.say(
-                        Severity::Warning,
-                        "Only an autopilot reboot (param1 = 1) is supported",
-                    );
-                    return MAV_RESULT_UNSUPPORTED;
-                }
-                if ap.armed() {
-                    ap.say(Severity::Warning, "Reboot refused: vehicle is armed");
-                    return MAV_RESULT_DENIED;
-                }
-                ap.say(Severity::Notice, "Rebooting");
-                effects.push(Effect::Reboot);
-                MAV_RESULT_ACCEPTED
-            }
-            MAV_CMD_USER_1 => {
-                // Open-loop experiment: param1 kind (1 step, 2 ramp, 3 sine,
-                // 4 PRBS), param2 amplitude V, param3 frequency Hz, param4
-                // duration s, param5 operating-point V (0: VEL_OP_V),
-                // param6 offset V (sine, PRBS).
-                let Some(kind) = ExperimentKind::from_number(a.p[0] as f64) else {
-                    ap.say(
-                        Severity::Warning,
-                        format!(
-                            "Experiment refused: kind {} is not 1 step, 2 ramp, 3 sine or 4 PRBS",
-                            a.p[0]
-                        ),
-                    );
-                    return MAV_RESULT_DENIED;
-                };
-                let op = a.x;
-                let spec = ExperimentSpec {
-                    kind,
-                    amplitude_v: a.p[1] as f64,
-                    frequency_hz: a.p[2] as f64,
-                    duration_s: a.p[3] as f64,
-                    operating_v: if op > 0.0 {
-                        op
-                    } else {
-                        ap.params().get(crate::params::P::VEL_OP_V)
-                    },
-                    offset_v: if a.y.is_finite() { a.y } else { 0.0 },
-                    settle_s: ap.params().get(crate::params::P::EXP_SETTLE),
-                };
-                match ap.start_experiment(spec) {
-                    Ok(()) => MAV_RESULT_ACCEPTED,
-                    Err(r) => refused(ap, r),
-                }
-            }
-            MAV_CMD_RUN_PREARM_CHECKS => {
-                let failures = ap.prearm_failures();
-                if failures.is_empty() {
-                    ap.say(Severity::Info, "PreArm: all checks passed");
-                } else {
-                    for f in failures {
-                        ap.say(Severity::Critical, format!("PreArm: {f}"));
-                    }
-                }
-                MAV_RESULT_ACCEPTED
-            }
-            other => {
-                ap.say(
-                    Severity::Warning,
-                    format!("Command {other:?} is not supported"),
-                );
-                MAV_RESULT_UNSUPPORTED
+                r.result()
             }
         }
     }
+
+    /// The vehicle decides; its answer becomes the ACK's result and what
+    /// ground stations should hear of the change. The vehicle has told the
+    /// operator why it refused.
+    fn apply(&mut self, vc: VehicleCommand, c: &mut CommandCtx<'_>) -> MavResult {
+        match c.ap.apply(vc) {
+            Ok(Applied::Done) => {}
+            Ok(Applied::HomeSet) => {
+                if let Some(m) = tm::home_position(&c.ap.snapshot()) {
+                    self.send(c.ap, Dest::All, &m, c.out);
+                }
+            }
+            Ok(Applied::ParamChanged { index, value }) => {
+                self.send(c.ap, Dest::All, &params::value_msg(index, value), c.out);
+            }
+            Ok(Applied::PrearmChecked(failures)) => {
+                if failures.is_empty() {
+                    c.ap.say(Severity::Info, "PreArm: all checks passed");
+                }
+                for f in failures {
+                    let r = RefusalReason::PreArm(f);
+                    c.ap.say(r.severity(), r.to_string());
+                }
+            }
+            Err(r) => {
+                tracing::debug!("refused: {r}");
+                return command::refusal_result(&r);
+            }
+        }
+        MavResult::MAV_RESULT_ACCEPTED
+    }
+
+    /// MAV_CMD_REQUEST_MESSAGE: param1 the message id, param2 its index.
+    fn request_message(&mut self, c: &mut CommandCtx<'_>) -> Result<(), Rejected> {
+        let id = c.args.p[0];
+        if !id.is_finite() || id < 0.0 {
+            return Err(Rejected::InvalidArgument);
+        }
+        let index = c.args.p[1].max(0.0) as u32;
+        if self.send_message(id as u32, index, c.reply(), c.ap, c.out) {
+            Ok(())
+        } else {
+            Err(Rejected::Unavailable)
+        }
+    }
+
+    fn request_autopilot_capabilities(&mut self, c: &mut CommandCtx<'_>) -> Result<(), Rejected> {
+        self.send(c.ap, c.reply(), &autopilot_version(), c.out);
+        Ok(())
+    }
+
+    /// MAV_CMD_SET_MESSAGE_INTERVAL: param1 the message id, param2 the
+    /// interval (µs; −1 off, 0 default), for the link that asked.
+    fn set_message_interval(&mut self, c: &mut CommandCtx<'_>) -> Result<(), Rejected> {
+        let (id, interval_us) = (c.args.p[0], c.args.p[1]);
+        if !(id.is_finite() && id >= 0.0 && id.fract() == 0.0 && interval_us.is_finite()) {
+            // Not a question of what can be streamed: the request itself
+            // is invalid (a NaN, an infinity, a fraction).
+            return Err(Rejected::InvalidInterval { id, interval_us });
+        }
+        if self
+            .streams_of_mut(c.link)
+            .set_interval_us(id as u32, f64::from(interval_us), c.now_s)
+        {
+            Ok(())
+        } else {
+            Err(Rejected::NotStreamable(id))
+        }
+    }
+
+    fn get_message_interval(&mut self, c: &mut CommandCtx<'_>) -> Result<(), Rejected> {
+        let id = c.args.p[0].max(0.0) as u32;
+        let msg = MavMessage::MESSAGE_INTERVAL(MESSAGE_INTERVAL_DATA {
+            interval_us: self.streams_of(c.link).interval_us(id),
+            message_id: id as u16,
+        });
+        self.send(c.ap, c.reply(), &msg, c.out);
+        Ok(())
+    }
+
+    fn get_home_position(&mut self, c: &mut CommandCtx<'_>) -> Result<(), Rejected> {
+        if self.send_message(242, 0, c.reply(), c.ap, c.out) {
+            Ok(())
+        } else {
+            Err(Rejected::NoHome)
+        }
+    }
+
+    /// MAV_CMD_DO_SET_MISSION_CURRENT: the mission protocol's, as
+    /// MISSION_SET_CURRENT.
+    fn do_set_mission_current(&mut self, c: &mut CommandCtx<'_>) -> Result<(), Rejected> {
+        let seq = c.args.p[0];
+        if !seq.is_finite() || seq < 0.0 || seq > f32::from(u16::MAX) {
+            return Err(Rejected::InvalidArgument);
+        }
+        if self.mission_set_current(seq as u16, c.ap, c.out) {
+            Ok(())
+        } else {
+            Err(Rejected::RefusedByVehicle)
+        }
+    }
+
+    /// MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN: param1 1 reboots the autopilot
+    /// (disarmed only), 0 does nothing; the runtime carries it out.
+    fn preflight_reboot_shutdown(&mut self, c: &mut CommandCtx<'_>) -> Result<(), Rejected> {
+        match c.args.p[0] as i32 {
+            0 => return Ok(()),
+            1 => {}
+            _ => return Err(Rejected::OnlyAutopilotReboot),
+        }
+        if c.ap.armed() {
+            return Err(Rejected::RebootArmed);
+        }
+        c.ap.say(Severity::Notice, "Rebooting");
+        c.effects.push(Effect::Reboot);
+        Ok(())
+    }
+}
+
+/// What a protocol-only command is answered with.
+struct CommandCtx<'a> {
+    now_s: f64,
+    link: LinkId,
+    args: CmdArgs,
+    ap: &'a mut Autopilot,
+    out: &'a mut Vec<Outgoing>,
+    effects: &'a mut Vec<Effect>,
+}
+
+impl CommandCtx<'_> {
+    fn reply(&self) -> Dest {
+        Dest::Link(self.link)
+    }
+}
+
+/// A command the MAVLink layer answers itself.
+type ProtocolHandler = fn(&mut GcsServer, &mut CommandCtx<'_>) -> Result<(), Rejected>;
+
+/// The table of protocol-only commands (the vehicle commands' table is
+/// [`command::translator`]).
+fn protocol_handler(cmd: MavCmd) -> Option<ProtocolHandler> {
+    use MavCmd::*;
+    Some(match cmd {
+        MAV_CMD_REQUEST_MESSAGE => GcsServer::request_message,
+        MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES => GcsServer::request_autopilot_capabilities,
+        MAV_CMD_SET_MESSAGE_INTERVAL => GcsServer::set_message_interval,
+        MAV_CMD_GET_MESSAGE_INTERVAL => GcsServer::get_message_interval,
+        MAV_CMD_GET_HOME_POSITION => GcsServer::get_home_position,
+        MAV_CMD_DO_SET_MISSION_CURRENT => GcsServer::do_set_mission_current,
+        MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN => GcsServer::preflight_reboot_shutdown,
+        _ => return None,
+    })
 }
 
 /// Messages that change the vehicle (as opposed to reading it).
