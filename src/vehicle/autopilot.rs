@@ -977,11 +977,11 @@ impl Autopilot {
                 FsEvent::Triggered {
                     kind,
                     action,
-                    detail,
+                    reason,
                 } => {
                     self.say(
                         Severity::Critical,
-                        format!("Failsafe: {}: {detail}", kind.name()),
+                        format!("Failsafe: {}: {reason}", kind.name()),
                     );
                     self.state_generation += 1;
                     if kind == FsKind::Board {

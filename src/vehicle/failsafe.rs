@@ -65,13 +65,73 @@ impl Kind {
     }
 }
 
+/// Why a failsafe triggered, as the monitor saw it: typed here, turned into
+/// the operator's text (`Display`) only where the message is sent.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Reason {
+    /// No GCS heartbeat for the timeout (s).
+    GcsSilent {
+        timeout_s: f64,
+    },
+    Encoder(EncoderFault),
+    /// Throttle (fraction) with no motion for `for_s`.
+    Stalled {
+        duty: f64,
+        for_s: f64,
+    },
+    BatteryBelow {
+        voltage_v: f64,
+        limit_v: f64,
+    },
+    /// No MANUAL_CONTROL / RC override for the timeout (s).
+    OperatorSilent {
+        timeout_s: f64,
+    },
+    FenceBreach {
+        distance_m: f64,
+        radius_m: f64,
+    },
+    EstimateLost,
+    /// The board link's own account of the loss.
+    Board(String),
+}
+
+impl std::fmt::Display for Reason {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Reason::GcsSilent { timeout_s } => write!(f, "no heartbeat for {timeout_s:.0} s"),
+            Reason::Encoder(e) => e.fmt(f),
+            Reason::Stalled { duty, for_s } => write!(
+                f,
+                "throttle {:.0} % but no motion for {for_s:.1} s",
+                duty.abs() * 100.0
+            ),
+            Reason::BatteryBelow { voltage_v, limit_v } => {
+                write!(f, "{voltage_v:.1} V below {limit_v:.1} V")
+            }
+            Reason::OperatorSilent { timeout_s } => {
+                write!(f, "no MANUAL_CONTROL / RC override for {timeout_s:.1} s")
+            }
+            Reason::FenceBreach {
+                distance_m,
+                radius_m,
+            } => write!(
+                f,
+                "{distance_m:.1} m from home, FENCE_RADIUS {radius_m:.1} m"
+            ),
+            Reason::EstimateLost => f.write_str("GNSS lost or position error too large"),
+            Reason::Board(why) => f.write_str(why),
+        }
+    }
+}
+
 /// A failsafe changed state.
 #[derive(Debug, Clone, PartialEq)]
 pub enum Event {
     Triggered {
         kind: Kind,
         action: Action,
-        detail: String,
+        reason: Reason,
     },
     Cleared {
         kind: Kind,
@@ -217,7 +277,8 @@ pub const BOARD_CLEAR_S: f64 = 1.0;
 pub struct Failsafes {
     active: Vec<Kind>,
     gcs_seen: bool,
-    encoder_since: Option<(f64, String)>,
+    /// Since when an encoder fault has been seen (it must persist).
+    encoder_since: Option<f64>,
     stall_since: Option<f64>,
     low_since: Option<f64>,
     crit_since: Option<f64>,
@@ -253,14 +314,15 @@ impl Failsafes {
         (self.fence_breaches, self.fence_breach_s)
     }
 
-    /// Raise or clear `k`. The detail text is only built when the failsafe
-    /// actually triggers, so that a steady tick allocates nothing.
+    /// Raise or clear `k`. The reason is only made when the failsafe
+    /// actually triggers (a board's carries text), so that a steady tick
+    /// allocates nothing.
     fn set(
         &mut self,
         k: Kind,
         on: bool,
         action: Action,
-        detail: impl FnOnce() -> String,
+        reason: impl FnOnce() -> Reason,
         out: &mut Vec<Event>,
     ) {
         let was = self.is_active(k);
@@ -269,9 +331,17 @@ impl Failsafes {
             out.push(Event::Triggered {
                 kind: k,
                 action,
-                detail: detail(),
+                reason: reason(),
             });
         } else if !on && was {
+            self.active.retain(|x| *x != k);
+            out.push(Event::Cleared { kind: k });
+        }
+    }
+
+    /// Clear `k` if it is raised.
+    fn clear(&mut self, k: Kind, out: &mut Vec<Event>) {
+        if self.is_active(k) {
             self.active.retain(|x| *x != k);
             out.push(Event::Cleared { kind: k });
         }
@@ -326,13 +396,19 @@ impl Failsafes {
                 let since = *self.board_ok_since.get_or_insert(now_s);
                 if now_s - since >= BOARD_CLEAR_S - 1e-9 {
                     self.board_ok_since = None;
-                    self.set(Kind::Board, false, Action::Disarm, String::new, &mut ev);
+                    self.clear(Kind::Board, &mut ev);
                 }
             }
         } else {
             self.board_ok_since = None;
             if self.board_seen {
-                self.set(Kind::Board, true, Action::Disarm, detail, &mut ev);
+                self.set(
+                    Kind::Board,
+                    true,
+                    Action::Disarm,
+                    || Reason::Board(detail()),
+                    &mut ev,
+                );
             }
             if healthy {
                 // Lost and back between two ticks: the clearing time starts now.
@@ -349,8 +425,13 @@ impl Failsafes {
         let navigating = i.armed && matches!(i.mode, Mode::Auto | Mode::Guided | Mode::Rtl);
         let lost =
             cfg.ekf_enable && !i.estimate_usable && (navigating || self.is_active(Kind::Estimate));
-        let detail = || "GNSS lost or position error too large".to_string();
-        self.set(Kind::Estimate, lost, cfg.ekf_action, detail, ev);
+        self.set(
+            Kind::Estimate,
+            lost,
+            cfg.ekf_action,
+            || Reason::EstimateLost,
+            ev,
+        );
     }
 
     /// The circle of `fence_radius_m` around home. The action is taken once,
@@ -361,7 +442,7 @@ impl Failsafes {
     fn fence(&mut self, cfg: &Config, i: &Inputs, ev: &mut Vec<Event>) {
         let on = cfg.fence_circle();
         let Some(d) = i.home_distance_m.filter(|d| d.is_finite()).filter(|_| on) else {
-            self.set(Kind::Fence, false, Action::None, String::new, ev);
+            self.clear(Kind::Fence, ev);
             return;
         };
         let r = cfg.fence_radius_m;
@@ -374,8 +455,11 @@ impl Failsafes {
             self.fence_breaches = self.fence_breaches.saturating_add(1);
             self.fence_breach_s = Some(i.now_s);
         }
-        let detail = || format!("{d:.1} m from home, FENCE_RADIUS {r:.1} m");
-        self.set(Kind::Fence, breached, cfg.fence_action, detail, ev);
+        let reason = || Reason::FenceBreach {
+            distance_m: d,
+            radius_m: r,
+        };
+        self.set(Kind::Fence, breached, cfg.fence_action, reason, ev);
     }
 
     fn gcs(&mut self, cfg: &Config, i: &Inputs, ev: &mut Vec<Event>) {
@@ -392,14 +476,16 @@ impl Failsafes {
         } else {
             cfg.action
         };
-        let detail = || format!("no heartbeat for {:.0} s", cfg.gcs_timeout_s);
-        self.set(Kind::Gcs, lost, action, detail, ev);
+        let reason = || Reason::GcsSilent {
+            timeout_s: cfg.gcs_timeout_s,
+        };
+        self.set(Kind::Gcs, lost, action, reason, ev);
     }
 
     fn encoders(&mut self, cfg: &Config, i: &Inputs, ev: &mut Vec<Event>) {
         if !cfg.encoder_enable {
             self.encoder_since = None;
-            self.set(Kind::Encoder, false, Action::Hold, String::new, ev);
+            self.clear(Kind::Encoder, ev);
             return;
         }
         if !i.fresh_sample {
@@ -438,16 +524,11 @@ impl Failsafes {
         };
         match fault {
             Some(f) => {
-                let d = f.to_string();
-                let since = match &self.encoder_since {
-                    Some((t, _)) => *t,
-                    None => i.now_s,
-                };
-                self.encoder_since = Some((since, d.clone()));
+                let since = *self.encoder_since.get_or_insert(i.now_s);
                 // An impossible speed counts at once; the others must persist.
                 let confirmed = f.is_immediate() || i.now_s - since >= ENCODER_CONFIRM_S;
                 if confirmed {
-                    self.set(Kind::Encoder, true, Action::Hold, || d, ev);
+                    self.set(Kind::Encoder, true, Action::Hold, || Reason::Encoder(f), ev);
                 }
             }
             None => {
@@ -455,7 +536,7 @@ impl Failsafes {
                 // Recovery needs the vehicle at rest or both wheels agreeing again;
                 // it is latched while armed so a flickering fault cannot restart a drive.
                 if !i.armed {
-                    self.set(Kind::Encoder, false, Action::Hold, String::new, ev);
+                    self.clear(Kind::Encoder, ev);
                 }
             }
         }
@@ -469,20 +550,17 @@ impl Failsafes {
         if stalled_now {
             let since = *self.stall_since.get_or_insert(i.now_s);
             if i.now_s - since >= cfg.stall_time_s {
-                let d = || {
-                    format!(
-                        "throttle {:.0} % but no motion for {:.1} s",
-                        i.duty_cmd.abs() * 100.0,
-                        cfg.stall_time_s
-                    )
+                let reason = || Reason::Stalled {
+                    duty: i.duty_cmd,
+                    for_s: cfg.stall_time_s,
                 };
-                self.set(Kind::Stall, true, Action::Hold, d, ev);
+                self.set(Kind::Stall, true, Action::Hold, reason, ev);
             }
         } else {
             self.stall_since = None;
             // Cleared once the vehicle is no longer being driven into the obstacle.
             if i.duty_cmd.abs() <= STALL_DUTY || !i.armed {
-                self.set(Kind::Stall, false, Action::Hold, String::new, ev);
+                self.clear(Kind::Stall, ev);
             }
         }
     }
@@ -508,7 +586,10 @@ impl Failsafes {
                 Kind::BatteryLow,
                 true,
                 cfg.batt_low_action,
-                || format!("{v:.1} V below {:.1} V", cfg.batt_low_v),
+                || Reason::BatteryBelow {
+                    voltage_v: v,
+                    limit_v: cfg.batt_low_v,
+                },
                 ev,
             );
         }
@@ -517,7 +598,10 @@ impl Failsafes {
                 Kind::BatteryCritical,
                 true,
                 cfg.batt_crit_action,
-                || format!("{v:.1} V below {:.1} V", cfg.batt_crit_v),
+                || Reason::BatteryBelow {
+                    voltage_v: v,
+                    limit_v: cfg.batt_crit_v,
+                },
                 ev,
             );
         }
@@ -526,8 +610,8 @@ impl Failsafes {
         if ok {
             let s = *self.batt_ok_since.get_or_insert(i.now_s);
             if i.now_s - s >= cfg.batt_time_s {
-                self.set(Kind::BatteryCritical, false, Action::None, String::new, ev);
-                self.set(Kind::BatteryLow, false, Action::None, String::new, ev);
+                self.clear(Kind::BatteryCritical, ev);
+                self.clear(Kind::BatteryLow, ev);
             }
         } else {
             self.batt_ok_since = None;
@@ -538,7 +622,7 @@ impl Failsafes {
         let manual = matches!(i.mode, Mode::Manual | Mode::Steering);
         if !i.armed || !manual {
             self.operator_seen_armed = false;
-            self.set(Kind::OperatorInput, false, Action::Hold, String::new, ev);
+            self.clear(Kind::OperatorInput, ev);
             return;
         }
         let fresh = i
@@ -550,19 +634,63 @@ impl Failsafes {
         // Only input that was there and went away counts (without any, the
         // manual modes leave the motor off anyway).
         let lost = (self.operator_seen_armed || self.is_active(Kind::OperatorInput)) && !fresh;
-        let d = || {
-            format!(
-                "no MANUAL_CONTROL / RC override for {:.1} s",
-                cfg.operator_timeout_s
-            )
+        let reason = || Reason::OperatorSilent {
+            timeout_s: cfg.operator_timeout_s,
         };
-        self.set(Kind::OperatorInput, lost, Action::Hold, d, ev);
+        self.set(Kind::OperatorInput, lost, Action::Hold, reason, ev);
     }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The operator's texts come from the typed reasons, unchanged.
+    #[test]
+    fn reasons_read_as_the_operator_saw_them() {
+        let cases = [
+            (Reason::GcsSilent { timeout_s: 5.0 }, "no heartbeat for 5 s"),
+            (
+                Reason::Stalled {
+                    duty: -0.42,
+                    for_s: 2.0,
+                },
+                "throttle 42 % but no motion for 2.0 s",
+            ),
+            (
+                Reason::BatteryBelow {
+                    voltage_v: 39.04,
+                    limit_v: 40.0,
+                },
+                "39.0 V below 40.0 V",
+            ),
+            (
+                Reason::OperatorSilent { timeout_s: 1.5 },
+                "no MANUAL_CONTROL / RC override for 1.5 s",
+            ),
+            (
+                Reason::FenceBreach {
+                    distance_m: 51.26,
+                    radius_m: 50.0,
+                },
+                "51.3 m from home, FENCE_RADIUS 50.0 m",
+            ),
+            (
+                Reason::EstimateLost,
+                "GNSS lost or position error too large",
+            ),
+            (
+                Reason::Encoder(EncoderFault::ImpossibleSpeed {
+                    left_mps: 12.34,
+                    right_mps: 0.0,
+                }),
+                "impossible wheel speed (left 12.3 m/s, right 0.0 m/s)",
+            ),
+        ];
+        for (reason, text) in cases {
+            assert_eq!(reason.to_string(), text);
+        }
+    }
 
     fn cfg() -> Config {
         Config {
@@ -738,9 +866,12 @@ mod tests {
         match &ev[..] {
             [Event::Triggered {
                 kind: Kind::Encoder,
-                detail,
+                reason,
                 ..
-            }] => assert!(detail.contains("left"), "{detail}"),
+            }] => {
+                assert_eq!(reason, &Reason::Encoder(EncoderFault::LeftNotCounting));
+                assert_eq!(reason.to_string(), "left wheel encoder not counting");
+            }
             other => panic!("{other:?}"),
         }
         let mut f = Failsafes::new();
@@ -751,9 +882,14 @@ mod tests {
                 ..inputs(0.0)
             },
         );
-        assert!(
-            matches!(&ev[..], [Event::Triggered { kind: Kind::Encoder, detail, .. }] if detail.contains("impossible"))
-        );
+        assert!(matches!(
+            &ev[..],
+            [Event::Triggered {
+                kind: Kind::Encoder,
+                reason: Reason::Encoder(EncoderFault::ImpossibleSpeed { .. }),
+                ..
+            }]
+        ));
         // A turn explains a difference: at 20° left, 1 m/s, V_R − V_L = tan(20°)·0.7 ≈ 0.255 m/s.
         let mut f = Failsafes::new();
         let d = 20f64.to_radians();
@@ -772,7 +908,14 @@ mod tests {
             ..inputs(t)
         });
         assert!(
-            matches!(&ev[..], [Event::Triggered { kind: Kind::Encoder, detail, .. }] if detail.contains("disagree")),
+            matches!(
+                &ev[..],
+                [Event::Triggered {
+                    kind: Kind::Encoder,
+                    reason: Reason::Encoder(EncoderFault::Disagree { .. }),
+                    ..
+                }]
+            ),
             "{ev:?}"
         );
     }
@@ -917,9 +1060,12 @@ mod tests {
             .collect();
         assert_eq!(trig.len(), 1, "{ev:?}");
         match trig[0] {
-            Event::Triggered { action, detail, .. } => {
+            Event::Triggered { action, reason, .. } => {
                 assert_eq!(*action, Action::Rtl);
-                assert!(detail.contains("FENCE_RADIUS 50.0 m"), "{detail}");
+                assert!(
+                    reason.to_string().contains("FENCE_RADIUS 50.0 m"),
+                    "{reason}"
+                );
             }
             _ => unreachable!(),
         }
@@ -977,7 +1123,7 @@ mod tests {
         assert!(f.board(0.05, true, false, || "x".into()).is_empty());
         let ev = f.board(0.1, false, true, || "telemetry stale".into());
         assert!(
-            matches!(&ev[..], [Event::Triggered { kind: Kind::Board, detail, .. }] if detail == "telemetry stale"),
+            matches!(&ev[..], [Event::Triggered { kind: Kind::Board, reason: Reason::Board(why), .. }] if why == "telemetry stale"),
             "{ev:?}"
         );
         assert!(f.board(0.15, false, false, || "x".into()).is_empty());
