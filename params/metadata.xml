@@ -77,6 +77,17 @@
 <field name="Range">0.1 10</field>
 <field name="Units">m/s</field>
 </param>
+<param humanName="Speed the saturating motor approaches" name="Rover:VEL_SAT_SPEED" documentation="Speed the saturating motor approaches (`trikepilot linearity`): voltage beyond what the linear map needs for it gives no more speed (0: no saturation model)" user="Standard">
+<field name="Range">0 20</field>
+<field name="Units">m/s</field>
+</param>
+<param humanName="Velocity loop back-calculation anti-windup: the integrator gives back the voltage asked beyond VEL_SAT_SPEED&apos;s with this time constant" name="Rover:VEL_AW_TT" documentation="Velocity loop back-calculation anti-windup: the integrator gives back the voltage asked beyond VEL_SAT_SPEED&apos;s with this time constant (0: off)" user="Standard">
+<field name="Range">0 100</field>
+<field name="Units">s</field>
+</param>
+<param humanName="On a board that can reverse, a voltage the velocity loop asks below the motor&apos;s dead zone is driven reversed past it, so the map stays linear through zero speed" name="Rover:VEL_DZ_INV" documentation="On a board that can reverse, a voltage the velocity loop asks below the motor&apos;s dead zone is driven reversed past it, so the map stays linear through zero speed (0: off)" user="Standard">
+<field name="Range">0 1</field>
+</param>
 <param humanName="Bus voltage assumed when the board does not report one" name="Rover:BATT_NOMINAL_V" documentation="Bus voltage assumed when the board does not report one" user="Standard">
 <field name="Range">1 100</field>
 <field name="Units">V</field>

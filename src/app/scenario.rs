@@ -530,6 +530,36 @@ mod tests {
         assert!(down.min_voltage_v < 0.0, "{down:?}");
     }
 
+    /// Issue 15 item 5's goal: overshoot ≤ 5 % and 2 % settling ≤ 2.0 s on
+    /// every large-signal step, on a board that can reverse (on one that
+    /// cannot, 3 → 1 m/s only coasts: 2.7 s). Without the back-calculation
+    /// and the dead-zone inverse 2 → 3 m/s settled in 4.05 s and, braking,
+    /// 3 → 1 m/s undershot 15 %.
+    #[test]
+    fn large_signal_steps_meet_the_goal() {
+        let ideal = |aw: bool| {
+            let mut p = ParamStore::new();
+            assert!(p
+                .apply_text(include_str!("../../params/sim-ideal.parm"))
+                .is_empty());
+            p.set(P::VEL_DUTY_MIN, -1.0).unwrap();
+            if !aw {
+                p.set(P::VEL_AW_TT, 0.0).unwrap();
+                p.set(P::VEL_DZ_INV, 0.0).unwrap();
+            }
+            p
+        };
+        let meets = |s: &crate::control::design::LargeSignalStep| {
+            s.overshoot_pct <= 5.0 && s.settling_time_s.is_some_and(|t| t <= 2.0)
+        };
+        let steps = large_signal_steps(&ideal(true)).unwrap();
+        for s in &steps {
+            assert!(meets(s), "{s:?}");
+        }
+        let old = large_signal_steps(&ideal(false)).unwrap();
+        assert!(!meets(&old[2]) && !meets(&old[3]), "{old:?}");
+    }
+
     #[test]
     fn deterministic() {
         let a = velocity_step(&World::Ideal.params(), 1.0, 2.0, 3.0, None).unwrap();

@@ -124,6 +124,15 @@ impl Pid {
         self.gains = new;
     }
 
+    /// Move the integrator by `delta` (back-calculation anti-windup: the
+    /// owning loop knows a limit downstream of the output that this PID
+    /// cannot see). Non-finite deltas are ignored.
+    pub fn adjust_integral(&mut self, delta: f64) {
+        if delta.is_finite() {
+            self.integral += delta;
+        }
+    }
+
     /// Change only the output limits (e.g. as the feed-forward moves), keeping state.
     pub fn set_limits(&mut self, out_min: f64, out_max: f64) {
         self.gains.out_min = out_min;

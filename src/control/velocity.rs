@@ -41,6 +41,21 @@ pub struct VelocityConfig {
     /// the motor's dead zone and a stop from 2 m/s took 4.6 s. 0: off.
     pub brake_ff_s: f64,
     pub speed_max_mps: f64,
+    /// Speed the saturating motor approaches (m/s): voltage beyond what the
+    /// linear map needs for it (`op_v + (this − op_speed)/gain`) gives no
+    /// more speed. 0: no saturation model.
+    pub sat_speed_mps: f64,
+    /// Back-calculation tracking time (s) against that saturation: each
+    /// tick the integrator gives back `T/this` of the voltage asked beyond
+    /// it. Without it the integrator kept what the saturated motor never
+    /// delivered, and the 2 → 3 m/s step crept 3 % over for 4 s. 0: off.
+    pub aw_tracking_s: f64,
+    /// On a board that can reverse, drive a voltage asked below the dead
+    /// zone (towards a slower speed than the map's zero) reversed past the
+    /// dead zone, so that the map the PID sees stays linear through zero
+    /// speed: without it the PID wound through a 15 V band that did
+    /// nothing, and a 3 → 1 m/s step undershot 14 %.
+    pub dead_zone_inverse: bool,
     /// Smith-predictor delay compensation around this model (`None`: the plain PID).
     pub smith: Option<super::smith::SmithModel>,
     /// Set-point weight b of the Smith loop's PI, `u = Kp (b r − ŷ) + I`
@@ -410,7 +425,29 @@ impl VelocityLoop {
             // voltage starts at the dead zone, or it would only coast.
             voltage -= measured.signum() * self.dead_zone_v();
         }
+        if c.dead_zone_inverse && c.duty_min < 0.0 && c.smith.is_none() && ff != 0.0 {
+            // The PID works on the map's line through the dead zone: below
+            // it (above it when reversing) the line asks for the other
+            // direction, which the motor gives only past the dead zone's
+            // other edge.
+            let dz = self.dead_zone_v();
+            if ff > 0.0 && voltage < dz {
+                voltage -= 2.0 * dz;
+            } else if ff < 0.0 && voltage > -dz {
+                voltage += 2.0 * dz;
+            }
+        }
         let duty = (voltage / bus).clamp(c.duty_min, c.duty_max);
+        if c.aw_tracking_s > 0.0 && c.sat_speed_mps > 0.0 && c.gain_mps_per_v > 0.0 && dt_s > 0.0 {
+            // Back-calculation: what the saturated motor turns into no
+            // speed is taken back from the integrator.
+            let top_v = c.op_v + (c.sat_speed_mps - c.op_speed_mps) / c.gain_mps_per_v;
+            let applied_v = duty * bus;
+            let excess_v = applied_v - applied_v.clamp(-top_v, top_v);
+            if excess_v != 0.0 {
+                self.pid.adjust_integral(-excess_v * dt_s / c.aw_tracking_s);
+            }
+        }
         let model_input = self.smith_input_v(duty * bus);
         if let Some(s) = &mut self.smith {
             s.advance(model_input);
@@ -449,6 +486,9 @@ mod tests {
             decel_max_mps2: 0.0,
             brake_ff_s: 0.0,
             speed_max_mps: 4.0,
+            sat_speed_mps: 0.0,
+            aw_tracking_s: 0.0,
+            dead_zone_inverse: false,
             smith: None,
             setpoint_weight: 1.0,
             sample_s: 0.05,
@@ -516,6 +556,85 @@ mod tests {
             "{}",
             out.voltage_v
         );
+    }
+
+    /// Back-calculation: at 1 m/s asked for 4 m/s, the PID's 30.375 V on
+    /// the 7.667 V dead-zone feed-forward is 38.04 V, 13.71 V past the
+    /// 24.333 V (11 + (5 − 1)/0.3) where the motor reaches its 5 m/s; the
+    /// integrator gives back 13.71 · 0.05/2 = 0.343 V of it.
+    #[test]
+    fn back_calculation_returns_what_the_saturated_motor_cannot_use() {
+        let c = VelocityConfig {
+            ff: FeedForward::DeadZone,
+            sat_speed_mps: 5.0,
+            aw_tracking_s: 2.0,
+            pid_max_v: 40.0,
+            ..cfg()
+        };
+        let mut l = VelocityLoop::new(c);
+        let out = l.step(4.0, 1.0, 48.0, 0.05);
+        let dz = 11.0 - 1.0 / 0.3;
+        let i_step = 5.0 * 0.05 * 0.5 * 3.0;
+        assert!(
+            (out.voltage_v - (dz + 30.0 + i_step)).abs() < 1e-9,
+            "{}",
+            out.voltage_v
+        );
+        let excess = out.voltage_v - (11.0 + 4.0 / 0.3);
+        assert!((l.pid.integral() - (i_step - excess * 0.05 / 2.0)).abs() < 1e-9);
+        // Off: the integrator keeps it all.
+        let mut l = VelocityLoop::new(VelocityConfig {
+            aw_tracking_s: 0.0,
+            ..c
+        });
+        l.step(4.0, 1.0, 48.0, 0.05);
+        assert!((l.pid.integral() - i_step).abs() < 1e-12);
+    }
+
+    /// The dead-zone inverse on a board that can reverse: going forward
+    /// (feed-forward +7.667 V) a PID asking −5 V more gives 2.667 V on the
+    /// map's line, a negative speed, which the motor gives at
+    /// 2.667 − 2 · 7.667 = −12.667 V; without the inverse the motor coasts.
+    #[test]
+    fn dead_zone_inverse_brakes_past_the_dead_zone() {
+        let c = VelocityConfig {
+            ff: FeedForward::DeadZone,
+            ki: 0.0,
+            duty_min: -1.0,
+            dead_zone_inverse: true,
+            ..cfg()
+        };
+        let dz = 11.0 - 1.0 / 0.3;
+        let mut l = VelocityLoop::new(c);
+        let out = l.step(1.0, 1.5, 48.0, 0.05);
+        assert!(
+            (out.voltage_v - (dz - 5.0 - 2.0 * dz)).abs() < 1e-9,
+            "{}",
+            out.voltage_v
+        );
+        // Above the dead zone nothing changes.
+        let out = l.step(1.0, 0.9, 48.0, 0.05);
+        assert!(
+            (out.voltage_v - (dz + 1.0)).abs() < 1e-9,
+            "{}",
+            out.voltage_v
+        );
+        // A board that cannot reverse, or the inverse off: the asked voltage.
+        for c in [
+            VelocityConfig { duty_min: 0.0, ..c },
+            VelocityConfig {
+                dead_zone_inverse: false,
+                ..c
+            },
+        ] {
+            let mut l = VelocityLoop::new(c);
+            let out = l.step(1.0, 1.5, 48.0, 0.05);
+            assert!(
+                (out.voltage_v - (dz - 5.0)).abs() < 1e-9,
+                "{}",
+                out.voltage_v
+            );
+        }
     }
 
     #[test]

@@ -396,6 +396,12 @@ mod tests {
         assert_eq!(s.points().len(), 3);
         // In the full simulator (odometry, encoder quantisation), steps of
         // 0.5 m/s up to 2 and 3 m/s settle much faster with the schedule.
+        // The gains alone: the back-calculation anti-windup (`VEL_AW_TT`)
+        // is modelled on the shipped motor map's 5 m/s, not on this plant's
+        // 3.5 m/s, and with it the scheduled loop's 0.5 → 1 m/s step settles
+        // in 1.85 s instead of 3.3 s while the fixed one's stays at 3.35 s.
+        let mut params = params;
+        params.set(P::VEL_AW_TT, 0.0).unwrap();
         let c = compare_steps(&params, &d, &[1.0, 2.0, 3.0], 0.5, 15.0).unwrap();
         let ts = |r: &StepReport| r.settling_time_s.unwrap_or(f64::INFINITY);
         let rise = |r: &StepReport| r.rise_time_s.unwrap_or(f64::INFINITY);

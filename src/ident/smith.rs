@@ -693,6 +693,9 @@ mod tests {
             decel_max_mps2: 0.0,
             brake_ff_s: 0.0,
             speed_max_mps: 10.0,
+            sat_speed_mps: 0.0,
+            aw_tracking_s: 0.0,
+            dead_zone_inverse: false,
             smith: Some(SmithModel {
                 linear_max_v: 1e3,
                 ..SmithModel::paper()

@@ -81,6 +81,9 @@ param_table! {
     VEL_DECEL_MAX: Float = 3.0, [0, 20], "m/s/s", NONE, "Speed reference deceleration limit (0: none)";
     VEL_BRAKE_FF: Int = 1, [0, 1], "", NONE, "Braking feed-forward along the VEL_DECEL_MAX ramp when the board can reverse (VEL_DUTY_MIN < 0), from the VEL_SM_* plant model";
     VEL_SPEED_MAX: Float = 4.0, [0.1, 10], "m/s", NONE, "Highest speed any mode may ask for (the motor's linear range)";
+    VEL_SAT_SPEED: Float = 5.0, [0, 20], "m/s", NONE, "Speed the saturating motor approaches (`trikepilot linearity`): voltage beyond what the linear map needs for it gives no more speed (0: no saturation model)";
+    VEL_AW_TT: Float = 6.0, [0, 100], "s", NONE, "Velocity loop back-calculation anti-windup: the integrator gives back the voltage asked beyond VEL_SAT_SPEED's with this time constant (0: off)";
+    VEL_DZ_INV: Int = 1, [0, 1], "", NONE, "On a board that can reverse, a voltage the velocity loop asks below the motor's dead zone is driven reversed past it, so the map stays linear through zero speed (0: off)";
     BATT_NOMINAL_V: Float = 48.0, [1, 100], "V", NONE, "Bus voltage assumed when the board does not report one";
     VEL_SMITH: Int = 0, [0, 1], "", NONE, "Velocity loop delay compensation: 1 runs a Smith predictor (PI with VEL_KP, VEL_KI around the VEL_SM_* model; VEL_KD unused)";
     VEL_SM_B: Float = 1.0, [0, 1], "", NONE, "Smith loop: set-point weight b of the PI's proportional term, u = Kp (b r − y) + I (1: the plain PI; `design --structure smith-pi` chooses it)";

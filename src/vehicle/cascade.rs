@@ -55,6 +55,9 @@ impl CascadeConfig {
                     0.0
                 },
                 speed_max_mps: p.get(P::VEL_SPEED_MAX),
+                sat_speed_mps: p.get(P::VEL_SAT_SPEED),
+                aw_tracking_s: p.get(P::VEL_AW_TT),
+                dead_zone_inverse: p.get(P::VEL_DZ_INV) != 0.0,
                 smith: (p.get(P::VEL_SMITH) != 0.0).then(|| crate::control::smith::SmithModel {
                     dc_gain_mps_per_v: p.get(P::VEL_SM_GAIN),
                     zero: p.get(P::VEL_SM_ZERO),
