@@ -56,7 +56,7 @@
 <field name="Range">0 48</field>
 <field name="Units">V</field>
 </param>
-<param humanName="Lowest BLDC duty: 0 if the board cannot reverse, −1 if it can" name="Rover:VEL_DUTY_MIN" documentation="Lowest BLDC duty: 0 if the board cannot reverse, −1 if it can" user="Standard">
+<param humanName="Lowest BLDC duty on a motor board that reports CAN_REVERSE: braking and reverse down to this" name="Rover:VEL_DUTY_MIN" documentation="Lowest BLDC duty on a motor board that reports CAN_REVERSE: braking and reverse down to this (0: never); a board that does not report it is driven in [0, VEL_DUTY_MAX] and coasts to a stop" user="Standard">
 <field name="Range">-1 0</field>
 </param>
 <param humanName="Highest BLDC duty" name="Rover:VEL_DUTY_MAX" documentation="Highest BLDC duty" user="Standard">
@@ -562,6 +562,10 @@
 <param humanName="Simulator integration step" name="SIM_STEP" documentation="Simulator integration step" user="Advanced">
 <field name="Range">0.0005 0.05</field>
 <field name="Units">s</field>
+<field name="RebootRequired">True</field>
+</param>
+<param humanName="Simulated motor board reports CAN_REVERSE" name="SIM_BRD_REVERSE" documentation="Simulated motor board reports CAN_REVERSE (negative duty drives backwards); 0: it does not, and takes negative duty as 0" user="Advanced">
+<field name="Range">0 1</field>
 <field name="RebootRequired">True</field>
 </param>
 <param humanName="Simulated motor board: fraction of frames lost on the serial line, each direction" name="SIM_BRD_DROP" documentation="Simulated motor board: fraction of frames lost on the serial line, each direction" user="Advanced">

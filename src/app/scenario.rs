@@ -61,6 +61,13 @@ pub fn to_csv(samples: &[Sample]) -> String {
     out
 }
 
+/// Whether the simulated motor board reports `CAN_REVERSE` (`SIM_BRD_REVERSE`).
+pub fn sim_board_reverses(params: &ParamStore) -> bool {
+    crate::board::SimBoardConfig::from_params(params)
+        .capabilities
+        .contains(crate::board::Capabilities::CAN_REVERSE)
+}
+
 /// A lockstep rig: simulator + cascade at the loop period.
 pub struct Rig {
     pub sim: RoverSim,
@@ -73,7 +80,9 @@ impl Rig {
     pub fn new(params: &ParamStore) -> Result<Self, ScenarioError> {
         let period_s = params.get(P::LOOP_PERIOD);
         let sim = RoverSim::new(SimConfig::from_params(params))?;
-        let cascade = Cascade::new(CascadeConfig::from_params(params));
+        // The simulated board's capabilities, as it reports them in SITL.
+        let cascade =
+            Cascade::new(CascadeConfig::from_params(params).for_board(sim_board_reverses(params)));
         Ok(Rig {
             sim,
             cascade,
@@ -234,12 +243,16 @@ pub const LARGE_SIGNAL_STEPS: [(f64, f64); 4] = [(0.0, 1.0), (1.0, 2.0), (2.0, 3
 /// simulator's true speed, reference limits off (as `sim step`), with the
 /// limit that binds: the duty range (the bus voltage at the top; at the
 /// bottom, for a board that cannot reverse, coasting), else the motor's
-/// saturation above `VEL_LIN_MAX_V`, else none.
+/// saturation beyond ±`VEL_LIN_MAX_V`, else none.
 pub fn large_signal_steps(
     params: &ParamStore,
 ) -> Result<Vec<crate::control::design::LargeSignalStep>, ScenarioError> {
     let bus_v = params.get(P::SIM_BATT_V);
-    let (duty_min, duty_max) = (params.get(P::VEL_DUTY_MIN), params.get(P::VEL_DUTY_MAX));
+    let duty_max = params.get(P::VEL_DUTY_MAX);
+    let duty_min = CascadeConfig::from_params(params)
+        .for_board(sim_board_reverses(params))
+        .velocity
+        .duty_min;
     let lin_max_v = params.get(P::VEL_LIN_MAX_V);
     LARGE_SIGNAL_STEPS
         .iter()
@@ -252,13 +265,14 @@ pub fn large_signal_steps(
                 format!("duty at VEL_DUTY_MAX {duty_max} (the {bus_v} V bus)")
             } else if lo <= duty_min + 1e-9 && to < from {
                 if duty_min >= 0.0 {
-                    "duty at 0: the board cannot reverse (VEL_DUTY_MIN 0), the rover coasts down"
+                    "duty at 0: the board cannot reverse (or VEL_DUTY_MIN 0), the rover coasts down"
                         .to_string()
                 } else {
                     format!("duty at VEL_DUTY_MIN {duty_min}")
                 }
-            } else if hi * bus_v > lin_max_v {
-                format!("motor saturation above VEL_LIN_MAX_V {lin_max_v} V")
+            } else if hi.max(-lo) * bus_v > lin_max_v {
+                // Either way: braking hard saturates the motor in reverse.
+                format!("motor saturation beyond VEL_LIN_MAX_V {lin_max_v} V")
             } else {
                 "none".to_string()
             };
@@ -487,8 +501,11 @@ mod tests {
             .fold(f64::INFINITY, f64::min);
         assert!(min > -0.05, "{min}");
         assert!(r.samples.last().unwrap().true_speed_mps.abs() < 0.02);
-        // A board that cannot reverse still coasts (the figures in docs/safety.md).
-        let r = velocity_step(&World::Ideal.params(), 2.0, 0.0, 10.0, Some(decel)).unwrap();
+        // A board that cannot reverse still coasts (the figures in
+        // docs/safety.md), whatever VEL_DUTY_MIN allows.
+        let mut p = World::Ideal.params();
+        p.set(P::SIM_BRD_REVERSE, 0.0).unwrap();
+        let r = velocity_step(&p, 2.0, 0.0, 10.0, Some(decel)).unwrap();
         let (_, t) = stopping(&r);
         assert!(t > 5.0, "{t} s");
     }
@@ -508,7 +525,8 @@ mod tests {
                 .is_empty());
             p
         };
-        let p = ideal();
+        let mut p = ideal();
+        p.set(P::SIM_BRD_REVERSE, 0.0).unwrap();
         let steps = large_signal_steps(&p).unwrap();
         let got: Vec<(f64, f64)> = steps.iter().map(|s| (s.from_mps, s.to_mps)).collect();
         assert_eq!(got, LARGE_SIGNAL_STEPS.to_vec());
@@ -522,18 +540,18 @@ mod tests {
         let r = velocity_step(&p, 2.0, 3.0, 10.0, None).unwrap();
         assert_eq!(steps[2].settling_time_s, r.true_settling_time_s);
         assert_eq!(steps[2].overshoot_pct, r.true_overshoot_pct);
-        // A board that can reverse brakes instead of coasting.
-        let mut p = ideal();
-        p.set(P::VEL_DUTY_MIN, -1.0).unwrap();
+        // A board that can reverse (the simulated board's default) brakes
+        // instead of coasting.
+        let p = ideal();
         let down = &large_signal_steps(&p).unwrap()[3];
         assert!(!down.binding_limit.contains("coasts"), "{down:?}");
         assert!(down.min_voltage_v < 0.0, "{down:?}");
     }
 
     /// Issue 15 item 5's goal: overshoot ≤ 5 % and 2 % settling ≤ 2.0 s on
-    /// every large-signal step, on a board that can reverse (on one that
-    /// cannot, 3 → 1 m/s only coasts: 2.7 s). Without the back-calculation
-    /// and the dead-zone inverse 2 → 3 m/s settled in 4.05 s and, braking,
+    /// every large-signal step, on a board that can reverse, as the
+    /// simulated board (on one that cannot, 3 → 1 m/s only coasts: 2.7 s).
+    /// Without the back-calculation and the dead-zone inverse 2 → 3 m/s settled in 4.05 s and, braking,
     /// 3 → 1 m/s undershot 15 %.
     #[test]
     fn large_signal_steps_meet_the_goal() {
@@ -542,7 +560,6 @@ mod tests {
             assert!(p
                 .apply_text(include_str!("../../params/sim-ideal.parm"))
                 .is_empty());
-            p.set(P::VEL_DUTY_MIN, -1.0).unwrap();
             if !aw {
                 p.set(P::VEL_AW_TT, 0.0).unwrap();
                 p.set(P::VEL_DZ_INV, 0.0).unwrap();

@@ -123,6 +123,11 @@ impl BoardInfo {
         }
     }
 
+    /// Whether the board drives negative duty (`CAN_REVERSE`), i.e. can brake.
+    pub fn can_reverse(&self) -> bool {
+        self.capabilities.contains(Capabilities::CAN_REVERSE)
+    }
+
     /// Telemetry older than this is stale: `max(3 / rate, 100 ms)`.
     pub fn stale_after_s(&self) -> f64 {
         let rate = f64::from(self.telemetry_rate_hz.max(1));

@@ -78,8 +78,8 @@ impl Default for SimBoardConfig {
 }
 
 impl SimBoardConfig {
-    /// Defaults with the steering limit, seed and fault rates from the
-    /// `SIM_*` parameters.
+    /// Defaults with the steering limit, seed, fault rates and whether it
+    /// can reverse from the `SIM_*` parameters.
     pub fn from_params(p: &ParamStore) -> Self {
         SimBoardConfig {
             steer_limit_rad: p.get(P::SIM_STR_STOP).to_radians() as f32,
@@ -89,6 +89,11 @@ impl SimBoardConfig {
                 ..FaultInjection::default()
             },
             seed: p.get(P::SIM_SEED) as u64,
+            capabilities: if p.get(P::SIM_BRD_REVERSE) != 0.0 {
+                Capabilities::CAN_REVERSE | Capabilities::HAS_STEER_FEEDBACK
+            } else {
+                Capabilities::HAS_STEER_FEEDBACK
+            },
             ..SimBoardConfig::default()
         }
     }

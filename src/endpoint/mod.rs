@@ -742,6 +742,7 @@ pub fn board_status(link: &BoardLink, now_s: f64) -> BoardStatus {
         problem: link.problem(),
         identity: info.map(|i| i.to_string()),
         encoder_cpr: info.map(|i| i.encoder_cpr),
+        can_reverse: info.map(|i| i.can_reverse()),
         errors_comm: stats.receive_errors(),
         drop_rate: stats.drop_rate,
         lost: None,

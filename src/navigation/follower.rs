@@ -33,6 +33,11 @@ pub struct FollowerConfig {
     /// (the distance-domain slope of coasting: a rover without brakes slows
     /// as `dv/dx = −1/τ`).
     pub stop_time_s: f64,
+    /// Deceleration a stop may plan with when the rover can brake (m/s²;
+    /// 0: it coasts): the speed before a stop falls as `√(2 a d)` instead of
+    /// the coasting slope, which took 5.6 s from 2 m/s onto the last
+    /// waypoint of a mission even on a board that can brake.
+    pub stop_decel_mps2: f64,
     /// Curvature feed-forward preview (s): compensates the steering lag.
     pub preview_s: f64,
     /// Default acceptance radius (m).
@@ -332,7 +337,12 @@ impl Follower {
             } else {
                 remaining.min(dist_wp.max(remaining * 0.0))
             };
-            v = v.min(d_stop / tau);
+            let v_stop = if self.cfg.stop_decel_mps2 > 0.0 {
+                (2.0 * self.cfg.stop_decel_mps2 * d_stop).sqrt()
+            } else {
+                d_stop / tau
+            };
+            v = v.min(v_stop);
             if d_stop < 0.05 {
                 v = 0.0;
                 settled = v_abs < 0.05;
@@ -372,6 +382,7 @@ pub(crate) fn test_config() -> FollowerConfig {
         max_lat_accel_mps2: 2.94,
         max_curvature_1pm: 0.577,
         stop_time_s: 2.5,
+        stop_decel_mps2: 0.0,
         preview_s: 0.3,
         wp_radius_m: 1.0,
         turn_speed_mps: 1.0,
@@ -470,6 +481,29 @@ mod tests {
         );
         // 5 m before the stop: at most 5/2.5 = 2 m/s; 1 m before: 0.4 m/s.
         assert!((f.update((19.0, 0.0), 0.0, 1.0, 2.0).speed_mps - 0.4).abs() < 1e-9);
+    }
+
+    /// A rover that can brake stops along `√(2 a d)`: 1 m before the stop
+    /// with a = 1.5 m/s², √3 = 1.73 m/s instead of the coasting 0.4 m/s.
+    #[test]
+    fn a_braking_rover_stops_at_constant_deceleration() {
+        let mut f = Follower::new(FollowerConfig {
+            stop_decel_mps2: 1.5,
+            ..cfg()
+        });
+        f.set_leg(
+            Leg {
+                from: (0.0, 0.0),
+                to: (20.0, 0.0),
+                next: None,
+                radius_m: 1.0,
+                stop: true,
+            },
+            2.0,
+        );
+        let v = f.update((19.0, 0.0), 0.0, 1.0, 2.0).speed_mps;
+        assert!((v - 3f64.sqrt()).abs() < 1e-9, "{v}");
+        assert_eq!(f.update((12.0, 0.0), 0.0, 2.0, 2.0).speed_mps, 2.0);
     }
 
     /// Issue 15 item 2: before a corner too sharp for a fillet the speed

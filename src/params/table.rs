@@ -75,7 +75,7 @@ param_table! {
     VEL_OP_SPEED: Float = 1.0, [0, 10], "m/s", NONE, "Speed at the operating point";
     VEL_GAIN: Float = 0.3, [0.01, 10], "(m/s)/V", NONE, "Static gain of the motor map around the operating point";
     VEL_PID_MAX: Float = 30.0, [0, 48], "V", NONE, "Largest voltage correction the velocity PID may add or remove";
-    VEL_DUTY_MIN: Float = 0.0, [-1, 0], "", NONE, "Lowest BLDC duty: 0 if the board cannot reverse, −1 if it can";
+    VEL_DUTY_MIN: Float = -1.0, [-1, 0], "", NONE, "Lowest BLDC duty on a motor board that reports CAN_REVERSE: braking and reverse down to this (0: never); a board that does not report it is driven in [0, VEL_DUTY_MAX] and coasts to a stop";
     VEL_DUTY_MAX: Float = 1.0, [0, 1], "", NONE, "Highest BLDC duty";
     VEL_ACCEL_MAX: Float = 2.0, [0, 20], "m/s/s", NONE, "Speed reference acceleration limit (0: none)";
     VEL_DECEL_MAX: Float = 3.0, [0, 20], "m/s/s", NONE, "Speed reference deceleration limit (0: none)";
@@ -213,6 +213,7 @@ param_table! {
     SIM_SLIP: Float = 0.02, [0, 0.5], "", REBOOT, "Fraction of rear-wheel slip (encoders under-read by up to this)";
     SIM_SEED: Int = 1, [0, 2147483647], "", REBOOT, "Random seed of the simulator";
     SIM_STEP: Float = 0.005, [0.0005, 0.05], "s", REBOOT, "Simulator integration step";
+    SIM_BRD_REVERSE: Int = 1, [0, 1], "", REBOOT, "Simulated motor board reports CAN_REVERSE (negative duty drives backwards); 0: it does not, and takes negative duty as 0";
     SIM_BRD_DROP: Float = 0.0, [0, 1], "", REBOOT, "Simulated motor board: fraction of frames lost on the serial line, each direction";
     SIM_BRD_CORRUPT: Float = 0.0, [0, 0.1], "", REBOOT, "Simulated motor board: probability that a byte on the serial line is corrupted, each direction";
     SIM_SLIP_PATCH: Float = 0.02, [0, 0.5], "", REBOOT, "Extra rear-wheel slip in patches of lower grip: each SIM_PATCH_LEN stretch of ground has, with probability 0.3, up to this much more slip (seeded)";

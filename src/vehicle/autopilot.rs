@@ -94,6 +94,8 @@ pub struct BoardStatus {
     pub errors_comm: u64,
     /// Recent share of frames lost or corrupted (0 … 1).
     pub drop_rate: f64,
+    /// Whether the board reports `CAN_REVERSE` (`None`: not connected yet).
+    pub can_reverse: Option<bool>,
     /// Why a connected board was lost since the previous report, if it
     /// was, even if the link is healthy again (a fresh handshake after a
     /// Nack NotConfigured takes less than a tick).
@@ -174,7 +176,8 @@ pub struct Autopilot {
 impl Autopilot {
     /// A fresh autopilot at `origin` (the home position at boot).
     pub fn new(params: ParamStore, origin: GeoPoint, initial_yaw_rad: f64) -> Self {
-        let cfg = VehicleConfig::from_params(&params);
+        // No board yet: no negative duty until one reports it can reverse.
+        let cfg = VehicleConfig::from_params(&params).for_board(false);
         let nav = Navigator::new(origin, cfg.follower);
         let mut cascade = Cascade::new(cfg.cascade);
         let mut ekf = Ekf::new(
@@ -291,16 +294,22 @@ impl Autopilot {
     fn apply_params(&mut self) {
         if self.params.generation() != self.cfg_generation {
             self.cfg_generation = self.params.generation();
-            let cfg = VehicleConfig::from_params(&self.params);
-            self.ekf.set_config(cfg.ekf, cfg.cascade.odometry.track_m);
-            if cfg.cascade != self.cfg.cascade {
-                self.cascade.set_config(cfg.cascade);
-            }
-            if cfg.follower != self.cfg.follower {
-                self.nav.set_config(cfg.follower);
-            }
-            self.cfg = cfg;
+            self.refresh_stages();
         }
+    }
+
+    /// Rebuild every stage's configuration from the parameters and the board.
+    fn refresh_stages(&mut self) {
+        let can_reverse = self.board_link.as_ref().and_then(|b| b.can_reverse);
+        let cfg = VehicleConfig::from_params(&self.params).for_board(can_reverse == Some(true));
+        self.ekf.set_config(cfg.ekf, cfg.cascade.odometry.track_m);
+        if cfg.cascade != self.cfg.cascade {
+            self.cascade.set_config(cfg.cascade);
+        }
+        if cfg.follower != self.cfg.follower {
+            self.nav.set_config(cfg.follower);
+        }
+        self.cfg = cfg;
     }
 
     /// The configuration built from the parameters now.
@@ -544,7 +553,12 @@ impl Autopilot {
         self.board.errors_comm = status.errors_comm.min(u64::from(u16::MAX)) as u16;
         self.board.drop_rate_comm =
             (status.drop_rate * 10_000.0).round().clamp(0.0, 10_000.0) as u16;
+        let reverse_changed =
+            self.board_link.as_ref().and_then(|b| b.can_reverse) != status.can_reverse;
         self.board_link = Some(status);
+        if reverse_changed {
+            self.refresh_stages();
+        }
     }
 
     /// The receiver link's health, every tick, from the code that owns

@@ -101,6 +101,18 @@ impl CascadeConfig {
     }
 }
 
+impl CascadeConfig {
+    /// The configuration for the motor board connected: one that does not
+    /// report `CAN_REVERSE` is never sent negative duty, whatever
+    /// `VEL_DUTY_MIN` allows, so the loop coasts instead of braking.
+    pub fn for_board(mut self, can_reverse: bool) -> Self {
+        if !can_reverse {
+            self.velocity.duty_min = self.velocity.duty_min.max(0.0);
+        }
+        self
+    }
+}
+
 /// The velocity gain schedule of the `VEL_SCH*` parameters (`None` when off
 /// or without a usable point).
 fn gain_schedule(p: &ParamStore) -> Option<GainSchedule> {

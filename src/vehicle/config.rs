@@ -38,6 +38,22 @@ impl VehicleConfig {
     }
 }
 
+impl VehicleConfig {
+    /// The same for the motor board connected (`CascadeConfig::for_board`);
+    /// a rover that can brake plans its stops with half the speed
+    /// reference's deceleration limit, leaving the loop's lag room.
+    pub fn for_board(mut self, can_reverse: bool) -> Self {
+        self.cascade = self.cascade.for_board(can_reverse);
+        let v = &self.cascade.velocity;
+        self.follower.stop_decel_mps2 = if v.duty_min < 0.0 {
+            0.5 * v.decel_max_mps2
+        } else {
+            0.0
+        };
+        self
+    }
+}
+
 /// Whether a `NAV_ALGO`-style enum parameter selects pure pursuit (decoded
 /// once here, not compared as a float where it is used).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -96,6 +112,7 @@ fn follower_config(p: &ParamStore, c: &CascadeConfig) -> FollowerConfig {
         max_lat_accel_mps2: c.curvature.max_lat_accel_mps2,
         max_curvature_1pm: c.curvature.max_curvature(0.0),
         stop_time_s: p.get(P::NAV_STOP_TIME),
+        stop_decel_mps2: 0.0,
         preview_s: p.get(P::NAV_PREVIEW),
         pure_pursuit: NavAlgorithm::from_param(p.get(P::NAV_ALGO)) == NavAlgorithm::PurePursuit,
         wp_radius_m: p.get(P::WP_RADIUS),
