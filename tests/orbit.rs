@@ -36,9 +36,10 @@ struct Rig {
 }
 
 impl Rig {
-    fn new(params: ParamStore) -> Self {
-        let board = SimBackend::boot(&params, 0.0, 0.0).expect("sim");
-        let mut v = VehicleEndpoint::new(params, HOME, 0.0, 1_700_000_000_000_000);
+    /// The rover at home facing `heading_rad` (clockwise from North).
+    fn new(params: ParamStore, heading_rad: f64) -> Self {
+        let board = SimBackend::boot(&params, heading_rad, 0.0).expect("sim");
+        let mut v = VehicleEndpoint::new(params, HOME, heading_rad, 1_700_000_000_000_000);
         v.link_up(0, false);
         Rig {
             v,
@@ -165,9 +166,21 @@ fn waypoint_reports(texts: &[(f64, String)]) -> Vec<(f64, usize)> {
         .collect()
 }
 
+/// From every starting heading (the field rover's was not recorded).
+/// Without the earlier fixes (a mode change dropping DO_CHANGE_SPEED, the
+/// slow-down for a point inside the turning circle, a waypoint passed
+/// counted as reached), facing East the rover drove 308 m in 120 s around
+/// wp1 without reaching it; facing North it passed by luck.
 #[test]
 fn the_field_orbit_completes() {
-    let mut r = Rig::new(ParamStore::new());
+    for heading_deg in [0.0, 90.0, 180.0, 270.0] {
+        orbit_from(heading_deg);
+    }
+}
+
+fn orbit_from(heading_deg: f64) {
+    eprintln!("facing {heading_deg}°");
+    let mut r = Rig::new(ParamStore::new(), f64::to_radians(heading_deg));
     // The board connects and the GNSS estimate aligns before GUIDED is allowed.
     let mut guided = false;
     while r.t < 60.0 && !guided {
