@@ -56,7 +56,7 @@
 <field name="Range">0 48</field>
 <field name="Units">V</field>
 </param>
-<param humanName="Lowest BLDC duty: 0 if the board cannot reverse, −1 if it can" name="Rover:VEL_DUTY_MIN" documentation="Lowest BLDC duty: 0 if the board cannot reverse, −1 if it can" user="Standard">
+<param humanName="Lowest BLDC duty on a motor board that reports CAN_REVERSE: braking and reverse down to this" name="Rover:VEL_DUTY_MIN" documentation="Lowest BLDC duty on a motor board that reports CAN_REVERSE: braking and reverse down to this (0: never); a board that does not report it is driven in [0, VEL_DUTY_MAX] and coasts to a stop" user="Standard">
 <field name="Range">-1 0</field>
 </param>
 <param humanName="Highest BLDC duty" name="Rover:VEL_DUTY_MAX" documentation="Highest BLDC duty" user="Standard">
@@ -76,6 +76,17 @@
 <param humanName="Highest speed any mode may ask for" name="Rover:VEL_SPEED_MAX" documentation="Highest speed any mode may ask for (the motor&apos;s linear range)" user="Standard">
 <field name="Range">0.1 10</field>
 <field name="Units">m/s</field>
+</param>
+<param humanName="Speed the saturating motor approaches" name="Rover:VEL_SAT_SPEED" documentation="Speed the saturating motor approaches (`trikepilot linearity`): voltage beyond what the linear map needs for it gives no more speed (0: no saturation model)" user="Standard">
+<field name="Range">0 20</field>
+<field name="Units">m/s</field>
+</param>
+<param humanName="Velocity loop back-calculation anti-windup: the integrator gives back the voltage asked beyond VEL_SAT_SPEED&apos;s with this time constant" name="Rover:VEL_AW_TT" documentation="Velocity loop back-calculation anti-windup: the integrator gives back the voltage asked beyond VEL_SAT_SPEED&apos;s with this time constant (0: off)" user="Standard">
+<field name="Range">0 100</field>
+<field name="Units">s</field>
+</param>
+<param humanName="On a board that can reverse, a voltage the velocity loop asks below the motor&apos;s dead zone is driven reversed past it, so the map stays linear through zero speed" name="Rover:VEL_DZ_INV" documentation="On a board that can reverse, a voltage the velocity loop asks below the motor&apos;s dead zone is driven reversed past it, so the map stays linear through zero speed (0: off)" user="Standard">
+<field name="Range">0 1</field>
 </param>
 <param humanName="Bus voltage assumed when the board does not report one" name="Rover:BATT_NOMINAL_V" documentation="Bus voltage assumed when the board does not report one" user="Standard">
 <field name="Range">1 100</field>
@@ -551,6 +562,10 @@
 <param humanName="Simulator integration step" name="SIM_STEP" documentation="Simulator integration step" user="Advanced">
 <field name="Range">0.0005 0.05</field>
 <field name="Units">s</field>
+<field name="RebootRequired">True</field>
+</param>
+<param humanName="Simulated motor board reports CAN_REVERSE" name="SIM_BRD_REVERSE" documentation="Simulated motor board reports CAN_REVERSE (negative duty drives backwards); 0: it does not, and takes negative duty as 0" user="Advanced">
+<field name="Range">0 1</field>
 <field name="RebootRequired">True</field>
 </param>
 <param humanName="Simulated motor board: fraction of frames lost on the serial line, each direction" name="SIM_BRD_DROP" documentation="Simulated motor board: fraction of frames lost on the serial line, each direction" user="Advanced">
