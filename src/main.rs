@@ -1004,6 +1004,9 @@ fn main() -> Result<()> {
         }
         Command::Mission(MissionCommand::Check { file }) => {
             let items = read_mission(&file)?;
+            if let Some(leg) = trikepilot::mission::leg_near_pole(&items) {
+                bail!("{}: {leg}; AUTO refuses this mission", file.display());
+            }
             println!(
                 "{}: {} item(s) after home, all valid",
                 file.display(),

@@ -184,3 +184,34 @@ fn a_report_whose_reader_goes_away_ends_without_a_panic() {
     assert!(!err.contains("panicked"), "{err}");
     assert_eq!(status.signal(), Some(libc::SIGPIPE), "{status:?}: {err}");
 }
+
+/// `mission check` refuses a mission that passes a pole, naming the leg,
+/// as AUTO would; a mission that stays clear passes.
+#[test]
+fn mission_check_refuses_a_leg_across_a_pole() {
+    let dir = tempfile::tempdir().expect("temp dir");
+    let polar = dir.path().join("polar.waypoints");
+    std::fs::write(
+        &polar,
+        "QGC WPL 110\n\
+         0\t1\t0\t16\t0\t0\t0\t0\t89.800000\t0.000000\t0\t1\n\
+         1\t0\t3\t16\t0\t0\t0\t0\t89.800000\t180.000000\t0\t1\n",
+    )
+    .expect("write mission");
+    let path = polar.to_string_lossy().into_owned();
+    let (code, err) = run_briefly(&["mission", "check", &path], Duration::from_secs(10));
+    assert_ne!(code, Some(0), "{err}");
+    assert!(
+        err.contains("the leg to item 1 passes 0.0 km from the North pole"),
+        "{err}"
+    );
+    let (code, err) = run_briefly(
+        &[
+            "mission",
+            "check",
+            concat!(env!("CARGO_MANIFEST_DIR"), "/missions/square_20m.waypoints"),
+        ],
+        Duration::from_secs(10),
+    );
+    assert_eq!(code, Some(0), "{err}");
+}

@@ -290,9 +290,187 @@ pub fn mission_warnings(items: &[MissionItem]) -> Vec<String> {
     out
 }
 
+/// Closest a mission may come to a pole (m). Navigation works in a plane
+/// tangent at home, with each point's east offset taken at its own
+/// latitude; near a pole the meridians converge so fast that a straight leg
+/// in that plane is a long curve on the ground (a 20 m chord through the
+/// pole was driven as 31.4 m, and reported as tracked). Missions that come
+/// this close are refused rather than driven wrong.
+pub const POLE_LIMIT_M: f64 = 10_000.0;
+
+/// Mean Earth radius for the distance to a pole (m).
+const EARTH_RADIUS_M: f64 = 6_371_008.8;
+
+/// A mission leg that passes closer to a pole than [`POLE_LIMIT_M`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PolarLeg {
+    /// The item the leg leads to (its start is the positioned item before).
+    pub to_seq: usize,
+    /// Closest approach of the leg's great circle to the pole (m).
+    pub distance_m: f64,
+    pub north: bool,
+}
+
+impl std::fmt::Display for PolarLeg {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "the leg to item {} passes {:.1} km from the {} pole (closer than {:.0} km is not driven)",
+            self.to_seq,
+            self.distance_m / 1000.0,
+            if self.north { "North" } else { "South" },
+            POLE_LIMIT_M / 1000.0
+        )
+    }
+}
+
+fn unit_vector(lat_deg: f64, lon_deg: f64) -> [f64; 3] {
+    let (la, lo) = (lat_deg.to_radians(), lon_deg.to_radians());
+    [la.cos() * lo.cos(), la.cos() * lo.sin(), la.sin()]
+}
+
+/// Highest |latitude| (rad, signed: + north) on the great-circle arc from
+/// `a` to `b` (unit vectors): an end point, or the arc's vertex when it
+/// lies between them.
+fn arc_extreme_lat_rad(a: [f64; 3], b: [f64; 3]) -> f64 {
+    let cross = |u: [f64; 3], v: [f64; 3]| {
+        [
+            u[1] * v[2] - u[2] * v[1],
+            u[2] * v[0] - u[0] * v[2],
+            u[0] * v[1] - u[1] * v[0],
+        ]
+    };
+    let dot = |u: [f64; 3], v: [f64; 3]| u[0] * v[0] + u[1] * v[1] + u[2] * v[2];
+    let lat = |u: [f64; 3]| u[2].clamp(-1.0, 1.0).asin();
+    let mut best = if lat(a).abs() >= lat(b).abs() {
+        lat(a)
+    } else {
+        lat(b)
+    };
+    let n = cross(a, b);
+    let nn = dot(n, n).sqrt();
+    if nn < 1e-15 {
+        return best;
+    }
+    let n = [n[0] / nn, n[1] / nn, n[2] / nn];
+    // The points of the circle nearest each pole: the pole's direction
+    // projected onto the circle's plane.
+    for sign in [1.0, -1.0] {
+        let z = [0.0, 0.0, sign];
+        let zn = dot(z, n);
+        let p = [-zn * n[0], -zn * n[1], z[2] - zn * n[2]];
+        let pn = dot(p, p).sqrt();
+        if pn < 1e-15 {
+            continue;
+        }
+        let p = [p[0] / pn, p[1] / pn, p[2] / pn];
+        // On the arc when it lies between a and b, turning the same way.
+        if dot(cross(a, p), n) >= 0.0 && dot(cross(p, b), n) >= 0.0 && lat(p).abs() > best.abs() {
+            best = lat(p);
+        }
+    }
+    best
+}
+
+/// The first leg of a mission (home included) that passes within
+/// [`POLE_LIMIT_M`] of a pole, if any. Items without a position, and
+/// positioned ones at 0,0 (which mean "here"), do not start or end legs.
+pub fn leg_near_pole(items: &[MissionItem]) -> Option<PolarLeg> {
+    let mut prev: Option<[f64; 3]> = None;
+    for (n, it) in items.iter().enumerate() {
+        let Some(cmd) = it.kind() else { continue };
+        if !cmd.has_position() || (n > 0 && it.x == 0 && it.y == 0) {
+            continue;
+        }
+        let (lat, lon) = (it.lat_deg(), it.lon_deg());
+        if !(lat.is_finite() && lon.is_finite()) {
+            continue;
+        }
+        let here = unit_vector(lat, lon);
+        let extreme = arc_extreme_lat_rad(prev.unwrap_or(here), here);
+        let distance_m = (std::f64::consts::FRAC_PI_2 - extreme.abs()) * EARTH_RADIUS_M;
+        if distance_m < POLE_LIMIT_M {
+            return Some(PolarLeg {
+                to_seq: n,
+                distance_m,
+                north: extreme > 0.0,
+            });
+        }
+        prev = Some(here);
+    }
+    None
+}
+
 #[cfg(test)]
 mod warning_tests {
     use super::*;
+
+    /// Issue 15 item 8: a leg through a pole was driven as a curve and
+    /// reported as tracked; now it is found, with its closest approach.
+    #[test]
+    fn legs_near_a_pole_are_found() {
+        // A 44 km chord across the pole: both ends 22 km from it (89.8°N),
+        // 180° apart in longitude; the arc passes over the pole.
+        let through = vec![
+            MissionItem::waypoint(89.8, 0.0),
+            MissionItem::waypoint(89.8, 180.0),
+        ];
+        let leg = leg_near_pole(&through).expect("through the pole");
+        assert_eq!(leg.to_seq, 1);
+        assert!(leg.north);
+        assert!(leg.distance_m < 1.0, "{}", leg.distance_m);
+        // Both ends 20 km from the South pole, the arc between them closer.
+        let south = vec![
+            MissionItem::waypoint(-89.82, 0.0),
+            MissionItem::waypoint(-89.82, 130.0),
+        ];
+        let leg = leg_near_pole(&south).expect("near the South pole");
+        assert!(!leg.north);
+        // The arc's vertex: 20.0 km from the pole at the ends, and
+        // cos(65°) · 20.0 km = 8.46 km in the middle (a straight line in the
+        // pole's plane, which the great circle is to first order there).
+        assert!(
+            (leg.distance_m - 8_455.0).abs() < 60.0,
+            "{}",
+            leg.distance_m
+        );
+        // The same ends 90° apart stay outside the limit: 14.1 km.
+        let wide = vec![
+            MissionItem::waypoint(-89.82, 0.0),
+            MissionItem::waypoint(-89.82, 90.0),
+        ];
+        assert_eq!(leg_near_pole(&wide), None);
+        // The issue's 2 km chord starting 1 km from the pole: its first
+        // point (home here) is already too close.
+        let chord = vec![
+            MissionItem::waypoint(89.991, 0.0),
+            MissionItem::waypoint(89.991, 180.0),
+        ];
+        assert_eq!(leg_near_pole(&chord).map(|l| l.to_seq), Some(0));
+        // A point itself within the limit.
+        let point = vec![
+            MissionItem::waypoint(70.0, 10.0),
+            MissionItem::waypoint(89.95, 10.0),
+        ];
+        assert_eq!(leg_near_pole(&point).map(|l| l.to_seq), Some(1));
+        // A long leg at high latitude that stays far from the pole: 80°N.
+        let far = vec![
+            MissionItem::waypoint(80.0, 0.0),
+            MissionItem::waypoint(80.0, 20.0),
+        ];
+        assert_eq!(leg_near_pole(&far), None);
+        // The campus missions are nowhere near.
+        let campus = vec![
+            MissionItem::waypoint(22.319, 87.3091),
+            MissionItem::waypoint(22.3192, 87.3091),
+            MissionItem::waypoint(0.0, 0.0),
+        ];
+        assert_eq!(leg_near_pole(&campus), None);
+        assert!(leg_near_pole(&through)
+            .unwrap()
+            .to_string()
+            .contains("from the North pole"));
+    }
 
     /// Issue 15 item 8: a 0,0 waypoint was silently taken as "here".
     #[test]

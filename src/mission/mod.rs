@@ -7,5 +7,8 @@ pub mod plan;
 pub mod sequencer;
 pub mod wpl;
 
-pub use item::{mission_warnings, Command, ItemError, MissionItem, MAX_ITEMS};
+pub use item::{
+    leg_near_pole, mission_warnings, Command, ItemError, MissionItem, PolarLeg, MAX_ITEMS,
+    POLE_LIMIT_M,
+};
 pub use sequencer::{NavTarget, Sequencer, SequencerEvent};

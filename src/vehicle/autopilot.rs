@@ -626,6 +626,12 @@ impl Autopilot {
                         why: ModeBlock::NoMission,
                     }));
                 }
+                if let Some(leg) = crate::mission::leg_near_pole(self.mission()) {
+                    return Err(self.refuse(RefusalReason::ModeChange {
+                        mode,
+                        why: ModeBlock::NearPole(leg),
+                    }));
+                }
                 let from = if self.nav.mission_complete() { 1 } else { 0 };
                 self.nav.start_auto(self.time_s, &pose, from);
             }
@@ -1200,6 +1206,41 @@ mod tests {
         };
         assert_eq!(ap.cruise_speed(), default);
         assert!(default < 3.0);
+    }
+
+    /// Issue 15 item 8: a mission across a pole is refused in AUTO, with
+    /// the reason, instead of being driven as a curve.
+    #[test]
+    fn auto_refuses_a_mission_across_a_pole() {
+        let home = GeoPoint::new(89.8, 0.0, 0.0);
+        let mut ap = Autopilot::new(crate::params::World::Ideal.params(), home, 0.0);
+        ap.step(0.0, Some(&sample(0.0)));
+        ap.load_mission(vec![
+            MissionItem::waypoint(89.8, 0.0),
+            MissionItem::waypoint(89.8, 180.0),
+        ]);
+        ap.arm(false).unwrap();
+        let _ = ap.drain_texts().count();
+        let err = ap.set_mode(Mode::Auto).unwrap_err();
+        assert_eq!(
+            err.to_string(),
+            "Mode change to AUTO refused: the leg to item 1 passes 0.0 km from the North pole (closer than 10 km is not driven)"
+        );
+        assert_ne!(ap.mode(), Mode::Auto);
+        assert!(ap.drain_texts().any(|t| t.text.contains("North pole")));
+        // The same mission 100 km from the pole is driven.
+        let mut ok = Autopilot::new(
+            crate::params::World::Ideal.params(),
+            GeoPoint::new(89.0, 0.0, 0.0),
+            0.0,
+        );
+        ok.step(0.0, Some(&sample(0.0)));
+        ok.load_mission(vec![
+            MissionItem::waypoint(89.0, 0.0),
+            MissionItem::waypoint(89.0001, 0.0),
+        ]);
+        ok.arm(false).unwrap();
+        ok.set_mode(Mode::Auto).unwrap();
     }
 
     #[test]

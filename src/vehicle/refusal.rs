@@ -73,6 +73,9 @@ pub enum ModeBlock {
     NoMission,
     #[error("home not set")]
     NoHome,
+    /// The mission passes too close to a pole to be driven in the local plane.
+    #[error("{0}")]
+    NearPole(crate::mission::PolarLeg),
 }
 
 /// Why an open-loop experiment cannot start.
