@@ -19,10 +19,10 @@ use super::log::ExperimentLog;
 use super::plot::{panels_svg, Panel, Series};
 use super::srivc::IdentReport;
 use super::IdentError;
-use crate::app::scenario::{velocity_step, StepReport};
 use crate::control::design::{design as pid_design, DesignOptions};
 use crate::control::velocity::SCHEDULE_POINTS;
 use crate::params::{ParamStore, P};
+use crate::sim::scenario::{velocity_step, StepReport};
 use serde::Serialize;
 
 /// One designed operating point.
@@ -265,7 +265,7 @@ pub fn comparison_text(c: &[StepComparison]) -> String {
 
 /// One panel per step: reference, fixed-gain and scheduled responses.
 pub fn comparison_svg(path: &std::path::Path, c: &[StepComparison]) -> Result<(), IdentError> {
-    let pts = |r: &StepReport, f: fn(&crate::app::scenario::Sample) -> f64| {
+    let pts = |r: &StepReport, f: fn(&crate::sim::scenario::Sample) -> f64| {
         r.samples
             .iter()
             .map(|s| (s.time_s, f(s)))

@@ -11,6 +11,7 @@ pub mod gnss;
 pub mod gnss_receiver;
 pub mod motor;
 pub mod rover;
+pub mod scenario;
 pub mod steering;
 
 pub use gnss::{GnssConfig, SimGnss};
