@@ -1,11 +1,11 @@
 #![allow(deprecated)]
 //! The ground station's view of the vehicle, frame in and frames out, on
 //! virtual time: commands and their COMMAND_ACKs, modes, arming, the
-//! HEARTBEAT, standard modes, message intervals, TIMESYNC and home. These
-//! tests replace the end-to-end tests that checked pure protocol
-//! behaviour over a socket; the end-to-end suite keeps what only a real
-//! process shows (wall-clock rates and latencies, transports, restarts,
-//! tool interop).
+//! HEARTBEAT, standard modes, message intervals, TIMESYNC, home and
+//! parameters. These tests replace the end-to-end tests that checked pure
+//! protocol behaviour over a socket; the end-to-end suite keeps what only
+//! a real process shows (wall-clock rates and latencies, transports,
+//! restarts, tool interop).
 //!
 //! Each test and the end-to-end test(s) it replaces (every assertion kept;
 //! "both" means over COMMAND_LONG and COMMAND_INT, as the e2e test was
@@ -44,6 +44,17 @@
 //! - `current_mode_on_request_and_on_change` ← `test_current_mode_on_request_and_on_change`
 //! - `standard_mode_position_hold` ← `test_set_standard_mode_position_hold`
 //! - `an_invalid_standard_mode_is_refused` ← `test_set_standard_mode_invalid_refused`
+//!
+//! From `tests/e2e/test_params.py` (the download over a real socket and the
+//! persistence tests stay there):
+//! - `parameters_have_their_types_and_defaults` ← `test_types_and_defaults`
+//! - `a_parameter_is_read_by_name_and_by_index` ← `test_read_by_name_and_by_index`
+//! - `an_unknown_name_reads_as_nothing` ← `test_read_unknown_name_gives_no_value`
+//! - `a_real_is_set` ← `test_set_real`
+//! - `an_integer_is_set` ← `test_set_int`
+//! - `refused_sets_keep_the_value_and_say_why` ← `test_set_out_of_range_refused`,
+//!   `test_set_nan_refused`, `test_set_read_only_refused`
+//! - `setting_an_unknown_name_is_an_error` ← `test_set_unknown_name`
 
 mod common;
 
@@ -831,4 +842,263 @@ fn an_invalid_standard_mode_is_refused() {
     );
     let hbs = heartbeats_for_a_while(&mut r, &a.msgs);
     assert!(!hbs.is_empty() && hbs.iter().all(|h| h.custom_mode == MANUAL));
+}
+
+// --- parameters ----------------------------------------------------------------------------------
+
+/// Parameters the ground station relies on, with their kinds.
+const KNOWN: [(&str, bool); 12] = [
+    ("SYSID_THISMAV", false),
+    ("CRUISE_SPEED", true),
+    ("WP_RADIUS", true),
+    ("VEL_KP", true),
+    ("VEL_KI", true),
+    ("VEL_KD", true),
+    ("STR_KP", true),
+    ("CRV_KP", true),
+    ("FS_GCS_ENABLE", false),
+    ("FS_GCS_TIMEOUT", true),
+    ("FS_ACTION", false),
+    ("FORMAT_VERSION", false),
+];
+
+fn name_of(p: &PARAM_VALUE_DATA) -> String {
+    p.param_id
+        .to_str()
+        .unwrap_or("")
+        .trim_end_matches('\0')
+        .to_string()
+}
+
+fn param_values(msgs: &[MavMessage]) -> Vec<PARAM_VALUE_DATA> {
+    msgs.iter()
+        .filter_map(|m| match m {
+            MavMessage::PARAM_VALUE(p) => Some(p.clone()),
+            _ => None,
+        })
+        .collect()
+}
+
+fn is_int_type(t: MavParamType) -> bool {
+    use MavParamType::*;
+    matches!(
+        t,
+        MAV_PARAM_TYPE_UINT8
+            | MAV_PARAM_TYPE_INT8
+            | MAV_PARAM_TYPE_UINT16
+            | MAV_PARAM_TYPE_INT16
+            | MAV_PARAM_TYPE_UINT32
+            | MAV_PARAM_TYPE_INT32
+    )
+}
+
+/// PARAM_REQUEST_READ by name (index −1) or by index; the matching
+/// PARAM_VALUE, if one comes within a second.
+fn param_read(r: &mut Rig, name: &str, index: i16) -> Option<PARAM_VALUE_DATA> {
+    r.take();
+    r.send(MavMessage::PARAM_REQUEST_READ(PARAM_REQUEST_READ_DATA {
+        param_index: index,
+        target_system: 1,
+        target_component: 1,
+        param_id: name.into(),
+    }));
+    r.run(1.0);
+    param_values(&r.take()).into_iter().find(|p| {
+        if index >= 0 && name.is_empty() {
+            p.param_index == index as u16
+        } else {
+            name_of(p) == name
+        }
+    })
+}
+
+fn param_value(r: &mut Rig, name: &str) -> f32 {
+    param_read(r, name, -1)
+        .unwrap_or_else(|| panic!("no PARAM_VALUE for {name}"))
+        .param_value
+}
+
+/// PARAM_SET; what came back within a second (every write completed).
+fn param_set_msgs(r: &mut Rig, name: &str, value: f32, t: MavParamType) -> Vec<MavMessage> {
+    r.take();
+    r.send(MavMessage::PARAM_SET(PARAM_SET_DATA {
+        param_value: value,
+        target_system: 1,
+        target_component: 1,
+        param_id: name.into(),
+        param_type: t,
+    }));
+    r.tick();
+    r.complete(true);
+    r.run(1.0);
+    r.complete(true);
+    r.take()
+}
+
+/// PARAM_SET; the PARAM_VALUE answering it.
+fn param_set(r: &mut Rig, name: &str, value: f32, t: MavParamType) -> Option<PARAM_VALUE_DATA> {
+    param_values(&param_set_msgs(r, name, value, t))
+        .into_iter()
+        .find(|p| name_of(p) == name)
+}
+
+const REAL32: MavParamType = MavParamType::MAV_PARAM_TYPE_REAL32;
+const INT32: MavParamType = MavParamType::MAV_PARAM_TYPE_INT32;
+
+/// The whole table, by index, after PARAM_REQUEST_LIST.
+fn download(r: &mut Rig) -> std::collections::BTreeMap<u16, PARAM_VALUE_DATA> {
+    r.take();
+    r.send(MavMessage::PARAM_REQUEST_LIST(PARAM_REQUEST_LIST_DATA {
+        target_system: 1,
+        target_component: 1,
+    }));
+    let mut got = std::collections::BTreeMap::new();
+    let end = r.t + 30.0;
+    while r.t < end {
+        r.tick();
+        for p in param_values(&r.take()) {
+            got.insert(p.param_index, p);
+        }
+        if got
+            .values()
+            .next()
+            .is_some_and(|p| got.len() >= usize::from(p.param_count))
+        {
+            break;
+        }
+    }
+    assert!(!got.is_empty(), "no PARAM_VALUE after PARAM_REQUEST_LIST");
+    got
+}
+
+#[test]
+fn parameters_have_their_types_and_defaults() {
+    let mut r = Rig::connected();
+    let got = download(&mut r);
+    let by_name: std::collections::BTreeMap<String, PARAM_VALUE_DATA> =
+        got.values().map(|p| (name_of(p), p.clone())).collect();
+    for (name, real) in KNOWN {
+        let t = by_name[name].param_type;
+        if real {
+            assert_eq!(t, REAL32, "{name}");
+        } else {
+            assert!(
+                is_int_type(t),
+                "{name} type {t:?}, expected an integer type"
+            );
+        }
+    }
+    assert_eq!(
+        by_name["CRUISE_SPEED"].param_value, 2.0,
+        "CRUISE_SPEED default"
+    );
+    // ArduPilot encoding: an integer's value is the number itself, cast to float.
+    r.run(1.2);
+    let sysid = r
+        .take_sent()
+        .into_iter()
+        .find(|s| matches!(s.msg, MavMessage::HEARTBEAT(_)))
+        .map(|s| s.sysid)
+        .expect("HEARTBEAT");
+    assert_eq!(by_name["SYSID_THISMAV"].param_value, f32::from(sysid));
+}
+
+#[test]
+fn a_parameter_is_read_by_name_and_by_index() {
+    let mut r = Rig::connected();
+    let got = download(&mut r);
+    let count = got.len() as u16;
+    let index = got
+        .values()
+        .find(|p| name_of(p) == "CRUISE_SPEED")
+        .map(|p| p.param_index)
+        .expect("CRUISE_SPEED listed");
+    let pv = param_read(&mut r, "CRUISE_SPEED", -1).expect("an answer by name");
+    assert_eq!((pv.param_index, pv.param_count), (index, count));
+    assert_eq!(pv.param_type, REAL32);
+    assert_eq!(pv.param_value, 2.0);
+    let pv = param_read(&mut r, "", index as i16).expect("an answer by index");
+    assert_eq!(name_of(&pv), "CRUISE_SPEED");
+    let last = param_read(&mut r, "", (count - 1) as i16).expect("the last index");
+    assert_eq!(name_of(&last), name_of(&got[&(count - 1)]));
+}
+
+#[test]
+fn an_unknown_name_reads_as_nothing() {
+    let mut r = Rig::connected();
+    assert!(param_read(&mut r, "NO_SUCH_PARAM", -1).is_none());
+}
+
+#[test]
+fn a_real_is_set() {
+    let mut r = Rig::connected();
+    let pv = param_set(&mut r, "WP_RADIUS", 2.5, REAL32).expect("PARAM_VALUE answering PARAM_SET");
+    assert_eq!(pv.param_type, REAL32, "a REAL32 stays REAL32");
+    assert_eq!(pv.param_value, 2.5);
+    assert_eq!(param_value(&mut r, "WP_RADIUS"), 2.5);
+    let pv = param_set(&mut r, "WP_RADIUS", 1.0, REAL32).expect("PARAM_VALUE");
+    assert_eq!(pv.param_value, 1.0);
+}
+
+#[test]
+fn an_integer_is_set() {
+    let mut r = Rig::connected();
+    let pv = param_set(&mut r, "FS_ACTION", 1.0, INT32).expect("PARAM_VALUE answering PARAM_SET");
+    assert!(is_int_type(pv.param_type) && pv.param_value == 1.0);
+    assert_eq!(param_value(&mut r, "FS_ACTION"), 1.0);
+    let pv = param_set(&mut r, "FS_ACTION", 2.0, INT32).expect("PARAM_VALUE");
+    assert_eq!(pv.param_value, 2.0);
+}
+
+fn expect_refused(r: &mut Rig, name: &str, value: f32, t: MavParamType) {
+    let before = param_value(r, name);
+    let msgs = param_set_msgs(r, name, value, t);
+    let pv = param_values(&msgs)
+        .into_iter()
+        .find(|p| name_of(p) == name)
+        .unwrap_or_else(|| panic!("no PARAM_VALUE answering the refused {name}={value}"));
+    assert_eq!(
+        pv.param_value, before,
+        "{name} answered after refused {value}"
+    );
+    assert!(
+        !whole_texts(&msgs).is_empty(),
+        "no STATUSTEXT explaining why {name}={value} was refused"
+    );
+    assert!(
+        msgs.iter().any(|m| matches!(m, MavMessage::PARAM_ERROR(_))),
+        "no PARAM_ERROR for {name}={value}"
+    );
+    assert_eq!(param_value(r, name), before, "{name} changed");
+}
+
+#[test]
+fn refused_sets_keep_the_value_and_say_why() {
+    let mut r = Rig::connected();
+    expect_refused(&mut r, "CRUISE_SPEED", 1000.0, REAL32);
+    expect_refused(&mut r, "CRUISE_SPEED", -1.0, REAL32);
+    expect_refused(&mut r, "CRUISE_SPEED", f32::NAN, REAL32);
+    expect_refused(&mut r, "FORMAT_VERSION", 2.0, INT32);
+}
+
+#[test]
+fn setting_an_unknown_name_is_an_error() {
+    let mut r = Rig::connected();
+    let count = param_read(&mut r, "CRUISE_SPEED", -1)
+        .expect("CRUISE_SPEED")
+        .param_count;
+    let msgs = param_set_msgs(&mut r, "NO_SUCH_PARAM", 1.0, REAL32);
+    assert!(
+        msgs.iter().any(|m| matches!(m, MavMessage::PARAM_ERROR(_))),
+        "no PARAM_ERROR for an unknown name"
+    );
+    assert!(
+        !param_values(&msgs)
+            .iter()
+            .any(|p| name_of(p) == "NO_SUCH_PARAM"),
+        "PARAM_VALUE for an unknown name"
+    );
+    let pv = param_read(&mut r, "CRUISE_SPEED", -1).expect("CRUISE_SPEED");
+    assert_eq!(pv.param_count, count, "param_count changed");
+    assert!(param_read(&mut r, "NO_SUCH_PARAM", -1).is_none());
 }

@@ -1,18 +1,22 @@
-"""Parameters: download, read, set, refusals, persistence."""
+"""Parameters over a real socket: the whole download, persistence across
+reboots, restarts and SIGKILL, --wipe and --defaults.
 
-import math
+Reading, setting and refusals are tested frame by frame on virtual time in
+`tests/gcs_protocol.rs`.
+"""
+
 import time
 
 import pytest
 
 from conftest import (
-    HAVE_PARAM_ERROR, HOLD, MANUAL, PARAM_INT_TYPES, PARAM_REAL32,
-    collect, make_sitl, mark, mavlink, param_read, param_set, param_value, port_accepts,
-    recv, send_command_long, set_mode_cmd, single_ack, statustext_after, wait_heartbeat, wait_mode,
+    HOLD, MANUAL,
+    make_sitl, mark, mavlink, param_read, param_set, param_value, port_accepts,
+    recv, send_command_long, set_mode_cmd, single_ack, wait_heartbeat, wait_mode,
     result_name,
 )
 
-INSTANCE = 4          # the shared vehicle of the non-destructive tests
+INSTANCE = 4          # the shared vehicle of the download test
 PERSIST_INSTANCE = 5  # a fresh vehicle per persistence test
 
 KNOWN = {
@@ -90,101 +94,6 @@ def test_download_all(table):
     assert len(set(names)) == count, "duplicate parameter names"
     missing = sorted(set(KNOWN) - set(names))
     assert not missing, f"parameters missing: {missing}"
-
-
-def test_types_and_defaults(sitl, table):
-    _, got, _ = table
-    by_name = {m.param_id: m for m in got.values()}
-    for name, kind in KNOWN.items():
-        t = by_name[name].param_type
-        if kind == "real":
-            assert t == PARAM_REAL32, f"{name} type {t}, expected REAL32"
-        else:
-            assert t in PARAM_INT_TYPES, f"{name} type {t}, expected an integer type"
-    assert by_name["CRUISE_SPEED"].param_value == pytest.approx(2.0), "CRUISE_SPEED default"
-    # ArduPilot encoding: an integer's value is the number itself, cast to float.
-    assert by_name["SYSID_THISMAV"].param_value == sitl.sysid, (
-        f"SYSID_THISMAV {by_name['SYSID_THISMAV'].param_value}, vehicle uses system id {sitl.sysid}"
-    )
-
-
-def test_read_by_name_and_by_index(conn, table):
-    _, got, count = table
-    index = next(i for i, m in got.items() if m.param_id == "CRUISE_SPEED")
-    pv = param_read(conn, "CRUISE_SPEED")
-    assert pv is not None, "no answer to PARAM_REQUEST_READ by name"
-    assert pv.param_index == index and pv.param_count == count
-    assert pv.param_type == PARAM_REAL32 and pv.param_value == pytest.approx(2.0)
-    pv = param_read(conn, index=index)
-    assert pv is not None, "no answer to PARAM_REQUEST_READ by index"
-    assert pv.param_id == "CRUISE_SPEED", f"index {index} read as {pv.param_id}"
-    last = param_read(conn, index=count - 1)
-    assert last is not None and last.param_id == got[count - 1].param_id
-
-
-def test_read_unknown_name_gives_no_value(conn):
-    m0 = mark(conn)
-    conn.mav.param_request_read_send(conn.target_system, 1, b"NO_SUCH_PARAM", -1)
-    msgs = collect(conn, "PARAM_VALUE", 1.2, since=m0)
-    assert not [m for m in msgs if m.param_id == "NO_SUCH_PARAM"], "PARAM_VALUE for an unknown name"
-
-
-def test_set_real(conn):
-    pv = param_set(conn, "WP_RADIUS", 2.5)
-    assert pv is not None, "no PARAM_VALUE answering PARAM_SET"
-    assert pv.param_type == PARAM_REAL32, f"type {pv.param_type}: a REAL32 must stay REAL32"
-    assert pv.param_value == pytest.approx(2.5)
-    assert param_value(conn, "WP_RADIUS") == pytest.approx(2.5)
-    pv = param_set(conn, "WP_RADIUS", 1.0)
-    assert pv is not None and pv.param_value == pytest.approx(1.0)
-
-
-def test_set_int(conn):
-    pv = param_set(conn, "FS_ACTION", 1, ptype=mavlink.MAV_PARAM_TYPE_INT32)
-    assert pv is not None, "no PARAM_VALUE answering PARAM_SET"
-    assert pv.param_type in PARAM_INT_TYPES and pv.param_value == 1
-    assert param_value(conn, "FS_ACTION") == 1
-    pv = param_set(conn, "FS_ACTION", 2, ptype=mavlink.MAV_PARAM_TYPE_INT32)
-    assert pv is not None and pv.param_value == 2
-
-
-def _expect_refused(conn, name, value, ptype=PARAM_REAL32):
-    before = param_value(conn, name)
-    m0 = mark(conn)
-    pv = param_set(conn, name, value, ptype=ptype)
-    assert pv is not None, f"no PARAM_VALUE answering the refused PARAM_SET {name}={value}"
-    assert pv.param_value == before, f"{name} answered {pv.param_value} after refused {value}; was {before}"
-    assert statustext_after(conn, m0, 2.0) is not None, f"no STATUSTEXT explaining why {name}={value} was refused"
-    if HAVE_PARAM_ERROR:
-        assert recv(conn, "PARAM_ERROR", 2.0, since=m0) is not None, "no PARAM_ERROR"
-    after = param_value(conn, name)
-    assert after == before, f"{name} changed to {after}"
-
-
-def test_set_out_of_range_refused(conn):
-    _expect_refused(conn, "CRUISE_SPEED", 1000.0)
-    _expect_refused(conn, "CRUISE_SPEED", -1.0)
-
-
-def test_set_nan_refused(conn):
-    _expect_refused(conn, "CRUISE_SPEED", math.nan)
-
-
-def test_set_read_only_refused(conn):
-    _expect_refused(conn, "FORMAT_VERSION", 2, ptype=mavlink.MAV_PARAM_TYPE_INT32)
-
-
-def test_set_unknown_name(conn, table):
-    _, _, count = table
-    m0 = mark(conn)
-    conn.mav.param_set_send(conn.target_system, 1, b"NO_SUCH_PARAM", 1.0, PARAM_REAL32)
-    if HAVE_PARAM_ERROR:
-        assert recv(conn, "PARAM_ERROR", 2.0, since=m0) is not None, "no PARAM_ERROR for an unknown name"
-    msgs = collect(conn, "PARAM_VALUE", 1.0, since=m0)
-    assert not [m for m in msgs if m.param_id == "NO_SUCH_PARAM"], "PARAM_VALUE for an unknown name"
-    pv = param_read(conn, "CRUISE_SPEED")
-    assert pv is not None and pv.param_count == count, "param_count changed after setting an unknown name"
-    assert param_read(conn, "NO_SUCH_PARAM", timeout=1.0) is None
 
 
 # --- persistence (a fresh vehicle and state directory per test) -------------
