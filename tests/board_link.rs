@@ -234,7 +234,7 @@ fn cable_pull_cuts_the_motor_within_one_timeout_holds_and_recovers() {
     let refusal =
         r.ap.arm(false)
             .expect_err("must refuse to arm without the board");
-    assert!(refusal.0.contains("motor board"), "{refusal}");
+    assert!(refusal.to_string().contains("motor board"), "{refusal}");
     // The link went back to the handshake after a second of silence.
     r.drive(1.0, 0.0);
     assert_eq!(*r.pipe.link.state(), LinkState::Connecting);

@@ -760,9 +760,10 @@ pub fn run_mission(
         // the estimate is usable; a world without fixes never gets there.
         let ready = !ap.estimator_on() || ap.ekf().usable();
         if !armed && (ready || t > ESTIMATE_WAIT_S) {
-            ap.arm(false).map_err(|r| ScenarioError::Invalid(r.0))?;
+            ap.arm(false)
+                .map_err(|r| ScenarioError::Invalid(r.to_string()))?;
             ap.set_mode(Mode::Auto)
-                .map_err(|r| ScenarioError::Invalid(r.0))?;
+                .map_err(|r| ScenarioError::Invalid(r.to_string()))?;
             armed = true;
         }
         {

@@ -661,7 +661,7 @@ impl Autopilot {
     /// Tell the operator why, and hand the refusal back.
     fn refuse(&mut self, reason: RefusalReason) -> Refusal {
         let r = Refusal::from(reason);
-        self.say(r.severity(), r.0.clone());
+        self.say(r.severity(), r.to_string());
         r
     }
 
@@ -1172,7 +1172,7 @@ mod tests {
         let mut ap = Autopilot::new(ParamStore::new(), GeoPoint::new(0.0, 0.0, 0.0), 0.0);
         ap.step(0.0, None);
         let err = ap.arm(false).unwrap_err();
-        assert!(err.0.starts_with("PreArm: motor board"), "{err}");
+        assert!(err.to_string().starts_with("PreArm: motor board"), "{err}");
         assert!(!ap.armed());
         // Forced arming overrides.
         ap.arm(true).unwrap();
@@ -1342,7 +1342,7 @@ mod tests {
             settle_s: 10.0,
         };
         let err = ap.start_experiment(spec).unwrap_err();
-        assert!(err.0.contains("not armed"), "{err}");
+        assert!(err.to_string().contains("not armed"), "{err}");
         assert!(ap.drain_texts().any(|m| m.text.contains("not armed")));
         assert!(ap.experiment_phase().is_none());
         ap.arm(false).unwrap();
@@ -1392,6 +1392,10 @@ mod tests {
         assert!(ap.experiment_phase().is_none());
         let mut bad = spec;
         bad.amplitude_v = 60.0;
-        assert!(ap.start_experiment(bad).unwrap_err().0.contains("outside"));
+        assert!(ap
+            .start_experiment(bad)
+            .unwrap_err()
+            .to_string()
+            .contains("outside"));
     }
 }

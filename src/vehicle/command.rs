@@ -176,7 +176,7 @@ impl Autopilot {
     /// (`change_speed` and `set_home` also serve the navigator, whose own
     /// calls must not speak).
     fn tell(&mut self, r: Refusal) -> Refusal {
-        self.say(r.severity(), r.0.clone());
+        self.say(r.severity(), r.to_string());
         r
     }
 }
@@ -218,7 +218,7 @@ mod tests {
         // Refused inside the operation (it tells), and refused by apply
         // for an operation that keeps quiet: each said exactly once.
         let r = ap.apply(VehicleCommand::SetMode(Mode::Auto)).unwrap_err();
-        assert_eq!(r.0, "Mode change to AUTO refused: no mission");
+        assert_eq!(r.to_string(), "Mode change to AUTO refused: no mission");
         let r2 = ap
             .apply(VehicleCommand::ChangeSpeed {
                 speed_mps: f64::NAN,
@@ -231,7 +231,11 @@ mod tests {
             .unwrap_err();
         assert_eq!(
             said(&mut ap),
-            vec![r.0, r2.0, "Set home refused: invalid position".to_string()]
+            vec![
+                r.to_string(),
+                r2.to_string(),
+                "Set home refused: invalid position".to_string()
+            ]
         );
         assert_eq!(r3.reason(), &RefusalReason::InvalidHome);
         assert_eq!(ap.home(), Some(HOME));
@@ -324,7 +328,7 @@ mod tests {
             offset_v: 0.0,
         };
         let r = ap.apply(VehicleCommand::StartExperiment(req)).unwrap_err();
-        assert_eq!(r.0, "Experiment refused: not armed");
+        assert_eq!(r.to_string(), "Experiment refused: not armed");
         ap.apply(VehicleCommand::Arm { force: false }).unwrap();
         ap.apply(VehicleCommand::StartExperiment(req)).unwrap();
         let op = ap.params().get(P::VEL_OP_V);

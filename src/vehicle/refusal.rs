@@ -135,30 +135,29 @@ impl RefusalReason {
     }
 }
 
-/// A refusal: its typed reason, and that reason's text in `.0` for
-/// callers that only show it.
+/// A refusal: its typed reason; the operator's text is its `Display`.
 #[derive(Debug, Clone, PartialEq)]
-pub struct Refusal(pub String, RefusalReason);
+pub struct Refusal(RefusalReason);
 
 impl Refusal {
     pub fn reason(&self) -> &RefusalReason {
-        &self.1
+        &self.0
     }
 
     pub fn severity(&self) -> Severity {
-        self.1.severity()
+        self.0.severity()
     }
 }
 
 impl From<RefusalReason> for Refusal {
     fn from(reason: RefusalReason) -> Self {
-        Refusal(reason.to_string(), reason)
+        Refusal(reason)
     }
 }
 
 impl std::fmt::Display for Refusal {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(&self.0)
+        self.0.fmt(f)
     }
 }
 
@@ -259,8 +258,8 @@ mod tests {
     #[test]
     fn a_refusal_carries_its_reason_and_its_text() {
         let r = Refusal::from(RefusalReason::PreArm(PrearmFailure::NoHome));
-        assert_eq!(r.0, "PreArm: home not set");
-        assert_eq!(r.to_string(), r.0);
+        assert_eq!(r.to_string(), "PreArm: home not set");
+        assert_eq!(r.to_string(), r.reason().to_string());
         assert_eq!(r.severity(), Severity::Critical);
         assert!(matches!(
             r.reason(),
