@@ -3,160 +3,81 @@
 //! simulated board in memory and MAVLink frames from a ground station: the
 //! board's `CAN_REVERSE` flag decides between braking and coasting.
 
-use trikepilot::app::board::SimBackend;
-use trikepilot::endpoint::VehicleEndpoint;
-use trikepilot::gcs::frame::{encode, FrameParser};
+mod common;
+
+use common::{Rig, AUTO, GUIDED, HOLD};
 use trikepilot::gcs::mav::*;
-use trikepilot::navigation::geo::GeoPoint;
 use trikepilot::params::{ParamStore, World, P};
 
-const HOME: GeoPoint = GeoPoint {
-    lat_deg: 22.319,
-    lon_deg: 87.3091,
-    alt_m: 40.0,
-};
-
-/// ArduPilot Rover's custom mode numbers.
-const HOLD: f32 = 4.0;
-const AUTO: f32 = 10.0;
-const GUIDED: f32 = 15.0;
-
-struct Rig {
-    v: VehicleEndpoint,
-    board: SimBackend,
-    t: f64,
-    seq: u8,
+/// The shared rig, its board reporting `CAN_REVERSE` or not, connected;
+/// every disk write succeeds.
+fn with(mut params: ParamStore, board_reverses: bool) -> Rig {
+    params
+        .set(P::SIM_BRD_REVERSE, if board_reverses { 1.0 } else { 0.0 })
+        .unwrap();
+    let mut r = Rig::new(params);
+    r.disk_always_succeeds = true;
+    r.run(2.0);
+    assert!(r.v.autopilot().board_healthy(), "board connects in 2 s");
+    r
 }
 
-impl Rig {
-    /// The perfect world (no slip, odometry alone), the board connected.
-    fn new(board_reverses: bool) -> Self {
-        Rig::with(World::Ideal.params(), board_reverses)
-    }
+/// The perfect world (no slip, odometry alone), the board connected.
+fn rig(board_reverses: bool) -> Rig {
+    with(World::Ideal.params(), board_reverses)
+}
 
-    fn with(mut params: ParamStore, board_reverses: bool) -> Self {
-        params
-            .set(P::SIM_BRD_REVERSE, if board_reverses { 1.0 } else { 0.0 })
-            .unwrap();
-        let board = SimBackend::boot(&params, 0.0, 0.0).expect("sim");
-        let mut v = VehicleEndpoint::new(params, HOME, 0.0, 1_700_000_000_000_000);
-        v.link_up(0, false);
-        let mut r = Rig {
-            v,
-            board,
-            t: 0.0,
-            seq: 0,
-        };
-        r.run(2.0);
-        assert!(r.v.autopilot().board_healthy(), "board connects in 2 s");
-        r
-    }
+fn arm(r: &mut Rig) {
+    r.command(MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, [1.0, 0.0, 0.0]);
+}
 
-    fn send(&mut self, msg: MavMessage) {
-        let h = mavlink::MavHeader {
-            system_id: 255,
-            component_id: 190,
-            sequence: self.seq,
-        };
-        self.seq = self.seq.wrapping_add(1);
-        let mut frames = Vec::new();
-        FrameParser::new().push(&encode(h, &msg), &mut frames);
-        for f in frames {
-            self.v.handle_link_frame(self.t, 0, f);
-        }
-        self.v.respond(self.t);
-        self.drain();
-    }
-
-    /// Throw away what the vehicle sends; every disk write succeeds.
-    fn drain(&mut self) {
-        while self.v.poll_link_transmit().is_some() {}
-        while let Some(r) = self.v.poll_persist() {
-            self.v.persist_done(r.id, r.file, Ok(()));
-        }
-    }
-
-    fn tick(&mut self) {
-        let period = self.v.period_s();
-        self.board.exchange(&mut self.v, self.t, period);
-        self.t += period;
-        self.v.step(self.t);
-        self.drain();
-    }
-
-    fn run(&mut self, s: f64) {
-        let end = self.t + s;
-        while self.t < end {
-            self.tick();
-        }
-    }
-
-    fn command(&mut self, command: MavCmd, param1: f32, param2: f32) {
-        self.send(MavMessage::COMMAND_LONG(COMMAND_LONG_DATA {
-            param1,
-            param2,
-            command,
+/// A GUIDED velocity target, forward in the body frame.
+fn forward(r: &mut Rig, speed_mps: f32) {
+    r.send(MavMessage::SET_POSITION_TARGET_LOCAL_NED(
+        SET_POSITION_TARGET_LOCAL_NED_DATA {
+            vx: speed_mps,
             target_system: 1,
             target_component: 1,
+            coordinate_frame: MavFrame::MAV_FRAME_BODY_NED,
+            // Position, acceleration and yaw ignored: velocity only.
+            type_mask: PositionTargetTypemask::from_bits_truncate(0b0000_1101_1100_0111),
             ..Default::default()
-        }));
-    }
+        },
+    ));
+}
 
-    fn mode(&mut self, custom: f32) {
-        self.command(MavCmd::MAV_CMD_DO_SET_MODE, 1.0, custom);
-    }
+/// Armed in GUIDED at 2 m/s for 8 s (a target every 0.5 s).
+fn cruising(board_reverses: bool) -> Rig {
+    cruising_with(World::Ideal.params(), board_reverses)
+}
 
-    /// A GUIDED velocity target, forward in the body frame.
-    fn forward(&mut self, speed_mps: f32) {
-        self.send(MavMessage::SET_POSITION_TARGET_LOCAL_NED(
-            SET_POSITION_TARGET_LOCAL_NED_DATA {
-                vx: speed_mps,
-                target_system: 1,
-                target_component: 1,
-                coordinate_frame: MavFrame::MAV_FRAME_BODY_NED,
-                // Position, acceleration and yaw ignored: velocity only.
-                type_mask: PositionTargetTypemask::from_bits_truncate(0b0000_1101_1100_0111),
-                ..Default::default()
-            },
-        ));
+fn cruising_with(params: ParamStore, board_reverses: bool) -> Rig {
+    let mut r = with(params, board_reverses);
+    r.set_mode(GUIDED);
+    arm(&mut r);
+    assert!(r.v.autopilot().armed(), "armed");
+    for _ in 0..16 {
+        forward(&mut r, 2.0);
+        r.run(0.5);
     }
+    let v = r.true_speed_mps();
+    assert!((v - 2.0).abs() < 0.1, "cruising at {v} m/s");
+    r
+}
 
-    fn true_speed_mps(&self) -> f64 {
-        self.board.board.sim().truth().speed_mps
-    }
-
-    /// Armed in GUIDED at 2 m/s for 8 s (a target every 0.5 s).
-    fn cruising(board_reverses: bool) -> Self {
-        Rig::cruising_with(World::Ideal.params(), board_reverses)
-    }
-
-    fn cruising_with(params: ParamStore, board_reverses: bool) -> Self {
-        let mut r = Rig::with(params, board_reverses);
-        r.mode(GUIDED);
-        r.command(MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, 1.0, 0.0);
-        assert!(r.v.autopilot().armed(), "armed");
-        for _ in 0..16 {
-            r.forward(2.0);
-            r.run(0.5);
+/// Time (s) and distance (m) until the true speed first falls below 0.1 m/s.
+fn stop(r: &mut Rig, limit_s: f64) -> (f64, f64) {
+    let (t0, mut d) = (r.t, 0.0);
+    while r.t - t0 < limit_s {
+        if r.true_speed_mps() < 0.1 {
+            eprintln!("stopped in {:.2} s and {d:.2} m", r.t - t0);
+            return (r.t - t0, d);
         }
-        let v = r.true_speed_mps();
-        assert!((v - 2.0).abs() < 0.1, "cruising at {v} m/s");
-        r
+        r.tick();
+        r.got.clear();
+        d += r.true_speed_mps() * r.v.period_s();
     }
-
-    /// Time (s) and distance (m) until the true speed first falls below 0.1 m/s.
-    fn stop(&mut self, limit_s: f64) -> (f64, f64) {
-        let (t0, mut d) = (self.t, 0.0);
-        while self.t - t0 < limit_s {
-            if self.true_speed_mps() < 0.1 {
-                eprintln!("stopped in {:.2} s and {d:.2} m", self.t - t0);
-                return (self.t - t0, d);
-            }
-            self.tick();
-            d += self.true_speed_mps() * self.v.period_s();
-        }
-        (f64::INFINITY, d)
-    }
+    (f64::INFINITY, d)
 }
 
 /// Issue 15 item 3: HOLD from 2 m/s on a board that reports `CAN_REVERSE`
@@ -165,25 +86,25 @@ impl Rig {
 /// reversing board coast too.
 #[test]
 fn hold_brakes_when_the_board_can_reverse() {
-    let mut r = Rig::cruising(true);
+    let mut r = cruising(true);
     assert_eq!(
         r.v.autopilot().stage_configs().cascade.velocity.duty_min,
         -1.0
     );
-    r.mode(HOLD);
-    let (t, d) = r.stop(10.0);
+    r.set_mode(HOLD);
+    let (t, d) = stop(&mut r, 10.0);
     assert!(t <= 3.0 && d <= 2.5, "braking: {t:.2} s, {d:.2} m");
     // Stopped, not reversing away.
     r.run(2.0);
     assert!(r.true_speed_mps().abs() < 0.05, "{}", r.true_speed_mps());
 
-    let mut r = Rig::cruising(false);
+    let mut r = cruising(false);
     assert_eq!(
         r.v.autopilot().stage_configs().cascade.velocity.duty_min,
         0.0
     );
-    r.mode(HOLD);
-    let (t, _) = r.stop(12.0);
+    r.set_mode(HOLD);
+    let (t, _) = stop(&mut r, 12.0);
     assert!(t > 5.0, "coasting: {t:.2} s");
 }
 
@@ -191,7 +112,7 @@ fn hold_brakes_when_the_board_can_reverse() {
 /// brakes to a stop on a board that can reverse.
 #[test]
 fn a_lapsed_velocity_target_brakes() {
-    let mut r = Rig::cruising(true);
+    let mut r = cruising(true);
     // The last target came at most 0.5 s ago; it lapses 3 s after it.
     r.run(2.5);
     assert!(
@@ -199,11 +120,11 @@ fn a_lapsed_velocity_target_brakes() {
         "still driving: {}",
         r.true_speed_mps()
     );
-    let (t, d) = r.stop(10.0);
+    let (t, d) = stop(&mut r, 10.0);
     assert!(t <= 3.5 && d <= 3.5, "{t:.2} s, {d:.2} m");
-    let mut r = Rig::cruising(false);
+    let mut r = cruising(false);
     r.run(2.5);
-    let (t, _) = r.stop(12.0);
+    let (t, _) = stop(&mut r, 12.0);
     assert!(t > 5.0, "coasting: {t:.2} s");
 }
 
@@ -215,16 +136,16 @@ fn a_holding_failsafe_brakes() {
         let mut p = World::Ideal.params();
         p.set(P::BATT_CRT_VOLT, 44.0).unwrap();
         p.set(P::BATT_LOW_TIMER, 0.5).unwrap();
-        let mut r = Rig::cruising_with(p, reverses);
+        let mut r = cruising_with(p, reverses);
         r.v.autopilot_mut()
             .set_param(P::SIM_BATT_V as usize, 43.0)
             .unwrap();
         while r.v.autopilot().snapshot().mode != trikepilot::vehicle::Mode::Hold {
             assert!(r.t < 40.0, "no failsafe");
-            r.forward(2.0);
+            forward(&mut r, 2.0);
             r.run(0.05);
         }
-        r.stop(12.0)
+        stop(&mut r, 12.0)
     };
     let (t, d) = drive(true);
     assert!(t <= 3.0 && d <= 2.5, "braking: {t:.2} s, {d:.2} m");
@@ -238,29 +159,13 @@ fn a_holding_failsafe_brakes() {
 #[test]
 fn the_end_of_a_mission_brakes() {
     let drive = |reverses: bool| {
-        let mut r = Rig::new(reverses);
-        let wp = HOME.offset(30.0, 0.0);
-        r.send(MavMessage::MISSION_COUNT(MISSION_COUNT_DATA {
-            count: 2,
-            target_system: 1,
-            target_component: 1,
-            ..Default::default()
-        }));
-        for (seq, at) in [HOME, wp].into_iter().enumerate() {
-            r.send(MavMessage::MISSION_ITEM_INT(MISSION_ITEM_INT_DATA {
-                seq: seq as u16,
-                command: MavCmd::MAV_CMD_NAV_WAYPOINT,
-                frame: MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT,
-                autocontinue: 1,
-                x: (at.lat_deg * 1e7) as i32,
-                y: (at.lon_deg * 1e7) as i32,
-                target_system: 1,
-                target_component: 1,
-                ..Default::default()
-            }));
-        }
-        r.mode(AUTO);
-        r.command(MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, 1.0, 0.0);
+        let mut r = rig(reverses);
+        r.upload_local(&[
+            (MavCmd::MAV_CMD_NAV_WAYPOINT, 0.0, 0.0, [0.0; 2]),
+            (MavCmd::MAV_CMD_NAV_WAYPOINT, 30.0, 0.0, [0.0; 2]),
+        ]);
+        r.set_mode(AUTO);
+        arm(&mut r);
         assert!(r.v.autopilot().armed(), "armed");
         let (mut slowing_s, mut d) = (None, 0.0);
         while !r.v.autopilot().mission_complete() || r.true_speed_mps() >= 0.1 {

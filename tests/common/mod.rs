@@ -18,12 +18,19 @@ pub const HOME: GeoPoint = GeoPoint {
     alt_m: 40.0,
 };
 
+/// ArduPilot Rover's custom mode numbers.
+pub const HOLD: f32 = 4.0;
+pub const AUTO: f32 = 10.0;
+pub const GUIDED: f32 = 15.0;
+
 /// The ground station's system and component ids (as the e2e suite's).
 pub const GCS: (u8, u8) = (255, 190);
 
 /// One frame the vehicle sent: who sent it, where it went, what it says.
 #[derive(Debug, Clone)]
 pub struct Sent {
+    /// Vehicle time when it was sent (s).
+    pub time_s: f64,
     pub sysid: u8,
     pub compid: u8,
     pub v2: bool,
@@ -41,12 +48,19 @@ pub struct Rig {
     /// Everything the vehicle sent since the last `take`.
     pub got: Vec<Sent>,
     pub pending: Vec<PersistRequest>,
+    /// Every disk write succeeds at once (for tests about driving).
+    pub disk_always_succeeds: bool,
 }
 
 impl Rig {
     pub fn new(params: ParamStore) -> Self {
-        let board = SimBackend::boot(&params, 0.0, 0.0).expect("sim");
-        let mut v = VehicleEndpoint::new(params, HOME, 0.0, 1_700_000_000_000_000);
+        Rig::facing(params, 0.0)
+    }
+
+    /// The rover at home facing `heading_rad` (clockwise from North).
+    pub fn facing(params: ParamStore, heading_rad: f64) -> Self {
+        let board = SimBackend::boot(&params, heading_rad, 0.0).expect("sim");
+        let mut v = VehicleEndpoint::new(params, HOME, heading_rad, 1_700_000_000_000_000);
         v.link_up(0, false);
         Rig {
             v,
@@ -56,6 +70,7 @@ impl Rig {
             parser: FrameParser::new(),
             got: Vec::new(),
             pending: Vec::new(),
+            disk_always_succeeds: false,
         }
     }
 
@@ -117,6 +132,7 @@ impl Rig {
                 for f in frames {
                     if let Some(msg) = f.decode() {
                         self.got.push(Sent {
+                            time_s: self.t,
                             sysid: f.header.system_id as u8,
                             compid: f.header.component_id as u8,
                             v2: f.version == mavlink::MavlinkVersion::V2,
@@ -128,8 +144,68 @@ impl Rig {
             }
         }
         while let Some(r) = self.v.poll_persist() {
-            self.pending.push(r);
+            if self.disk_always_succeeds {
+                self.v.persist_done(r.id, r.file, Ok(()));
+            } else {
+                self.pending.push(r);
+            }
         }
+    }
+
+    /// A COMMAND_LONG from the ground station, params 1–3.
+    pub fn command(&mut self, command: MavCmd, p: [f32; 3]) {
+        self.send(MavMessage::COMMAND_LONG(COMMAND_LONG_DATA {
+            param1: p[0],
+            param2: p[1],
+            param3: p[2],
+            command,
+            target_system: 1,
+            target_component: 1,
+            ..Default::default()
+        }));
+    }
+
+    /// DO_SET_MODE to a custom mode number.
+    pub fn set_mode(&mut self, custom: f32) {
+        self.command(MavCmd::MAV_CMD_DO_SET_MODE, [1.0, custom, 0.0]);
+    }
+
+    /// Upload `items` (seq 0 is home) as MISSION_ITEM_INTs: the command,
+    /// its offset from home (m north, east) and params 1–2.
+    pub fn upload_local(&mut self, items: &[(MavCmd, f64, f64, [f32; 2])]) {
+        self.send(MavMessage::MISSION_COUNT(MISSION_COUNT_DATA {
+            count: items.len() as u16,
+            target_system: 1,
+            target_component: 1,
+            ..Default::default()
+        }));
+        for (seq, &(command, north_m, east_m, p)) in items.iter().enumerate() {
+            let at = HOME.offset(north_m, east_m);
+            let nav = command == MavCmd::MAV_CMD_NAV_WAYPOINT;
+            self.send(MavMessage::MISSION_ITEM_INT(MISSION_ITEM_INT_DATA {
+                seq: seq as u16,
+                command,
+                frame: if nav {
+                    MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT
+                } else {
+                    MavFrame::MAV_FRAME_MISSION
+                },
+                current: u8::from(seq == 0),
+                autocontinue: 1,
+                param1: p[0],
+                param2: p[1],
+                x: if nav { (at.lat_deg * 1e7) as i32 } else { 0 },
+                y: if nav { (at.lon_deg * 1e7) as i32 } else { 0 },
+                target_system: 1,
+                target_component: 1,
+                ..Default::default()
+            }));
+        }
+    }
+
+    /// The simulated rover's true speed (m/s).
+    pub fn true_speed_mps(&self) -> f64 {
+        self.board.board.sim().truth().speed_mps
     }
 
     /// The disk finishes every pending write (or fails them all).
