@@ -4,132 +4,32 @@
 //! confirmation promises, that every live parameter reaches its consumer,
 //! and what each command is answered with. No socket, no thread, no clock.
 
-use trikepilot::app::board::SimBackend;
-use trikepilot::endpoint::{PersistRequest, StateFile, VehicleEndpoint};
-use trikepilot::gcs::frame::{encode, FrameParser};
+mod common;
+
+use common::{Rig, HOME};
+use trikepilot::endpoint::StateFile;
 use trikepilot::gcs::mav::*;
 use trikepilot::gcs::server::Dest;
-use trikepilot::navigation::geo::GeoPoint;
-use trikepilot::params::{ParamKind, ParamStore, TABLE};
+use trikepilot::params::{ParamKind, TABLE};
 
-const HOME: GeoPoint = GeoPoint {
-    lat_deg: 22.319,
-    lon_deg: 87.3091,
-    alt_m: 40.0,
-};
-
-/// A vehicle, its simulated board and one ground station (255/190) on link 0.
-struct Rig {
-    v: VehicleEndpoint,
-    board: SimBackend,
-    t: f64,
-    seq: u8,
-    parser: FrameParser,
-    /// Everything the vehicle sent, decoded, with the sender's system id.
-    got: Vec<(u8, MavMessage)>,
-    /// The same, with where each went.
-    routed: Vec<(Dest, MavMessage)>,
-    pending: Vec<PersistRequest>,
+/// What these tests ask of the shared rig besides its own methods.
+trait EndpointRig {
+    fn send_as(&mut self, link: usize, sysid: u8, msg: MavMessage);
+    fn routed(&self) -> Vec<(Dest, MavMessage)>;
+    fn param_set(&mut self, name: &str, value: f64, kind: ParamKind);
+    fn try_arm(&mut self) -> Option<MavResult>;
+    fn arm(&mut self) -> MavResult;
 }
 
-impl Rig {
-    fn new(params: ParamStore) -> Self {
-        let board = SimBackend::boot(&params, 0.0, 0.0).expect("sim");
-        let mut v = VehicleEndpoint::new(params, HOME, 0.0, 1_700_000_000_000_000);
-        v.link_up(0, false);
-        Rig {
-            v,
-            board,
-            t: 0.0,
-            seq: 0,
-            parser: FrameParser::new(),
-            got: Vec::new(),
-            routed: Vec::new(),
-            pending: Vec::new(),
-        }
-    }
-
-    /// Ticks until the board is connected and healthy.
-    fn connected() -> Self {
-        let mut r = Rig::new(ParamStore::new());
-        r.run(2.0);
-        assert!(r.v.autopilot().board_healthy(), "board connects in 2 s");
-        r.complete(true);
-        r
-    }
-
-    fn send(&mut self, msg: MavMessage) {
-        self.send_as(0, 255, msg);
-    }
-
-    /// A message from system `sysid` on `link`.
+impl EndpointRig for Rig {
+    /// A message from system `sysid` (component 190) on `link`.
     fn send_as(&mut self, link: usize, sysid: u8, msg: MavMessage) {
-        let h = mavlink::MavHeader {
-            system_id: u32::from(sysid),
-            component_id: 190,
-            sequence: self.seq,
-        };
-        self.seq = self.seq.wrapping_add(1);
-        let mut frames = Vec::new();
-        FrameParser::new().push(&encode(h, &msg), &mut frames);
-        for f in frames {
-            self.v.handle_link_frame(self.t, link, f);
-        }
-        self.v.respond(self.t);
-        self.collect();
+        self.send_from(link, sysid, 190, msg);
     }
 
-    fn tick(&mut self) {
-        let period = self.v.period_s();
-        self.board.exchange(&mut self.v, self.t, period);
-        self.t += period;
-        self.v.step(self.t);
-        self.collect();
-    }
-
-    fn run(&mut self, s: f64) {
-        let end = self.t + s;
-        while self.t < end {
-            self.tick();
-        }
-    }
-
-    fn collect(&mut self) {
-        while let Some(out) = self.v.poll_link_transmit() {
-            for o in out {
-                let mut frames = Vec::new();
-                self.parser.push(&o.bytes, &mut frames);
-                for f in frames {
-                    if let Some(m) = f.decode() {
-                        self.routed.push((o.dest, m.clone()));
-                        self.got.push((f.header.system_id as u8, m));
-                    }
-                }
-            }
-        }
-        while let Some(r) = self.v.poll_persist() {
-            self.pending.push(r);
-        }
-    }
-
-    /// The disk finishes every pending write (or fails them all).
-    fn complete(&mut self, ok: bool) {
-        for r in std::mem::take(&mut self.pending) {
-            let result = if ok {
-                Ok(())
-            } else {
-                Err("No space left on device".to_string())
-            };
-            self.v.persist_done(r.id, r.file, result);
-        }
-        self.collect();
-    }
-
-    fn take(&mut self) -> Vec<MavMessage> {
-        std::mem::take(&mut self.got)
-            .into_iter()
-            .map(|(_, m)| m)
-            .collect()
+    /// What was sent since the last `take`, with where each went.
+    fn routed(&self) -> Vec<(Dest, MavMessage)> {
+        self.got.iter().map(|s| (s.dest, s.msg.clone())).collect()
     }
 
     fn param_set(&mut self, name: &str, value: f64, kind: ParamKind) {
@@ -383,7 +283,7 @@ fn read_where_used(name: &str, r: &mut Rig, value: f64) -> Option<bool> {
             r.run(1.2);
             r.got
                 .iter()
-                .any(|(sys, m)| *sys as f64 == value && matches!(m, MavMessage::HEARTBEAT(_)))
+                .any(|s| s.sysid as f64 == value && matches!(s.msg, MavMessage::HEARTBEAT(_)))
         }
         // With enforcement, only SYSID_MYGCS may arm: we are 255.
         "SYSID_ENFORCE" => {
@@ -450,7 +350,7 @@ fn every_live_parameter_reaches_its_consumer() {
         r.complete(true);
         r.tick();
         let echo = param_values(
-            &r.got.iter().map(|(_, m)| m.clone()).collect::<Vec<_>>(),
+            &r.got.iter().map(|s| s.msg.clone()).collect::<Vec<_>>(),
             d.name,
         );
         assert!(
@@ -527,7 +427,7 @@ fn stream_rates_belong_to_the_link_that_asked() {
     let mut r = Rig::connected();
     r.v.link_up(1, false);
     r.run(2.0);
-    r.routed.clear();
+    r.got.clear();
     // A stranger on link 1 switches every stream off.
     r.send_as(
         1,
@@ -540,14 +440,14 @@ fn stream_rates_belong_to_the_link_that_asked() {
             start_stop: 0,
         }),
     );
-    r.routed.clear();
+    r.got.clear();
     r.run(4.0);
     assert!(
-        positions_on(&r.routed, 0) >= 12,
+        positions_on(&r.routed(), 0) >= 12,
         "the operator's link keeps its telemetry"
     );
     assert_eq!(
-        positions_on(&r.routed, 1),
+        positions_on(&r.routed(), 1),
         0,
         "the stranger's own link is quiet"
     );
@@ -559,7 +459,7 @@ fn a_strangers_message_interval_is_denied_with_sysid_enforce() {
     r.v.link_up(1, false);
     r.param_set("SYSID_ENFORCE", 1.0, ParamKind::Int);
     r.complete(true);
-    r.routed.clear();
+    r.got.clear();
     r.send_as(
         1,
         77,
@@ -573,7 +473,7 @@ fn a_strangers_message_interval_is_denied_with_sysid_enforce() {
         }),
     );
     let acks: Vec<_> = r
-        .routed
+        .routed()
         .iter()
         .filter_map(|(d, m)| match m {
             MavMessage::COMMAND_ACK(a) => Some((*d, a.result)),
@@ -581,16 +481,16 @@ fn a_strangers_message_interval_is_denied_with_sysid_enforce() {
         })
         .collect();
     assert_eq!(acks, vec![(Dest::Link(1), MavResult::MAV_RESULT_DENIED)]);
-    r.routed.clear();
+    r.got.clear();
     r.run(2.0);
-    assert!(positions_on(&r.routed, 0) >= 6);
-    assert!(positions_on(&r.routed, 1) >= 6, "nothing changed");
+    assert!(positions_on(&r.routed(), 0) >= 6);
+    assert!(positions_on(&r.routed(), 1) >= 6, "nothing changed");
 }
 
 #[test]
 fn at_a_high_speed_up_telemetry_is_capped_in_wall_clock_time() {
     let mut r = Rig::connected();
-    r.routed.clear();
+    r.got.clear();
     // 1,000 ticks (50 s of vehicle time) in 0.1 s of the ground station's
     // time: 500× real time.
     for k in 0..1000 {
@@ -598,11 +498,11 @@ fn at_a_high_speed_up_telemetry_is_capped_in_wall_clock_time() {
         r.tick();
     }
     let heartbeats = r
-        .routed
+        .routed()
         .iter()
         .filter(|(_, m)| matches!(m, MavMessage::HEARTBEAT(_)))
         .count();
-    let positions = positions_on(&r.routed, 0);
+    let positions = positions_on(&r.routed(), 0);
     // Uncapped that would be 50 heartbeats and 200 positions.
     assert!(
         heartbeats <= 2,
@@ -836,7 +736,7 @@ fn a_nan_message_interval_is_denied_as_an_invalid_parameter() {
         (33.0, f32::INFINITY),
     ] {
         r.take();
-        r.routed.clear();
+        r.got.clear();
         r.send(MavMessage::COMMAND_LONG(COMMAND_LONG_DATA {
             param1: id,
             param2: interval,
@@ -866,9 +766,9 @@ fn a_nan_message_interval_is_denied_as_an_invalid_parameter() {
             "{id} {interval}: {said:?}"
         );
         // The stream is unchanged.
-        r.routed.clear();
+        r.got.clear();
         r.run(2.0);
-        assert!(positions_on(&r.routed, 0) >= 6);
+        assert!(positions_on(&r.routed(), 0) >= 6);
     }
 }
 
