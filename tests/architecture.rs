@@ -147,6 +147,9 @@ const BELOW_APP: &[&str] = &[
     "estimation",
     "gcs",
     "gnss",
+    // Identification reads and writes files, but it is a library the
+    // command line uses, not part of the runtime: its step rig is in sim/.
+    "ident",
     "interfaces",
     "io",
     "mission",
