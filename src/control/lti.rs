@@ -8,7 +8,6 @@
 //! switches part-way through a sample period).
 
 use nalgebra::{Complex, DMatrix, DVector};
-use std::collections::VecDeque;
 use thiserror::Error;
 
 /// Errors building or discretising a model.
@@ -190,8 +189,11 @@ pub struct DiscreteModel {
     x: DVector<f64>,
     /// Scratch for the next state, so that a step allocates nothing.
     next: DVector<f64>,
-    /// The last N+1 inputs, newest at the back.
-    history: VecDeque<f64>,
+    /// The last N+1 inputs as a ring: `history[head]` is the oldest, the
+    /// slot before it the newest. A ring rather than a deque because the
+    /// simulator steps this model at every sub-step.
+    history: Vec<f64>,
+    head: usize,
 }
 
 impl DiscreteModel {
@@ -235,7 +237,8 @@ impl DiscreteModel {
             delay_frac: frac,
             x: DVector::zeros(n),
             next: DVector::zeros(n),
-            history: VecDeque::with_capacity(delay_samples + 2),
+            history: vec![0.0; delay_samples + 1],
+            head: 0,
         };
         model.reset(0.0);
         Ok(model)
@@ -244,9 +247,8 @@ impl DiscreteModel {
     /// Reset to the steady state for a constant input `u` (zero state if `u` = 0).
     pub fn reset(&mut self, u: f64) {
         self.history.clear();
-        for _ in 0..=self.delay_samples {
-            self.history.push_back(u);
-        }
+        self.history.resize(self.delay_samples + 1, u);
+        self.head = 0;
         let n = self.phi.nrows();
         if u == 0.0 || n == 0 {
             self.x = DVector::zeros(n);
@@ -260,7 +262,7 @@ impl DiscreteModel {
 
     /// Output at the current sample, before the new input is applied.
     pub fn output(&self) -> f64 {
-        let u_now = self.history.front().copied().unwrap_or(0.0);
+        let u_now = self.history.get(self.head).copied().unwrap_or(0.0);
         let d_term = if self.delay_frac == 0.0 {
             self.d * u_now
         } else {
@@ -280,14 +282,25 @@ impl DiscreteModel {
 
     /// Apply input `u[k]` and advance one sample; returns `y[k+1]`.
     pub fn step(&mut self, u: f64) -> f64 {
-        self.history.push_back(u);
-        // history now holds u[k−N−1] … u[k]; the front is the oldest.
-        let u_old = self.history.pop_front().unwrap_or(0.0); // u[k−N−1]
-        let u_new = self.history.front().copied().unwrap_or(u); // u[k−N]
-                                                                // x ← Φ x + Γa u_old + Γb u_new, in place (same arithmetic as the
-                                                                // matrix expression, without its temporaries).
-                                                                // Φ x summed column by column, as nalgebra's product does, without its
-                                                                // generic dispatch: this runs for every simulator sub-step.
+        // The ring holds u[k−N−1] … u[k−1], the oldest at `head`: take it
+        // out, put u[k] in its slot, and u[k−N] is the oldest.
+        let len = self.history.len();
+        let (u_old, u_new) = match self.history.get_mut(self.head) {
+            Some(slot) => {
+                let old = std::mem::replace(slot, u); // u[k−N−1]
+                self.head = if self.head + 1 == len {
+                    0
+                } else {
+                    self.head + 1
+                };
+                (old, self.history.get(self.head).copied().unwrap_or(u)) // u[k−N]
+            }
+            None => (0.0, u),
+        };
+        // x ← Φ x + Γa u_old + Γb u_new, in place (same arithmetic as the
+        // matrix expression, without its temporaries). Φ x summed column by
+        // column, as nalgebra's product does, without its generic dispatch:
+        // this runs for every simulator sub-step.
         let n = self.x.nrows();
         let (phi, x, ga, gb) = (
             self.phi.as_slice(),

@@ -18,7 +18,7 @@
 
 use super::odometry::wrap_pi;
 use crate::interfaces::{FixType, GnssFix};
-use crate::navigation::geo::GeoPoint;
+use crate::navigation::geo::{GeoPoint, LocalFrame};
 use crate::params::{ParamStore, P};
 use nalgebra::{Matrix2, SMatrix, SVector, Vector2};
 
@@ -151,7 +151,7 @@ pub struct EkfStatus {
 #[derive(Debug, Clone)]
 pub struct Ekf {
     cfg: EkfConfig,
-    origin: GeoPoint,
+    frame: LocalFrame,
     track_m: f64,
     x: V5,
     p: M5,
@@ -188,7 +188,7 @@ impl Ekf {
         };
         let mut e = Ekf {
             cfg,
-            origin,
+            frame: LocalFrame::new(origin),
             track_m: if track_m > 0.0 { track_m } else { 1.0 },
             x: V5::zeros(),
             p: M5::zeros(),
@@ -386,7 +386,7 @@ impl Ekf {
         {
             return Err(FixRejection::Invalid);
         }
-        let (n, e) = self.origin.ne_to(&fix.position);
+        let (n, e) = self.frame.ne_to(&fix.position);
         if !(n.hypot(e) < MAX_RANGE_M) {
             return Err(FixRejection::TooFar);
         }
@@ -611,7 +611,7 @@ impl Ekf {
     }
 
     pub fn origin(&self) -> GeoPoint {
-        self.origin
+        self.frame.origin()
     }
 
     /// Whether a fix type is one the filter fuses.

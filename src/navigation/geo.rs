@@ -31,35 +31,70 @@ impl GeoPoint {
             && self.lon_deg.abs() <= 180.0
     }
 
-    /// (meridian radius, prime-vertical radius) at this latitude (m).
-    fn radii(&self) -> (f64, f64) {
-        let s = self.lat_deg.to_radians().sin();
-        let w = (1.0 - E2 * s * s).sqrt();
-        (A * (1.0 - E2) / (w * w * w), A / w)
-    }
-
     /// Offset of `other` from `self` in metres (north, east).
     pub fn ne_to(&self, other: &GeoPoint) -> (f64, f64) {
-        let (rm, rn) = self.radii();
-        let dlat = (other.lat_deg - self.lat_deg).to_radians();
-        let mut dlon = other.lon_deg - self.lon_deg;
+        LocalFrame::new(*self).ne_to(other)
+    }
+
+    /// The point `north_m`, `east_m` from `self`.
+    pub fn offset(&self, north_m: f64, east_m: f64) -> GeoPoint {
+        LocalFrame::new(*self).offset(north_m, east_m)
+    }
+}
+
+/// The local North-East frame at an origin, with the radii of curvature
+/// and the cosine of the latitude taken once: the vehicle converts between
+/// its local frame and latitude/longitude several times a tick, and the
+/// trigonometry was most of each conversion's cost.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LocalFrame {
+    origin: GeoPoint,
+    /// Meridian radius of curvature at the origin (m).
+    meridian_m: f64,
+    /// Prime-vertical radius of curvature at the origin (m).
+    prime_vertical_m: f64,
+    cos_lat: f64,
+}
+
+impl LocalFrame {
+    pub fn new(origin: GeoPoint) -> Self {
+        let lat_rad = origin.lat_deg.to_radians();
+        let (s, cos_lat) = lat_rad.sin_cos();
+        let w = (1.0 - E2 * s * s).sqrt();
+        LocalFrame {
+            origin,
+            meridian_m: A * (1.0 - E2) / (w * w * w),
+            prime_vertical_m: A / w,
+            cos_lat,
+        }
+    }
+
+    pub fn origin(&self) -> GeoPoint {
+        self.origin
+    }
+
+    /// Offset of `other` from the origin in metres (north, east).
+    pub fn ne_to(&self, other: &GeoPoint) -> (f64, f64) {
+        let o = &self.origin;
+        let dlat = (other.lat_deg - o.lat_deg).to_radians();
+        let mut dlon = other.lon_deg - o.lon_deg;
         if dlon > 180.0 {
             dlon -= 360.0;
         } else if dlon < -180.0 {
             dlon += 360.0;
         }
         (
-            dlat * rm,
-            dlon.to_radians() * rn * self.lat_deg.to_radians().cos(),
+            dlat * self.meridian_m,
+            dlon.to_radians() * self.prime_vertical_m * self.cos_lat,
         )
     }
 
-    /// The point `north_m`, `east_m` from `self`.
+    /// The point `north_m`, `east_m` from the origin.
     pub fn offset(&self, north_m: f64, east_m: f64) -> GeoPoint {
-        let (rm, rn) = self.radii();
-        let lat = self.lat_deg + (north_m / rm).to_degrees();
-        let cos = self.lat_deg.to_radians().cos().max(1e-9);
-        let mut lon = self.lon_deg + (east_m / (rn * cos)).to_degrees();
+        let o = &self.origin;
+        let lat = o.lat_deg + (north_m / self.meridian_m).to_degrees();
+        let cos = self.cos_lat.max(1e-9);
+        let mut lon = o.lon_deg + (east_m / (self.prime_vertical_m * cos)).to_degrees();
         if lon > 180.0 {
             lon -= 360.0;
         } else if lon < -180.0 {
@@ -68,7 +103,7 @@ impl GeoPoint {
         GeoPoint {
             lat_deg: lat,
             lon_deg: lon,
-            alt_m: self.alt_m,
+            alt_m: o.alt_m,
         }
     }
 }

@@ -8,7 +8,7 @@
 
 use super::rover::Truth;
 use crate::interfaces::{FixType, GnssFix};
-use crate::navigation::geo::GeoPoint;
+use crate::navigation::geo::{GeoPoint, LocalFrame};
 use crate::params::{ParamStore, P};
 use rand::rngs::SmallRng;
 use rand::SeedableRng;
@@ -86,7 +86,7 @@ const MAX_IN_FLIGHT: usize = 32;
 #[derive(Debug, Clone)]
 pub struct SimGnss {
     cfg: GnssConfig,
-    origin: GeoPoint,
+    frame: LocalFrame,
     rng: SmallRng,
     bias_ne_m: (f64, f64),
     next_epoch_s: f64,
@@ -103,7 +103,7 @@ impl SimGnss {
     pub fn new(cfg: GnssConfig, origin: GeoPoint) -> Self {
         SimGnss {
             cfg,
-            origin,
+            frame: LocalFrame::new(origin),
             rng: SmallRng::seed_from_u64(cfg.seed),
             bias_ne_m: (0.0, 0.0),
             next_epoch_s: 0.0,
@@ -178,7 +178,7 @@ impl SimGnss {
         let err_e = self.bias_ne_m.1 + self.cfg.noise_m * ne;
         self.last_error_ne_m = Some((err_n, err_e));
         let pos = self
-            .origin
+            .frame
             .offset(truth.north_m + err_n, truth.east_m + err_e);
         let h_acc = (self.cfg.noise_m.powi(2) + self.cfg.bias_m.powi(2))
             .sqrt()

@@ -679,6 +679,7 @@ pub fn run_mission(
     }
     let home = GeoPoint::new(items[0].lat_deg(), items[0].lon_deg(), items[0].z as f64);
     let period = params.get(P::LOOP_PERIOD);
+    let home_frame = crate::navigation::geo::LocalFrame::new(home);
     let mut sim = RoverSim::new(SimConfig::from_params(params))?;
     // Start facing the first waypoint, as a user would place the rover.
     let first = items
@@ -719,7 +720,12 @@ pub fn run_mission(
                 .is_some_and(|c| c.has_position() && c != Command::DoSetHome)
                 && (i.x != 0 || i.y != 0)
         })
-        .map(|(k, i)| (k, home.ne_to(&GeoPoint::new(i.lat_deg(), i.lon_deg(), 0.0))))
+        .map(|(k, i)| {
+            (
+                k,
+                home_frame.ne_to(&GeoPoint::new(i.lat_deg(), i.lon_deg(), 0.0)),
+            )
+        })
         .collect();
     let mut miss = vec![f64::INFINITY; wps.len()];
     let mut sq = 0.0;
@@ -784,7 +790,7 @@ pub fn run_mission(
                 time_s: t,
                 true_ne_m: (tr.north_m, tr.east_m),
                 est_ne_m: (snap.north_m, snap.east_m),
-                fix_ne_m: fix.map(|f| home.ne_to(&f.position)),
+                fix_ne_m: fix.map(|f| home_frame.ne_to(&f.position)),
                 path_m: sim.path_m(),
             });
         }

@@ -16,7 +16,7 @@ use crate::estimation::{Ekf, EkfConfig};
 use crate::interfaces::GnssFix;
 use crate::interfaces::{Actuation, SensorSample};
 use crate::mission::MissionItem;
-use crate::navigation::geo::GeoPoint;
+use crate::navigation::geo::{GeoPoint, LocalFrame};
 use crate::params::file::ValueError;
 use crate::params::{ParamStore, P};
 use crate::vehicle::failsafe::{
@@ -131,7 +131,8 @@ pub struct Autopilot {
     cascade: Cascade,
     mode: Mode,
     armed: bool,
-    origin: GeoPoint,
+    /// The local frame at the boot position, in which the vehicle navigates.
+    frame: LocalFrame,
     home: Option<GeoPoint>,
     /// Home in the local frame (m north, east of the origin), kept with
     /// `home` so that the distance from home needs no trigonometry per tick.
@@ -190,7 +191,7 @@ impl Autopilot {
             cascade,
             mode: Mode::Manual,
             armed: false,
-            origin,
+            frame: LocalFrame::new(origin),
             home: Some(origin),
             home_ne_m: Some((0.0, 0.0)),
             operator: None,
@@ -914,7 +915,7 @@ impl Autopilot {
             return Err(RefusalReason::InvalidHome.into());
         }
         self.home = Some(home);
-        self.home_ne_m = Some(self.origin.ne_to(&home));
+        self.home_ne_m = Some(self.frame.ne_to(&home));
         self.say(Severity::Info, "Home position set");
         Ok(())
     }
@@ -922,7 +923,7 @@ impl Autopilot {
     /// Current position as a geographic point.
     pub fn position(&self) -> GeoPoint {
         let (n, e, _) = self.local_pose();
-        self.origin.offset(n, e)
+        self.frame.offset(n, e)
     }
 
     // ----- the loop ------------------------------------------------------
@@ -1142,7 +1143,7 @@ impl Autopilot {
             speed_mps: s.speed_mps,
             steer_rad: self.last_steer_rad,
             home: self.home,
-            origin: self.origin,
+            origin: self.frame.origin(),
             board: self.board,
             output: *self.cascade.last(),
             left_distance_m: s.left_distance_m,

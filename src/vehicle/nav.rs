@@ -5,7 +5,7 @@
 
 use crate::mission::{MissionItem, NavTarget, Sequencer, SequencerEvent};
 use crate::navigation::follower::{Follower, FollowerConfig, Leg, NavOutput};
-use crate::navigation::geo::GeoPoint;
+use crate::navigation::geo::{GeoPoint, LocalFrame};
 use crate::navigation::path::Vec2;
 
 /// What GUIDED was told to do.
@@ -61,7 +61,7 @@ pub struct Navigator {
     pub mission: Vec<MissionItem>,
     pub seq: Sequencer,
     follower: Follower,
-    origin: GeoPoint,
+    frame: LocalFrame,
     active: Active,
     /// The target the follower is on (seq for AUTO), to notice changes.
     leg_key: Option<(usize, i64, i64)>,
@@ -81,7 +81,7 @@ impl Navigator {
             mission: Vec::new(),
             seq: Sequencer::new(),
             follower: Follower::new(cfg),
-            origin,
+            frame: LocalFrame::new(origin),
             active: Active::None,
             leg_key: None,
             last_point: None,
@@ -105,7 +105,7 @@ impl Navigator {
 
     /// Local x East, y North of a geographic point.
     pub fn local(&self, p: &GeoPoint) -> Vec2 {
-        let (n, e) = self.origin.ne_to(p);
+        let (n, e) = self.frame.ne_to(p);
         (e, n)
     }
 
