@@ -269,6 +269,9 @@ impl DiscreteModel {
             0.0
         };
         // C x, summed in the same order as nalgebra's product, without a temporary.
+        if let (&[c0, c1], &[x0, x1]) = (self.c.as_slice(), self.x.as_slice()) {
+            return c1 * x1 + c0 * x0 + d_term;
+        }
         let n = self.x.nrows();
         let mut cx = 0.0;
         if n > 0 {
@@ -302,6 +305,19 @@ impl DiscreteModel {
         // column, as nalgebra's product does, without its generic dispatch:
         // this runs for every simulator sub-step.
         let n = self.x.nrows();
+        // The velocity plant's order written out: the same sums in the same
+        // order as the loop below, without its indexing.
+        if let (&[p00, p10, p01, p11], &[ga0, ga1], &[gb0, gb1], [x0, x1]) = (
+            self.phi.as_slice(),
+            self.gamma_a.as_slice(),
+            self.gamma_b.as_slice(),
+            self.x.as_mut_slice(),
+        ) {
+            let n0 = p00 * *x0 + p01 * *x1 + ga0 * u_old + gb0 * u_new;
+            let n1 = p10 * *x0 + p11 * *x1 + ga1 * u_old + gb1 * u_new;
+            (*x0, *x1) = (n0, n1);
+            return self.output();
+        }
         let (phi, x, ga, gb) = (
             self.phi.as_slice(),
             self.x.as_slice(),
