@@ -292,12 +292,34 @@ pub struct RobustPoint {
 }
 
 fn metrics_of(lp: &SmithLoop, sample_s: f64) -> Result<(bool, f64, StepMetrics, f64), IdentError> {
+    let (stable, radius, m, peak_u, _) = metrics_and_ranking_of(lp, sample_s)?;
+    Ok((stable, radius, m, peak_u))
+}
+
+/// The band the search ranks candidates by: tighter than the 2 % it
+/// reports, so that the fastest design does not ride the edge of the 2 %
+/// band, where a model error worth a fraction of a percent of overshoot
+/// costs a whole oscillation of settling on the real plant (seen in the
+/// simulator: 1.89 % overshoot settled in 1.4 s, 2.05 % in 2.1 s). 1.5 %
+/// cost 0.25 s of settling on the paper's plant; 1.8 % keeps the target.
+const RANKING_BAND: f64 = 0.018;
+
+/// `metrics_of`, and the settling time within `RANKING_BAND` (s).
+fn metrics_and_ranking_of(
+    lp: &SmithLoop,
+    sample_s: f64,
+) -> Result<(bool, f64, StepMetrics, f64, Option<f64>), IdentError> {
     let radius = lp.spectral_radius()?;
     let n = (STEP_DURATION_S / sample_s).round() as usize + 1;
     let (y, u) = lp.step(n);
     let m = step_metrics(&y, sample_s, 0.0, 1.0);
     let peak_u = u.iter().fold(0.0f64, |a, b| a.max(b.abs()));
-    Ok((radius < 1.0 - 1e-9, radius, m, peak_u))
+    let ranked = match y.iter().rposition(|v| (v - 1.0).abs() > RANKING_BAND) {
+        None => Some(0.0),
+        Some(k) if k + 1 < y.len() => Some((k + 1) as f64 * sample_s),
+        Some(_) => None,
+    };
+    Ok((radius < 1.0 - 1e-9, radius, m, peak_u, ranked))
 }
 
 fn variant(plant: &TransferFunction, k: f64, delay_s: f64) -> TransferFunction {
@@ -440,9 +462,9 @@ pub fn design(
                 filter_s: 0.0,
             };
             let lp = SmithLoop::new(model, model, g, sample_s)?;
-            let (st, _, m, peak_u) = metrics_of(&lp, sample_s)?;
-            Ok(match (st, m.settling_time_s) {
-                (true, Some(ts))
+            let (st, _, m, peak_u, ranked) = metrics_and_ranking_of(&lp, sample_s)?;
+            Ok(match (st, m.settling_time_s, ranked) {
+                (true, Some(_), Some(ts))
                     if m.overshoot_pct <= spec.max_overshoot_pct
                         && peak_u <= spec.max_peak_output_v =>
                 {

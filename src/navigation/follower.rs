@@ -237,17 +237,15 @@ impl Follower {
         let Some(leg) = self.leg.clone() else {
             return NavOutput::default();
         };
-        // Advance through segments whose end we have passed.
-        while self.seg_idx + 1 < self.segments.len() {
-            let p = self.segments[self.seg_idx].project(pos);
-            if p.along_raw_m >= self.segments[self.seg_idx].length() - 1e-9 {
-                self.seg_idx += 1;
-            } else {
-                break;
-            }
+        // Advance through segments whose end we have passed; the projection
+        // onto the segment the rover stays on is the one used below.
+        let mut seg = self.segments[self.seg_idx];
+        let mut proj = seg.project(pos);
+        while self.seg_idx + 1 < self.segments.len() && proj.along_raw_m >= seg.length() - 1e-9 {
+            self.seg_idx += 1;
+            seg = self.segments[self.seg_idx];
+            proj = seg.project(pos);
         }
-        let seg = self.segments[self.seg_idx];
-        let proj = seg.project(pos);
         let v_abs = speed_mps.abs();
         let ld = self.cfg.lookahead_min_m.max(v_abs * self.cfg.look_time_s);
 
@@ -316,7 +314,14 @@ impl Follower {
         if let Segment::Line { b, .. } = seg {
             let to_end = (b.0 - pos.0, b.1 - pos.1);
             let d = norm(to_end);
-            let sin_alpha = wrap(to_end.1.atan2(to_end.0) - heading_ccw).sin().abs();
+            // sin of the end's bearing off the heading: the cross product of
+            // the heading's unit vector with the direction to the end.
+            let (sh, ch) = heading_ccw.sin_cos();
+            let sin_alpha = if d > 0.0 {
+                ((ch * to_end.1 - sh * to_end.0) / d).abs()
+            } else {
+                0.0
+            };
             if d > 1e-3 && sin_alpha > 1e-3 {
                 let a = self.cfg.max_lat_accel_mps2.max(0.1);
                 let v_fit = (a * d / (2.0 * sin_alpha)).sqrt();
@@ -365,7 +370,8 @@ impl Follower {
             xtrack_m: proj.left_m,
             dist_to_wp_m: dist_wp,
             target_bearing_deg: bearing(to_wp.0, to_wp.1),
-            nav_bearing_deg: bearing(want.cos(), want.sin()),
+            // The compass bearing of the direction `want` (CCW from East).
+            nav_bearing_deg: (90.0 - want.to_degrees()).rem_euclid(360.0),
             reached,
             settled,
         }

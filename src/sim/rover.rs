@@ -91,9 +91,19 @@ impl SimConfig {
             undulation_v: p.get(P::SIM_UNDUL_V),
             undulation_len_m: p.get(P::SIM_UNDUL_LEN),
             seed: p.get(P::SIM_SEED) as u64,
-            step_s: p.get(P::SIM_STEP),
+            step_s: integration_step_s(p.get(P::SIM_STEP), p.get(P::LOOP_PERIOD)),
         }
     }
+}
+
+/// The integration step: the longest at most `max_step_s` that divides
+/// the loop period evenly, so that every period is whole sub-steps of one
+/// length (the plant is discretised at exactly that step).
+pub fn integration_step_s(max_step_s: f64, period_s: f64) -> f64 {
+    if !(period_s.is_finite() && period_s > 0.0 && max_step_s.is_finite() && max_step_s > 0.0) {
+        return max_step_s;
+    }
+    period_s / (period_s / max_step_s - 1e-9).ceil().max(1.0)
 }
 
 /// Ground truth, for tests and metrics.
@@ -155,6 +165,34 @@ pub struct RoverSim {
     /// Counts frozen when an encoder got stuck.
     frozen: (Option<i32>, Option<i32>),
     glitch_counts: i32,
+    /// Mean steering angle over the last sub-step (rad).
+    steer_mid_rad: f64,
+    /// Sines and cosines carried between calls; `None` after the pose was set.
+    trig: Option<Trig>,
+}
+
+/// Calls between two fresh evaluations of the carried sines and cosines.
+const RESYNC_CALLS: u32 = 64;
+
+/// (sin, cos) of the heading, of the mean steering angle and of the two
+/// undulation phases, as the last call left them.
+#[derive(Debug, Clone, Copy)]
+struct Trig {
+    yaw: (f64, f64),
+    steer_mid: (f64, f64),
+    waves: ((f64, f64), (f64, f64)),
+    age: u32,
+}
+
+impl Default for Trig {
+    fn default() -> Self {
+        Trig {
+            yaw: (0.0, 1.0),
+            steer_mid: (0.0, 1.0),
+            waves: ((0.0, 1.0), (0.0, 1.0)),
+            age: 0,
+        }
+    }
 }
 
 impl RoverSim {
@@ -191,6 +229,8 @@ impl RoverSim {
             faults: SimFaults::default(),
             frozen: (None, None),
             glitch_counts: 0,
+            steer_mid_rad: 0.0,
+            trig: None,
         })
     }
 
@@ -218,6 +258,7 @@ impl RoverSim {
         self.truth.north_m = north_m;
         self.truth.east_m = east_m;
         self.truth.yaw_rad = yaw_rad;
+        self.trig = None;
     }
 
     fn counts(&self, distance_m: f64) -> i32 {
@@ -324,44 +365,77 @@ impl RoverSim {
         // Sines and cosines are taken once per call and turned by the small
         // angle of each integration step (`turn`): the same numbers to
         // ~1e-15, at a tenth of the cost of calling sin and cos every step.
-        let mut yaw_sc = self.truth.yaw_rad.sin_cos();
+        // The sines and cosines carried from call to call, taken afresh
+        // from their angles every `RESYNC_CALLS` calls so that rounding
+        // cannot accumulate.
+        if self.trig.is_none_or(|t| t.age >= RESYNC_CALLS) {
+            let (ph1, ph2) = self.undulation_phases(self.path_m);
+            self.trig = Some(Trig {
+                yaw: self.truth.yaw_rad.sin_cos(),
+                steer_mid: self.steer_mid_rad.sin_cos(),
+                waves: (ph1.sin_cos(), ph2.sin_cos()),
+                age: 0,
+            });
+        }
+        let trig = self.trig.unwrap_or_default();
+        let mut yaw_sc = trig.yaw;
+        // Each sub-step is integrated with the front wheel's mean speed and
+        // mean steering angle over it (the trapezoid rule): the speed at
+        // both ends comes from the exactly discretised plant and the angle
+        // from the exactly solved actuator, so the pose is second-order
+        // accurate in the step. `steer_mid` is the mean angle of the last
+        // sub-step, turned from one sub-step to the next.
         let mut steer_rad = self.steering.angle_rad();
-        let mut steer_sc = steer_rad.sin_cos();
+        let mut steer_mid = self.steer_mid_rad;
+        let mut steer_sc = trig.steer_mid;
         let undulating = self.cfg.undulation_v > 0.0;
-        let (ph1, ph2) = self.undulation_phases(self.path_m);
         let (mut wave1, mut wave2) = if undulating {
-            (ph1.sin_cos(), ph2.sin_cos())
+            trig.waves
         } else {
             ((0.0, 1.0), (0.0, 1.0))
         };
         let k_undul = self.undulation_k();
+        let half_track_m = 0.5 * self.cfg.track_m;
+        let inv_wheelbase = 1.0 / self.cfg.wheelbase_m;
+        let e = self.cfg.wheel_radius_err;
+        // A larger wheel turns fewer times over the same ground.
+        let (left_gain, right_gain) = (1.0 / (1.0 + 0.5 * e), 1.0 / (1.0 - 0.5 * e));
         while remaining > 1e-12 {
-            // The road slope under the rover acts like a voltage taken off
-            // (uphill) or added (downhill) at the motor.
-            let slope_v = if undulating {
-                self.cfg.undulation_v * (0.7 * wave1.0 + 0.3 * wave2.0)
-            } else {
-                0.0
-            };
-            let voltage = drive_v - slope_v;
             // The plant is discretised at exactly step_s; a shorter final slice
             // still advances it a full step (the autopilot period is a multiple).
             let h = self.cfg.step_s.min(remaining);
             remaining -= h;
-            let mut v_f = self.plant.step(voltage);
+            // The road slope under the rover acts like a voltage taken off
+            // (uphill) or added (downhill) at the motor. It is taken where
+            // the rover will be half-way through the sub-step (the waves'
+            // phases moved on to first order), so the plant's held input is
+            // the slope's mean over it to second order.
+            let slope_v = if undulating {
+                let half = 0.5 * k_undul * (self.truth.front_speed_mps * steer_sc.1).abs() * h;
+                self.cfg.undulation_v
+                    * (0.7 * (wave1.0 + wave1.1 * half) + 0.3 * (wave2.0 + wave2.1 * 2.718 * half))
+            } else {
+                0.0
+            };
+            let voltage = drive_v - slope_v;
+            let mut v_start = self.truth.front_speed_mps;
+            let mut v_end = self.plant.step(voltage);
             if let Some(n) = self.noise {
-                v_f += n.sample(&mut self.rng);
+                v_end += n.sample(&mut self.rng);
             }
             if self.faults.blocked {
                 // Against an obstacle the motor stalls: hold the plant at rest.
                 self.plant.settle_at(0.0);
-                v_f = 0.0;
+                (v_start, v_end) = (0.0, 0.0);
             }
+            let v_f = 0.5 * (v_start + v_end);
             let delta = self.steering.step(act.steer_cmd, h);
-            steer_sc = turn(steer_sc, delta - steer_rad);
+            let mid = 0.5 * (steer_rad + delta);
+            steer_sc = turn(steer_sc, mid - steer_mid);
+            steer_mid = mid;
             steer_rad = delta;
             let vx = v_f * steer_sc.1;
-            let omega = v_f * steer_sc.0 / self.cfg.wheelbase_m;
+            let omega = v_f * steer_sc.0 * inv_wheelbase;
             // Lateral slip: outwards (to the right in a left turn), in
             // proportion to the lateral acceleration vx·ω.
             let v_out = self.cfg.slip_lat_s * vx * omega;
@@ -376,18 +450,31 @@ impl RoverSim {
                 wave1 = turn(wave1, ds);
                 wave2 = turn(wave2, 2.718 * ds);
             }
-            t.front_speed_mps = v_f;
-            t.speed_mps = vx;
-            t.yaw_rate_ccw_rps = omega;
-            t.steer_rad = delta;
-            let read = 1.0 - self.cfg.slip - self.patch_slip();
-            let e = self.cfg.wheel_radius_err;
-            // A larger wheel turns fewer times over the same ground.
-            self.left_m += (vx - omega * self.cfg.track_m / 2.0) * h * read / (1.0 + 0.5 * e);
-            self.right_m += (vx + omega * self.cfg.track_m / 2.0) * h * read / (1.0 - 0.5 * e);
+            t.front_speed_mps = v_end;
+            let read = (1.0 - self.cfg.slip - self.patch_slip()) * h;
+            self.left_m += (vx - omega * half_track_m) * read * left_gain;
+            self.right_m += (vx + omega * half_track_m) * read * right_gain;
             self.path_m += vx.abs() * h;
             self.time_s += h;
         }
+        self.steer_mid_rad = steer_mid;
+        self.trig = Some(Trig {
+            yaw: yaw_sc,
+            steer_mid: steer_sc,
+            waves: if undulating {
+                (wave1, wave2)
+            } else {
+                trig.waves
+            },
+            age: trig.age + 1,
+        });
+        // The truth at the end of the call, as a sample of the plant (the
+        // sub-steps used the means over each).
+        let end_sc = turn(steer_sc, steer_rad - steer_mid);
+        let t = &mut self.truth;
+        t.speed_mps = t.front_speed_mps * end_sc.1;
+        t.yaw_rate_ccw_rps = t.front_speed_mps * end_sc.0 * inv_wheelbase;
+        t.steer_rad = steer_rad;
         if self.faults.encoder_glitch {
             self.glitch_counts = self.glitch_counts.wrapping_add(100_000);
         }
@@ -599,5 +686,75 @@ mod tests {
             "{}",
             hilly.truth().speed_mps
         );
+    }
+
+    /// Drive one fixed command sequence (speed and steering changing every
+    /// period, as the loops do) with integration step `step_s`; the true
+    /// pose every period.
+    fn drive_varied(step_s: f64, rtk: bool, secs: f64) -> Vec<(f64, f64, f64, f64)> {
+        let mut cfg = if rtk { SimConfig::default() } else { ideal() };
+        cfg.step_s = step_s;
+        cfg.speed_noise_mps = 0.0;
+        let mut sim = RoverSim::new(cfg).unwrap();
+        let mut out = Vec::new();
+        for k in 0..(secs / 0.05) as usize {
+            let t = k as f64 * 0.05;
+            let act = Actuation {
+                duty: 0.3 + 0.15 * (0.31 * t).sin() + 0.05 * (2.3 * t).sin(),
+                steer_cmd: 0.8 * (0.7 * t).sin() * (0.13 * t).cos(),
+            };
+            let s = sim.step(&act, 0.05);
+            let tr = sim.truth();
+            out.push((
+                tr.north_m,
+                tr.east_m,
+                s.left_counts as f64,
+                s.right_counts as f64,
+            ));
+        }
+        out
+    }
+
+    /// The pose error of an integration step against a 0.5 ms reference
+    /// over ten minutes of varied driving, open loop (no controller to
+    /// hide it): the largest distance between the two true positions.
+    fn step_error_m(step_s: f64, rtk: bool) -> f64 {
+        let reference = drive_varied(0.0005, rtk, 600.0);
+        let run = drive_varied(step_s, rtk, 600.0);
+        run.iter()
+            .zip(&reference)
+            .map(|(a, b)| ((a.0 - b.0).powi(2) + (a.1 - b.1).powi(2)).sqrt())
+            .fold(0.0, f64::max)
+    }
+
+    /// Mean speed and angle over each sub-step, the plant and the actuator
+    /// exact: second order. The Euler-like integration before (end-of-step
+    /// speed and angle, an Euler step of the actuator's lag) was 1.46 m off
+    /// after ten minutes at 5 ms in the ideal world.
+    #[test]
+    fn integration_is_second_order_and_the_default_step_is_accurate() {
+        let (e5, e10) = (step_error_m(0.005, false), step_error_m(0.01, false));
+        assert!(e5 < 0.002, "ideal world, 5 ms: {e5} m");
+        assert!(
+            e10 > 3.0 * e5,
+            "second order: {e5} m at 5 ms, {e10} m at 10 ms"
+        );
+        let default_step = SimConfig::default().step_s;
+        assert_eq!(default_step, 0.025);
+        let ideal = step_error_m(default_step, false);
+        assert!(ideal < 0.02, "ideal world, default step: {ideal} m");
+        // The undulating, slipping world: 0.18 m over ~1 km driven.
+        let rtk = step_error_m(default_step, true);
+        assert!(rtk < 0.3, "RTK world, default step: {rtk} m");
+    }
+
+    #[test]
+    fn the_step_divides_the_loop_period() {
+        assert_eq!(integration_step_s(0.025, 0.05), 0.025);
+        assert_eq!(integration_step_s(0.005, 0.05), 0.005);
+        assert!((integration_step_s(0.025, 0.02) - 0.02).abs() < 1e-15);
+        assert!((integration_step_s(0.025, 0.03) - 0.015).abs() < 1e-15);
+        assert!((integration_step_s(0.04, 0.05) - 0.025).abs() < 1e-15);
+        assert_eq!(integration_step_s(0.025, f64::NAN), 0.025);
     }
 }

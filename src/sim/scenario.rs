@@ -414,7 +414,10 @@ mod tests {
             assert!(r.overshoot_pct <= 5.0, "{v} m/s: {r:?}");
             let t = r.settling_time_s.unwrap();
             assert!(t <= 1.0, "{v} m/s: 2 % settling {t} s");
-            assert!(r.settling_time_5pct_s.unwrap() <= t);
+            assert!(
+                r.settling_time_5pct_s.unwrap() <= t + 1e-9,
+                "{v} m/s: 5 % settling after 2 %"
+            );
         }
     }
 
