@@ -154,15 +154,219 @@ impl Rig {
 
     /// A COMMAND_LONG from the ground station, params 1–3.
     pub fn command(&mut self, command: MavCmd, p: [f32; 3]) {
+        self.command_with(command, &p);
+    }
+
+    /// A COMMAND_LONG from the ground station with params 1.. (up to 7;
+    /// the rest 0).
+    pub fn command_with(&mut self, command: MavCmd, p: &[f32]) {
+        let mut q = [0.0f32; 7];
+        q[..p.len()].copy_from_slice(p);
         self.send(MavMessage::COMMAND_LONG(COMMAND_LONG_DATA {
-            param1: p[0],
-            param2: p[1],
-            param3: p[2],
+            param1: q[0],
+            param2: q[1],
+            param3: q[2],
+            param4: q[3],
+            param5: q[4],
+            param6: q[5],
+            param7: q[6],
             command,
             target_system: 1,
             target_component: 1,
-            ..Default::default()
+            confirmation: 0,
         }));
+    }
+
+    /// A COMMAND_LONG (params 1..) and the first COMMAND_ACK for it within
+    /// `timeout_s` of vehicle time.
+    pub fn ack_within(
+        &mut self,
+        command: MavCmd,
+        p: &[f32],
+        timeout_s: f64,
+    ) -> Option<COMMAND_ACK_DATA> {
+        let m0 = self.mark();
+        self.command_with(command, p);
+        match self.recv_since(
+            m0,
+            timeout_s,
+            |m| matches!(m, MavMessage::COMMAND_ACK(a) if a.command == command),
+        ) {
+            Some(MavMessage::COMMAND_ACK(a)) => Some(a),
+            _ => None,
+        }
+    }
+
+    /// A position in what was sent (`got`), for `recv_since`.
+    pub fn mark(&self) -> usize {
+        self.got.len()
+    }
+
+    /// What was sent since `mark`.
+    pub fn since(&self, mark: usize) -> Vec<MavMessage> {
+        self.got
+            .get(mark..)
+            .unwrap_or_default()
+            .iter()
+            .map(|s| s.msg.clone())
+            .collect()
+    }
+
+    /// The first message sent since `mark` that satisfies `cond`, ticking
+    /// for up to `timeout_s` of vehicle time for it (nothing is taken).
+    pub fn recv_since(
+        &mut self,
+        mark: usize,
+        timeout_s: f64,
+        cond: impl Fn(&MavMessage) -> bool,
+    ) -> Option<MavMessage> {
+        let end = self.t + timeout_s;
+        let mut from = mark;
+        loop {
+            if let Some(s) = self
+                .got
+                .get(from..)
+                .unwrap_or_default()
+                .iter()
+                .find(|s| cond(&s.msg))
+            {
+                return Some(s.msg.clone());
+            }
+            from = self.got.len().max(from);
+            if self.t >= end {
+                return None;
+            }
+            self.tick();
+        }
+    }
+
+    /// The first message from now on that satisfies `cond`, within
+    /// `timeout_s` of vehicle time.
+    pub fn recv(
+        &mut self,
+        timeout_s: f64,
+        cond: impl Fn(&MavMessage) -> bool,
+    ) -> Option<MavMessage> {
+        let m = self.mark();
+        self.recv_since(m, timeout_s, cond)
+    }
+
+    /// The first STATUSTEXT chunk since `mark` containing `needle`, within
+    /// `timeout_s`.
+    pub fn text_since(
+        &mut self,
+        mark: usize,
+        needle: &str,
+        timeout_s: f64,
+    ) -> Option<STATUSTEXT_DATA> {
+        match self.recv_since(
+            mark,
+            timeout_s,
+            |m| matches!(m, MavMessage::STATUSTEXT(s) if text_of(s).contains(needle)),
+        ) {
+            Some(MavMessage::STATUSTEXT(s)) => Some(s),
+            _ => None,
+        }
+    }
+
+    /// The whole text of a STATUSTEXT split into chunks (same `id`),
+    /// starting from its first chunk, from what was sent.
+    pub fn full_text(&self, first: &STATUSTEXT_DATA) -> String {
+        if first.id == 0 {
+            return text_of(first);
+        }
+        let mut chunks: std::collections::BTreeMap<u8, String> = std::collections::BTreeMap::new();
+        for s in &self.got {
+            if let MavMessage::STATUSTEXT(t) = &s.msg {
+                if t.id == first.id {
+                    chunks.insert(t.chunk_seq, text_of(t));
+                }
+            }
+        }
+        chunks.into_values().collect()
+    }
+
+    /// The first HEARTBEAT since `mark` satisfying `cond`, within `timeout_s`.
+    pub fn heartbeat_since(
+        &mut self,
+        mark: usize,
+        timeout_s: f64,
+        cond: impl Fn(&HEARTBEAT_DATA) -> bool,
+    ) -> Option<HEARTBEAT_DATA> {
+        match self.recv_since(
+            mark,
+            timeout_s,
+            |m| matches!(m, MavMessage::HEARTBEAT(h) if cond(h)),
+        ) {
+            Some(MavMessage::HEARTBEAT(h)) => Some(h),
+            _ => None,
+        }
+    }
+
+    /// A HEARTBEAT from the ground station (MAV_TYPE_GCS).
+    pub fn send_gcs_heartbeat(&mut self) {
+        self.send(MavMessage::HEARTBEAT(HEARTBEAT_DATA {
+            custom_mode: 0,
+            mavtype: MavType::MAV_TYPE_GCS,
+            autopilot: MavAutopilot::MAV_AUTOPILOT_INVALID,
+            base_mode: MavModeFlag::empty(),
+            system_status: MavState::MAV_STATE_UNINIT,
+            mavlink_version: 3,
+        }));
+    }
+
+    /// PARAM_SET (REAL32) and the PARAM_VALUE answering it within
+    /// `timeout_s` (pending disk writes completing as they come).
+    pub fn set_param(&mut self, name: &str, value: f32) -> Option<PARAM_VALUE_DATA> {
+        let m0 = self.mark();
+        self.send(MavMessage::PARAM_SET(PARAM_SET_DATA {
+            param_value: value,
+            target_system: 1,
+            target_component: 1,
+            param_id: name.into(),
+            param_type: MavParamType::MAV_PARAM_TYPE_REAL32,
+        }));
+        let end = self.t + 3.0;
+        loop {
+            self.complete(true);
+            if let Some(MavMessage::PARAM_VALUE(p)) = self.recv_since(
+                m0,
+                0.0,
+                |m| matches!(m, MavMessage::PARAM_VALUE(p) if param_name(p) == name),
+            ) {
+                return Some(p);
+            }
+            if self.t >= end {
+                return None;
+            }
+            self.tick();
+        }
+    }
+
+    /// PARAM_REQUEST_READ by name; the PARAM_VALUE answering it.
+    pub fn read_param(&mut self, name: &str) -> Option<PARAM_VALUE_DATA> {
+        let m0 = self.mark();
+        self.send(MavMessage::PARAM_REQUEST_READ(PARAM_REQUEST_READ_DATA {
+            param_index: -1,
+            target_system: 1,
+            target_component: 1,
+            param_id: name.into(),
+        }));
+        match self.recv_since(
+            m0,
+            3.0,
+            |m| matches!(m, MavMessage::PARAM_VALUE(p) if param_name(p) == name),
+        ) {
+            Some(MavMessage::PARAM_VALUE(p)) => Some(p),
+            _ => None,
+        }
+    }
+
+    /// Replace the mission as `--mission FILE` does at start.
+    pub fn set_mission_file(&mut self, path: &std::path::Path) {
+        let text = std::fs::read_to_string(path).expect("mission file");
+        let items = trikepilot::mission::wpl::parse(&text).expect("a valid mission file");
+        self.v.set_mission(items);
     }
 
     /// DO_SET_MODE to a custom mode number.
@@ -247,6 +451,27 @@ pub fn whole_texts(msgs: &[MavMessage]) -> Vec<String> {
         }
     }
     out.into_iter().map(|(_, t)| t).collect()
+}
+
+/// A STATUSTEXT chunk's text.
+pub fn text_of(s: &STATUSTEXT_DATA) -> String {
+    String::from_utf8_lossy(&s.text[..])
+        .trim_end_matches('\0')
+        .to_string()
+}
+
+/// A PARAM_VALUE's name.
+pub fn param_name(p: &PARAM_VALUE_DATA) -> String {
+    p.param_id
+        .to_str()
+        .unwrap_or("")
+        .trim_end_matches('\0')
+        .to_string()
+}
+
+/// The path of a file in the repository.
+pub fn repo_file(rel: &str) -> std::path::PathBuf {
+    std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join(rel)
 }
 
 /// The HEARTBEATs among `msgs`.
