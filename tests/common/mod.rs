@@ -100,8 +100,20 @@ impl Rig {
             sequence: self.seq,
         };
         self.seq = self.seq.wrapping_add(1);
+        self.send_raw(link, &encode(h, &msg));
+    }
+
+    /// The next sequence number a ground station of the rig uses.
+    pub fn next_seq(&mut self) -> u8 {
+        let s = self.seq;
+        self.seq = self.seq.wrapping_add(1);
+        s
+    }
+
+    /// Bytes (whole frames, signed or patched by the caller) on `link`.
+    pub fn send_raw(&mut self, link: usize, bytes: &[u8]) {
         let mut frames = Vec::new();
-        FrameParser::new().push(&encode(h, &msg), &mut frames);
+        FrameParser::new().push(bytes, &mut frames);
         for f in frames {
             self.v.handle_link_frame(self.t, link, f);
         }
