@@ -4,7 +4,7 @@
 #![allow(dead_code)]
 
 use trikepilot::app::board::SimBackend;
-use trikepilot::endpoint::{PersistRequest, VehicleEndpoint};
+use trikepilot::endpoint::{PersistRequest, StateFile, VehicleEndpoint};
 use trikepilot::gcs::frame::{encode, FrameParser};
 use trikepilot::gcs::mav::*;
 use trikepilot::gcs::server::Dest;
@@ -17,6 +17,9 @@ pub const HOME: GeoPoint = GeoPoint {
     lon_deg: 87.3091,
     alt_m: 40.0,
 };
+
+/// The Unix time (µs) at which the rig's vehicle boots.
+pub const UNIX_EPOCH_US: u64 = 1_700_000_000_000_000;
 
 /// ArduPilot Rover's custom mode numbers.
 pub const HOLD: f32 = 4.0;
@@ -34,6 +37,8 @@ pub struct Sent {
     pub sysid: u8,
     pub compid: u8,
     pub v2: bool,
+    /// Signed (MAVLink 2 signing).
+    pub signed: bool,
     pub dest: Dest,
     pub msg: MavMessage,
 }
@@ -50,6 +55,9 @@ pub struct Rig {
     pub pending: Vec<PersistRequest>,
     /// Every disk write succeeds at once (for tests about driving).
     pub disk_always_succeeds: bool,
+    /// What the disk holds: the contents of each file's last completed
+    /// write (`None`: removed).
+    pub disk: std::collections::HashMap<StateFile, Option<Vec<u8>>>,
 }
 
 impl Rig {
@@ -59,8 +67,13 @@ impl Rig {
 
     /// The rover at home facing `heading_rad` (clockwise from North).
     pub fn facing(params: ParamStore, heading_rad: f64) -> Self {
+        Rig::booted_at(params, heading_rad, UNIX_EPOCH_US)
+    }
+
+    /// Booted when the Unix clock read `unix_epoch_us` (a restart later on).
+    pub fn booted_at(params: ParamStore, heading_rad: f64, unix_epoch_us: u64) -> Self {
         let board = SimBackend::boot(&params, heading_rad, 0.0).expect("sim");
-        let mut v = VehicleEndpoint::new(params, HOME, heading_rad, 1_700_000_000_000_000);
+        let mut v = VehicleEndpoint::new(params, HOME, heading_rad, unix_epoch_us);
         v.link_up(0, false);
         Rig {
             v,
@@ -71,6 +84,7 @@ impl Rig {
             got: Vec::new(),
             pending: Vec::new(),
             disk_always_succeeds: false,
+            disk: std::collections::HashMap::new(),
         }
     }
 
@@ -101,6 +115,26 @@ impl Rig {
         };
         self.seq = self.seq.wrapping_add(1);
         self.send_raw(link, &encode(h, &msg));
+    }
+
+    /// `msg` from `sysid`/`compid` on `link`, signed by `signer` (signed
+    /// only if it holds a key).
+    pub fn send_signed(
+        &mut self,
+        link: usize,
+        sysid: u8,
+        compid: u8,
+        signer: &mut trikepilot::gcs::signing::Signing,
+        msg: MavMessage,
+    ) -> Vec<u8> {
+        let h = mavlink::MavHeader {
+            system_id: u32::from(sysid),
+            component_id: compid,
+            sequence: self.next_seq(),
+        };
+        let bytes = signer.encode(h, &msg);
+        self.send_raw(link, &bytes);
+        bytes
     }
 
     /// The next sequence number a ground station of the rig uses.
@@ -148,6 +182,7 @@ impl Rig {
                             sysid: f.header.system_id as u8,
                             compid: f.header.component_id as u8,
                             v2: f.version == mavlink::MavlinkVersion::V2,
+                            signed: f.signed,
                             dest: o.dest,
                             msg,
                         });
@@ -157,6 +192,7 @@ impl Rig {
         }
         while let Some(r) = self.v.poll_persist() {
             if self.disk_always_succeeds {
+                self.disk.insert(r.file, r.contents.clone());
                 self.v.persist_done(r.id, r.file, Ok(()));
             } else {
                 self.pending.push(r);
@@ -428,6 +464,7 @@ impl Rig {
     pub fn complete(&mut self, ok: bool) {
         for r in std::mem::take(&mut self.pending) {
             let result = if ok {
+                self.disk.insert(r.file, r.contents.clone());
                 Ok(())
             } else {
                 Err("No space left on device".to_string())
