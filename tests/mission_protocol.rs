@@ -1,3 +1,4 @@
+#![allow(deprecated)]
 //! Missions over MAVLink on virtual time: upload and download by hand (so
 //! that items can be dropped, duplicated, abandoned and sent bad on
 //! purpose), their errors, MISSION_CURRENT, and driving them in AUTO, RTL

@@ -72,8 +72,17 @@ impl Rig {
 
     /// Booted when the Unix clock read `unix_epoch_us` (a restart later on).
     pub fn booted_at(params: ParamStore, heading_rad: f64, unix_epoch_us: u64) -> Self {
+        Rig::boot(params, HOME, heading_rad, unix_epoch_us)
+    }
+
+    /// The rover at `home` facing `heading_rad` (as `--home LAT,LON,ALT,HDG`).
+    pub fn at(params: ParamStore, home: GeoPoint, heading_rad: f64) -> Self {
+        Rig::boot(params, home, heading_rad, UNIX_EPOCH_US)
+    }
+
+    fn boot(params: ParamStore, home: GeoPoint, heading_rad: f64, unix_epoch_us: u64) -> Self {
         let board = SimBackend::boot(&params, heading_rad, 0.0).expect("sim");
-        let mut v = VehicleEndpoint::new(params, HOME, heading_rad, unix_epoch_us);
+        let mut v = VehicleEndpoint::new(params, home, heading_rad, unix_epoch_us);
         v.link_up(0, false);
         Rig {
             v,

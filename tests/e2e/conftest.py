@@ -350,24 +350,6 @@ def recv(conn, type, timeout=5.0, cond=lambda m: True, since=None):
             return m
 
 
-def statustext_full(conn, first, timeout=1.0):
-    """The whole text of a STATUSTEXT that the vehicle split into 50-byte
-    chunks (MAVLink 2 `id` / `chunk_seq`), starting from its first chunk."""
-    if first is None or first.id == 0:
-        return None if first is None else first.text
-    chunks = {}
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        for m in conn.history:
-            if m.get_type() == "STATUSTEXT" and m.id == first.id and _from_vehicle(conn, m):
-                chunks[m.chunk_seq] = m.text
-        seqs = sorted(chunks)
-        if seqs and seqs == list(range(len(seqs))) and len(chunks[seqs[-1]]) < 50:
-            break
-        conn.recv_match(blocking=True, timeout=0.1)
-    return "".join(chunks[k] for k in sorted(chunks))
-
-
 def pump(conn, duration):
     """Read (into history) for `duration` seconds."""
     deadline = time.monotonic() + duration
@@ -405,26 +387,10 @@ def send_command_long(conn, cmd, *params, target_component=1, target_system=None
     conn.mav.command_long_send(ts, target_component, cmd, confirmation, *p)
 
 
-def send_command_int(conn, cmd, p1=0.0, p2=0.0, p3=0.0, p4=0.0, x=0, y=0, z=0.0,
-                     frame=None, target_component=1, target_system=None):
-    if frame is None:
-        frame = mavlink.MAV_FRAME_GLOBAL
-    ts = conn.target_system if target_system is None else target_system
-    conn.mav.command_int_send(ts, target_component, frame, cmd, 0, 0,
-                              float(p1), float(p2), float(p3), float(p4), int(x), int(y), float(z))
-
-
 def command_long(conn, cmd, *params, target_component=1, target_system=None, timeout=3.0):
     """Send COMMAND_LONG; the first COMMAND_ACK for `cmd` (or None)."""
     m0 = mark(conn)
     send_command_long(conn, cmd, *params, target_component=target_component, target_system=target_system)
-    return recv(conn, "COMMAND_ACK", timeout, cond=lambda a: a.command == cmd, since=m0)
-
-
-def command_int(conn, cmd, timeout=3.0, **kw):
-    """Send COMMAND_INT (keywords as send_command_int); the first COMMAND_ACK for `cmd` (or None)."""
-    m0 = mark(conn)
-    send_command_int(conn, cmd, **kw)
     return recv(conn, "COMMAND_ACK", timeout, cond=lambda a: a.command == cmd, since=m0)
 
 
