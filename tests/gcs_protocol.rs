@@ -58,7 +58,7 @@
 
 mod common;
 
-use common::{heartbeats, whole_texts, Rig, GCS, HOME};
+use common::{heartbeats, param_name, whole_texts, Rig, GCS, HOME};
 use trikepilot::gcs::mav::*;
 use trikepilot::gcs::server::Dest;
 use MavCmd::*;
@@ -862,14 +862,6 @@ const KNOWN: [(&str, bool); 12] = [
     ("FORMAT_VERSION", false),
 ];
 
-fn name_of(p: &PARAM_VALUE_DATA) -> String {
-    p.param_id
-        .to_str()
-        .unwrap_or("")
-        .trim_end_matches('\0')
-        .to_string()
-}
-
 fn param_values(msgs: &[MavMessage]) -> Vec<PARAM_VALUE_DATA> {
     msgs.iter()
         .filter_map(|m| match m {
@@ -907,7 +899,7 @@ fn param_read(r: &mut Rig, name: &str, index: i16) -> Option<PARAM_VALUE_DATA> {
         if index >= 0 && name.is_empty() {
             p.param_index == index as u16
         } else {
-            name_of(p) == name
+            param_name(p) == name
         }
     })
 }
@@ -939,7 +931,7 @@ fn param_set_msgs(r: &mut Rig, name: &str, value: f32, t: MavParamType) -> Vec<M
 fn param_set(r: &mut Rig, name: &str, value: f32, t: MavParamType) -> Option<PARAM_VALUE_DATA> {
     param_values(&param_set_msgs(r, name, value, t))
         .into_iter()
-        .find(|p| name_of(p) == name)
+        .find(|p| param_name(p) == name)
 }
 
 const REAL32: MavParamType = MavParamType::MAV_PARAM_TYPE_REAL32;
@@ -976,7 +968,7 @@ fn parameters_have_their_types_and_defaults() {
     let mut r = Rig::connected();
     let got = download(&mut r);
     let by_name: std::collections::BTreeMap<String, PARAM_VALUE_DATA> =
-        got.values().map(|p| (name_of(p), p.clone())).collect();
+        got.values().map(|p| (param_name(p), p.clone())).collect();
     for (name, real) in KNOWN {
         let t = by_name[name].param_type;
         if real {
@@ -1010,7 +1002,7 @@ fn a_parameter_is_read_by_name_and_by_index() {
     let count = got.len() as u16;
     let index = got
         .values()
-        .find(|p| name_of(p) == "CRUISE_SPEED")
+        .find(|p| param_name(p) == "CRUISE_SPEED")
         .map(|p| p.param_index)
         .expect("CRUISE_SPEED listed");
     let pv = param_read(&mut r, "CRUISE_SPEED", -1).expect("an answer by name");
@@ -1018,9 +1010,9 @@ fn a_parameter_is_read_by_name_and_by_index() {
     assert_eq!(pv.param_type, REAL32);
     assert_eq!(pv.param_value, 2.0);
     let pv = param_read(&mut r, "", index as i16).expect("an answer by index");
-    assert_eq!(name_of(&pv), "CRUISE_SPEED");
+    assert_eq!(param_name(&pv), "CRUISE_SPEED");
     let last = param_read(&mut r, "", (count - 1) as i16).expect("the last index");
-    assert_eq!(name_of(&last), name_of(&got[&(count - 1)]));
+    assert_eq!(param_name(&last), param_name(&got[&(count - 1)]));
 }
 
 #[test]
@@ -1055,7 +1047,7 @@ fn expect_refused(r: &mut Rig, name: &str, value: f32, t: MavParamType) {
     let msgs = param_set_msgs(r, name, value, t);
     let pv = param_values(&msgs)
         .into_iter()
-        .find(|p| name_of(p) == name)
+        .find(|p| param_name(p) == name)
         .unwrap_or_else(|| panic!("no PARAM_VALUE answering the refused {name}={value}"));
     assert_eq!(
         pv.param_value, before,
@@ -1095,7 +1087,7 @@ fn setting_an_unknown_name_is_an_error() {
     assert!(
         !param_values(&msgs)
             .iter()
-            .any(|p| name_of(p) == "NO_SUCH_PARAM"),
+            .any(|p| param_name(p) == "NO_SUCH_PARAM"),
         "PARAM_VALUE for an unknown name"
     );
     let pv = param_read(&mut r, "CRUISE_SPEED", -1).expect("CRUISE_SPEED");

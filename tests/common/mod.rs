@@ -499,9 +499,7 @@ pub fn whole_texts(msgs: &[MavMessage]) -> Vec<String> {
     let mut out: Vec<(u16, String)> = Vec::new();
     for m in msgs {
         if let MavMessage::STATUSTEXT(s) = m {
-            let text = String::from_utf8_lossy(&s.text[..])
-                .trim_end_matches('\0')
-                .to_string();
+            let text = text_of(s);
             match out.last_mut() {
                 Some((id, t)) if s.id != 0 && *id == s.id && s.chunk_seq > 0 => t.push_str(&text),
                 _ => out.push((s.id, text)),
