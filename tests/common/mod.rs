@@ -373,7 +373,7 @@ impl Rig {
     }
 
     /// PARAM_SET (REAL32) and the PARAM_VALUE answering it within
-    /// `timeout_s` (pending disk writes completing as they come).
+    /// 3 s of vehicle time (pending disk writes completing as they come).
     pub fn set_param(&mut self, name: &str, value: f32) -> Option<PARAM_VALUE_DATA> {
         let m0 = self.mark();
         self.send(MavMessage::PARAM_SET(PARAM_SET_DATA {
