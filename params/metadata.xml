@@ -559,7 +559,7 @@
 <field name="Range">0 2147483647</field>
 <field name="RebootRequired">True</field>
 </param>
-<param humanName="Simulator integration step, at most: the step used is the longest that divides LOOP_PERIOD evenly" name="SIM_STEP" documentation="Simulator integration step, at most: the step used is the longest that divides LOOP_PERIOD evenly" user="Advanced">
+<param humanName="Simulator integration step, at most: the step used is the longest that divides LOOP_PERIOD evenly, and at most 5 ms under a simulated motor board" name="SIM_STEP" documentation="Simulator integration step, at most: the step used is the longest that divides LOOP_PERIOD evenly, and at most 5 ms under a simulated motor board (SITL, sim-board) so that the board keeps its timers" user="Advanced">
 <field name="Range">0.0005 0.05</field>
 <field name="Units">s</field>
 <field name="RebootRequired">True</field>

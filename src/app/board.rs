@@ -69,7 +69,7 @@ impl SimBackend {
     /// A freshly powered board with the rover at home facing
     /// `heading_rad`, plugged in at vehicle time `now_s`.
     pub fn boot(params: &ParamStore, heading_rad: f64, now_s: f64) -> Result<Self, LtiError> {
-        let mut sim = RoverSim::new(SimConfig::from_params(params))?;
+        let mut sim = RoverSim::new(SimConfig::for_board(params))?;
         sim.set_pose(0.0, 0.0, heading_rad);
         Ok(SimBackend {
             board: SimBoard::new(sim, SimBoardConfig::from_params(params)),

@@ -106,7 +106,7 @@ fn check_fraction(name: &str, v: Option<f64>) -> Result<(), BoardSimError> {
 /// The simulated rover at its start: at the origin, facing `--home`'s
 /// heading.
 fn start_rover(opts: &BoardSimOptions, params: &ParamStore) -> Result<RoverSim, BoardSimError> {
-    let mut sim = RoverSim::new(SimConfig::from_params(params))?;
+    let mut sim = RoverSim::new(SimConfig::for_board(params))?;
     if opts.start_heading_rad.is_finite() {
         sim.set_pose(0.0, 0.0, opts.start_heading_rad);
     }

@@ -212,7 +212,7 @@ param_table! {
     SIM_SPEED_NOISE: Float = 0.0, [0, 1], "m/s", REBOOT, "Standard deviation of speed disturbance noise";
     SIM_SLIP: Float = 0.02, [0, 0.5], "", REBOOT, "Fraction of rear-wheel slip (encoders under-read by up to this)";
     SIM_SEED: Int = 1, [0, 2147483647], "", REBOOT, "Random seed of the simulator";
-    SIM_STEP: Float = 0.025, [0.0005, 0.05], "s", REBOOT, "Simulator integration step, at most: the step used is the longest that divides LOOP_PERIOD evenly";
+    SIM_STEP: Float = 0.025, [0.0005, 0.05], "s", REBOOT, "Simulator integration step, at most: the step used is the longest that divides LOOP_PERIOD evenly, and at most 5 ms under a simulated motor board (SITL, sim-board) so that the board keeps its timers";
     SIM_BRD_REVERSE: Int = 1, [0, 1], "", REBOOT, "Simulated motor board reports CAN_REVERSE (negative duty drives backwards); 0: it does not, and takes negative duty as 0";
     SIM_BRD_DROP: Float = 0.0, [0, 1], "", REBOOT, "Simulated motor board: fraction of frames lost on the serial line, each direction";
     SIM_BRD_CORRUPT: Float = 0.0, [0, 0.1], "", REBOOT, "Simulated motor board: probability that a byte on the serial line is corrupted, each direction";

@@ -60,7 +60,25 @@ impl Default for SimConfig {
     }
 }
 
+/// The longest step the world is integrated in under a simulated motor
+/// board (s). The board acts on its own clock (its command watchdog, its
+/// telemetry) and does so only between steps, so a step this short keeps
+/// those timers as fine as a real board's loop; the headless mission runs,
+/// which have no board, take `SIM_STEP` as it is.
+pub const BOARD_STEP_MAX_S: f64 = 0.005;
+
 impl SimConfig {
+    /// The world for a simulated motor board: `from_params` with the step
+    /// at most `BOARD_STEP_MAX_S`.
+    pub fn for_board(p: &ParamStore) -> Self {
+        let mut cfg = SimConfig::from_params(p);
+        cfg.step_s = integration_step_s(
+            p.get(P::SIM_STEP).min(BOARD_STEP_MAX_S),
+            p.get(P::LOOP_PERIOD),
+        );
+        cfg
+    }
+
     pub fn from_params(p: &ParamStore) -> Self {
         SimConfig {
             map: MotorMap {
@@ -756,5 +774,18 @@ mod tests {
         assert!((integration_step_s(0.025, 0.03) - 0.015).abs() < 1e-15);
         assert!((integration_step_s(0.04, 0.05) - 0.025).abs() < 1e-15);
         assert_eq!(integration_step_s(0.025, f64::NAN), 0.025);
+    }
+
+    /// Under a board the world steps at most 5 ms, so the board's watchdog
+    /// trips within 5 ms of its deadline (a 25 ms step let it trip 25 ms
+    /// late); a finer SIM_STEP stays as it is.
+    #[test]
+    fn a_board_steps_the_world_finely() {
+        let p = ParamStore::new();
+        assert_eq!(SimConfig::from_params(&p).step_s, 0.025);
+        assert_eq!(SimConfig::for_board(&p).step_s, 0.005);
+        let mut fine = ParamStore::new();
+        fine.set(P::SIM_STEP, 0.001).unwrap();
+        assert_eq!(SimConfig::for_board(&fine).step_s, 0.001);
     }
 }
