@@ -14,7 +14,9 @@ use super::params;
 use super::streams::{data_stream_group, Streams};
 use super::telemetry as tm;
 use crate::params::{P, TABLE};
-use crate::vehicle::{Applied, Autopilot, Mode, RefusalReason, Severity, VehicleCommand};
+use crate::vehicle::{
+    Applied, Autopilot, FenceStatus, Mode, RefusalReason, Severity, StatusReport, VehicleCommand,
+};
 use mavlink::MavHeader;
 use std::collections::HashMap;
 
@@ -188,10 +190,10 @@ impl GcsServer {
         });
     }
 
-    fn system_status(ap: &Autopilot) -> MavState {
-        if !ap.failsafes_active().is_empty() {
+    fn system_status(r: &StatusReport) -> MavState {
+        if r.failsafe_active {
             MavState::MAV_STATE_CRITICAL
-        } else if ap.armed() {
+        } else if r.snapshot.armed {
             MavState::MAV_STATE_ACTIVE
         } else {
             MavState::MAV_STATE_STANDBY
@@ -199,7 +201,8 @@ impl GcsServer {
     }
 
     fn heartbeat(&mut self, ap: &Autopilot, out: &mut Vec<Outgoing>) {
-        let msg = tm::heartbeat(&ap.snapshot(), Self::system_status(ap));
+        let r = ap.status_report();
+        let msg = tm::heartbeat(&r.snapshot, Self::system_status(&r));
         self.send(ap, Dest::All, &msg, out);
     }
 
@@ -300,10 +303,32 @@ impl GcsServer {
         due.clear();
         self.streams.due(now_s, &mut due);
         due.retain(|id| self.wall_allows(*id, STREAM_WALL_MIN_S));
+        // The vehicle's state, read once for every stream due this tick.
+        let report = if due.is_empty() && self.link_streams.is_empty() {
+            None
+        } else {
+            Some(ap.status_report())
+        };
+        if let Some(report) = &report {
+            self.send_streams(now_s, &mut due, ap, report, out);
+        }
+        mark_telemetry(&mut out[first_stream..]);
+        self.due = due;
+    }
+
+    /// The streams due this tick, to the links that asked for them.
+    fn send_streams(
+        &mut self,
+        now_s: f64,
+        due: &mut Vec<u32>,
+        ap: &Autopilot,
+        report: &StatusReport,
+        out: &mut Vec<Outgoing>,
+    ) {
         if self.link_streams.is_empty() {
             // Every link streams the shared rates: one frame for all.
-            for id in &due {
-                self.send_message(*id, 0, Dest::All, ap, out);
+            for id in due.iter() {
+                self.send_message_from(*id, 0, Dest::All, ap, report, out);
             }
         } else {
             let shared: Vec<LinkId> = self
@@ -312,25 +337,23 @@ impl GcsServer {
                 .copied()
                 .filter(|l| !self.link_streams.contains_key(l))
                 .collect();
-            for id in &due {
+            for id in due.iter() {
                 for l in &shared {
-                    self.send_message(*id, 0, Dest::Link(*l), ap, out);
+                    self.send_message_from(*id, 0, Dest::Link(*l), ap, report, out);
                 }
             }
             let own: Vec<LinkId> = self.link_streams.keys().copied().collect();
             for l in own {
                 due.clear();
                 if let Some(st) = self.link_streams.get_mut(&l) {
-                    st.due(now_s, &mut due);
+                    st.due(now_s, due);
                 }
                 due.retain(|id| self.wall_allows_link(l, *id, STREAM_WALL_MIN_S));
-                for id in &due {
-                    self.send_message(*id, 0, Dest::Link(l), ap, out);
+                for id in due.iter() {
+                    self.send_message_from(*id, 0, Dest::Link(l), ap, report, out);
                 }
             }
         }
-        mark_telemetry(&mut out[first_stream..]);
-        self.due = due;
     }
 
     /// Send one message by id (a stream or a REQUEST_MESSAGE). Returns
@@ -343,10 +366,25 @@ impl GcsServer {
         ap: &Autopilot,
         out: &mut Vec<Outgoing>,
     ) -> bool {
-        let s = ap.snapshot();
+        let r = ap.status_report();
+        self.send_message_from(msgid, index, dest, ap, &r, out)
+    }
+
+    /// `send_message` with the vehicle's state already read (once per
+    /// tick for all the streams due).
+    fn send_message_from(
+        &mut self,
+        msgid: u32,
+        index: u32,
+        dest: Dest,
+        ap: &Autopilot,
+        r: &StatusReport,
+        out: &mut Vec<Outgoing>,
+    ) -> bool {
+        let s = r.snapshot;
         let msgs: Vec<MavMessage> = match msgid {
-            0 => vec![tm::heartbeat(&s, Self::system_status(ap))],
-            1 => vec![self.sys_status(ap)],
+            0 => vec![tm::heartbeat(&s, Self::system_status(r))],
+            1 => vec![Self::sys_status(r)],
             2 => vec![tm::system_time(&s, self.unix_epoch_us)],
             24 => vec![tm::gps_raw_int(&s)],
             127 => match tm::gps_rtk(&s) {
@@ -358,7 +396,7 @@ impl GcsServer {
             33 => vec![tm::global_position_int(&s)],
             36 => vec![tm::servo_output_raw(&s)],
             42 => vec![mission::current_msg(ap)],
-            62 => vec![tm::nav_controller_output(ap.nav_output())],
+            62 => vec![tm::nav_controller_output(&r.nav)],
             74 => vec![tm::vfr_hud(&s)],
             147 => vec![tm::battery_status(&s)],
             148 => vec![autopilot_version()],
@@ -377,8 +415,8 @@ impl GcsServer {
                 return true;
             }
             9000 => vec![tm::wheel_distance(&s)],
-            193 => vec![tm::ekf_status_report(&ap.estimate_health())],
-            162 => match Self::fence_status_msg(ap) {
+            193 => vec![tm::ekf_status_report(&r.estimate)],
+            162 => match Self::fence_status_msg(&r.fence) {
                 Some(m) => vec![m],
                 None => return false,
             },
@@ -433,13 +471,14 @@ impl GcsServer {
 
     /// FENCE_STATUS while the geofence is enforced (ArduPilot sends it
     /// only then).
-    fn fence_status_msg(ap: &Autopilot) -> Option<MavMessage> {
-        let (enforced, breached, count, at_s) = ap.fence_status();
-        if !enforced {
+    fn fence_status_msg(f: &FenceStatus) -> Option<MavMessage> {
+        let (breached, count) = (f.breached, f.breaches);
+        if !f.enforced {
             return None;
         }
         Some(MavMessage::FENCE_STATUS(FENCE_STATUS_DATA {
-            breach_time: at_s
+            breach_time: f
+                .last_breach_s
                 .map(|t| (t * 1000.0).clamp(0.0, f64::from(u32::MAX)) as u32)
                 .unwrap_or(0),
             breach_count: count,
@@ -453,11 +492,11 @@ impl GcsServer {
         }))
     }
 
-    fn sys_status(&self, ap: &Autopilot) -> MavMessage {
+    fn sys_status(r: &StatusReport) -> MavMessage {
         use MavSysStatusSensor as S;
-        let snap = ap.snapshot();
-        let board = ap.board_healthy();
-        let (fence_on, fence_breached, _, _) = ap.fence_status();
+        let snap = &r.snapshot;
+        let board = r.board_healthy;
+        let (fence_on, fence_breached) = (r.fence.enforced, r.fence.breached);
         let mut present = S::MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS
             | S::MAV_SYS_STATUS_AHRS
             | S::MAV_SYS_STATUS_SENSOR_YAW_POSITION
@@ -482,26 +521,26 @@ impl GcsServer {
             // The attitude and heading come from the odometry (and the
             // filter): healthy while the board reports and, with GNSS
             // fusion, while the estimate is usable and not glitching.
-            if ap.estimate_health().healthy() {
+            if r.estimate.healthy() {
                 health |= S::MAV_SYS_STATUS_AHRS | S::MAV_SYS_STATUS_SENSOR_YAW_POSITION;
             }
         }
         if snap.board.bus_voltage_v.is_some() && board {
             health |= S::MAV_SYS_STATUS_SENSOR_BATTERY;
         }
-        if ap.operator_input_fresh() {
+        if r.operator_input_fresh {
             health |= S::MAV_SYS_STATUS_SENSOR_RC_RECEIVER;
         }
-        if ap.state_save_problem().is_none() {
+        if r.state_saved {
             health |= S::MAV_SYS_STATUS_LOGGING;
         }
-        if ap.gnss_inputs().present() {
+        if r.gnss_present {
             present |= S::MAV_SYS_STATUS_SENSOR_GPS;
-            if ap.gnss_inputs().healthy() {
+            if r.gnss_healthy {
                 health |= S::MAV_SYS_STATUS_SENSOR_GPS;
             }
         }
-        if ap.armed() || ap.prearm_failures().is_empty() {
+        if r.prearm_ok {
             health |= S::MAV_SYS_STATUS_PREARM_CHECK;
         }
         MavMessage::SYS_STATUS(SYS_STATUS_DATA {

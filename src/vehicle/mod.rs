@@ -10,6 +10,7 @@ pub mod failsafe;
 pub mod modes;
 pub mod nav;
 pub mod refusal;
+pub mod report;
 
 pub use autopilot::{Autopilot, BoardStatus, Severity, Snapshot, StatusText};
 pub use cascade::{Cascade, CascadeConfig, CascadeOutput, Demand};
@@ -17,3 +18,4 @@ pub use command::{Applied, HomeAt, VehicleCommand};
 pub use config::VehicleConfig;
 pub use modes::Mode;
 pub use refusal::{PrearmFailure, Refusal, RefusalReason};
+pub use report::{FenceStatus, StatusReport};
