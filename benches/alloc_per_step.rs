@@ -57,7 +57,7 @@ fn main() {
         let a2 = ALLOCS.load(Relaxed);
         // Anything the step queued for the operator marks it as eventful.
         let events = ls.ap.drain_nav_events();
-        let texts = ls.ap.drain_texts().count();
+        let texts = ls.ap.drain_announcements().count();
         let n = a2 - a1;
         sim_allocs += a1 - a0;
         steps += 1;

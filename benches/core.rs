@@ -35,7 +35,7 @@ fn autopilot_step(c: &mut Criterion) {
                     t += period;
                     black_box(ap.step(t, Some(s)));
                     let _ = ap.drain_nav_events();
-                    let _ = ap.drain_texts().count();
+                    let _ = ap.drain_announcements().count();
                 }
                 total += start.elapsed();
                 left -= n as u64;

@@ -51,7 +51,8 @@ impl Rig {
         self.pipe.exchange(self.t, PERIOD);
         self.t += PERIOD;
         control_tick(&mut self.ap, &mut self.pipe.link, self.t);
-        self.texts.extend(self.ap.drain_texts().map(|s| s.text));
+        self.texts
+            .extend(self.ap.drain_announcements().map(|a| a.to_string()));
     }
 
     /// Run for `secs`, refreshing the operator's sticks every tick.
@@ -281,7 +282,8 @@ fn one_way_failure_is_caught_by_the_board_watchdog() {
         r.pipe.exchange(r.t, PERIOD);
         r.t += PERIOD;
         control_tick(&mut r.ap, &mut r.pipe.link, r.t);
-        r.texts.extend(r.ap.drain_texts().map(|s| s.text));
+        r.texts
+            .extend(r.ap.drain_announcements().map(|a| a.to_string()));
         if matches!(
             r.pipe.link.state(),
             LinkState::Connecting
@@ -485,7 +487,8 @@ fn frozen_telemetry_is_stale_and_cuts_the_motor() {
         r.pipe.link.on_bytes(r.t, &frozen);
         r.ap.operator_input(0.5, 0.0);
         control_tick(&mut r.ap, &mut r.pipe.link, r.t);
-        r.texts.extend(r.ap.drain_texts().map(|s| s.text));
+        r.texts
+            .extend(r.ap.drain_announcements().map(|a| a.to_string()));
         if lost_at.is_none() && !r.pipe.link.healthy() {
             lost_at = Some(r.t);
         }

@@ -92,7 +92,7 @@ impl Lockstep {
     #[inline]
     pub fn drain(&mut self) {
         let _ = self.ap.drain_nav_events();
-        let _ = self.ap.drain_texts().count();
+        let _ = self.ap.drain_announcements().count();
     }
 }
 
@@ -116,7 +116,7 @@ pub fn record(ticks: usize) -> Vec<SensorSample> {
 pub fn replay_start(samples: &[SensorSample]) -> (Autopilot, f64) {
     let (mut ap, _, period) = boot_autopilot();
     ap.step(period, Some(&samples[0]));
-    let _ = ap.drain_texts().count();
+    let _ = ap.drain_announcements().count();
     ap.arm(false).expect("arms");
     ap.set_mode(Mode::Auto).expect("AUTO");
     (ap, period)

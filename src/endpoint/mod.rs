@@ -25,7 +25,7 @@ use crate::interfaces::SensorSample;
 use crate::mission::{wpl, MissionItem};
 use crate::navigation::geo::GeoPoint;
 use crate::params::{file, ParamStore, P};
-use crate::vehicle::{Autopilot, BoardStatus, Severity};
+use crate::vehicle::{Announcement, Autopilot, BoardStatus};
 use mavlink::MavHeader;
 use std::collections::{HashMap, HashSet, VecDeque};
 
@@ -96,24 +96,9 @@ impl Inbox {
     }
 }
 
-/// A state file the vehicle keeps across restarts.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
-pub enum StateFile {
-    Params,
-    Mission,
-    Signing,
-}
-
-impl StateFile {
-    /// The file's name in the state directory.
-    pub fn file_name(self) -> &'static str {
-        match self {
-            StateFile::Params => "params.parm",
-            StateFile::Mission => "mission.waypoints",
-            StateFile::Signing => "signing.key",
-        }
-    }
-}
+/// A state file the vehicle keeps across restarts (the vehicle names it
+/// in its announcements).
+pub use crate::vehicle::StateFile;
 
 /// New contents of a state file, to be written crash-safely (write, fsync,
 /// rename) and reported back with [`VehicleEndpoint::persist_done`].
@@ -269,7 +254,7 @@ impl VehicleEndpoint {
     /// be read (then arming is refused until a parameter is saved).
     pub fn boot_problem(&mut self, warning: Option<String>, params_unreadable: bool) {
         if let Some(w) = warning {
-            self.ap.say(Severity::Critical, w);
+            self.ap.announce(Announcement::StateLoadProblem(w));
         }
         self.params_unreadable = params_unreadable;
         self.ap.set_state_save_problem(self.save_problem());
@@ -381,10 +366,7 @@ impl VehicleEndpoint {
                     self.params_unreadable = false;
                 }
                 if had_error {
-                    self.ap.say(
-                        Severity::Notice,
-                        format!("{} saved again", file.file_name()),
-                    );
+                    self.ap.announce(Announcement::StateSaved(file));
                 }
                 for h in done {
                     self.out.extend(h.frames);
@@ -396,10 +378,7 @@ impl VehicleEndpoint {
                 self.save_errors.push((file, why.clone()));
                 if first || done.iter().any(|h| !h.frames.is_empty()) {
                     // Said once per failure, not at every retry.
-                    self.ap.say(
-                        Severity::Critical,
-                        format!("Cannot save {}: {why}", file.file_name()),
-                    );
+                    self.ap.announce(Announcement::StateNotSaved { file, why });
                 }
                 for h in done {
                     match file {

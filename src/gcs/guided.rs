@@ -6,6 +6,7 @@
 //! refresh). These messages have no acknowledgement; a refusal is a status text.
 
 use super::mav::*;
+use super::texts::EdgeTexts;
 use crate::navigation::geo::GeoPoint;
 use crate::vehicle::{Autopilot, Mode};
 
@@ -43,7 +44,11 @@ fn body_to_ne(yaw_rad: f64, fwd: f64, right: f64) -> (f64, f64) {
 }
 
 /// SET_POSITION_TARGET_GLOBAL_INT.
-pub fn position_target_global(t: &SET_POSITION_TARGET_GLOBAL_INT_DATA, ap: &mut Autopilot) {
+pub fn position_target_global(
+    t: &SET_POSITION_TARGET_GLOBAL_INT_DATA,
+    ap: &mut Autopilot,
+    texts: &mut EdgeTexts,
+) {
     if ap.mode() != Mode::Guided {
         return;
     }
@@ -57,7 +62,8 @@ pub fn position_target_global(t: &SET_POSITION_TARGET_GLOBAL_INT_DATA, ap: &mut 
             | MAV_FRAME_GLOBAL_TERRAIN_ALT
             | MAV_FRAME_GLOBAL_TERRAIN_ALT_INT
     ) {
-        ap.say(
+        texts.say(
+            ap,
             crate::vehicle::Severity::Warning,
             format!("Position target refused: frame {:?}", t.coordinate_frame),
         );
@@ -88,7 +94,11 @@ pub fn position_target_global(t: &SET_POSITION_TARGET_GLOBAL_INT_DATA, ap: &mut 
 }
 
 /// SET_POSITION_TARGET_LOCAL_NED: local, offset or body frame.
-pub fn position_target_local(t: &SET_POSITION_TARGET_LOCAL_NED_DATA, ap: &mut Autopilot) {
+pub fn position_target_local(
+    t: &SET_POSITION_TARGET_LOCAL_NED_DATA,
+    ap: &mut Autopilot,
+    texts: &mut EdgeTexts,
+) {
     if ap.mode() != Mode::Guided {
         return;
     }
@@ -106,7 +116,8 @@ pub fn position_target_local(t: &SET_POSITION_TARGET_LOCAL_NED_DATA, ap: &mut Au
         MAV_FRAME_LOCAL_OFFSET_NED => (true, false),
         MAV_FRAME_BODY_NED | MAV_FRAME_BODY_OFFSET_NED | MAV_FRAME_BODY_FRD => (true, true),
         other => {
-            ap.say(
+            texts.say(
+                ap,
                 crate::vehicle::Severity::Warning,
                 format!("Position target refused: frame {other:?}"),
             );

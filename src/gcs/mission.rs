@@ -20,6 +20,7 @@
 use super::frame::Frame;
 use super::link::{Dest, LinkId};
 use super::mav::*;
+use super::texts::EdgeTexts;
 use crate::mission::{ItemError, MissionItem, MAX_ITEMS};
 use crate::navigation::geo::GeoPoint;
 use crate::vehicle::nav::NavEvent;
@@ -273,6 +274,7 @@ impl MissionService {
         header: MavHeader,
         m: &MISSION_COUNT_DATA,
         ap: &mut Autopilot,
+        texts: &mut EdgeTexts,
         out: &mut Vec<Reply>,
     ) {
         use MavMissionResult::*;
@@ -293,7 +295,8 @@ impl MissionService {
         let count = m.count as usize;
         if count > MAX_ITEMS {
             self.upload = None;
-            ap.say(
+            texts.say(
+                ap,
                 Severity::Warning,
                 format!("Mission upload refused: {count} items, at most {MAX_ITEMS}"),
             );
@@ -328,13 +331,14 @@ impl MissionService {
         header: MavHeader,
         w: &WireItem,
         ap: &mut Autopilot,
+        texts: &mut EdgeTexts,
         out: &mut Vec<Reply>,
     ) {
         use MavMissionResult::*;
         let from = partner_of(header);
         let reply = Dest::Link(link);
         if w.current == 2 {
-            out.push(guided_item(reply, from, w, ap));
+            out.push(guided_item(reply, from, w, ap, texts));
             return;
         }
         if w.mission_type != TYPE_MISSION {
@@ -396,7 +400,8 @@ impl MissionService {
         // Item 0 is home and is not checked as a command.
         if expected > 0 {
             if let Err(e) = item.validate(u.count) {
-                ap.say(
+                texts.say(
+                    ap,
                     Severity::Warning,
                     format!("Mission item {expected} refused: {e}"),
                 );
@@ -416,7 +421,8 @@ impl MissionService {
         };
         let n = done.count;
         ap.set_mission(done.items);
-        ap.say(
+        texts.say(
+            ap,
             Severity::Info,
             format!("Mission received: {} items", n.saturating_sub(1)),
         );
@@ -551,6 +557,7 @@ impl MissionService {
         header: MavHeader,
         mission_type: MavMissionType,
         ap: &mut Autopilot,
+        texts: &mut EdgeTexts,
         out: &mut Vec<Reply>,
     ) {
         let from = partner_of(header);
@@ -568,7 +575,7 @@ impl MissionService {
             }
             self.upload = None;
             ap.set_mission(Vec::new());
-            ap.say(Severity::Info, "Mission cleared");
+            texts.say(ap, Severity::Info, "Mission cleared");
         }
         // Fence and rally: there is nothing to clear.
         out.push(mission_ack(
@@ -609,11 +616,18 @@ impl MissionService {
     }
 
     /// Per tick: upload retries and timeout, reached/current notifications.
-    pub fn tick(&mut self, now_s: f64, ap: &mut Autopilot, out: &mut Vec<Reply>) {
+    pub fn tick(
+        &mut self,
+        now_s: f64,
+        ap: &mut Autopilot,
+        texts: &mut EdgeTexts,
+        out: &mut Vec<Reply>,
+    ) {
         if let Some(u) = self.upload.as_mut() {
             if now_s - u.last_progress_s > UPLOAD_TIMEOUT_S {
                 let n = u.items.len();
-                ap.say(
+                texts.say(
+                    ap,
                     Severity::Warning,
                     format!("Mission upload timed out at item {n}; mission unchanged"),
                 );
@@ -639,11 +653,21 @@ impl MissionService {
 }
 
 /// MISSION_ITEM_INT with current = 2: a GUIDED target, as in ArduPilot.
-fn guided_item(reply: Dest, from: (u8, u8), w: &WireItem, ap: &mut Autopilot) -> Reply {
+fn guided_item(
+    reply: Dest,
+    from: (u8, u8),
+    w: &WireItem,
+    ap: &mut Autopilot,
+    texts: &mut EdgeTexts,
+) -> Reply {
     use MavMissionResult::*;
     let target = GeoPoint::new(w.x as f64 * 1e-7, w.y as f64 * 1e-7, w.z as f64);
     let result = if ap.mode() != Mode::Guided {
-        ap.say(Severity::Warning, "Guided waypoint refused: not in GUIDED");
+        texts.say(
+            ap,
+            Severity::Warning,
+            "Guided waypoint refused: not in GUIDED",
+        );
         MAV_MISSION_ERROR
     } else if w.command != 16 {
         MAV_MISSION_UNSUPPORTED
@@ -780,8 +804,8 @@ mod tests {
             .collect()
     }
 
-    fn said(ap: &mut Autopilot) -> Vec<String> {
-        ap.drain_texts().map(|t| t.text).collect()
+    fn said(tx: &mut EdgeTexts, ap: &mut Autopilot) -> Vec<String> {
+        tx.drain(ap).into_iter().map(|(_, t)| t).collect()
     }
 
     /// An autopilot with a one-waypoint mission already stored.
@@ -795,13 +819,22 @@ mod tests {
     fn upload_then_download() {
         let mut ap = Autopilot::new(ParamStore::new(), HOME, 0.0);
         let mut ms = MissionService::default();
+        let mut tx = EdgeTexts::default();
         let mut out = Vec::new();
-        ms.count(0.0, 3, GCS, &count(3), &mut ap, &mut out);
+        ms.count(0.0, 3, GCS, &count(3), &mut ap, &mut tx, &mut out);
         assert_eq!(requested(&out), vec![0]);
         assert_eq!(out[0].0, Dest::Link(3));
         for (seq, it) in plan().into_iter().enumerate() {
             out.clear();
-            ms.item(0.1, 3, GCS, &wire(seq as u16, it), &mut ap, &mut out);
+            ms.item(
+                0.1,
+                3,
+                GCS,
+                &wire(seq as u16, it),
+                &mut ap,
+                &mut tx,
+                &mut out,
+            );
         }
         assert_eq!(
             acks(&out),
@@ -810,7 +843,7 @@ mod tests {
         assert!(!ms.uploading());
         assert_eq!(ap.mission(), &plan()[..]);
         assert!(ap.take_mission_dirty(), "the new mission is to be saved");
-        assert!(said(&mut ap).contains(&"Mission received: 2 items".to_string()));
+        assert!(said(&mut tx, &mut ap).contains(&"Mission received: 2 items".to_string()));
 
         // Download: the count with the mission's id, then each item.
         out.clear();
@@ -856,23 +889,24 @@ mod tests {
         let mut ap = with_mission();
         let before = ap.mission().to_vec();
         let mut ms = MissionService::default();
+        let mut tx = EdgeTexts::default();
         let mut out = Vec::new();
-        ms.count(0.0, 0, GCS, &count(3), &mut ap, &mut out);
-        ms.item(0.1, 0, GCS, &wire(0, plan()[0]), &mut ap, &mut out);
+        ms.count(0.0, 0, GCS, &count(3), &mut ap, &mut tx, &mut out);
+        ms.item(0.1, 0, GCS, &wire(0, plan()[0]), &mut ap, &mut tx, &mut out);
         assert_eq!(requested(&out), vec![0, 1]);
         // Item 1 is lost: nothing before ITEM_RETRY_S, then asked again.
         out.clear();
-        ms.tick(0.1 + ITEM_RETRY_S - 0.05, &mut ap, &mut out);
+        ms.tick(0.1 + ITEM_RETRY_S - 0.05, &mut ap, &mut tx, &mut out);
         assert!(requested(&out).is_empty(), "{out:?}");
-        ms.tick(0.1 + ITEM_RETRY_S + 0.05, &mut ap, &mut out);
+        ms.tick(0.1 + ITEM_RETRY_S + 0.05, &mut ap, &mut tx, &mut out);
         assert_eq!(requested(&out), vec![1]);
         // One from the future is no progress: ask again for the one missing.
         out.clear();
-        ms.item(1.3, 0, GCS, &wire(2, plan()[2]), &mut ap, &mut out);
+        ms.item(1.3, 0, GCS, &wire(2, plan()[2]), &mut ap, &mut tx, &mut out);
         assert_eq!(requested(&out), vec![1]);
         // No progress for UPLOAD_TIMEOUT_S since item 0: cancelled, mission unchanged.
         out.clear();
-        ms.tick(0.1 + UPLOAD_TIMEOUT_S + 0.05, &mut ap, &mut out);
+        ms.tick(0.1 + UPLOAD_TIMEOUT_S + 0.05, &mut ap, &mut tx, &mut out);
         assert_eq!(
             acks(&out),
             vec![(
@@ -882,7 +916,7 @@ mod tests {
         );
         assert!(!ms.uploading());
         assert_eq!(ap.mission(), &before[..]);
-        assert!(said(&mut ap)
+        assert!(said(&mut tx, &mut ap)
             .contains(&"Mission upload timed out at item 1; mission unchanged".to_string()));
     }
 
@@ -892,13 +926,22 @@ mod tests {
         let mut ap = with_mission();
         let before = ap.mission().to_vec();
         let mut ms = MissionService::default();
+        let mut tx = EdgeTexts::default();
         let mut out = Vec::new();
-        ms.count(0.0, 0, GCS, &count(3), &mut ap, &mut out);
-        ms.item(0.1, 0, GCS, &wire(0, plan()[0]), &mut ap, &mut out);
+        ms.count(0.0, 0, GCS, &count(3), &mut ap, &mut tx, &mut out);
+        ms.item(0.1, 0, GCS, &wire(0, plan()[0]), &mut ap, &mut tx, &mut out);
         // Another ground station is refused while this upload runs.
         out.clear();
-        ms.count(0.2, 1, OTHER, &count(2), &mut ap, &mut out);
-        ms.item(0.2, 1, OTHER, &wire(1, plan()[1]), &mut ap, &mut out);
+        ms.count(0.2, 1, OTHER, &count(2), &mut ap, &mut tx, &mut out);
+        ms.item(
+            0.2,
+            1,
+            OTHER,
+            &wire(1, plan()[1]),
+            &mut ap,
+            &mut tx,
+            &mut out,
+        );
         assert_eq!(
             acks(&out),
             vec![
@@ -911,13 +954,13 @@ mod tests {
         out.clear();
         let mut bad = plan()[1];
         bad.command = 9999;
-        ms.item(0.3, 0, GCS, &wire(1, bad), &mut ap, &mut out);
+        ms.item(0.3, 0, GCS, &wire(1, bad), &mut ap, &mut tx, &mut out);
         assert_eq!(acks(&out), vec![(Dest::Link(0), MAV_MISSION_UNSUPPORTED)]);
         assert!(!ms.uploading());
         assert_eq!(ap.mission(), &before[..]);
         assert!(!ap.take_mission_dirty());
         // A cancellation from the uploader drops its upload too.
-        ms.count(1.0, 0, GCS, &count(3), &mut ap, &mut out);
+        ms.count(1.0, 0, GCS, &count(3), &mut ap, &mut tx, &mut out);
         assert!(ms.uploading());
         let cancel = MISSION_ACK_DATA {
             mavtype: MAV_MISSION_OPERATION_CANCELLED,
@@ -935,8 +978,17 @@ mod tests {
         use MavMissionResult::*;
         let mut ap = with_mission();
         let mut ms = MissionService::default();
+        let mut tx = EdgeTexts::default();
         let mut out = Vec::new();
-        ms.count(0.0, 0, GCS, &count(MAX_ITEMS as u16 + 1), &mut ap, &mut out);
+        ms.count(
+            0.0,
+            0,
+            GCS,
+            &count(MAX_ITEMS as u16 + 1),
+            &mut ap,
+            &mut tx,
+            &mut out,
+        );
         assert_eq!(acks(&out), vec![(Dest::Link(0), MAV_MISSION_NO_SPACE)]);
         assert_eq!(ap.mission().len(), 2);
         out.clear();
@@ -945,11 +997,12 @@ mod tests {
             GCS,
             MavMissionType::MAV_MISSION_TYPE_MISSION,
             &mut ap,
+            &mut tx,
             &mut out,
         );
         assert_eq!(acks(&out), vec![(Dest::Link(0), MAV_MISSION_ACCEPTED)]);
         assert!(ap.mission().len() <= 1);
-        assert!(said(&mut ap).contains(&"Mission cleared".to_string()));
+        assert!(said(&mut tx, &mut ap).contains(&"Mission cleared".to_string()));
     }
 
     #[test]
@@ -961,8 +1014,11 @@ mod tests {
             server.handle(t, 0, GCS, &msg, ap, &mut out, &mut fx);
             assert!(server.mission().uploading());
         }
-        fn timed_out(ap: &mut Autopilot) -> bool {
-            ap.drain_texts().any(|m| m.text.contains("timed out"))
+        fn timed_out(server: &mut GcsServer, ap: &mut Autopilot) -> bool {
+            server
+                .drain_texts(ap)
+                .iter()
+                .any(|(_, t)| t.contains("timed out"))
         }
         // Vehicle time alone (lockstep, tests): 6 s of it without progress.
         let mut ap = Autopilot::new(ParamStore::new(), HOME, 0.0);
@@ -970,7 +1026,7 @@ mod tests {
         upload_started(&mut server, &mut ap, 0.0);
         let mut out = Vec::new();
         server.tick(UPLOAD_TIMEOUT_S + 0.1, &mut ap, &mut out);
-        assert!(timed_out(&mut ap) && !server.mission().uploading());
+        assert!(timed_out(&mut server, &mut ap) && !server.mission().uploading());
         // With a link clock: 100 s of vehicle time in 1 s of the ground
         // station's (a fast SITL) is no timeout; 6 s of its own is.
         let mut ap = Autopilot::new(ParamStore::new(), HOME, 0.0);
@@ -979,10 +1035,10 @@ mod tests {
         upload_started(&mut server, &mut ap, 0.0);
         server.set_link_clock(51.0);
         server.tick(100.0, &mut ap, &mut out);
-        assert!(!timed_out(&mut ap) && server.mission().uploading());
+        assert!(!timed_out(&mut server, &mut ap) && server.mission().uploading());
         server.set_link_clock(50.0 + UPLOAD_TIMEOUT_S + 0.1);
         server.tick(100.05, &mut ap, &mut out);
-        assert!(timed_out(&mut ap) && !server.mission().uploading());
+        assert!(timed_out(&mut server, &mut ap) && !server.mission().uploading());
     }
 
     #[test]

@@ -9,6 +9,7 @@ pub mod params;
 pub mod server;
 pub mod signing;
 pub mod telemetry;
+pub mod texts;
 pub mod undecoded;
 
 /// The MAVLink dialect used everywhere (ardupilotmega includes common).

@@ -4,6 +4,7 @@
 
 use super::link::{Dest, Reply};
 use super::mav::*;
+use super::texts::EdgeTexts;
 use crate::params::file::ValueError;
 use crate::params::{table, ParamKind, TABLE};
 use crate::vehicle::{Autopilot, Severity};
@@ -95,6 +96,7 @@ pub fn request_read(
 /// PARAM_ERROR and the value kept, with the reason as STATUSTEXT.
 pub fn set(
     ap: &mut Autopilot,
+    texts: &mut EdgeTexts,
     reply: Dest,
     header: MavHeader,
     s: &PARAM_SET_DATA,
@@ -108,7 +110,11 @@ pub fn set(
             -1,
             MavParamError::MAV_PARAM_ERROR_DOES_NOT_EXIST,
         );
-        ap.say(Severity::Warning, SetRefused::Unknown { name }.to_string());
+        texts.say(
+            ap,
+            Severity::Warning,
+            SetRefused::Unknown { name }.to_string(),
+        );
         out.push((reply, msg));
         return;
     };
@@ -131,7 +137,7 @@ pub fn set(
                 },
                 why => SetRefused::Value { name, value, why },
             };
-            ap.say(Severity::Warning, refused.to_string());
+            texts.say(ap, Severity::Warning, refused.to_string());
             let current = ap.params().values()[index];
             out.push((reply, error_msg(header, def.name, index as i16, error)));
             out.push((reply, value_msg(index, current)));
@@ -165,16 +171,18 @@ mod tests {
         }
     }
 
-    fn said(ap: &mut Autopilot) -> Vec<String> {
-        ap.drain_texts().map(|t| t.text).collect()
+    fn said(tx: &mut EdgeTexts, ap: &mut Autopilot) -> Vec<String> {
+        tx.drain(ap).into_iter().map(|(_, t)| t).collect()
     }
 
     #[test]
     fn a_new_value_goes_to_every_link() {
         let mut ap = ap();
+        let mut tx = EdgeTexts::default();
         let mut out = Vec::new();
         set(
             &mut ap,
+            &mut tx,
             Dest::Link(2),
             GCS,
             &set_msg("CRUISE_SPEED", 1.25),
@@ -186,12 +194,13 @@ mod tests {
         };
         assert_eq!((*dest, v.param_value), (Dest::All, 1.25));
         assert_eq!(ap.params().get(P::CRUISE_SPEED), 1.25);
-        assert!(said(&mut ap).is_empty());
+        assert!(said(&mut tx, &mut ap).is_empty());
     }
 
     #[test]
     fn a_refused_value_is_answered_to_the_sender_with_the_old_one() {
         let mut ap = ap();
+        let mut tx = EdgeTexts::default();
         let before = ap.params().get(P::CRUISE_SPEED);
         for (value, error, text) in [
             (
@@ -212,6 +221,7 @@ mod tests {
             let mut out = Vec::new();
             set(
                 &mut ap,
+                &mut tx,
                 Dest::Link(2),
                 GCS,
                 &set_msg("CRUISE_SPEED", value),
@@ -224,12 +234,13 @@ mod tests {
             assert_eq!((*d1, *d2), (Dest::Link(2), Dest::Link(2)));
             assert_eq!(e.error, error);
             assert_eq!(f64::from(v.param_value), before);
-            assert_eq!(said(&mut ap), vec![text]);
+            assert_eq!(said(&mut tx, &mut ap), vec![text]);
         }
         assert_eq!(ap.params().get(P::CRUISE_SPEED), before);
         let mut out = Vec::new();
         set(
             &mut ap,
+            &mut tx,
             Dest::Link(2),
             GCS,
             &set_msg("FORMAT_VERSION", 3.0),
@@ -244,9 +255,11 @@ mod tests {
     #[test]
     fn unknown_names_and_indices() {
         let mut ap = ap();
+        let mut tx = EdgeTexts::default();
         let mut out = Vec::new();
         set(
             &mut ap,
+            &mut tx,
             Dest::Link(0),
             GCS,
             &set_msg("NO_SUCH_PARAM", 1.0),
@@ -257,7 +270,10 @@ mod tests {
             [(Dest::Link(0), MavMessage::PARAM_ERROR(e))]
                 if e.error == MavParamError::MAV_PARAM_ERROR_DOES_NOT_EXIST && e.param_index == -1
         ));
-        assert_eq!(said(&mut ap), vec!["Param NO_SUCH_PARAM does not exist"]);
+        assert_eq!(
+            said(&mut tx, &mut ap),
+            vec!["Param NO_SUCH_PARAM does not exist"]
+        );
         let read = |index: i16, name: &str| PARAM_REQUEST_READ_DATA {
             param_index: index,
             target_system: 1,

@@ -13,8 +13,9 @@ use super::mission::{self, MissionService, WireItem};
 use super::params;
 use super::streams::{data_stream_group, Streams};
 use super::telemetry as tm;
+use super::texts::EdgeTexts;
 use crate::params::{P, TABLE};
-use crate::vehicle::{Applied, Autopilot, Mode, RefusalReason, Severity, VehicleCommand};
+use crate::vehicle::{Applied, Autopilot, Mode, Severity, VehicleCommand};
 use mavlink::MavHeader;
 use std::collections::HashMap;
 
@@ -71,6 +72,9 @@ pub struct GcsServer {
     /// The ground station's clock (s), for protocol retries and timeouts;
     /// `None`: vehicle time. See [`GcsServer::set_link_clock`].
     link_clock_s: Option<f64>,
+    /// The MAVLink layer's own status texts, sent with the vehicle's
+    /// announcements at the next tick.
+    texts: EdgeTexts,
 }
 
 impl GcsServer {
@@ -91,6 +95,7 @@ impl GcsServer {
             mission: Default::default(),
             signing: Default::default(),
             link_clock_s: None,
+            texts: EdgeTexts::default(),
         }
     }
 
@@ -268,14 +273,19 @@ impl GcsServer {
         super::signing::timestamp_from_unix_us(self.unix_epoch_us + (now_s.max(0.0) * 1e6) as u64)
     }
 
+    /// What the next tick sends as STATUSTEXT: the vehicle's announcements
+    /// and this layer's own texts, in the order they were queued.
+    pub fn drain_texts(&mut self, ap: &mut Autopilot) -> Vec<(Severity, String)> {
+        self.texts.drain(ap)
+    }
+
     /// Periodic work: heartbeats, streams, status texts. Call once per tick.
     pub fn tick(&mut self, now_s: f64, ap: &mut Autopilot, out: &mut Vec<Outgoing>) {
         let stamp = self.signing_now(now_s);
         self.signing.tick(stamp);
-        let texts: Vec<_> = ap.drain_texts().collect();
-        for t in texts {
-            tracing::info!(target: "statustext", severity = ?t.severity, "{}", t.text);
-            self.statustext(ap, t.severity, &t.text, out);
+        for (severity, text) in self.drain_texts(ap) {
+            tracing::info!(target: "statustext", ?severity, "{text}");
+            self.statustext(ap, severity, &text, out);
         }
         let generation = ap.state_generation();
         if self.last_state_generation != Some(generation) {
@@ -294,7 +304,7 @@ impl GcsServer {
             self.next_heartbeat_s = (self.next_heartbeat_s + 1.0).max(now_s + 0.5);
         }
         let t = self.protocol_time(now_s);
-        self.mission_do(ap, out, |ms, ap, r| ms.tick(t, ap, r));
+        self.mission_do(ap, out, |ms, ap, tx, r| ms.tick(t, ap, tx, r));
         let first_stream = out.len();
         let mut due = std::mem::take(&mut self.due);
         due.clear();
@@ -624,7 +634,7 @@ impl GcsServer {
             }
             MavMessage::PARAM_SET(m) => {
                 let mut r = Vec::new();
-                params::set(ap, reply, header, m, &mut r);
+                params::set(ap, &mut self.texts, reply, header, m, &mut r);
                 self.send_replies(ap, r, out);
             }
             MavMessage::COMMAND_LONG(c) => {
@@ -655,7 +665,10 @@ impl GcsServer {
                 Some(mode) => {
                     let _ = ap.set_mode(mode);
                 }
-                None => ap.say(Severity::Warning, format!("Unknown mode {}", m.custom_mode)),
+                None => {
+                    let text = format!("Unknown mode {}", m.custom_mode);
+                    self.texts.say(ap, Severity::Warning, text)
+                }
             },
             MavMessage::MANUAL_CONTROL(m) => {
                 let axis = |v: i16| {
@@ -705,19 +718,21 @@ impl GcsServer {
             MavMessage::FILE_TRANSFER_PROTOCOL(f) => self.ftp_nak(ap, reply, header, f, out),
             MavMessage::MISSION_COUNT(m) => {
                 let t = self.protocol_time(now_s);
-                self.mission_do(ap, out, |ms, ap, r| ms.count(t, link, header, m, ap, r))
+                self.mission_do(ap, out, |ms, ap, tx, r| {
+                    ms.count(t, link, header, m, ap, tx, r)
+                })
             }
-            MavMessage::MISSION_REQUEST_LIST(m) => self.mission_do(ap, out, |ms, ap, r| {
+            MavMessage::MISSION_REQUEST_LIST(m) => self.mission_do(ap, out, |ms, ap, _, r| {
                 ms.request_list(link, header, m.mission_type, ap, r)
             }),
-            MavMessage::MISSION_REQUEST_INT(m) => self.mission_do(ap, out, |ms, ap, r| {
+            MavMessage::MISSION_REQUEST_INT(m) => self.mission_do(ap, out, |ms, ap, _, r| {
                 ms.request(link, header, m.seq, m.mission_type, true, ap, r)
             }),
-            MavMessage::MISSION_REQUEST(m) => self.mission_do(ap, out, |ms, ap, r| {
+            MavMessage::MISSION_REQUEST(m) => self.mission_do(ap, out, |ms, ap, _, r| {
                 ms.request(link, header, m.seq, m.mission_type, false, ap, r)
             }),
-            MavMessage::MISSION_CLEAR_ALL(m) => self.mission_do(ap, out, |ms, ap, r| {
-                ms.clear_all(link, header, m.mission_type, ap, r)
+            MavMessage::MISSION_CLEAR_ALL(m) => self.mission_do(ap, out, |ms, ap, tx, r| {
+                ms.clear_all(link, header, m.mission_type, ap, tx, r)
             }),
             MavMessage::MISSION_SET_CURRENT(m) => {
                 self.mission_set_current(m.seq, ap, out);
@@ -725,20 +740,28 @@ impl GcsServer {
             MavMessage::MISSION_ACK(m) => self.mission.ack_in(header, m),
             MavMessage::SETUP_SIGNING(m) => {
                 if ap.armed() {
-                    ap.say(Severity::Warning, "Signing setup refused: vehicle is armed");
+                    self.texts.say(
+                        ap,
+                        Severity::Warning,
+                        "Signing setup refused: vehicle is armed",
+                    );
                 } else {
                     let now = self.signing_now(now_s);
                     self.signing
                         .set_key(Some(m.secret_key), m.initial_timestamp, now);
                     if self.signing.enabled() {
-                        ap.say(Severity::Notice, "Signing enabled");
+                        self.texts.say(ap, Severity::Notice, "Signing enabled");
                     } else {
-                        ap.say(Severity::Notice, "Signing disabled");
+                        self.texts.say(ap, Severity::Notice, "Signing disabled");
                     }
                 }
             }
-            MavMessage::SET_POSITION_TARGET_GLOBAL_INT(t) => guided::position_target_global(t, ap),
-            MavMessage::SET_POSITION_TARGET_LOCAL_NED(t) => guided::position_target_local(t, ap),
+            MavMessage::SET_POSITION_TARGET_GLOBAL_INT(t) => {
+                guided::position_target_global(t, ap, &mut self.texts)
+            }
+            MavMessage::SET_POSITION_TARGET_LOCAL_NED(t) => {
+                guided::position_target_local(t, ap, &mut self.texts)
+            }
             MavMessage::GPS_RTCM_DATA(d) => {
                 ap.gnss_inputs_mut().on_rtcm_data(d.flags, d.len, &d.data)
             }
@@ -747,7 +770,8 @@ impl GcsServer {
                 if let Err(e) = ap.gnss_inputs_mut().on_gps_input(now_s, d) {
                     // Once, not at the companion's rate.
                     if first {
-                        ap.say(Severity::Warning, format!("{e}; dropped"));
+                        self.texts
+                            .say(ap, Severity::Warning, format!("{e}; dropped"));
                     }
                 }
             }
@@ -765,10 +789,10 @@ impl GcsServer {
         &mut self,
         ap: &mut Autopilot,
         out: &mut Vec<Outgoing>,
-        f: impl FnOnce(&mut MissionService, &mut Autopilot, &mut Vec<Reply>),
+        f: impl FnOnce(&mut MissionService, &mut Autopilot, &mut EdgeTexts, &mut Vec<Reply>),
     ) {
         let mut replies = Vec::new();
-        f(&mut self.mission, ap, &mut replies);
+        f(&mut self.mission, ap, &mut self.texts, &mut replies);
         self.send_replies(ap, replies, out);
     }
 
@@ -793,7 +817,9 @@ impl GcsServer {
             return;
         }
         let t = self.protocol_time(now_s);
-        self.mission_do(ap, out, |ms, ap, r| ms.item(t, link, header, w, ap, r));
+        self.mission_do(ap, out, |ms, ap, tx, r| {
+            ms.item(t, link, header, w, ap, tx, r)
+        });
     }
 
     /// The mission an upload delivered could not be saved: its uploader
@@ -818,7 +844,7 @@ impl GcsServer {
         out: &mut Vec<Outgoing>,
     ) -> bool {
         let mut ok = false;
-        self.mission_do(ap, out, |ms, ap, r| ok = ms.set_current(seq, ap, r));
+        self.mission_do(ap, out, |ms, ap, _, r| ok = ms.set_current(seq, ap, r));
         ok
     }
 
@@ -900,7 +926,7 @@ impl GcsServer {
             Ok(()) => MavResult::MAV_RESULT_ACCEPTED,
             Err(r) => {
                 if let Some(severity) = r.severity() {
-                    c.ap.say(severity, r.to_string());
+                    self.texts.say(c.ap, severity, r.to_string());
                 }
                 r.result()
             }
@@ -921,15 +947,8 @@ impl GcsServer {
             Ok(Applied::ParamChanged { index, value }) => {
                 self.send(c.ap, Dest::All, &params::value_msg(index, value), c.out);
             }
-            Ok(Applied::PrearmChecked(failures)) => {
-                if failures.is_empty() {
-                    c.ap.say(Severity::Info, "PreArm: all checks passed");
-                }
-                for f in failures {
-                    let r = RefusalReason::PreArm(f);
-                    c.ap.say(r.severity(), r.to_string());
-                }
-            }
+            // The vehicle announced the results.
+            Ok(Applied::PrearmChecked(_)) => {}
             Err(r) => {
                 tracing::debug!("refused: {r}");
                 return command::refusal_result(&r);
@@ -1019,7 +1038,7 @@ impl GcsServer {
         if c.ap.armed() {
             return Err(Rejected::RebootArmed);
         }
-        c.ap.say(Severity::Notice, "Rebooting");
+        self.texts.say(c.ap, Severity::Notice, "Rebooting");
         c.effects.push(Effect::Reboot);
         Ok(())
     }

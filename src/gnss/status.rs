@@ -41,8 +41,8 @@ impl GnssInputs {
     }
 
     /// The receiver link's health, once per tick. Returns `Some(healthy)`
-    /// when it changed, with the text to announce.
-    pub fn set_status(&mut self, healthy: bool, problem: Option<String>) -> Option<(bool, String)> {
+    /// when it changed (the vehicle announces it).
+    pub fn set_status(&mut self, healthy: bool, problem: Option<String>) -> Option<bool> {
         let first = !self.present;
         self.present = true;
         let changed = healthy != self.healthy || (first && !healthy);
@@ -51,15 +51,7 @@ impl GnssInputs {
         if !changed {
             return None;
         }
-        let text = if healthy {
-            let t = self.latest.map_or(0, |f| f.fix_type.mavlink());
-            format!("GNSS: fix (type {t})")
-        } else {
-            self.problem
-                .clone()
-                .unwrap_or_else(|| "GNSS: unhealthy".into())
-        };
-        Some((healthy, text))
+        Some(healthy)
     }
 
     /// A receiver is configured (it has reported at least once).
@@ -139,17 +131,17 @@ mod tests {
         assert!(!g.present());
         assert_eq!(
             g.set_status(false, Some("GNSS: no receiver found".into())),
-            Some((false, "GNSS: no receiver found".into()))
+            Some(false)
         );
         assert_eq!(
             g.set_status(false, Some("GNSS: no receiver found".into())),
             None
         );
-        assert!(matches!(g.set_status(true, None), Some((true, _))));
+        assert_eq!(g.set_status(true, None), Some(true));
         assert_eq!(g.set_status(true, None), None);
         assert_eq!(
             g.set_status(false, Some("GNSS: fix lost".into())),
-            Some((false, "GNSS: fix lost".into()))
+            Some(false)
         );
     }
 

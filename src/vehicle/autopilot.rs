@@ -4,6 +4,7 @@
 //! set home, change speed). No clock, socket or thread: the caller passes
 //! the time and the sensor sample, and performs the effects it returns.
 
+use super::announce::Announcement;
 use super::cascade::{Cascade, CascadeOutput, Demand};
 use super::config::VehicleConfig;
 use super::experiment::{Experiment, ExperimentSpec, Phase as ExperimentPhase};
@@ -35,13 +36,6 @@ pub enum Severity {
     Notice = 5,
     Info = 6,
     Debug = 7,
-}
-
-/// Something the vehicle wants to tell the operator.
-#[derive(Debug, Clone, PartialEq)]
-pub struct StatusText {
-    pub severity: Severity,
-    pub text: String,
 }
 
 /// The magic number in COMPONENT_ARM_DISARM param2 that forces arming/disarming.
@@ -120,6 +114,9 @@ pub struct Snapshot {
     pub truth: Option<crate::interfaces::GroundTruth>,
 }
 
+/// Announcements held until the MAVLink layer takes them.
+pub const MAX_ANNOUNCEMENTS: usize = 64;
+
 /// Sensor data older than this counts as stale (s).
 const STALE_SAMPLE_S: f64 = 0.5;
 
@@ -148,7 +145,11 @@ pub struct Autopilot {
     last_steer_rad: f64,
     time_s: f64,
     last_step_s: Option<f64>,
-    texts: VecDeque<StatusText>,
+    /// Announcements not yet taken by the MAVLink layer (the oldest
+    /// dropped beyond [`MAX_ANNOUNCEMENTS`]).
+    announcements: VecDeque<Announcement>,
+    /// Announcements ever queued, dropped ones included.
+    announced: u64,
     params_dirty: bool,
     /// Bumped on every mode or arming change, so links send a heartbeat at once.
     state_generation: u64,
@@ -202,7 +203,8 @@ impl Autopilot {
             last_steer_rad: 0.0,
             time_s: 0.0,
             last_step_s: None,
-            texts: VecDeque::new(),
+            announcements: VecDeque::new(),
+            announced: 0,
             params_dirty: false,
             state_generation: 0,
             last_gcs_heartbeat_s: None,
@@ -246,20 +248,30 @@ impl Autopilot {
         &self.cascade
     }
 
-    /// Queue a status message for the operator.
-    pub fn say(&mut self, severity: Severity, text: impl Into<String>) {
-        if self.texts.len() >= 64 {
-            self.texts.pop_front();
+    /// Queue an announcement for the operator.
+    pub fn announce(&mut self, a: Announcement) {
+        if self.announcements.len() >= MAX_ANNOUNCEMENTS {
+            self.announcements.pop_front();
         }
-        self.texts.push_back(StatusText {
-            severity,
-            text: text.into(),
-        });
+        self.announcements.push_back(a);
+        self.announced += 1;
     }
 
-    /// Take the queued status messages.
-    pub fn drain_texts(&mut self) -> impl Iterator<Item = StatusText> + '_ {
-        self.texts.drain(..)
+    /// Take the queued announcements, oldest first.
+    pub fn drain_announcements(&mut self) -> impl Iterator<Item = Announcement> + '_ {
+        self.announcements.drain(..)
+    }
+
+    /// The same as [`Autopilot::drain_announcements`], under its former
+    /// name (the simulator's scenario runner still discards them by it).
+    pub fn drain_texts(&mut self) -> impl Iterator<Item = Announcement> + '_ {
+        self.drain_announcements()
+    }
+
+    /// How many announcements were ever queued (taken and dropped ones
+    /// included): the MAVLink layer places its own texts between them.
+    pub fn announced(&self) -> u64 {
+        self.announced
     }
 
     /// The state store's health, from the runtime that writes it (`None`:
@@ -545,8 +557,7 @@ impl Autopilot {
             .board(self.time_s, status.healthy, lost, detail);
         self.act_on_failsafes(events);
         if status.healthy && (!was_healthy || status.lost.is_some()) {
-            let id = status.identity.as_deref().unwrap_or("unknown board");
-            self.say(Severity::Info, format!("Motor board connected: {id}"));
+            self.announce(Announcement::BoardConnected(status.identity.clone()));
         }
         self.board.errors_comm = status.errors_comm.min(u64::from(u16::MAX)) as u16;
         self.board.drop_rate_comm =
@@ -562,13 +573,15 @@ impl Autopilot {
     /// The receiver link's health, every tick, from the code that owns
     /// it; STATUSTEXT on its transitions.
     pub fn gnss_status(&mut self, healthy: bool, problem: Option<String>) {
-        if let Some((ok, text)) = self.gnss.set_status(healthy, problem) {
-            let sev = if ok {
-                Severity::Info
+        if let Some(ok) = self.gnss.set_status(healthy, problem) {
+            let a = if ok {
+                Announcement::GnssFix {
+                    fix_type: self.gnss.latest().map_or(0, |f| f.fix_type.mavlink()),
+                }
             } else {
-                Severity::Critical
+                Announcement::GnssProblem(self.gnss.problem().map(str::to_string))
             };
-            self.say(sev, text);
+            self.announce(a);
         }
     }
 
@@ -596,7 +609,7 @@ impl Autopilot {
         self.state_generation += 1;
         self.cascade
             .control(Demand::Off, self.last_steer_rad, None, 0.0);
-        self.say(Severity::Info, "Arming motors");
+        self.announce(Announcement::Armed);
         Ok(())
     }
 
@@ -606,7 +619,7 @@ impl Autopilot {
         }
         self.armed = false;
         self.state_generation += 1;
-        self.say(Severity::Info, "Disarming motors");
+        self.announce(Announcement::Disarmed);
         Ok(())
     }
 
@@ -655,14 +668,14 @@ impl Autopilot {
         // DO_CHANGE_SPEED items still apply inside AUTO.
         self.speed_override_mps = None;
         self.state_generation += 1;
-        self.say(Severity::Info, format!("Mode {}", mode.name()));
+        self.announce(Announcement::ModeChanged(mode));
         Ok(())
     }
 
     /// Tell the operator why, and hand the refusal back.
     fn refuse(&mut self, reason: RefusalReason) -> Refusal {
         let r = Refusal::from(reason);
-        self.say(r.severity(), r.to_string());
+        self.announce(Announcement::Refused(r.clone()));
         r
     }
 
@@ -691,17 +704,7 @@ impl Autopilot {
         if self.mode != Mode::Manual {
             self.set_mode(Mode::Manual)?;
         }
-        self.say(
-            Severity::Info,
-            format!(
-                "Experiment: {} {:.2} V around {:.2} V, {:.1} s settle + {:.1} s",
-                spec.kind.name(),
-                spec.amplitude_v,
-                spec.operating_v,
-                spec.settle_s,
-                spec.duration_s
-            ),
-        );
+        self.announce(Announcement::ExperimentStarted(spec));
         self.experiment = Some(Experiment::new(spec, self.time_s));
         Ok(())
     }
@@ -716,17 +719,17 @@ impl Autopilot {
         let exp = self.experiment.as_mut()?;
         if self.mode != Mode::Manual || !self.armed {
             self.experiment = None;
-            self.say(Severity::Warning, "Experiment stopped");
+            self.announce(Announcement::ExperimentStopped);
             return None;
         }
         let speed = self.cascade.state().speed_mps;
         let limit = self.params.get(P::EXP_SPEED_MAX);
         if speed.abs() > limit {
             self.experiment = None;
-            self.say(
-                Severity::Critical,
-                format!("Experiment aborted: speed {speed:.2} m/s above EXP_SPEED_MAX {limit:.2}"),
-            );
+            self.announce(Announcement::ExperimentAborted {
+                speed_mps: speed,
+                limit_mps: limit,
+            });
             let _ = self.set_mode(Mode::Hold);
             return None;
         }
@@ -737,7 +740,7 @@ impl Autopilot {
             }),
             None => {
                 self.experiment = None;
-                self.say(Severity::Info, "Experiment complete");
+                self.announce(Announcement::ExperimentComplete);
                 let _ = self.set_mode(Mode::Hold);
                 None
             }
@@ -906,7 +909,7 @@ impl Autopilot {
         }
         let v = speed_mps.min(max);
         self.speed_override_mps = Some(v);
-        self.say(Severity::Info, format!("Speed set to {v:.2} m/s"));
+        self.announce(Announcement::SpeedSet { speed_mps: v });
         Ok(())
     }
 
@@ -916,7 +919,7 @@ impl Autopilot {
         }
         self.home = Some(home);
         self.home_ne_m = Some(self.frame.ne_to(&home));
-        self.say(Severity::Info, "Home position set");
+        self.announce(Announcement::HomeSet);
         Ok(())
     }
 
@@ -957,7 +960,7 @@ impl Autopilot {
         let healthy = self.board_healthy() && !self.failsafes.is_active(FsKind::Encoder);
         let demand = if !self.armed || !healthy {
             if self.experiment.take().is_some() {
-                self.say(Severity::Warning, "Experiment stopped");
+                self.announce(Announcement::ExperimentStopped);
             }
             Demand::Off
         } else {
@@ -1000,10 +1003,7 @@ impl Autopilot {
                     action,
                     reason,
                 } => {
-                    self.say(
-                        Severity::Critical,
-                        format!("Failsafe: {}: {reason}", kind.name()),
-                    );
+                    self.announce(Announcement::Failsafe { kind, reason });
                     self.state_generation += 1;
                     if kind == FsKind::Board {
                         // The board's watchdog has cut (or will cut) the
@@ -1035,7 +1035,7 @@ impl Autopilot {
                     }
                 }
                 FsEvent::Cleared { kind } => {
-                    self.say(Severity::Info, format!("Failsafe cleared: {}", kind.name()));
+                    self.announce(Announcement::FailsafeCleared(kind));
                     self.state_generation += 1;
                 }
             }
@@ -1111,12 +1111,11 @@ impl Autopilot {
         }
         for e in std::mem::take(&mut self.nav.events) {
             match e {
-                NavEvent::Reached(n) => self.say(Severity::Info, format!("Reached waypoint #{n}")),
-                NavEvent::Passed { seq, miss_m } => self.say(
-                    Severity::Warning,
-                    format!("Passed waypoint #{seq} {miss_m:.2} m away"),
-                ),
-                NavEvent::Complete => self.say(Severity::Info, "Mission complete"),
+                NavEvent::Reached(n) => self.announce(Announcement::WaypointReached(n)),
+                NavEvent::Passed { seq, miss_m } => {
+                    self.announce(Announcement::WaypointPassed { seq, miss_m })
+                }
+                NavEvent::Complete => self.announce(Announcement::MissionComplete),
                 NavEvent::Current(_) => {}
             }
             self.nav_events.push(e);
@@ -1221,14 +1220,16 @@ mod tests {
             MissionItem::waypoint(89.8, 180.0),
         ]);
         ap.arm(false).unwrap();
-        let _ = ap.drain_texts().count();
+        let _ = ap.drain_announcements().count();
         let err = ap.set_mode(Mode::Auto).unwrap_err();
         assert_eq!(
             err.to_string(),
             "Mode change to AUTO refused: the leg to item 1 passes 0.0 km from the North pole (closer than 10 km is not driven)"
         );
         assert_ne!(ap.mode(), Mode::Auto);
-        assert!(ap.drain_texts().any(|t| t.text.contains("North pole")));
+        assert!(ap
+            .drain_announcements()
+            .any(|t| t.to_string().contains("North pole")));
         // The same mission 100 km from the pole is driven.
         let mut ok = Autopilot::new(
             crate::params::World::Ideal.params(),
@@ -1344,7 +1345,9 @@ mod tests {
         };
         let err = ap.start_experiment(spec).unwrap_err();
         assert!(err.to_string().contains("not armed"), "{err}");
-        assert!(ap.drain_texts().any(|m| m.text.contains("not armed")));
+        assert!(ap
+            .drain_announcements()
+            .any(|m| m.to_string().contains("not armed")));
         assert!(ap.experiment_phase().is_none());
         ap.arm(false).unwrap();
         ap.set_mode(Mode::Hold).unwrap();
@@ -1367,13 +1370,15 @@ mod tests {
         run(&mut ap, &mut sim, &mut act, &mut t, 0.5, |_| {});
         assert!(ap.experiment_phase().is_none());
         assert_eq!(ap.mode(), Mode::Hold);
-        assert!(ap.drain_texts().any(|m| m.text == "Experiment complete"));
+        assert!(ap
+            .drain_announcements()
+            .any(|m| m.to_string() == "Experiment complete"));
         run(&mut ap, &mut sim, &mut act, &mut t, 10.0, |_| {});
         assert!(ap.cascade().state().speed_mps.abs() < 0.1);
 
         // A speed limit below the step's 1.9 m/s aborts to HOLD.
         ap.set_param(P::EXP_SPEED_MAX as usize, 1.5).unwrap();
-        let _ = ap.drain_texts().count();
+        let _ = ap.drain_announcements().count();
         ap.start_experiment(spec).unwrap();
         let mut aborted_at = None;
         run(&mut ap, &mut sim, &mut act, &mut t, 20.0, |ap| {
@@ -1383,9 +1388,11 @@ mod tests {
         });
         let v = aborted_at.expect("aborted");
         assert!(v > 1.5 && v < 1.6, "aborted at {v}");
-        assert!(ap
-            .drain_texts()
-            .any(|m| m.severity == Severity::Critical && m.text.contains("EXP_SPEED_MAX")));
+        assert!(
+            ap.drain_announcements()
+                .any(|m| m.severity() == Severity::Critical
+                    && m.to_string().contains("EXP_SPEED_MAX"))
+        );
         // A mode change stops it too; an impossible one is refused.
         ap.start_experiment(spec).unwrap();
         ap.set_mode(Mode::Hold).unwrap();

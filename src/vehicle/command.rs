@@ -5,7 +5,8 @@
 //! about its refusals itself (a STATUSTEXT from the refusal's text), so a
 //! command refused over any path reads the same.
 
-use super::autopilot::{Autopilot, Severity};
+use super::announce::Announcement;
+use super::autopilot::Autopilot;
 use super::experiment::{ExperimentKind, ExperimentSpec};
 use super::modes::Mode;
 use super::refusal::{PrearmFailure, Refusal, RefusalReason};
@@ -121,14 +122,9 @@ impl Autopilot {
                         name: crate::params::TABLE[index].name,
                         why,
                     })?;
-                self.say(
-                    Severity::Info,
-                    if value != 0.0 {
-                        "Fence enabled"
-                    } else {
-                        "Fence disabled"
-                    },
-                );
+                self.announce(Announcement::FenceSet {
+                    enabled: value != 0.0,
+                });
                 Ok(Applied::ParamChanged { index, value })
             }
             C::StartExperiment(req) => {
@@ -145,7 +141,16 @@ impl Autopilot {
                 };
                 self.start_experiment(spec).map(|()| Applied::Done)
             }
-            C::RunPrearmChecks => Ok(Applied::PrearmChecked(self.prearm_failures())),
+            C::RunPrearmChecks => {
+                let failures = self.prearm_failures();
+                if failures.is_empty() {
+                    self.announce(Announcement::PrearmPassed);
+                }
+                for f in &failures {
+                    self.announce(Announcement::PrearmFailed(f.clone()));
+                }
+                Ok(Applied::PrearmChecked(failures))
+            }
         }
     }
 
@@ -176,7 +181,7 @@ impl Autopilot {
     /// (`change_speed` and `set_home` also serve the navigator, whose own
     /// calls must not speak).
     fn tell(&mut self, r: Refusal) -> Refusal {
-        self.say(r.severity(), r.to_string());
+        self.announce(Announcement::Refused(r.clone()));
         r
     }
 }
@@ -208,7 +213,7 @@ mod tests {
     }
 
     fn said(ap: &mut Autopilot) -> Vec<String> {
-        ap.drain_texts().map(|t| t.text).collect()
+        ap.drain_announcements().map(|a| a.to_string()).collect()
     }
 
     #[test]
@@ -299,6 +304,10 @@ mod tests {
             panic!("a pre-arm report");
         };
         assert_eq!(failures.first(), Some(&PrearmFailure::BoardNotConnected));
+        // The report is announced, one text per failure.
+        let report = said(&mut ap);
+        assert_eq!(report.len(), failures.len());
+        assert_eq!(report[0], "PreArm: motor board not connected or unhealthy");
         let r = ap.apply(VehicleCommand::Arm { force: false }).unwrap_err();
         assert_eq!(
             r.reason(),

@@ -1,6 +1,7 @@
 //! The autopilot proper: the control cascade, modes, arming and failsafes,
 //! stepped by the caller with an explicit time.
 
+pub mod announce;
 pub mod autopilot;
 pub mod cascade;
 pub mod command;
@@ -11,7 +12,8 @@ pub mod modes;
 pub mod nav;
 pub mod refusal;
 
-pub use autopilot::{Autopilot, BoardStatus, Severity, Snapshot, StatusText};
+pub use announce::{Announcement, StateFile};
+pub use autopilot::{Autopilot, BoardStatus, Severity, Snapshot};
 pub use cascade::{Cascade, CascadeConfig, CascadeOutput, Demand};
 pub use command::{Applied, HomeAt, VehicleCommand};
 pub use config::VehicleConfig;

@@ -1,0 +1,348 @@
+//! What the vehicle tells the operator, as typed events. The core queues
+//! [`Announcement`]s; the MAVLink layer turns each into a STATUSTEXT at the
+//! edge, with [`Announcement::severity`] and its `Display` text.
+
+use super::autopilot::Severity;
+use super::experiment::ExperimentSpec;
+use super::failsafe::{Kind as FailsafeKind, Reason as FailsafeReason};
+use super::modes::Mode;
+use super::refusal::{PrearmFailure, Refusal, RefusalReason};
+use std::fmt;
+
+/// A state file the vehicle keeps across restarts.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum StateFile {
+    Params,
+    Mission,
+    Signing,
+}
+
+impl StateFile {
+    /// The file's name in the state directory.
+    pub fn file_name(self) -> &'static str {
+        match self {
+            StateFile::Params => "params.parm",
+            StateFile::Mission => "mission.waypoints",
+            StateFile::Signing => "signing.key",
+        }
+    }
+}
+
+/// Something the vehicle announces to the operator.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Announcement {
+    /// The motor board (re)connected; its identity as the board reported
+    /// it (`None`: unknown).
+    BoardConnected(Option<String>),
+    /// The GNSS receiver has a fix again (MAVLink fix type).
+    GnssFix {
+        fix_type: u8,
+    },
+    /// The GNSS receiver link is unhealthy; the driver's reason, if any.
+    GnssProblem(Option<String>),
+    Armed,
+    Disarmed,
+    ModeChanged(Mode),
+    /// An operation was refused.
+    Refused(Refusal),
+    /// The operator asked for the pre-arm checks and every one passed.
+    PrearmPassed,
+    /// The operator asked for the pre-arm checks and this one failed.
+    PrearmFailed(PrearmFailure),
+    ExperimentStarted(ExperimentSpec),
+    /// Stopped by a mode change, a disarm or an unhealthy board.
+    ExperimentStopped,
+    /// The measured speed went above `EXP_SPEED_MAX`.
+    ExperimentAborted {
+        speed_mps: f64,
+        limit_mps: f64,
+    },
+    ExperimentComplete,
+    SpeedSet {
+        speed_mps: f64,
+    },
+    HomeSet,
+    FenceSet {
+        enabled: bool,
+    },
+    Failsafe {
+        kind: FailsafeKind,
+        reason: FailsafeReason,
+    },
+    FailsafeCleared(FailsafeKind),
+    WaypointReached(usize),
+    /// Counted as reached on crossing the line through it, this far away.
+    WaypointPassed {
+        seq: usize,
+        miss_m: f64,
+    },
+    MissionComplete,
+    /// Loading the stored state found a problem (the loader's words).
+    StateLoadProblem(String),
+    /// A state file that could not be saved is saved again.
+    StateSaved(StateFile),
+    /// A state file could not be saved (the writer's error).
+    StateNotSaved {
+        file: StateFile,
+        why: String,
+    },
+}
+
+impl Announcement {
+    pub fn severity(&self) -> Severity {
+        use Announcement as A;
+        match self {
+            A::Refused(r) => r.severity(),
+            // As loud as the refused arming it predicts.
+            A::PrearmFailed(f) => RefusalReason::PreArm(f.clone()).severity(),
+            A::GnssProblem(_)
+            | A::ExperimentAborted { .. }
+            | A::Failsafe { .. }
+            | A::StateLoadProblem(_)
+            | A::StateNotSaved { .. } => Severity::Critical,
+            A::ExperimentStopped | A::WaypointPassed { .. } => Severity::Warning,
+            A::StateSaved(_) => Severity::Notice,
+            A::BoardConnected(_)
+            | A::GnssFix { .. }
+            | A::Armed
+            | A::Disarmed
+            | A::ModeChanged(_)
+            | A::PrearmPassed
+            | A::ExperimentStarted(_)
+            | A::ExperimentComplete
+            | A::SpeedSet { .. }
+            | A::HomeSet
+            | A::FenceSet { .. }
+            | A::FailsafeCleared(_)
+            | A::WaypointReached(_)
+            | A::MissionComplete => Severity::Info,
+        }
+    }
+}
+
+impl fmt::Display for Announcement {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        use Announcement as A;
+        match self {
+            A::BoardConnected(id) => write!(
+                f,
+                "Motor board connected: {}",
+                id.as_deref().unwrap_or("unknown board")
+            ),
+            A::GnssFix { fix_type } => write!(f, "GNSS: fix (type {fix_type})"),
+            A::GnssProblem(why) => f.write_str(why.as_deref().unwrap_or("GNSS: unhealthy")),
+            A::Armed => f.write_str("Arming motors"),
+            A::Disarmed => f.write_str("Disarming motors"),
+            A::ModeChanged(mode) => write!(f, "Mode {}", mode.name()),
+            A::Refused(r) => r.fmt(f),
+            A::PrearmPassed => f.write_str("PreArm: all checks passed"),
+            A::PrearmFailed(failure) => write!(f, "PreArm: {failure}"),
+            A::ExperimentStarted(spec) => write!(
+                f,
+                "Experiment: {} {:.2} V around {:.2} V, {:.1} s settle + {:.1} s",
+                spec.kind.name(),
+                spec.amplitude_v,
+                spec.operating_v,
+                spec.settle_s,
+                spec.duration_s
+            ),
+            A::ExperimentStopped => f.write_str("Experiment stopped"),
+            A::ExperimentAborted {
+                speed_mps,
+                limit_mps,
+            } => write!(
+                f,
+                "Experiment aborted: speed {speed_mps:.2} m/s above EXP_SPEED_MAX {limit_mps:.2}"
+            ),
+            A::ExperimentComplete => f.write_str("Experiment complete"),
+            A::SpeedSet { speed_mps } => write!(f, "Speed set to {speed_mps:.2} m/s"),
+            A::HomeSet => f.write_str("Home position set"),
+            A::FenceSet { enabled: true } => f.write_str("Fence enabled"),
+            A::FenceSet { enabled: false } => f.write_str("Fence disabled"),
+            A::Failsafe { kind, reason } => write!(f, "Failsafe: {}: {reason}", kind.name()),
+            A::FailsafeCleared(kind) => write!(f, "Failsafe cleared: {}", kind.name()),
+            A::WaypointReached(n) => write!(f, "Reached waypoint #{n}"),
+            A::WaypointPassed { seq, miss_m } => {
+                write!(f, "Passed waypoint #{seq} {miss_m:.2} m away")
+            }
+            A::MissionComplete => f.write_str("Mission complete"),
+            A::StateLoadProblem(why) => f.write_str(why),
+            A::StateSaved(file) => write!(f, "{} saved again", file.file_name()),
+            A::StateNotSaved { file, why } => write!(f, "Cannot save {}: {why}", file.file_name()),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::vehicle::experiment::ExperimentKind;
+    use Announcement as A;
+    use Severity::*;
+
+    /// One of each variant, with the severity and text ground stations
+    /// (and the end-to-end tests) see.
+    fn every_variant() -> Vec<(Announcement, Severity, &'static str)> {
+        let spec = ExperimentSpec {
+            kind: ExperimentKind::Step,
+            amplitude_v: 2.0,
+            frequency_hz: 0.0,
+            duration_s: 3.0,
+            operating_v: 6.0,
+            offset_v: 0.0,
+            settle_s: 1.5,
+        };
+        vec![
+            (
+                A::BoardConnected(Some("id 0x51540001, fw 1.0.0".into())),
+                Info,
+                "Motor board connected: id 0x51540001, fw 1.0.0",
+            ),
+            (
+                A::BoardConnected(None),
+                Info,
+                "Motor board connected: unknown board",
+            ),
+            (A::GnssFix { fix_type: 3 }, Info, "GNSS: fix (type 3)"),
+            (
+                A::GnssProblem(Some("GNSS: no receiver found".into())),
+                Critical,
+                "GNSS: no receiver found",
+            ),
+            (A::GnssProblem(None), Critical, "GNSS: unhealthy"),
+            (A::Armed, Info, "Arming motors"),
+            (A::Disarmed, Info, "Disarming motors"),
+            (A::ModeChanged(Mode::Guided), Info, "Mode GUIDED"),
+            (
+                A::Refused(RefusalReason::InvalidHome.into()),
+                Warning,
+                "Set home refused: invalid position",
+            ),
+            (
+                A::Refused(RefusalReason::PreArm(PrearmFailure::NoHome).into()),
+                Critical,
+                "PreArm: home not set",
+            ),
+            (A::PrearmPassed, Info, "PreArm: all checks passed"),
+            (
+                A::PrearmFailed(PrearmFailure::BoardNotConnected),
+                Critical,
+                "PreArm: motor board not connected or unhealthy",
+            ),
+            (
+                A::ExperimentStarted(spec),
+                Info,
+                "Experiment: step 2.00 V around 6.00 V, 1.5 s settle + 3.0 s",
+            ),
+            (A::ExperimentStopped, Warning, "Experiment stopped"),
+            (
+                A::ExperimentAborted {
+                    speed_mps: 1.234,
+                    limit_mps: 1.0,
+                },
+                Critical,
+                "Experiment aborted: speed 1.23 m/s above EXP_SPEED_MAX 1.00",
+            ),
+            (A::ExperimentComplete, Info, "Experiment complete"),
+            (
+                A::SpeedSet { speed_mps: 1.5 },
+                Info,
+                "Speed set to 1.50 m/s",
+            ),
+            (A::HomeSet, Info, "Home position set"),
+            (A::FenceSet { enabled: true }, Info, "Fence enabled"),
+            (A::FenceSet { enabled: false }, Info, "Fence disabled"),
+            (
+                A::Failsafe {
+                    kind: FailsafeKind::Gcs,
+                    reason: FailsafeReason::GcsSilent { timeout_s: 5.0 },
+                },
+                Critical,
+                "Failsafe: GCS link lost: no heartbeat for 5 s",
+            ),
+            (
+                A::FailsafeCleared(FailsafeKind::BatteryLow),
+                Info,
+                "Failsafe cleared: Battery low",
+            ),
+            (A::WaypointReached(2), Info, "Reached waypoint #2"),
+            (
+                A::WaypointPassed {
+                    seq: 3,
+                    miss_m: 1.456,
+                },
+                Warning,
+                "Passed waypoint #3 1.46 m away",
+            ),
+            (A::MissionComplete, Info, "Mission complete"),
+            (
+                A::StateLoadProblem("params.parm unreadable; defaults in use".into()),
+                Critical,
+                "params.parm unreadable; defaults in use",
+            ),
+            (
+                A::StateSaved(StateFile::Mission),
+                Notice,
+                "mission.waypoints saved again",
+            ),
+            (
+                A::StateNotSaved {
+                    file: StateFile::Signing,
+                    why: "disk full".into(),
+                },
+                Critical,
+                "Cannot save signing.key: disk full",
+            ),
+        ]
+    }
+
+    /// The variant's place in the list; a new variant does not compile
+    /// until it is listed here and given a case above.
+    fn index(a: &Announcement) -> usize {
+        match a {
+            A::BoardConnected(_) => 0,
+            A::GnssFix { .. } => 1,
+            A::GnssProblem(_) => 2,
+            A::Armed => 3,
+            A::Disarmed => 4,
+            A::ModeChanged(_) => 5,
+            A::Refused(_) => 6,
+            A::PrearmPassed => 7,
+            A::PrearmFailed(_) => 8,
+            A::ExperimentStarted(_) => 9,
+            A::ExperimentStopped => 10,
+            A::ExperimentAborted { .. } => 11,
+            A::ExperimentComplete => 12,
+            A::SpeedSet { .. } => 13,
+            A::HomeSet => 14,
+            A::FenceSet { .. } => 15,
+            A::Failsafe { .. } => 16,
+            A::FailsafeCleared(_) => 17,
+            A::WaypointReached(_) => 18,
+            A::WaypointPassed { .. } => 19,
+            A::MissionComplete => 20,
+            A::StateLoadProblem(_) => 21,
+            A::StateSaved(_) => 22,
+            A::StateNotSaved { .. } => 23,
+        }
+    }
+
+    #[test]
+    fn every_announcement_reads_as_the_operator_sees_it() {
+        let cases = every_variant();
+        let mut seen = [false; 24];
+        for (a, severity, text) in &cases {
+            seen[index(a)] = true;
+            assert_eq!(a.to_string(), *text, "{a:?}");
+            assert_eq!(a.severity(), *severity, "{a:?}");
+        }
+        assert!(seen.iter().all(|s| *s), "a variant has no case: {seen:?}");
+    }
+
+    #[test]
+    fn state_files_are_named_as_on_disk() {
+        assert_eq!(StateFile::Params.file_name(), "params.parm");
+        assert_eq!(StateFile::Mission.file_name(), "mission.waypoints");
+        assert_eq!(StateFile::Signing.file_name(), "signing.key");
+    }
+}
