@@ -194,3 +194,110 @@ fn io_and_the_core_do_not_import_from_app() {
     .expect("write");
     assert_eq!(upward_imports(dir.path()).len(), 1);
 }
+
+/// Modules whose announcements are typed: they queue an `Announcement`
+/// and the MAVLink layer writes its text (its `Display`) at the edge.
+const TYPED_ANNOUNCEMENTS: &[&str] = &["vehicle", "control", "estimation", "navigation", "mission"];
+
+/// Calls that queue a text for the operator.
+const SPEAKING: &[&str] = &[".say(", ".announce(", "say("];
+
+/// The arguments of the call whose `(` is at `open` in `code` (up to the
+/// matching `)`, or the end).
+fn call_arguments(code: &str, open: usize) -> &str {
+    let mut depth = 0usize;
+    for (i, c) in code[open..].char_indices() {
+        match c {
+            '(' => depth += 1,
+            ')' => {
+                depth -= 1;
+                if depth == 0 {
+                    return &code[open..open + i];
+                }
+            }
+            _ => {}
+        }
+    }
+    &code[open..]
+}
+
+fn formatted_announcements(src: &Path) -> Vec<String> {
+    let mut found = Vec::new();
+    for module in TYPED_ANNOUNCEMENTS {
+        for (rel, text) in module_files(src, module) {
+            let lines = code_lines(&text);
+            // The code as one string, each line's start remembered, so a
+            // call spread over several lines is read whole.
+            let mut code = String::new();
+            let mut starts = Vec::new();
+            for (line_no, l) in &lines {
+                starts.push((code.len(), *line_no));
+                code.push_str(l);
+                code.push('\n');
+            }
+            let mut calls: Vec<usize> = SPEAKING
+                .iter()
+                .flat_map(|pat| {
+                    code.match_indices(pat)
+                        .filter(|(at, pat)| {
+                            // A bare `say(` only where it is not part of a longer name.
+                            pat.starts_with('.')
+                                || !code[..*at]
+                                    .chars()
+                                    .next_back()
+                                    .is_some_and(|c| c.is_alphanumeric() || c == '_' || c == '.')
+                        })
+                        .map(|(at, pat)| at + pat.len() - 1)
+                        .collect::<Vec<_>>()
+                })
+                .collect();
+            calls.sort_unstable();
+            calls.dedup();
+            for open in calls {
+                if call_arguments(&code, open).contains("format!") {
+                    let line_no = starts
+                        .iter()
+                        .rev()
+                        .find(|(start, _)| *start <= open)
+                        .map_or(0, |(_, n)| *n);
+                    found.push(format!(
+                        "src/{rel}:{line_no}: formats the operator's text; queue a typed Announcement"
+                    ));
+                }
+            }
+        }
+    }
+    found
+}
+
+#[test]
+fn the_core_announces_typed_events_not_formatted_text() {
+    let src = Path::new(env!("CARGO_MANIFEST_DIR")).join("src");
+    let found = formatted_announcements(&src);
+    assert!(found.is_empty(), "{}", found.join("\n"));
+}
+
+#[test]
+fn the_check_catches_a_formatted_announcement() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let vehicle = dir.path().join("vehicle");
+    std::fs::create_dir_all(&vehicle).expect("mkdir");
+    std::fs::write(
+        vehicle.join("autopilot.rs"),
+        "fn f(&mut self) {\n    self.announce(Announcement::HomeSet);\n    self.say(\n        Severity::Info,\n        format!(\"Mode {}\", m.name()),\n    );\n    // self.say(Severity::Info, format!(\"in a comment\"));\n    let t = format!(\"not said\"); log(t);\n}\n#[cfg(test)]\nmod t { fn g() { ap.say(Severity::Info, format!(\"in a test\")); } }\n",
+    )
+    .expect("write");
+    // Outside the typed modules the MAVLink layer writes its own texts.
+    std::fs::create_dir_all(dir.path().join("gcs")).expect("mkdir");
+    std::fs::write(
+        dir.path().join("gcs").join("server.rs"),
+        "fn f() { self.texts.say(ap, Severity::Warning, format!(\"Unknown mode {n}\")); }\n",
+    )
+    .expect("write");
+    let found = formatted_announcements(dir.path());
+    assert_eq!(found.len(), 1, "{found:?}");
+    assert!(
+        found[0].starts_with("src/vehicle/autopilot.rs:3: formats"),
+        "{found:?}"
+    );
+}
