@@ -814,7 +814,7 @@ pub fn run_mission(
                 _ => {}
             }
         }
-        let _ = ap.drain_texts().count();
+        let _ = ap.drain_announcements().count();
         let tr = *sim.truth();
         for (k, (_, w)) in wps.iter().enumerate() {
             // Squared here, the root taken once at the end.
