@@ -8,7 +8,7 @@
 use super::mav::*;
 use super::texts::EdgeTexts;
 use crate::navigation::geo::GeoPoint;
-use crate::vehicle::{Autopilot, Mode};
+use crate::vehicle::{Autopilot, Mode, VehicleCommand};
 
 const IGNORE_X: u16 = 1;
 const IGNORE_Y: u16 = 2;
@@ -81,13 +81,20 @@ pub fn position_target_global(
             east_m: lon,
             ..
         } => {
-            let _ = ap.guided_goto(GeoPoint::new(lat, lon, t.alt as f64));
+            let _ = ap.apply(VehicleCommand::GuidedGoto(GeoPoint::new(
+                lat,
+                lon,
+                t.alt as f64,
+            )));
         }
         Target::Velocity {
             north_mps,
             east_mps,
         } => {
-            let _ = ap.guided_velocity(north_mps, east_mps);
+            let _ = ap.apply(VehicleCommand::GuidedVelocity {
+                north_mps,
+                east_mps,
+            });
         }
         Target::None => {}
     }
@@ -138,7 +145,7 @@ pub fn position_target_local(
             } else {
                 s.origin.offset(n, e)
             };
-            let _ = ap.guided_goto(p);
+            let _ = ap.apply(VehicleCommand::GuidedGoto(p));
         }
         Target::Velocity {
             north_mps,
@@ -149,7 +156,10 @@ pub fn position_target_local(
             } else {
                 (north_mps, east_mps)
             };
-            let _ = ap.guided_velocity(n, e);
+            let _ = ap.apply(VehicleCommand::GuidedVelocity {
+                north_mps: n,
+                east_mps: e,
+            });
         }
         Target::None => {}
     }

@@ -24,7 +24,7 @@ use super::texts::EdgeTexts;
 use crate::mission::{ItemError, MissionItem, MAX_ITEMS};
 use crate::navigation::geo::GeoPoint;
 use crate::vehicle::nav::NavEvent;
-use crate::vehicle::{Autopilot, Mode, Severity};
+use crate::vehicle::{Autopilot, Mode, Severity, VehicleCommand};
 use mavlink::MavHeader;
 use num_traits::FromPrimitive;
 
@@ -590,7 +590,9 @@ impl MissionService {
     /// MISSION_SET_CURRENT (and DO_SET_MISSION_CURRENT): every link hears
     /// the current item, changed or not.
     pub fn set_current(&mut self, seq: u16, ap: &mut Autopilot, out: &mut Vec<Reply>) -> bool {
-        let ok = ap.set_mission_current(seq as usize).is_ok();
+        let ok = ap
+            .apply(VehicleCommand::SetMissionCurrent { seq: seq as usize })
+            .is_ok();
         self.last_current = None;
         self.send_current(ap, Dest::All, out);
         ok
@@ -672,8 +674,8 @@ fn guided_item(
     } else if w.command != 16 {
         MAV_MISSION_UNSUPPORTED
     } else {
-        match ap.guided_goto(target) {
-            Ok(()) => MAV_MISSION_ACCEPTED,
+        match ap.apply(VehicleCommand::GuidedGoto(target)) {
+            Ok(_) => MAV_MISSION_ACCEPTED,
             Err(_) => MAV_MISSION_INVALID_PARAM5_X,
         }
     };

@@ -720,7 +720,10 @@ impl GcsServer {
                 // MAVLink: y is steering (positive right), z is thrust in [−1000, 1000].
                 let throttle = axis(m.z).unwrap_or(0.0);
                 let steer = -axis(m.y).unwrap_or(0.0);
-                ap.operator_input(throttle, steer);
+                let _ = ap.apply(VehicleCommand::OperatorInput {
+                    throttle,
+                    steering: steer,
+                });
             }
             MavMessage::RC_CHANNELS_OVERRIDE(rc) => {
                 let norm = |pwm: u16| {
@@ -731,7 +734,10 @@ impl GcsServer {
                     }
                 };
                 if let (Some(steer), Some(thr)) = (norm(rc.chan1_raw), norm(rc.chan3_raw)) {
-                    ap.operator_input(thr, -steer);
+                    let _ = ap.apply(VehicleCommand::OperatorInput {
+                        throttle: thr,
+                        steering: -steer,
+                    });
                 }
             }
             MavMessage::REQUEST_DATA_STREAM(r) => {

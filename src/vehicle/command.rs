@@ -48,6 +48,24 @@ pub enum VehicleCommand {
     StartExperiment(ExperimentRequest),
     /// Report the pre-arm checks now.
     RunPrearmChecks,
+    /// GUIDED: drive to this point (SET_POSITION_TARGET_*, a guided
+    /// MISSION_ITEM).
+    GuidedGoto(GeoPoint),
+    /// GUIDED: drive at this ground velocity until it lapses.
+    GuidedVelocity {
+        north_mps: f64,
+        east_mps: f64,
+    },
+    /// Continue the mission from item `seq` (MISSION_SET_CURRENT).
+    SetMissionCurrent {
+        seq: usize,
+    },
+    /// The operator's sticks (MANUAL_CONTROL, RC_CHANNELS_OVERRIDE),
+    /// normalised to [−1, 1].
+    OperatorInput {
+        throttle: f64,
+        steering: f64,
+    },
 }
 
 /// Where home goes.
@@ -92,6 +110,18 @@ impl Autopilot {
         use VehicleCommand as C;
         match cmd {
             C::Arm { force } => self.arm(force).map(|()| Applied::Done),
+            C::GuidedGoto(target) => self.guided_goto(target).map(|()| Applied::Done),
+            C::GuidedVelocity {
+                north_mps,
+                east_mps,
+            } => self
+                .guided_velocity(north_mps, east_mps)
+                .map(|()| Applied::Done),
+            C::SetMissionCurrent { seq } => self.set_mission_current(seq).map(|()| Applied::Done),
+            C::OperatorInput { throttle, steering } => {
+                self.operator_input(throttle, steering);
+                Ok(Applied::Done)
+            }
             C::Disarm { force } => self.disarm(force).map(|()| Applied::Done),
             C::SetMode(mode) => self.set_mode(mode).map(|()| Applied::Done),
             C::MissionStart { first_seq } => self.mission_start(first_seq).map(|()| Applied::Done),
@@ -344,5 +374,35 @@ mod tests {
         assert!(said(&mut ap)
             .iter()
             .any(|t| t.contains(&format!("around {op:.2} V"))));
+    }
+
+    /// The guided targets, the mission's current item and the operator's
+    /// sticks arrive as commands too, with the same refusals as before.
+    #[test]
+    fn guided_mission_current_and_sticks_are_commands() {
+        let mut ap = ready();
+        let _ = said(&mut ap);
+        let bad = GeoPoint {
+            lat_deg: f64::NAN,
+            ..HOME
+        };
+        assert!(ap.apply(VehicleCommand::GuidedGoto(bad)).is_err());
+        assert!(ap
+            .apply(VehicleCommand::GuidedVelocity {
+                north_mps: f64::NAN,
+                east_mps: 0.0,
+            })
+            .is_err());
+        let r = ap
+            .apply(VehicleCommand::SetMissionCurrent { seq: 5 })
+            .unwrap_err();
+        assert_eq!(r.reason(), &RefusalReason::NoMissionItem { seq: 5 });
+        assert!(!ap.operator_input_fresh());
+        ap.apply(VehicleCommand::OperatorInput {
+            throttle: 0.5,
+            steering: f64::NAN,
+        })
+        .unwrap();
+        assert!(ap.operator_input_fresh(), "sticks seen now");
     }
 }
