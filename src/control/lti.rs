@@ -301,12 +301,10 @@ impl DiscreteModel {
             None => (0.0, u),
         };
         // x ← Φ x + Γa u_old + Γb u_new, in place (same arithmetic as the
-        // matrix expression, without its temporaries). Φ x summed column by
-        // column, as nalgebra's product does, without its generic dispatch:
-        // this runs for every simulator sub-step.
+        // matrix expression, without its temporaries): this runs for every
+        // simulator sub-step. The velocity plant's order is written out:
+        // the same sums in the same order as the general loop below.
         let n = self.x.nrows();
-        // The velocity plant's order written out: the same sums in the same
-        // order as the loop below, without its indexing.
         if let (&[p00, p10, p01, p11], &[ga0, ga1], &[gb0, gb1], [x0, x1]) = (
             self.phi.as_slice(),
             self.gamma_a.as_slice(),
@@ -318,6 +316,8 @@ impl DiscreteModel {
             (*x0, *x1) = (n0, n1);
             return self.output();
         }
+        // Φ x summed column by column, as nalgebra's product does, without
+        // its generic dispatch.
         let (phi, x, ga, gb) = (
             self.phi.as_slice(),
             self.x.as_slice(),

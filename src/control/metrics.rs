@@ -17,6 +17,34 @@ pub struct StepMetrics {
     pub steady_state_error: f64,
 }
 
+/// The band `StepMetrics::settling_time_s` is measured in (fraction of
+/// the step size).
+pub const SETTLING_BAND: f64 = 0.02;
+
+/// Time after the step until `y` (sampled every `dt_s` from the step
+/// instant) stays within `band` of the step size around `target`; `None`
+/// if it never does within the record.
+pub fn settling_time_within(
+    y: &[f64],
+    dt_s: f64,
+    initial: f64,
+    target: f64,
+    band: f64,
+) -> Option<f64> {
+    let size = target - initial;
+    if size == 0.0 || !size.is_finite() {
+        return None;
+    }
+    match y
+        .iter()
+        .rposition(|v| ((v - initial) / size - 1.0).abs() > band)
+    {
+        None => Some(0.0),
+        Some(k) if k + 1 < y.len() => Some((k + 1) as f64 * dt_s),
+        Some(_) => None,
+    }
+}
+
 /// Metrics of samples `y` taken every `dt_s` starting at the step instant.
 /// The final value is taken as the mean of the last 5 % of the record.
 pub fn step_metrics(y: &[f64], dt_s: f64, initial: f64, target: f64) -> StepMetrics {
@@ -54,12 +82,7 @@ pub fn step_metrics(y: &[f64], dt_s: f64, initial: f64, target: f64) -> StepMetr
     };
     let peak = y.iter().map(|v| norm(*v)).fold(f64::NEG_INFINITY, f64::max);
     let overshoot_pct = ((peak - 1.0) * 100.0).max(0.0);
-    let band = 0.02;
-    let settling_time_s = match y.iter().rposition(|v| (norm(*v) - 1.0).abs() > band) {
-        None => Some(0.0),
-        Some(k) if k + 1 < y.len() => Some((k + 1) as f64 * dt_s),
-        Some(_) => None,
-    };
+    let settling_time_s = settling_time_within(y, dt_s, initial, target, SETTLING_BAND);
     StepMetrics {
         rise_time_s,
         overshoot_pct,
@@ -117,5 +140,19 @@ mod tests {
         assert_eq!(m.rise_time_s, None);
         assert_eq!(m.settling_time_s, None);
         assert!((m.steady_state_error - 1.0).abs() < 1e-12);
+    }
+
+    /// A response 3 % above, then 1.5 % above, then on target: out of a
+    /// 2 % band until the second sample, of a 1 % band until the third.
+    #[test]
+    fn settling_within_a_band() {
+        let y = [1.03, 1.015, 1.0, 1.0];
+        assert_eq!(settling_time_within(&y, 0.1, 0.0, 1.0, 0.02), Some(0.1));
+        assert_eq!(settling_time_within(&y, 0.1, 0.0, 1.0, 0.01), Some(0.2));
+        assert_eq!(
+            settling_time_within(&[1.0, 1.05], 0.1, 0.0, 1.0, 0.02),
+            None
+        );
+        assert_eq!(settling_time_within(&y, 0.1, 1.0, 1.0, 0.02), None);
     }
 }

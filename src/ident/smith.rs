@@ -33,7 +33,7 @@
 use super::IdentError;
 use crate::control::design::{ROBUST_DELAYS_S, ROBUST_GAIN_FACTORS};
 use crate::control::lti::{DiscreteModel, TransferFunction};
-use crate::control::metrics::{step_metrics, StepMetrics};
+use crate::control::metrics::{settling_time_within, step_metrics, StepMetrics};
 use nalgebra::{DMatrix, DVector};
 use serde::Serialize;
 
@@ -314,11 +314,7 @@ fn metrics_and_ranking_of(
     let (y, u) = lp.step(n);
     let m = step_metrics(&y, sample_s, 0.0, 1.0);
     let peak_u = u.iter().fold(0.0f64, |a, b| a.max(b.abs()));
-    let ranked = match y.iter().rposition(|v| (v - 1.0).abs() > RANKING_BAND) {
-        None => Some(0.0),
-        Some(k) if k + 1 < y.len() => Some((k + 1) as f64 * sample_s),
-        Some(_) => None,
-    };
+    let ranked = settling_time_within(&y, sample_s, 0.0, 1.0, RANKING_BAND);
     Ok((radius < 1.0 - 1e-9, radius, m, peak_u, ranked))
 }
 

@@ -380,12 +380,11 @@ impl RoverSim {
         };
         let drive_v = duty * self.cfg.bus_v;
         let mut remaining = dt_s.max(0.0);
-        // Sines and cosines are taken once per call and turned by the small
-        // angle of each integration step (`turn`): the same numbers to
-        // ~1e-15, at a tenth of the cost of calling sin and cos every step.
-        // The sines and cosines carried from call to call, taken afresh
-        // from their angles every `RESYNC_CALLS` calls so that rounding
-        // cannot accumulate.
+        // Sines and cosines are turned by the small angle of each
+        // integration step (`turn`): the same numbers to ~1e-15, at a tenth
+        // of the cost of calling sin and cos. They are carried from call to
+        // call and taken afresh from their angles every `RESYNC_CALLS`
+        // calls, so that rounding cannot accumulate.
         if self.trig.is_none_or(|t| t.age >= RESYNC_CALLS) {
             let (ph1, ph2) = self.undulation_phases(self.path_m);
             self.trig = Some(Trig {
@@ -708,8 +707,8 @@ mod tests {
 
     /// Drive one fixed command sequence (speed and steering changing every
     /// period, as the loops do) with integration step `step_s`; the true
-    /// pose every period.
-    fn drive_varied(step_s: f64, rtk: bool, secs: f64) -> Vec<(f64, f64, f64, f64)> {
+    /// position every period.
+    fn drive_varied(step_s: f64, rtk: bool, secs: f64) -> Vec<(f64, f64)> {
         let mut cfg = if rtk { SimConfig::default() } else { ideal() };
         cfg.step_s = step_s;
         cfg.speed_noise_mps = 0.0;
@@ -721,14 +720,9 @@ mod tests {
                 duty: 0.3 + 0.15 * (0.31 * t).sin() + 0.05 * (2.3 * t).sin(),
                 steer_cmd: 0.8 * (0.7 * t).sin() * (0.13 * t).cos(),
             };
-            let s = sim.step(&act, 0.05);
+            sim.step(&act, 0.05);
             let tr = sim.truth();
-            out.push((
-                tr.north_m,
-                tr.east_m,
-                s.left_counts as f64,
-                s.right_counts as f64,
-            ));
+            out.push((tr.north_m, tr.east_m));
         }
         out
     }

@@ -509,12 +509,15 @@ impl Autopilot {
         d.is_finite().then_some(d)
     }
 
-    /// Geofence state for FENCE_STATUS: (enforced, breached now, breaches
-    /// since boot, time of the last breach).
-    pub fn fence_status(&self) -> (bool, bool, u16, Option<f64>) {
-        let enforced = self.cfg.failsafe.fence_circle();
-        let (n, at) = self.failsafes.fence_breaches();
-        (enforced, self.failsafes.is_active(FsKind::Fence), n, at)
+    /// Geofence state for FENCE_STATUS and SYS_STATUS.
+    pub fn fence_status(&self) -> super::report::FenceStatus {
+        let (breaches, last_breach_s) = self.failsafes.fence_breaches();
+        super::report::FenceStatus {
+            enforced: self.cfg.failsafe.fence_circle(),
+            breached: self.failsafes.is_active(FsKind::Fence),
+            breaches,
+            last_breach_s,
+        }
     }
 
     /// Failsafes currently active (for SYS_STATUS / system_status).

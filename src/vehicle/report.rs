@@ -46,19 +46,13 @@ pub struct StatusReport {
 impl Autopilot {
     /// The state the ground station is told, at the current tick.
     pub fn status_report(&self) -> StatusReport {
-        let (enforced, breached, breaches, last_breach_s) = self.fence_status();
         let gnss = self.gnss_inputs();
         StatusReport {
             snapshot: self.snapshot(),
             failsafe_active: !self.failsafes_active().is_empty(),
             board_healthy: self.board_healthy(),
             estimate: self.estimate_health(),
-            fence: FenceStatus {
-                enforced,
-                breached,
-                breaches,
-                last_breach_s,
-            },
+            fence: self.fence_status(),
             operator_input_fresh: self.operator_input_fresh(),
             state_saved: self.state_save_problem().is_none(),
             gnss_present: gnss.present(),
@@ -92,10 +86,6 @@ mod tests {
         assert_eq!(r.nav, *ap.nav_output());
         p.set(P::FENCE_ENABLE, 1.0).unwrap();
         let ap = Autopilot::new(p, GeoPoint::new(22.319, 87.3091, 40.0), 0.0);
-        assert_eq!(
-            ap.status_report().fence.enforced,
-            ap.fence_status().0,
-            "the fence as FENCE_STATUS reads it"
-        );
+        assert!(ap.status_report().fence.enforced, "FENCE_ENABLE 1");
     }
 }
