@@ -468,11 +468,17 @@ def test_mission_with_a_cable_pull_on_the_way(tmp_path, procs):
     wp1 = recv(conn, "STATUSTEXT", 30, since=m0, cond=lambda m: m.text == "Reached waypoint #1")
     assert wp1 is not None, "waypoint 1 not reached over the serial board"
 
-    # On the way to waypoint 2: pull the cable.
-    pump(conn, 1.5)
+    # On the way to waypoint 2, once the rover drives forward again (it
+    # may still be braking out of the corner): pull the cable.
+    deadline = time.monotonic() + 8.0
+    while True:
+        pump(conn, 0.1)
+        b1 = board.mark()
+        recent = board.statuses(max(0, b1 - 20))
+        if recent and recent[-1]["duty"] > 0.05:
+            break
+        assert time.monotonic() < deadline, "not driving forward towards waypoint 2"
     m1 = mark(conn)
-    b1 = board.mark()
-    assert board.statuses(max(0, b1 - 20))[-1]["duty"] > 0.05, "not driving when the cable is pulled"
     board.command("disconnect")
     pulled = board.event_time("disconnect", since=b1)
     trip = board.wait_line(r"^EVENT t=([\d.]+) watchdog tripped", since=b1)
