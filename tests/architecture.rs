@@ -301,3 +301,94 @@ fn the_check_catches_a_formatted_announcement() {
         "{found:?}"
     );
 }
+
+/// The autopilot's methods that change it (`&mut self`), from the
+/// `impl Autopilot` blocks under `vehicle/`.
+fn autopilot_mutators(src: &Path) -> std::collections::BTreeSet<String> {
+    let mut names = std::collections::BTreeSet::new();
+    for (_, text) in module_files(src, "vehicle") {
+        let mut inside = false;
+        for (_, code) in code_lines(&text) {
+            if code.starts_with("impl Autopilot") {
+                inside = true;
+            } else if code.starts_with('}') {
+                inside = false;
+            } else if inside {
+                let t = code.trim_start();
+                let Some(rest) = t.strip_prefix("pub fn ").or_else(|| t.strip_prefix("pub(crate) fn ")) else {
+                    continue;
+                };
+                let name: String = rest.chars().take_while(|c| c.is_alphanumeric() || *c == '_').collect();
+                let sig = &rest[name.len()..];
+                if sig.contains("&mut self") {
+                    names.insert(name);
+                }
+            }
+        }
+    }
+    names
+}
+
+/// What the MAVLink layer may change the vehicle with: typed commands
+/// (`apply`), and draining the vehicle's output events.
+const GCS_MAY_CALL: &[&str] = &["apply", "drain_announcements", "drain_nav_events"];
+
+/// Calls from `gcs/` (tests aside) to a changing autopilot method other
+/// than the allowed ones.
+fn gcs_mutations(src: &Path) -> Vec<String> {
+    let mutators = autopilot_mutators(src);
+    let mut found = Vec::new();
+    for (rel, text) in module_files(src, "gcs") {
+        for (line_no, code) in code_lines(&text) {
+            let mut rest = code.as_str();
+            while let Some(k) = rest.find("ap.") {
+                let before = rest[..k].chars().last();
+                let after = &rest[k + 3..];
+                rest = after;
+                if before.is_some_and(|c| c.is_alphanumeric() || c == '_') && !code.contains(".ap.") {
+                    continue;
+                }
+                let name: String = after.chars().take_while(|c| c.is_alphanumeric() || *c == '_').collect();
+                if after[name.len()..].starts_with('(')
+                    && mutators.contains(&name)
+                    && !GCS_MAY_CALL.contains(&name.as_str())
+                {
+                    found.push(format!("src/{rel}:{line_no}: calls Autopilot::{name} directly"));
+                }
+            }
+        }
+    }
+    found
+}
+
+#[test]
+fn the_mavlink_layer_changes_the_vehicle_only_through_commands() {
+    let src = Path::new(env!("CARGO_MANIFEST_DIR")).join("src");
+    let mutators = autopilot_mutators(&src);
+    // The scan sees the autopilot: these change it.
+    for name in ["apply", "set_param", "set_mission", "step"] {
+        assert!(mutators.contains(name), "{name} not found among {mutators:?}");
+    }
+    assert!(!mutators.contains("mission"), "a reader counted as a mutator");
+    let found = gcs_mutations(&src);
+    assert!(found.is_empty(), "{}", found.join("\n"));
+}
+
+#[test]
+fn the_check_catches_a_direct_mutation_from_the_mavlink_layer() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    std::fs::create_dir_all(dir.path().join("vehicle")).expect("mkdir");
+    std::fs::write(
+        dir.path().join("vehicle").join("autopilot.rs"),
+        "impl Autopilot {\n    pub fn apply(&mut self, c: VehicleCommand) {}\n    pub fn set_mission(&mut self, items: Vec<MissionItem>) {}\n    pub fn mission(&self) -> &[MissionItem] {}\n}\nimpl Other {\n    pub fn reset(&mut self) {}\n}\n",
+    )
+    .expect("write");
+    std::fs::create_dir_all(dir.path().join("gcs")).expect("mkdir");
+    std::fs::write(
+        dir.path().join("gcs").join("mission.rs"),
+        "fn f(ap: &mut Autopilot) {\n    ap.set_mission(Vec::new());\n    let _ = ap.apply(c);\n    let n = ap.mission().len();\n    map.reset();\n    // ap.set_mission(v);\n}\n#[cfg(test)]\nmod t { fn g() { ap.set_mission(v); } }\n",
+    )
+    .expect("write");
+    let found = gcs_mutations(dir.path());
+    assert_eq!(found, vec!["src/gcs/mission.rs:2: calls Autopilot::set_mission directly".to_string()]);
+}

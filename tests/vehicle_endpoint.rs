@@ -584,6 +584,40 @@ fn the_simulated_receiver_reaches_the_estimate_through_the_driver() {
     assert!(!ekf.flags.contains(EkfStatusFlags::EKF_POS_HORIZ_ABS));
 }
 
+/// RTK corrections from the ground station (GPS_RTCM_DATA, fragmented as
+/// MAVProxy sends them) reach the receiver's driver whole, and a correction
+/// cut short by a lost fragment does not.
+#[test]
+fn corrections_reach_the_receiver_whole() {
+    let mut r = Rig::connected();
+    r.run(2.0);
+    assert_eq!(r.v.gnss_driver().stats().rtcm_messages, 0);
+    let send = |r: &mut Rig, msg: &[u8], seq: u8, skip: Option<usize>| {
+        let parts = trikepilot::gnss::rtcm::fragment(msg, seq).expect("fragments");
+        for (i, (flags, data)) in parts.into_iter().enumerate() {
+            if Some(i) == skip {
+                continue;
+            }
+            let mut buf = [0u8; 180];
+            buf[..data.len()].copy_from_slice(&data);
+            r.send(MavMessage::GPS_RTCM_DATA(GPS_RTCM_DATA_DATA {
+                flags,
+                len: data.len() as u8,
+                data: buf,
+            }));
+        }
+        r.run(0.1);
+    };
+    let msg: Vec<u8> = (0..300u32).map(|i| (i * 7) as u8).collect();
+    send(&mut r, &msg, 1, None);
+    let st = r.v.gnss_driver().stats();
+    assert_eq!((st.rtcm_messages, st.rtcm_bytes), (1, 300), "{st:?}");
+    // The second fragment lost: nothing goes to the receiver.
+    send(&mut r, &msg, 2, Some(1));
+    let st = r.v.gnss_driver().stats();
+    assert_eq!((st.rtcm_messages, st.rtcm_bytes), (1, 300), "{st:?}");
+}
+
 /// GPS_TYPE 14: fixes from a companion computer's GPS_INPUT go through the
 /// driver to the estimate; a malformed one is refused with one text.
 #[test]
@@ -1002,7 +1036,7 @@ fn commands_are_answered_with_the_vehicles_decision_and_its_reason() {
         said.contains(&"Reboot refused: vehicle is armed".to_string()),
         "{said:?}"
     );
-    assert!(r.v.poll_effect().is_none());
+    assert!(r.v.poll_request().is_none());
 }
 
 /// The pre-arm texts ground stations match on, from the typed failures:

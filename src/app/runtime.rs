@@ -8,7 +8,8 @@
 use super::service::{load_mission, load_signing, load_state, StateError};
 use super::sitl::Home;
 use crate::endpoint::{goes_to, StateFile, VehicleEndpoint};
-use crate::gcs::server::{Dest, Effect, LinkId, Outgoing, Traffic};
+use crate::endpoint::RuntimeRequest;
+use crate::gcs::server::{Dest, LinkId, Outgoing, Traffic};
 use crate::io::links::LinkEvent;
 use crate::io::looplog::{LoopLogger, LoopRecord};
 use crate::io::persist::{Persister, Report, Ticket};
@@ -260,9 +261,9 @@ impl Runtime {
         }
         self.flush_outputs();
         let mut outcome = TickOutcome::Ran;
-        while let Some(e) = self.endpoint.poll_effect() {
+        while let Some(e) = self.endpoint.poll_request() {
             match e {
-                Effect::Reboot => {
+                RuntimeRequest::Reboot => {
                     self.save_now();
                     tracing::info!(
                         "rebooting the autopilot from {}",

@@ -7,7 +7,7 @@
 //! ([`VehicleEndpoint::poll_link_transmit`]), board bytes
 //! ([`VehicleEndpoint::poll_board_transmit`]), state to persist
 //! ([`VehicleEndpoint::poll_persist`]), requests to the runtime
-//! ([`VehicleEndpoint::poll_effect`]) and the next time it wants a tick
+//! ([`VehicleEndpoint::poll_request`]) and the next time it wants a tick
 //! ([`VehicleEndpoint::poll_timeout`]). No clock, socket, thread or file
 //! inside: the rover's runtime and SITL drive exactly this type, and tests
 //! drive it on virtual time.
@@ -19,6 +19,13 @@
 use crate::board::{BoardLink, LinkConfig};
 use crate::gcs::frame::Frame;
 use crate::gcs::server::{Dest, Effect, GcsServer, LinkId, Outgoing};
+
+/// What the vehicle asks of the runtime that drives it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum RuntimeRequest {
+    /// Save, then restart the autopilot from its persisted state.
+    Reboot,
+}
 use crate::gcs::signing::{Signing, SigningKey};
 use crate::gnss::{GnssDriver, GpsType};
 use crate::interfaces::SensorSample;
@@ -150,7 +157,7 @@ pub struct VehicleEndpoint {
     inbox: Inbox,
     trusted: HashSet<LinkId>,
     out: Vec<Outgoing>,
-    effects: VecDeque<Effect>,
+    requests: VecDeque<RuntimeRequest>,
     persist: VecDeque<PersistRequest>,
     held: Vec<Held>,
     next_persist_id: u64,
@@ -187,7 +194,7 @@ impl VehicleEndpoint {
             inbox: Inbox::default(),
             trusted: HashSet::new(),
             out: Vec::with_capacity(64),
-            effects: VecDeque::new(),
+            requests: VecDeque::new(),
             persist: VecDeque::new(),
             held: Vec::new(),
             next_persist_id: 1,
@@ -485,8 +492,8 @@ impl VehicleEndpoint {
     }
 
     /// Requests to the runtime (a reboot).
-    pub fn poll_effect(&mut self) -> Option<Effect> {
-        self.effects.pop_front()
+    pub fn poll_request(&mut self) -> Option<RuntimeRequest> {
+        self.requests.pop_front()
     }
 
     /// Accepted incoming frames since the last call (when recording).
@@ -539,13 +546,6 @@ impl VehicleEndpoint {
     /// fixes and health to the autopilot.
     fn service_gnss(&mut self, now_s: f64) {
         self.refresh_gnss_config();
-        let inputs = self.ap.gnss_inputs_mut();
-        while let Some(m) = inputs.take_rtcm() {
-            self.gnss.queue_rtcm(&m);
-        }
-        while let Some(f) = inputs.take_gps_input() {
-            self.gnss.on_gps_input(f);
-        }
         self.gnss.update(now_s);
         while let Some(fix) = self.gnss.poll_fix() {
             self.ap.gnss_fix(&fix);
@@ -594,6 +594,24 @@ impl VehicleEndpoint {
 
     // ----- internals -----------------------------------------------------------
 
+    /// The ground station's GNSS data to the receiver's driver (configured
+    /// from the parameters as they are now); the rest to the runtime.
+    fn take_effects(&mut self, effects: Vec<Effect>) {
+        for e in effects {
+            match e {
+                Effect::GnssCorrection(bytes) => {
+                    self.refresh_gnss_config();
+                    self.gnss.queue_rtcm(&bytes);
+                }
+                Effect::GnssFix(fix) => {
+                    self.refresh_gnss_config();
+                    self.gnss.on_gps_input(fix);
+                }
+                Effect::Reboot => self.requests.push_back(RuntimeRequest::Reboot),
+            }
+        }
+    }
+
     fn process_frames(&mut self, now_s: f64, budget: usize) {
         let our_sysid = self.ap.params().get(P::SYSID_THISMAV) as u8;
         for _ in 0..budget {
@@ -624,7 +642,7 @@ impl VehicleEndpoint {
                 &mut self.out,
                 &mut effects,
             );
-            self.effects.extend(effects);
+            self.take_effects(effects);
             self.collect_persistence(Some((link, frame.header, first_reply)));
         }
     }

@@ -306,7 +306,7 @@ impl MissionService {
         if count == 0 {
             // An empty upload clears the mission (keeping home).
             self.upload = None;
-            ap.set_mission(Vec::new());
+            let _ = ap.apply(VehicleCommand::ReplaceMission(Vec::new()));
             out.push(mission_ack(ap, reply, from, mtype, MAV_MISSION_ACCEPTED));
             return;
         }
@@ -420,7 +420,7 @@ impl MissionService {
             return;
         };
         let n = done.count;
-        ap.set_mission(done.items);
+        let _ = ap.apply(VehicleCommand::ReplaceMission(done.items));
         texts.say(
             ap,
             Severity::Info,
@@ -574,7 +574,7 @@ impl MissionService {
                 return;
             }
             self.upload = None;
-            ap.set_mission(Vec::new());
+            let _ = ap.apply(VehicleCommand::ReplaceMission(Vec::new()));
             texts.say(ap, Severity::Info, "Mission cleared");
         }
         // Fence and rally: there is nothing to clear.

@@ -2,6 +2,8 @@
 
 pub mod command;
 pub mod frame;
+pub mod gnss_inject;
+pub mod gps_input;
 pub mod guided;
 pub mod link;
 pub mod mission;
@@ -24,11 +26,14 @@ mod tests {
     fn services_do_not_reach_into_the_server() {
         let services = [
             ("command.rs", include_str!("command.rs")),
+            ("gnss_inject.rs", include_str!("gnss_inject.rs")),
+            ("gps_input.rs", include_str!("gps_input.rs")),
             ("guided.rs", include_str!("guided.rs")),
             ("link.rs", include_str!("link.rs")),
             ("mission.rs", include_str!("mission.rs")),
             ("params.rs", include_str!("params.rs")),
             ("streams.rs", include_str!("streams.rs")),
+            ("undecoded.rs", include_str!("undecoded.rs")),
         ];
         for (name, text) in services {
             let code = text.split("#[cfg(test)]").next().unwrap_or_default();

@@ -7,27 +7,16 @@ use super::mav::*;
 use super::texts::EdgeTexts;
 use crate::params::file::ValueError;
 use crate::params::{table, ParamKind, TABLE};
-use crate::vehicle::{Autopilot, Severity};
+use crate::vehicle::{Applied, Autopilot, RefusalReason, Severity, VehicleCommand};
 use mavlink::MavHeader;
 
-/// Why a PARAM_SET was refused; its `Display` is what the operator reads.
+/// A PARAM_SET for a name the vehicle does not have; its `Display` is
+/// what the operator reads. (A value the vehicle refuses is its own
+/// refusal, [`crate::vehicle::ParamValueRefused`].)
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
-pub enum SetRefused {
-    #[error("Param {name} does not exist")]
-    Unknown { name: String },
-    #[error("Param {name} = {value} refused: outside [{min}, {max}]")]
-    OutOfRange {
-        name: String,
-        value: f32,
-        min: f64,
-        max: f64,
-    },
-    #[error("Param {name} = {value} refused: {why}")]
-    Value {
-        name: String,
-        value: f32,
-        why: ValueError,
-    },
+#[error("Param {name} does not exist")]
+pub struct UnknownParam {
+    pub name: String,
 }
 
 /// A parameter name as sent (NUL-padded, at most 16 characters).
@@ -93,7 +82,8 @@ pub fn request_read(
 }
 
 /// PARAM_SET: the new value to every link; a refusal to the sender as
-/// PARAM_ERROR and the value kept, with the reason as STATUSTEXT.
+/// PARAM_ERROR and the value kept, with the reason as STATUSTEXT (the
+/// vehicle's, for a value it refuses).
 pub fn set(
     ap: &mut Autopilot,
     texts: &mut EdgeTexts,
@@ -110,36 +100,29 @@ pub fn set(
             -1,
             MavParamError::MAV_PARAM_ERROR_DOES_NOT_EXIST,
         );
-        texts.say(
-            ap,
-            Severity::Warning,
-            SetRefused::Unknown { name }.to_string(),
-        );
+        texts.say(ap, Severity::Warning, UnknownParam { name }.to_string());
         out.push((reply, msg));
         return;
     };
-    match ap.set_param(index, f64::from(s.param_value)) {
-        Ok(v) => out.push((Dest::All, value_msg(index, v))),
-        Err(e) => {
-            let def = &TABLE[index];
-            let error = match e {
-                ValueError::ReadOnly => MavParamError::MAV_PARAM_ERROR_READ_ONLY,
-                ValueError::NotInteger => MavParamError::MAV_PARAM_ERROR_TYPE_MISMATCH,
+    let cmd = VehicleCommand::SetParam {
+        index,
+        value: f64::from(s.param_value),
+    };
+    match ap.apply(cmd) {
+        Ok(Applied::ParamChanged { value, .. }) => out.push((Dest::All, value_msg(index, value))),
+        Ok(_) => out.push((Dest::All, value_msg(index, ap.params().values()[index]))),
+        Err(refusal) => {
+            let why = match refusal.reason() {
+                RefusalReason::ParamValue(r) => Some(r.why),
+                _ => None,
+            };
+            let error = match why {
+                Some(ValueError::ReadOnly) => MavParamError::MAV_PARAM_ERROR_READ_ONLY,
+                Some(ValueError::NotInteger) => MavParamError::MAV_PARAM_ERROR_TYPE_MISMATCH,
                 _ => MavParamError::MAV_PARAM_ERROR_VALUE_OUT_OF_RANGE,
             };
-            let value = s.param_value;
-            let refused = match e {
-                ValueError::OutOfRange { min, max } => SetRefused::OutOfRange {
-                    name,
-                    value,
-                    min,
-                    max,
-                },
-                why => SetRefused::Value { name, value, why },
-            };
-            texts.say(ap, Severity::Warning, refused.to_string());
             let current = ap.params().values()[index];
-            out.push((reply, error_msg(header, def.name, index as i16, error)));
+            out.push((reply, error_msg(header, TABLE[index].name, index as i16, error)));
             out.push((reply, value_msg(index, current)));
         }
     }

@@ -7,6 +7,7 @@
 
 use super::command::{self, CmdArgs, Rejected};
 use super::frame::Frame;
+use super::gnss_inject::GnssInjection;
 use super::guided;
 use super::mav::*;
 use super::mission::{self, MissionService, WireItem};
@@ -14,6 +15,7 @@ use super::params;
 use super::streams::{data_stream_group, Streams};
 use super::telemetry as tm;
 use super::texts::EdgeTexts;
+use super::undecoded::{unsupported_ack, RawCommand};
 use crate::params::{P, TABLE};
 use crate::vehicle::{
     Applied, Autopilot, FenceStatus, Mode, Severity, StatusReport, VehicleCommand,
@@ -23,11 +25,17 @@ use std::collections::HashMap;
 
 pub use super::link::{Dest, LinkId, Outgoing, Reply, Traffic};
 
-/// Requests the I/O layer must carry out.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+/// What the MAVLink layer hands to the rest of the vehicle besides the
+/// autopilot: the runtime (a reboot), the GNSS receiver's driver (the
+/// ground station's corrections and fixes).
+#[derive(Debug, Clone, PartialEq)]
 pub enum Effect {
     /// Restart the autopilot from its persisted state.
     Reboot,
+    /// A whole RTCM correction for the receiver.
+    GnssCorrection(Vec<u8>),
+    /// A fix from a companion computer (`GPS_INPUT`), for `GPS_TYPE` 14.
+    GnssFix(crate::interfaces::GnssFix),
 }
 
 /// The fastest a periodic message goes out in wall-clock time, whatever
@@ -64,8 +72,6 @@ pub struct GcsServer {
     routes: HashMap<(u8, u8), LinkId>,
     unix_epoch_us: u64,
     statustext_id: u16,
-    /// Last time a GCS heartbeat arrived (s).
-    pub last_gcs_heartbeat_s: Option<f64>,
     due: Vec<u32>,
     /// The mission protocol's transfers.
     mission: MissionService,
@@ -77,6 +83,37 @@ pub struct GcsServer {
     /// The MAVLink layer's own status texts, sent with the vehicle's
     /// announcements at the next tick.
     texts: EdgeTexts,
+    /// Corrections and fixes from the ground station, for the receiver.
+    gnss: GnssInjection,
+    /// The identity settings and the parameter generation they were read at.
+    identity: (Option<u64>, Identity),
+}
+
+/// Who we are and whom we obey on MAVLink, from the SYSID_* parameters.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Identity {
+    /// SYSID_THISMAV: our system id.
+    pub system_id: u8,
+    /// SYSID_MYGCS: the ground station that may control us…
+    pub gcs_system_id: u8,
+    /// …when SYSID_ENFORCE is on; otherwise anyone may.
+    pub enforce_gcs: bool,
+}
+
+impl Identity {
+    pub fn from_params(p: &crate::params::ParamStore) -> Self {
+        Identity {
+            system_id: p.get(P::SYSID_THISMAV) as u8,
+            gcs_system_id: p.get(P::SYSID_MYGCS) as u8,
+            enforce_gcs: p.get(P::SYSID_ENFORCE) != 0.0,
+        }
+    }
+
+    /// With SYSID_ENFORCE, only SYSID_MYGCS may control the vehicle
+    /// (ArduPilot's MAV_GCS_SYSID enforcement); anyone may still read it.
+    pub fn may_control(&self, from: MavHeader) -> bool {
+        !self.enforce_gcs || from.system_id == u32::from(self.gcs_system_id)
+    }
 }
 
 impl GcsServer {
@@ -92,12 +129,13 @@ impl GcsServer {
             routes: HashMap::new(),
             unix_epoch_us,
             statustext_id: 0,
-            last_gcs_heartbeat_s: None,
             due: Vec::with_capacity(16),
             mission: Default::default(),
             signing: Default::default(),
             link_clock_s: None,
             texts: EdgeTexts::default(),
+            gnss: GnssInjection::default(),
+            identity: (None, Identity::from_params(&crate::params::ParamStore::new())),
         }
     }
 
@@ -170,9 +208,19 @@ impl GcsServer {
         self.link_clock_s.unwrap_or(vehicle_now_s)
     }
 
+    /// The identity settings, taken again from the parameters when they
+    /// changed (a SYSID_* set over MAVLink takes effect on the next frame).
+    fn identity(&mut self, ap: &Autopilot) -> Identity {
+        let generation = ap.params().generation();
+        if self.identity.0 != Some(generation) {
+            self.identity = (Some(generation), Identity::from_params(ap.params()));
+        }
+        self.identity.1
+    }
+
     pub(super) fn header(&mut self, ap: &Autopilot) -> MavHeader {
         let h = MavHeader {
-            system_id: ap.params().get(P::SYSID_THISMAV) as u32,
+            system_id: u32::from(self.identity(ap).system_id),
             component_id: COMPONENT_ID,
             sequence: self.seq,
         };
@@ -266,9 +314,8 @@ impl GcsServer {
 
     /// With SYSID_ENFORCE = 1, only SYSID_MYGCS may control the vehicle
     /// (ArduPilot's MAV_GCS_SYSID enforcement); anyone may still read it.
-    pub(super) fn control_allowed(&self, header: MavHeader, ap: &Autopilot) -> bool {
-        let p = ap.params();
-        p.get(P::SYSID_ENFORCE) == 0.0 || header.system_id == p.get(P::SYSID_MYGCS) as u32
+    pub(super) fn control_allowed(&mut self, header: MavHeader, ap: &Autopilot) -> bool {
+        self.identity(ap).may_control(header)
     }
 
     /// The signing clock at vehicle time `now_s` (10 µs units since 2015).
@@ -571,6 +618,63 @@ impl GcsServer {
         })
     }
 
+    /// Route one received (and signature-checked) frame and act on it if
+    /// it is for us: mission items from their raw payload, other messages
+    /// decoded, and commands the dialect cannot decode answered as
+    /// unsupported.
+    #[allow(clippy::too_many_arguments)]
+    pub fn dispatch(
+        &mut self,
+        now_s: f64,
+        link: LinkId,
+        frame: &Frame,
+        our_sysid: u8,
+        ap: &mut Autopilot,
+        out: &mut Vec<Outgoing>,
+        effects: &mut Vec<Effect>,
+    ) {
+        let msg = frame.decode();
+        if !self.route(link, frame, msg.as_ref(), our_sysid, out) {
+            return;
+        }
+        if let Some(w) = WireItem::parse(frame) {
+            self.handle_mission_item(now_s, link, frame.header, &w, ap, out);
+        } else if let Some(m) = msg {
+            self.handle(now_s, link, frame.header, &m, ap, out, effects);
+        } else {
+            self.handle_undecoded(link, frame, ap, out);
+        }
+    }
+
+    /// A frame addressed to us that the dialect could not decode: a
+    /// command is answered as unsupported, anything else ignored.
+    fn handle_undecoded(
+        &mut self,
+        link: LinkId,
+        frame: &Frame,
+        ap: &Autopilot,
+        out: &mut Vec<Outgoing>,
+    ) {
+        let Some(cmd) = RawCommand::parse(frame) else {
+            return;
+        };
+        if !self.control_allowed(frame.header, ap) {
+            return;
+        }
+        tracing::debug!(
+            "command {} from {}/{} is outside the dialect: unsupported",
+            cmd.command,
+            frame.header.system_id,
+            frame.header.component_id
+        );
+        let ours = self.header(ap);
+        out.push(Outgoing {
+            dest: Dest::Link(link),
+            bytes: unsupported_ack(&cmd, frame.header, ours, &mut self.signing),
+            class: Traffic::Reply,
+        });
+    }
+
     /// Decide where a frame goes: returns true if we should act on it.
     /// Forwarding (router behaviour) is appended to `out`.
     pub fn route(
@@ -654,10 +758,8 @@ impl GcsServer {
         match msg {
             MavMessage::HEARTBEAT(hb) => {
                 if hb.mavtype == MavType::MAV_TYPE_GCS {
-                    let want = ap.params().get(P::SYSID_MYGCS) as u32;
-                    if header.system_id == want || ap.params().get(P::SYSID_ENFORCE) == 0.0 {
-                        self.last_gcs_heartbeat_s = Some(now_s);
-                        ap.gcs_heartbeat(now_s);
+                    if self.identity(ap).may_control(header) {
+                        let _ = ap.apply(VehicleCommand::GroundStationHeartbeat { now_s });
                     }
                 }
             }
@@ -702,7 +804,7 @@ impl GcsServer {
             }
             MavMessage::SET_MODE(m) => match Mode::from_custom_mode(m.custom_mode) {
                 Some(mode) => {
-                    let _ = ap.set_mode(mode);
+                    let _ = ap.apply(VehicleCommand::SetMode(mode));
                 }
                 None => {
                     let text = format!("Unknown mode {}", m.custom_mode);
@@ -808,16 +910,20 @@ impl GcsServer {
                 guided::position_target_local(t, ap, &mut self.texts)
             }
             MavMessage::GPS_RTCM_DATA(d) => {
-                ap.gnss_inputs_mut().on_rtcm_data(d.flags, d.len, &d.data)
+                if let Some(correction) = self.gnss.on_rtcm_data(d) {
+                    effects.push(Effect::GnssCorrection(correction));
+                }
             }
             MavMessage::GPS_INPUT(d) => {
-                let first = ap.gnss_inputs().gps_input_refused() == 0;
-                if let Err(e) = ap.gnss_inputs_mut().on_gps_input(now_s, d) {
+                let first = self.gnss.gps_input_refused() == 0;
+                match self.gnss.on_gps_input(now_s, d) {
+                    Ok(fix) => effects.push(Effect::GnssFix(fix)),
                     // Once, not at the companion's rate.
-                    if first {
+                    Err(e) if first => {
                         self.texts
-                            .say(ap, Severity::Warning, format!("{e}; dropped"));
+                            .say(ap, Severity::Warning, format!("{e}; dropped"))
                     }
+                    Err(_) => {}
                 }
             }
             _ => {}

@@ -587,11 +587,6 @@ impl Autopilot {
         &self.gnss
     }
 
-    /// For `GPS_RTCM_DATA`, and to take the corrections for the receiver.
-    pub fn gnss_inputs_mut(&mut self) -> &mut crate::gnss::GnssInputs {
-        &mut self.gnss
-    }
-
     pub fn arm(&mut self, force: bool) -> Result<(), Refusal> {
         if self.armed {
             return Ok(());

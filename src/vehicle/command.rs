@@ -9,13 +9,14 @@ use super::announce::Announcement;
 use super::autopilot::Autopilot;
 use super::experiment::{ExperimentKind, ExperimentSpec};
 use super::modes::Mode;
-use super::refusal::{PrearmFailure, Refusal, RefusalReason};
+use super::refusal::{ParamValueRefused, PrearmFailure, Refusal, RefusalReason};
+use crate::mission::MissionItem;
 use crate::navigation::geo::GeoPoint;
 use crate::params::P;
 
 /// An operation asked of the vehicle, its arguments already checked for
 /// shape (finite, in range of their type) by whoever translated it.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, PartialEq)]
 pub enum VehicleCommand {
     /// `force`: skip the pre-arm checks.
     Arm {
@@ -65,6 +66,20 @@ pub enum VehicleCommand {
     OperatorInput {
         throttle: f64,
         steering: f64,
+    },
+    /// Set parameter `index` (PARAM_SET); the stages reading it are
+    /// refreshed at once.
+    SetParam {
+        index: usize,
+        value: f64,
+    },
+    /// A completed mission upload (or a clear: empty) replaces the
+    /// mission; item 0 is home.
+    ReplaceMission(Vec<MissionItem>),
+    /// The operator's ground station is alive at vehicle time `now_s`
+    /// (feeds the GCS failsafe).
+    GroundStationHeartbeat {
+        now_s: f64,
     },
 }
 
@@ -120,6 +135,20 @@ impl Autopilot {
             C::SetMissionCurrent { seq } => self.set_mission_current(seq).map(|()| Applied::Done),
             C::OperatorInput { throttle, steering } => {
                 self.operator_input(throttle, steering);
+                Ok(Applied::Done)
+            }
+            C::SetParam { index, value } => match self.set_param(index, value) {
+                Ok(value) => Ok(Applied::ParamChanged { index, value }),
+                Err(why) => Err(self.tell(
+                    RefusalReason::ParamValue(ParamValueRefused { index, value, why }).into(),
+                )),
+            },
+            C::ReplaceMission(items) => {
+                self.set_mission(items);
+                Ok(Applied::Done)
+            }
+            C::GroundStationHeartbeat { now_s } => {
+                self.gcs_heartbeat(now_s);
                 Ok(Applied::Done)
             }
             C::Disarm { force } => self.disarm(force).map(|()| Applied::Done),

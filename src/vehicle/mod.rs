@@ -19,5 +19,5 @@ pub use cascade::{Cascade, CascadeConfig, CascadeOutput, Demand};
 pub use command::{Applied, HomeAt, VehicleCommand};
 pub use config::VehicleConfig;
 pub use modes::Mode;
-pub use refusal::{PrearmFailure, Refusal, RefusalReason};
+pub use refusal::{ParamValueRefused, PrearmFailure, Refusal, RefusalReason};
 pub use report::{FenceStatus, StatusReport};

@@ -123,6 +123,36 @@ pub enum RefusalReason {
         name: &'static str,
         why: crate::params::file::ValueError,
     },
+    /// A parameter set (PARAM_SET) refused the value; the value is kept.
+    #[error("{0}")]
+    ParamValue(ParamValueRefused),
+}
+
+/// A value the parameter store would not take, and why.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ParamValueRefused {
+    pub index: usize,
+    pub value: f64,
+    pub why: crate::params::file::ValueError,
+}
+
+impl std::fmt::Display for ParamValueRefused {
+    /// The value as it travelled (PARAM_SET carries a float32), so the
+    /// operator reads back what was typed.
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        use crate::params::file::ValueError;
+        let name = crate::params::TABLE
+            .get(self.index)
+            .map_or("?", |d| d.name);
+        let value = self.value as f32;
+        match self.why {
+            ValueError::OutOfRange { min, max } => write!(
+                f,
+                "Param {name} = {value} refused: outside [{min}, {max}]"
+            ),
+            why => write!(f, "Param {name} = {value} refused: {why}"),
+        }
+    }
 }
 
 impl RefusalReason {
