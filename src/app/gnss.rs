@@ -9,7 +9,7 @@ use tokio::sync::mpsc;
 
 pub struct GnssEdge {
     port: GnssPort,
-    last_problem: Option<String>,
+    last_problem: Option<crate::gnss::GnssProblem>,
 }
 
 impl GnssEdge {

@@ -167,6 +167,20 @@ enum Decoder {
     Nmea(NmeaDecoder),
 }
 
+/// What keeps the receiver from giving a usable fix; its `Display` is what
+/// the operator reads.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
+pub enum GnssProblem {
+    #[error("GNSS: serial port closed")]
+    PortClosed,
+    #[error("GNSS: no receiver found")]
+    NoReceiver,
+    #[error("GNSS: no 3D fix")]
+    No3dFix,
+    #[error("GNSS: fix lost")]
+    FixLost,
+}
+
 pub struct GnssDriver {
     cfg: DriverConfig,
     detector: Option<Detector>,
@@ -613,14 +627,14 @@ impl GnssDriver {
 
     /// What is wrong, in a few words for the operator; `None` with a
     /// fresh 3D fix (or when disabled).
-    pub fn problem(&self, now_s: f64) -> Option<String> {
+    pub fn problem(&self, now_s: f64) -> Option<GnssProblem> {
         match self.health(now_s) {
             GnssHealth::Disabled => None,
             GnssHealth::Fix(t) if t.has_position() => None,
-            GnssHealth::NoPort => Some("GNSS: serial port closed".into()),
-            GnssHealth::Searching { .. } => Some("GNSS: no receiver found".into()),
-            GnssHealth::NoFix(_) | GnssHealth::Fix(_) => Some("GNSS: no 3D fix".into()),
-            GnssHealth::Stale { .. } => Some("GNSS: fix lost".into()),
+            GnssHealth::NoPort => Some(GnssProblem::PortClosed),
+            GnssHealth::Searching { .. } => Some(GnssProblem::NoReceiver),
+            GnssHealth::NoFix(_) | GnssHealth::Fix(_) => Some(GnssProblem::No3dFix),
+            GnssHealth::Stale { .. } => Some(GnssProblem::FixLost),
         }
     }
 
@@ -719,7 +733,8 @@ mod tests {
         // Receiver goes silent.
         d.update(1.5);
         assert!(matches!(d.health(1.5), GnssHealth::Stale { .. }));
-        assert_eq!(d.problem(1.5).as_deref(), Some("GNSS: fix lost"));
+        assert_eq!(d.problem(1.5), Some(GnssProblem::FixLost));
+        assert_eq!(GnssProblem::FixLost.to_string(), "GNSS: fix lost");
         d.update(2.5);
         assert_eq!(d.stats().lost, 1);
         assert!(matches!(d.health(2.5), GnssHealth::Searching { .. }));
@@ -739,7 +754,8 @@ mod tests {
         d.queue_rtcm(&[0xD3, 0x00, 0x01, 0xAA]);
         d.on_port_closed(0.2, "No such file or directory");
         assert_eq!(d.health(0.3), GnssHealth::NoPort);
-        assert_eq!(d.problem(0.3).as_deref(), Some("GNSS: serial port closed"));
+        assert_eq!(d.problem(0.3), Some(GnssProblem::PortClosed));
+        assert_eq!(GnssProblem::PortClosed.to_string(), "GNSS: serial port closed");
         assert_eq!(d.close_reason(), Some("No such file or directory"));
         assert!(drain_tx(&mut d).is_empty());
         d.queue_rtcm(&[0xD3]);
@@ -811,7 +827,9 @@ mod tests {
         d.on_bytes(0.1, &pvt(FixType::NoFix));
         d.on_bytes(0.2, &pvt(FixType::NoFix));
         assert_eq!(d.health(0.3), GnssHealth::NoFix(FixType::NoFix));
-        assert_eq!(d.problem(0.3).as_deref(), Some("GNSS: no 3D fix"));
+        assert_eq!(d.problem(0.3), Some(GnssProblem::No3dFix));
+        assert_eq!(GnssProblem::No3dFix.to_string(), "GNSS: no 3D fix");
+        assert_eq!(GnssProblem::NoReceiver.to_string(), "GNSS: no receiver found");
     }
 
     #[test]

@@ -13,6 +13,6 @@ pub mod status;
 pub mod ubx;
 
 pub use detect::{DetectConfig, DetectEvent, Detector, Protocol, AUTO_BAUDS};
-pub use driver::{DriverConfig, DriverStats, GnssDriver, GnssHealth, GpsType};
+pub use driver::{DriverConfig, DriverStats, GnssDriver, GnssHealth, GnssProblem, GpsType};
 pub use rtcm::{RtcmReassembler, RtcmStats};
 pub use status::GnssInputs;

@@ -4,13 +4,14 @@
 //! Corrections and `GPS_INPUT` fixes from the ground station do not pass
 //! through here: the MAVLink layer hands them to the receiver's driver.
 
+use super::GnssProblem;
 use crate::interfaces::GnssFix;
 
 #[derive(Debug, Default)]
 pub struct GnssInputs {
     present: bool,
     healthy: bool,
-    problem: Option<String>,
+    problem: Option<GnssProblem>,
     latest: Option<GnssFix>,
 }
 
@@ -27,7 +28,7 @@ impl GnssInputs {
 
     /// The receiver link's health, once per tick. Returns `Some(healthy)`
     /// when it changed (the vehicle announces it).
-    pub fn set_status(&mut self, healthy: bool, problem: Option<String>) -> Option<bool> {
+    pub fn set_status(&mut self, healthy: bool, problem: Option<GnssProblem>) -> Option<bool> {
         let first = !self.present;
         self.present = true;
         let changed = healthy != self.healthy || (first && !healthy);
@@ -48,8 +49,8 @@ impl GnssInputs {
         self.healthy
     }
 
-    pub fn problem(&self) -> Option<&str> {
-        self.problem.as_deref()
+    pub fn problem(&self) -> Option<GnssProblem> {
+        self.problem
     }
 }
 
@@ -62,17 +63,17 @@ mod tests {
         let mut g = GnssInputs::default();
         assert!(!g.present());
         assert_eq!(
-            g.set_status(false, Some("GNSS: no receiver found".into())),
+            g.set_status(false, Some(GnssProblem::NoReceiver)),
             Some(false)
         );
         assert_eq!(
-            g.set_status(false, Some("GNSS: no receiver found".into())),
+            g.set_status(false, Some(GnssProblem::NoReceiver)),
             None
         );
         assert_eq!(g.set_status(true, None), Some(true));
         assert_eq!(g.set_status(true, None), None);
         assert_eq!(
-            g.set_status(false, Some("GNSS: fix lost".into())),
+            g.set_status(false, Some(GnssProblem::FixLost)),
             Some(false)
         );
     }

@@ -39,7 +39,7 @@ pub enum Announcement {
         fix_type: u8,
     },
     /// The GNSS receiver link is unhealthy; the driver's reason, if any.
-    GnssProblem(Option<String>),
+    GnssProblem(Option<crate::gnss::GnssProblem>),
     Armed,
     Disarmed,
     ModeChanged(Mode),
@@ -130,7 +130,8 @@ impl fmt::Display for Announcement {
                 id.as_deref().unwrap_or("unknown board")
             ),
             A::GnssFix { fix_type } => write!(f, "GNSS: fix (type {fix_type})"),
-            A::GnssProblem(why) => f.write_str(why.as_deref().unwrap_or("GNSS: unhealthy")),
+            A::GnssProblem(Some(why)) => write!(f, "{why}"),
+            A::GnssProblem(None) => f.write_str("GNSS: unhealthy"),
             A::Armed => f.write_str("Arming motors"),
             A::Disarmed => f.write_str("Disarming motors"),
             A::ModeChanged(mode) => write!(f, "Mode {}", mode.name()),
@@ -205,7 +206,7 @@ mod tests {
             ),
             (A::GnssFix { fix_type: 3 }, Info, "GNSS: fix (type 3)"),
             (
-                A::GnssProblem(Some("GNSS: no receiver found".into())),
+                A::GnssProblem(Some(crate::gnss::GnssProblem::NoReceiver)),
                 Critical,
                 "GNSS: no receiver found",
             ),

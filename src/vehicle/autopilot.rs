@@ -569,14 +569,14 @@ impl Autopilot {
 
     /// The receiver link's health, every tick, from the code that owns
     /// it; STATUSTEXT on its transitions.
-    pub fn gnss_status(&mut self, healthy: bool, problem: Option<String>) {
+    pub fn gnss_status(&mut self, healthy: bool, problem: Option<crate::gnss::GnssProblem>) {
         if let Some(ok) = self.gnss.set_status(healthy, problem) {
             let a = if ok {
                 Announcement::GnssFix {
                     fix_type: self.gnss.latest().map_or(0, |f| f.fix_type.mavlink()),
                 }
             } else {
-                Announcement::GnssProblem(self.gnss.problem().map(str::to_string))
+                Announcement::GnssProblem(self.gnss.problem())
             };
             self.announce(a);
         }

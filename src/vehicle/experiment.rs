@@ -64,8 +64,8 @@ pub struct ExperimentSpec {
 }
 
 impl ExperimentSpec {
-    /// Reasons the spec cannot run with at most `max_v` on the motor.
-    pub fn check(&self, max_v: f64) -> Result<(), String> {
+    /// Why the spec cannot run with at most `max_v` on the motor.
+    pub fn check(&self, max_v: f64) -> Result<(), SpecProblem> {
         let finite = [
             self.amplitude_v,
             self.frequency_hz,
@@ -77,19 +77,21 @@ impl ExperimentSpec {
         .iter()
         .all(|v| v.is_finite());
         if !finite {
-            return Err("a parameter is not a number".into());
+            return Err(SpecProblem::NotANumber);
         }
         if !(self.duration_s > 0.0 && self.duration_s <= 600.0) {
-            return Err(format!("duration {} s not in (0, 600]", self.duration_s));
+            return Err(SpecProblem::Duration {
+                duration_s: self.duration_s,
+            });
         }
         if self.settle_s < 0.0 {
-            return Err("negative settling time".into());
+            return Err(SpecProblem::NegativeSettling);
         }
         if self.kind == ExperimentKind::Sine && self.frequency_hz <= 0.0 {
-            return Err("a sine needs a positive frequency".into());
+            return Err(SpecProblem::SineWithoutFrequency);
         }
         if self.frequency_hz < 0.0 {
-            return Err("negative frequency".into());
+            return Err(SpecProblem::NegativeFrequency);
         }
         let centre = match self.kind {
             ExperimentKind::Sine | ExperimentKind::Prbs => self.operating_v + self.offset_v,
@@ -106,12 +108,28 @@ impl ExperimentSpec {
             ),
         };
         if lo.min(self.operating_v) < 0.0 || hi.max(self.operating_v) > max_v {
-            return Err(format!(
-                "voltage range {lo:.1}…{hi:.1} V outside 0…{max_v:.1} V"
-            ));
+            return Err(SpecProblem::VoltageRange { lo, hi, max_v });
         }
         Ok(())
     }
+}
+
+/// Why an experiment's specification cannot run; its `Display` is what
+/// the operator reads.
+#[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
+pub enum SpecProblem {
+    #[error("a parameter is not a number")]
+    NotANumber,
+    #[error("duration {duration_s} s not in (0, 600]")]
+    Duration { duration_s: f64 },
+    #[error("negative settling time")]
+    NegativeSettling,
+    #[error("a sine needs a positive frequency")]
+    SineWithoutFrequency,
+    #[error("negative frequency")]
+    NegativeFrequency,
+    #[error("voltage range {lo:.1}…{hi:.1} V outside 0…{max_v:.1} V")]
+    VoltageRange { lo: f64, hi: f64, max_v: f64 },
 }
 
 /// Where an experiment is.
@@ -258,15 +276,20 @@ mod tests {
         assert!(spec(ExperimentKind::Step).check(48.0).is_ok());
         let mut s = spec(ExperimentKind::Step);
         s.amplitude_v = 40.0;
-        assert!(s.check(48.0).unwrap_err().contains("outside"));
+        let e = s.check(48.0).unwrap_err();
+        assert!(matches!(e, SpecProblem::VoltageRange { max_v, .. } if max_v == 48.0));
+        assert!(e.to_string().ends_with("V outside 0…48.0 V"), "{e}");
         s = spec(ExperimentKind::Sine);
         s.frequency_hz = 0.0;
-        assert!(s.check(48.0).is_err());
+        assert_eq!(s.check(48.0), Err(SpecProblem::SineWithoutFrequency));
         s = spec(ExperimentKind::Prbs);
         s.duration_s = f64::NAN;
-        assert!(s.check(48.0).is_err());
+        assert_eq!(s.check(48.0), Err(SpecProblem::NotANumber));
         s.duration_s = 0.0;
-        assert!(s.check(48.0).is_err());
+        assert_eq!(
+            s.check(48.0).map_err(|e| e.to_string()),
+            Err("duration 0 s not in (0, 600]".to_string())
+        );
         assert_eq!(ExperimentKind::from_number(4.0), Some(ExperimentKind::Prbs));
         assert_eq!(ExperimentKind::from_number(2.5), None);
     }

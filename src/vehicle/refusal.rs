@@ -85,9 +85,9 @@ pub enum ExperimentBlock {
     NotArmed,
     #[error("motor board not healthy")]
     BoardUnhealthy,
-    /// The specification does not fit (the check's own words).
+    /// The specification does not fit.
     #[error("{0}")]
-    Spec(String),
+    Spec(super::experiment::SpecProblem),
 }
 
 /// Why the vehicle refused an operation.
