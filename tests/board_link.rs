@@ -147,7 +147,10 @@ fn hello_is_retried_every_200_ms_and_nothing_else_is_sent() {
     }
     assert_eq!(*link.state(), LinkState::Connecting);
     assert!(!link.healthy());
-    assert!(link.problem().is_some_and(|p| p.contains("not connected")));
+    assert_eq!(link.problem(), Some(trikepilot::board::link::LinkProblem::NotConnected));
+    assert!(link
+        .problem()
+        .is_some_and(|p| p.to_string() == "not connected (no answer to Hello)"));
 }
 
 #[test]
@@ -345,7 +348,14 @@ fn version_mismatch_is_fatal_and_sends_no_drive() {
         LinkState::Incompatible { board_version, .. } => assert_eq!(*board_version, 2),
         s => panic!("state {s:?}"),
     }
-    assert!(p.link.problem().is_some_and(|s| s.contains("version")));
+    assert!(matches!(
+        p.link.problem(),
+        Some(trikepilot::board::link::LinkProblem::Incompatible { .. })
+    ));
+    assert!(p
+        .link
+        .problem()
+        .is_some_and(|s| s.to_string().starts_with("protocol version mismatch: board 0x")));
     assert!(!p.board.configured());
     // Only Hellos (one per second after the mismatch): the board Nacks
     // nothing because it was sent nothing else.

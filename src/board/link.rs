@@ -172,6 +172,57 @@ impl fmt::Display for LostReason {
     }
 }
 
+/// Why the board cannot be used; its `Display` is what the operator reads.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum LinkProblem {
+    /// No answer to Hello yet.
+    NotConnected,
+    /// Handshake done, no telemetry yet.
+    AwaitingTelemetry,
+    /// The board's telemetry reports faults.
+    Faults(FaultFlags),
+    Lost(LostReason),
+    /// The board speaks another protocol version.
+    Incompatible {
+        board_version: u8,
+        board_id: u32,
+        firmware: FirmwareVersion,
+    },
+}
+
+impl fmt::Display for LinkProblem {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            LinkProblem::NotConnected => write!(f, "{}", LinkState::Connecting),
+            LinkProblem::AwaitingTelemetry => f.write_str("connected, waiting for telemetry"),
+            LinkProblem::Faults(faults) => {
+                f.write_str("faults ")?;
+                for (i, name) in faults.names().enumerate() {
+                    if i > 0 {
+                        f.write_str("|")?;
+                    }
+                    f.write_str(name)?;
+                }
+                Ok(())
+            }
+            LinkProblem::Lost(reason) => write!(f, "lost: {reason}"),
+            LinkProblem::Incompatible {
+                board_version,
+                board_id,
+                firmware,
+            } => write!(
+                f,
+                "{}",
+                LinkState::Incompatible {
+                    board_version: *board_version,
+                    board_id: *board_id,
+                    firmware: *firmware,
+                }
+            ),
+        }
+    }
+}
+
 /// State of the link.
 #[derive(Debug, Clone, PartialEq)]
 pub enum LinkState {
@@ -375,18 +426,25 @@ impl BoardLink {
             && self.telem.is_some_and(|t| t.faults.is_empty())
     }
 
-    /// Why the board cannot be used now, in words; `None` when healthy.
-    pub fn problem(&self) -> Option<String> {
+    /// Why the board cannot be used now; `None` when healthy.
+    pub fn problem(&self) -> Option<LinkProblem> {
         match &self.state {
             LinkState::Connected(_) => match &self.telem {
-                None => Some("connected, waiting for telemetry".into()),
-                Some(t) if !t.faults.is_empty() => Some(format!(
-                    "faults {}",
-                    t.faults.names().collect::<Vec<_>>().join("|")
-                )),
+                None => Some(LinkProblem::AwaitingTelemetry),
+                Some(t) if !t.faults.is_empty() => Some(LinkProblem::Faults(t.faults)),
                 Some(_) => None,
             },
-            other => Some(other.to_string()),
+            LinkState::Connecting => Some(LinkProblem::NotConnected),
+            LinkState::Lost { reason, .. } => Some(LinkProblem::Lost(reason.clone())),
+            LinkState::Incompatible {
+                board_version,
+                board_id,
+                firmware,
+            } => Some(LinkProblem::Incompatible {
+                board_version: *board_version,
+                board_id: *board_id,
+                firmware: *firmware,
+            }),
         }
     }
 

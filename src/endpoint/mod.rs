@@ -723,7 +723,7 @@ fn mission_bytes(ap: &Autopilot) -> Option<Vec<u8>> {
 pub fn control_tick(ap: &mut Autopilot, link: &mut BoardLink, now_s: f64) {
     link.update(now_s);
     let mut status = board_status(link, now_s);
-    status.lost = link.take_loss().map(|why| why.to_string());
+    status.lost = link.take_loss();
     ap.board_status(status);
     let sample: Option<SensorSample> = link.take_sample();
     let act = ap.step(now_s, sample.as_ref());
@@ -737,7 +737,7 @@ pub fn board_status(link: &BoardLink, now_s: f64) -> BoardStatus {
     BoardStatus {
         healthy: link.healthy(),
         problem: link.problem(),
-        identity: info.map(|i| i.to_string()),
+        identity: info.copied(),
         encoder_cpr: info.map(|i| i.encoder_cpr),
         can_reverse: info.map(|i| i.can_reverse()),
         errors_comm: stats.receive_errors(),

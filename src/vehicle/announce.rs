@@ -33,7 +33,7 @@ impl StateFile {
 pub enum Announcement {
     /// The motor board (re)connected; its identity as the board reported
     /// it (`None`: unknown).
-    BoardConnected(Option<String>),
+    BoardConnected(Option<crate::board::link::BoardInfo>),
     /// The GNSS receiver has a fix again (MAVLink fix type).
     GnssFix {
         fix_type: u8,
@@ -124,11 +124,8 @@ impl fmt::Display for Announcement {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         use Announcement as A;
         match self {
-            A::BoardConnected(id) => write!(
-                f,
-                "Motor board connected: {}",
-                id.as_deref().unwrap_or("unknown board")
-            ),
+            A::BoardConnected(Some(info)) => write!(f, "Motor board connected: {info}"),
+            A::BoardConnected(None) => f.write_str("Motor board connected: unknown board"),
             A::GnssFix { fix_type } => write!(f, "GNSS: fix (type {fix_type})"),
             A::GnssProblem(Some(why)) => write!(f, "{why}"),
             A::GnssProblem(None) => f.write_str("GNSS: unhealthy"),
@@ -195,7 +192,19 @@ mod tests {
         };
         vec![
             (
-                A::BoardConnected(Some("id 0x51540001, fw 1.0.0".into())),
+                A::BoardConnected(Some(crate::board::link::BoardInfo {
+                    board_id: 0x5154_0001,
+                    firmware: crate::board::protocol::FirmwareVersion {
+                        major: 1,
+                        minor: 0,
+                        patch: 0,
+                    },
+                    encoder_cpr: 1024,
+                    capabilities: crate::board::protocol::Capabilities::empty(),
+                    cmd_timeout_ms: 250,
+                    telemetry_rate_hz: 50,
+                    steer_limit_rad: 0.5,
+                })),
                 Info,
                 "Motor board connected: id 0x51540001, fw 1.0.0",
             ),

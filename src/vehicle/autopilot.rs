@@ -4,6 +4,8 @@
 //! set home, change speed). No clock, socket or thread: the caller passes
 //! the time and the sensor sample, and performs the effects it returns.
 
+use crate::board::link::{BoardInfo, LinkProblem, LostReason};
+use super::failsafe::BoardFault;
 use super::announce::Announcement;
 use super::cascade::{Cascade, CascadeOutput, Demand};
 use super::config::VehicleConfig;
@@ -71,10 +73,10 @@ pub struct BoardHealth {
 pub struct BoardStatus {
     /// Connected, telemetry fresh, no fault.
     pub healthy: bool,
-    /// Why not, for the operator (e.g. "lost: telemetry stale").
-    pub problem: Option<String>,
-    /// The board's identity once connected (e.g. "id 0x51540001, fw 1.0.0").
-    pub identity: Option<String>,
+    /// Why not (e.g. lost: telemetry stale).
+    pub problem: Option<LinkProblem>,
+    /// What the board said about itself once connected (its id, firmware).
+    pub identity: Option<BoardInfo>,
     /// Encoder counts per revolution the board reports.
     pub encoder_cpr: Option<u16>,
     /// Receive errors (CRC, framing, malformed) since start.
@@ -86,7 +88,7 @@ pub struct BoardStatus {
     /// Why a connected board was lost since the previous report, if it
     /// was, even if the link is healthy again (a fresh handshake after a
     /// Nack NotConfigured takes less than a tick).
-    pub lost: Option<String>,
+    pub lost: Option<LostReason>,
 }
 
 /// A telemetry snapshot of everything the ground station shows.
@@ -545,16 +547,16 @@ impl Autopilot {
             self.board_lost();
         }
         let detail = || match (&status.lost, &status.problem) {
-            (Some(why), _) => why.clone(),
-            (None, Some(p)) => p.strip_prefix("lost: ").unwrap_or(p).to_string(),
-            (None, None) => "unhealthy".to_string(),
+            (Some(why), _) | (None, Some(LinkProblem::Lost(why))) => BoardFault::Lost(why.clone()),
+            (None, Some(p)) => BoardFault::Problem(p.clone()),
+            (None, None) => BoardFault::Unhealthy,
         };
         let events = self
             .failsafes
             .board(self.time_s, status.healthy, lost, detail);
         self.act_on_failsafes(events);
         if status.healthy && (!was_healthy || status.lost.is_some()) {
-            self.announce(Announcement::BoardConnected(status.identity.clone()));
+            self.announce(Announcement::BoardConnected(status.identity));
         }
         self.board.errors_comm = status.errors_comm.min(u64::from(u16::MAX)) as u16;
         self.board.drop_rate_comm =

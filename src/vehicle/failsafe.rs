@@ -93,7 +93,28 @@ pub enum Reason {
     },
     EstimateLost,
     /// The board link's own account of the loss.
-    Board(String),
+    Board(BoardFault),
+}
+
+/// What the board link said when the board failsafe was raised.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum BoardFault {
+    /// A connected board was given up.
+    Lost(crate::board::link::LostReason),
+    /// The link reports another problem (faults, a protocol mismatch, …).
+    Problem(crate::board::link::LinkProblem),
+    /// Unhealthy, with no account from the link.
+    Unhealthy,
+}
+
+impl std::fmt::Display for BoardFault {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            BoardFault::Lost(why) => write!(f, "{why}"),
+            BoardFault::Problem(p) => write!(f, "{p}"),
+            BoardFault::Unhealthy => f.write_str("unhealthy"),
+        }
+    }
 }
 
 impl std::fmt::Display for Reason {
@@ -120,7 +141,7 @@ impl std::fmt::Display for Reason {
                 "{distance_m:.1} m from home, FENCE_RADIUS {radius_m:.1} m"
             ),
             Reason::EstimateLost => f.write_str("GNSS lost or position error too large"),
-            Reason::Board(why) => f.write_str(why),
+            Reason::Board(why) => write!(f, "{why}"),
         }
     }
 }
@@ -387,7 +408,7 @@ impl Failsafes {
         now_s: f64,
         healthy: bool,
         lost: bool,
-        detail: impl FnOnce() -> String,
+        detail: impl FnOnce() -> BoardFault,
     ) -> Vec<Event> {
         let mut ev = Vec::new();
         if healthy && !lost {
@@ -644,6 +665,7 @@ impl Failsafes {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::board::link::{LinkProblem, LostReason};
 
     /// The operator's texts come from the typed reasons, unchanged.
     #[test]
@@ -686,6 +708,21 @@ mod tests {
                 }),
                 "impossible wheel speed (left 12.3 m/s, right 0.0 m/s)",
             ),
+            (
+                Reason::Board(BoardFault::Lost(LostReason::TelemetryStale)),
+                "telemetry stale",
+            ),
+            (
+                Reason::Board(BoardFault::Lost(LostReason::PortClosed("EIO".into()))),
+                "serial port closed",
+            ),
+            (
+                Reason::Board(BoardFault::Problem(LinkProblem::Faults(
+                    crate::board::protocol::FaultFlags::WATCHDOG_TRIPPED,
+                ))),
+                "faults WATCHDOG_TRIPPED",
+            ),
+            (Reason::Board(BoardFault::Unhealthy), "unhealthy"),
         ];
         for (reason, text) in cases {
             assert_eq!(reason.to_string(), text);
@@ -1119,19 +1156,19 @@ mod tests {
     fn board_loss_is_raised_once_seen_and_clears_after_a_healthy_second() {
         let mut f = Failsafes::new();
         // Never healthy yet (booting): no failsafe, only the pre-arm check.
-        assert!(f.board(0.0, false, false, || "x".into()).is_empty());
-        assert!(f.board(0.05, true, false, || "x".into()).is_empty());
-        let ev = f.board(0.1, false, true, || "telemetry stale".into());
+        assert!(f.board(0.0, false, false, || BoardFault::Unhealthy).is_empty());
+        assert!(f.board(0.05, true, false, || BoardFault::Unhealthy).is_empty());
+        let ev = f.board(0.1, false, true, || BoardFault::Lost(LostReason::TelemetryStale));
         assert!(
-            matches!(&ev[..], [Event::Triggered { kind: Kind::Board, reason: Reason::Board(why), .. }] if why == "telemetry stale"),
+            matches!(&ev[..], [Event::Triggered { kind: Kind::Board, reason: Reason::Board(why), .. }] if why.to_string() == "telemetry stale"),
             "{ev:?}"
         );
-        assert!(f.board(0.15, false, false, || "x".into()).is_empty());
+        assert!(f.board(0.15, false, false, || BoardFault::Unhealthy).is_empty());
         // Healthy again: cleared only after BOARD_CLEAR_S.
         let mut t = 0.2;
         let mut cleared_at = None;
         while t < 3.0 {
-            if !f.board(t, true, false, || "x".into()).is_empty() {
+            if !f.board(t, true, false, || BoardFault::Unhealthy).is_empty() {
                 cleared_at.get_or_insert(t);
             }
             t += 0.05;
@@ -1139,7 +1176,7 @@ mod tests {
         let at = cleared_at.expect("cleared");
         assert!((at - 0.2 - BOARD_CLEAR_S).abs() < 0.06, "{at}");
         // Lost and back between two ticks: raised, and the clock starts again.
-        let ev = f.board(3.0, true, true, || "board restarted".into());
+        let ev = f.board(3.0, true, true, || BoardFault::Lost(LostReason::BoardRestarted));
         assert!(
             matches!(
                 &ev[..],
@@ -1150,10 +1187,10 @@ mod tests {
             ),
             "{ev:?}"
         );
-        assert!(f.board(3.5, true, false, || "x".into()).is_empty());
+        assert!(f.board(3.5, true, false, || BoardFault::Unhealthy).is_empty());
         assert!(f.is_active(Kind::Board));
         assert_eq!(
-            f.board(4.0, true, false, || "x".into()),
+            f.board(4.0, true, false, || BoardFault::Unhealthy),
             vec![Event::Cleared { kind: Kind::Board }]
         );
     }

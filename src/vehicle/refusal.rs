@@ -12,8 +12,10 @@ use super::modes::Mode;
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum PrearmFailure {
     /// The board link reports a problem (its own words, or "unhealthy").
-    #[error("motor board {}", .problem.as_deref().unwrap_or("unhealthy"))]
-    BoardUnhealthy { problem: Option<String> },
+    #[error("motor board {}", match .problem { Some(p) => p.to_string(), None => "unhealthy".into() })]
+    BoardUnhealthy {
+        problem: Option<crate::board::link::LinkProblem>,
+    },
     #[error("motor board not connected or unhealthy")]
     BoardNotConnected,
     #[error("motor board counts {board_cpr} per revolution but ENC_CPR is {param_cpr}")]
@@ -203,7 +205,9 @@ mod tests {
         let cases: Vec<(String, &str)> = vec![
             (
                 RefusalReason::PreArm(PrearmFailure::BoardUnhealthy {
-                    problem: Some("lost: telemetry stale".into()),
+                    problem: Some(crate::board::link::LinkProblem::Lost(
+                        crate::board::link::LostReason::TelemetryStale,
+                    )),
                 })
                 .to_string(),
                 "PreArm: motor board lost: telemetry stale",
