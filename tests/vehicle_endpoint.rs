@@ -6,7 +6,7 @@
 
 mod common;
 
-use common::{Rig, HOME};
+use common::{whole_texts, Rig, HOME};
 use trikepilot::endpoint::StateFile;
 use trikepilot::gcs::mav::*;
 use trikepilot::gcs::server::Dest;
@@ -837,23 +837,6 @@ fn command(r: &mut Rig, cmd: MavCmd, p: [f32; 7]) -> (MavResult, Vec<String>, Ve
         .collect();
     assert_eq!(acks.len(), 1, "{cmd:?}: one ACK, got {acks:?}");
     (acks[0], whole_texts(&msgs), msgs)
-}
-
-/// STATUSTEXTs with the chunks of a long one (same id) joined.
-fn whole_texts(msgs: &[MavMessage]) -> Vec<String> {
-    let mut out: Vec<(u16, String)> = Vec::new();
-    for m in msgs {
-        if let MavMessage::STATUSTEXT(s) = m {
-            let text = String::from_utf8_lossy(&s.text[..])
-                .trim_end_matches('\0')
-                .to_string();
-            match out.last_mut() {
-                Some((id, t)) if s.id != 0 && *id == s.id && s.chunk_seq > 0 => t.push_str(&text),
-                _ => out.push((s.id, text)),
-            }
-        }
-    }
-    out.into_iter().map(|(_, t)| t).collect()
 }
 
 /// Each command through the endpoint: the result of the translation or
