@@ -456,7 +456,7 @@ impl GnssDriver {
         self.fixes.push_back(fix);
     }
 
-    /// A fix from MAVLink `GPS_INPUT` (see `gnss::input`), used when
+    /// A fix from MAVLink `GPS_INPUT` (see `gcs::gps_input`), used when
     /// `GPS_TYPE` is 14.
     pub fn on_gps_input(&mut self, fix: GnssFix) {
         if self.cfg.gps_type == GpsType::Mav {
