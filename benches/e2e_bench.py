@@ -567,7 +567,8 @@ def bench_footprint(binary, inst, seconds):
         share = (c1 - c0) / (w1 - w0) * 100
         rates = [(b - a) / (w1 - w0) for a, b in zip(n0, n1)]
         print(f"  footprint at --speedup 1, two streaming clients ({rates[0]:.0f} and {rates[1]:.0f} msg/s), "
-              f"{seconds:g} s: RSS {st['VmRSS']} (peak {st['VmHWM']}), CPU {share:.2f} % of a core, "
+              f"{seconds:g} s: RSS {st['VmRSS']} (peak {st['VmHWM']}; anonymous {st.get('RssAnon', '?')}, "
+              f"file {st.get('RssFile', '?')}), CPU {share:.2f} % of a core, "
               f"{st['Threads']} threads [{load()}]")
         return st["VmRSS"], share
     finally:
