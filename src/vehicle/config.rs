@@ -76,7 +76,7 @@ impl NavAlgorithm {
 
 fn failsafe_config(p: &ParamStore) -> FsConfig {
     FsConfig {
-        gcs_enable: p.get(P::FS_GCS_ENABLE) as u8,
+        gcs_enable: super::failsafe::GcsFailsafe::from_param(p.get(P::FS_GCS_ENABLE)),
         gcs_timeout_s: p.get(P::FS_GCS_TIMEOUT),
         action: FsAction::from_param(p.get(P::FS_ACTION)),
         encoder_enable: p.get(P::FS_ENC_ENABLE) != 0.0,

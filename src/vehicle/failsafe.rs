@@ -159,11 +159,34 @@ pub enum Event {
     },
 }
 
+/// FS_GCS_ENABLE, ArduPilot Rover's numbers.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum GcsFailsafe {
+    /// 0: no failsafe on a silent ground station.
+    Off,
+    /// 1: the failsafe action when it falls silent.
+    On,
+    /// 2: as 1, but a mission in AUTO carries on.
+    ContinueInAuto,
+}
+
+impl GcsFailsafe {
+    /// The parameter's value (the table keeps it in 0 … 2; anything else
+    /// is taken as on, the safe side).
+    pub fn from_param(v: f64) -> Self {
+        match v as i64 {
+            0 => GcsFailsafe::Off,
+            2 => GcsFailsafe::ContinueInAuto,
+            _ => GcsFailsafe::On,
+        }
+    }
+}
+
 /// Monitor settings, from parameters.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Config {
-    /// 0 off, 1 on, 2 on but continue in AUTO.
-    pub gcs_enable: u8,
+    /// FS_GCS_ENABLE.
+    pub gcs_enable: GcsFailsafe,
     pub gcs_timeout_s: f64,
     pub action: Action,
     pub encoder_enable: bool,
@@ -488,11 +511,11 @@ impl Failsafes {
             // The failsafe arms itself only once a GCS has been heard.
             self.gcs_seen = true;
         }
-        let lost = cfg.gcs_enable != 0
+        let lost = cfg.gcs_enable != GcsFailsafe::Off
             && self.gcs_seen
             && i.last_gcs_heartbeat_s
                 .is_some_and(|t| i.now_s - t > cfg.gcs_timeout_s);
-        let action = if cfg.gcs_enable == 2 && i.mode == Mode::Auto {
+        let action = if cfg.gcs_enable == GcsFailsafe::ContinueInAuto && i.mode == Mode::Auto {
             Action::None
         } else {
             cfg.action
@@ -669,6 +692,15 @@ mod tests {
 
     /// The operator's texts come from the typed reasons, unchanged.
     #[test]
+    fn the_gcs_failsafe_setting_is_decoded_once() {
+        assert_eq!(GcsFailsafe::from_param(0.0), GcsFailsafe::Off);
+        assert_eq!(GcsFailsafe::from_param(1.0), GcsFailsafe::On);
+        assert_eq!(GcsFailsafe::from_param(2.0), GcsFailsafe::ContinueInAuto);
+        // Outside the table's range: on, not off.
+        assert_eq!(GcsFailsafe::from_param(7.0), GcsFailsafe::On);
+    }
+
+    #[test]
     fn reasons_read_as_the_operator_saw_them() {
         let cases = [
             (Reason::GcsSilent { timeout_s: 5.0 }, "no heartbeat for 5 s"),
@@ -731,7 +763,7 @@ mod tests {
 
     fn cfg() -> Config {
         Config {
-            gcs_enable: 1,
+            gcs_enable: GcsFailsafe::On,
             gcs_timeout_s: 5.0,
             action: Action::Rtl,
             encoder_enable: true,
@@ -874,7 +906,10 @@ mod tests {
         );
         assert_eq!(ev, vec![Event::Cleared { kind: Kind::Gcs }]);
         // Option 2 continues in AUTO.
-        let c2 = Config { gcs_enable: 2, ..c };
+        let c2 = Config {
+            gcs_enable: GcsFailsafe::ContinueInAuto,
+            ..c
+        };
         let mut f = Failsafes::new();
         let ev = run(&mut f, &c2, 0.0, 6.0, inputs);
         assert!(matches!(
