@@ -6,6 +6,16 @@
 //! `control`, `estimation`, `sim` ← `navigation` ← `mission` ← `vehicle` ←
 //! `gcs` ← `app` → `io`.
 
+// NaN-safe range checks are written `!(x > 0.0)` on purpose: they refuse
+// NaN, which `x <= 0.0` would let through.
+#![allow(clippy::neg_cmp_op_on_partial_ord)]
+// A guard instead of an inner `if` changes which arm a value that fails it
+// falls to; the inner `if`s are kept where that matters.
+#![allow(clippy::collapsible_match)]
+// The sans-IO handlers take their inputs and outputs explicitly (time,
+// link, sender, message, vehicle, texts, replies) rather than bundled.
+#![allow(clippy::too_many_arguments)]
+
 pub mod app;
 pub mod board;
 pub mod control;

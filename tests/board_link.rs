@@ -461,14 +461,13 @@ fn the_simulated_board_tells_when_its_next_telemetry_goes_out() {
 fn last_telemetry_frame(bytes: &[u8]) -> Option<Vec<u8>> {
     bytes
         .split_inclusive(|&b| b == trikepilot::board::DELIMITER)
-        .filter(|frame| {
+        .rfind(|frame| {
             let mut dec = trikepilot::board::FromBoardDecoder::new();
             let is_telemetry = dec
                 .push(frame)
                 .any(|d| matches!(d, Ok((_, trikepilot::board::FromBoard::Telemetry(_)))));
             is_telemetry
         })
-        .last()
         .map(<[u8]>::to_vec)
 }
 

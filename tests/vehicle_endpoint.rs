@@ -152,7 +152,7 @@ fn a_failed_save_is_reported_and_refuses_arming_until_a_save_succeeds() {
             MavMessage::SYS_STATUS(s) => Some(s),
             _ => None,
         })
-        .last()
+        .next_back()
         .expect("SYS_STATUS");
     assert!(st.onboard_control_sensors_present.contains(logging));
     assert!(!st.onboard_control_sensors_health.contains(logging));

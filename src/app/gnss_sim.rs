@@ -195,7 +195,8 @@ pub fn check_faults(f: &ReceiverFaults) -> Result<(), GnssSimError> {
         ));
     }
     if !f.glitch_m.is_finite()
-        || !(f.garbage_bytes_per_s.is_finite() && f.garbage_bytes_per_s >= 0.0)
+        || !f.garbage_bytes_per_s.is_finite()
+        || f.garbage_bytes_per_s < 0.0
     {
         return Err(GnssSimError::Config(
             "--glitch-m / --garbage: expected a finite number (garbage ≥ 0)".into(),
@@ -265,7 +266,7 @@ pub fn status_line(t: f64, pty: &GnssPty) -> String {
 /// then `EVENT` and `GNSS_STATUS` lines; commands on standard input.
 pub fn run(opts: &GnssSimOptions, out: &mut dyn Write) -> Result<(), GnssSimError> {
     check_faults(&opts.receiver.faults)?;
-    if !(opts.speed_mps.is_finite() && opts.course_deg.is_finite()) || !opts.home.is_valid() {
+    if !opts.speed_mps.is_finite() || !opts.course_deg.is_finite() || !opts.home.is_valid() {
         return Err(GnssSimError::Config(
             "--home / --speed / --course out of range".into(),
         ));

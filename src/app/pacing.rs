@@ -127,11 +127,7 @@ impl PacingStats {
         }
         if let Some(prev) = self.last_start {
             let interval = started.saturating_duration_since(prev);
-            let err = if interval > period {
-                interval - period
-            } else {
-                period - interval
-            };
+            let err = interval.abs_diff(period);
             self.period_err.add(err.as_micros() as u64);
         }
         self.last_start = Some(started);

@@ -22,14 +22,9 @@ pub fn plot_svg(
     root.fill(&WHITE).map_err(|e| e.to_string())?;
     let (top, bottom) = root.split_vertically(400);
     let t_max = samples.last().map(|s| s.time_s).unwrap_or(1.0).max(1e-3);
-    let (refs, meas, truth, act, y_label, act_label): (
-        Vec<(f64, f64)>,
-        Vec<(f64, f64)>,
-        Vec<(f64, f64)>,
-        Vec<(f64, f64)>,
-        &str,
-        &str,
-    ) = match kind {
+    type Series = Vec<(f64, f64)>;
+    let (refs, meas, truth, act, y_label, act_label): (Series, Series, Series, Series, &str, &str) =
+        match kind {
         PlotKind::Speed => (
             samples
                 .iter()

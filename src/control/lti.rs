@@ -277,7 +277,7 @@ impl DiscreteModel {
         if n > 0 {
             cx = self.c[(0, 0)] * self.x[0];
             for j in 1..n {
-                cx = self.c[(0, j)] * self.x[j] + cx;
+                cx += self.c[(0, j)] * self.x[j];
             }
         }
         cx + d_term

@@ -226,7 +226,7 @@ mod tests {
         // Weight 1, no integrator, or garbage: passed through, never NaN.
         assert_eq!(f.step(1.5, kp, ki, 1.0, t), 1.5);
         assert_eq!(f.step(1.7, kp, 0.0, b, t), 1.7);
-        assert_eq!(f.step(f64::NAN, kp, ki, b, t).is_nan(), true);
+        assert!(f.step(f64::NAN, kp, ki, b, t).is_nan());
         assert_eq!(f.step(1.0, kp, ki, b, t), 1.0, "re-primed after NaN");
     }
 

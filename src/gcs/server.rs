@@ -757,10 +757,8 @@ impl GcsServer {
         }
         match msg {
             MavMessage::HEARTBEAT(hb) => {
-                if hb.mavtype == MavType::MAV_TYPE_GCS {
-                    if self.identity(ap).may_control(header) {
-                        let _ = ap.apply(VehicleCommand::GroundStationHeartbeat { now_s });
-                    }
+                if hb.mavtype == MavType::MAV_TYPE_GCS && self.identity(ap).may_control(header) {
+                    let _ = ap.apply(VehicleCommand::GroundStationHeartbeat { now_s });
                 }
             }
             MavMessage::PARAM_REQUEST_LIST(_) => {

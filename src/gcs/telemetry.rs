@@ -394,6 +394,38 @@ pub fn nav_controller_output(n: &crate::navigation::follower::NavOutput) -> MavM
     })
 }
 
+/// SIMSTATE (ardupilotmega #164): the simulator's truth, as ArduPilot's SITL
+/// sends it.
+pub fn simstate(t: &crate::interfaces::GroundTruth) -> MavMessage {
+    MavMessage::SIMSTATE(SIMSTATE_DATA {
+        yaw: t.yaw_rad as f32,
+        zgyro: t.yaw_rate_cw_rps as f32,
+        lat: deg_e7(t.position.lat_deg),
+        lng: deg_e7(t.position.lon_deg),
+        ..Default::default()
+    })
+}
+
+/// SIM_STATE (#108): the simulator's truth in the common dialect.
+pub fn sim_state(t: &crate::interfaces::GroundTruth) -> MavMessage {
+    let (s, c) = (0.5 * t.yaw_rad).sin_cos();
+    let (vn, ve) = (t.speed_mps * t.yaw_rad.cos(), t.speed_mps * t.yaw_rad.sin());
+    MavMessage::SIM_STATE(SIM_STATE_DATA {
+        q1: c as f32,
+        q4: s as f32,
+        yaw: t.yaw_rad as f32,
+        zgyro: t.yaw_rate_cw_rps as f32,
+        lat: t.position.lat_deg as f32,
+        lon: t.position.lon_deg as f32,
+        alt: t.position.alt_m as f32,
+        vn: vn as f32,
+        ve: ve as f32,
+        lat_int: deg_e7(t.position.lat_deg),
+        lon_int: deg_e7(t.position.lon_deg),
+        ..Default::default()
+    })
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -521,36 +553,4 @@ mod tests {
             (GpsFixType::GPS_FIX_TYPE_NO_FIX, 0, 0)
         );
     }
-}
-
-/// SIMSTATE (ardupilotmega #164): the simulator's truth, as ArduPilot's SITL
-/// sends it.
-pub fn simstate(t: &crate::interfaces::GroundTruth) -> MavMessage {
-    MavMessage::SIMSTATE(SIMSTATE_DATA {
-        yaw: t.yaw_rad as f32,
-        zgyro: t.yaw_rate_cw_rps as f32,
-        lat: deg_e7(t.position.lat_deg),
-        lng: deg_e7(t.position.lon_deg),
-        ..Default::default()
-    })
-}
-
-/// SIM_STATE (#108): the simulator's truth in the common dialect.
-pub fn sim_state(t: &crate::interfaces::GroundTruth) -> MavMessage {
-    let (s, c) = (0.5 * t.yaw_rad).sin_cos();
-    let (vn, ve) = (t.speed_mps * t.yaw_rad.cos(), t.speed_mps * t.yaw_rad.sin());
-    MavMessage::SIM_STATE(SIM_STATE_DATA {
-        q1: c as f32,
-        q4: s as f32,
-        yaw: t.yaw_rad as f32,
-        zgyro: t.yaw_rate_cw_rps as f32,
-        lat: t.position.lat_deg as f32,
-        lon: t.position.lon_deg as f32,
-        alt: t.position.alt_m as f32,
-        vn: vn as f32,
-        ve: ve as f32,
-        lat_int: deg_e7(t.position.lat_deg),
-        lon_int: deg_e7(t.position.lon_deg),
-        ..Default::default()
-    })
 }

@@ -162,6 +162,9 @@ impl GnssHealth {
     }
 }
 
+/// The decoder of the protocol found; one per driver, so the size of the
+/// larger variant costs nothing worth a box.
+#[allow(clippy::large_enum_variant)]
 enum Decoder {
     Ubx(UbxDecoder),
     Nmea(NmeaDecoder),

@@ -528,7 +528,7 @@ mod tests {
         assert_eq!(first[15], "nan");
         // The exported CSV is an identification log.
         let total: usize = files.iter().map(|(_, p)| read(p).unwrap().1.len()).sum();
-        assert!(total >= 700 && total < 1000);
+        assert!((700..1000).contains(&total));
         let exp = crate::ident::ExperimentLog::parse(&csv).unwrap();
         assert!((exp.rows[0].voltage_v - 14.4).abs() < 1e-9);
     }

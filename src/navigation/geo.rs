@@ -127,6 +127,6 @@ mod tests {
         let p = o.offset(123.4, -56.7);
         let (n, e) = o.ne_to(&p);
         assert!((n - 123.4).abs() < 1e-6 && (e + 56.7).abs() < 1e-6);
-        assert!(GeoPoint::new(91.0, 0.0, 0.0).is_valid() == false);
+        assert!(!GeoPoint::new(91.0, 0.0, 0.0).is_valid());
     }
 }

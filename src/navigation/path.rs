@@ -313,7 +313,7 @@ pub fn dubins(p0: Vec2, h0: f64, p1: Vec2, h1: f64, radius: f64) -> Option<Piece
     let mut consider = |p: Pieces| {
         if best
             .as_ref()
-            .map_or(true, |b| p.length() < b.length() - 1e-12)
+            .is_none_or(|b| p.length() < b.length() - 1e-12)
         {
             best = Some(p);
         }

@@ -245,7 +245,7 @@ mod tests {
         for (arrived, f) in &fixes {
             // 0.15 s latency, rounded up to the 0.05 s tick.
             let lag = arrived - f.time_s;
-            assert!(lag >= 0.15 - 1e-9 && lag < 0.2 + 1e-9, "{lag}");
+            assert!((0.15 - 1e-9..0.2 + 1e-9).contains(&lag), "{lag}");
             assert_eq!(f.fix_type, FixType::Fix3d);
         }
         let o = GeoPoint::new(45.0, 7.0, 0.0);

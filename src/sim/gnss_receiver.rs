@@ -370,6 +370,77 @@ pub fn at_wrong_baud(bytes: &[u8], true_baud: u32, port_baud: u32, rng: &mut imp
     (0..n.min(1 << 16)).map(|_| rng.gen()).collect()
 }
 
+/// The simulated world's receiver ([`super::SimGnss`]: noise, bias wander,
+/// latency, outages, glitches) speaking UBX on an in-memory wire, so that
+/// SITL and the headless scenarios read it through the same driver as the
+/// rover reads a real one. CFG-VALSET is acknowledged; RTCM is consumed
+/// (the world's fix type is set by `SIM_GPS_TYPE`).
+pub struct WiredGnss {
+    gnss: super::SimGnss,
+    rx: Parser<FixedBuffer<2048>>,
+    acks: Vec<u8>,
+}
+
+impl std::fmt::Debug for WiredGnss {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("WiredGnss")
+            .field("config", self.gnss.config())
+            .finish_non_exhaustive()
+    }
+}
+
+impl WiredGnss {
+    pub fn new(cfg: super::GnssConfig, origin: GeoPoint) -> Self {
+        WiredGnss {
+            gnss: super::SimGnss::new(cfg, origin),
+            rx: Parser::with_fixed_buffer(),
+            acks: Vec::new(),
+        }
+    }
+
+    /// A receiver is fitted in this world (`SIM_GPS_TYPE` not 0).
+    pub fn present(&self) -> bool {
+        self.gnss.config().fix_type != FixType::NoGps && self.gnss.config().rate_hz > 0.0
+    }
+
+    /// Advance to `now_s` with the truth then; what reaches the autopilot
+    /// by now, each with the time it arrived: acknowledgements, and a
+    /// NAV-PVT whose epoch is one latency before its arrival.
+    pub fn step(&mut self, now_s: f64, truth: &super::Truth) -> Vec<(f64, Vec<u8>)> {
+        let mut out = Vec::new();
+        if !self.acks.is_empty() {
+            out.push((now_s, std::mem::take(&mut self.acks)));
+        }
+        if let Some((arrive_s, fix)) = self.gnss.update_timed(now_s, truth) {
+            out.push((
+                arrive_s.min(now_s),
+                epoch_bytes(Protocol::Ubx, &fix, fix.time_s),
+            ));
+        }
+        out
+    }
+
+    /// Bytes the autopilot wrote to the receiver.
+    pub fn on_bytes(&mut self, bytes: &[u8]) {
+        let mut it = self.rx.consume_ubx(bytes);
+        let mut n = 0;
+        while let Some(p) = it.next() {
+            if p.is_ok() {
+                n += 1;
+            }
+        }
+        for _ in 0..n {
+            self.acks
+                .extend(ubx::encode_ack(ubx::CLASS_CFG, ubx::ID_CFG_VALSET, true));
+        }
+    }
+
+    /// The error of the most recently measured fix (N, E) (m).
+    pub fn last_error_ne_m(&self) -> Option<(f64, f64)> {
+        self.gnss.last_error_ne_m()
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -567,76 +638,5 @@ mod tests {
             t += 0.01;
         }
         assert_eq!(d.detected(), Some((Protocol::Ubx, 57_600)));
-    }
-}
-
-/// The simulated world's receiver ([`super::SimGnss`]: noise, bias wander,
-/// latency, outages, glitches) speaking UBX on an in-memory wire, so that
-/// SITL and the headless scenarios read it through the same driver as the
-/// rover reads a real one. CFG-VALSET is acknowledged; RTCM is consumed
-/// (the world's fix type is set by `SIM_GPS_TYPE`).
-pub struct WiredGnss {
-    gnss: super::SimGnss,
-    rx: Parser<FixedBuffer<2048>>,
-    acks: Vec<u8>,
-}
-
-impl std::fmt::Debug for WiredGnss {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("WiredGnss")
-            .field("config", self.gnss.config())
-            .finish_non_exhaustive()
-    }
-}
-
-impl WiredGnss {
-    pub fn new(cfg: super::GnssConfig, origin: GeoPoint) -> Self {
-        WiredGnss {
-            gnss: super::SimGnss::new(cfg, origin),
-            rx: Parser::with_fixed_buffer(),
-            acks: Vec::new(),
-        }
-    }
-
-    /// A receiver is fitted in this world (`SIM_GPS_TYPE` not 0).
-    pub fn present(&self) -> bool {
-        self.gnss.config().fix_type != FixType::NoGps && self.gnss.config().rate_hz > 0.0
-    }
-
-    /// Advance to `now_s` with the truth then; what reaches the autopilot
-    /// by now, each with the time it arrived: acknowledgements, and a
-    /// NAV-PVT whose epoch is one latency before its arrival.
-    pub fn step(&mut self, now_s: f64, truth: &super::Truth) -> Vec<(f64, Vec<u8>)> {
-        let mut out = Vec::new();
-        if !self.acks.is_empty() {
-            out.push((now_s, std::mem::take(&mut self.acks)));
-        }
-        if let Some((arrive_s, fix)) = self.gnss.update_timed(now_s, truth) {
-            out.push((
-                arrive_s.min(now_s),
-                epoch_bytes(Protocol::Ubx, &fix, fix.time_s),
-            ));
-        }
-        out
-    }
-
-    /// Bytes the autopilot wrote to the receiver.
-    pub fn on_bytes(&mut self, bytes: &[u8]) {
-        let mut it = self.rx.consume_ubx(bytes);
-        let mut n = 0;
-        while let Some(p) = it.next() {
-            if p.is_ok() {
-                n += 1;
-            }
-        }
-        for _ in 0..n {
-            self.acks
-                .extend(ubx::encode_ack(ubx::CLASS_CFG, ubx::ID_CFG_VALSET, true));
-        }
-    }
-
-    /// The error of the most recently measured fix (N, E) (m).
-    pub fn last_error_ne_m(&self) -> Option<(f64, f64)> {
-        self.gnss.last_error_ne_m()
     }
 }

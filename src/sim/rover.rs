@@ -17,6 +17,12 @@ use rand::rngs::SmallRng;
 use rand::{Rng, SeedableRng};
 use rand_distr::{Distribution, Normal};
 
+
+/// The second undulation wave's spatial frequency over the first's, so that
+/// the two waves do not line up and the road does not repeat every lap (the
+/// value only looks like Euler's number).
+#[allow(clippy::approx_constant)]
+const SECOND_WAVE_RATIO: f64 = 2.718;
 /// Model constants (SI); built from the `SIM_*` parameters.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SimConfig {
@@ -352,7 +358,7 @@ impl RoverSim {
     fn undulation_phases(&self, path_m: f64) -> (f64, f64) {
         let k = self.undulation_k();
         // Two incommensurate waves, so the road does not repeat every lap.
-        (k * path_m, 2.718 * k * path_m + 1.0)
+        (k * path_m, SECOND_WAVE_RATIO * k * path_m + 1.0)
     }
 
     /// The current sensor readings.
@@ -430,7 +436,7 @@ impl RoverSim {
             let slope_v = if undulating {
                 let half = 0.5 * k_undul * (self.truth.front_speed_mps * steer_sc.1).abs() * h;
                 self.cfg.undulation_v
-                    * (0.7 * (wave1.0 + wave1.1 * half) + 0.3 * (wave2.0 + wave2.1 * 2.718 * half))
+                    * (0.7 * (wave1.0 + wave1.1 * half) + 0.3 * (wave2.0 + wave2.1 * SECOND_WAVE_RATIO * half))
             } else {
                 0.0
             };
@@ -465,7 +471,7 @@ impl RoverSim {
             if undulating {
                 let ds = k_undul * vx.abs() * h;
                 wave1 = turn(wave1, ds);
-                wave2 = turn(wave2, 2.718 * ds);
+                wave2 = turn(wave2, SECOND_WAVE_RATIO * ds);
             }
             t.front_speed_mps = v_end;
             let read = (1.0 - self.cfg.slip - self.patch_slip()) * h;

@@ -708,7 +708,7 @@ pub fn run_mission(
     if gnss.present() {
         driver.on_port_opened(0.0);
     }
-    let mut track = Vec::with_capacity((max_sim_s / period).min(200_000.0).max(0.0) as usize);
+    let mut track = Vec::with_capacity((max_sim_s / period).clamp(0.0, 200_000.0) as usize);
     let (mut err_sq, mut err_n, mut err_max, mut step_max) = (0.0, 0usize, 0.0f64, 0.0f64);
     let mut last_err: Option<(f64, f64)> = None;
     let mut fixes = 0u32;

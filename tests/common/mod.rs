@@ -189,7 +189,7 @@ impl Rig {
                         self.got.push(Sent {
                             time_s: self.t,
                             sysid: f.header.system_id as u8,
-                            compid: f.header.component_id as u8,
+                            compid: f.header.component_id,
                             v2: f.version == mavlink::MavlinkVersion::V2,
                             signed: f.signed,
                             dest: o.dest,
