@@ -345,7 +345,8 @@ fn gcs_mutations(src: &Path) -> Vec<String> {
                 let before = rest[..k].chars().last();
                 let after = &rest[k + 3..];
                 rest = after;
-                if before.is_some_and(|c| c.is_alphanumeric() || c == '_') && !code.contains(".ap.") {
+                // `map.` is not the autopilot; `ap.` and `c.ap.` are.
+                if before.is_some_and(|c| c.is_alphanumeric() || c == '_') {
                     continue;
                 }
                 let name: String = after.chars().take_while(|c| c.is_alphanumeric() || *c == '_').collect();
