@@ -50,10 +50,11 @@ fn main() {
     let mut worst_steady = 0u64;
     for _ in 0..hour_ticks {
         let a0 = ALLOCS.load(Relaxed);
-        let sample = ls.sim.step(&ls.act, ls.period);
+        // The world: the plant, the simulated receiver and the GNSS driver.
+        let sample = ls.world();
         let a1 = ALLOCS.load(Relaxed);
-        ls.t += ls.period;
-        ls.act = ls.ap.step(ls.t, Some(&sample));
+        // The autopilot: fusing the new fixes, and its step.
+        ls.autopilot(&sample);
         let a2 = ALLOCS.load(Relaxed);
         // Anything the step queued for the operator marks it as eventful.
         let events = ls.ap.drain_nav_events();
@@ -83,7 +84,7 @@ fn main() {
         eventful_allocs as f64 / eventful.max(1) as f64
     );
     println!(
-        "  overall:        {:.4} allocations per step; simulator {:.4} per period",
+        "  overall:        {:.4} allocations per step; world (simulator, receiver, driver) {:.4} per period",
         (steady_allocs + eventful_allocs) as f64 / steps as f64,
         sim_allocs as f64 / steps as f64
     );

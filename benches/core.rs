@@ -7,33 +7,34 @@
 
 mod common;
 
-use common::{record, replay_start, Lockstep};
+use common::{record, replay_start, replay_tick, Lockstep};
 use criterion::{criterion_group, criterion_main, BatchSize, Criterion, Throughput};
 use std::hint::black_box;
 use std::time::{Duration, Instant};
 use trikepilot::sim::Actuation;
 
-/// Ten simulated minutes of sensor samples, replayed again and again.
-const TRACE_TICKS: usize = 12_000;
+/// Ten simulated minutes of inputs (after the wait for a usable estimate),
+/// replayed again and again.
+const TRACE_TICKS: usize = 12_200;
 
 fn autopilot_step(c: &mut Criterion) {
-    let samples = record(TRACE_TICKS);
+    let trace = record(TRACE_TICKS);
     let mut g = c.benchmark_group("core");
     g.throughput(Throughput::Elements(1));
-    // Only the autopilot's own step is timed: a fresh autopilot replays the
-    // recorded closed-loop samples (identical path, it is deterministic).
+    // Only the autopilot's own work is timed (fusing the tick's fixes and
+    // its step): a fresh autopilot replays the recorded closed-loop inputs
+    // (identical path, it is deterministic).
     g.bench_function("autopilot_step_auto", |b| {
         b.iter_custom(|iters| {
             let mut total = Duration::ZERO;
             let mut left = iters;
             while left > 0 {
-                let (mut ap, period) = replay_start(&samples);
-                let mut t = period;
-                let n = (left as usize).min(samples.len() - 1);
+                let (mut ap, mut t, period, first) = replay_start(&trace);
+                let n = (left as usize).min(trace.ticks.len() - first);
                 let start = Instant::now();
-                for s in &samples[1..=n] {
+                for tick in &trace.ticks[first..first + n] {
                     t += period;
-                    black_box(ap.step(t, Some(s)));
+                    black_box(replay_tick(&mut ap, t, tick));
                     let _ = ap.drain_nav_events();
                     let _ = ap.drain_announcements().count();
                 }
