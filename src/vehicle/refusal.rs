@@ -248,6 +248,29 @@ mod tests {
                 PrearmFailure::Estimate(EstimateProblem::NotUsable { pos_sd_m: 3.26 }).to_string(),
                 "position estimate not usable (error 3.3 m)",
             ),
+            // A PARAM_SET's value reads as the float32 that travelled, not
+            // as its f64 widening (25.1f32 is 25.100000381469727).
+            (
+                RefusalReason::ParamValue(ParamValueRefused {
+                    index: crate::params::P::VEL_KP as usize,
+                    value: f64::from(25.1f32),
+                    why: crate::params::file::ValueError::OutOfRange {
+                        min: 0.0,
+                        max: 20.0,
+                    },
+                })
+                .to_string(),
+                "Param VEL_KP = 25.1 refused: outside [0, 20]",
+            ),
+            (
+                RefusalReason::ParamValue(ParamValueRefused {
+                    index: crate::params::P::GPS_TYPE as usize,
+                    value: 1.5,
+                    why: crate::params::file::ValueError::NotInteger,
+                })
+                .to_string(),
+                "Param GPS_TYPE = 1.5 refused: value must be an integer",
+            ),
             (
                 PrearmFailure::GpsTypeUnsupported(9).to_string(),
                 "GPS_TYPE 9 is not supported (0, 1, 2, 5 or 14)",
