@@ -8,6 +8,7 @@ mod common;
 use common::{Rig, AUTO, GUIDED, HOLD};
 use trikepilot::gcs::mav::*;
 use trikepilot::params::{ParamStore, World, P};
+use trikepilot::vehicle::VehicleCommand;
 
 /// The shared rig, its board reporting `CAN_REVERSE` or not, connected;
 /// every disk write succeeds.
@@ -137,9 +138,11 @@ fn a_holding_failsafe_brakes() {
         p.set(P::BATT_CRT_VOLT, 44.0).unwrap();
         p.set(P::BATT_LOW_TIMER, 0.5).unwrap();
         let mut r = cruising_with(p, reverses);
-        r.v.autopilot_mut()
-            .set_param(P::SIM_BATT_V as usize, 43.0)
-            .unwrap();
+        r.v.apply(VehicleCommand::SetParam {
+            index: P::SIM_BATT_V as usize,
+            value: 43.0,
+        })
+        .expect("SIM_BATT_V is settable");
         while r.v.autopilot().snapshot().mode != trikepilot::vehicle::Mode::Hold {
             assert!(r.t < 40.0, "no failsafe");
             forward(&mut r, 2.0);

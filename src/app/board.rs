@@ -120,9 +120,8 @@ impl SimBackend {
             }
         }
         let t = *self.board.sim().truth();
-        let ap = vehicle.autopilot_mut();
-        let origin = ap.snapshot().origin;
-        ap.set_ground_truth(crate::interfaces::GroundTruth {
+        let origin = vehicle.autopilot().snapshot().origin;
+        vehicle.handle_ground_truth(crate::interfaces::GroundTruth {
             position: origin.offset(t.north_m, t.east_m),
             yaw_rad: t.yaw_rad,
             speed_mps: t.speed_mps,

@@ -32,7 +32,7 @@ use crate::interfaces::SensorSample;
 use crate::mission::{wpl, MissionItem};
 use crate::navigation::geo::GeoPoint;
 use crate::params::{file, ParamStore, P};
-use crate::vehicle::{Announcement, Autopilot, BoardStatus};
+use crate::vehicle::{Announcement, Applied, Autopilot, BoardStatus, Refusal, VehicleCommand};
 use mavlink::MavHeader;
 use std::collections::{HashMap, HashSet, VecDeque};
 
@@ -529,8 +529,17 @@ impl VehicleEndpoint {
         &self.ap
     }
 
-    pub fn autopilot_mut(&mut self) -> &mut Autopilot {
-        &mut self.ap
+    /// Where a simulated rover really is (SITL's own world), published with
+    /// the telemetry so that figures can be taken against the truth; nothing
+    /// in the vehicle decides on it.
+    pub fn handle_ground_truth(&mut self, truth: crate::interfaces::GroundTruth) {
+        self.ap.set_ground_truth(truth);
+    }
+
+    /// A typed command from outside the MAVLink layer (a test, a script),
+    /// decided by the vehicle as one from a ground station would be.
+    pub fn apply(&mut self, cmd: VehicleCommand) -> Result<Applied, Refusal> {
+        self.ap.apply(cmd)
     }
 
     pub fn board_link(&self) -> &BoardLink {
