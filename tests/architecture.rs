@@ -315,10 +315,16 @@ fn autopilot_mutators(src: &Path) -> std::collections::BTreeSet<String> {
                 inside = false;
             } else if inside {
                 let t = code.trim_start();
-                let Some(rest) = t.strip_prefix("pub fn ").or_else(|| t.strip_prefix("pub(crate) fn ")) else {
+                let Some(rest) = t
+                    .strip_prefix("pub fn ")
+                    .or_else(|| t.strip_prefix("pub(crate) fn "))
+                else {
                     continue;
                 };
-                let name: String = rest.chars().take_while(|c| c.is_alphanumeric() || *c == '_').collect();
+                let name: String = rest
+                    .chars()
+                    .take_while(|c| c.is_alphanumeric() || *c == '_')
+                    .collect();
                 let sig = &rest[name.len()..];
                 if sig.contains("&mut self") {
                     names.insert(name);
@@ -349,12 +355,17 @@ fn gcs_mutations(src: &Path) -> Vec<String> {
                 if before.is_some_and(|c| c.is_alphanumeric() || c == '_') {
                     continue;
                 }
-                let name: String = after.chars().take_while(|c| c.is_alphanumeric() || *c == '_').collect();
+                let name: String = after
+                    .chars()
+                    .take_while(|c| c.is_alphanumeric() || *c == '_')
+                    .collect();
                 if after[name.len()..].starts_with('(')
                     && mutators.contains(&name)
                     && !GCS_MAY_CALL.contains(&name.as_str())
                 {
-                    found.push(format!("src/{rel}:{line_no}: calls Autopilot::{name} directly"));
+                    found.push(format!(
+                        "src/{rel}:{line_no}: calls Autopilot::{name} directly"
+                    ));
                 }
             }
         }
@@ -368,9 +379,15 @@ fn the_mavlink_layer_changes_the_vehicle_only_through_commands() {
     let mutators = autopilot_mutators(&src);
     // The scan sees the autopilot: these change it.
     for name in ["apply", "set_param", "set_mission", "step"] {
-        assert!(mutators.contains(name), "{name} not found among {mutators:?}");
+        assert!(
+            mutators.contains(name),
+            "{name} not found among {mutators:?}"
+        );
     }
-    assert!(!mutators.contains("mission"), "a reader counted as a mutator");
+    assert!(
+        !mutators.contains("mission"),
+        "a reader counted as a mutator"
+    );
     let found = gcs_mutations(&src);
     assert!(found.is_empty(), "{}", found.join("\n"));
 }
@@ -391,5 +408,8 @@ fn the_check_catches_a_direct_mutation_from_the_mavlink_layer() {
     )
     .expect("write");
     let found = gcs_mutations(dir.path());
-    assert_eq!(found, vec!["src/gcs/mission.rs:2: calls Autopilot::set_mission directly".to_string()]);
+    assert_eq!(
+        found,
+        vec!["src/gcs/mission.rs:2: calls Autopilot::set_mission directly".to_string()]
+    );
 }

@@ -147,7 +147,10 @@ fn hello_is_retried_every_200_ms_and_nothing_else_is_sent() {
     }
     assert_eq!(*link.state(), LinkState::Connecting);
     assert!(!link.healthy());
-    assert_eq!(link.problem(), Some(trikepilot::board::link::LinkProblem::NotConnected));
+    assert_eq!(
+        link.problem(),
+        Some(trikepilot::board::link::LinkProblem::NotConnected)
+    );
     assert!(link
         .problem()
         .is_some_and(|p| p.to_string() == "not connected (no answer to Hello)"));
@@ -352,10 +355,9 @@ fn version_mismatch_is_fatal_and_sends_no_drive() {
         p.link.problem(),
         Some(trikepilot::board::link::LinkProblem::Incompatible { .. })
     ));
-    assert!(p
-        .link
-        .problem()
-        .is_some_and(|s| s.to_string().starts_with("protocol version mismatch: board 0x")));
+    assert!(p.link.problem().is_some_and(|s| s
+        .to_string()
+        .starts_with("protocol version mismatch: board 0x")));
     assert!(!p.board.configured());
     // Only Hellos (one per second after the mismatch): the board Nacks
     // nothing because it was sent nothing else.

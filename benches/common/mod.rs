@@ -6,11 +6,11 @@
 
 use trikepilot::gcs::frame::{Frame, FrameParser};
 use trikepilot::gcs::server::{Effect, GcsServer, LinkId, Outgoing};
+use trikepilot::gnss::GnssDriver;
+use trikepilot::interfaces::GnssFix;
 use trikepilot::mission::{wpl, Command, MissionItem};
 use trikepilot::navigation::geo::GeoPoint;
 use trikepilot::params::{ParamStore, P};
-use trikepilot::gnss::GnssDriver;
-use trikepilot::interfaces::GnssFix;
 use trikepilot::sim::gnss_receiver::WiredGnss;
 use trikepilot::sim::{Actuation, GnssConfig, RoverSim, SensorSample, SimConfig};
 use trikepilot::vehicle::{Autopilot, Mode};

@@ -194,9 +194,7 @@ pub fn check_faults(f: &ReceiverFaults) -> Result<(), GnssSimError> {
             "--outage-at/--outage-for/--glitch-at: expected seconds ≥ 0".into(),
         ));
     }
-    if !f.glitch_m.is_finite()
-        || !f.garbage_bytes_per_s.is_finite()
-        || f.garbage_bytes_per_s < 0.0
+    if !f.glitch_m.is_finite() || !f.garbage_bytes_per_s.is_finite() || f.garbage_bytes_per_s < 0.0
     {
         return Err(GnssSimError::Config(
             "--glitch-m / --garbage: expected a finite number (garbage ≥ 0)".into(),

@@ -25,39 +25,39 @@ pub fn plot_svg(
     type Series = Vec<(f64, f64)>;
     let (refs, meas, truth, act, y_label, act_label): (Series, Series, Series, Series, &str, &str) =
         match kind {
-        PlotKind::Speed => (
-            samples
-                .iter()
-                .map(|s| (s.time_s, s.speed_ref_mps))
-                .collect(),
-            samples.iter().map(|s| (s.time_s, s.speed_mps)).collect(),
-            samples
-                .iter()
-                .map(|s| (s.time_s, s.true_speed_mps))
-                .collect(),
-            samples.iter().map(|s| (s.time_s, s.duty)).collect(),
-            "speed (m/s)",
-            "duty",
-        ),
-        PlotKind::Curvature => (
-            samples
-                .iter()
-                .map(|s| (s.time_s, s.curvature_ref_1pm))
-                .collect(),
-            samples
-                .iter()
-                .filter(|s| s.curvature_1pm.is_finite())
-                .map(|s| (s.time_s, s.curvature_1pm))
-                .collect(),
-            samples
-                .iter()
-                .map(|s| (s.time_s, s.true_curvature_1pm))
-                .collect(),
-            samples.iter().map(|s| (s.time_s, s.steer_rad)).collect(),
-            "curvature (1/m)",
-            "steering angle (rad)",
-        ),
-    };
+            PlotKind::Speed => (
+                samples
+                    .iter()
+                    .map(|s| (s.time_s, s.speed_ref_mps))
+                    .collect(),
+                samples.iter().map(|s| (s.time_s, s.speed_mps)).collect(),
+                samples
+                    .iter()
+                    .map(|s| (s.time_s, s.true_speed_mps))
+                    .collect(),
+                samples.iter().map(|s| (s.time_s, s.duty)).collect(),
+                "speed (m/s)",
+                "duty",
+            ),
+            PlotKind::Curvature => (
+                samples
+                    .iter()
+                    .map(|s| (s.time_s, s.curvature_ref_1pm))
+                    .collect(),
+                samples
+                    .iter()
+                    .filter(|s| s.curvature_1pm.is_finite())
+                    .map(|s| (s.time_s, s.curvature_1pm))
+                    .collect(),
+                samples
+                    .iter()
+                    .map(|s| (s.time_s, s.true_curvature_1pm))
+                    .collect(),
+                samples.iter().map(|s| (s.time_s, s.steer_rad)).collect(),
+                "curvature (1/m)",
+                "steering angle (rad)",
+            ),
+        };
     let range = |pts: &[&[(f64, f64)]]| {
         let mut lo = f64::INFINITY;
         let mut hi = f64::NEG_INFINITY;

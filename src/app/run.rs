@@ -226,7 +226,8 @@ pub async fn run(opts: RunOptions) -> Result<(), RunError> {
             tracing::info!(
                 "{}; {}",
                 stats_line(&link.stats(now)),
-                st.problem.map_or_else(|| "healthy".to_string(), |p| p.to_string())
+                st.problem
+                    .map_or_else(|| "healthy".to_string(), |p| p.to_string())
             );
         }
     }

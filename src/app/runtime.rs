@@ -7,8 +7,8 @@
 
 use super::service::{load_mission, load_signing, load_state, StateError};
 use super::sitl::Home;
-use crate::endpoint::{goes_to, StateFile, VehicleEndpoint};
 use crate::endpoint::RuntimeRequest;
+use crate::endpoint::{goes_to, StateFile, VehicleEndpoint};
 use crate::gcs::server::{Dest, LinkId, Outgoing, Traffic};
 use crate::io::links::LinkEvent;
 use crate::io::looplog::{LoopLogger, LoopRecord};

@@ -73,7 +73,8 @@ mod tests {
         assert_eq!(whole, vec![msg]);
         // A len beyond the payload is cut, never a panic.
         assert_eq!(
-            g.on_rtcm_data(&rtcm_msg(0, &[1u8; 180], 255)).map(|m| m.len()),
+            g.on_rtcm_data(&rtcm_msg(0, &[1u8; 180], 255))
+                .map(|m| m.len()),
             Some(180)
         );
         assert_eq!(g.on_rtcm_data(&rtcm_msg(0, &[7], 1)), Some(vec![7]));

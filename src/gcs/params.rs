@@ -122,7 +122,10 @@ pub fn set(
                 _ => MavParamError::MAV_PARAM_ERROR_VALUE_OUT_OF_RANGE,
             };
             let current = ap.params().values()[index];
-            out.push((reply, error_msg(header, TABLE[index].name, index as i16, error)));
+            out.push((
+                reply,
+                error_msg(header, TABLE[index].name, index as i16, error),
+            ));
             out.push((reply, value_msg(index, current)));
         }
     }

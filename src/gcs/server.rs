@@ -135,7 +135,10 @@ impl GcsServer {
             link_clock_s: None,
             texts: EdgeTexts::default(),
             gnss: GnssInjection::default(),
-            identity: (None, Identity::from_params(&crate::params::ParamStore::new())),
+            identity: (
+                None,
+                Identity::from_params(&crate::params::ParamStore::new()),
+            ),
         }
     }
 

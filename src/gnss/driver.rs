@@ -758,7 +758,10 @@ mod tests {
         d.on_port_closed(0.2, "No such file or directory");
         assert_eq!(d.health(0.3), GnssHealth::NoPort);
         assert_eq!(d.problem(0.3), Some(GnssProblem::PortClosed));
-        assert_eq!(GnssProblem::PortClosed.to_string(), "GNSS: serial port closed");
+        assert_eq!(
+            GnssProblem::PortClosed.to_string(),
+            "GNSS: serial port closed"
+        );
         assert_eq!(d.close_reason(), Some("No such file or directory"));
         assert!(drain_tx(&mut d).is_empty());
         d.queue_rtcm(&[0xD3]);
@@ -832,7 +835,10 @@ mod tests {
         assert_eq!(d.health(0.3), GnssHealth::NoFix(FixType::NoFix));
         assert_eq!(d.problem(0.3), Some(GnssProblem::No3dFix));
         assert_eq!(GnssProblem::No3dFix.to_string(), "GNSS: no 3D fix");
-        assert_eq!(GnssProblem::NoReceiver.to_string(), "GNSS: no receiver found");
+        assert_eq!(
+            GnssProblem::NoReceiver.to_string(),
+            "GNSS: no receiver found"
+        );
     }
 
     #[test]

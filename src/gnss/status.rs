@@ -66,15 +66,9 @@ mod tests {
             g.set_status(false, Some(GnssProblem::NoReceiver)),
             Some(false)
         );
-        assert_eq!(
-            g.set_status(false, Some(GnssProblem::NoReceiver)),
-            None
-        );
+        assert_eq!(g.set_status(false, Some(GnssProblem::NoReceiver)), None);
         assert_eq!(g.set_status(true, None), Some(true));
         assert_eq!(g.set_status(true, None), None);
-        assert_eq!(
-            g.set_status(false, Some(GnssProblem::FixLost)),
-            Some(false)
-        );
+        assert_eq!(g.set_status(false, Some(GnssProblem::FixLost)), Some(false));
     }
 }

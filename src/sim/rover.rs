@@ -17,7 +17,6 @@ use rand::rngs::SmallRng;
 use rand::{Rng, SeedableRng};
 use rand_distr::{Distribution, Normal};
 
-
 /// The second undulation wave's spatial frequency over the first's, so that
 /// the two waves do not line up and the road does not repeat every lap (the
 /// value only looks like Euler's number).
@@ -436,7 +435,8 @@ impl RoverSim {
             let slope_v = if undulating {
                 let half = 0.5 * k_undul * (self.truth.front_speed_mps * steer_sc.1).abs() * h;
                 self.cfg.undulation_v
-                    * (0.7 * (wave1.0 + wave1.1 * half) + 0.3 * (wave2.0 + wave2.1 * SECOND_WAVE_RATIO * half))
+                    * (0.7 * (wave1.0 + wave1.1 * half)
+                        + 0.3 * (wave2.0 + wave2.1 * SECOND_WAVE_RATIO * half))
             } else {
                 0.0
             };

@@ -4,17 +4,17 @@
 //! set home, change speed). No clock, socket or thread: the caller passes
 //! the time and the sensor sample, and performs the effects it returns.
 
-use crate::board::link::{BoardInfo, LinkProblem, LostReason};
-use super::failsafe::BoardFault;
 use super::announce::Announcement;
 use super::cascade::{Cascade, CascadeOutput, Demand};
 use super::config::VehicleConfig;
 use super::experiment::{Experiment, ExperimentSpec, Phase as ExperimentPhase};
+use super::failsafe::BoardFault;
 use super::modes::Mode;
 use super::nav::{GuidedTarget, NavEvent, Navigator, Pose, GUIDED_VELOCITY_TIMEOUT_S};
 use super::refusal::{
     EstimateProblem, ExperimentBlock, ModeBlock, PrearmFailure, Refusal, RefusalReason,
 };
+use crate::board::link::{BoardInfo, LinkProblem, LostReason};
 use crate::estimation::{Ekf, EkfConfig};
 use crate::interfaces::GnssFix;
 use crate::interfaces::{Actuation, SensorSample};

@@ -1191,14 +1191,22 @@ mod tests {
     fn board_loss_is_raised_once_seen_and_clears_after_a_healthy_second() {
         let mut f = Failsafes::new();
         // Never healthy yet (booting): no failsafe, only the pre-arm check.
-        assert!(f.board(0.0, false, false, || BoardFault::Unhealthy).is_empty());
-        assert!(f.board(0.05, true, false, || BoardFault::Unhealthy).is_empty());
-        let ev = f.board(0.1, false, true, || BoardFault::Lost(LostReason::TelemetryStale));
+        assert!(f
+            .board(0.0, false, false, || BoardFault::Unhealthy)
+            .is_empty());
+        assert!(f
+            .board(0.05, true, false, || BoardFault::Unhealthy)
+            .is_empty());
+        let ev = f.board(0.1, false, true, || {
+            BoardFault::Lost(LostReason::TelemetryStale)
+        });
         assert!(
             matches!(&ev[..], [Event::Triggered { kind: Kind::Board, reason: Reason::Board(why), .. }] if why.to_string() == "telemetry stale"),
             "{ev:?}"
         );
-        assert!(f.board(0.15, false, false, || BoardFault::Unhealthy).is_empty());
+        assert!(f
+            .board(0.15, false, false, || BoardFault::Unhealthy)
+            .is_empty());
         // Healthy again: cleared only after BOARD_CLEAR_S.
         let mut t = 0.2;
         let mut cleared_at = None;
@@ -1211,7 +1219,9 @@ mod tests {
         let at = cleared_at.expect("cleared");
         assert!((at - 0.2 - BOARD_CLEAR_S).abs() < 0.06, "{at}");
         // Lost and back between two ticks: raised, and the clock starts again.
-        let ev = f.board(3.0, true, true, || BoardFault::Lost(LostReason::BoardRestarted));
+        let ev = f.board(3.0, true, true, || {
+            BoardFault::Lost(LostReason::BoardRestarted)
+        });
         assert!(
             matches!(
                 &ev[..],
@@ -1222,7 +1232,9 @@ mod tests {
             ),
             "{ev:?}"
         );
-        assert!(f.board(3.5, true, false, || BoardFault::Unhealthy).is_empty());
+        assert!(f
+            .board(3.5, true, false, || BoardFault::Unhealthy)
+            .is_empty());
         assert!(f.is_active(Kind::Board));
         assert_eq!(
             f.board(4.0, true, false, || BoardFault::Unhealthy),

@@ -143,15 +143,12 @@ impl std::fmt::Display for ParamValueRefused {
     /// operator reads back what was typed.
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         use crate::params::file::ValueError;
-        let name = crate::params::TABLE
-            .get(self.index)
-            .map_or("?", |d| d.name);
+        let name = crate::params::TABLE.get(self.index).map_or("?", |d| d.name);
         let value = self.value as f32;
         match self.why {
-            ValueError::OutOfRange { min, max } => write!(
-                f,
-                "Param {name} = {value} refused: outside [{min}, {max}]"
-            ),
+            ValueError::OutOfRange { min, max } => {
+                write!(f, "Param {name} = {value} refused: outside [{min}, {max}]")
+            }
             why => write!(f, "Param {name} = {value} refused: {why}"),
         }
     }
