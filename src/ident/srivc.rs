@@ -58,7 +58,16 @@ pub struct IdentOptions {
     /// Corner λ of the first prefilter `1/(s+λ)ⁿ` (rad/s).
     pub initial_lambda: f64,
     pub max_iterations: usize,
+    /// Samples after the excitation starts on which the coarse delay grid
+    /// is fitted. On a long log the grid's ranking is settled well before
+    /// its end, and a wrong delay's fit runs to the iteration cap, so the
+    /// grid on all of it cost minutes; the neighbours of the grid's best
+    /// and the refinement are fitted on all the estimation samples.
+    pub grid_window_samples: usize,
 }
+
+/// The default coarse-grid window: 1,000 s at the paper's 20 Hz.
+pub const GRID_WINDOW_SAMPLES: usize = 20_000;
 
 impl Default for IdentOptions {
     fn default() -> Self {
@@ -71,6 +80,7 @@ impl Default for IdentOptions {
             holdout: 0.3,
             initial_lambda: 2.0,
             max_iterations: 40,
+            grid_window_samples: GRID_WINDOW_SAMPLES,
         }
     }
 }
@@ -569,6 +579,12 @@ pub fn identify(
     }
     let mut warnings = Vec::new();
     let fit_for = |tau: f64| srivc_at(&d.du, &d.dy, n_est, t, tau, opts);
+    // The coarse grid's stretch: all of it on a short log.
+    let n_grid = n_est.min(
+        d.first_change
+            .saturating_add(opts.grid_window_samples.max(10 * params)),
+    );
+    let grid_fit_for = |tau: f64| srivc_at(&d.du, &d.dy, n_grid, t, tau, opts);
     let (tau, fit) = if let Some(tau) = opts.fixed_delay_s {
         if !(tau.is_finite() && tau >= 0.0) {
             return Err(IdentError::Invalid("fixed delay must be ≥ 0".into()));
@@ -590,7 +606,7 @@ pub fn identify(
         let mut last_err = None;
         for k in 0..count {
             let tau = k as f64 * step;
-            match fit_for(tau) {
+            match grid_fit_for(tau) {
                 Ok(f) => {
                     if best.as_ref().map(|(_, b)| f.sse < b.sse).unwrap_or(true) {
                         best = Some((tau, f));
@@ -600,8 +616,28 @@ pub fn identify(
             }
             progress(k + 1, count);
         }
-        let Some((tau0, f0)) = best else {
+        let Some((tau_grid, f_grid)) = best else {
             return Err(last_err.unwrap_or_else(|| IdentError::Failed("no delay candidate".into())));
+        };
+        let (tau0, f0) = if n_grid < n_est {
+            // The grid's best and its neighbours, fitted on every
+            // estimation sample: the window ranks the grid, not the cell.
+            let k0 = (tau_grid / step).round() as usize;
+            let mut best: Option<(f64, Fit)> = None;
+            for k in k0.saturating_sub(1)..=(k0 + 1).min(count - 1) {
+                let tau = k as f64 * step;
+                if let Ok(f) = fit_for(tau) {
+                    if best.as_ref().map(|(_, b)| f.sse < b.sse).unwrap_or(true) {
+                        best = Some((tau, f));
+                    }
+                }
+            }
+            match best {
+                Some(b) => b,
+                None => return Err(IdentError::Failed("no delay gives a stable model".into())),
+            }
+        } else {
+            (tau_grid, f_grid)
         };
         if !f0.sse.is_finite() {
             return Err(IdentError::Failed("no delay gives a stable model".into()));
@@ -803,6 +839,32 @@ mod tests {
             .unwrap();
             let fit = validate(&tf, &log).unwrap();
             assert!(fit > 95.0, "{exc:?}: fit {fit:.2} %");
+        }
+    }
+
+    /// On a log longer than the grid's window the search finds what the
+    /// search over every sample finds: the same delay and, since the
+    /// neighbours and the refinement are fitted on all of it, the same
+    /// model to the last digit.
+    #[test]
+    fn a_windowed_grid_finds_what_the_whole_log_finds() {
+        for seed in [5, 6] {
+            let log = noisy_prbs(seed, 0.01);
+            let whole = IdentOptions {
+                grid_window_samples: usize::MAX,
+                ..Default::default()
+            };
+            let windowed = IdentOptions {
+                grid_window_samples: 300,
+                ..Default::default()
+            };
+            let a = identify(&log, &whole, &mut |_, _| {}).unwrap();
+            let b = identify(&log, &windowed, &mut |_, _| {}).unwrap();
+            assert_eq!(a.delay_s, b.delay_s, "seed {seed}");
+            assert_eq!(a.den, b.den, "seed {seed}");
+            assert_eq!(a.num, b.num, "seed {seed}");
+            assert_eq!(a.estimation_samples, b.estimation_samples);
+            within("delay", b.delay_s, 0.3, 0.05);
         }
     }
 
