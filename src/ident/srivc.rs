@@ -495,6 +495,21 @@ fn srivc_at(
     })
 }
 
+/// Whether `v[from..window)` moves at least half as much (variance) as
+/// `v[from..whole)`: a window that does not is no sample of the log (an
+/// idle stretch, say), and the grid is not ranked on it.
+fn excites_like_the_whole(v: &[f64], from: usize, window: usize, whole: usize) -> bool {
+    let var = |s: &[f64]| {
+        let n = s.len().max(1) as f64;
+        let mean = s.iter().sum::<f64>() / n;
+        s.iter().map(|x| (x - mean) * (x - mean)).sum::<f64>() / n
+    };
+    let (Some(w), Some(all)) = (v.get(from..window), v.get(from..whole)) else {
+        return false;
+    };
+    var(w) >= 0.5 * var(all)
+}
+
 /// NRMSE fit `100·(1 − ‖y−ŷ‖/‖y−ȳ‖)` (%).
 pub fn fit_percent(y: &[f64], yhat: &[f64]) -> f64 {
     if y.is_empty() {
@@ -584,7 +599,6 @@ pub fn identify(
         d.first_change
             .saturating_add(opts.grid_window_samples.max(10 * params)),
     );
-    let grid_fit_for = |tau: f64| srivc_at(&d.du, &d.dy, n_grid, t, tau, opts);
     let (tau, fit) = if let Some(tau) = opts.fixed_delay_s {
         if !(tau.is_finite() && tau >= 0.0) {
             return Err(IdentError::Invalid("fixed delay must be ≥ 0".into()));
@@ -602,42 +616,61 @@ pub fn identify(
                 "delay grid too fine (> 2000 points)".into(),
             ));
         }
-        let mut best: Option<(f64, Fit)> = None;
-        let mut last_err = None;
-        for k in 0..count {
-            let tau = k as f64 * step;
-            match grid_fit_for(tau) {
-                Ok(f) => {
-                    if best.as_ref().map(|(_, b)| f.sse < b.sse).unwrap_or(true) {
-                        best = Some((tau, f));
-                    }
-                }
-                Err(e) => last_err = Some(e),
-            }
-            progress(k + 1, count);
-        }
-        let Some((tau_grid, f_grid)) = best else {
-            return Err(last_err.unwrap_or_else(|| IdentError::Failed("no delay candidate".into())));
-        };
-        let (tau0, f0) = if n_grid < n_est {
-            // The grid's best and its neighbours, fitted on every
-            // estimation sample: the window ranks the grid, not the cell.
-            let k0 = (tau_grid / step).round() as usize;
+        // The grid on the first `n` estimation samples: the best delay
+        // and its fit, or the last error if no delay gave a fit.
+        let mut grid = |n: usize| -> Result<(f64, Fit), IdentError> {
             let mut best: Option<(f64, Fit)> = None;
-            for k in k0.saturating_sub(1)..=(k0 + 1).min(count - 1) {
+            let mut last_err = None;
+            for k in 0..count {
                 let tau = k as f64 * step;
-                if let Ok(f) = fit_for(tau) {
-                    if best.as_ref().map(|(_, b)| f.sse < b.sse).unwrap_or(true) {
-                        best = Some((tau, f));
+                match srivc_at(&d.du, &d.dy, n, t, tau, opts) {
+                    Ok(f) => {
+                        if best.as_ref().map(|(_, b)| f.sse < b.sse).unwrap_or(true) {
+                            best = Some((tau, f));
+                        }
                     }
+                    Err(e) => last_err = Some(e),
                 }
+                progress(k + 1, count);
             }
-            match best {
-                Some(b) => b,
-                None => return Err(IdentError::Failed("no delay gives a stable model".into())),
+            best.ok_or_else(|| {
+                last_err.unwrap_or_else(|| IdentError::Failed("no delay candidate".into()))
+            })
+        };
+        let windowed = if n_grid < n_est
+            && excites_like_the_whole(&d.du, d.first_change, n_grid, n_est)
+            && excites_like_the_whole(&d.dy, d.first_change, n_grid, n_est)
+        {
+            match grid(n_grid) {
+                Ok((tau, f)) if f.sse.is_finite() => Some(tau),
+                // The window was not informative enough: search all of it.
+                _ => None,
             }
         } else {
-            (tau_grid, f_grid)
+            None
+        };
+        let (tau0, f0) = match windowed {
+            Some(tau_grid) => {
+                // The grid's best and its neighbours, fitted on every
+                // estimation sample: the window ranks the grid, not the cell.
+                let k0 = (tau_grid / step).round() as usize;
+                let mut best: Option<(f64, Fit)> = None;
+                for k in k0.saturating_sub(1)..=(k0 + 1).min(count - 1) {
+                    let tau = k as f64 * step;
+                    if let Ok(f) = fit_for(tau) {
+                        if best.as_ref().map(|(_, b)| f.sse < b.sse).unwrap_or(true) {
+                            best = Some((tau, f));
+                        }
+                    }
+                }
+                match best {
+                    Some(b) if b.1.sse.is_finite() => b,
+                    // No neighbour is stable on all of the log: the
+                    // window misled, search all of it.
+                    _ => grid(n_est)?,
+                }
+            }
+            None => grid(n_est)?,
         };
         if !f0.sse.is_finite() {
             return Err(IdentError::Failed("no delay gives a stable model".into()));
@@ -866,6 +899,64 @@ mod tests {
             assert_eq!(a.estimation_samples, b.estimation_samples);
             within("delay", b.delay_s, 0.3, 0.05);
         }
+    }
+
+    /// A window that does not move like the rest of the log (here 30 s of
+    /// a PRBS a thousand times weaker, the speed only noise, before the
+    /// real one) is not used: the grid runs on every sample, as before the
+    /// window.
+    #[test]
+    fn an_idle_window_is_not_used_to_rank_the_grid() {
+        let prbs = noisy_prbs(7, 0.01);
+        let t = prbs.sample_s().unwrap();
+        let first = prbs.rows[0];
+        let mut log = prbs.clone();
+        log.rows.clear();
+        let weak = noisy_prbs(8, 0.01);
+        for (k, r) in weak.rows.iter().take(600).enumerate() {
+            let noise = r.speed_mps - r.true_speed_mps.unwrap_or(r.speed_mps);
+            log.rows.push(crate::ident::log::LogRow {
+                time_s: k as f64 * t,
+                voltage_v: first.voltage_v + 1e-3 * (r.voltage_v - first.voltage_v),
+                speed_mps: first.speed_mps + noise,
+                ..first
+            });
+        }
+        for (k, r) in prbs.rows.iter().enumerate() {
+            log.rows.push(crate::ident::log::LogRow {
+                time_s: (600 + k) as f64 * t,
+                ..*r
+            });
+        }
+        let whole = IdentOptions {
+            grid_window_samples: usize::MAX,
+            ..Default::default()
+        };
+        let windowed = IdentOptions {
+            grid_window_samples: 300,
+            ..Default::default()
+        };
+        let a = identify(&log, &whole, &mut |_, _| {}).unwrap();
+        let b = identify(&log, &windowed, &mut |_, _| {}).unwrap();
+        assert_eq!((a.delay_s, &a.den, &a.num), (b.delay_s, &b.den, &b.num));
+        within("delay", b.delay_s, 0.3, 0.05);
+    }
+
+    #[test]
+    fn a_window_must_move_like_the_whole() {
+        // 0, 1, 0, 1 … has variance 0.25; 100 still samples then 100 of it.
+        let mut v = vec![0.0; 100];
+        v.extend((0..100).map(|k| (k % 2) as f64));
+        // From 100, half of the moving part (0.25) against all of it (0.25).
+        assert!(excites_like_the_whole(&v, 100, 150, 200));
+        // The window is the whole (0.1875 both).
+        assert!(excites_like_the_whole(&v, 0, 200, 200));
+        // The still part against all of it: 0 < 0.5 × 0.1875.
+        assert!(!excites_like_the_whole(&v, 0, 100, 200));
+        // 100 still and 20 moving: 0.0764 < 0.0938.
+        assert!(!excites_like_the_whole(&v, 0, 120, 200));
+        // A range outside the data is never representative.
+        assert!(!excites_like_the_whole(&v, 0, 300, 400));
     }
 
     #[test]
