@@ -875,6 +875,17 @@ mod tests {
         }
     }
 
+    /// The search with the grid on every sample, and with it ranked on a
+    /// 300-sample window (15 s).
+    fn whole_and_windowed(log: &ExperimentLog) -> (IdentReport, IdentReport) {
+        let with_window = |grid_window_samples| IdentOptions {
+            grid_window_samples,
+            ..Default::default()
+        };
+        let run = |o: IdentOptions| identify(log, &o, &mut |_, _| {}).unwrap();
+        (run(with_window(usize::MAX)), run(with_window(300)))
+    }
+
     /// On a log longer than the grid's window the search finds what the
     /// search over every sample finds: the same delay and, since the
     /// neighbours and the refinement are fitted on all of it, the same
@@ -882,17 +893,7 @@ mod tests {
     #[test]
     fn a_windowed_grid_finds_what_the_whole_log_finds() {
         for seed in [5, 6] {
-            let log = noisy_prbs(seed, 0.01);
-            let whole = IdentOptions {
-                grid_window_samples: usize::MAX,
-                ..Default::default()
-            };
-            let windowed = IdentOptions {
-                grid_window_samples: 300,
-                ..Default::default()
-            };
-            let a = identify(&log, &whole, &mut |_, _| {}).unwrap();
-            let b = identify(&log, &windowed, &mut |_, _| {}).unwrap();
+            let (a, b) = whole_and_windowed(&noisy_prbs(seed, 0.01));
             assert_eq!(a.delay_s, b.delay_s, "seed {seed}");
             assert_eq!(a.den, b.den, "seed {seed}");
             assert_eq!(a.num, b.num, "seed {seed}");
@@ -928,16 +929,7 @@ mod tests {
                 ..*r
             });
         }
-        let whole = IdentOptions {
-            grid_window_samples: usize::MAX,
-            ..Default::default()
-        };
-        let windowed = IdentOptions {
-            grid_window_samples: 300,
-            ..Default::default()
-        };
-        let a = identify(&log, &whole, &mut |_, _| {}).unwrap();
-        let b = identify(&log, &windowed, &mut |_, _| {}).unwrap();
+        let (a, b) = whole_and_windowed(&log);
         assert_eq!((a.delay_s, &a.den, &a.num), (b.delay_s, &b.den, &b.num));
         within("delay", b.delay_s, 0.3, 0.05);
     }
