@@ -170,24 +170,39 @@ pub fn compare_lower_order(
     // The extra pole and zero can stand in for part of the delay, so the
     // lower order gets its own delay, searched near the one found.
     let step = opts.delay_step_s.unwrap_or(0.5 * report.sample_s).max(1e-3);
-    let mut best: Option<IdentReport> = None;
+    let mut delays = Vec::new();
     let mut d = (report.delay_s - DELAY_WINDOW_S).max(0.0);
     while d <= report.delay_s + DELAY_WINDOW_S + 1e-9 {
-        let lower = IdentOptions {
-            na,
-            nb,
-            fixed_delay_s: Some(d),
-            ..opts.clone()
-        };
-        if let Ok(r) = identify(log, &lower, &mut |_, _| {}) {
-            if best
-                .as_ref()
-                .is_none_or(|b| r.fit_estimation_pct > b.fit_estimation_pct)
-            {
-                best = Some(r);
-            }
-        }
+        delays.push(d);
         d += step;
+    }
+    let threads = opts
+        .threads
+        .unwrap_or_else(super::parallel::available_threads)
+        .max(1);
+    let fits = super::parallel::map_in_order(
+        &delays,
+        threads,
+        |&d| {
+            let lower = IdentOptions {
+                na,
+                nb,
+                fixed_delay_s: Some(d),
+                ..opts.clone()
+            };
+            identify(log, &lower, &mut |_, _| {}).ok()
+        },
+        &mut |_, _| {},
+    );
+    // In the delays' order, the first of equal fits kept.
+    let mut best: Option<IdentReport> = None;
+    for r in fits.into_iter().flatten() {
+        if best
+            .as_ref()
+            .is_none_or(|b| r.fit_estimation_pct > b.fit_estimation_pct)
+        {
+            best = Some(r);
+        }
     }
     let r = best?;
     let (fit, full) = match (r.fit_pct, report.fit_pct) {
@@ -276,6 +291,13 @@ mod tests {
         let c = compare_lower_order(&log, &full, &opts).unwrap();
         assert_eq!((c.na, c.nb), (1, 0));
         assert!(c.fits_as_well, "{c:?}");
+        // Its delays are fitted on several threads: one thread finds the same.
+        let one = IdentOptions {
+            threads: Some(1),
+            ..IdentOptions::default()
+        };
+        let c1 = compare_lower_order(&log, &full, &one).unwrap();
+        assert_eq!((c1.fit_pct, c1.full_fit_pct), (c.fit_pct, c.full_fit_pct));
         let w = c.warning(&full).unwrap();
         assert!(w.contains("1 pole(s) and 0 zero(s) fits as well"), "{w}");
         // The paper's plant needs its second pole: the lower order is worse.

@@ -15,6 +15,7 @@ pub mod figures;
 pub mod linearity;
 pub mod log;
 pub mod model;
+pub mod parallel;
 pub mod plot;
 pub mod schedule;
 pub mod smith;

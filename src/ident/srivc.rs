@@ -64,6 +64,9 @@ pub struct IdentOptions {
     /// grid on all of it cost minutes; the neighbours of the grid's best
     /// and the refinement are fitted on all the estimation samples.
     pub grid_window_samples: usize,
+    /// Threads fitting independent candidates at once; `None`: every core.
+    /// The result does not depend on it.
+    pub threads: Option<usize>,
 }
 
 /// The default coarse-grid window: 1,000 s at the paper's 20 Hz.
@@ -81,6 +84,7 @@ impl Default for IdentOptions {
             initial_lambda: 2.0,
             max_iterations: 40,
             grid_window_samples: GRID_WINDOW_SAMPLES,
+            threads: None,
         }
     }
 }
@@ -618,12 +622,24 @@ pub fn identify(
         }
         // The grid on the first `n` estimation samples: the best delay
         // and its fit, or the last error if no delay gave a fit.
+        let threads = opts
+            .threads
+            .unwrap_or_else(super::parallel::available_threads)
+            .max(1);
+        let grid_taus: Vec<f64> = (0..count).map(|k| k as f64 * step).collect();
         let mut grid = |n: usize| -> Result<(f64, Fit), IdentError> {
+            let fits = super::parallel::map_in_order(
+                &grid_taus,
+                threads,
+                |&tau| srivc_at(&d.du, &d.dy, n, t, tau, opts),
+                progress,
+            );
+            // In the grid's order, the first of equal errors kept: the
+            // same choice on any number of threads.
             let mut best: Option<(f64, Fit)> = None;
             let mut last_err = None;
-            for k in 0..count {
-                let tau = k as f64 * step;
-                match srivc_at(&d.du, &d.dy, n, t, tau, opts) {
+            for (&tau, fit) in grid_taus.iter().zip(fits) {
+                match fit {
                     Ok(f) => {
                         if best.as_ref().map(|(_, b)| f.sse < b.sse).unwrap_or(true) {
                             best = Some((tau, f));
@@ -631,7 +647,6 @@ pub fn identify(
                     }
                     Err(e) => last_err = Some(e),
                 }
-                progress(k + 1, count);
             }
             best.ok_or_else(|| {
                 last_err.unwrap_or_else(|| IdentError::Failed("no delay candidate".into()))
@@ -654,10 +669,18 @@ pub fn identify(
                 // The grid's best and its neighbours, fitted on every
                 // estimation sample: the window ranks the grid, not the cell.
                 let k0 = (tau_grid / step).round() as usize;
+                let near: Vec<f64> = (k0.saturating_sub(1)..=(k0 + 1).min(count - 1))
+                    .map(|k| k as f64 * step)
+                    .collect();
+                let fits = super::parallel::map_in_order(
+                    &near,
+                    threads,
+                    |&tau| fit_for(tau),
+                    &mut |_, _| {},
+                );
                 let mut best: Option<(f64, Fit)> = None;
-                for k in k0.saturating_sub(1)..=(k0 + 1).min(count - 1) {
-                    let tau = k as f64 * step;
-                    if let Ok(f) = fit_for(tau) {
+                for (&tau, fit) in near.iter().zip(fits) {
+                    if let Ok(f) = fit {
                         if best.as_ref().map(|(_, b)| f.sse < b.sse).unwrap_or(true) {
                             best = Some((tau, f));
                         }
@@ -949,6 +972,27 @@ mod tests {
         assert!(!excites_like_the_whole(&v, 0, 120, 200));
         // A range outside the data is never representative.
         assert!(!excites_like_the_whole(&v, 0, 300, 400));
+    }
+
+    /// The grid's candidates are fitted on several threads; the choice is
+    /// made in the grid's order, so one thread and four give the same
+    /// model, windowed or not.
+    #[test]
+    fn the_result_does_not_depend_on_the_threads() {
+        let log = noisy_prbs(9, 0.01);
+        for window in [usize::MAX, 300] {
+            let run = |threads| {
+                let o = IdentOptions {
+                    threads: Some(threads),
+                    grid_window_samples: window,
+                    ..Default::default()
+                };
+                identify(&log, &o, &mut |_, _| {}).unwrap()
+            };
+            let (a, b) = (run(1), run(4));
+            assert_eq!((a.delay_s, &a.den, &a.num), (b.delay_s, &b.den, &b.num));
+            assert_eq!(a.iterations, b.iterations);
+        }
     }
 
     #[test]
