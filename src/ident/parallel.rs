@@ -62,9 +62,14 @@ where
         return sequential(items, &f, done);
     }
     // Every index was taken by a worker that sent its result (a worker
-    // only stops when the items are exhausted); one that panicked has
-    // already ended the scope above with its panic.
-    out.into_iter().flatten().collect()
+    // only stops when the items are exhausted, and one that panicked has
+    // ended the scope above with its panic); should one still be missing,
+    // it is computed here, so that the results never shift against the
+    // items.
+    out.into_iter()
+        .zip(items)
+        .map(|(r, item)| r.unwrap_or_else(|| f(item)))
+        .collect()
 }
 
 fn sequential<T, R>(
