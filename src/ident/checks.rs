@@ -176,13 +176,9 @@ pub fn compare_lower_order(
         delays.push(d);
         d += step;
     }
-    let threads = opts
-        .threads
-        .unwrap_or_else(super::parallel::available_threads)
-        .max(1);
     let fits = super::parallel::map_in_order(
         &delays,
-        threads,
+        opts.thread_count(),
         |&d| {
             let lower = IdentOptions {
                 na,

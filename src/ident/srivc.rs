@@ -72,6 +72,15 @@ pub struct IdentOptions {
 /// The default coarse-grid window: 1,000 s at the paper's 20 Hz.
 pub const GRID_WINDOW_SAMPLES: usize = 20_000;
 
+impl IdentOptions {
+    /// The threads to fit candidates on: `threads`, or every core.
+    pub fn thread_count(&self) -> usize {
+        self.threads
+            .unwrap_or_else(super::parallel::available_threads)
+            .max(1)
+    }
+}
+
 impl Default for IdentOptions {
     fn default() -> Self {
         IdentOptions {
@@ -499,6 +508,28 @@ fn srivc_at(
     })
 }
 
+/// The delay whose fit has the lowest error, taken in the delays' order
+/// with the first of equal errors kept (the same choice however the fits
+/// were computed); the last error if no delay gave a fit.
+fn lowest_error(
+    taus: &[f64],
+    fits: Vec<Result<Fit, IdentError>>,
+) -> Result<(f64, Fit), IdentError> {
+    let mut best: Option<(f64, Fit)> = None;
+    let mut last_err = None;
+    for (&tau, fit) in taus.iter().zip(fits) {
+        match fit {
+            Ok(f) => {
+                if best.as_ref().is_none_or(|(_, b)| f.sse < b.sse) {
+                    best = Some((tau, f));
+                }
+            }
+            Err(e) => last_err = Some(e),
+        }
+    }
+    best.ok_or_else(|| last_err.unwrap_or_else(|| IdentError::Failed("no delay candidate".into())))
+}
+
 /// Whether `v[from..window)` moves at least half as much (variance) as
 /// `v[from..whole)`: a window that does not is no sample of the log (an
 /// idle stretch, say), and the grid is not ranked on it.
@@ -620,13 +651,10 @@ pub fn identify(
                 "delay grid too fine (> 2000 points)".into(),
             ));
         }
+        let threads = opts.thread_count();
+        let grid_taus: Vec<f64> = (0..count).map(|k| k as f64 * step).collect();
         // The grid on the first `n` estimation samples: the best delay
         // and its fit, or the last error if no delay gave a fit.
-        let threads = opts
-            .threads
-            .unwrap_or_else(super::parallel::available_threads)
-            .max(1);
-        let grid_taus: Vec<f64> = (0..count).map(|k| k as f64 * step).collect();
         let mut grid = |n: usize| -> Result<(f64, Fit), IdentError> {
             let fits = super::parallel::map_in_order(
                 &grid_taus,
@@ -634,23 +662,7 @@ pub fn identify(
                 |&tau| srivc_at(&d.du, &d.dy, n, t, tau, opts),
                 progress,
             );
-            // In the grid's order, the first of equal errors kept: the
-            // same choice on any number of threads.
-            let mut best: Option<(f64, Fit)> = None;
-            let mut last_err = None;
-            for (&tau, fit) in grid_taus.iter().zip(fits) {
-                match fit {
-                    Ok(f) => {
-                        if best.as_ref().map(|(_, b)| f.sse < b.sse).unwrap_or(true) {
-                            best = Some((tau, f));
-                        }
-                    }
-                    Err(e) => last_err = Some(e),
-                }
-            }
-            best.ok_or_else(|| {
-                last_err.unwrap_or_else(|| IdentError::Failed("no delay candidate".into()))
-            })
+            lowest_error(&grid_taus, fits)
         };
         let windowed = if n_grid < n_est
             && excites_like_the_whole(&d.du, d.first_change, n_grid, n_est)
@@ -678,16 +690,8 @@ pub fn identify(
                     |&tau| fit_for(tau),
                     &mut |_, _| {},
                 );
-                let mut best: Option<(f64, Fit)> = None;
-                for (&tau, fit) in near.iter().zip(fits) {
-                    if let Ok(f) = fit {
-                        if best.as_ref().map(|(_, b)| f.sse < b.sse).unwrap_or(true) {
-                            best = Some((tau, f));
-                        }
-                    }
-                }
-                match best {
-                    Some(b) if b.1.sse.is_finite() => b,
+                match lowest_error(&near, fits) {
+                    Ok(b) if b.1.sse.is_finite() => b,
                     // No neighbour is stable on all of the log: the
                     // window misled, search all of it.
                     _ => grid(n_est)?,
