@@ -624,9 +624,18 @@ fn apply_model(p: &mut ParamStore, model: Option<&PathBuf>) -> Result<()> {
     Ok(())
 }
 
+/// A command's input file as text: only a regular file of bounded size (a
+/// FIFO or `/dev/zero` is refused at once instead of hanging).
+fn read_input(path: &std::path::Path) -> Result<String> {
+    trikepilot::io::state_file::read_state_file(
+        path,
+        trikepilot::io::state_file::MAX_INPUT_FILE_BYTES,
+    )
+    .with_context(|| format!("reading {}", path.display()))
+}
+
 fn read_mission(path: &PathBuf) -> Result<Vec<trikepilot::mission::MissionItem>> {
-    let text =
-        std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+    let text = read_input(path)?;
     match trikepilot::mission::wpl::parse(&text) {
         Ok(items) => Ok(items),
         Err(errors) => {
@@ -1017,8 +1026,7 @@ fn main() -> Result<()> {
             }
         }
         Command::Mission(MissionCommand::Import { file, output }) => {
-            let text = std::fs::read_to_string(&file)
-                .with_context(|| format!("reading {}", file.display()))?;
+            let text = read_input(&file)?;
             let imported = trikepilot::mission::plan::parse(&text)
                 .with_context(|| format!("importing {}", file.display()))?;
             for w in &imported.warnings {

@@ -488,31 +488,39 @@ fn a_strangers_message_interval_is_denied_with_sysid_enforce() {
 }
 
 #[test]
-fn at_a_high_speed_up_telemetry_is_capped_in_wall_clock_time() {
+fn at_a_high_speed_up_telemetry_stays_within_the_links_budget() {
     let mut r = Rig::connected();
     r.got.clear();
-    // 1,000 ticks (50 s of vehicle time) in 0.1 s of the ground station's
-    // time: 500× real time.
-    for k in 0..1000 {
+    // 20,000 ticks (1,000 s of vehicle time) in 2 s of the ground
+    // station's time: 500× real time, about 19,000 periodic messages asked
+    // per wall second against a budget of 6,000.
+    for k in 0..20_000 {
         r.v.set_link_clock(k as f64 * 1e-4);
         r.tick();
     }
-    let heartbeats = r
-        .routed()
+    let routed = r.routed();
+    let heartbeats = routed
         .iter()
         .filter(|(_, m)| matches!(m, MavMessage::HEARTBEAT(_)))
         .count();
-    let positions = positions_on(&r.routed(), 0);
-    // Uncapped that would be 50 heartbeats and 200 positions.
+    let positions = positions_on(&routed, 0);
+    // The heartbeat is thinned last: every one of the 1,000 goes out.
     assert!(
-        heartbeats <= 2,
-        "{heartbeats} heartbeats in 0.1 s of wall time"
+        (999..=1001).contains(&heartbeats),
+        "{heartbeats} heartbeats in 1,000 s of vehicle time"
     );
+    // Uncapped 4,000 positions; thinned to about a quarter, all streams alike.
     assert!(
-        positions <= 6,
-        "{positions} GLOBAL_POSITION_INT in 0.1 s of wall time"
+        (700..=1500).contains(&positions),
+        "{positions} GLOBAL_POSITION_INT in 1,000 s of vehicle time"
     );
-    assert!(heartbeats >= 1 && positions >= 1);
+    // The first window (until its allowance is spent) is whole; the rest
+    // within the budget.
+    assert!(
+        routed.len() <= 6000 * 2 + 1500 + 100,
+        "{} messages in 2 s of wall time",
+        routed.len()
+    );
     // A command is still answered at once.
     assert_eq!(r.arm(), MavResult::MAV_RESULT_ACCEPTED);
 }

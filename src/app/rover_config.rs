@@ -88,6 +88,10 @@ struct RawLink {
     /// Accepted without a signature when signing is on (a wired console).
     #[serde(default)]
     trusted: bool,
+    /// Periodic telemetry per wall second (a slow radio); default: the
+    /// loopback-sized budget.
+    #[serde(default)]
+    budget: Option<Spanned<f64>>,
 }
 
 #[derive(Deserialize)]
@@ -188,9 +192,25 @@ pub fn parse(text: &str) -> Result<RoverConfig, Vec<ConfigProblem>> {
                 if links.iter().any(|x| x.spec == spec) {
                     at(&l.url.span(), format!("link {spec} is listed twice"));
                 } else {
+                    let min = crate::gcs::budget::MIN_BUDGET_MSGS_PER_S;
+                    let budget = match &l.budget {
+                        Some(b) if !(min..=1e6).contains(b.get_ref()) => {
+                            at(
+                                &b.span(),
+                                format!(
+                                    "budget {}: expected messages per second from {min} to 1000000",
+                                    b.get_ref()
+                                ),
+                            );
+                            None
+                        }
+                        Some(b) => Some(*b.get_ref()),
+                        None => None,
+                    };
                     links.push(LinkArg {
                         spec,
                         trusted: l.trusted,
+                        budget_msgs_per_s: budget,
                     });
                 }
             }

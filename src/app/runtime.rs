@@ -206,9 +206,16 @@ impl Runtime {
     pub fn take_event(&mut self, now_s: f64, e: LinkEvent) {
         match e {
             LinkEvent::Up {
-                link, tx, trusted, ..
+                link,
+                tx,
+                trusted,
+                budget_msgs_per_s,
+                ..
             } => {
                 self.link_tx.insert(link, tx);
+                if let Some(b) = budget_msgs_per_s {
+                    self.endpoint.set_link_budget(link, b);
+                }
                 self.endpoint.link_up(link, trusted);
             }
             LinkEvent::Down { link } => {

@@ -239,7 +239,14 @@ pub struct Pacer {
     waker: Option<(std::thread::ThreadId, Waker)>,
     /// A stop request ends a wait at once, whatever the pacing.
     stop: Option<super::shutdown::Shutdown>,
+    /// Since when (wall, simulated) the speed reached is measured, and
+    /// when the log last said the machine could not keep up.
+    reach: (Instant, f64),
+    warned_behind: Option<Instant>,
 }
+
+/// How often the log repeats that the machine cannot keep up.
+const BEHIND_WARN_EVERY: Duration = Duration::from_secs(10);
 
 /// A waker that unparks a thread, for waiting on the event channel and a
 /// precise deadline at once.
@@ -262,6 +269,8 @@ impl Pacer {
             sim_origin: 0.0,
             waker: None,
             stop: None,
+            reach: (Instant::now(), 0.0),
+            warned_behind: None,
         }
     }
 
@@ -286,6 +295,28 @@ impl Pacer {
     pub fn is_near(&self, sim_s: f64) -> bool {
         self.due(sim_s)
             .is_none_or(|d| Instant::now() + FINE_WAIT >= d)
+    }
+
+    /// Tell the log (every [`BEHIND_WARN_EVERY`] at most) that the machine
+    /// does not reach speed-up `x`, with the speed it does reach.
+    fn say_behind(&mut self, x: f64, sim_s: f64, now: Instant) {
+        if self
+            .warned_behind
+            .is_some_and(|t| now.duration_since(t) < BEHIND_WARN_EVERY)
+        {
+            return;
+        }
+        let wall = now.duration_since(self.reach.0).as_secs_f64();
+        let reached = if wall > 0.0 {
+            (sim_s - self.reach.1) / wall
+        } else {
+            0.0
+        };
+        tracing::warn!(
+            "this machine cannot keep up with --speedup {x}: simulated time runs at about {reached:.0}× real time"
+        );
+        self.warned_behind = Some(now);
+        self.reach = (now, sim_s);
     }
 
     /// The waker of the calling thread.
@@ -332,9 +363,11 @@ impl Pacer {
         let now = Instant::now();
         if due <= now {
             if now.duration_since(due) > Duration::from_millis(500) {
-                // Far behind (the machine stalled): do not catch up in a burst.
+                // Far behind (the machine stalled, or cannot run this
+                // fast): do not catch up in a burst.
                 self.wall_origin = now;
                 self.sim_origin = sim_s;
+                self.say_behind(x, sim_s, now);
             }
             return None;
         }

@@ -229,8 +229,12 @@ impl VehicleEndpoint {
         }
         let signing = std::mem::take(&mut self.gcs.signing);
         let links = self.gcs.links();
+        let budgets = self.gcs.link_budget_config();
         self.gcs = GcsServer::new(unix_now_us.saturating_sub((now_s.max(0.0) * 1e6) as u64));
         self.gcs.signing = signing;
+        for (l, b) in budgets {
+            self.gcs.set_link_budget(l, b);
+        }
         for l in links {
             self.gcs.link_up(l);
         }
@@ -299,6 +303,18 @@ impl VehicleEndpoint {
         } else {
             self.trusted.remove(&link);
         }
+    }
+
+    /// Limit the periodic telemetry of `link` to `msgs_per_s` messages per
+    /// wall second (a slow radio, `--link SPEC,budget=N`); answers are
+    /// never thinned.
+    pub fn set_link_budget(&mut self, link: LinkId, msgs_per_s: f64) {
+        self.gcs.set_link_budget(link, msgs_per_s);
+    }
+
+    /// The telemetry budget of `link`, if it is up.
+    pub fn link_budget(&self, link: LinkId) -> Option<&crate::gcs::budget::LinkBudget> {
+        self.gcs.link_budget(link)
     }
 
     pub fn link_down(&mut self, link: LinkId) {

@@ -1,5 +1,6 @@
 //! MAVLink protocols as sans-IO state machines.
 
+pub mod budget;
 pub mod command;
 pub mod frame;
 pub mod gnss_inject;

@@ -5,6 +5,7 @@
 //! encoded frames come out addressed to links. It also routes: a message
 //! for another system or component is forwarded, not acted on.
 
+use super::budget::{LinkBudget, Thinning};
 use super::command::{self, CmdArgs, Rejected};
 use super::frame::Frame;
 use super::gnss_inject::GnssInjection;
@@ -38,13 +39,6 @@ pub enum Effect {
     GnssFix(crate::interfaces::GnssFix),
 }
 
-/// The fastest a periodic message goes out in wall-clock time, whatever
-/// the speed-up: 50 Hz a stream, 10 Hz the heartbeat. At speed-up 1 every
-/// default rate is far below.
-const STREAM_WALL_MIN_S: f64 = 0.02;
-const HEARTBEAT_WALL_MIN_S: f64 = 0.1;
-const HEARTBEAT_ID: u32 = 0;
-
 fn mark_telemetry(frames: &mut [Outgoing]) {
     for f in frames {
         f.class = Traffic::Telemetry;
@@ -64,8 +58,13 @@ pub struct GcsServer {
     link_streams: HashMap<LinkId, Streams>,
     /// Links up now (from the I/O edge), for per-link telemetry.
     links: std::collections::BTreeSet<LinkId>,
-    /// Wall-clock time each (link, message) last went out, for the caps.
-    wall_sent: HashMap<(LinkId, u32), f64>,
+    /// Each link's telemetry budget per wall second (see `gcs::budget`).
+    budgets: HashMap<LinkId, LinkBudget>,
+    /// Budgets configured for links (a slow radio), by link, kept across
+    /// the link going down and up again.
+    budget_config: HashMap<LinkId, f64>,
+    /// Scratch: the links a periodic message goes to this tick.
+    admitted: Vec<LinkId>,
     last_state_generation: Option<u64>,
     next_heartbeat_s: f64,
     /// Where each (system, component) was last heard from.
@@ -123,7 +122,9 @@ impl GcsServer {
             streams: Streams::new(),
             link_streams: HashMap::new(),
             links: Default::default(),
-            wall_sent: HashMap::new(),
+            budgets: HashMap::new(),
+            budget_config: HashMap::new(),
+            admitted: Vec::with_capacity(8),
             last_state_generation: None,
             next_heartbeat_s: 0.0,
             routes: HashMap::new(),
@@ -155,33 +156,85 @@ impl GcsServer {
         }
     }
 
-    /// Whether message `id` may go out now at the wall-clock cap: at high
-    /// speed-ups a 1 Hz stream in simulated time would be thousands a
-    /// second of wall time, more than any ground station reads. Without a
-    /// link clock (tests, headless runs) there is no cap.
-    fn wall_allows(&mut self, id: u32, min_s: f64) -> bool {
-        self.wall_allows_link(usize::MAX, id, min_s)
+    /// Give `link` a telemetry budget of `msgs_per_s` periodic messages
+    /// per wall second (a slow radio); it applies from now on and whenever
+    /// the link comes up again.
+    pub fn set_link_budget(&mut self, link: LinkId, msgs_per_s: f64) {
+        self.budget_config.insert(link, msgs_per_s);
+        if self.links.contains(&link) {
+            self.budgets.insert(link, LinkBudget::new(msgs_per_s));
+        }
     }
 
-    fn wall_allows_link(&mut self, link: LinkId, id: u32, min_s: f64) -> bool {
+    /// The budgets configured for links (to carry across a reboot).
+    pub fn link_budget_config(&self) -> Vec<(LinkId, f64)> {
+        let mut v: Vec<(LinkId, f64)> = self.budget_config.iter().map(|(l, b)| (*l, *b)).collect();
+        v.sort_by_key(|(l, _)| *l);
+        v
+    }
+
+    /// The budget of `link`, if it is up.
+    pub fn link_budget(&self, link: LinkId) -> Option<&LinkBudget> {
+        self.budgets.get(&link)
+    }
+
+    /// The links among `candidates` whose budget lets a periodic message
+    /// out now (`admit` asks each), into `self.admitted`. Without a link
+    /// clock (tests, headless runs) every candidate.
+    fn admit(&mut self, candidates: &[LinkId], mut admit: impl FnMut(&mut LinkBudget) -> bool) {
+        self.admitted.clear();
+        for l in candidates {
+            let ok = match (self.link_clock_s, self.budgets.get_mut(l)) {
+                (Some(_), Some(b)) => admit(b),
+                _ => true,
+            };
+            if ok {
+                self.admitted.push(*l);
+            }
+        }
+    }
+
+    /// Close each link's budget window; announce once per link when its
+    /// telemetry starts being thinned.
+    fn roll_budgets(&mut self, ap: &Autopilot, out: &mut Vec<Outgoing>) {
         let Some(wall) = self.link_clock_s else {
-            return true;
+            return;
         };
-        let last = self
-            .wall_sent
-            .entry((link, id))
-            .or_insert(f64::NEG_INFINITY);
-        if wall - *last >= min_s {
-            *last = wall;
-            true
-        } else {
-            false
+        let mut announce: Vec<(LinkId, Thinning)> = Vec::new();
+        for (l, b) in self.budgets.iter_mut() {
+            if let Some(t) = b.roll(wall) {
+                announce.push((*l, t));
+            }
+        }
+        announce.sort_by_key(|(l, _)| *l);
+        for (l, t) in announce {
+            let text = format!(
+                "Telemetry thinned to {:.0}% ({:.0} msg/s asked, budget {:.0})",
+                t.stream_keep * 100.0,
+                t.demand_msgs_per_s,
+                t.budget_msgs_per_s
+            );
+            tracing::warn!(
+                link = l,
+                "telemetry on link {l} thinned: each stream keeps {:.1} % and the heartbeat {:.1} % ({:.0} messages a wall second asked, budget {:.0})",
+                t.stream_keep * 100.0,
+                t.heartbeat_keep * 100.0,
+                t.demand_msgs_per_s,
+                t.budget_msgs_per_s
+            );
+            self.statustext_to(ap, Dest::Link(l), Severity::Warning, &text, out);
         }
     }
 
     /// A link came up: it streams the shared rates until it asks for its own.
     pub fn link_up(&mut self, link: LinkId) {
         self.links.insert(link);
+        let budget = self
+            .budget_config
+            .get(&link)
+            .map(|b| LinkBudget::new(*b))
+            .unwrap_or_default();
+        self.budgets.insert(link, budget);
     }
 
     /// The links up now.
@@ -192,6 +245,7 @@ impl GcsServer {
     pub fn link_down(&mut self, link: LinkId) {
         self.links.remove(&link);
         self.link_streams.remove(&link);
+        self.budgets.remove(&link);
     }
 
     /// The stream rates of `link`, made its own from the shared ones.
@@ -256,10 +310,27 @@ impl GcsServer {
         }
     }
 
-    fn heartbeat(&mut self, ap: &Autopilot, out: &mut Vec<Outgoing>) {
+    fn heartbeat(&mut self, ap: &Autopilot, dest: Dest, out: &mut Vec<Outgoing>) {
         let r = ap.status_report();
         let msg = tm::heartbeat(&r.snapshot, Self::system_status(&r));
-        self.send(ap, Dest::All, &msg, out);
+        self.send(ap, dest, &msg, out);
+    }
+
+    /// The periodic heartbeat, to every link whose budget lets it out.
+    fn periodic_heartbeat(&mut self, ap: &Autopilot, out: &mut Vec<Outgoing>) {
+        let links: Vec<LinkId> = self.links.iter().copied().collect();
+        self.admit(&links, |b| b.admit_heartbeat());
+        let first = out.len();
+        if self.admitted.len() == links.len() {
+            self.heartbeat(ap, Dest::All, out);
+        } else {
+            let admitted = std::mem::take(&mut self.admitted);
+            for l in &admitted {
+                self.heartbeat(ap, Dest::Link(*l), out);
+            }
+            self.admitted = admitted;
+        }
+        mark_telemetry(&mut out[first..]);
     }
 
     fn current_mode(&mut self, ap: &Autopilot, dest: Dest, out: &mut Vec<Outgoing>) {
@@ -276,6 +347,18 @@ impl GcsServer {
     pub fn statustext(
         &mut self,
         ap: &Autopilot,
+        severity: Severity,
+        text: &str,
+        out: &mut Vec<Outgoing>,
+    ) {
+        self.statustext_to(ap, Dest::All, severity, text, out);
+    }
+
+    /// A status text to `dest` (split into chunks above 50 characters).
+    fn statustext_to(
+        &mut self,
+        ap: &Autopilot,
+        dest: Dest,
         severity: Severity,
         text: &str,
         out: &mut Vec<Outgoing>,
@@ -311,7 +394,7 @@ impl GcsServer {
                 id,
                 chunk_seq: i as u8,
             });
-            self.send(ap, Dest::All, &msg, out);
+            self.send(ap, dest, &msg, out);
         }
     }
 
@@ -340,20 +423,17 @@ impl GcsServer {
             tracing::info!(target: "statustext", ?severity, "{text}");
             self.statustext(ap, severity, &text, out);
         }
+        self.roll_budgets(ap, out);
         let generation = ap.state_generation();
         if self.last_state_generation != Some(generation) {
             if self.last_state_generation.is_some() {
                 self.current_mode(ap, Dest::All, out);
             }
             self.last_state_generation = Some(generation);
-            self.heartbeat(ap, out);
+            self.heartbeat(ap, Dest::All, out);
             self.next_heartbeat_s = now_s + 1.0;
         } else if now_s + 1e-9 >= self.next_heartbeat_s {
-            if self.wall_allows(HEARTBEAT_ID, HEARTBEAT_WALL_MIN_S) {
-                let first = out.len();
-                self.heartbeat(ap, out);
-                mark_telemetry(&mut out[first..]);
-            }
+            self.periodic_heartbeat(ap, out);
             self.next_heartbeat_s = (self.next_heartbeat_s + 1.0).max(now_s + 0.5);
         }
         let t = self.protocol_time(now_s);
@@ -362,7 +442,6 @@ impl GcsServer {
         let mut due = std::mem::take(&mut self.due);
         due.clear();
         self.streams.due(now_s, &mut due);
-        due.retain(|id| self.wall_allows(*id, STREAM_WALL_MIN_S));
         // The vehicle's state, read once for every stream due this tick.
         let report = if due.is_empty() && self.link_streams.is_empty() {
             None
@@ -385,31 +464,36 @@ impl GcsServer {
         report: &StatusReport,
         out: &mut Vec<Outgoing>,
     ) {
-        if self.link_streams.is_empty() {
-            // Every link streams the shared rates: one frame for all.
-            for id in due.iter() {
+        // The links that stream the shared rates: one frame for all when
+        // every link does and every budget lets it out.
+        let shared: Vec<LinkId> = self
+            .links
+            .iter()
+            .copied()
+            .filter(|l| !self.link_streams.contains_key(l))
+            .collect();
+        let everyone_shared = self.link_streams.is_empty();
+        for id in due.iter() {
+            self.admit(&shared, |b| b.admit_stream(*id));
+            if everyone_shared && self.admitted.len() == shared.len() {
                 self.send_message_from(*id, 0, Dest::All, ap, report, out);
-            }
-        } else {
-            let shared: Vec<LinkId> = self
-                .links
-                .iter()
-                .copied()
-                .filter(|l| !self.link_streams.contains_key(l))
-                .collect();
-            for id in due.iter() {
-                for l in &shared {
+            } else {
+                let admitted = std::mem::take(&mut self.admitted);
+                for l in &admitted {
                     self.send_message_from(*id, 0, Dest::Link(*l), ap, report, out);
                 }
+                self.admitted = admitted;
             }
-            let own: Vec<LinkId> = self.link_streams.keys().copied().collect();
-            for l in own {
-                due.clear();
-                if let Some(st) = self.link_streams.get_mut(&l) {
-                    st.due(now_s, due);
-                }
-                due.retain(|id| self.wall_allows_link(l, *id, STREAM_WALL_MIN_S));
-                for id in due.iter() {
+        }
+        let own: Vec<LinkId> = self.link_streams.keys().copied().collect();
+        for l in own {
+            due.clear();
+            if let Some(st) = self.link_streams.get_mut(&l) {
+                st.due(now_s, due);
+            }
+            for id in due.iter() {
+                self.admit(&[l], |b| b.admit_stream(*id));
+                if !self.admitted.is_empty() {
                     self.send_message_from(*id, 0, Dest::Link(l), ap, report, out);
                 }
             }
@@ -1149,8 +1233,20 @@ impl GcsServer {
 
     fn get_message_interval(&mut self, c: &mut CommandCtx<'_>) -> Result<(), Rejected> {
         let id = c.args.p[0].max(0.0) as u32;
+        // What is really sent: the asked interval, stretched while the
+        // link's budget thins its streams.
+        let mut asked = self.streams_of(c.link).interval_us(id);
+        // A stream goes out at most once a control tick.
+        let tick_us = (c.ap.params().get(P::LOOP_PERIOD) * 1e6).round() as i32;
+        if asked > 0 && asked < tick_us {
+            asked = tick_us;
+        }
+        let interval_us = match self.budgets.get(&c.link) {
+            Some(b) if self.link_clock_s.is_some() => b.effective_interval_us(asked),
+            _ => asked,
+        };
         let msg = MavMessage::MESSAGE_INTERVAL(MESSAGE_INTERVAL_DATA {
-            interval_us: self.streams_of(c.link).interval_us(id),
+            interval_us,
             message_id: id as u16,
         });
         self.send(c.ap, c.reply(), &msg, c.out);

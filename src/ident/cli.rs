@@ -537,7 +537,11 @@ fn tune_schedule(a: &TuneArgs) -> Result<(), IdentError> {
     if let Some(svg) = &a.plot {
         let mut params = ParamStore::new();
         if let Some(f) = &a.params {
-            let text = std::fs::read_to_string(f).map_err(|e| IdentError::Io {
+            let text = crate::io::state_file::read_state_file(
+                f,
+                crate::io::state_file::MAX_INPUT_FILE_BYTES,
+            )
+            .map_err(|e| IdentError::Io {
                 path: f.display().to_string(),
                 source: e,
             })?;

@@ -215,7 +215,13 @@ impl ModelFile {
     }
 
     pub fn read(path: &Path) -> Result<Self, IdentError> {
-        let text = std::fs::read_to_string(path).map_err(|e| IdentError::Io {
+        // Only a regular file of bounded size: a FIFO or /dev/zero is an
+        // error at once, not a hang.
+        let text = crate::io::state_file::read_state_file(
+            path,
+            crate::io::state_file::MAX_INPUT_FILE_BYTES,
+        )
+        .map_err(|e| IdentError::Io {
             path: path.display().to_string(),
             source: e,
         })?;

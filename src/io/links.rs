@@ -34,10 +34,16 @@ pub enum LinkSpecError {
     Syntax(String),
     #[error("link {0:?}: bad baud rate")]
     Baud(String),
-    #[error("link {arg:?}: unknown option {option:?} after the link (the only one is `trusted`)")]
+    #[error("link {arg:?}: unknown option {option:?} after the link (the options are `trusted` and `budget=N`)")]
     UnknownOption { arg: String, option: String },
-    #[error("link {0:?}: `trusted` given more than once")]
+    #[error("link {0:?}: an option given more than once")]
     RepeatedOption(String),
+    #[error("link {arg:?}: `budget={value}`: expected messages per second, a number from {min} to 1000000")]
+    Budget {
+        arg: String,
+        value: String,
+        min: f64,
+    },
 }
 
 impl std::str::FromStr for LinkSpec {
@@ -94,6 +100,9 @@ pub enum LinkEvent {
         name: String,
         /// Exempt from message signing (a wired console), from `--link SPEC,trusted`.
         trusted: bool,
+        /// Periodic telemetry per wall second, from `--link SPEC,budget=N`
+        /// (`None`: the default budget).
+        budget_msgs_per_s: Option<f64>,
     },
     Frames {
         link: LinkId,
@@ -176,11 +185,13 @@ fn next_link_id() -> LinkId {
     NEXT_LINK.fetch_add(1, Ordering::Relaxed)
 }
 
-/// A `--link` argument: a spec, optionally followed by `,trusted`.
-#[derive(Debug, Clone, PartialEq, Eq)]
+/// A `--link` argument: a spec, optionally followed by `,trusted` and
+/// `,budget=N` (periodic telemetry per wall second, for a slow radio).
+#[derive(Debug, Clone, PartialEq)]
 pub struct LinkArg {
     pub spec: LinkSpec,
     pub trusted: bool,
+    pub budget_msgs_per_s: Option<f64>,
 }
 
 impl std::str::FromStr for LinkArg {
@@ -193,10 +204,28 @@ impl std::str::FromStr for LinkArg {
             None => (s, Vec::new()),
         };
         let mut trusted = false;
+        let mut budget_msgs_per_s = None;
         for option in options {
             match option.trim() {
                 "trusted" if trusted => return Err(LinkSpecError::RepeatedOption(s.into())),
                 "trusted" => trusted = true,
+                b if b.starts_with("budget=") => {
+                    if budget_msgs_per_s.is_some() {
+                        return Err(LinkSpecError::RepeatedOption(s.into()));
+                    }
+                    let value = &b["budget=".len()..];
+                    let min = crate::gcs::budget::MIN_BUDGET_MSGS_PER_S;
+                    match value.parse::<f64>() {
+                        Ok(x) if (min..=1e6).contains(&x) => budget_msgs_per_s = Some(x),
+                        _ => {
+                            return Err(LinkSpecError::Budget {
+                                arg: s.into(),
+                                value: value.into(),
+                                min,
+                            })
+                        }
+                    }
+                }
                 other => {
                     return Err(LinkSpecError::UnknownOption {
                         arg: s.into(),
@@ -208,6 +237,7 @@ impl std::str::FromStr for LinkArg {
         Ok(LinkArg {
             spec: spec.parse()?,
             trusted,
+            budget_msgs_per_s,
         })
     }
 }
@@ -219,7 +249,11 @@ impl std::fmt::Display for LinkArg {
             "{}{}",
             self.spec,
             if self.trusted { ",trusted" } else { "" }
-        )
+        )?;
+        if let Some(b) = self.budget_msgs_per_s {
+            write!(f, ",budget={b}")?;
+        }
+        Ok(())
     }
 }
 
@@ -228,22 +262,30 @@ impl From<LinkSpec> for LinkArg {
         LinkArg {
             spec,
             trusted: false,
+            budget_msgs_per_s: None,
         }
     }
 }
 
 /// Start a link from a `--link` argument: a trusted link's events are
-/// marked so on their way to the core.
+/// marked so on their way to the core, and a link with a budget carries it.
 pub async fn start_arg(arg: &LinkArg, events: mpsc::Sender<LinkEvent>) -> std::io::Result<()> {
-    if !arg.trusted {
+    if !arg.trusted && arg.budget_msgs_per_s.is_none() {
         return start(&arg.spec, events).await;
     }
     let (tx, mut rx) = mpsc::channel::<LinkEvent>(256);
     start(&arg.spec, tx).await?;
+    let (is_trusted, budget) = (arg.trusted, arg.budget_msgs_per_s);
     tokio::spawn(async move {
         while let Some(mut e) = rx.recv().await {
-            if let LinkEvent::Up { trusted, .. } = &mut e {
-                *trusted = true;
+            if let LinkEvent::Up {
+                trusted,
+                budget_msgs_per_s,
+                ..
+            } = &mut e
+            {
+                *trusted |= is_trusted;
+                *budget_msgs_per_s = budget;
             }
             if events.send(e).await.is_err() {
                 break;
@@ -346,6 +388,7 @@ async fn serve_tcp(stream: TcpStream, name: String, events: mpsc::Sender<LinkEve
             tx,
             name: name.clone(),
             trusted: false,
+            budget_msgs_per_s: None,
         })
         .await
         .is_err()
@@ -399,6 +442,7 @@ async fn serve_udp(
             tx,
             name: name.clone(),
             trusted: false,
+            budget_msgs_per_s: None,
         })
         .await
         .is_err()
@@ -476,6 +520,7 @@ fn serve_serial(
                 tx,
                 name: n2.clone(),
                 trusted: false,
+                budget_msgs_per_s: None,
             })
             .is_err()
         {
@@ -544,16 +589,37 @@ mod tests {
             "tcpin:127.0.0.1:5760,trusted".parse(),
             Ok(LinkArg {
                 spec: LinkSpec::TcpIn("127.0.0.1:5760".into()),
-                trusted: true
+                trusted: true,
+                budget_msgs_per_s: None,
             })
         );
+        let radio: LinkArg = "serial:/dev/ttyAMA0:57600,budget=140".parse().unwrap();
+        assert_eq!(radio.budget_msgs_per_s, Some(140.0));
+        assert_eq!(radio.to_string(), "serial:/dev/ttyAMA0:57600,budget=140");
+        for bad in [
+            "budget=0",
+            "budget=fast",
+            "budget=nan",
+            "budget=1e9",
+            "budget=",
+        ] {
+            let arg = format!("udpout:127.0.0.1:14550,{bad}");
+            let e = arg.parse::<LinkArg>().unwrap_err();
+            assert!(matches!(e, LinkSpecError::Budget { .. }), "{bad}: {e}");
+            assert!(e.to_string().contains("messages per second"), "{e}");
+        }
+        let twice = "udpout:127.0.0.1:14550,budget=5,budget=6";
+        assert!(matches!(
+            twice.parse::<LinkArg>(),
+            Err(LinkSpecError::RepeatedOption(_))
+        ));
         let twice = "tcpin:127.0.0.1:5760,trusted,trusted";
         assert_eq!(
             twice.parse::<LinkArg>(),
             Err(LinkSpecError::RepeatedOption(twice.into()))
         );
         let e = twice.parse::<LinkArg>().unwrap_err().to_string();
-        assert!(e.contains("`trusted` given more than once"), "{e}");
+        assert!(e.contains("given more than once"), "{e}");
         assert!(!e.contains("KIND:HOST:PORT"), "{e}");
         let e = "serial:/dev/ttyAMA0:57600,trusted,trusted"
             .parse::<LinkArg>()
@@ -564,7 +630,7 @@ mod tests {
             .unwrap_err();
         assert_eq!(
             e.to_string(),
-            "link \"udpout:127.0.0.1:14550,trustd\": unknown option \"trustd\" after the link (the only one is `trusted`)"
+            "link \"udpout:127.0.0.1:14550,trustd\": unknown option \"trustd\" after the link (the options are `trusted` and `budget=N`)"
         );
         // A bad link with a good option still names the link.
         assert!(matches!(

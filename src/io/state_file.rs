@@ -12,6 +12,11 @@ use std::path::Path;
 pub const MAX_STATE_FILE_BYTES: u64 = 8 << 20;
 /// Largest signing key file read.
 pub const MAX_KEY_FILE_BYTES: u64 = 4096;
+/// Largest experiment log read by `identify`, `linearity` and `tune` (a
+/// 10,000 s log at 100 Hz is about 40 MB).
+pub const MAX_LOG_FILE_BYTES: u64 = 512 << 20;
+/// Largest mission, plan or model file a command reads.
+pub const MAX_INPUT_FILE_BYTES: u64 = MAX_STATE_FILE_BYTES;
 
 /// Read `path` as text. `NotFound` only when nothing is there at all; a
 /// dangling symbolic link, a file that is not regular, one larger than

@@ -58,6 +58,9 @@ pub struct Rig {
     /// What the disk holds: the contents of each file's last completed
     /// write (`None`: removed).
     pub disk: std::collections::HashMap<StateFile, Option<Vec<u8>>>,
+    /// A ground station's wall clock running at 1 / `speedup` of vehicle
+    /// time, as SITL's links see it (`None`: no wall clock, as lockstep).
+    pub speedup: Option<f64>,
 }
 
 impl Rig {
@@ -94,6 +97,7 @@ impl Rig {
             pending: Vec::new(),
             disk_always_succeeds: false,
             disk: std::collections::HashMap::new(),
+            speedup: None,
         }
     }
 
@@ -160,6 +164,7 @@ impl Rig {
         for f in frames {
             self.v.handle_link_frame(self.t, link, f);
         }
+        self.wall_clock();
         self.v.respond(self.t);
         self.collect();
     }
@@ -168,8 +173,16 @@ impl Rig {
         let period = self.v.period_s();
         self.board.exchange(&mut self.v, self.t, period);
         self.t += period;
+        self.wall_clock();
         self.v.step(self.t);
         self.collect();
+    }
+
+    /// Give the vehicle the ground station's wall clock, if the rig has one.
+    fn wall_clock(&mut self) {
+        if let Some(x) = self.speedup {
+            self.v.set_link_clock(self.t / x);
+        }
     }
 
     pub fn run(&mut self, s: f64) {
