@@ -65,8 +65,16 @@ pub struct NavOutput {
     pub target_bearing_deg: f64,
     /// Heading the follower currently wants, clockwise from North (deg).
     pub nav_bearing_deg: f64,
-    /// The waypoint was reached (acceptance radius or passed its perpendicular line).
+    /// The waypoint was reached (acceptance radius) or passed (its finish
+    /// line crossed, the planned turn driven to its end, or the waypoint
+    /// behind the rover or inside the circle it cannot turn inside).
     pub reached: bool,
+    /// Closest the rover came to the waypoint while on this leg, or comes
+    /// driving on as it heads (m): how far it passed, when it did not
+    /// reach it.
+    pub closest_m: f64,
+    /// Distance from the rover to the path it follows (m).
+    pub path_dev_m: f64,
     /// The rover has come to rest at a stop target.
     pub settled: bool,
 }
@@ -94,6 +102,8 @@ pub struct Follower {
     /// part the next leg takes over.
     has_corner: bool,
     reached_once: bool,
+    /// Closest approach to the waypoint on this leg so far (m).
+    closest_m: f64,
 }
 
 impl Follower {
@@ -106,7 +116,14 @@ impl Follower {
             seg_idx: 0,
             has_corner: false,
             reached_once: false,
+            closest_m: f64::INFINITY,
         }
+    }
+
+    /// The path being followed (this leg's, with the unfinished part of the
+    /// previous leg's turn at its front).
+    pub fn segments(&self) -> &[Segment] {
+        &self.segments
     }
 
     /// The configuration it runs with.
@@ -215,6 +232,7 @@ impl Follower {
         self.has_corner = turn.is_some();
         self.leg = Some(leg);
         self.reached_once = false;
+        self.closest_m = f64::INFINITY;
     }
 
     /// Remaining path length from the projection on segment `i` at `along`.
@@ -259,7 +277,24 @@ impl Follower {
         }
         let to_wp = (leg.to.0 - pos.0, leg.to.1 - pos.1);
         let dist_wp = norm(to_wp);
+        self.closest_m = self.closest_m.min(dist_wp);
         let beyond_end = self.seg_idx + 1 == self.segments.len() && proj.along_raw_m > seg.length();
+        let path_dev_m = if beyond_end {
+            // Past the end the path goes on along its last heading, not
+            // round the last arc's circle (a rover following the circle's
+            // radial error from far away drives off at the approach angle).
+            let end = seg.end();
+            let tangent = end_heading(&seg);
+            let line = Segment::Line {
+                a: end,
+                b: (end.0 + tangent.cos(), end.1 + tangent.sin()),
+            };
+            proj = line.project(pos);
+            k_ff = 0.0;
+            proj.distance_m
+        } else {
+            proj.distance_m
+        };
         // Past the end of a stop leg: steer by the leg's heading only.
         let e = if beyond_end && leg.stop {
             0.0
@@ -356,10 +391,36 @@ impl Follower {
         // Reached: inside the acceptance radius, or past the perpendicular line through the waypoint.
         let leg_vec = (leg.to.0 - leg.from.0, leg.to.1 - leg.from.1);
         let leg_len = norm(leg_vec);
-        let passed = leg_len > 1e-6 && {
+        let crossed = leg_len > 1e-6 && {
             let rel = (pos.0 - leg.from.0, pos.1 - leg.from.1);
             (rel.0 * leg_vec.0 + rel.1 * leg_vec.1) / leg_len >= leg_len
         };
+        // Through the whole planned turn: a fillet ends on the outgoing leg
+        // level with the waypoint, so its line is crossed or not by a hair
+        // of lateral error, and past the end there is nothing left to
+        // follow.
+        let turned = self.has_corner && beyond_end;
+        // A waypoint inside the circle the rover turns on at full steering
+        // cannot be reached from here: chasing it is an orbit. (A 2 R sin|α|
+        // chord holds every point the rover can still drive over.)
+        let r_min = 1.0 / self.cfg.max_curvature_1pm.max(1e-3);
+        let (sh, ch) = heading_ccw.sin_cos();
+        let sin_alpha = if dist_wp > 1e-9 {
+            ((ch * to_wp.1 - sh * to_wp.0) / dist_wp).abs()
+        } else {
+            0.0
+        };
+        let behind = ch * to_wp.0 + sh * to_wp.1 < 0.0;
+        // How close the rover passes if it drives on as it heads: the
+        // waypoint's distance from the heading line while it is ahead.
+        let passing_m = if behind { dist_wp } else { dist_wp * sin_alpha };
+        let unreachable = {
+            // With a planned turn, its own finish says when the waypoint is
+            // passed; without one, the turning circle does.
+            (!self.has_corner && dist_wp < 2.0 * r_min * sin_alpha)
+                || (behind && dist_wp < 2.0 * r_min)
+        };
+        let passed = crossed || turned || (!leg.stop && unreachable);
         let reached = dist_wp <= leg.radius_m || passed;
         self.reached_once |= reached;
         let bearing = |dx: f64, dy: f64| (dx.atan2(dy).to_degrees()).rem_euclid(360.0);
@@ -374,8 +435,15 @@ impl Follower {
             nav_bearing_deg: (90.0 - want.to_degrees()).rem_euclid(360.0),
             reached,
             settled,
+            closest_m: self.closest_m.min(passing_m),
+            path_dev_m,
         }
     }
+}
+
+/// Heading at the end of a segment (rad, CCW from East).
+fn end_heading(s: &Segment) -> f64 {
+    s.project(s.end()).heading_rad
 }
 
 /// The follower at the default parameters, for tests here and in the

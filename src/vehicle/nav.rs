@@ -240,7 +240,7 @@ impl Navigator {
         wp_radius: f64,
     ) -> NavOutput {
         let to = self.local(target);
-        let from = self.last_point.unwrap_or(pose.pos);
+        let from = leg_start(self.last_point, to, pose);
         let key = (tag, (to.0 * 1000.0) as i64, (to.1 * 1000.0) as i64);
         let leg = Leg {
             from,
@@ -379,7 +379,7 @@ impl Navigator {
                         }
                     })
                 };
-                let from = self.last_point.unwrap_or(pose.pos);
+                let from = leg_start(self.last_point, to, pose);
                 let key = (seq, (to.0 * 1000.0) as i64, (to.1 * 1000.0) as i64);
                 let out = self.follow(
                     key,
@@ -397,7 +397,7 @@ impl Navigator {
                     if out.dist_to_wp_m > radius {
                         self.events.push(NavEvent::Passed {
                             seq,
-                            miss_m: out.dist_to_wp_m,
+                            miss_m: out.closest_m.min(out.dist_to_wp_m),
                         });
                     }
                     let ev = self.seq.arrived(&self.mission, now_s, here);
@@ -409,6 +409,17 @@ impl Navigator {
         let ev = self.seq.update(&self.mission, now_s, dist, here);
         self.take_seq_events(ev, pose);
         out
+    }
+}
+
+/// Where a leg to `to` starts: the last point (the waypoint just reached),
+/// or where the rover is when that is the target itself (a waypoint on
+/// the previous one, or on home at the start): a leg of no length has no
+/// direction, so no line through the waypoint to cross.
+fn leg_start(last_point: Option<Vec2>, to: Vec2, pose: &Pose) -> Vec2 {
+    match last_point {
+        Some(p) if (p.0 - to.0).hypot(p.1 - to.1) > 0.05 => p,
+        _ => pose.pos,
     }
 }
 
