@@ -968,6 +968,13 @@ fn main() -> Result<()> {
                     "  simulated time       {:.1} s ({:.0}× real time)",
                     r.sim_time_s, r.speedup
                 );
+                if let Some(why) = &r.stopped {
+                    println!("  stopped              {why}");
+                }
+                println!(
+                    "  path deviation       max {:.3} m (true position against the planned path, whole run)",
+                    r.true_max_path_dev_m
+                );
                 println!(
                     "  cross-track (straight parts) RMS {:.3} m, max {:.3} m",
                     r.rms_xtrack_m, r.max_xtrack_m

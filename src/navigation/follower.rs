@@ -188,15 +188,23 @@ impl Follower {
         if let (Some(next), false, false) = (leg.next, leg.stop, self.cfg.pure_pursuit) {
             let l_in = norm((leg.to.0 - leg.from.0, leg.to.1 - leg.from.1));
             let l_out = norm((next.0 - leg.to.0, next.1 - leg.to.1));
-            turn = corner(
-                leg.from,
-                leg.to,
-                next,
-                self.preferred_radius(cruise_mps),
-                self.turn_radius(),
-                0.9 * leg.radius_m,
-                0.15 * l_in.min(l_out),
-            );
+            // A leg shorter than the acceptance radius is reached where it
+            // starts: its direction means nothing (a waypoint on the point
+            // the rover starts from), and a turn planned from it would be a
+            // loop.
+            turn = if l_in <= leg.radius_m {
+                None
+            } else {
+                corner(
+                    leg.from,
+                    leg.to,
+                    next,
+                    self.preferred_radius(cruise_mps),
+                    self.turn_radius(),
+                    0.9 * leg.radius_m,
+                    0.15 * l_in.min(l_out),
+                )
+            };
             if let Some(c) = &turn {
                 end = c.entry;
             }

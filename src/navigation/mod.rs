@@ -1,5 +1,6 @@
 //! Navigation: geodesy around home, and (with missions) the path follower.
 
+pub mod corridor;
 pub mod follower;
 pub mod geo;
 pub mod path;

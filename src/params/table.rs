@@ -143,6 +143,10 @@ param_table! {
     NAV_PREVIEW: Float = 0.3, [0, 2], "s", NONE, "Curvature feed-forward preview time (steering lag compensation)";
     NAV_TURN_SPEED: Float = 1.0, [0.1, 10], "m/s", NONE, "Speed through a corner too sharp for an inside fillet within the acceptance radius: the rover slows to this, drives through the corner and turns near the steering limit onto the next leg";
     NAV_ALGO: Int = 0, [0, 1], "", NONE, "Path follower: 0 fillets + curvature feed-forward + approach-angle law (docs/navigation.md), 1 pure pursuit (baseline, for comparison)";
+    NAV_CORR_DIST: Float = 10.0, [0, 1000], "m", NONE, "Mission corridor: AUTO stops (NAV_CORR_ACT) when the rover stays farther than this from its leg's path for NAV_CORR_TIME; 10 m is the turning diameter plus 2.5 sigma of the worst 3D-fix receiver of the field envelope (0: off)";
+    NAV_CORR_TIME: Float = 10.0, [0.5, 600], "s", NONE, "Mission corridor: how long the rover may stay outside NAV_CORR_DIST";
+    NAV_CORR_STALL: Float = 60.0, [0, 3600], "s", NONE, "Mission corridor: AUTO stops when the distance to the waypoint it drives to has not shrunk by 0.5 m for this long (0: off)";
+    NAV_CORR_ACT: Int = 1, [0, 2], "", NONE, "Mission corridor action: 0 report only, 1 HOLD, 2 RTL";
     // --- failsafes ------------------------------------------------------
     FS_GCS_ENABLE: Int = 0, [0, 2], "", NONE, "GCS failsafe: 0 off, 1 on, 2 on but continue in AUTO";
     FS_GCS_TIMEOUT: Float = 5.0, [1, 120], "s", NONE, "GCS heartbeat loss timeout";

@@ -647,6 +647,16 @@ pub struct MissionReport {
     /// Truth, estimate and fixes over the run (not in the JSON).
     #[serde(skip)]
     pub track: Vec<TrackPoint>,
+    /// The largest distance, at any time of the run, between the true
+    /// position and the mission's path as navigation planned it (the leg
+    /// being driven and the one before, with the turns chosen; home before
+    /// the first): an excursion cannot hide in it (m).
+    pub true_max_path_dev_m: f64,
+    /// Why the mission was stopped before its end (the corridor check or a
+    /// failsafe), as the operator was told; `None` when it was not.
+    pub stopped: Option<String>,
+    /// Simulated time with a failsafe active (s).
+    pub failsafe_time_s: f64,
 }
 
 /// One tick of a mission run, for plots and tests.
@@ -746,6 +756,11 @@ pub fn run_mission(
     // Where the leg being driven starts: home, then each waypoint as it is
     // reached (so that legs after a DO_JUMP are measured as driven).
     let mut leg_start = (0.0, 0.0);
+    let mut stopped: Option<String> = None;
+    let mut failsafe_s = 0.0;
+    let mut path_now: Vec<crate::navigation::path::Segment> = Vec::new();
+    let mut path_before: Vec<crate::navigation::path::Segment> = Vec::new();
+    let mut path_dev_max = 0.0f64;
     while t < max_sim_s {
         let sample = sim.step(&act, period);
         t += period;
@@ -814,8 +829,44 @@ pub fn run_mission(
                 _ => {}
             }
         }
-        let _ = ap.drain_announcements().count();
+        for a in ap.drain_announcements() {
+            use crate::vehicle::Announcement as A;
+            match &a {
+                A::LeftCorridor { action, .. }
+                    if *action != crate::vehicle::config::CorridorAction::Report =>
+                {
+                    stopped.get_or_insert_with(|| a.to_string());
+                }
+                A::Failsafe { .. } if armed => {
+                    stopped.get_or_insert_with(|| a.to_string());
+                }
+                _ => {}
+            }
+        }
+        if !ap.failsafes_active().is_empty() {
+            failsafe_s += period;
+        }
         let tr = *sim.truth();
+        // The path navigation plans now, and the one before it: the true
+        // position's distance to the nearest of them.
+        if ap.nav_path() != path_now.as_slice() && !ap.nav_path().is_empty() {
+            path_before = std::mem::take(&mut path_now);
+            path_now.extend_from_slice(ap.nav_path());
+        }
+        {
+            let p = (tr.east_m, tr.north_m);
+            let d = path_now
+                .iter()
+                .chain(path_before.iter())
+                .map(|s| s.project(p).distance_m)
+                .fold(f64::INFINITY, f64::min);
+            let d = if d.is_finite() {
+                d
+            } else {
+                tr.north_m.hypot(tr.east_m)
+            };
+            path_dev_max = path_dev_max.max(d);
+        }
         for (k, (_, w)) in wps.iter().enumerate() {
             // Squared here, the root taken once at the end.
             let (dn, de) = (tr.north_m - w.0, tr.east_m - w.1);
@@ -846,7 +897,7 @@ pub fn run_mission(
                 }
             }
         }
-        if completed && tr.speed_mps.abs() < 0.02 {
+        if (completed || stopped.is_some()) && tr.speed_mps.abs() < 0.02 {
             break;
         }
     }
@@ -895,5 +946,8 @@ pub fn run_mission(
         reached,
         passed,
         waypoints: wps.len(),
+        true_max_path_dev_m: path_dev_max,
+        stopped,
+        failsafe_time_s: failsafe_s,
     })
 }

@@ -77,6 +77,14 @@ pub enum Announcement {
         miss_m: f64,
     },
     MissionComplete,
+    /// AUTO left the mission corridor on the leg to `seq`, at `at`; what it
+    /// does about it.
+    LeftCorridor {
+        seq: usize,
+        breach: crate::navigation::corridor::CorridorBreach,
+        at: crate::navigation::geo::GeoPoint,
+        action: super::config::CorridorAction,
+    },
     /// Loading the stored state found a problem (the loader's words).
     StateLoadProblem(String),
     /// A state file that could not be saved is saved again.
@@ -98,6 +106,7 @@ impl Announcement {
             A::GnssProblem(_)
             | A::ExperimentAborted { .. }
             | A::Failsafe { .. }
+            | A::LeftCorridor { .. }
             | A::StateLoadProblem(_)
             | A::StateNotSaved { .. } => Severity::Critical,
             A::ExperimentStopped | A::WaypointPassed { .. } => Severity::Warning,
@@ -164,6 +173,24 @@ impl fmt::Display for Announcement {
                 write!(f, "Passed waypoint #{seq} {miss_m:.2} m away")
             }
             A::MissionComplete => f.write_str("Mission complete"),
+            A::LeftCorridor {
+                seq,
+                breach,
+                at,
+                action,
+            } => {
+                use super::config::CorridorAction as C;
+                let what = match action {
+                    C::Report => "driving on",
+                    C::Hold => "HOLD",
+                    C::Rtl => "RTL",
+                };
+                write!(
+                    f,
+                    "Mission corridor: {breach} to #{seq} at {:.6},{:.6}: {what}",
+                    at.lat_deg, at.lon_deg
+                )
+            }
             A::StateLoadProblem(why) => f.write_str(why),
             A::StateSaved(file) => write!(f, "{} saved again", file.file_name()),
             A::StateNotSaved { file, why } => write!(f, "Cannot save {}: {why}", file.file_name()),
@@ -286,6 +313,19 @@ mod tests {
             ),
             (A::MissionComplete, Info, "Mission complete"),
             (
+                A::LeftCorridor {
+                    seq: 9,
+                    breach: crate::navigation::corridor::CorridorBreach::OffPath {
+                        dev_m: 12.34,
+                        for_s: 10.0,
+                    },
+                    at: crate::navigation::geo::GeoPoint::new(22.3191234, 87.3094567, 0.0),
+                    action: super::super::config::CorridorAction::Hold,
+                },
+                Critical,
+                "Mission corridor: 12.3 m off the leg for 10.0 s to #9 at 22.319123,87.309457: HOLD",
+            ),
+            (
                 A::StateLoadProblem("params.parm unreadable; defaults in use".into()),
                 Critical,
                 "params.parm unreadable; defaults in use",
@@ -334,13 +374,14 @@ mod tests {
             A::StateLoadProblem(_) => 21,
             A::StateSaved(_) => 22,
             A::StateNotSaved { .. } => 23,
+            A::LeftCorridor { .. } => 24,
         }
     }
 
     #[test]
     fn every_announcement_reads_as_the_operator_sees_it() {
         let cases = every_variant();
-        let mut seen = [false; 24];
+        let mut seen = [false; 25];
         for (a, severity, text) in &cases {
             seen[index(a)] = true;
             assert_eq!(a.to_string(), *text, "{a:?}");

@@ -6,6 +6,7 @@
 
 use super::announce::Announcement;
 use super::cascade::{Cascade, CascadeOutput, Demand};
+use super::config::CorridorAction;
 use super::config::VehicleConfig;
 use super::experiment::{Experiment, ExperimentSpec, Phase as ExperimentPhase};
 use super::failsafe::BoardFault;
@@ -168,6 +169,8 @@ pub struct Autopilot {
     last_fix: Option<GnssFix>,
     /// The simulator's truth, published in SITL (SIMSTATE, SIM_STATE).
     truth: Option<crate::interfaces::GroundTruth>,
+    /// Missions stopped by the corridor since boot.
+    corridor_stops: u32,
     /// Why the vehicle's state cannot be saved (a full or read-only disk):
     /// arming is refused until a save succeeds.
     state_save_problem: Option<String>,
@@ -178,7 +181,8 @@ impl Autopilot {
     pub fn new(params: ParamStore, origin: GeoPoint, initial_yaw_rad: f64) -> Self {
         // No board yet: no negative duty until one reports it can reverse.
         let cfg = VehicleConfig::from_params(&params).for_board(false);
-        let nav = Navigator::new(origin, cfg.follower);
+        let mut nav = Navigator::new(origin, cfg.follower);
+        nav.set_corridor_config(cfg.corridor);
         let mut cascade = Cascade::new(cfg.cascade);
         let mut ekf = Ekf::new(
             EkfConfig::from_params(&params),
@@ -218,8 +222,20 @@ impl Autopilot {
             ekf,
             last_fix: None,
             truth: None,
+            corridor_stops: 0,
             state_save_problem: None,
         }
+    }
+
+    /// Missions the corridor stopped since boot.
+    pub fn corridor_stops(&self) -> u32 {
+        self.corridor_stops
+    }
+
+    /// The path navigation follows now (local x East, y North of the
+    /// navigation origin), for figures against the truth.
+    pub fn nav_path(&self) -> &[crate::navigation::path::Segment] {
+        self.nav.path()
     }
 
     pub fn params(&self) -> &ParamStore {
@@ -315,6 +331,7 @@ impl Autopilot {
         if cfg.follower != self.cfg.follower {
             self.nav.set_config(cfg.follower);
         }
+        self.nav.set_corridor_config(cfg.corridor);
         self.cfg = cfg;
     }
 
@@ -335,6 +352,8 @@ impl Autopilot {
         VehicleConfig {
             cascade: *self.cascade.config(),
             follower: *self.nav.config(),
+            corridor: *self.nav.corridor_config(),
+            corridor_action: self.cfg.corridor_action,
             failsafe: self.cfg.failsafe,
             ekf: *self.ekf.config(),
             // The driver lives in the vehicle endpoint, which holds its own
@@ -1111,6 +1130,27 @@ impl Autopilot {
                 }
                 NavEvent::Complete => self.announce(Announcement::MissionComplete),
                 NavEvent::Current(_) => {}
+                NavEvent::LeftCorridor { seq, breach, at } => {
+                    let action = self.cfg.corridor_action;
+                    self.announce(Announcement::LeftCorridor {
+                        seq,
+                        breach,
+                        at,
+                        action,
+                    });
+                    self.corridor_stops += 1;
+                    match action {
+                        CorridorAction::Report => {}
+                        CorridorAction::Hold => {
+                            let _ = self.set_mode(Mode::Hold);
+                        }
+                        CorridorAction::Rtl => {
+                            if self.set_mode(Mode::Rtl).is_err() {
+                                let _ = self.set_mode(Mode::Hold);
+                            }
+                        }
+                    }
+                }
             }
             self.nav_events.push(e);
         }

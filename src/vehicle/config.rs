@@ -14,6 +14,9 @@ use crate::vehicle::failsafe::{Action as FsAction, Config as FsConfig};
 pub struct VehicleConfig {
     pub cascade: CascadeConfig,
     pub follower: FollowerConfig,
+    /// The mission corridor under the follower, and what to do on a breach.
+    pub corridor: crate::navigation::corridor::CorridorConfig,
+    pub corridor_action: CorridorAction,
     pub failsafe: FsConfig,
     /// The GNSS + odometry filter's tuning.
     pub ekf: crate::estimation::EkfConfig,
@@ -29,6 +32,12 @@ impl VehicleConfig {
         let cascade = CascadeConfig::from_params(p);
         VehicleConfig {
             follower: follower_config(p, &cascade),
+            corridor: crate::navigation::corridor::CorridorConfig {
+                max_dev_m: p.get(P::NAV_CORR_DIST),
+                dev_time_s: p.get(P::NAV_CORR_TIME),
+                stall_time_s: p.get(P::NAV_CORR_STALL),
+            },
+            corridor_action: CorridorAction::from_param(p.get(P::NAV_CORR_ACT)),
             failsafe: failsafe_config(p),
             ekf: crate::estimation::EkfConfig::from_params(p),
             gnss: crate::gnss::DriverConfig::from_params(p, None).unwrap_or_default(),
@@ -102,6 +111,27 @@ fn failsafe_config(p: &ParamStore) -> FsConfig {
         } else {
             FsAction::None
         },
+    }
+}
+
+/// What AUTO does when the rover leaves the mission corridor (`NAV_CORR_ACT`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum CorridorAction {
+    /// Tell the operator and drive on.
+    Report,
+    /// Brake to HOLD.
+    Hold,
+    /// Return to launch (HOLD if that is refused).
+    Rtl,
+}
+
+impl CorridorAction {
+    pub fn from_param(v: f64) -> Self {
+        match v as i64 {
+            0 => CorridorAction::Report,
+            2 => CorridorAction::Rtl,
+            _ => CorridorAction::Hold,
+        }
     }
 }
 

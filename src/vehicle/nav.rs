@@ -4,6 +4,7 @@
 //! the control cascade.
 
 use crate::mission::{MissionItem, NavTarget, Sequencer, SequencerEvent};
+use crate::navigation::corridor::{CorridorBreach, CorridorConfig, CorridorGuard};
 use crate::navigation::follower::{Follower, FollowerConfig, Leg, NavOutput};
 use crate::navigation::geo::{GeoPoint, LocalFrame};
 use crate::navigation::path::Vec2;
@@ -36,6 +37,12 @@ pub enum NavEvent {
         miss_m: f64,
     },
     Complete,
+    /// AUTO left the mission corridor on the leg to item `seq`, at `at`.
+    LeftCorridor {
+        seq: usize,
+        breach: CorridorBreach,
+        at: GeoPoint,
+    },
 }
 
 /// The rover's pose as navigation needs it.
@@ -73,6 +80,7 @@ pub struct Navigator {
     pub speed_events: Vec<f64>,
     pub home_events: Vec<GeoPoint>,
     mission_complete: bool,
+    corridor: CorridorGuard,
 }
 
 impl Navigator {
@@ -91,11 +99,26 @@ impl Navigator {
             speed_events: Vec::new(),
             home_events: Vec::new(),
             mission_complete: false,
+            corridor: CorridorGuard::new(CorridorConfig::off()),
         }
     }
 
     pub fn set_config(&mut self, cfg: FollowerConfig) {
         self.follower.set_config(cfg);
+    }
+
+    pub fn set_corridor_config(&mut self, cfg: CorridorConfig) {
+        self.corridor.set_config(cfg);
+    }
+
+    pub fn corridor_config(&self) -> &CorridorConfig {
+        self.corridor.config()
+    }
+
+    /// The path the follower is on (local x East, y North), for figures
+    /// against the truth.
+    pub fn path(&self) -> &[crate::navigation::path::Segment] {
+        self.follower.segments()
     }
 
     /// The path follower's configuration in use.
@@ -142,12 +165,14 @@ impl Navigator {
         self.active = Active::None;
         self.follower.clear();
         self.leg_key = None;
+        self.corridor.reset();
     }
 
     pub fn start_auto(&mut self, now_s: f64, pose: &Pose, from: usize) {
         self.active = Active::Auto;
         self.mission_complete = false;
         self.leg_key = None;
+        self.corridor.reset();
         self.last_point = Some(pose.pos);
         let from = if from == 0 {
             self.seq.current().max(1)
@@ -393,6 +418,16 @@ impl Navigator {
                     pose,
                     cruise,
                 );
+                if let Some(breach) =
+                    self.corridor
+                        .update(now_s, key, out.path_dev_m, out.dist_to_wp_m)
+                {
+                    self.events.push(NavEvent::LeftCorridor {
+                        seq,
+                        breach,
+                        at: pose.geo,
+                    });
+                }
                 if out.reached && (!stop || out.settled || out.dist_to_wp_m <= radius) {
                     if out.dist_to_wp_m > radius {
                         self.events.push(NavEvent::Passed {
