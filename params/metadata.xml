@@ -303,6 +303,21 @@
 <param humanName="Path follower: 0 fillets + curvature feed-forward + approach-angle law" name="Rover:NAV_ALGO" documentation="Path follower: 0 fillets + curvature feed-forward + approach-angle law (docs/navigation.md), 1 pure pursuit (baseline, for comparison)" user="Standard">
 <field name="Range">0 1</field>
 </param>
+<param humanName="Mission corridor: AUTO stops" name="Rover:NAV_CORR_DIST" documentation="Mission corridor: AUTO stops (NAV_CORR_ACT) when the rover stays farther than this from its leg&apos;s path for NAV_CORR_TIME; 10 m is the turning diameter plus 2.5 sigma of the worst 3D-fix receiver of the field envelope (0: off)" user="Standard">
+<field name="Range">0 1000</field>
+<field name="Units">m</field>
+</param>
+<param humanName="Mission corridor: how long the rover may stay outside NAV_CORR_DIST" name="Rover:NAV_CORR_TIME" documentation="Mission corridor: how long the rover may stay outside NAV_CORR_DIST" user="Standard">
+<field name="Range">0.5 600</field>
+<field name="Units">s</field>
+</param>
+<param humanName="Mission corridor: AUTO stops when the distance to the waypoint it drives to has not shrunk by 0.5 m for this long" name="Rover:NAV_CORR_STALL" documentation="Mission corridor: AUTO stops when the distance to the waypoint it drives to has not shrunk by 0.5 m for this long (0: off)" user="Standard">
+<field name="Range">0 3600</field>
+<field name="Units">s</field>
+</param>
+<param humanName="Mission corridor action: 0 report only, 1 HOLD, 2 RTL" name="Rover:NAV_CORR_ACT" documentation="Mission corridor action: 0 report only, 1 HOLD, 2 RTL" user="Standard">
+<field name="Range">0 2</field>
+</param>
 <param humanName="GCS failsafe: 0 off, 1 on, 2 on but continue in AUTO" name="Rover:FS_GCS_ENABLE" documentation="GCS failsafe: 0 off, 1 on, 2 on but continue in AUTO" user="Standard">
 <field name="Range">0 2</field>
 </param>
