@@ -30,4 +30,5 @@ pub mod mission;
 pub mod navigation;
 pub mod params;
 pub mod sim;
+pub mod sweep;
 pub mod vehicle;

@@ -57,6 +57,92 @@ enum Command {
     SimBoard(SimBoardArgs),
     /// A simulated GNSS receiver (UBX or NMEA) on a pseudo-terminal, for `run --gnss`.
     SimGnss(SimGnssArgs),
+    /// Try a tuning or a rover on many randomized worlds (a spec), on every core or in shards.
+    Sweep(SweepArgs),
+}
+
+#[derive(Args)]
+#[command(args_conflicts_with_subcommands = true, subcommand_negates_reqs = true)]
+struct SweepArgs {
+    #[command(subcommand)]
+    command: Option<SweepCommand>,
+    /// The sweep spec (TOML; docs/robustness.md).
+    #[arg(required = true)]
+    spec: Option<PathBuf>,
+    /// Worlds per class, instead of the spec's.
+    #[arg(long)]
+    worlds: Option<u64>,
+    /// Seed, instead of the spec's.
+    #[arg(long)]
+    seed: Option<u64>,
+    /// Parameter file applied over the spec's (the tuning under test).
+    #[arg(long)]
+    params: Option<PathBuf>,
+    /// The rows, one JSON object per run (default runs.jsonl, runs-K-of-N.jsonl for a shard).
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// The rows as CSV too.
+    #[arg(long)]
+    csv: Option<PathBuf>,
+    /// Write index.html, summary.json and the plots in this folder.
+    #[arg(long)]
+    report: Option<PathBuf>,
+    /// Threads (default: one per core).
+    #[arg(long)]
+    threads: Option<usize>,
+    /// Run one slice: K/N (0 <= K < N), or auto (Slurm array, Kubernetes Indexed Job).
+    #[arg(long)]
+    shard: Option<String>,
+    /// Print the summary as one JSON object.
+    #[arg(long)]
+    json: bool,
+    /// No progress on stderr.
+    #[arg(long)]
+    quiet: bool,
+}
+
+#[derive(Subcommand)]
+enum SweepCommand {
+    /// Run one row of a sweep again and print the figures as `sim mission` does.
+    Replay {
+        /// The rows (JSON Lines) the run is in.
+        rows: PathBuf,
+        /// The run's `run_id`.
+        run_id: String,
+        /// Print one JSON object, as `sim mission --json`.
+        #[arg(long)]
+        json: bool,
+        /// Draw the true path, the estimate and the GNSS fixes (SVG).
+        #[arg(long)]
+        plot: Option<PathBuf>,
+        /// The mission file, instead of the one named in the row.
+        #[arg(long)]
+        mission: Option<PathBuf>,
+    },
+    /// Merge the rows of shards into the whole sweep's rows and summary.
+    Merge {
+        /// The shards' rows.
+        #[arg(required = true)]
+        files: Vec<PathBuf>,
+        /// The spec: its thresholds are checked, and no run may be missing.
+        #[arg(long)]
+        spec: Option<PathBuf>,
+        /// Worlds per class the shards were run with (with --spec).
+        #[arg(long)]
+        worlds: Option<u64>,
+        /// The merged rows (default runs.jsonl).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        #[arg(long)]
+        csv: Option<PathBuf>,
+        #[arg(long)]
+        report: Option<PathBuf>,
+        /// Print the summary as one JSON object.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Check a spec: every problem with its line and column.
+    Check { spec: PathBuf },
 }
 
 /// The simulated GNSS receiver and its faults.
@@ -679,6 +765,124 @@ fn end_quietly_when_the_reader_goes(command: &Command) {
     }
 }
 
+/// Print a sweep's outcome; an error when a threshold failed (exit status 1).
+fn print_sweep_outcome(o: &trikepilot::sweep::Outcome, json: bool) -> Result<()> {
+    if json {
+        println!("{}", serde_json::to_string(o)?);
+    } else {
+        print!("{}", o.to_text());
+    }
+    let failed = o.summary.failed_thresholds();
+    if failed > 0 {
+        bail!("{failed} threshold(s) of {} failed", o.name);
+    }
+    Ok(())
+}
+
+fn sweep_command(a: SweepArgs) -> Result<()> {
+    use trikepilot::sweep::{self, Outputs, Shard, SweepOptions};
+    match a.command {
+        Some(SweepCommand::Check { spec }) => {
+            let s = sweep::spec::load(&spec)?;
+            let runs = sweep::run::plan(&s, &SweepOptions::default()).len();
+            println!(
+                "{}: ok: {} class(es), {} mission(s), {runs} runs",
+                spec.display(),
+                s.classes.len(),
+                s.missions.len()
+            );
+        }
+        Some(SweepCommand::Replay {
+            rows,
+            run_id,
+            json,
+            plot,
+            mission,
+        }) => {
+            let r = sweep::replay::replay(&rows, &run_id, mission.as_deref())?;
+            if let Some(path) = &plot {
+                let title = format!("{run_id}: truth, estimate and GNSS fixes");
+                trikepilot::app::plot::plot_track_svg(path, &r.report.track, &title)
+                    .map_err(|e| anyhow::anyhow!("plotting {}: {e}", path.display()))?;
+            }
+            if json {
+                println!("{}", serde_json::to_string(&r.report)?);
+            } else {
+                print!(
+                    "{}",
+                    sweep::replay::mission_text(&r.mission_file.display().to_string(), &r.report)
+                );
+            }
+            if r.differences.is_empty() {
+                eprintln!("replay of {run_id}: every figure as in the row");
+            } else {
+                for d in &r.differences {
+                    eprintln!("replay of {run_id}: differs from the row: {d}");
+                }
+                bail!("replay of {run_id} differs from its row (another version or mission file?)");
+            }
+        }
+        Some(SweepCommand::Merge {
+            files,
+            spec,
+            worlds,
+            out,
+            csv,
+            report,
+            json,
+        }) => {
+            let s = spec.as_deref().map(sweep::spec::load).transpose()?;
+            let opts = SweepOptions {
+                worlds,
+                ..Default::default()
+            };
+            let outputs = Outputs {
+                rows: Some(out.unwrap_or_else(|| PathBuf::from("runs.jsonl"))),
+                csv,
+                report,
+            };
+            let (o, warnings) = sweep::merge(&files, s.as_ref(), &opts, &outputs)?;
+            for w in &warnings {
+                eprintln!("sweep merge: {w}");
+            }
+            print_sweep_outcome(&o, json)?;
+        }
+        None => {
+            let Some(path) = a.spec else {
+                bail!("sweep: give a spec file");
+            };
+            let spec = sweep::spec::load(&path)?;
+            let shard = match &a.shard {
+                Some(s) => Shard::parse_with(s, |k| std::env::var(k).ok())?,
+                None => Shard::default(),
+            };
+            let out = a.out.unwrap_or_else(|| {
+                if shard.is_whole() {
+                    PathBuf::from("runs.jsonl")
+                } else {
+                    PathBuf::from(format!("runs-{}-of-{}.jsonl", shard.index, shard.count))
+                }
+            });
+            let opts = SweepOptions {
+                worlds: a.worlds,
+                seed: a.seed,
+                params_file: a.params,
+                threads: a.threads,
+                shard,
+                progress: !a.quiet,
+            };
+            let outputs = Outputs {
+                rows: Some(out),
+                csv: a.csv,
+                report: a.report,
+            };
+            let o = sweep::sweep(&spec, &opts, &outputs)?;
+            print_sweep_outcome(&o, a.json)?;
+        }
+    }
+    Ok(())
+}
+
 fn main() -> Result<()> {
     let cli = Cli::parse();
     end_quietly_when_the_reader_goes(&cli.command);
@@ -980,6 +1184,7 @@ fn main() -> Result<()> {
                 );
             }
         }
+        Command::Sweep(a) => sweep_command(a)?,
         Command::Sim(SimCommand::Experiment(a)) => {
             trikepilot::ident::cli::experiment(&a, load_rig_params(a.params.as_ref())?)?
         }
