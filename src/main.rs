@@ -765,15 +765,17 @@ fn end_quietly_when_the_reader_goes(command: &Command) {
     }
 }
 
-/// Print a sweep's outcome; an error when a threshold failed (exit status 1).
-fn print_sweep_outcome(o: &trikepilot::sweep::Outcome, json: bool) -> Result<()> {
+/// Print a sweep's outcome; an error when a threshold failed (exit status
+/// 1), unless `gate` is false (a shard: thresholds hold for the whole
+/// sweep, so they are checked when the shards are merged).
+fn print_sweep_outcome(o: &trikepilot::sweep::Outcome, json: bool, gate: bool) -> Result<()> {
     if json {
         println!("{}", serde_json::to_string(o)?);
     } else {
         print!("{}", o.to_text());
     }
     let failed = o.summary.failed_thresholds();
-    if failed > 0 {
+    if failed > 0 && gate {
         bail!("{failed} threshold(s) of {} failed", o.name);
     }
     Ok(())
@@ -845,7 +847,7 @@ fn sweep_command(a: SweepArgs) -> Result<()> {
             for w in &warnings {
                 eprintln!("sweep merge: {w}");
             }
-            print_sweep_outcome(&o, json)?;
+            print_sweep_outcome(&o, json, true)?;
         }
         None => {
             let Some(path) = a.spec else {
@@ -877,7 +879,7 @@ fn sweep_command(a: SweepArgs) -> Result<()> {
                 report: a.report,
             };
             let o = sweep::sweep(&spec, &opts, &outputs)?;
-            print_sweep_outcome(&o, a.json)?;
+            print_sweep_outcome(&o, a.json, shard.is_whole())?;
         }
     }
     Ok(())

@@ -80,7 +80,9 @@ impl Outcome {
     pub fn to_text(&self) -> String {
         let mut out = summary::to_text(&self.summary, &self.headline);
         if let Some(s) = &self.shard {
-            out.push_str(&format!("shard {s}\n"));
+            out.push_str(&format!(
+                "shard {s}: the thresholds above are this slice's; they gate the merged rows (sweep merge --spec)\n"
+            ));
         }
         if let Some(t) = &self.timing {
             out.push_str(&format!(

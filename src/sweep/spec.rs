@@ -483,6 +483,8 @@ pub fn parse(text: &str, dir: &Path, stem: &str) -> Result<SweepSpec, Vec<SpecPr
         },
         |v| v.iter().map(|s| s.get_ref().clone()).collect(),
     );
+    // In the order of the file (the tables are read in name order).
+    pr.list.sort_by_key(|p| (p.line, p.column));
     if pr.list.is_empty() {
         Ok(SweepSpec {
             name,
@@ -877,13 +879,14 @@ SIM_GPS_HZ = 1
         let p = problems(
             "[[mission]]\nfile = \"m.waypoints\"\n[random]\nSIM_NOPE = { dist = \"uniform\", min = 0, max = 1 }\nSIM_SLIP = { dist = \"uniform\", min = 0.1, max = 0.9 }\nSIM_DELAY = { dist = \"gauss\", min = 0, max = 1 }\n",
         );
+        // In the order of the file.
         assert_eq!(p.len(), 3, "{p:?}");
-        assert_eq!((p[0].line, p[0].column), (6, 15), "{p:?}");
-        assert!(p[0].message.contains("unknown distribution"));
-        assert_eq!((p[1].line, p[1].column), (4, 1), "{p:?}");
-        assert!(p[1].message.contains("unknown parameter SIM_NOPE"));
-        assert_eq!((p[2].line, p[2].column), (5, 12), "{p:?}");
-        assert!(p[2].message.contains("leave the allowed range"), "{p:?}");
+        assert_eq!((p[0].line, p[0].column), (4, 1), "{p:?}");
+        assert!(p[0].message.contains("unknown parameter SIM_NOPE"));
+        assert_eq!((p[1].line, p[1].column), (5, 12), "{p:?}");
+        assert!(p[1].message.contains("leave the allowed range"), "{p:?}");
+        assert_eq!((p[2].line, p[2].column), (6, 22), "{p:?}");
+        assert!(p[2].message.contains("unknown distribution \"gauss\""));
     }
 
     #[test]
