@@ -45,7 +45,10 @@ pub fn replay(
     let all = rows::read_rows(rows_file)?;
     let row = rows::find(&all, run_id)?.row.clone();
     let p = params_of(&row)?;
-    let file = mission.map_or_else(|| PathBuf::from(&row.mission_file), Path::to_path_buf);
+    let file = match mission {
+        Some(m) => m.to_path_buf(),
+        None => mission_file(&row, rows_file)?,
+    };
     let text = std::fs::read_to_string(&file).map_err(|source| SweepError::Io {
         path: file.display().to_string(),
         source,
@@ -73,6 +76,24 @@ pub fn replay(
         report,
         differences,
     })
+}
+
+/// The row's mission file: as the sweep found it (relative to the folder
+/// it ran in), else beside the rows file.
+fn mission_file(row: &Row, rows_file: &Path) -> Result<PathBuf, SweepError> {
+    let stored = PathBuf::from(&row.mission_file);
+    if stored.exists() {
+        return Ok(stored);
+    }
+    if let Some(beside) = rows_file.parent().map(|d| d.join(&stored)) {
+        if beside.exists() {
+            return Ok(beside);
+        }
+    }
+    Err(SweepError::Mission(format!(
+        "{}: not found here (the sweep ran in another folder?): run the replay from that folder or give --mission FILE",
+        row.mission_file
+    )))
 }
 
 /// The figures as `sim mission` prints them.

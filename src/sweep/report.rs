@@ -36,6 +36,60 @@ fn file_part(s: &str) -> String {
         .collect()
 }
 
+/// An axis: linear, or logarithmic for a heavy tail (a figure whose largest
+/// value is more than 100 times its smallest positive one), where the
+/// plot is of log10 of the value (zeros at the smallest positive value)
+/// and the labels show the value itself.
+#[derive(Debug, Clone, Copy)]
+struct Axis {
+    log_floor: Option<f64>,
+}
+
+impl Axis {
+    fn for_values(xs: impl Iterator<Item = f64> + Clone) -> Axis {
+        let finite = xs.filter(|x| x.is_finite());
+        let min_pos = finite
+            .clone()
+            .filter(|x| *x > 0.0)
+            .fold(f64::INFINITY, f64::min);
+        let max = finite.clone().fold(f64::NEG_INFINITY, f64::max);
+        let non_negative = finite.clone().all(|x| x >= 0.0);
+        let log = non_negative && min_pos.is_finite() && max / min_pos > 100.0;
+        Axis {
+            log_floor: log.then_some(min_pos),
+        }
+    }
+
+    fn map(self, x: f64) -> f64 {
+        match self.log_floor {
+            Some(f) => x.max(f).log10(),
+            None => x,
+        }
+    }
+
+    fn label(self, v: f64) -> String {
+        let x = match self.log_floor {
+            Some(_) => 10f64.powf(v),
+            None => v,
+        };
+        let s = format!("{x:.3}");
+        let s = s.trim_end_matches('0').trim_end_matches('.');
+        if s.is_empty() || s == "-" {
+            format!("{x:.1e}")
+        } else {
+            s.to_string()
+        }
+    }
+
+    fn note(self) -> &'static str {
+        if self.log_floor.is_some() {
+            " (log scale)"
+        } else {
+            ""
+        }
+    }
+}
+
 fn range(xs: impl Iterator<Item = f64>) -> (f64, f64) {
     let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
     for x in xs.filter(|x| x.is_finite()) {
@@ -53,9 +107,14 @@ fn range(xs: impl Iterator<Item = f64>) -> (f64, f64) {
 fn cdf_svg(path: &Path, figure: &str, series: &[(String, Vec<f64>)]) -> Result<(), String> {
     let root = SVGBackend::new(path, (520, 340)).into_drawing_area();
     root.fill(&WHITE).map_err(|e| e.to_string())?;
-    let (lo, hi) = range(series.iter().flat_map(|(_, xs)| xs.iter().copied()));
+    let axis = Axis::for_values(series.iter().flat_map(|(_, xs)| xs.iter().copied()));
+    let (lo, hi) = range(
+        series
+            .iter()
+            .flat_map(|(_, xs)| xs.iter().map(|x| axis.map(*x))),
+    );
     let mut chart = ChartBuilder::on(&root)
-        .caption(figure, ("sans-serif", 16))
+        .caption(format!("{figure}{}", axis.note()), ("sans-serif", 16))
         .margin(8)
         .x_label_area_size(30)
         .y_label_area_size(40)
@@ -63,11 +122,17 @@ fn cdf_svg(path: &Path, figure: &str, series: &[(String, Vec<f64>)]) -> Result<(
         .map_err(|e| e.to_string())?;
     chart
         .configure_mesh()
+        .x_label_formatter(&|v| axis.label(*v))
         .y_desc("share of runs ≤ x")
         .draw()
         .map_err(|e| e.to_string())?;
     for (k, (name, xs)) in series.iter().enumerate() {
-        let mut s: Vec<f64> = xs.iter().copied().filter(|x| x.is_finite()).collect();
+        let mut s: Vec<f64> = xs
+            .iter()
+            .copied()
+            .filter(|x| x.is_finite())
+            .map(|x| axis.map(x))
+            .collect();
         s.sort_by(f64::total_cmp);
         let n = s.len().max(1) as f64;
         let mut pts = Vec::with_capacity(2 * s.len() + 1);
@@ -103,15 +168,27 @@ fn scatter_svg(
     let root = SVGBackend::new(path, (420, 300)).into_drawing_area();
     root.fill(&WHITE).map_err(|e| e.to_string())?;
     let (xlo, xhi) = range(series.iter().flat_map(|(_, p)| p.iter().map(|q| q.0)));
-    let (ylo, yhi) = range(series.iter().flat_map(|(_, p)| p.iter().map(|q| q.1)));
+    let axis = Axis::for_values(series.iter().flat_map(|(_, p)| p.iter().map(|q| q.1)));
+    let (ylo, yhi) = range(
+        series
+            .iter()
+            .flat_map(|(_, p)| p.iter().map(|q| axis.map(q.1))),
+    );
     let mut chart = ChartBuilder::on(&root)
-        .caption(format!("{figure} vs {param}"), ("sans-serif", 14))
+        .caption(
+            format!("{figure}{} vs {param}", axis.note()),
+            ("sans-serif", 14),
+        )
         .margin(8)
         .x_label_area_size(28)
         .y_label_area_size(44)
         .build_cartesian_2d(xlo..xhi, ylo..yhi)
         .map_err(|e| e.to_string())?;
-    chart.configure_mesh().draw().map_err(|e| e.to_string())?;
+    chart
+        .configure_mesh()
+        .y_label_formatter(&|v| axis.label(*v))
+        .draw()
+        .map_err(|e| e.to_string())?;
     for (k, (name, pts)) in series.iter().enumerate() {
         let step = (pts.len() / MAX_SCATTER_POINTS).max(1);
         let colour = Palette99::pick(k).to_rgba();
@@ -120,7 +197,7 @@ fn scatter_svg(
                 pts.iter()
                     .step_by(step)
                     .filter(|(x, y)| x.is_finite() && y.is_finite())
-                    .map(|p| Circle::new(*p, 2, colour.mix(0.6).filled())),
+                    .map(|(x, y)| Circle::new((*x, axis.map(*y)), 2, colour.mix(0.6).filled())),
             )
             .map_err(|e| e.to_string())?
             .label(name.clone())
