@@ -393,3 +393,26 @@ fn shipped_sweeps_hold_the_promised_envelope() {
         assert_eq!(a.events, b.events, "{f}");
     }
 }
+
+#[test]
+fn absurd_options_are_refused_before_anything_runs() {
+    let d = tempfile::tempdir().unwrap();
+    let spec = sweep::spec::load(&write_spec(d.path(), "")).unwrap();
+    for opts in [
+        SweepOptions {
+            worlds: Some(0),
+            ..Default::default()
+        },
+        SweepOptions {
+            worlds: Some(u64::MAX),
+            ..Default::default()
+        },
+        SweepOptions {
+            threads: Some(0),
+            ..Default::default()
+        },
+    ] {
+        let e = sweep::run::run(&spec, &opts).unwrap_err();
+        assert!(matches!(e, sweep::SweepError::Options(_)), "{e}");
+    }
+}

@@ -46,6 +46,8 @@ pub enum SweepError {
     Params { path: String, message: String },
     #[error("mission {0}")]
     Mission(String),
+    #[error("{0}")]
+    Options(String),
     #[error("thread pool: {0}")]
     Threads(String),
     #[error("report: {0}")]
@@ -206,6 +208,7 @@ pub fn merge(
         ));
     }
     if let Some(s) = spec {
+        run::check_options(opts)?;
         let expected = run::plan(s, opts).len();
         if expected != rows.len() {
             warnings.push(format!(

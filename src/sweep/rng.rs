@@ -58,6 +58,11 @@ pub fn world_seed(spec_seed: u64, class: &str, world: u64) -> u64 {
     mix(mix(spec_seed ^ fnv1a(class)).wrapping_add(mix(world.wrapping_add(0x5EED))))
 }
 
+/// A world's stream for one named draw (a parameter, an event).
+pub fn stream(world_seed: u64, name: &str) -> SweepRng {
+    SweepRng::new(mix(world_seed ^ fnv1a(name)))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -104,9 +109,4 @@ mod tests {
         assert!(mean.abs() < 0.01, "{mean}");
         assert!((var - 1.0).abs() < 0.01, "{var}");
     }
-}
-
-/// A world's stream for one named draw (a parameter, an event).
-pub fn stream(world_seed: u64, name: &str) -> SweepRng {
-    SweepRng::new(mix(world_seed ^ fnv1a(name)))
 }

@@ -66,6 +66,23 @@ pub struct SweepResult {
     pub total_runs: u64,
 }
 
+/// What the command line asks is within reason (the spec's own values are
+/// checked when it is read).
+pub fn check_options(opts: &SweepOptions) -> Result<(), SweepError> {
+    if let Some(w) = opts.worlds {
+        if !(1..=super::spec::MAX_WORLDS).contains(&w) {
+            return Err(SweepError::Options(format!(
+                "--worlds {w}: must be 1 … {}",
+                super::spec::MAX_WORLDS
+            )));
+        }
+    }
+    if opts.threads == Some(0) {
+        return Err(SweepError::Options("--threads 0: give at least 1".into()));
+    }
+    Ok(())
+}
+
 /// The runs of the whole sweep in run order: class by class, world by
 /// world, each world on every mission.
 pub fn plan(spec: &SweepSpec, opts: &SweepOptions) -> Vec<RunRef> {
@@ -261,6 +278,7 @@ fn run_one(spec: &SweepSpec, seed: u64, bases: &[ParamStore], r: RunRef) -> (Row
 
 /// Run the sweep (or the shard of it `opts.shard` names).
 pub fn run(spec: &SweepSpec, opts: &SweepOptions) -> Result<SweepResult, SweepError> {
+    check_options(opts)?;
     let seed = opts.seed.unwrap_or(spec.seed);
     let bases = spec
         .classes
