@@ -299,9 +299,25 @@ fn a_row_replays_to_its_own_figures() {
         .arg(&rows)
         .arg("--report")
         .arg(d.path().join("report"))
+        .arg("--csv")
+        .arg(d.path().join("r.csv"))
         .output()
         .unwrap();
     assert!(o.status.success());
+    let csv = std::fs::read_to_string(d.path().join("r.csv")).unwrap();
+    let header = csv.lines().next().unwrap();
+    assert!(header.starts_with("run_id,run_index,class,world,mission,world_seed,outcome,"));
+    for col in [
+        "SIM_DC_GAIN",
+        "SIM_GPS_OUT_LEN",
+        "SIM_SEED",
+        "true_max_xtrack_m",
+        "gnss_refused_fraction",
+    ] {
+        assert!(header.split(',').any(|c| c == col), "{col} in {header}");
+    }
+    assert!(!header.contains("wall_time_s") && !header.contains("speedup"));
+    assert_eq!(csv.lines().count(), 6);
     let html = std::fs::read_to_string(d.path().join("report/index.html")).unwrap();
     assert!(html.contains("trikepilot sweep replay"));
     assert!(html.contains("plots/cdf_true_max_xtrack_m.svg"));
