@@ -113,6 +113,14 @@ pub fn mission_text(label: &str, r: &MissionReport) -> String {
         "  simulated time       {:.1} s ({:.0}× real time)",
         r.sim_time_s, r.speedup
     );
+    if let Some(why) = &r.stopped {
+        let _ = writeln!(out, "  stopped              {why}");
+    }
+    let _ = writeln!(
+        out,
+        "  path deviation       max {:.3} m (true position against the planned path, whole run)",
+        r.true_max_path_dev_m
+    );
     let _ = writeln!(
         out,
         "  cross-track (straight parts) RMS {:.3} m, max {:.3} m",

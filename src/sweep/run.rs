@@ -214,6 +214,14 @@ pub fn outcome(r: &MissionReport, max_time_s: f64) -> String {
     if r.completed {
         return "completed".into();
     }
+    if let Some(why) = &r.stopped {
+        return format!(
+            "stopped: {why} ({} of {} waypoints reached in {:.0} s)",
+            r.reached.len(),
+            r.waypoints,
+            r.sim_time_s
+        );
+    }
     let limit = if r.sim_time_s >= max_time_s - 1.0 {
         " (the time limit)"
     } else {
