@@ -19,6 +19,10 @@
 use super::path::{corner, norm, wrap, Segment, Vec2};
 use std::f64::consts::PI;
 
+/// How late the speed loop follows a braking demand (s): the plant's dead
+/// time (0.3 s) and the loop's rise.
+const STOP_LAG_S: f64 = 0.45;
+
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct FollowerConfig {
     /// Minimum look-ahead distance (m): sets the correction's spatial bandwidth.
@@ -386,7 +390,11 @@ impl Follower {
                 remaining.min(dist_wp.max(remaining * 0.0))
             };
             let v_stop = if self.cfg.stop_decel_mps2 > 0.0 {
-                (2.0 * self.cfg.stop_decel_mps2 * d_stop).sqrt()
+                // The speed loop answers a braking demand after its dead
+                // time and lag: plan the stop that much earlier, or the
+                // rover comes to rest about a metre past the point.
+                let d_planned = (d_stop - v_abs * STOP_LAG_S).max(0.0);
+                (2.0 * self.cfg.stop_decel_mps2 * d_planned).sqrt()
             } else {
                 d_stop / tau
             };
@@ -565,8 +573,9 @@ mod tests {
         assert!((f.update((19.0, 0.0), 0.0, 1.0, 2.0).speed_mps - 0.4).abs() < 1e-9);
     }
 
-    /// A rover that can brake stops along `√(2 a d)`: 1 m before the stop
-    /// with a = 1.5 m/s², √3 = 1.73 m/s instead of the coasting 0.4 m/s.
+    /// A rover that can brake stops along `√(2 a d)`, d shortened by the
+    /// speed loop's lag (0.45 s × speed): 1 m before the stop at 1 m/s with
+    /// a = 1.5 m/s², √(3 × 0.55) = 1.28 m/s instead of the coasting 0.4 m/s.
     #[test]
     fn a_braking_rover_stops_at_constant_deceleration() {
         let mut f = Follower::new(FollowerConfig {
@@ -584,7 +593,7 @@ mod tests {
             2.0,
         );
         let v = f.update((19.0, 0.0), 0.0, 1.0, 2.0).speed_mps;
-        assert!((v - 3f64.sqrt()).abs() < 1e-9, "{v}");
+        assert!((v - (3.0f64 * 0.55).sqrt()).abs() < 1e-9, "{v}");
         assert_eq!(f.update((12.0, 0.0), 0.0, 2.0, 2.0).speed_mps, 2.0);
     }
 

@@ -708,6 +708,14 @@ pub fn run_mission(
     sim.set_pose(0.0, 0.0, yaw);
     let mut ap = Autopilot::new(params.clone(), home, yaw);
     ap.load_mission(items.clone());
+    // The board as the simulated one introduces itself under SITL: whether
+    // it can reverse decides how stops are planned (braking or coasting),
+    // so the lockstep and SITL drive the same rover.
+    let board = crate::vehicle::BoardStatus {
+        healthy: true,
+        can_reverse: Some(params.get(P::SIM_BRD_REVERSE) != 0.0),
+        ..Default::default()
+    };
     // The world's receiver on an in-memory wire to the same driver the
     // rover and SITL use (detection, UBX decoding, delay compensation).
     let mut gnss = crate::sim::gnss_receiver::WiredGnss::new(
@@ -779,6 +787,7 @@ pub fn run_mission(
                 fix = Some(f);
             }
         }
+        ap.board_status(board.clone());
         act = ap.step(t, Some(&sample));
         // With GNSS fusion on, the rover waits (as an operator would) until
         // the estimate is usable; a world without fixes never gets there.
