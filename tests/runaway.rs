@@ -163,7 +163,7 @@ fn cases() -> usize {
     std::env::var("TRIKEPILOT_PROPERTY_CASES")
         .ok()
         .and_then(|s| s.parse().ok())
-        .unwrap_or(60)
+        .unwrap_or(100)
 }
 
 /// Generated missions complete in `world` with their true path within

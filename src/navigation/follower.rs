@@ -501,6 +501,68 @@ mod tests {
         (p, h, xs)
     }
 
+    /// A unicycle at 2 m/s driven by the follower on a leg that turns onto
+    /// `next`, its believed position shifted by `step` once it is `at_m`
+    /// from the waypoint (a reset onto the fix, the end of an outage):
+    /// the steps until the leg is done, or `None` within 60 s.
+    fn steps_to_finish(next: Vec2, step: Vec2, at_m: f64) -> Option<usize> {
+        let mut f = Follower::new(cfg());
+        f.set_leg(
+            Leg {
+                from: (0.0, 0.0),
+                to: (20.0, 0.0),
+                next: Some(next),
+                radius_m: 1.0,
+                stop: false,
+            },
+            2.0,
+        );
+        let (mut p, mut h) = ((0.0, 0.0), 0.0f64);
+        let mut shifted = false;
+        for k in 0..1200 {
+            let out = f.update(p, h, 2.0, 2.0);
+            if out.reached {
+                return Some(k);
+            }
+            if !shifted && out.dist_to_wp_m < at_m {
+                p = (p.0 + step.0, p.1 + step.1);
+                shifted = true;
+            }
+            p = (p.0 + 2.0 * h.cos() * 0.05, p.1 + 2.0 * h.sin() * 0.05);
+            h = wrap(h + 2.0 * out.curvature_1pm * 0.05);
+        }
+        None
+    }
+
+    /// Position steps of several metres near the waypoint, in every
+    /// direction, before corners of every kind: the waypoint is always
+    /// reached or passed, within seconds, never orbited.
+    #[test]
+    fn a_position_step_near_the_waypoint_never_makes_an_orbit() {
+        let nexts = [
+            (20.0, 20.0),
+            (40.0, 0.0),
+            (5.0, 10.0),
+            (0.0, 1.0),
+            (20.0, -20.0),
+        ];
+        for next in nexts {
+            for k in 0..8 {
+                let a = k as f64 * std::f64::consts::FRAC_PI_4;
+                for size in [2.0, 5.0] {
+                    for at_m in [1.5, 4.0] {
+                        let step = (size * a.cos(), size * a.sin());
+                        let n = steps_to_finish(next, step, at_m);
+                        assert!(
+                            n.is_some_and(|n| n < 400),
+                            "next {next:?} step {step:?} at {at_m} m: {n:?} steps"
+                        );
+                    }
+                }
+            }
+        }
+    }
+
     #[test]
     fn converges_onto_a_straight_leg() {
         let mut f = Follower::new(cfg());
