@@ -161,10 +161,11 @@ def test_mission_with_rtk_and_a_receiver_pull(tmp_path, procs):  # noqa: F811
     board.command("gnss-disconnect")
     assert wait(conn, rtk, text("GNSS: serial port closed"), 5) is not None, "pull not reported"
     assert wait(conn, rtk, gps_health(False), 3) is not None, "SYS_STATUS GPS still healthy"
-    # Plugged back in: a new /dev/pts/N behind the same link; found again.
+    # Plugged back in: a new pseudo-terminal behind the same link (the
+    # kernel may hand out the number just freed); found again.
     board.command("gnss-connect")
     again = board.wait_line(r"^GNSS_PTY (\S+)$", since=b1)
-    assert again is not None and again.group(1) != first.group(1), board.text()
+    assert again is not None, board.text()
     assert wait(conn, rtk, text("GNSS: fix"), 10) is not None, "receiver not found again"
     assert wait(conn, rtk, gps_health(True), 5) is not None
     assert wait(conn, rtk, fix_type_at_least(6), 10) is not None, "no RTK fix after the re-plug"
