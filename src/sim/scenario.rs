@@ -765,6 +765,7 @@ pub fn run_mission(
     // reached (so that legs after a DO_JUMP are measured as driven).
     let mut leg_start = (0.0, 0.0);
     let mut stopped: Option<String> = None;
+    let mut stop_reason: Option<String> = None;
     let mut failsafe_s = 0.0;
     let mut path_now: Vec<crate::navigation::path::Segment> = Vec::new();
     let mut path_before: Vec<crate::navigation::path::Segment> = Vec::new();
@@ -841,16 +842,16 @@ pub fn run_mission(
         for a in ap.drain_announcements() {
             use crate::vehicle::Announcement as A;
             match &a {
-                A::LeftCorridor { action, .. }
-                    if *action != crate::vehicle::config::CorridorAction::Report =>
-                {
-                    stopped.get_or_insert_with(|| a.to_string());
-                }
-                A::Failsafe { .. } if armed => {
-                    stopped.get_or_insert_with(|| a.to_string());
+                A::LeftCorridor { .. } | A::Failsafe { .. } if armed => {
+                    stop_reason = Some(a.to_string());
                 }
                 _ => {}
             }
+        }
+        // Stopped: AUTO left by the corridor or a failsafe (one that lets
+        // AUTO go on, reporting only, stops nothing).
+        if armed && !completed && stopped.is_none() && ap.mode() != Mode::Auto {
+            stopped = stop_reason.take();
         }
         if !ap.failsafes_active().is_empty() {
             failsafe_s += period;
