@@ -410,7 +410,7 @@
 <field name="Range">0 1</field>
 <field name="Units">m/√m</field>
 </param>
-<param humanName="Random walk of the odometry scale" name="Rover:EK_SCALE_NSE" documentation="Random walk of the odometry scale (grip changing along the ground), per √metre rolled" user="Standard">
+<param humanName="Random walk of the odometry scale" name="Rover:EK_SCALE_NSE" documentation="Random walk of the odometry scale (grip changing along the ground: patches of lower grip), per √metre rolled" user="Standard">
 <field name="Range">0 0.1</field>
 <field name="Units">1/√m</field>
 </param>
@@ -433,6 +433,12 @@
 <param humanName="The estimate is usable while a GNSS position was fused within this time" name="Rover:EK_GPS_TIMEOUT" documentation="The estimate is usable while a GNSS position was fused within this time (dead reckoning bridges outages up to it)" user="Standard">
 <field name="Range">1 3600</field>
 <field name="Units">s</field>
+</param>
+<param humanName="1: measure the GNSS receiver&apos;s latency online" name="Rover:EK_DELAY_EST" documentation="1: measure the GNSS receiver&apos;s latency online (40 to 300 ms, starting from GPS_DELAY_MS or the protocol&apos;s typical delay) and fuse fixes at the epoch it gives; 0: trust GPS_DELAY_MS" user="Standard">
+<field name="Range">0 1</field>
+</param>
+<param humanName="Largest factor by which the GNSS innovations may raise the odometry noises" name="Rover:EK_NSE_ADAPT" documentation="Largest factor by which the GNSS innovations may raise the odometry noises (EK_ODO_NSE, EK_YAW_NSE, EK_LAT_NSE, EK_SCALE_NSE, EK_CRV_NSE) when the ground is worse than they say (1: never adapt)" user="Standard">
+<field name="Range">1 1000</field>
 </param>
 <param humanName="GNSS receiver" name="Rover:GPS_TYPE" documentation="GNSS receiver (ArduPilot&apos;s numbers): 0 none, 1 auto-detect UBX or NMEA and the baud, 2 u-blox UBX, 5 NMEA 0183, 14 MAVLink GPS_INPUT from a companion computer" user="Standard">
 <field name="Range">0 14</field>

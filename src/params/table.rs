@@ -176,12 +176,14 @@ param_table! {
     EK_ODO_NSE: Float = 0.02, [0, 1], "m/√m", NONE, "Odometry distance noise: the 1σ error of the distance rolled grows by this per √metre (slip the scale state does not explain)";
     EK_YAW_NSE: Float = 0.001, [0, 1], "rad/√m", NONE, "Odometry heading noise: the 1σ heading error grows by this per √metre rolled";
     EK_LAT_NSE: Float = 0.005, [0, 1], "m/√m", NONE, "Sideways position noise: the 1σ grows by this per √metre rolled (lateral slip the wheels do not see)";
-    EK_SCALE_NSE: Float = 0.0001, [0, 0.1], "1/√m", NONE, "Random walk of the odometry scale (grip changing along the ground), per √metre rolled";
+    EK_SCALE_NSE: Float = 0.003, [0, 0.1], "1/√m", NONE, "Random walk of the odometry scale (grip changing along the ground: patches of lower grip), per √metre rolled";
     EK_CRV_NSE: Float = 0.0001, [0, 0.1], "rad/m/√m", NONE, "Random walk of the odometry heading drift (curvature bias, e.g. a wheel-radius mismatch), per √metre rolled";
     EK_OUT_TC: Float = 1.0, [0, 10], "s", NONE, "Time constant over which a GNSS correction reaches the pose navigation uses, so that fixes never make it jump (0: at once)";
     EK_RESET_TIME: Float = 5.0, [1, 120], "s", NONE, "GNSS positions rejected by the gate for this long: the estimate is reset onto them (a real divergence rather than a glitch)";
     EK_POS_MAX: Float = 2.0, [0.05, 100], "m", NONE, "The estimate is usable while its horizontal position error, 1σ, is below this";
     EK_GPS_TIMEOUT: Float = 90.0, [1, 3600], "s", NONE, "The estimate is usable while a GNSS position was fused within this time (dead reckoning bridges outages up to it)";
+    EK_DELAY_EST: Int = 1, [0, 1], "", NONE, "1: measure the GNSS receiver's latency online (40 to 300 ms, starting from GPS_DELAY_MS or the protocol's typical delay) and fuse fixes at the epoch it gives; 0: trust GPS_DELAY_MS";
+    EK_NSE_ADAPT: Float = 30.0, [1, 1000], "", NONE, "Largest factor by which the GNSS innovations may raise the odometry noises (EK_ODO_NSE, EK_YAW_NSE, EK_LAT_NSE, EK_SCALE_NSE, EK_CRV_NSE) when the ground is worse than they say (1: never adapt)";
     // --- GNSS receiver ----------------------------------------------------
     GPS_TYPE: Int = 1, [0, 14], "", NONE, "GNSS receiver (ArduPilot's numbers): 0 none, 1 auto-detect UBX or NMEA and the baud, 2 u-blox UBX, 5 NMEA 0183, 14 MAVLink GPS_INPUT from a companion computer";
     GPS_AUTO_CONFIG: Int = 1, [0, 1], "", NONE, "1: configure a u-blox receiver at start (CFG-VALSET: rate and NAV-PVT output); 0: use it as it is configured";

@@ -647,6 +647,22 @@ pub struct MissionReport {
     /// Truth, estimate and fixes over the run (not in the JSON).
     #[serde(skip)]
     pub track: Vec<TrackPoint>,
+    /// The receiver latency the estimator measured by the end (ms; the
+    /// one it assumed when it could not tell, `null` without GNSS fusion).
+    pub gnss_delay_est_ms: Option<f64>,
+    /// Consistency of the filter: the normalised estimation error squared
+    /// `eᵀ P⁻¹ e` of its position (2 degrees of freedom: 2 on average when
+    /// its covariance is right, far above when it is overconfident), over
+    /// every tick after the first fix; mean and 95th percentile (`null`
+    /// without GNSS fusion).
+    pub nees_mean: Option<f64>,
+    pub nees_p95: Option<f64>,
+    /// The latency measurement alone and its 1σ (ms), before it is weighed
+    /// against the assumed one (`null` before any evidence).
+    pub gnss_delay_measured_ms: Option<f64>,
+    pub gnss_delay_sd_ms: Option<f64>,
+    /// Resets of the estimate onto GNSS after `EK_RESET_TIME` of refusals.
+    pub ekf_resets: u32,
 }
 
 /// One tick of a mission run, for plots and tests.
@@ -712,6 +728,7 @@ pub fn run_mission(
     let (mut err_sq, mut err_n, mut err_max, mut step_max) = (0.0, 0usize, 0.0f64, 0.0f64);
     let mut last_err: Option<(f64, f64)> = None;
     let mut fixes = 0u32;
+    let mut nees: Vec<f64> = Vec::new();
     let mut act = Actuation::default();
     // Waypoint positions (local N, E) in mission order.
     let wps: Vec<(usize, (f64, f64))> = items
@@ -759,6 +776,7 @@ pub fn run_mission(
             }
             driver.update(t);
             while let Some(f) = driver.poll_fix() {
+                ap.set_gnss_stamp_delay_s(driver.delay_s());
                 ap.gnss_fix(&f);
                 fixes += 1;
                 fix = Some(f);
@@ -789,6 +807,16 @@ pub fn run_mission(
                 step_max = step_max.max((sn * sn + se * se).sqrt());
             }
             last_err = Some(e);
+            if ap.estimator_on() && ap.ekf().status().aligned {
+                let (fn_, fe, _) = ap.ekf().filter_pose();
+                let c = ap.ekf().position_covariance();
+                let (a, b) = (fn_ - tr.north_m, fe - tr.east_m);
+                let det = c[0][0] * c[1][1] - c[0][1] * c[1][0];
+                if det > 0.0 {
+                    let q = (c[1][1] * a * a - 2.0 * c[0][1] * a * b + c[0][0] * b * b) / det;
+                    nees.push(q);
+                }
+            }
             track.push(TrackPoint {
                 time_s: t,
                 true_ne_m: (tr.north_m, tr.east_m),
@@ -862,7 +890,22 @@ pub fn run_mission(
     if leg_n > 0 {
         legs_rms.push((leg_sq / leg_n as f64).sqrt());
     }
+    let nees_mean = (!nees.is_empty()).then(|| nees.iter().sum::<f64>() / nees.len() as f64);
+    let nees_p95 = (!nees.is_empty()).then(|| {
+        nees.sort_by(|a, b| a.total_cmp(b));
+        let i = ((nees.len() as f64 * 0.95).ceil() as usize).clamp(1, nees.len()) - 1;
+        nees[i]
+    });
+    let st = ap.ekf().status();
     Ok(MissionReport {
+        gnss_delay_est_ms: ap.estimator_on().then_some(st.gnss_delay_s * 1000.0),
+        nees_mean,
+        nees_p95,
+        gnss_delay_measured_ms: (ap.estimator_on() && st.gnss_delay_sd_s.is_finite())
+            .then_some(st.gnss_delay_measured_s * 1000.0),
+        gnss_delay_sd_ms: (ap.estimator_on() && st.gnss_delay_sd_s.is_finite())
+            .then_some(st.gnss_delay_sd_s * 1000.0),
+        ekf_resets: st.resets,
         true_leg_rms_xtrack_m: legs_rms.iter().cloned().fold(0.0, f64::max),
         true_leg_max_xtrack_m: leg_max,
         true_legs_rms_xtrack_m: legs_rms,

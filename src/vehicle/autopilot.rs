@@ -471,6 +471,12 @@ impl Autopilot {
         &self.ekf
     }
 
+    /// The latency the GNSS driver stamps its fixes with (s): where the
+    /// filter's latency estimate starts from.
+    pub fn set_gnss_stamp_delay_s(&mut self, delay_s: f64) {
+        self.ekf.set_gnss_delay_assumed_s(delay_s);
+    }
+
     /// The health of the position the vehicle navigates on.
     pub fn estimate_health(&self) -> crate::estimation::EstimateHealth {
         use crate::estimation::{EstimateHealth, PositionSource};
