@@ -52,6 +52,8 @@ const OUTLIER: f64 = 50.0;
 /// An estimate this precise (1σ, s) is fused at half weight against the
 /// assumed delay; a more precise one at nearly full.
 const TRUST_SD_S: f64 = 0.03;
+/// Windows (one per fix while moving) before the estimate is used.
+const MIN_WINDOWS: f64 = 100.0;
 /// Windows over less than this tell nothing (m).
 const MIN_MOVE_M: f64 = 0.2;
 
@@ -276,7 +278,13 @@ impl DelayBank {
             }
         }
         self.estimate_s = d;
-        let w = 1.0 / (1.0 + (self.sd_s / TRUST_SD_S).powi(2));
+        // Early windows overstate what they know (a single start from
+        // rest); the estimate is weighed in from `MIN_WINDOWS` on.
+        let w = if self.windows >= MIN_WINDOWS {
+            1.0 / (1.0 + (self.sd_s / TRUST_SD_S).powi(2))
+        } else {
+            0.0
+        };
         self.fused_s = self.assumed_s + w * (d - self.assumed_s);
     }
 }

@@ -227,6 +227,14 @@ const P0_CRV: f64 = 0.005;
 const MAX_EXTRAPOLATE_S: f64 = 0.1;
 /// How slowly the odometry's own heading follows the filter's (s).
 const ODO_YAW_TC_S: f64 = 30.0;
+/// In an outage (no position fused for this long, s) the scale returns to
+/// its long-run value over this distance (m).
+const SCALE_RETURN_AFTER_S: f64 = 1.0;
+const SCALE_RETURN_M: f64 = 10.0;
+/// Straight enough (rad per metre rolled) for the chain to take the
+/// filter's heading, and how quickly it takes it there (s).
+const ODO_STRAIGHT_RAD_PER_M: f64 = 0.02;
+const ODO_YAW_STRAIGHT_TC_S: f64 = 3.0;
 const RESET_YAW_RAD: f64 = 0.05;
 const RESET_SCALE: f64 = 0.02;
 const RESET_NOISE_SCALE: f64 = 10.0;
@@ -348,6 +356,18 @@ impl Ekf {
             dtheta_rad: ok((dr - dl) / self.track_m),
             dt_s,
         };
+        // Without fixes the scale learned on the last stretch of ground
+        // says little about the next: it returns towards the long-run
+        // scale over `SCALE_RETURN_M` rolled (the grip of patches does
+        // not last), which dead-reckons an outage on the mean slip.
+        let outage = self
+            .status
+            .last_pos_fused_s
+            .is_some_and(|t| now_s - t > SCALE_RETURN_AFTER_S);
+        if outage && self.odo_k.is_finite() {
+            let a = (input.ds_m.abs() / SCALE_RETURN_M).min(1.0);
+            self.x[IK] += a * (self.odo_k - self.x[IK]);
+        }
         let (x0, p0) = (self.x, self.p);
         let (x, p) = self.propagate(&x0, &p0, &input);
         // The odometry's own dead reckoning, on a heading of its own that
@@ -357,14 +377,26 @@ impl Ekf {
         // The same holds for the scale, which fixes at a wrong delay bend
         // at every change of speed: the chain's follows the filter's slowly.
         let pull = (dt_s / ODO_YAW_TC_S).min(1.0);
-        self.odo_k += pull * (x0[IK] - self.odo_k);
+        if !outage {
+            self.odo_k += pull * (x0[IK] - self.odo_k);
+        }
         let dth = self.odo_k * input.dtheta_rad + x0[IC] * input.ds_m;
         let (s, c) = (self.odo_yaw - 0.5 * dth).sin_cos();
         let step = self.odo_k * input.ds_m;
         self.odo_ne.0 += step * c;
         self.odo_ne.1 += step * s;
         let yaw = self.odo_yaw - dth;
-        self.odo_yaw = wrap_pi(yaw + pull * wrap_pi(x[IPSI] - yaw));
+        // The heading is taken from the filter on straight ground only,
+        // where a wrong delay does not bend the filter's heading (in a turn
+        // it lags by the delay error times the turn rate); through a turn
+        // the chain turns with the wheels alone.
+        let straight = dth.abs() <= ODO_STRAIGHT_RAD_PER_M * input.ds_m.abs();
+        let yaw_pull = if straight && input.ds_m.abs() > 0.0 {
+            (dt_s / ODO_YAW_STRAIGHT_TC_S).min(1.0)
+        } else {
+            0.0
+        };
+        self.odo_yaw = wrap_pi(yaw + yaw_pull * wrap_pi(x[IPSI] - yaw));
         self.x = x;
         self.p = p;
         self.speed_mps = if dt_s > 0.0 {

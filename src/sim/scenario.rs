@@ -663,6 +663,10 @@ pub struct MissionReport {
     pub gnss_delay_sd_ms: Option<f64>,
     /// Resets of the estimate onto GNSS after `EK_RESET_TIME` of refusals.
     pub ekf_resets: u32,
+    /// What the vehicle told the operator (STATUSTEXT), with the time (not
+    /// in the JSON).
+    #[serde(skip)]
+    pub texts: Vec<(f64, String)>,
 }
 
 /// One tick of a mission run, for plots and tests.
@@ -729,6 +733,7 @@ pub fn run_mission(
     let mut last_err: Option<(f64, f64)> = None;
     let mut fixes = 0u32;
     let mut nees: Vec<f64> = Vec::new();
+    let mut texts = Vec::new();
     let mut act = Actuation::default();
     // Waypoint positions (local N, E) in mission order.
     let wps: Vec<(usize, (f64, f64))> = items
@@ -842,7 +847,9 @@ pub fn run_mission(
                 _ => {}
             }
         }
-        let _ = ap.drain_announcements().count();
+        for a in ap.drain_announcements() {
+            texts.push((t, a.to_string()));
+        }
         let tr = *sim.truth();
         for (k, (_, w)) in wps.iter().enumerate() {
             // Squared here, the root taken once at the end.
@@ -906,6 +913,7 @@ pub fn run_mission(
         gnss_delay_sd_ms: (ap.estimator_on() && st.gnss_delay_sd_s.is_finite())
             .then_some(st.gnss_delay_sd_s * 1000.0),
         ekf_resets: st.resets,
+        texts,
         true_leg_rms_xtrack_m: legs_rms.iter().cloned().fold(0.0, f64::max),
         true_leg_max_xtrack_m: leg_max,
         true_legs_rms_xtrack_m: legs_rms,

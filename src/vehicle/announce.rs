@@ -86,6 +86,18 @@ pub enum Announcement {
         file: StateFile,
         why: String,
     },
+    /// GNSS positions refused for `EK_RESET_TIME` were taken: the
+    /// estimate was reset onto them, moving this far (a receiver's
+    /// reference moved, or the estimate had drifted).
+    EstimateReset {
+        moved_m: f64,
+    },
+    /// The receiver's latency as the estimator measured it, and what the
+    /// driver assumed (`GPS_DELAY_MS` or the protocol's).
+    GnssDelayMeasured {
+        delay_ms: f64,
+        assumed_ms: f64,
+    },
 }
 
 impl Announcement {
@@ -100,7 +112,10 @@ impl Announcement {
             | A::Failsafe { .. }
             | A::StateLoadProblem(_)
             | A::StateNotSaved { .. } => Severity::Critical,
-            A::ExperimentStopped | A::WaypointPassed { .. } => Severity::Warning,
+            A::ExperimentStopped | A::WaypointPassed { .. } | A::EstimateReset { .. } => {
+                Severity::Warning
+            }
+            A::GnssDelayMeasured { .. } => Severity::Info,
             A::StateSaved(_) => Severity::Notice,
             A::BoardConnected(_)
             | A::GnssFix { .. }
@@ -167,6 +182,16 @@ impl fmt::Display for Announcement {
             A::StateLoadProblem(why) => f.write_str(why),
             A::StateSaved(file) => write!(f, "{} saved again", file.file_name()),
             A::StateNotSaved { file, why } => write!(f, "Cannot save {}: {why}", file.file_name()),
+            A::EstimateReset { moved_m } => {
+                write!(f, "EKF: position reset onto GNSS, moved {moved_m:.2} m")
+            }
+            A::GnssDelayMeasured {
+                delay_ms,
+                assumed_ms,
+            } => write!(
+                f,
+                "EKF: GNSS delay measured {delay_ms:.0} ms (assumed {assumed_ms:.0} ms)"
+            ),
         }
     }
 }
@@ -303,6 +328,19 @@ mod tests {
                 Critical,
                 "Cannot save signing.key: disk full",
             ),
+            (
+                A::EstimateReset { moved_m: 12.345 },
+                Warning,
+                "EKF: position reset onto GNSS, moved 12.35 m",
+            ),
+            (
+                A::GnssDelayMeasured {
+                    delay_ms: 251.4,
+                    assumed_ms: 120.0,
+                },
+                Info,
+                "EKF: GNSS delay measured 251 ms (assumed 120 ms)",
+            ),
         ]
     }
 
@@ -334,13 +372,15 @@ mod tests {
             A::StateLoadProblem(_) => 21,
             A::StateSaved(_) => 22,
             A::StateNotSaved { .. } => 23,
+            A::EstimateReset { .. } => 24,
+            A::GnssDelayMeasured { .. } => 25,
         }
     }
 
     #[test]
     fn every_announcement_reads_as_the_operator_sees_it() {
         let cases = every_variant();
-        let mut seen = [false; 24];
+        let mut seen = [false; 26];
         for (a, severity, text) in &cases {
             seen[index(a)] = true;
             assert_eq!(a.to_string(), *text, "{a:?}");

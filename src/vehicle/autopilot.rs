@@ -171,6 +171,8 @@ pub struct Autopilot {
     /// Why the vehicle's state cannot be saved (a full or read-only disk):
     /// arming is refused until a save succeeds.
     state_save_problem: Option<String>,
+    /// The GNSS latency last announced (ms).
+    delay_announced_ms: Option<f64>,
 }
 
 impl Autopilot {
@@ -219,6 +221,7 @@ impl Autopilot {
             last_fix: None,
             truth: None,
             state_save_problem: None,
+            delay_announced_ms: None,
         }
     }
 
@@ -451,7 +454,28 @@ impl Autopilot {
         if self.estimator_on() {
             // A refusal is counted in the filter's status; a glitch simply
             // does not move the estimate.
+            let resets = self.ekf.status().resets;
             let _ = self.ekf.fuse_gnss(fix);
+            let st = *self.ekf.status();
+            if st.resets != resets {
+                self.announce(Announcement::EstimateReset {
+                    moved_m: st.last_reset_m,
+                });
+            }
+            // The latency, once measured to within 5 ms, and again when it
+            // moves on by 20 ms.
+            let d_ms = st.gnss_delay_s * 1000.0;
+            if st.gnss_delay_sd_s < 0.005
+                && self
+                    .delay_announced_ms
+                    .is_none_or(|a| (a - d_ms).abs() >= 20.0)
+            {
+                self.delay_announced_ms = Some(d_ms);
+                self.announce(Announcement::GnssDelayMeasured {
+                    delay_ms: d_ms,
+                    assumed_ms: self.ekf.config().gnss_delay_assumed_s * 1000.0,
+                });
+            }
         }
     }
 
