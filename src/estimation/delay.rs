@@ -81,7 +81,7 @@ pub struct DelayBank {
     last_stamp_s: Option<f64>,
     /// Windows counted (with the forgetting).
     windows: f64,
-    estimate_s: f64,
+    measured_s: f64,
     sd_s: f64,
     fused_s: f64,
 }
@@ -101,7 +101,7 @@ impl DelayBank {
             len: 0,
             last_stamp_s: None,
             windows: 0.0,
-            estimate_s: assumed_s,
+            measured_s: assumed_s,
             sd_s: f64::INFINITY,
             fused_s: assumed_s,
         }
@@ -128,14 +128,14 @@ impl DelayBank {
     /// fixes are fused at: the estimate, weighed against the assumed delay
     /// by its precision (a noisy receiver that cannot tell keeps the
     /// assumed one; an RTK one moves to its estimate within a minute).
-    pub fn estimate_s(&self) -> f64 {
+    pub fn fused_s(&self) -> f64 {
         self.fused_s
     }
 
     /// The best candidate (refined) alone and its 1σ from the curvature of
     /// the misfits (s; infinite before any evidence).
-    pub fn raw_estimate_s(&self) -> (f64, f64) {
-        (self.estimate_s, self.sd_s)
+    pub fn measured_s(&self) -> (f64, f64) {
+        (self.measured_s, self.sd_s)
     }
 
     /// How much later than its stamp a fix's epoch really is (s, negative:
@@ -277,7 +277,7 @@ impl DelayBank {
                 d += (0.5 * (a - c) / den).clamp(-0.5, 0.5) * STEP_S;
             }
         }
-        self.estimate_s = d;
+        self.measured_s = d;
         // Early windows overstate what they know (a single start from
         // rest); the estimate is weighed in from `MIN_WINDOWS` on.
         let w = if self.windows >= MIN_WINDOWS {
@@ -316,11 +316,7 @@ mod tests {
     fn finds_the_delay_of_a_turning_rover() {
         for lag in [0.05, 0.08, 0.12, 0.16, 0.25] {
             let b = circle(lag, 600.0);
-            assert!(
-                (b.estimate_s() - lag).abs() < 0.01,
-                "{lag}: {}",
-                b.estimate_s()
-            );
+            assert!((b.fused_s() - lag).abs() < 0.01, "{lag}: {}", b.fused_s());
         }
     }
 
@@ -334,6 +330,6 @@ mod tests {
                 Some((2.0 * (s - 0.1), 0.0))
             });
         }
-        assert!((b.estimate_s() - 0.12).abs() < 1e-9, "{}", b.estimate_s());
+        assert!((b.fused_s() - 0.12).abs() < 1e-9, "{}", b.fused_s());
     }
 }

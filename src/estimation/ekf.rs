@@ -241,8 +241,6 @@ const RESET_NOISE_SCALE: f64 = 10.0;
 /// Smoothing of the NIS average (per fix) and the adaptation's gain.
 const NIS_SMOOTH: f64 = 0.1;
 const ADAPT_RATE: f64 = 0.1;
-/// The position's 1σ never drops below this share of the fix's.
-const POS_FLOOR_SHARE: f64 = 0.0;
 
 impl Ekf {
     pub fn new(cfg: EkfConfig, origin: GeoPoint, track_m: f64) -> Self {
@@ -609,11 +607,11 @@ impl Ekf {
             let (hist, head, len) = (&self.history, self.head, self.len);
             self.delay
                 .on_fix(fix.time_s, n, e, var, |t| odo_at(hist, head, len, t));
-            self.status.gnss_delay_s = self.delay.estimate_s();
+            self.status.gnss_delay_s = self.delay.fused_s();
             (
                 self.status.gnss_delay_measured_s,
                 self.status.gnss_delay_sd_s,
-            ) = self.delay.raw_estimate_s();
+            ) = self.delay.measured_s();
         }
         self.commit(x, p, &before, accepted)
     }
@@ -689,15 +687,6 @@ impl Ekf {
         // noises, bounded so that a glitch cannot loosen them without limit.
         self.adapt_noise(ratio.min(1.0) * self.cfg.pos_gate_sd);
         if ok {
-            // GNSS errors are correlated from fix to fix (multipath, the
-            // atmosphere): averaging fixes never makes the position better
-            // known than a share of one fix's accuracy.
-            let floor = (POS_FLOOR_SHARE * sd).powi(2);
-            for i in [IN, IE] {
-                if p[(i, i)] < floor {
-                    p[(i, i)] = floor;
-                }
-            }
             self.first_reject_s = None;
             self.status.aligned = true;
             self.status.last_pos_fused_s = Some(fix.time_s);
@@ -724,7 +713,8 @@ impl Ekf {
                 p[(IE, IE)] = sd * sd;
                 p[(IPSI, IPSI)] = p[(IPSI, IPSI)].max(RESET_YAW_RAD * RESET_YAW_RAD);
                 p[(IK, IK)] = p[(IK, IK)].max(RESET_SCALE * RESET_SCALE);
-                self.status.noise_scale = self.cfg.noise_adapt_max.min(RESET_NOISE_SCALE).max(1.0);
+                self.status.noise_scale =
+                    RESET_NOISE_SCALE.clamp(1.0, self.cfg.noise_adapt_max.max(1.0));
                 self.nis_avg = 1.0;
                 self.delay.break_chain();
                 self.first_reject_s = None;
@@ -851,7 +841,7 @@ impl Ekf {
         self.stamp_delay_s = Some(delay_s);
         self.cfg.gnss_delay_assumed_s = delay_s;
         self.delay.set_assumed_s(delay_s);
-        self.status.gnss_delay_s = self.delay.estimate_s();
+        self.status.gnss_delay_s = self.delay.fused_s();
     }
 
     /// The receiver latency estimate: its evidence, in windows counted.
