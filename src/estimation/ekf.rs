@@ -206,6 +206,8 @@ pub struct Ekf {
     odo_ne: (f64, f64),
     odo_yaw: f64,
     odo_k: f64,
+    /// The scale averaged over the last `SCALE_MEAN_M` rolled with fixes.
+    k_mean: f64,
     delay: DelayBank,
     /// The latency the driver stamps fixes with, once it said (s).
     stamp_delay_s: Option<f64>,
@@ -231,6 +233,9 @@ const ODO_YAW_TC_S: f64 = 30.0;
 /// its long-run value over this distance (m).
 const SCALE_RETURN_AFTER_S: f64 = 1.0;
 const SCALE_RETURN_M: f64 = 10.0;
+/// The long-run scale it returns to: the learned one averaged over this
+/// distance (m) while fixes are fused.
+const SCALE_MEAN_M: f64 = 30.0;
 /// Straight enough (rad per metre rolled) for the chain to take the
 /// filter's heading, and how quickly it takes it there (s).
 const ODO_STRAIGHT_RAD_PER_M: f64 = 0.02;
@@ -288,6 +293,7 @@ impl Ekf {
             odo_ne: (0.0, 0.0),
             odo_yaw: 0.0,
             odo_k: 1.0,
+            k_mean: 1.0,
             delay: DelayBank::new(cfg.gnss_delay_assumed_s),
             stamp_delay_s: None,
             nis_avg: 1.0,
@@ -362,9 +368,14 @@ impl Ekf {
             .status
             .last_pos_fused_s
             .is_some_and(|t| now_s - t > SCALE_RETURN_AFTER_S);
-        if outage && self.odo_k.is_finite() {
-            let a = (input.ds_m.abs() / SCALE_RETURN_M).min(1.0);
-            self.x[IK] += a * (self.odo_k - self.x[IK]);
+        let a = (input.ds_m.abs() / SCALE_RETURN_M).min(1.0);
+        if outage {
+            self.x[IK] += a * (self.k_mean - self.x[IK]);
+        } else if self.status.aligned {
+            let b = (input.ds_m.abs() / SCALE_MEAN_M).min(1.0);
+            self.k_mean += b * (self.x[IK] - self.k_mean);
+        } else {
+            self.k_mean = self.x[IK];
         }
         let (x0, p0) = (self.x, self.p);
         let (x, p) = self.propagate(&x0, &p0, &input);
@@ -375,9 +386,7 @@ impl Ekf {
         // The same holds for the scale, which fixes at a wrong delay bend
         // at every change of speed: the chain's follows the filter's slowly.
         let pull = (dt_s / ODO_YAW_TC_S).min(1.0);
-        if !outage {
-            self.odo_k += pull * (x0[IK] - self.odo_k);
-        }
+        self.odo_k += pull * (x0[IK] - self.odo_k);
         let dth = self.odo_k * input.dtheta_rad + x0[IC] * input.ds_m;
         let (s, c) = (self.odo_yaw - 0.5 * dth).sin_cos();
         let step = self.odo_k * input.ds_m;
