@@ -557,6 +557,9 @@ impl VehicleEndpoint {
         self.refresh_gnss_config();
         self.gnss.update(now_s);
         while let Some(fix) = self.gnss.poll_fix() {
+            // The latency the driver stamped it with: where the filter's
+            // own measurement of it starts.
+            self.ap.set_gnss_stamp_delay_s(self.gnss.delay_s());
             self.ap.gnss_fix(&fix);
         }
         let by_mavlink = self.gnss.config().gps_type == GpsType::Mav;

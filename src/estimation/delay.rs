@@ -53,7 +53,7 @@ const OUTLIER: f64 = 50.0;
 /// assumed delay; a more precise one at nearly full.
 const TRUST_SD_S: f64 = 0.03;
 /// Windows (one per fix while moving) before the estimate is used.
-const MIN_WINDOWS: f64 = 100.0;
+const MIN_WINDOWS: f64 = 300.0;
 /// Windows over less than this tell nothing (m).
 const MIN_MOVE_M: f64 = 0.2;
 
@@ -227,10 +227,10 @@ impl DelayBank {
                 return;
             }
             let var = now.var + r.var + (ODO_REL_SD * len).powi(2) + 1e-8;
-            // Along the displacement only: a heading error, and the
-            // sideways slip of turns (outwards, in proportion to the
-            // lateral acceleration, which a delay would mimic), leave it
-            // alone; a delay shows in it at every change of speed.
+            // Both components: along the displacement a delay shows at
+            // every change of speed, across it in every turn (where the
+            // sideways slip of turns mimics a few milliseconds of it, see
+            // docs/estimation.md).
             let (en, ee) = (dz.0 - d_o.0, dz.1 - d_o.1);
             *m = (en * en + ee * ee) / var;
         }
