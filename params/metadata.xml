@@ -260,6 +260,10 @@
 <field name="Range">0.01 1</field>
 <field name="Units">m</field>
 </param>
+<param humanName="Driven front wheel radius: turns the board&apos;s Hall wheel speed" name="Rover:WHL_DRV_RADIUS" documentation="Driven front wheel radius: turns the board&apos;s Hall wheel speed (HAS_DRIVE_SPEED) into a rim speed, compared with the free rear wheels for slip" user="Standard">
+<field name="Range">0.01 1</field>
+<field name="Units">m</field>
+</param>
 <param humanName="Encoder counts per rear-wheel revolution" name="Rover:ENC_CPR" documentation="Encoder counts per rear-wheel revolution" user="Standard">
 <field name="Range">1 1000000</field>
 <field name="Units">counts/rev</field>
@@ -455,6 +459,20 @@
 <param humanName="Largest factor by which the GNSS innovations may raise the odometry noises" name="Rover:EK_NSE_ADAPT" documentation="Largest factor by which the GNSS innovations may raise the odometry noises (EK_ODO_NSE, EK_YAW_NSE, EK_LAT_NSE, EK_SCALE_NSE, EK_CRV_NSE) when the ground is worse than they say (1: never adapt)" user="Standard">
 <field name="Range">1 1000</field>
 </param>
+<param humanName="1: turn the heading with the motor board&apos;s yaw gyro when it has one" name="Rover:EK_GYRO_USE" documentation="1: turn the heading with the motor board&apos;s yaw gyro when it has one (HAS_YAW_GYRO), its bias estimated; 0: ignore the gyro, the rear wheels give the heading" user="Standard">
+<field name="Range">0 1</field>
+</param>
+<param humanName="Gyro angle random walk: the 1σ heading error the gyro&apos;s white noise adds grows by this per √second" name="Rover:EK_GYR_NSE" documentation="Gyro angle random walk: the 1σ heading error the gyro&apos;s white noise adds grows by this per √second" user="Standard">
+<field name="Range">0 0.1</field>
+<field name="Units">rad/√s</field>
+</param>
+<param humanName="Gyro bias random walk" name="Rover:EK_GYR_BNSE" documentation="Gyro bias random walk (the bias drifting with temperature), per √second" user="Standard">
+<field name="Range">0 0.01</field>
+<field name="Units">rad/s/√s</field>
+</param>
+<param humanName="Gyro scale-factor error, 1σ before it is learned" name="Rover:EK_GYR_SCL" documentation="Gyro scale-factor error, 1σ before it is learned (fraction: the gyro reads 1 + this times the true rate); the filter estimates it from the fixes in turns" user="Standard">
+<field name="Range">0.0001 0.2</field>
+</param>
 <param humanName="GNSS receiver" name="Rover:GPS_TYPE" documentation="GNSS receiver (ArduPilot&apos;s numbers): 0 none, 1 auto-detect UBX or NMEA and the baud, 2 u-blox UBX, 5 NMEA 0183, 14 MAVLink GPS_INPUT from a companion computer" user="Standard">
 <field name="Range">0 14</field>
 </param>
@@ -623,6 +641,37 @@
 <param humanName="Terrain undulation wavelength along the path" name="SIM_UNDUL_LEN" documentation="Terrain undulation wavelength along the path" user="Advanced">
 <field name="Range">0.5 1000</field>
 <field name="Units">m</field>
+<field name="RebootRequired">True</field>
+</param>
+<param humanName="The simulated motor board carries a yaw-rate gyro" name="SIM_GYRO" documentation="The simulated motor board carries a yaw-rate gyro (HAS_YAW_GYRO); 0 takes it away" user="Advanced">
+<field name="Range">0 1</field>
+<field name="RebootRequired">True</field>
+</param>
+<param humanName="Simulated gyro: turn-on bias at 20 °C" name="SIM_GYR_BIAS" documentation="Simulated gyro: turn-on bias at 20 °C" user="Advanced">
+<field name="Range">-0.1 0.1</field>
+<field name="Units">rad/s</field>
+<field name="RebootRequired">True</field>
+</param>
+<param humanName="Simulated gyro: white rate noise density" name="SIM_GYR_NOISE" documentation="Simulated gyro: white rate noise density (angle random walk)" user="Advanced">
+<field name="Range">0 0.1</field>
+<field name="Units">rad/s/√Hz</field>
+<field name="RebootRequired">True</field>
+</param>
+<param humanName="Simulated gyro: scale-factor error" name="SIM_GYR_SCALE" documentation="Simulated gyro: scale-factor error (fraction)" user="Advanced">
+<field name="Range">-0.1 0.1</field>
+<field name="RebootRequired">True</field>
+</param>
+<param humanName="Simulated gyro: bias change per °C; the board warms from 20 °C by 20 °C with a 15 min time constant" name="SIM_GYR_TDRIFT" documentation="Simulated gyro: bias change per °C; the board warms from 20 °C by 20 °C with a 15 min time constant" user="Advanced">
+<field name="Range">-0.01 0.01</field>
+<field name="Units">rad/s/°C</field>
+<field name="RebootRequired">True</field>
+</param>
+<param humanName="The simulated motor board measures the drive motor&apos;s speed from its Hall sensors" name="SIM_HALL" documentation="The simulated motor board measures the drive motor&apos;s speed from its Hall sensors (HAS_DRIVE_SPEED); 0 takes it away" user="Advanced">
+<field name="Range">0 1</field>
+<field name="RebootRequired">True</field>
+</param>
+<param humanName="Simulated Hall speed: white noise, 1σ as a fraction of the speed" name="SIM_HALL_NSE" documentation="Simulated Hall speed: white noise, 1σ as a fraction of the speed (the few Hall edges per sample)" user="Advanced">
+<field name="Range">0 0.5</field>
 <field name="RebootRequired">True</field>
 </param>
 <param humanName="Simulated GNSS receiver fix type: 0 none, 3 3D fix, 5 RTK float, 6 RTK fixed" name="SIM_GPS_TYPE" documentation="Simulated GNSS receiver fix type: 0 none, 3 3D fix, 5 RTK float, 6 RTK fixed (MAVLink GPS_FIX_TYPE)" user="Advanced">

@@ -566,3 +566,43 @@ fn a_nack_not_configured_holds_disarms_and_stays_disarmed() {
     assert!(!board_armed, "the board was armed again by itself");
     assert_eq!(r.pipe.link.stats(r.t).losses, 1);
 }
+
+/// The sensor extension: a board with a gyro and a Hall speed sends them
+/// once the Drive asks (the link asks because HelloAck says the board has
+/// them); a board without them (an old one) still connects and drives, its
+/// samples carrying neither.
+#[test]
+fn the_sensor_extension_is_asked_for_and_old_boards_still_work() {
+    use trikepilot::board::Capabilities;
+    let with = SimBoardConfig::from_params(&ParamStore::new());
+    assert!(with.capabilities.contains(Capabilities::HAS_YAW_GYRO));
+    assert!(with.capabilities.contains(Capabilities::HAS_DRIVE_SPEED));
+    let old = SimBoardConfig::default();
+    assert!(!old.capabilities.contains(Capabilities::HAS_YAW_GYRO));
+    for (cfg, extended) in [(with, true), (old, false)] {
+        let mut rig = Rig::new(cfg);
+        rig.drive(1.0, 0.0);
+        assert!(rig.pipe.link.healthy());
+        let mut last = None;
+        for _ in 0..40 {
+            rig.pipe.exchange(rig.t, PERIOD);
+            rig.t += PERIOD;
+            rig.pipe.link.set_drive(0.3, 0.2, true);
+            if let Some(s) = rig.pipe.link.take_sample() {
+                last = Some(s);
+            }
+        }
+        let s = last.expect("samples");
+        assert_eq!(s.yaw_rate_rad_s.is_some(), extended, "{s:?}");
+        assert_eq!(s.drive_wheel_rad_s.is_some(), extended, "{s:?}");
+        assert!(s.left_counts > 0, "it drove: {s:?}");
+        if extended {
+            // Turning left at speed: a positive (counter-clockwise) rate
+            // beside the turn-on bias, and a wheel turning forwards.
+            assert!(s.yaw_rate_rad_s.unwrap_or(0.0) > 0.05, "{s:?}");
+            assert!(s.drive_wheel_rad_s.unwrap_or(0.0) > 1.0, "{s:?}");
+            assert!((19.0..45.0).contains(&s.imu_temp_c.unwrap_or(0.0)));
+        }
+        assert_eq!(rig.pipe.link.stats(rig.t).receive_errors(), 0);
+    }
+}

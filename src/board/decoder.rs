@@ -389,6 +389,7 @@ mod tests {
                 duty: -0.75,
                 steer_cmd: 0.125,
                 armed: false,
+                ext_telemetry: false,
             }),
             8,
         );

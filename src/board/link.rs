@@ -123,6 +123,13 @@ impl BoardInfo {
         }
     }
 
+    /// Whether the board measures the drive speed or the yaw rate, which
+    /// come in the Telemetry extension the Drive then asks for.
+    pub fn has_sensor_extension(&self) -> bool {
+        self.capabilities.contains(Capabilities::HAS_DRIVE_SPEED)
+            || self.capabilities.contains(Capabilities::HAS_YAW_GYRO)
+    }
+
     /// Whether the board drives negative duty (`CAN_REVERSE`), i.e. can brake.
     pub fn can_reverse(&self) -> bool {
         self.capabilities.contains(Capabilities::CAN_REVERSE)
@@ -382,6 +389,7 @@ impl BoardLink {
                 duty: 0.0,
                 steer_cmd: 0.0,
                 armed: false,
+                ext_telemetry: false,
             },
             drive_dirty: false,
             last_drive_s: None,
@@ -483,6 +491,7 @@ impl BoardLink {
             duty: clean(duty),
             steer_cmd: clean(steer_cmd),
             armed,
+            ext_telemetry: false,
         };
         self.drive_dirty = true;
     }
@@ -628,7 +637,14 @@ impl BoardLink {
                     0.0
                 },
                 armed: false,
+                ext_telemetry: false,
             }
+        };
+        let cmd = Drive {
+            ext_telemetry: self
+                .board_info()
+                .is_some_and(BoardInfo::has_sensor_extension),
+            ..cmd
         };
         self.send(now_s, &ToBoard::Drive(cmd), out);
     }
@@ -785,6 +801,9 @@ impl BoardLink {
             right_counts: self.enc_out.1,
             steer_angle_rad: f64::from(t.steer_angle_rad),
             bus_voltage_v: f64::from(t.bus_voltage_v),
+            drive_wheel_rad_s: t.drive_wheel_rad_s.map(f64::from),
+            yaw_rate_rad_s: t.yaw_rate_rad_s.map(f64::from),
+            imu_temp_c: t.imu_temp_c.map(f64::from),
         });
     }
 

@@ -69,6 +69,9 @@ pub mod payload_len {
     pub const CLEAR_FAULTS: usize = 0;
     pub const HELLO_ACK: usize = 18;
     pub const TELEMETRY: usize = 25;
+    /// Telemetry with the sensor extension (section 8.2 of the protocol
+    /// document): sent only while the autopilot's Drive asks for it.
+    pub const TELEMETRY_EXT: usize = 31;
     pub const NACK: usize = 4;
     pub const PONG: usize = 6;
 }
@@ -247,6 +250,11 @@ flag_set! {
         HAS_ESTOP_INPUT = 3;
         /// The board monitors driver/motor temperature.
         HAS_TEMP_SENSOR = 4;
+        /// The drive motor's speed is measured (Hall sensors), in the
+        /// Telemetry extension.
+        HAS_DRIVE_SPEED = 5;
+        /// A yaw-rate gyro (an IMU on the board), in the Telemetry extension.
+        HAS_YAW_GYRO = 6;
     }
 }
 
@@ -254,11 +262,19 @@ flag_set! {
 pub mod status {
     pub const ARMED: u8 = 1 << 0;
     pub const CURRENT_VALID: u8 = 1 << 1;
+    /// The extension's `drive_speed` is a measurement.
+    pub const DRIVE_SPEED_VALID: u8 = 1 << 2;
+    /// The extension's `yaw_rate` and `imu_temp` are measurements.
+    pub const GYRO_VALID: u8 = 1 << 3;
 }
 
 /// Drive flags byte bits.
 pub mod drive_flags {
     pub const ARMED: u8 = 1 << 0;
+    /// The autopilot reads the Telemetry extension. A board without it
+    /// ignores the bit (reserved bits are ignored), so an old board and a
+    /// new autopilot, or a new board and an old autopilot, still agree.
+    pub const EXT_TELEMETRY: u8 = 1 << 1;
 }
 
 // ---------------------------------------------------------------------------
@@ -297,6 +313,8 @@ pub struct Drive {
     /// `true` does not arm it (only [`ToBoard::Arm`] does) but is required
     /// for the duty to be applied.
     pub armed: bool,
+    /// Ask for the Telemetry extension (drive speed, yaw rate).
+    pub ext_telemetry: bool,
 }
 
 /// Everything the autopilot sends.
@@ -365,6 +383,23 @@ pub struct Telemetry {
     pub armed: bool,
     /// Sequence number of the last valid frame received from the autopilot.
     pub last_cmd_seq: u16,
+    /// The extension (sent only when the Drive asks for it). The driven
+    /// front wheel's angular speed from the motor's Hall sensors (rad/s,
+    /// forwards positive). Sent as i16 in 0.01 rad/s.
+    pub drive_wheel_rad_s: Option<f32>,
+    /// The mean yaw rate since the previous Telemetry (rad/s,
+    /// counter-clockwise seen from above, as the rear wheels' ω). Sent as
+    /// i16 in 1e-4 rad/s.
+    pub yaw_rate_rad_s: Option<f32>,
+    /// The gyro's temperature (°C), with the yaw rate. Sent as i16 in 0.01 °C.
+    pub imu_temp_c: Option<f32>,
+}
+
+impl Telemetry {
+    /// Whether this telemetry needs the extension's layout.
+    pub fn has_extension(&self) -> bool {
+        self.drive_wheel_rad_s.is_some() || self.yaw_rate_rad_s.is_some()
+    }
 }
 
 /// Why the board refused a frame that passed the CRC check.
@@ -436,6 +471,9 @@ const UNIT_SCALE: f32 = 32767.0;
 const RAD_SCALE: f32 = 10_000.0; // 1e-4 rad per count
 const VOLT_SCALE: f32 = 1_000.0; // mV
 const AMP_SCALE: f32 = 100.0; // 10 mA
+const WHEEL_RATE_SCALE: f32 = 100.0; // 0.01 rad/s
+const YAW_RATE_SCALE: f32 = 10_000.0; // 1e-4 rad/s
+const TEMP_SCALE: f32 = 100.0; // 0.01 °C
 
 /// [−1, 1] → i16 × 32767, rounded to nearest; NaN → 0.
 pub fn unit_to_i16(x: f32) -> i16 {
@@ -585,7 +623,14 @@ impl Message for ToBoard {
             ToBoard::Drive(d) => {
                 w.i16(unit_to_i16(d.duty));
                 w.i16(unit_to_i16(d.steer_cmd));
-                w.u8(if d.armed { drive_flags::ARMED } else { 0 });
+                let mut flags = 0;
+                if d.armed {
+                    flags |= drive_flags::ARMED;
+                }
+                if d.ext_telemetry {
+                    flags |= drive_flags::EXT_TELEMETRY;
+                }
+                w.u8(flags);
             }
             ToBoard::Arm { armed } => w.u8(u8::from(*armed)),
             ToBoard::Ping | ToBoard::ClearFaults => {}
@@ -606,11 +651,15 @@ impl Message for ToBoard {
             }
             msg_type::DRIVE => {
                 let mut r = reader(payload_len::DRIVE)?;
+                let duty = i16_to_unit(r.i16()?);
+                let steer_cmd = i16_to_unit(r.i16()?);
+                // Reserved bits are ignored.
+                let flags = r.u8()?;
                 ToBoard::Drive(Drive {
-                    duty: i16_to_unit(r.i16()?),
-                    steer_cmd: i16_to_unit(r.i16()?),
-                    // Reserved bits are ignored.
-                    armed: r.u8()? & drive_flags::ARMED != 0,
+                    duty,
+                    steer_cmd,
+                    armed: flags & drive_flags::ARMED != 0,
+                    ext_telemetry: flags & drive_flags::EXT_TELEMETRY != 0,
                 })
             }
             msg_type::ARM => {
@@ -681,8 +730,25 @@ impl Message for FromBoard {
                 if t.current_a.is_some() {
                     s |= status::CURRENT_VALID;
                 }
+                if t.drive_wheel_rad_s.is_some() {
+                    s |= status::DRIVE_SPEED_VALID;
+                }
+                if t.yaw_rate_rad_s.is_some() {
+                    s |= status::GYRO_VALID;
+                }
                 w.u8(s);
                 w.u16(t.last_cmd_seq);
+                if t.has_extension() {
+                    w.i16(
+                        t.drive_wheel_rad_s
+                            .map_or(0, |v| scaled_i16(v, WHEEL_RATE_SCALE)),
+                    );
+                    w.i16(
+                        t.yaw_rate_rad_s
+                            .map_or(0, |v| scaled_i16(v, YAW_RATE_SCALE)),
+                    );
+                    w.i16(t.imu_temp_c.map_or(0, |v| scaled_i16(v, TEMP_SCALE)));
+                }
             }
             FromBoard::Nack(n) => {
                 w.u16(n.rejected_seq);
@@ -718,7 +784,14 @@ impl Message for FromBoard {
                 })
             }
             msg_type::TELEMETRY => {
-                let mut r = reader(payload_len::TELEMETRY)?;
+                // The extension's layout when it is there: 25 bytes or 31.
+                let ext = payload.len() == payload_len::TELEMETRY_EXT
+                    && header.version == PROTOCOL_VERSION;
+                let mut r = reader(if ext {
+                    payload_len::TELEMETRY_EXT
+                } else {
+                    payload_len::TELEMETRY
+                })?;
                 let board_time_us = r.u32()?;
                 let enc_left = r.i32()?;
                 let enc_right = r.i32()?;
@@ -729,6 +802,12 @@ impl Message for FromBoard {
                 let faults = FaultFlags(r.u16()?);
                 let s = r.u8()?;
                 let last_cmd_seq = r.u16()?;
+                let (wheel_raw, yaw_raw, temp_raw) = if ext {
+                    (r.i16()?, r.i16()?, r.i16()?)
+                } else {
+                    (0, 0, 0)
+                };
+                let gyro = ext && s & status::GYRO_VALID != 0;
                 FromBoard::Telemetry(Telemetry {
                     board_time_us,
                     enc_left,
@@ -741,6 +820,10 @@ impl Message for FromBoard {
                     faults,
                     armed: s & status::ARMED != 0,
                     last_cmd_seq,
+                    drive_wheel_rad_s: (ext && s & status::DRIVE_SPEED_VALID != 0)
+                        .then(|| f32::from(wheel_raw) / WHEEL_RATE_SCALE),
+                    yaw_rate_rad_s: gyro.then(|| f32::from(yaw_raw) / YAW_RATE_SCALE),
+                    imu_temp_c: gyro.then(|| f32::from(temp_raw) / TEMP_SCALE),
                 })
             }
             msg_type::NACK => {
@@ -912,13 +995,14 @@ pub(crate) mod strategies {
                 cmd_timeout_ms: t,
                 telemetry_rate_hz: r,
             })),
-            (unit(), unit(), any::<bool>()).prop_map(|(duty, steer_cmd, armed)| ToBoard::Drive(
-                Drive {
+            (unit(), unit(), any::<bool>(), any::<bool>()).prop_map(
+                |(duty, steer_cmd, armed, ext_telemetry)| ToBoard::Drive(Drive {
                     duty,
                     steer_cmd,
                     armed,
-                }
-            )),
+                    ext_telemetry,
+                })
+            ),
             any::<bool>().prop_map(|armed| ToBoard::Arm { armed }),
             Just(ToBoard::Ping),
             Just(ToBoard::ClearFaults),
@@ -961,8 +1045,10 @@ pub(crate) mod strategies {
             any::<u16>(),
             any::<bool>(),
             any::<u16>(),
+            proptest::option::of(any::<i16>()),
+            proptest::option::of(any::<(i16, i16)>()),
         )
-            .prop_map(|(t, (l, r), st, v, i, d, f, armed, seq)| {
+            .prop_map(|(t, (l, r), st, v, i, d, f, armed, seq, hall, gyro)| {
                 FromBoard::Telemetry(Telemetry {
                     board_time_us: t,
                     enc_left: l,
@@ -974,6 +1060,9 @@ pub(crate) mod strategies {
                     faults: FaultFlags(f),
                     armed,
                     last_cmd_seq: seq,
+                    drive_wheel_rad_s: hall.map(|w| f32::from(w) / 100.0),
+                    yaw_rate_rad_s: gyro.map(|(w, _)| f32::from(w) / 10_000.0),
+                    imu_temp_c: gyro.map(|(_, c)| f32::from(c) / 100.0),
                 })
             });
         prop_oneof![
@@ -1044,6 +1133,7 @@ pub(crate) mod golden {
             duty: 0.25,
             steer_cmd: -0.5,
             armed: true,
+            ext_telemetry: false,
         })
     }
 
@@ -1089,6 +1179,9 @@ pub(crate) mod golden {
             faults: FaultFlags::empty(),
             armed: true,
             last_cmd_seq: 7,
+            drive_wheel_rad_s: None,
+            yaw_rate_rad_s: None,
+            imu_temp_c: None,
         })
     }
 }
@@ -1277,6 +1370,7 @@ mod tests {
                 duty: -1.0,
                 steer_cmd: 1.0,
                 armed: false,
+                ext_telemetry: false,
             }),
             ToBoard::Arm { armed: true },
             ToBoard::Arm { armed: false },
@@ -1343,6 +1437,7 @@ mod tests {
             duty: f32::NAN,
             steer_cmd: f32::NAN,
             armed: true,
+            ext_telemetry: false,
         });
         let body = body_of(&encode(&nan, 0));
         assert_eq!(&body[4..8], &[0, 0, 0, 0]);

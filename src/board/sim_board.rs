@@ -89,10 +89,18 @@ impl SimBoardConfig {
                 ..FaultInjection::default()
             },
             seed: p.get(P::SIM_SEED) as u64,
-            capabilities: if p.get(P::SIM_BRD_REVERSE) != 0.0 {
-                Capabilities::CAN_REVERSE | Capabilities::HAS_STEER_FEEDBACK
-            } else {
-                Capabilities::HAS_STEER_FEEDBACK
+            capabilities: {
+                let mut c = Capabilities::HAS_STEER_FEEDBACK;
+                if p.get(P::SIM_BRD_REVERSE) != 0.0 {
+                    c |= Capabilities::CAN_REVERSE;
+                }
+                if p.get(P::SIM_GYRO) != 0.0 {
+                    c |= Capabilities::HAS_YAW_GYRO;
+                }
+                if p.get(P::SIM_HALL) != 0.0 {
+                    c |= Capabilities::HAS_DRIVE_SPEED;
+                }
+                c
             },
             ..SimBoardConfig::default()
         }
@@ -162,6 +170,7 @@ impl SimBoard {
                 duty: 0.0,
                 steer_cmd: 0.0,
                 armed: false,
+                ext_telemetry: false,
             },
             duty_applied: 0.0,
             last_rx_seq: 0,
@@ -441,6 +450,14 @@ impl SimBoard {
             return;
         }
         let s = self.sim.sample();
+        // The extension only for an autopilot that asked for it, and only
+        // what the board has.
+        let ext = self.drive.ext_telemetry;
+        let caps = self.cfg.capabilities;
+        let speed = (ext && caps.contains(Capabilities::HAS_DRIVE_SPEED))
+            .then_some(s.drive_wheel_rad_s)
+            .flatten();
+        let gyro = ext && caps.contains(Capabilities::HAS_YAW_GYRO);
         let t = FromBoard::Telemetry(Telemetry {
             board_time_us: self.now_us as u32,
             enc_left: s.left_counts,
@@ -452,6 +469,9 @@ impl SimBoard {
             faults: self.faults,
             armed: self.armed,
             last_cmd_seq: self.last_rx_seq,
+            drive_wheel_rad_s: speed.map(|v| v as f32),
+            yaw_rate_rad_s: gyro.then_some(s.yaw_rate_rad_s).flatten().map(|v| v as f32),
+            imu_temp_c: gyro.then_some(s.imu_temp_c).flatten().map(|v| v as f32),
         });
         self.emit(PROTOCOL_VERSION, &t);
     }

@@ -1,12 +1,21 @@
 //! GNSS + wheel-odometry fusion: a five-state extended Kalman filter.
 //!
-//! State `x = [N, E, ψ, k, c]`: the rear-axle midpoint North and East of
+//! State `x = [N, E, ψ, k, c, b, g]`: the rear-axle midpoint North and East of
 //! the origin (m), the heading clockwise from North (rad), the odometry
 //! scale `k` (true distance and turn per distance and turn the encoders
 //! report: 1/(1 − slip))
 //! and the odometry's curvature bias `c` (rad/m, counter-clockwise: the
 //! heading drift a left/right wheel-radius mismatch gives, which grows with
-//! distance, not time). The wheels drive the prediction every tick; GNSS
+//! distance, not time), and the yaw gyro's bias `b` (rad/s,
+//! counter-clockwise) and scale-factor error `g` (the gyro reads
+//! `(1 + g)` times the true rate: a loop driven one way round turns that
+//! error into a steady heading drift). With a gyro on the motor board the heading turns
+//! with the gyro (its bias estimated: from the fixes, and at every
+//! standstill, where the true rate is zero), and the wheels give the
+//! distance only; without one, the wheels give both. Slipping wheels err
+//! in distance by a few per cent but in heading by the angle of every
+//! turn, which over an outage is what moves the estimate most. The
+//! wheels drive the prediction every tick; GNSS
 //! positions (and velocities) correct it at their measurement epoch through
 //! a buffer of past states, so the receiver's latency costs no accuracy.
 //! Innovations are gated (a glitch is rejected), the covariance grows while
@@ -23,16 +32,20 @@ use crate::navigation::geo::{GeoPoint, LocalFrame};
 use crate::params::{ParamStore, P};
 use nalgebra::{Matrix2, SMatrix, SVector, Vector2};
 
-type V5 = SVector<f64, 5>;
-type M5 = SMatrix<f64, 5, 5>;
-type M25 = SMatrix<f64, 2, 5>;
-type M52 = SMatrix<f64, 5, 2>;
+/// The number of states.
+const NX: usize = 7;
+type VX = SVector<f64, NX>;
+type MX = SMatrix<f64, NX, NX>;
+type MHX = SMatrix<f64, 2, NX>;
+type MXH = SMatrix<f64, NX, 2>;
 
 const IN: usize = 0;
 const IE: usize = 1;
 const IPSI: usize = 2;
 const IK: usize = 3;
 const IC: usize = 4;
+const IB: usize = 5;
+const IS: usize = 6;
 
 /// Past ticks kept for fusing late fixes: 12.8 s at the default 0.05 s
 /// loop, 1.28 s at the fastest 0.005 s one, either above any receiver's
@@ -71,6 +84,13 @@ pub struct EkfConfig {
     /// Largest factor the innovations may raise the odometry noises by
     /// (`EK_NSE_ADAPT`; 1: never).
     pub noise_adapt_max: f64,
+    /// Turn the heading with the board's gyro when it has one (`EK_GYRO_USE`).
+    pub gyro_use: bool,
+    /// The gyro's angle random walk (rad/√s), its bias random walk
+    /// (rad/s/√s) and its scale-factor uncertainty (fraction).
+    pub gyro_arw_rad_per_sqrt_s: f64,
+    pub gyro_bias_rw_rps_per_sqrt_s: f64,
+    pub gyro_scale_sd: f64,
 }
 
 impl EkfConfig {
@@ -95,6 +115,10 @@ impl EkfConfig {
                 _ => crate::gnss::driver::UBX_DELAY_S,
             },
             noise_adapt_max: p.get(P::EK_NSE_ADAPT).max(1.0),
+            gyro_use: p.get(P::EK_GYRO_USE) != 0.0,
+            gyro_arw_rad_per_sqrt_s: p.get(P::EK_GYR_NSE),
+            gyro_bias_rw_rps_per_sqrt_s: p.get(P::EK_GYR_BNSE),
+            gyro_scale_sd: p.get(P::EK_GYR_SCL),
         }
     }
 }
@@ -128,14 +152,31 @@ struct Input {
     /// Heading change the encoders report, counter-clockwise (rad).
     dtheta_rad: f64,
     dt_s: f64,
+    /// Heading change the gyro measured, counter-clockwise (rad), when the
+    /// heading turns with it this tick.
+    gyro_dtheta_rad: Option<f64>,
+    /// How far the slip between the driven wheel and the rear wheels is
+    /// from its usual value this tick (fraction; 0 without a Hall speed).
+    slip_excess: f64,
+}
+
+/// What the motor board measures besides the encoders, one tick.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct TickSensors {
+    /// The gyro's mean yaw rate over the tick (rad/s, counter-clockwise).
+    pub yaw_rate_rps: Option<f64>,
+    /// The driven front wheel's rim speed from its Hall sensors (m/s).
+    pub drive_speed_mps: Option<f64>,
+    /// The steering angle (rad): the front wheel rolls along it.
+    pub steer_rad: f64,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq)]
 struct Entry {
     time_s: f64,
     input: Input,
-    x: V5,
-    p: M5,
+    x: VX,
+    p: MX,
     /// The odometry's own dead reckoning (N, E) at this tick (m): the sum
     /// of the predicted position increments, which no fix moves; the
     /// latency estimate compares GNSS displacements with it.
@@ -185,8 +226,8 @@ pub struct Ekf {
     cfg: EkfConfig,
     frame: LocalFrame,
     track_m: f64,
-    x: V5,
-    p: M5,
+    x: VX,
+    p: MX,
     /// Correction not yet passed on to the output (N, E, ψ).
     out_offset: (f64, f64, f64),
     /// The output's decay factor for the last tick length: (dt, e^(−dt/τ)),
@@ -213,6 +254,9 @@ pub struct Ekf {
     stamp_delay_s: Option<f64>,
     /// Smoothed position NIS per degree of freedom (1 when consistent).
     nis_avg: f64,
+    /// The usual slip of the driven wheel against the rear wheels (its
+    /// radius error included), averaged over `SCALE_MEAN_M` rolled.
+    slip_mean: Option<f64>,
 }
 
 /// Initial 1σ: the rover starts where it is told (home) within a metre,
@@ -221,10 +265,21 @@ const P0_POS_M: f64 = 1.0;
 const P0_YAW_RAD: f64 = 0.1;
 const P0_SCALE: f64 = 0.05;
 const P0_CRV: f64 = 0.005;
+/// A MEMS gyro's turn-on bias is within about half a degree a second.
+const P0_GYRO_BIAS: f64 = 0.01;
+/// A gyro rate beyond this is a broken sensor (rad/s), and a standstill
+/// reading this many standard deviations off its bias is a rover being
+/// moved by hand, not a measurement of the bias.
+const MAX_GYRO_RPS: f64 = 10.0;
+const STANDSTILL_GATE_SD: f64 = 5.0;
+/// Slower than this (m/s) the Hall speed's few edges tell no slip.
+const SLIP_MIN_SPEED_MPS: f64 = 0.3;
+/// A change of the latency fused at larger than this (s) loosens the
+/// gyro's bias to at least this 1σ (rad/s) and its scale to half its
+/// initial doubt.
+const DELAY_STEP_S: f64 = 0.02;
+const DELAY_STEP_GYRO_BIAS: f64 = 0.002;
 
-/// After a reset onto GNSS: at least this heading and scale uncertainty,
-/// and the odometry noises raised this much (the adaptation lowers them
-/// again as fixes agree).
 /// How far past the newest tick the odometry is extrapolated (s).
 const MAX_EXTRAPOLATE_S: f64 = 0.1;
 /// How slowly the odometry's own heading follows the filter's (s).
@@ -233,6 +288,9 @@ const ODO_YAW_TC_S: f64 = 30.0;
 /// its long-run value over this distance (m).
 const SCALE_RETURN_AFTER_S: f64 = 1.0;
 const SCALE_RETURN_M: f64 = 10.0;
+/// In an outage the adapted noises return to the configured ones over this
+/// distance (m).
+const NOISE_RETURN_M: f64 = 10.0;
 /// The long-run scale it returns to: the learned one averaged over this
 /// distance (m) while fixes are fused.
 const SCALE_MEAN_M: f64 = 30.0;
@@ -240,6 +298,9 @@ const SCALE_MEAN_M: f64 = 30.0;
 /// filter's heading, and how quickly it takes it there (s).
 const ODO_STRAIGHT_RAD_PER_M: f64 = 0.02;
 const ODO_YAW_STRAIGHT_TC_S: f64 = 3.0;
+/// After a reset onto GNSS: at least this heading and scale uncertainty,
+/// and the odometry noises raised this much (the adaptation lowers them
+/// again as fixes agree).
 const RESET_YAW_RAD: f64 = 0.05;
 const RESET_SCALE: f64 = 0.02;
 const RESET_NOISE_SCALE: f64 = 10.0;
@@ -252,16 +313,16 @@ impl Ekf {
         let blank = Entry {
             time_s: 0.0,
             input: Input::default(),
-            x: V5::zeros(),
-            p: M5::zeros(),
+            x: VX::zeros(),
+            p: MX::zeros(),
             odo_ne: (0.0, 0.0),
         };
         let mut e = Ekf {
             cfg,
             frame: LocalFrame::new(origin),
             track_m: if track_m > 0.0 { track_m } else { 1.0 },
-            x: V5::zeros(),
-            p: M5::zeros(),
+            x: VX::zeros(),
+            p: MX::zeros(),
             out_offset: (0.0, 0.0, 0.0),
             out_decay: (f64::NAN, 1.0),
             speed_mps: 0.0,
@@ -297,6 +358,7 @@ impl Ekf {
             delay: DelayBank::new(cfg.gnss_delay_assumed_s),
             stamp_delay_s: None,
             nis_avg: 1.0,
+            slip_mean: None,
         };
         e.reset_pose(0.0, 0.0, 0.0);
         e
@@ -322,14 +384,28 @@ impl Ekf {
     /// Start over at a pose (North, East of the origin; heading clockwise
     /// from North), forgetting what was learned and the history.
     pub fn reset_pose(&mut self, north_m: f64, east_m: f64, yaw_rad: f64) {
-        self.x = V5::from([north_m, east_m, wrap_pi(yaw_rad), 1.0, 0.0]);
+        // The gyro's bias is the board's, not the pose's: kept, with its
+        // uncertainty (the initial one the first time).
+        let bias = self.x[IB];
+        let bias_var = match self.p[(IB, IB)] {
+            v if v > 0.0 && v.is_finite() => v,
+            _ => P0_GYRO_BIAS * P0_GYRO_BIAS,
+        };
+        let gscale = self.x[IS];
+        let gscale_var = match self.p[(IS, IS)] {
+            v if v > 0.0 && v.is_finite() => v,
+            _ => self.cfg.gyro_scale_sd.max(1e-4).powi(2),
+        };
+        self.x = VX::from([north_m, east_m, wrap_pi(yaw_rad), 1.0, 0.0, bias, gscale]);
         self.odo_yaw = wrap_pi(yaw_rad);
-        self.p = M5::from_diagonal(&V5::from([
+        self.p = MX::from_diagonal(&VX::from([
             P0_POS_M * P0_POS_M,
             P0_POS_M * P0_POS_M,
             P0_YAW_RAD * P0_YAW_RAD,
             P0_SCALE * P0_SCALE,
             P0_CRV * P0_CRV,
+            bias_var,
+            gscale_var,
         ]));
         self.out_offset = (0.0, 0.0, 0.0);
         self.len = 0;
@@ -343,6 +419,35 @@ impl Ekf {
     /// One tick: the cumulative distances each rear wheel has rolled (m)
     /// by `now_s`. The first call only takes the reference.
     pub fn predict(&mut self, now_s: f64, left_distance_m: f64, right_distance_m: f64) {
+        self.predict_with_gyro(now_s, left_distance_m, right_distance_m, None);
+    }
+
+    /// One tick with the gyro's mean yaw rate over it, when the board has
+    /// one (an absurd rate is ignored: the wheels turn the heading that
+    /// tick).
+    pub fn predict_with_gyro(
+        &mut self,
+        now_s: f64,
+        left_distance_m: f64,
+        right_distance_m: f64,
+        gyro_rate_rps: Option<f64>,
+    ) {
+        let extra = TickSensors {
+            yaw_rate_rps: gyro_rate_rps,
+            ..TickSensors::default()
+        };
+        self.predict_with(now_s, left_distance_m, right_distance_m, extra);
+    }
+
+    /// One tick with what the board measures besides the encoders.
+    pub fn predict_with(
+        &mut self,
+        now_s: f64,
+        left_distance_m: f64,
+        right_distance_m: f64,
+        extra: TickSensors,
+    ) {
+        let gyro_rate_rps = extra.yaw_rate_rps;
         let (dl, dr) = match self.last_distances {
             Some((l, r)) => (left_distance_m - l, right_distance_m - r),
             None => (0.0, 0.0),
@@ -355,10 +460,16 @@ impl Ekf {
         };
         self.now_s = now_s;
         let ok = |v: f64| if v.is_finite() { v } else { 0.0 };
+        let gyro = gyro_rate_rps
+            .filter(|w| self.cfg.gyro_use && w.is_finite() && w.abs() < MAX_GYRO_RPS)
+            .filter(|_| dt_s > 0.0);
+        let ds_m = ok(0.5 * (dl + dr));
         let input = Input {
-            ds_m: ok(0.5 * (dl + dr)),
+            ds_m,
             dtheta_rad: ok((dr - dl) / self.track_m),
             dt_s,
+            gyro_dtheta_rad: gyro.map(|w| w * dt_s),
+            slip_excess: self.slip_excess(ds_m, dt_s, &extra),
         };
         // Without fixes the scale learned on the last stretch of ground
         // says little about the next: it returns towards the long-run
@@ -370,7 +481,30 @@ impl Ekf {
             .is_some_and(|t| now_s - t > SCALE_RETURN_AFTER_S);
         let a = (input.ds_m.abs() / SCALE_RETURN_M).min(1.0);
         if outage {
+            // The scale is then a first-order Markov process about the
+            // long-run one: its uncertainty returns to the spread of
+            // the patches (the random walk's over one return length)
+            // instead of growing without bound, which would turn every
+            // turn of a long outage into a heading the filter doubts.
             self.x[IK] += a * (self.k_mean - self.x[IK]);
+            // The noises the innovations raised were raised by fixes on
+            // the ground behind: without fixes they return towards the
+            // configured ones over `NOISE_RETURN_M` rolled, the covariance
+            // growing with the odometry's usual errors, not the worst seen.
+            let r = (input.ds_m.abs() / NOISE_RETURN_M).min(1.0);
+            self.status.noise_scale -= r * (self.status.noise_scale - 1.0);
+            let keep = 1.0 - a;
+            for i in 0..NX {
+                if i != IK {
+                    self.p[(IK, i)] *= keep;
+                    self.p[(i, IK)] *= keep;
+                }
+            }
+            let spread = self.cfg.scale_rw_per_sqrt_m.powi(2)
+                * self.status.noise_scale
+                * SCALE_RETURN_M
+                * 0.5;
+            self.p[(IK, IK)] = keep * keep * self.p[(IK, IK)] + (1.0 - keep * keep) * spread;
         } else if self.status.aligned {
             let b = (input.ds_m.abs() / SCALE_MEAN_M).min(1.0);
             self.k_mean += b * (self.x[IK] - self.k_mean);
@@ -387,7 +521,11 @@ impl Ekf {
         // at every change of speed: the chain's follows the filter's slowly.
         let pull = (dt_s / ODO_YAW_TC_S).min(1.0);
         self.odo_k += pull * (x0[IK] - self.odo_k);
-        let dth = self.odo_k * input.dtheta_rad + x0[IC] * input.ds_m;
+        let moving = input.ds_m != 0.0 || input.dtheta_rad != 0.0;
+        let dth = match input.gyro_dtheta_rad {
+            Some(g) if moving => (g - x0[IB] * input.dt_s) * (1.0 - x0[IS]),
+            _ => self.odo_k * input.dtheta_rad + x0[IC] * input.ds_m,
+        };
         let (s, c) = (self.odo_yaw - 0.5 * dth).sin_cos();
         let step = self.odo_k * input.ds_m;
         self.odo_ne.0 += step * c;
@@ -432,33 +570,93 @@ impl Ekf {
         self.refresh_status();
     }
 
-    /// The motion model and its covariance, one odometry increment.
-    fn propagate(&self, x: &V5, p: &M5, u: &Input) -> (V5, M5) {
+    /// The slip of the driven wheel against the rear axle this tick, less
+    /// its usual value (which holds the wheel radii's errors and the
+    /// ground's steady slip); 0 when it cannot be told (no Hall speed,
+    /// too slow, steered across).
+    fn slip_excess(&mut self, ds_m: f64, dt_s: f64, extra: &TickSensors) -> f64 {
+        let Some(drive) = extra.drive_speed_mps.filter(|v| v.is_finite()) else {
+            return 0.0;
+        };
+        let along = drive * extra.steer_rad.cos();
+        if !(dt_s > 0.0 && along.abs() > SLIP_MIN_SPEED_MPS) {
+            return 0.0;
+        }
+        let slip = 1.0 - (ds_m / dt_s) / along;
+        if !slip.is_finite() || slip.abs() > 1.0 {
+            return 0.0;
+        }
+        let mean = *self.slip_mean.get_or_insert(slip);
+        let b = (ds_m.abs() / SCALE_MEAN_M).min(1.0);
+        self.slip_mean = Some(mean + b * (slip - mean));
+        (slip - mean).abs()
+    }
+
+    /// The motion model and its covariance, one odometry increment; at a
+    /// standstill with a gyro, the bias is measured too.
+    fn propagate(&self, x: &VX, p: &MX, u: &Input) -> (VX, MX) {
         let ds = u.ds_m;
-        let (psi, k, c) = (x[IPSI], x[IK], x[IC]);
-        // Slipping rear wheels under-read the turn as much as the distance,
-        // so the scale applies to both.
-        let dth = k * u.dtheta_rad + c * ds;
+        let (psi, k, c, b, sg) = (x[IPSI], x[IK], x[IC], x[IB], x[IS]);
+        // Standing still the rover does not turn, whatever the gyro reads:
+        // the reading is the bias, measured below.
+        let standstill = ds == 0.0 && u.dtheta_rad == 0.0;
+        let turn_gyro = u.gyro_dtheta_rad.filter(|_| !standstill);
+        // The heading change, counter-clockwise: the gyro's less its bias,
+        // or the wheels'. Slipping rear wheels under-read the turn as much
+        // as the distance, so the scale applies to both.
+        let dth = match turn_gyro {
+            Some(g) => (g - b * u.dt_s) * (1.0 - sg),
+            None => k * u.dtheta_rad + c * ds,
+        };
         let psi_m = psi - 0.5 * dth;
         let (s, co) = psi_m.sin_cos();
         let mut xn = *x;
         xn[IN] += k * ds * co;
         xn[IE] += k * ds * s;
         xn[IPSI] = wrap_pi(psi - dth);
-        // F = I + G, with G non-zero only in rows N, E, ψ and columns ψ, k, c.
-        let g: [[f64; 3]; 3] = [
-            [
-                -k * ds * s,
-                ds * co + 0.5 * k * ds * u.dtheta_rad * s,
-                0.5 * k * ds * ds * s,
+        // F = I + G, with G non-zero only in rows N, E, ψ and columns ψ, k, c, b, g.
+        let g: [[f64; 5]; 3] = match turn_gyro {
+            Some(gyro) => {
+                // ∂Δθ/∂b = −dt (1 − g), ∂Δθ/∂g = −(gyro − b dt); the
+                // heading takes −Δθ, the mid-tick heading half of it.
+                let d_b = u.dt_s * (1.0 - sg);
+                let d_g = gyro - b * u.dt_s;
+                [
+                    [
+                        -k * ds * s,
+                        ds * co,
+                        0.0,
+                        -k * ds * s * 0.5 * d_b,
+                        -k * ds * s * 0.5 * d_g,
+                    ],
+                    [
+                        k * ds * co,
+                        ds * s,
+                        0.0,
+                        k * ds * co * 0.5 * d_b,
+                        k * ds * co * 0.5 * d_g,
+                    ],
+                    [0.0, 0.0, 0.0, d_b, d_g],
+                ]
+            }
+            None => [
+                [
+                    -k * ds * s,
+                    ds * co + 0.5 * k * ds * u.dtheta_rad * s,
+                    0.5 * k * ds * ds * s,
+                    0.0,
+                    0.0,
+                ],
+                [
+                    k * ds * co,
+                    ds * s - 0.5 * k * ds * u.dtheta_rad * co,
+                    -0.5 * k * ds * ds * co,
+                    0.0,
+                    0.0,
+                ],
+                [0.0, -u.dtheta_rad, -ds, 0.0, 0.0],
             ],
-            [
-                k * ds * co,
-                ds * s - 0.5 * k * ds * u.dtheta_rad * co,
-                -0.5 * k * ds * ds * co,
-            ],
-            [0.0, -u.dtheta_rad, -ds],
-        ];
+        };
         let d = ds.abs();
         let c = &self.cfg;
         // Noise in the reported distance (along the track), in the reported
@@ -468,23 +666,69 @@ impl Ekf {
         // distance (a random walk), whatever the loop rate.
         // The innovations' verdict on these noises scales them all (≥ 1).
         let d = d * self.status.noise_scale;
-        let q_ds = c.odo_rw_m_per_sqrt_m.powi(2) * d;
-        let q_th = c.yaw_rw_rad_per_sqrt_m.powi(2) * d;
+        // A stretch where the driven wheel slips more than usual is one
+        // where the rear wheels' distance is doubtful too (the ground the
+        // patches of lower grip are): that share of the distance rolled is
+        // added to its noise.
+        let q_ds = c.odo_rw_m_per_sqrt_m.powi(2) * d + (u.slip_excess * ds).powi(2);
         let q_lat = c.lat_rw_m_per_sqrt_m.powi(2) * d;
-        let mut q = M5::zeros();
+        let mut q = MX::zeros();
         let along = Vector2::new(co, s) * k;
         let across = Vector2::new(-s, co);
-        let th = V5::from([0.5 * k * k * ds * s, -0.5 * k * k * ds * co, -k, 0.0, 0.0]);
         for i in 0..2 {
             for j in 0..2 {
                 q[(i, j)] += q_ds * along[i] * along[j] + q_lat * across[i] * across[j];
             }
         }
-        q += th * th.transpose() * q_th;
         q[(IK, IK)] += c.scale_rw_per_sqrt_m.powi(2) * d;
-        q[(IC, IC)] += c.crv_rw_per_sqrt_m.powi(2) * d;
+        match turn_gyro {
+            Some(_) => {
+                // The gyro's white noise over the tick; its bias walks with
+                // time (temperature). The curvature bias is not used, so it
+                // is left as it was.
+                let q_th = c.gyro_arw_rad_per_sqrt_s.powi(2) * u.dt_s;
+                let th = VX::from([
+                    0.5 * k * ds * s,
+                    -0.5 * k * ds * co,
+                    -1.0,
+                    0.0,
+                    0.0,
+                    0.0,
+                    0.0,
+                ]);
+                q += th * th.transpose() * q_th;
+                q[(IB, IB)] += c.gyro_bias_rw_rps_per_sqrt_s.powi(2) * u.dt_s;
+            }
+            None => {
+                let q_th = c.yaw_rw_rad_per_sqrt_m.powi(2) * d;
+                let th = VX::from([
+                    0.5 * k * k * ds * s,
+                    -0.5 * k * k * ds * co,
+                    -k,
+                    0.0,
+                    0.0,
+                    0.0,
+                    0.0,
+                ]);
+                q += th * th.transpose() * q_th;
+                q[(IC, IC)] += c.crv_rw_per_sqrt_m.powi(2) * d;
+                // The bias of a gyro not in use still wanders.
+                q[(IB, IB)] += c.gyro_bias_rw_rps_per_sqrt_s.powi(2) * u.dt_s;
+            }
+        }
         let mut pn = transition_covariance(p, &g) + q;
         pn = 0.5 * (pn + pn.transpose());
+        if let Some(gyro) = u.gyro_dtheta_rad {
+            if standstill && u.dt_s > 0.0 {
+                standstill_bias_update(
+                    &mut xn,
+                    &mut pn,
+                    gyro / u.dt_s,
+                    c.gyro_arw_rad_per_sqrt_s,
+                    u.dt_s,
+                );
+            }
+        }
         (xn, pn)
     }
 
@@ -616,7 +860,23 @@ impl Ekf {
             let (hist, head, len) = (&self.history, self.head, self.len);
             self.delay
                 .on_fix(fix.time_s, n, e, var, |t| odo_at(hist, head, len, t));
-            self.status.gnss_delay_s = self.delay.fused_s();
+            let fused_s = self.delay.fused_s();
+            if (fused_s - self.status.gnss_delay_s).abs() > DELAY_STEP_S {
+                // Fixes fused at the wrong epoch taught the gyro's bias
+                // and scale a turn that was the latency's: doubt them again.
+                let (sb, sg) = (DELAY_STEP_GYRO_BIAS, 0.5 * self.cfg.gyro_scale_sd);
+                for (i, sd) in [(IB, sb), (IS, sg)] {
+                    if p[(i, i)] < sd * sd {
+                        // Scaled with its correlations, so P stays positive.
+                        let grow = sd / p[(i, i)].max(1e-18).sqrt();
+                        for j in 0..NX {
+                            p[(i, j)] *= grow;
+                            p[(j, i)] *= grow;
+                        }
+                    }
+                }
+            }
+            self.status.gnss_delay_s = fused_s;
             (
                 self.status.gnss_delay_measured_s,
                 self.status.gnss_delay_sd_s,
@@ -652,7 +912,7 @@ impl Ekf {
 
     /// Take the corrected state, the output keeping its place (see
     /// `absorb_jump`); a gated fix is reported as refused.
-    fn commit(&mut self, x: V5, p: M5, before: &V5, accepted: bool) -> Result<(), FixRejection> {
+    fn commit(&mut self, x: VX, p: MX, before: &VX, accepted: bool) -> Result<(), FixRejection> {
         self.x = x;
         self.p = p;
         self.absorb_jump(before);
@@ -665,7 +925,7 @@ impl Ekf {
 
     /// A correction moves the filter; the output keeps its place and is
     /// pulled over to it in `predict`.
-    fn absorb_jump(&mut self, before: &V5) {
+    fn absorb_jump(&mut self, before: &VX) {
         let o = &mut self.out_offset;
         o.0 -= self.x[IN] - before[IN];
         o.1 -= self.x[IE] - before[IE];
@@ -677,8 +937,8 @@ impl Ekf {
     /// `EK_RESET_TIME` resets the position onto the fix.
     fn update(
         &mut self,
-        x: &mut V5,
-        p: &mut M5,
+        x: &mut VX,
+        p: &mut MX,
         fix: &GnssFix,
         n: f64,
         e: f64,
@@ -686,7 +946,7 @@ impl Ekf {
     ) -> Result<bool, FixRejection> {
         let sd = fix.h_acc_m.unwrap_or(self.cfg.pos_noise_m).max(0.005);
         let r = Matrix2::identity() * (sd * sd);
-        let mut h = M25::zeros();
+        let mut h = MHX::zeros();
         h[(0, IN)] = 1.0;
         h[(1, IE)] = 1.0;
         let y = Vector2::new(n - x[IN], e - x[IE]);
@@ -712,7 +972,7 @@ impl Ekf {
                 self.status.last_reset_m = y.norm();
                 x[IN] = n;
                 x[IE] = e;
-                for i in 0..5 {
+                for i in 0..NX {
                     p[(IN, i)] = 0.0;
                     p[(i, IN)] = 0.0;
                     p[(IE, i)] = 0.0;
@@ -741,7 +1001,7 @@ impl Ekf {
             let (s, co) = x[IPSI].sin_cos();
             let k = x[IK];
             let v = odo_speed_mps;
-            let mut hv = M25::zeros();
+            let mut hv = MHX::zeros();
             hv[(0, IPSI)] = -k * v * s;
             hv[(0, IK)] = v * co;
             hv[(1, IPSI)] = k * v * co;
@@ -821,15 +1081,19 @@ impl Ekf {
         self.speed_mps
     }
 
-    /// Variances (N, E, ψ, k, c).
-    pub fn variances(&self) -> [f64; 5] {
-        [
-            self.p[(0, 0)],
-            self.p[(1, 1)],
-            self.p[(2, 2)],
-            self.p[(3, 3)],
-            self.p[(4, 4)],
-        ]
+    /// Variances (N, E, ψ, k, c, b, g).
+    pub fn variances(&self) -> [f64; NX] {
+        std::array::from_fn(|i| self.p[(i, i)])
+    }
+
+    /// The gyro bias learned (rad/s, counter-clockwise).
+    pub fn gyro_bias_rps(&self) -> f64 {
+        self.x[IB]
+    }
+
+    /// The gyro scale-factor error learned (fraction).
+    pub fn gyro_scale_err(&self) -> f64 {
+        self.x[IS]
     }
 
     /// The filter's position covariance (N, E) (m²): what its position
@@ -917,17 +1181,17 @@ fn odo_at(hist: &[Entry], head: usize, len: usize, t: f64) -> Option<(f64, f64)>
     ))
 }
 
-/// `F P Fᵀ` for `F = I + G`, where `G` (3 × 3 here) holds the only
-/// non-zero entries, rows N, E, ψ by columns ψ, k, c: the rows, then the
-/// columns, of those three states are mixed; the rest is copied. A fifth of
-/// the work of two dense 5 × 5 products, run for every tick.
-fn transition_covariance(p: &M5, g: &[[f64; 3]; 3]) -> M5 {
+/// `F P Fᵀ` for `F = I + G`, where `G` (3 × 5 here) holds the only
+/// non-zero entries, rows N, E, ψ by columns ψ, k, c, b, g: the rows, then the
+/// columns, of those three states are mixed; the rest is copied. A fraction
+/// of the work of two dense 7 × 7 products, run for every tick.
+fn transition_covariance(p: &MX, g: &[[f64; 5]; 3]) -> MX {
     const ROWS: [usize; 3] = [IN, IE, IPSI];
-    const COLS: [usize; 3] = [IPSI, IK, IC];
+    const COLS: [usize; 5] = [IPSI, IK, IC, IB, IS];
     // A = F P: row r of A is row r of P plus Σ g[r][j] · row COLS[j] of P.
     let mut a = *p;
     for (ri, &r) in ROWS.iter().enumerate() {
-        for col in 0..5 {
+        for col in 0..NX {
             let mut v = p[(r, col)];
             for (j, &c) in COLS.iter().enumerate() {
                 v += g[ri][j] * p[(c, col)];
@@ -938,7 +1202,7 @@ fn transition_covariance(p: &M5, g: &[[f64; 3]; 3]) -> M5 {
     // F P Fᵀ = A Fᵀ: column r is column r of A plus Σ g[r][j] · column COLS[j].
     let mut out = a;
     for (ri, &r) in ROWS.iter().enumerate() {
-        for row in 0..5 {
+        for row in 0..NX {
             let mut v = a[(row, r)];
             for (j, &c) in COLS.iter().enumerate() {
                 v += g[ri][j] * a[(row, c)];
@@ -949,6 +1213,28 @@ fn transition_covariance(p: &M5, g: &[[f64; 3]; 3]) -> M5 {
     out
 }
 
+/// At a standstill the true yaw rate is zero (a front-steered rover cannot
+/// turn in place): the gyro's reading is its bias, with the white noise of
+/// one tick. A scalar Kalman update of the bias alone, gated so that a
+/// rover lifted and turned by hand does not teach it a bias.
+fn standstill_bias_update(x: &mut VX, p: &mut MX, rate_rps: f64, arw: f64, dt_s: f64) {
+    let r = arw * arw / dt_s;
+    let s = p[(IB, IB)] + r;
+    if !(s > 0.0 && s.is_finite()) {
+        return;
+    }
+    let y = rate_rps - x[IB];
+    if y * y > STANDSTILL_GATE_SD * STANDSTILL_GATE_SD * s {
+        return;
+    }
+    let k = p.column(IB) / s;
+    *x += k * y;
+    x[IPSI] = wrap_pi(x[IPSI]);
+    let pk = k * p.row(IB);
+    let pn = *p - pk;
+    *p = 0.5 * (pn + pn.transpose());
+}
+
 /// A gated Kalman update with a 2-D measurement, Joseph form. Returns
 /// (accepted, test ratio √(yᵀS⁻¹y)/gate).
 ///
@@ -956,14 +1242,14 @@ fn transition_covariance(p: &M5, g: &[[f64; 3]; 3]) -> M5 {
 /// `P − K Aᵀ − A Kᵀ + K S Kᵀ` with `A = P Hᵀ` and `S = H P Hᵀ + R`: the
 /// same for any gain `K`, with 5 × 2 products in place of 5 × 5 ones.
 fn kalman(
-    x: &mut V5,
-    p: &mut M5,
-    h: &M25,
+    x: &mut VX,
+    p: &mut MX,
+    h: &MHX,
     y: &Vector2<f64>,
     r: &Matrix2<f64>,
     gate_sd: f64,
 ) -> (bool, f64) {
-    let a: M52 = *p * h.transpose();
+    let a: MXH = *p * h.transpose();
     let s = h * a + r;
     let Some(si) = s.try_inverse() else {
         return (false, f64::INFINITY);
@@ -977,7 +1263,7 @@ fn kalman(
     if !(ratio <= 1.0) {
         return (false, ratio);
     }
-    let k: M52 = a * si;
+    let k: MXH = a * si;
     let dx = k * y;
     *x += dx;
     x[IPSI] = wrap_pi(x[IPSI]);
@@ -993,8 +1279,8 @@ mod tests {
 
     /// A covariance to test the algebra on: symmetric, positive definite,
     /// every entry different.
-    fn spd() -> M5 {
-        let b = M5::from_fn(|i, j| {
+    fn spd() -> MX {
+        let b = MX::from_fn(|i, j| {
             ((i * 7 + j * 3) as f64 * 0.37).sin() + if i == j { 2.0 } else { 0.0 }
         });
         b * b.transpose()
@@ -1003,10 +1289,14 @@ mod tests {
     #[test]
     fn sparse_transition_matches_the_dense_product() {
         let p = spd();
-        let g = [[0.3, -1.2, 0.05], [0.7, 0.4, -0.02], [0.0, -0.01, -0.05]];
-        let mut f = M5::identity();
+        let g = [
+            [0.3, -1.2, 0.05, 0.01, 0.2],
+            [0.7, 0.4, -0.02, -0.03, -0.1],
+            [0.0, -0.01, -0.05, 0.05, 0.3],
+        ];
+        let mut f = MX::identity();
         for (ri, r) in [IN, IE, IPSI].into_iter().enumerate() {
-            for (j, c) in [IPSI, IK, IC].into_iter().enumerate() {
+            for (j, c) in [IPSI, IK, IC, IB, IS].into_iter().enumerate() {
                 f[(r, c)] += g[ri][j];
             }
         }
@@ -1018,18 +1308,18 @@ mod tests {
     #[test]
     fn expanded_joseph_update_matches_the_textbook_form() {
         let p0 = spd();
-        let mut h = M25::zeros();
+        let mut h = MHX::zeros();
         h[(0, IN)] = 1.0;
         h[(1, IE)] = 1.0;
         h[(1, IPSI)] = 0.4;
         let r = Matrix2::new(0.5, 0.1, 0.1, 0.3);
         let y = Vector2::new(0.2, -0.1);
-        let (mut x, mut p) = (V5::zeros(), p0);
+        let (mut x, mut p) = (VX::zeros(), p0);
         let (ok, _) = kalman(&mut x, &mut p, &h, &y, &r, 100.0);
         assert!(ok);
         let s = h * p0 * h.transpose() + r;
         let k = p0 * h.transpose() * s.try_inverse().unwrap();
-        let ikh = M5::identity() - k * h;
+        let ikh = MX::identity() - k * h;
         let joseph = ikh * p0 * ikh.transpose() + k * r * k.transpose();
         assert!((joseph - p).abs().max() < 1e-12, "{joseph} vs {p}");
         assert!((k * y - x).abs().max() < 1e-12);
@@ -1262,5 +1552,67 @@ mod tests {
         let c = f.status().curvature_bias_rad_per_m;
         assert!((c + 0.005 / 0.7 / (1.0 - 0.0025)).abs() < 0.0005, "{c}");
         assert!(f.filter_pose().2.abs() < 0.01);
+    }
+
+    /// At a standstill the gyro's reading is its bias: learned to a few
+    /// hundredths of a milliradian a second in ten seconds, with nothing
+    /// else moved.
+    #[test]
+    fn standstill_teaches_the_gyro_bias() {
+        let mut f = Ekf::new(EkfConfig::default(), ORIGIN, 0.7);
+        let bias = 0.008;
+        f.predict_with_gyro(0.0, 0.0, 0.0, Some(bias));
+        for k in 1..=200 {
+            f.predict_with_gyro(k as f64 * 0.05, 0.0, 0.0, Some(bias));
+        }
+        assert!(
+            (f.gyro_bias_rps() - bias).abs() < 5e-5,
+            "{}",
+            f.gyro_bias_rps()
+        );
+        // EK_GYR_NSE 0.001 rad/√s over 10 s: 1σ 0.001/√10.
+        assert!(
+            (f.variances()[IB].sqrt() - 3.16e-4).abs() < 1e-5,
+            "{:?}",
+            f.variances()
+        );
+        let (_, _, yaw) = f.filter_pose();
+        assert!(yaw.abs() < 1e-9, "standing still does not turn: {yaw}");
+        // A standstill reading far off the bias (the rover turned by hand)
+        // teaches nothing.
+        let before = f.gyro_bias_rps();
+        f.predict_with_gyro(10.05, 0.0, 0.0, Some(0.5));
+        assert_eq!(f.gyro_bias_rps(), before);
+    }
+
+    /// A quarter circle on wheels that under-read the turn by 10 % (the
+    /// slipping ground), without fixes: on the wheels the heading is off
+    /// by a tenth of the turn (0.157 rad); on a gyro whose bias is known,
+    /// by the gyro's noise only.
+    #[test]
+    fn in_a_turn_the_gyro_keeps_the_heading_the_wheels_lose() {
+        let run = |gyro: bool| {
+            let mut f = Ekf::new(EkfConfig::default(), ORIGIN, 0.7);
+            let (dt, v, w) = (0.05, 1.0, 0.2);
+            let (mut l, mut r) = (0.0, 0.0);
+            let mut t = 0.0;
+            f.predict_with_gyro(t, l, r, gyro.then_some(0.0));
+            // Turn left by about π/2: ω = 0.2 rad/s for 157 ticks.
+            let ticks = 157;
+            for _ in 0..ticks {
+                t += dt;
+                let dtheta = 0.9 * w * dt;
+                l += v * dt - 0.5 * 0.7 * dtheta;
+                r += v * dt + 0.5 * 0.7 * dtheta;
+                f.predict_with_gyro(t, l, r, gyro.then_some(w));
+            }
+            // Heading clockwise from North: a left turn is negative.
+            let (_, _, yaw) = f.filter_pose();
+            (yaw + ticks as f64 * w * dt).abs()
+        };
+        let wheels = run(false);
+        let gyro = run(true);
+        assert!((wheels - 0.157).abs() < 0.01, "{wheels}");
+        assert!(gyro < 1e-6, "{gyro}");
     }
 }

@@ -19,4 +19,13 @@ pub struct SensorSample {
     pub right_counts: i32,
     pub steer_angle_rad: f64,
     pub bus_voltage_v: f64,
+    /// The driven front wheel's angular speed from the drive motor's Hall
+    /// sensors (rad/s), when the board measures it: against the free rear
+    /// wheels it shows slip.
+    pub drive_wheel_rad_s: Option<f64>,
+    /// Yaw rate, counter-clockwise (rad/s), the mean since the previous
+    /// sample, when the board carries a gyro.
+    pub yaw_rate_rad_s: Option<f64>,
+    /// The gyro's temperature (°C).
+    pub imu_temp_c: Option<f64>,
 }

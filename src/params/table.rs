@@ -131,6 +131,7 @@ param_table! {
     VEH_WHEELBASE: Float = 1.0, [0.1, 5], "m", NONE, "Wheelbase L: front wheel to rear axle";
     VEH_TRACK: Float = 0.7, [0.1, 3], "m", NONE, "Rear track d: distance between the rear wheels";
     WHL_RADIUS: Float = 0.15, [0.01, 1], "m", NONE, "Rear wheel radius r";
+    WHL_DRV_RADIUS: Float = 0.15, [0.01, 1], "m", NONE, "Driven front wheel radius: turns the board's Hall wheel speed (HAS_DRIVE_SPEED) into a rim speed, compared with the free rear wheels for slip";
     ENC_CPR: Float = 2048, [1, 1000000], "counts/rev", NONE, "Encoder counts per rear-wheel revolution";
     // --- navigation -----------------------------------------------------
     CRUISE_SPEED: Float = 2.0, [0, 10], "m/s", NONE, "Default speed in AUTO, GUIDED and RTL";
@@ -188,6 +189,10 @@ param_table! {
     EK_GPS_TIMEOUT: Float = 90.0, [1, 3600], "s", NONE, "The estimate is usable while a GNSS position was fused within this time (dead reckoning bridges outages up to it)";
     EK_DELAY_EST: Int = 1, [0, 1], "", NONE, "1: measure the GNSS receiver's latency online (40 to 300 ms, starting from GPS_DELAY_MS or the protocol's typical delay) and fuse fixes at the epoch it gives; 0: trust GPS_DELAY_MS";
     EK_NSE_ADAPT: Float = 30.0, [1, 1000], "", NONE, "Largest factor by which the GNSS innovations may raise the odometry noises (EK_ODO_NSE, EK_YAW_NSE, EK_LAT_NSE, EK_SCALE_NSE, EK_CRV_NSE) when the ground is worse than they say (1: never adapt)";
+    EK_GYRO_USE: Int = 1, [0, 1], "", NONE, "1: turn the heading with the motor board's yaw gyro when it has one (HAS_YAW_GYRO), its bias estimated; 0: ignore the gyro, the rear wheels give the heading";
+    EK_GYR_NSE: Float = 0.001, [0, 0.1], "rad/√s", NONE, "Gyro angle random walk: the 1σ heading error the gyro's white noise adds grows by this per √second";
+    EK_GYR_BNSE: Float = 0.00002, [0, 0.01], "rad/s/√s", NONE, "Gyro bias random walk (the bias drifting with temperature), per √second";
+    EK_GYR_SCL: Float = 0.01, [0.0001, 0.2], "", NONE, "Gyro scale-factor error, 1σ before it is learned (fraction: the gyro reads 1 + this times the true rate); the filter estimates it from the fixes in turns";
     // --- GNSS receiver ----------------------------------------------------
     GPS_TYPE: Int = 1, [0, 14], "", NONE, "GNSS receiver (ArduPilot's numbers): 0 none, 1 auto-detect UBX or NMEA and the baud, 2 u-blox UBX, 5 NMEA 0183, 14 MAVLink GPS_INPUT from a companion computer";
     GPS_AUTO_CONFIG: Int = 1, [0, 1], "", NONE, "1: configure a u-blox receiver at start (CFG-VALSET: rate and NAV-PVT output); 0: use it as it is configured";
@@ -228,6 +233,13 @@ param_table! {
     SIM_WHL_R_ERR: Float = 0.005, [-0.05, 0.05], "", REBOOT, "Left/right rear-wheel radius mismatch (fraction): the left wheel is larger by half of it, the right smaller, than WHL_RADIUS assumes";
     SIM_UNDUL_V: Float = 1.0, [0, 20], "V", REBOOT, "Terrain undulation: amplitude of the road-slope disturbance on the velocity plant, as an equivalent motor voltage";
     SIM_UNDUL_LEN: Float = 8.0, [0.5, 1000], "m", REBOOT, "Terrain undulation wavelength along the path";
+    SIM_GYRO: Int = 1, [0, 1], "", REBOOT, "The simulated motor board carries a yaw-rate gyro (HAS_YAW_GYRO); 0 takes it away";
+    SIM_GYR_BIAS: Float = 0.005, [-0.1, 0.1], "rad/s", REBOOT, "Simulated gyro: turn-on bias at 20 °C";
+    SIM_GYR_NOISE: Float = 0.0005, [0, 0.1], "rad/s/√Hz", REBOOT, "Simulated gyro: white rate noise density (angle random walk)";
+    SIM_GYR_SCALE: Float = 0.005, [-0.1, 0.1], "", REBOOT, "Simulated gyro: scale-factor error (fraction)";
+    SIM_GYR_TDRIFT: Float = 0.0002, [-0.01, 0.01], "rad/s/°C", REBOOT, "Simulated gyro: bias change per °C; the board warms from 20 °C by 20 °C with a 15 min time constant";
+    SIM_HALL: Int = 1, [0, 1], "", REBOOT, "The simulated motor board measures the drive motor's speed from its Hall sensors (HAS_DRIVE_SPEED); 0 takes it away";
+    SIM_HALL_NSE: Float = 0.02, [0, 0.5], "", REBOOT, "Simulated Hall speed: white noise, 1σ as a fraction of the speed (the few Hall edges per sample)";
     SIM_GPS_TYPE: Int = 6, [0, 6], "", REBOOT, "Simulated GNSS receiver fix type: 0 none, 3 3D fix, 5 RTK float, 6 RTK fixed (MAVLink GPS_FIX_TYPE)";
     SIM_GPS_HZ: Float = 10.0, [1, 20], "Hz", REBOOT, "Simulated GNSS update rate";
     SIM_GPS_LAG: Float = 0.12, [0, 1], "s", REBOOT, "Simulated GNSS latency: a fix arrives this long after its measurement epoch";

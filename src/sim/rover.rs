@@ -57,6 +57,35 @@ pub struct SimConfig {
     pub seed: u64,
     /// Integration step (s).
     pub step_s: f64,
+    /// The board's yaw-rate gyro, if it carries one.
+    pub gyro: Option<GyroModel>,
+    /// The Hall speed's noise (fraction of the speed), if the board
+    /// measures the drive motor's speed.
+    pub hall_noise: Option<f64>,
+}
+
+/// A MEMS yaw-rate gyro's errors: what the estimator has to live with.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct GyroModel {
+    /// Bias at 20 °C (rad/s).
+    pub bias_rps: f64,
+    /// White rate noise density (rad/s/√Hz).
+    pub noise_rps_per_sqrt_hz: f64,
+    /// Scale-factor error (fraction).
+    pub scale_err: f64,
+    /// Bias change per °C (rad/s/°C).
+    pub temp_drift_rps_per_c: f64,
+}
+
+/// The board's temperature: 20 °C at power-on, warming by `WARM_C` with
+/// time constant `WARM_TC_S` (the drive's electronics heating up).
+const START_C: f64 = 20.0;
+const WARM_C: f64 = 20.0;
+const WARM_TC_S: f64 = 900.0;
+
+/// The board's temperature at `time_s` since power-on (°C).
+pub fn board_temp_c(time_s: f64) -> f64 {
+    START_C + WARM_C * (1.0 - (-time_s.max(0.0) / WARM_TC_S).exp())
 }
 
 impl Default for SimConfig {
@@ -115,6 +144,13 @@ impl SimConfig {
             undulation_len_m: p.get(P::SIM_UNDUL_LEN),
             seed: p.get(P::SIM_SEED) as u64,
             step_s: integration_step_s(p.get(P::SIM_STEP), p.get(P::LOOP_PERIOD)),
+            gyro: (p.get(P::SIM_GYRO) != 0.0).then(|| GyroModel {
+                bias_rps: p.get(P::SIM_GYR_BIAS),
+                noise_rps_per_sqrt_hz: p.get(P::SIM_GYR_NOISE),
+                scale_err: p.get(P::SIM_GYR_SCALE),
+                temp_drift_rps_per_c: p.get(P::SIM_GYR_TDRIFT),
+            }),
+            hall_noise: (p.get(P::SIM_HALL) != 0.0).then(|| p.get(P::SIM_HALL_NSE)),
         }
     }
 }
@@ -192,6 +228,17 @@ pub struct RoverSim {
     steer_mid_rad: f64,
     /// Sines and cosines carried between calls; `None` after the pose was set.
     trig: Option<Trig>,
+    /// The board's own sensors (gyro, Hall speed) draw from their own
+    /// stream, so that adding them leaves the world's randomness alone.
+    sensor_rng: SmallRng,
+    /// Heading change over the last `step` call, counter-clockwise (rad),
+    /// and the call's length (s): the gyro's mean rate.
+    last_turn: (f64, f64),
+    /// The last readings of the gyro and the Hall speed.
+    gyro_rps: Option<f64>,
+    hall_rad_s: Option<f64>,
+    /// Extra slip of the ground under the rover in the last sub-step.
+    last_slip: f64,
 }
 
 /// Calls between two fresh evaluations of the carried sines and cosines.
@@ -254,6 +301,11 @@ impl RoverSim {
             glitch_counts: 0,
             steer_mid_rad: 0.0,
             trig: None,
+            sensor_rng: SmallRng::seed_from_u64(cfg.seed ^ 0x6779_726f),
+            last_turn: (0.0, 0.0),
+            gyro_rps: None,
+            hall_rad_s: None,
+            last_slip: 0.0,
         })
     }
 
@@ -372,6 +424,9 @@ impl RoverSim {
                 .wrapping_add(self.glitch_counts),
             steer_angle_rad: self.steering.angle_rad(),
             bus_voltage_v: self.cfg.bus_v,
+            drive_wheel_rad_s: self.hall_rad_s,
+            yaw_rate_rad_s: self.gyro_rps,
+            imu_temp_c: self.cfg.gyro.map(|_| board_temp_c(self.time_s)),
         }
     }
 
@@ -385,6 +440,7 @@ impl RoverSim {
         };
         let drive_v = duty * self.cfg.bus_v;
         let mut remaining = dt_s.max(0.0);
+        let mut turned_rad = 0.0;
         // Sines and cosines are turned by the small angle of each
         // integration step (`turn`): the same numbers to ~1e-15, at a tenth
         // of the cost of calling sin and cos. They are carried from call to
@@ -467,6 +523,7 @@ impl RoverSim {
             t.north_m += (vx * cos_mid - v_out * sin_mid) * h;
             t.east_m += (vx * sin_mid + v_out * cos_mid) * h;
             t.yaw_rad = crate::estimation::odometry::wrap_pi(t.yaw_rad - omega * h);
+            turned_rad += omega * h;
             yaw_sc = turn(yaw_sc, -omega * h);
             if undulating {
                 let ds = k_undul * vx.abs() * h;
@@ -474,7 +531,8 @@ impl RoverSim {
                 wave2 = turn(wave2, SECOND_WAVE_RATIO * ds);
             }
             t.front_speed_mps = v_end;
-            let read = (1.0 - self.cfg.slip - self.patch_slip()) * h;
+            self.last_slip = self.cfg.slip + self.patch_slip();
+            let read = (1.0 - self.last_slip) * h;
             self.left_m += (vx - omega * half_track_m) * read * left_gain;
             self.right_m += (vx + omega * half_track_m) * read * right_gain;
             self.path_m += vx.abs() * h;
@@ -501,7 +559,35 @@ impl RoverSim {
         if self.faults.encoder_glitch {
             self.glitch_counts = self.glitch_counts.wrapping_add(100_000);
         }
+        self.last_turn = (turned_rad, dt_s.max(0.0));
+        self.read_board_sensors();
         self.sample()
+    }
+}
+
+impl RoverSim {
+    /// The gyro's mean rate over the last call, and the driven wheel's
+    /// speed: the front wheel spins on the ground as much faster as the
+    /// rear wheels under-read it (the same grip), seen through the Hall
+    /// sensors' few edges per sample.
+    fn read_board_sensors(&mut self) {
+        let (turned, dt) = self.last_turn;
+        let unit = |rng: &mut SmallRng| -> f64 { rand_distr::StandardNormal.sample(rng) };
+        self.gyro_rps = match self.cfg.gyro {
+            Some(g) if dt > 0.0 => {
+                let temp = board_temp_c(self.time_s);
+                let bias = g.bias_rps + g.temp_drift_rps_per_c * (temp - START_C);
+                let noise = g.noise_rps_per_sqrt_hz / dt.sqrt() * unit(&mut self.sensor_rng);
+                Some((1.0 + g.scale_err) * turned / dt + bias + noise)
+            }
+            Some(_) => self.gyro_rps,
+            None => None,
+        };
+        self.hall_rad_s = self.cfg.hall_noise.map(|sd| {
+            let v = self.truth.front_speed_mps * (1.0 + self.last_slip);
+            let r = self.cfg.wheel_radius_m.max(1e-3);
+            v / r * (1.0 + sd * unit(&mut self.sensor_rng))
+        });
     }
 }
 

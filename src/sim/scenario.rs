@@ -673,6 +673,24 @@ pub struct MissionReport {
     pub gnss_delay_sd_ms: Option<f64>,
     /// Resets of the estimate onto GNSS after `EK_RESET_TIME` of refusals.
     pub ekf_resets: u32,
+    /// Fixes refused by the estimator among those outside the world's
+    /// glitch (fixes the receiver got right), as a fraction of them.
+    pub good_fixes_refused_fraction: Option<f64>,
+    /// The world's GNSS outage, when the run drove through its end: the
+    /// distance driven in it (m), the estimate's error at its end (m), and
+    /// that error as a fraction of the distance.
+    pub outage_driven_m: Option<f64>,
+    pub outage_end_err_m: Option<f64>,
+    pub outage_end_err_frac: Option<f64>,
+    /// In a world with neither an outage nor a glitch (`null` otherwise):
+    /// the refused share of the fixes and the estimate's largest error
+    /// (m), the figures the estimator's promise for clear skies is on.
+    pub clean_fixes_refused_fraction: Option<f64>,
+    pub clean_est_err_max_m: Option<f64>,
+    /// The world's glitch, when the run drove through it: the largest
+    /// estimate error from its start to 5 s after its end (m); a glitch
+    /// taken shows as metres.
+    pub glitch_err_max_m: Option<f64>,
     /// What the vehicle told the operator (STATUSTEXT), with the time (not
     /// in the JSON).
     #[serde(skip)]
@@ -689,6 +707,8 @@ pub struct TrackPoint {
     pub fix_ne_m: Option<(f64, f64)>,
     /// Distance rolled so far (truth) (m).
     pub path_m: f64,
+    /// The filter's own horizontal position error, 1σ (m; NaN without it).
+    pub pos_sd_m: f64,
 }
 
 /// How long a mission run waits for a usable estimate before arming anyway
@@ -750,6 +770,14 @@ pub fn run_mission(
     let (mut err_sq, mut err_n, mut err_max, mut step_max) = (0.0, 0usize, 0.0f64, 0.0f64);
     let mut last_err: Option<(f64, f64)> = None;
     let mut fixes = 0u32;
+    // The world's glitch window, in receiver epochs (s): fixes inside it
+    // are the receiver's fault, not the estimator's.
+    let glitch =
+        (params.get(P::SIM_GPS_GLT_T) > 0.0 && params.get(P::SIM_GPS_GLT_LEN) > 0.0).then(|| {
+            let t0 = params.get(P::SIM_GPS_GLT_T);
+            (t0, t0 + params.get(P::SIM_GPS_GLT_LEN))
+        });
+    let (mut good_fixes, mut good_refused) = (0u32, 0u32);
     let mut nees: Vec<f64> = Vec::new();
     let mut texts = Vec::new();
     let mut act = Actuation::default();
@@ -805,8 +833,18 @@ pub fn run_mission(
             driver.update(t);
             while let Some(f) = driver.poll_fix() {
                 ap.set_gnss_stamp_delay_s(driver.delay_s());
+                let refused_before = ap.ekf().status().rejected;
                 ap.gnss_fix(&f);
                 fixes += 1;
+                // The fix's epoch, within a second: the glitch's window
+                // widened by the largest latency.
+                let in_glitch = glitch.is_some_and(|(a, b)| f.time_s >= a && f.time_s <= b + 1.0);
+                if !in_glitch && ap.estimator_on() {
+                    good_fixes += 1;
+                    if ap.ekf().status().rejected > refused_before {
+                        good_refused += 1;
+                    }
+                }
                 fix = Some(f);
             }
         }
@@ -852,6 +890,11 @@ pub fn run_mission(
                 est_ne_m: (snap.north_m, snap.east_m),
                 fix_ne_m: fix.map(|f| home_frame.ne_to(&f.position)),
                 path_m: sim.path_m(),
+                pos_sd_m: if ap.estimator_on() {
+                    ap.ekf().status().pos_sd_m
+                } else {
+                    f64::NAN
+                },
             });
         }
         for e in ap.drain_nav_events() {
@@ -963,7 +1006,39 @@ pub fn run_mission(
         nees[i]
     });
     let st = ap.ekf().status();
+    let at = |time_s: f64| track.iter().find(|tp| tp.time_s >= time_s);
+    let tp_err =
+        |tp: &TrackPoint| (tp.est_ne_m.0 - tp.true_ne_m.0).hypot(tp.est_ne_m.1 - tp.true_ne_m.1);
+    let outage = {
+        let (t0, len) = (params.get(P::SIM_GPS_OUT_T), params.get(P::SIM_GPS_OUT_LEN));
+        match (t0 > 0.0 && len > 0.0, at(t0), at(t0 + len)) {
+            (true, Some(a), Some(b)) => Some((b.path_m - a.path_m, tp_err(b))),
+            _ => None,
+        }
+    };
+    let glitch_err_max_m = glitch.and_then(|(a, b)| {
+        let last = track.last()?;
+        (last.time_s >= b + 5.0).then(|| {
+            track
+                .iter()
+                .filter(|tp| tp.time_s >= a && tp.time_s <= b + 5.0)
+                .map(tp_err)
+                .fold(0.0, f64::max)
+        })
+    });
+    let clean = glitch.is_none()
+        && !(params.get(P::SIM_GPS_OUT_T) > 0.0 && params.get(P::SIM_GPS_OUT_LEN) > 0.0);
+    let good_refused_fraction =
+        (good_fixes > 0).then(|| f64::from(good_refused) / f64::from(good_fixes));
     Ok(MissionReport {
+        good_fixes_refused_fraction: good_refused_fraction,
+        clean_fixes_refused_fraction: good_refused_fraction.filter(|_| clean),
+        clean_est_err_max_m: (clean && ap.estimator_on()).then_some(err_max),
+        outage_driven_m: outage.map(|o| o.0),
+        outage_end_err_m: outage.map(|o| o.1),
+        // Under 5 m driven the fraction says nothing.
+        outage_end_err_frac: outage.filter(|o| o.0 >= 5.0).map(|o| o.1 / o.0),
+        glitch_err_max_m,
         gnss_delay_est_ms: ap.estimator_on().then_some(st.gnss_delay_s * 1000.0),
         nees_mean,
         nees_p95,

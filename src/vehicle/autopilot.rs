@@ -62,6 +62,9 @@ pub struct BoardHealth {
     /// Time of the last sensor sample (s).
     pub last_sample_s: Option<f64>,
     pub bus_voltage_v: Option<f64>,
+    /// The driven wheel's rim speed from the Hall sensors (m/s), with the
+    /// last sample, when the board measures it.
+    pub drive_mps: Option<f64>,
     /// Receive errors on the board link (SYS_STATUS errors_comm).
     pub errors_comm: u16,
     /// Recent share of board frames lost, in c% (SYS_STATUS drop_rate_comm).
@@ -363,6 +366,7 @@ impl Autopilot {
             // copy (`VehicleEndpoint::gnss_driver`).
             gnss: self.cfg.gnss,
             gps_type_unsupported: self.cfg.gps_type_unsupported,
+            drive_wheel_radius_m: self.cfg.drive_wheel_radius_m,
         }
     }
 
@@ -993,12 +997,24 @@ impl Autopilot {
             self.board.connected = true;
             self.board.last_sample_s = Some(now_s);
             self.board.bus_voltage_v = Some(s.bus_voltage_v);
+            let radius_m = self.cfg.drive_wheel_radius_m;
+            self.board.drive_mps = s
+                .drive_wheel_rad_s
+                .filter(|w| w.is_finite())
+                .map(|w| w * radius_m);
             self.last_steer_rad = s.steer_angle_rad;
             self.cascade.sense(s, if since > 0.0 { since } else { dt });
         }
         let st = self.cascade.state();
+        // The gyro's rate and the drive's speed belong to this tick only
+        // with this tick's sample.
+        let extra = crate::estimation::ekf::TickSensors {
+            yaw_rate_rps: sample.and_then(|s| s.yaw_rate_rad_s),
+            drive_speed_mps: sample.and(self.board.drive_mps),
+            steer_rad: self.last_steer_rad,
+        };
         self.ekf
-            .predict(now_s, st.left_distance_m, st.right_distance_m);
+            .predict_with(now_s, st.left_distance_m, st.right_distance_m, extra);
         self.check_failsafes(sample.is_some());
         let healthy = self.board_healthy() && !self.failsafes.is_active(FsKind::Encoder);
         let demand = if !self.armed || !healthy {
@@ -1029,6 +1045,7 @@ impl Autopilot {
             right_mps: st.right_mps,
             steer_rad: self.last_steer_rad,
             duty_cmd: self.cascade.last().actuation.duty,
+            drive_mps: self.board.drive_mps,
             bus_voltage_v: self.board.bus_voltage_v,
             home_distance_m: self.home_distance_m(),
             estimate_usable: self.ekf.usable(),
@@ -1228,6 +1245,7 @@ mod tests {
             right_counts: 0,
             steer_angle_rad: 0.0,
             bus_voltage_v: 48.0,
+            ..Default::default()
         }
     }
 

@@ -266,6 +266,7 @@ mod tests {
             right_counts: 0,
             steer_angle_rad: 0.0,
             bus_voltage_v: 48.0,
+            ..Default::default()
         };
         ap.step(0.0, Some(&s));
         ap

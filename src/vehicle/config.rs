@@ -25,6 +25,10 @@ pub struct VehicleConfig {
     pub gnss: crate::gnss::DriverConfig,
     /// A `GPS_TYPE` this autopilot has no driver for (refuses arming).
     pub gps_type_unsupported: Option<i64>,
+    /// The driven front wheel's radius (m): the board's Hall wheel speed
+    /// times it is the rim speed the stall check and the filter compare
+    /// with the rear wheels.
+    pub drive_wheel_radius_m: f64,
 }
 
 impl VehicleConfig {
@@ -42,6 +46,7 @@ impl VehicleConfig {
             ekf: crate::estimation::EkfConfig::from_params(p),
             gnss: crate::gnss::DriverConfig::from_params(p, None).unwrap_or_default(),
             gps_type_unsupported: crate::gnss::DriverConfig::from_params(p, None).err(),
+            drive_wheel_radius_m: p.get(P::WHL_DRV_RADIUS),
             cascade,
         }
     }

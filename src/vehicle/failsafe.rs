@@ -79,6 +79,13 @@ pub enum Reason {
         duty: f64,
         for_s: f64,
     },
+    /// The driven front wheel turns (its Hall speed, m/s) while the free
+    /// rear wheels stand still, for `for_s`: it spins on the ground (or
+    /// both rear encoders are lost).
+    WheelSpin {
+        drive_mps: f64,
+        for_s: f64,
+    },
     BatteryBelow {
         voltage_v: f64,
         limit_v: f64,
@@ -126,6 +133,10 @@ impl std::fmt::Display for Reason {
                 f,
                 "throttle {:.0} % but no motion for {for_s:.1} s",
                 duty.abs() * 100.0
+            ),
+            Reason::WheelSpin { drive_mps, for_s } => write!(
+                f,
+                "front wheel turning at {drive_mps:.1} m/s but the rear wheels still for {for_s:.1} s: traction lost"
             ),
             Reason::BatteryBelow { voltage_v, limit_v } => {
                 write!(f, "{voltage_v:.1} V below {limit_v:.1} V")
@@ -298,6 +309,9 @@ pub struct Inputs {
     pub steer_rad: f64,
     /// Duty commanded on the previous tick, in [−1, 1].
     pub duty_cmd: f64,
+    /// The driven wheel's rim speed from the board's Hall sensors (m/s),
+    /// when it measures it.
+    pub drive_mps: Option<f64>,
     pub bus_voltage_v: Option<f64>,
     /// Horizontal distance from home (m; `None` without a home).
     pub home_distance_m: Option<f64>,
@@ -587,23 +601,36 @@ impl Failsafes {
     }
 
     fn stall(&mut self, cfg: &Config, i: &Inputs, ev: &mut Vec<Event>) {
+        let rear_still = (0.5 * (i.left_mps + i.right_mps)).abs() < 0.05;
+        // With the drive's Hall speed, a wheel spinning on the ground is
+        // told from a motor blocked, and found at any throttle.
+        let spinning = i.drive_mps.filter(|v| v.abs() > MOVING_MPS);
         let stalled_now = cfg.stall_enable
             && i.armed
-            && i.duty_cmd.abs() > STALL_DUTY
-            && (0.5 * (i.left_mps + i.right_mps)).abs() < 0.05;
+            && rear_still
+            && (i.duty_cmd.abs() > STALL_DUTY || spinning.is_some());
         if stalled_now {
             let since = *self.stall_since.get_or_insert(i.now_s);
             if i.now_s - since >= cfg.stall_time_s {
-                let reason = || Reason::Stalled {
-                    duty: i.duty_cmd,
-                    for_s: cfg.stall_time_s,
+                let reason = || match spinning {
+                    Some(v) => Reason::WheelSpin {
+                        drive_mps: v,
+                        for_s: cfg.stall_time_s,
+                    },
+                    None => Reason::Stalled {
+                        duty: i.duty_cmd,
+                        for_s: cfg.stall_time_s,
+                    },
                 };
                 self.set(Kind::Stall, true, Action::Hold, reason, ev);
             }
         } else {
             self.stall_since = None;
-            // Cleared once the vehicle is no longer being driven into the obstacle.
-            if i.duty_cmd.abs() <= STALL_DUTY || !i.armed {
+            // Cleared once the vehicle is no longer being driven into the
+            // obstacle (or the wheel no longer spins).
+            if (i.duty_cmd.abs() <= STALL_DUTY && i.drive_mps.is_none_or(|v| v.abs() <= MOVING_MPS))
+                || !i.armed
+            {
                 self.clear(Kind::Stall, ev);
             }
         }
@@ -799,6 +826,7 @@ mod tests {
             right_mps: 1.0,
             steer_rad: 0.0,
             duty_cmd: 0.3,
+            drive_mps: None,
             bus_voltage_v: Some(48.0),
             home_distance_m: Some(0.0),
             estimate_usable: true,
@@ -1023,6 +1051,51 @@ mod tests {
                 left_mps: 0.0,
                 right_mps: 0.0,
                 ..inputs(2.2)
+            },
+        );
+        assert_eq!(ev, vec![Event::Cleared { kind: Kind::Stall }]);
+    }
+
+    /// With the drive's Hall speed, a front wheel turning while the rear
+    /// wheels stand still is a wheel spinning: caught at a throttle under
+    /// the stall threshold, and told as lost traction, not a stall.
+    #[test]
+    fn a_spinning_front_wheel_is_lost_traction() {
+        let c = cfg();
+        let mut f = Failsafes::new();
+        let spinning = |t| Inputs {
+            left_mps: 0.0,
+            right_mps: 0.0,
+            duty_cmd: 0.1,
+            drive_mps: Some(1.2),
+            ..inputs(t)
+        };
+        // Without the Hall speed, 10 % throttle is no stall.
+        let no_hall = |t| Inputs {
+            drive_mps: None,
+            ..spinning(t)
+        };
+        assert!(run(&mut Failsafes::new(), &c, 0.0, 3.0, no_hall).is_empty());
+        assert!(run(&mut f, &c, 0.0, 1.9, spinning).is_empty());
+        let ev = run(&mut f, &c, 1.95, 2.1, spinning);
+        match &ev[..] {
+            [Event::Triggered {
+                kind: Kind::Stall,
+                action: Action::Hold,
+                reason,
+            }] => {
+                let text = reason.to_string();
+                assert!(text.contains("front wheel turning at 1.2 m/s"), "{text}");
+                assert!(text.contains("traction lost"), "{text}");
+            }
+            other => panic!("{other:?}"),
+        }
+        // The wheel stops spinning and the throttle is low: cleared.
+        let ev = f.update(
+            &c,
+            &Inputs {
+                drive_mps: Some(0.0),
+                ..spinning(2.2)
             },
         );
         assert_eq!(ev, vec![Event::Cleared { kind: Kind::Stall }]);
