@@ -144,6 +144,9 @@ pub struct SimBoard {
     duty_applied: f64,
     last_rx_seq: u16,
     stats: SimBoardStats,
+    /// The gyro's angle and time since the last Telemetry (rad, s): the
+    /// yaw rate sent is their mean over the interval.
+    gyro_acc: (f64, f64),
 }
 
 impl SimBoard {
@@ -175,6 +178,7 @@ impl SimBoard {
             duty_applied: 0.0,
             last_rx_seq: 0,
             stats: SimBoardStats::default(),
+            gyro_acc: (0.0, 0.0),
         }
     }
 
@@ -298,7 +302,12 @@ impl SimBoard {
         let target_us = (t_s * 1e6).round() as u64;
         while self.now_us + self.step_us <= target_us {
             let act = self.actuation();
-            self.sim.step(&act, self.step_us as f64 / 1e6);
+            let h = self.step_us as f64 / 1e6;
+            let s = self.sim.step(&act, h);
+            if let Some(w) = s.yaw_rate_rad_s {
+                self.gyro_acc.0 += w * h;
+                self.gyro_acc.1 += h;
+            }
             self.now_us += self.step_us;
             self.check_watchdog();
             if self.configured && self.now_us >= self.next_telem_us {
@@ -458,6 +467,12 @@ impl SimBoard {
             .then_some(s.drive_wheel_rad_s)
             .flatten();
         let gyro = ext && caps.contains(Capabilities::HAS_YAW_GYRO);
+        let (angle, span) = std::mem::take(&mut self.gyro_acc);
+        let yaw_rate = if span > 0.0 {
+            Some(angle / span)
+        } else {
+            s.yaw_rate_rad_s
+        };
         let t = FromBoard::Telemetry(Telemetry {
             board_time_us: self.now_us as u32,
             enc_left: s.left_counts,
@@ -470,7 +485,7 @@ impl SimBoard {
             armed: self.armed,
             last_cmd_seq: self.last_rx_seq,
             drive_wheel_rad_s: speed.map(|v| v as f32),
-            yaw_rate_rad_s: gyro.then_some(s.yaw_rate_rad_s).flatten().map(|v| v as f32),
+            yaw_rate_rad_s: gyro.then_some(yaw_rate).flatten().map(|v| v as f32),
             imu_temp_c: gyro.then_some(s.imu_temp_c).flatten().map(|v| v as f32),
         });
         self.emit(PROTOCOL_VERSION, &t);
