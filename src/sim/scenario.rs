@@ -657,6 +657,44 @@ pub struct MissionReport {
     pub stopped: Option<String>,
     /// Simulated time with a failsafe active (s).
     pub failsafe_time_s: f64,
+    /// The receiver latency the estimator measured by the end (ms; the
+    /// one it assumed when it could not tell, `null` without GNSS fusion).
+    pub gnss_delay_est_ms: Option<f64>,
+    /// Consistency of the filter: the normalised estimation error squared
+    /// `eᵀ P⁻¹ e` of its position (2 degrees of freedom: 2 on average when
+    /// its covariance is right, far above when it is overconfident), over
+    /// every tick after the first fix; mean and 95th percentile (`null`
+    /// without GNSS fusion).
+    pub nees_mean: Option<f64>,
+    pub nees_p95: Option<f64>,
+    /// The latency measurement alone and its 1σ (ms), before it is weighed
+    /// against the assumed one (`null` before any evidence).
+    pub gnss_delay_measured_ms: Option<f64>,
+    pub gnss_delay_sd_ms: Option<f64>,
+    /// Resets of the estimate onto GNSS after `EK_RESET_TIME` of refusals.
+    pub ekf_resets: u32,
+    /// Fixes refused by the estimator among those outside the world's
+    /// glitch (fixes the receiver got right), as a fraction of them.
+    pub good_fixes_refused_fraction: Option<f64>,
+    /// The world's GNSS outage, when the run drove through its end: the
+    /// distance driven in it (m), the estimate's error at its end (m), and
+    /// that error as a fraction of the distance.
+    pub outage_driven_m: Option<f64>,
+    pub outage_end_err_m: Option<f64>,
+    pub outage_end_err_frac: Option<f64>,
+    /// In a world with neither an outage nor a glitch (`null` otherwise):
+    /// the refused share of the fixes and the estimate's largest error
+    /// (m), the figures the estimator's promise for clear skies is on.
+    pub clean_fixes_refused_fraction: Option<f64>,
+    pub clean_est_err_max_m: Option<f64>,
+    /// The world's glitch, when the run drove through it: the largest
+    /// estimate error from its start to 5 s after its end (m); a glitch
+    /// taken shows as metres.
+    pub glitch_err_max_m: Option<f64>,
+    /// What the vehicle told the operator (STATUSTEXT), with the time (not
+    /// in the JSON).
+    #[serde(skip)]
+    pub texts: Vec<(f64, String)>,
 }
 
 /// One tick of a mission run, for plots and tests.
@@ -669,6 +707,8 @@ pub struct TrackPoint {
     pub fix_ne_m: Option<(f64, f64)>,
     /// Distance rolled so far (truth) (m).
     pub path_m: f64,
+    /// The filter's own horizontal position error, 1σ (m; NaN without it).
+    pub pos_sd_m: f64,
 }
 
 /// How long a mission run waits for a usable estimate before arming anyway
@@ -730,6 +770,16 @@ pub fn run_mission(
     let (mut err_sq, mut err_n, mut err_max, mut step_max) = (0.0, 0usize, 0.0f64, 0.0f64);
     let mut last_err: Option<(f64, f64)> = None;
     let mut fixes = 0u32;
+    // The world's glitch window, in receiver epochs (s): fixes inside it
+    // are the receiver's fault, not the estimator's.
+    let glitch =
+        (params.get(P::SIM_GPS_GLT_T) > 0.0 && params.get(P::SIM_GPS_GLT_LEN) > 0.0).then(|| {
+            let t0 = params.get(P::SIM_GPS_GLT_T);
+            (t0, t0 + params.get(P::SIM_GPS_GLT_LEN))
+        });
+    let (mut good_fixes, mut good_refused) = (0u32, 0u32);
+    let mut nees: Vec<f64> = Vec::new();
+    let mut texts = Vec::new();
     let mut act = Actuation::default();
     // Waypoint positions (local N, E) in mission order.
     let wps: Vec<(usize, (f64, f64))> = items
@@ -783,8 +833,19 @@ pub fn run_mission(
             }
             driver.update(t);
             while let Some(f) = driver.poll_fix() {
+                ap.set_gnss_stamp_delay_s(driver.delay_s());
+                let refused_before = ap.ekf().status().rejected;
                 ap.gnss_fix(&f);
                 fixes += 1;
+                // The fix's epoch, within a second: the glitch's window
+                // widened by the largest latency.
+                let in_glitch = glitch.is_some_and(|(a, b)| f.time_s >= a && f.time_s <= b + 1.0);
+                if !in_glitch && ap.estimator_on() {
+                    good_fixes += 1;
+                    if ap.ekf().status().rejected > refused_before {
+                        good_refused += 1;
+                    }
+                }
                 fix = Some(f);
             }
         }
@@ -814,12 +875,27 @@ pub fn run_mission(
                 step_max = step_max.max((sn * sn + se * se).sqrt());
             }
             last_err = Some(e);
+            if ap.estimator_on() && ap.ekf().status().aligned {
+                let (fn_, fe, _) = ap.ekf().filter_pose();
+                let c = ap.ekf().position_covariance();
+                let (a, b) = (fn_ - tr.north_m, fe - tr.east_m);
+                let det = c[0][0] * c[1][1] - c[0][1] * c[1][0];
+                if det > 0.0 {
+                    let q = (c[1][1] * a * a - 2.0 * c[0][1] * a * b + c[0][0] * b * b) / det;
+                    nees.push(q);
+                }
+            }
             track.push(TrackPoint {
                 time_s: t,
                 true_ne_m: (tr.north_m, tr.east_m),
                 est_ne_m: (snap.north_m, snap.east_m),
                 fix_ne_m: fix.map(|f| home_frame.ne_to(&f.position)),
                 path_m: sim.path_m(),
+                pos_sd_m: if ap.estimator_on() {
+                    ap.ekf().status().pos_sd_m
+                } else {
+                    f64::NAN
+                },
             });
         }
         for e in ap.drain_nav_events() {
@@ -840,6 +916,7 @@ pub fn run_mission(
             }
         }
         for a in ap.drain_announcements() {
+            texts.push((t, a.to_string()));
             use crate::vehicle::Announcement as A;
             match &a {
                 A::LeftCorridor { .. } | A::Failsafe { .. } if armed => {
@@ -923,7 +1000,55 @@ pub fn run_mission(
     if leg_n > 0 {
         legs_rms.push((leg_sq / leg_n as f64).sqrt());
     }
+    let nees_mean = (!nees.is_empty()).then(|| nees.iter().sum::<f64>() / nees.len() as f64);
+    let nees_p95 = (!nees.is_empty()).then(|| {
+        nees.sort_by(|a, b| a.total_cmp(b));
+        let i = ((nees.len() as f64 * 0.95).ceil() as usize).clamp(1, nees.len()) - 1;
+        nees[i]
+    });
+    let st = ap.ekf().status();
+    let at = |time_s: f64| track.iter().find(|tp| tp.time_s >= time_s);
+    let tp_err =
+        |tp: &TrackPoint| (tp.est_ne_m.0 - tp.true_ne_m.0).hypot(tp.est_ne_m.1 - tp.true_ne_m.1);
+    let outage = {
+        let (t0, len) = (params.get(P::SIM_GPS_OUT_T), params.get(P::SIM_GPS_OUT_LEN));
+        match (t0 > 0.0 && len > 0.0, at(t0), at(t0 + len)) {
+            (true, Some(a), Some(b)) => Some((b.path_m - a.path_m, tp_err(b))),
+            _ => None,
+        }
+    };
+    let glitch_err_max_m = glitch.and_then(|(a, b)| {
+        let last = track.last()?;
+        (last.time_s >= b + 5.0).then(|| {
+            track
+                .iter()
+                .filter(|tp| tp.time_s >= a && tp.time_s <= b + 5.0)
+                .map(tp_err)
+                .fold(0.0, f64::max)
+        })
+    });
+    let clean = glitch.is_none()
+        && !(params.get(P::SIM_GPS_OUT_T) > 0.0 && params.get(P::SIM_GPS_OUT_LEN) > 0.0);
+    let good_refused_fraction =
+        (good_fixes > 0).then(|| f64::from(good_refused) / f64::from(good_fixes));
     Ok(MissionReport {
+        good_fixes_refused_fraction: good_refused_fraction,
+        clean_fixes_refused_fraction: good_refused_fraction.filter(|_| clean),
+        clean_est_err_max_m: (clean && ap.estimator_on()).then_some(err_max),
+        outage_driven_m: outage.map(|o| o.0),
+        outage_end_err_m: outage.map(|o| o.1),
+        // Under 5 m driven the fraction says nothing.
+        outage_end_err_frac: outage.filter(|o| o.0 >= 5.0).map(|o| o.1 / o.0),
+        glitch_err_max_m,
+        gnss_delay_est_ms: ap.estimator_on().then_some(st.gnss_delay_s * 1000.0),
+        nees_mean,
+        nees_p95,
+        gnss_delay_measured_ms: (ap.estimator_on() && st.gnss_delay_sd_s.is_finite())
+            .then_some(st.gnss_delay_measured_s * 1000.0),
+        gnss_delay_sd_ms: (ap.estimator_on() && st.gnss_delay_sd_s.is_finite())
+            .then_some(st.gnss_delay_sd_s * 1000.0),
+        ekf_resets: st.resets,
+        texts,
         true_leg_rms_xtrack_m: legs_rms.iter().cloned().fold(0.0, f64::max),
         true_leg_max_xtrack_m: leg_max,
         true_legs_rms_xtrack_m: legs_rms,

@@ -62,6 +62,9 @@ pub struct BoardHealth {
     /// Time of the last sensor sample (s).
     pub last_sample_s: Option<f64>,
     pub bus_voltage_v: Option<f64>,
+    /// The driven wheel's rim speed from the Hall sensors (m/s), with the
+    /// last sample, when the board measures it.
+    pub drive_mps: Option<f64>,
     /// Receive errors on the board link (SYS_STATUS errors_comm).
     pub errors_comm: u16,
     /// Recent share of board frames lost, in c% (SYS_STATUS drop_rate_comm).
@@ -174,6 +177,8 @@ pub struct Autopilot {
     /// Why the vehicle's state cannot be saved (a full or read-only disk):
     /// arming is refused until a save succeeds.
     state_save_problem: Option<String>,
+    /// The GNSS latency last announced (ms).
+    delay_announced_ms: Option<f64>,
 }
 
 impl Autopilot {
@@ -224,6 +229,7 @@ impl Autopilot {
             truth: None,
             corridor_stops: 0,
             state_save_problem: None,
+            delay_announced_ms: None,
         }
     }
 
@@ -360,6 +366,7 @@ impl Autopilot {
             // copy (`VehicleEndpoint::gnss_driver`).
             gnss: self.cfg.gnss,
             gps_type_unsupported: self.cfg.gps_type_unsupported,
+            drive_wheel_radius_m: self.cfg.drive_wheel_radius_m,
         }
     }
 
@@ -470,7 +477,28 @@ impl Autopilot {
         if self.estimator_on() {
             // A refusal is counted in the filter's status; a glitch simply
             // does not move the estimate.
+            let resets = self.ekf.status().resets;
             let _ = self.ekf.fuse_gnss(fix);
+            let st = *self.ekf.status();
+            if st.resets != resets {
+                self.announce(Announcement::EstimateReset {
+                    moved_m: st.last_reset_m,
+                });
+            }
+            // The latency, once measured to within 5 ms, and again when it
+            // moves on by 20 ms.
+            let d_ms = st.gnss_delay_s * 1000.0;
+            if st.gnss_delay_sd_s < 0.005
+                && self
+                    .delay_announced_ms
+                    .is_none_or(|a| (a - d_ms).abs() >= 20.0)
+            {
+                self.delay_announced_ms = Some(d_ms);
+                self.announce(Announcement::GnssDelayMeasured {
+                    delay_ms: d_ms,
+                    assumed_ms: self.ekf.config().gnss_delay_assumed_s * 1000.0,
+                });
+            }
         }
     }
 
@@ -488,6 +516,12 @@ impl Autopilot {
     /// The GNSS + odometry filter.
     pub fn ekf(&self) -> &Ekf {
         &self.ekf
+    }
+
+    /// The latency the GNSS driver stamps its fixes with (s): where the
+    /// filter's latency estimate starts from.
+    pub fn set_gnss_stamp_delay_s(&mut self, delay_s: f64) {
+        self.ekf.set_gnss_delay_assumed_s(delay_s);
     }
 
     /// The health of the position the vehicle navigates on.
@@ -963,12 +997,24 @@ impl Autopilot {
             self.board.connected = true;
             self.board.last_sample_s = Some(now_s);
             self.board.bus_voltage_v = Some(s.bus_voltage_v);
+            let radius_m = self.cfg.drive_wheel_radius_m;
+            self.board.drive_mps = s
+                .drive_wheel_rad_s
+                .filter(|w| w.is_finite())
+                .map(|w| w * radius_m);
             self.last_steer_rad = s.steer_angle_rad;
             self.cascade.sense(s, if since > 0.0 { since } else { dt });
         }
         let st = self.cascade.state();
+        // The gyro's rate and the drive's speed belong to this tick only
+        // with this tick's sample.
+        let extra = crate::estimation::ekf::TickSensors {
+            yaw_rate_rps: sample.and_then(|s| s.yaw_rate_rad_s),
+            drive_speed_mps: sample.and(self.board.drive_mps),
+            steer_rad: self.last_steer_rad,
+        };
         self.ekf
-            .predict(now_s, st.left_distance_m, st.right_distance_m);
+            .predict_with(now_s, st.left_distance_m, st.right_distance_m, extra);
         self.check_failsafes(sample.is_some());
         let healthy = self.board_healthy() && !self.failsafes.is_active(FsKind::Encoder);
         let demand = if !self.armed || !healthy {
@@ -999,6 +1045,7 @@ impl Autopilot {
             right_mps: st.right_mps,
             steer_rad: self.last_steer_rad,
             duty_cmd: self.cascade.last().actuation.duty,
+            drive_mps: self.board.drive_mps,
             bus_voltage_v: self.board.bus_voltage_v,
             home_distance_m: self.home_distance_m(),
             estimate_usable: self.ekf.usable(),
@@ -1198,6 +1245,7 @@ mod tests {
             right_counts: 0,
             steer_angle_rad: 0.0,
             bus_voltage_v: 48.0,
+            ..Default::default()
         }
     }
 
