@@ -36,8 +36,8 @@ use nalgebra::{Matrix2, SMatrix, SVector, Vector2};
 const NX: usize = 7;
 type VX = SVector<f64, NX>;
 type MX = SMatrix<f64, NX, NX>;
-type MHX = SMatrix<f64, 2, NX>;
-type MXH = SMatrix<f64, NX, 2>;
+type MatHx = SMatrix<f64, 2, NX>;
+type MatXh = SMatrix<f64, NX, 2>;
 
 const IN: usize = 0;
 const IE: usize = 1;
@@ -946,7 +946,7 @@ impl Ekf {
     ) -> Result<bool, FixRejection> {
         let sd = fix.h_acc_m.unwrap_or(self.cfg.pos_noise_m).max(0.005);
         let r = Matrix2::identity() * (sd * sd);
-        let mut h = MHX::zeros();
+        let mut h = MatHx::zeros();
         h[(0, IN)] = 1.0;
         h[(1, IE)] = 1.0;
         let y = Vector2::new(n - x[IN], e - x[IE]);
@@ -1001,7 +1001,7 @@ impl Ekf {
             let (s, co) = x[IPSI].sin_cos();
             let k = x[IK];
             let v = odo_speed_mps;
-            let mut hv = MHX::zeros();
+            let mut hv = MatHx::zeros();
             hv[(0, IPSI)] = -k * v * s;
             hv[(0, IK)] = v * co;
             hv[(1, IPSI)] = k * v * co;
@@ -1244,12 +1244,12 @@ fn standstill_bias_update(x: &mut VX, p: &mut MX, rate_rps: f64, arw: f64, dt_s:
 fn kalman(
     x: &mut VX,
     p: &mut MX,
-    h: &MHX,
+    h: &MatHx,
     y: &Vector2<f64>,
     r: &Matrix2<f64>,
     gate_sd: f64,
 ) -> (bool, f64) {
-    let a: MXH = *p * h.transpose();
+    let a: MatXh = *p * h.transpose();
     let s = h * a + r;
     let Some(si) = s.try_inverse() else {
         return (false, f64::INFINITY);
@@ -1263,7 +1263,7 @@ fn kalman(
     if !(ratio <= 1.0) {
         return (false, ratio);
     }
-    let k: MXH = a * si;
+    let k: MatXh = a * si;
     let dx = k * y;
     *x += dx;
     x[IPSI] = wrap_pi(x[IPSI]);
@@ -1308,7 +1308,7 @@ mod tests {
     #[test]
     fn expanded_joseph_update_matches_the_textbook_form() {
         let p0 = spd();
-        let mut h = MHX::zeros();
+        let mut h = MatHx::zeros();
         h[(0, IN)] = 1.0;
         h[(1, IE)] = 1.0;
         h[(1, IPSI)] = 0.4;
