@@ -2,6 +2,7 @@
 //! format, and the sequencer that runs them (DO_JUMP counters, delays).
 //! Item 0 is home, as in ArduPilot.
 
+pub mod fence;
 pub mod item;
 pub mod plan;
 pub mod sequencer;
