@@ -360,18 +360,29 @@
 <param humanName="Critical battery action: 0 none, 1 RTL, 2 HOLD, 5 disarm" name="Rover:BATT_FS_CRT_ACT" documentation="Critical battery action: 0 none, 1 RTL, 2 HOLD, 5 disarm" user="Standard">
 <field name="Range">0 5</field>
 </param>
-<param humanName="Geofence: 1 enforces the circle of FENCE_RADIUS around home" name="Rover:FENCE_ENABLE" documentation="Geofence: 1 enforces the circle of FENCE_RADIUS around home (MAV_CMD_DO_FENCE_ENABLE sets it too)" user="Standard">
+<param humanName="Geofence: 1 enforces the circle around home and the uploaded zones that FENCE_TYPE selects" name="Rover:FENCE_ENABLE" documentation="Geofence: 1 enforces the circle around home and the uploaded zones that FENCE_TYPE selects (MAV_CMD_DO_FENCE_ENABLE sets it too)" user="Standard">
 <field name="Range">0 1</field>
 </param>
-<param humanName="Geofence types, ArduPilot&apos;s bits: 2 circle around home" name="Rover:FENCE_TYPE" documentation="Geofence types, ArduPilot&apos;s bits: 2 circle around home (enforced); 4 polygon (not supported: arming is refused while it is set with FENCE_ENABLE); 1 altitude (ignored on a rover)" user="Standard">
+<param humanName="Geofence types, ArduPilot&apos;s bits: 2 circle of FENCE_RADIUS around home; 4 the inclusion and exclusion zones uploaded as the FENCE list" name="Rover:FENCE_TYPE" documentation="Geofence types, ArduPilot&apos;s bits: 2 circle of FENCE_RADIUS around home; 4 the inclusion and exclusion zones uploaded as the FENCE list (polygons and circles); 1 altitude (ignored on a rover)" user="Standard">
 <field name="Range">0 7</field>
 </param>
 <param humanName="Geofence circle radius around home" name="Rover:FENCE_RADIUS" documentation="Geofence circle radius around home" user="Standard">
 <field name="Range">1 100000</field>
 <field name="Units">m</field>
 </param>
-<param humanName="Geofence breach action: 0 report only, 1 RTL" name="Rover:FENCE_ACTION" documentation="Geofence breach action: 0 report only, 1 RTL (HOLD if RTL is impossible), 2 HOLD" user="Standard">
-<field name="Range">0 2</field>
+<param humanName="Geofence breach action, ArduPilot Rover&apos;s numbers: 0 report only, 1 RTL" name="Rover:FENCE_ACTION" documentation="Geofence breach action, ArduPilot Rover&apos;s numbers: 0 report only, 1 RTL (HOLD if RTL is impossible), 2 HOLD, 3 SmartRTL (not available: RTL, then HOLD), 4 SmartRTL or HOLD (HOLD)" user="Standard">
+<field name="Range">0 4</field>
+</param>
+<param humanName="Geofence margin: a breach is declared when the rover, braking now from its speed, would stop closer than this to a boundary; mission legs and GUIDED targets must keep this far from every boundary" name="Rover:FENCE_MARGIN" documentation="Geofence margin: a breach is declared when the rover, braking now from its speed, would stop closer than this to a boundary; mission legs and GUIDED targets must keep this far from every boundary" user="Standard">
+<field name="Range">0 100</field>
+<field name="Units">m</field>
+</param>
+<param humanName="RTL drives to the nearest rally point unless it is further than this" name="Rover:RALLY_LIMIT_KM" documentation="RTL drives to the nearest rally point unless it is further than this (then home; 0: no limit)" user="Standard">
+<field name="Range">0 100</field>
+<field name="Units">km</field>
+</param>
+<param humanName="1: home counts as a rally point, RTL goes there when it is nearer than every rally point" name="Rover:RALLY_INCL_HOME" documentation="1: home counts as a rally point, RTL goes there when it is nearer than every rally point" user="Standard">
+<field name="Range">0 1</field>
 </param>
 <param humanName="How long the voltage must stay below a threshold to trigger" name="Rover:BATT_LOW_TIMER" documentation="How long the voltage must stay below a threshold to trigger" user="Standard">
 <field name="Range">0 120</field>

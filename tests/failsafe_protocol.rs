@@ -414,16 +414,18 @@ fn geofence_prearm_and_the_fence_enable_command() {
     let a = ack(&mut r, MAV_CMD_COMPONENT_ARM_DISARM, &[1.0]);
     assert_ne!(a.result, MAV_RESULT_ACCEPTED);
     let t = r
-        .text_since(m0, "outside the geofence", 2.0 * X)
+        .text_since(m0, "PreArm: vehicle outside fence", 2.0 * X)
         .expect("why arming was refused");
     r.run(0.5);
     let full = r.full_text(&t);
     assert!(full.contains("FENCE_RADIUS 10.0 m"), "{full}");
-    // A polygon fence is not supported: refused too, with that reason.
+    // The polygon bit (default) alone, with no zones uploaded: nothing to
+    // refuse (arming used to be refused while it was set).
+    set(&mut r, "FENCE_TYPE", 4.0);
+    let a = ack(&mut r, MAV_CMD_COMPONENT_ARM_DISARM, &[1.0]);
+    assert_eq!(a.result, MAV_RESULT_ACCEPTED, "{a:?}");
+    ack(&mut r, MAV_CMD_COMPONENT_ARM_DISARM, &[0.0, FORCE]);
     set(&mut r, "FENCE_TYPE", 6.0);
-    let m1 = r.mark();
-    ack(&mut r, MAV_CMD_COMPONENT_ARM_DISARM, &[1.0]);
-    assert!(r.text_since(m1, "polygon fence", 2.0 * X).is_some());
     // Disabled by command: arming is allowed again.
     let a = ack(&mut r, MAV_CMD_DO_FENCE_ENABLE, &[0.0]);
     assert_eq!(a.result, MAV_RESULT_ACCEPTED);

@@ -21,7 +21,8 @@
 //!   `test_abandoned_upload_times_out_and_changes_nothing`
 //! - `a_bad_item_gets_the_right_result` ← `test_bad_item_gets_the_right_result[*]`
 //! - `no_space` ← `test_no_space`
-//! - `fence_and_rally_uploads_are_unsupported` ← `test_fence_and_rally_uploads_unsupported`
+//! - `an_upload_of_every_type_at_once_is_unsupported` ← `test_fence_and_rally_uploads_unsupported`
+//!   (fence and rally uploads are supported now: `tests/fence_protocol.rs`)
 //! - `a_second_ground_station_is_denied_mid_upload` ← `test_second_ground_station_is_denied_mid_upload`
 //! - `clear_all_and_set_current` ← `test_clear_all_and_set_current`
 //! - `an_item_out_of_sequence_without_an_upload` ← `test_item_out_of_sequence_without_upload`
@@ -663,25 +664,23 @@ fn no_space() {
     assert_eq!(ack.mavtype, MAV_MISSION_NO_SPACE);
 }
 
+/// Fence and rally lists have their own tests (`tests/fence_protocol.rs`);
+/// an upload of "all types" at once is not a list the vehicle keeps.
 #[test]
-fn fence_and_rally_uploads_are_unsupported() {
+fn an_upload_of_every_type_at_once_is_unsupported() {
     let mut r = vehicle();
-    for t in [
-        MavMissionType::MAV_MISSION_TYPE_FENCE,
-        MavMissionType::MAV_MISSION_TYPE_RALLY,
-    ] {
-        let m0 = r.mark();
-        send_count(&mut r, 3, t);
-        match r.recv_since(
-            m0,
-            3.0,
-            |m| matches!(m, MavMessage::MISSION_ACK(a) if a.mission_type == t),
-        ) {
-            Some(MavMessage::MISSION_ACK(a)) => {
-                assert_eq!(a.mavtype, MAV_MISSION_UNSUPPORTED, "{t:?}")
-            }
-            _ => panic!("no MISSION_ACK for {t:?}"),
+    let t = MavMissionType::MAV_MISSION_TYPE_ALL;
+    let m0 = r.mark();
+    send_count(&mut r, 3, t);
+    match r.recv_since(
+        m0,
+        3.0,
+        |m| matches!(m, MavMessage::MISSION_ACK(a) if a.mission_type == t),
+    ) {
+        Some(MavMessage::MISSION_ACK(a)) => {
+            assert_eq!(a.mavtype, MAV_MISSION_UNSUPPORTED, "{t:?}")
         }
+        _ => panic!("no MISSION_ACK for {t:?}"),
     }
 }
 

@@ -5,7 +5,7 @@
 //! (a serial port, or the simulated board in memory) and what clocks the
 //! loop (the board's telemetry and the wall clock, or the lockstep pacer).
 
-use super::service::{load_mission, load_signing, load_state, StateError};
+use super::service::{load_fence, load_mission, load_rally, load_signing, load_state, StateError};
 use super::sitl::Home;
 use crate::endpoint::RuntimeRequest;
 use crate::endpoint::{goes_to, StateFile, VehicleEndpoint};
@@ -119,7 +119,9 @@ impl Runtime {
         )?;
         let (params, source) = (loaded.store, loaded.source);
         if opts.wipe {
-            let _ = std::fs::remove_file(opts.state_dir.join(StateFile::Mission.file_name()));
+            for f in [StateFile::Mission, StateFile::Fence, StateFile::Rally] {
+                let _ = std::fs::remove_file(opts.state_dir.join(f.file_name()));
+            }
         }
         let signing = load_signing(&opts.state_dir)?;
         if signing.is_some() {
@@ -169,6 +171,14 @@ impl Runtime {
                 }
             }
         }
+        let (fence, rally) = (load_fence(&opts.state_dir), load_rally(&opts.state_dir));
+        if let Some(f) = &fence {
+            tracing::info!("fence: {} items from the state dir", f.len());
+        }
+        if let Some(r) = &rally {
+            tracing::info!("rally points: {} from the state dir", r.len());
+        }
+        endpoint.load_fence_and_rally(fence, rally);
         let overflow: Arc<Mutex<Vec<Report>>> = Arc::default();
         let spill = overflow.clone();
         let persister = Persister::spawn_reporting(Box::new(move |report| {
@@ -291,6 +301,10 @@ impl Runtime {
                         self.opts.home.heading_deg.to_radians(),
                         unix_now_us(),
                         boot_s,
+                    );
+                    self.endpoint.load_fence_and_rally(
+                        load_fence(&self.opts.state_dir),
+                        load_rally(&self.opts.state_dir),
                     );
                     self.endpoint
                         .boot_problem(loaded.warning, loaded.unreadable);

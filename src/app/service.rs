@@ -25,6 +25,10 @@ pub enum StateError {
 pub const PARAMS_FILE: &str = "params.parm";
 /// The stored mission, in QGC WPL 110 (full 1e-7° precision).
 pub const MISSION_FILE: &str = "mission.waypoints";
+/// The stored fence list (MAV_MISSION_TYPE_FENCE), in the WPL layout.
+pub const FENCE_FILE: &str = "fence.waypoints";
+/// The stored rally points (MAV_MISSION_TYPE_RALLY), in the WPL layout.
+pub const RALLY_FILE: &str = "rally.waypoints";
 /// The MAVLink signing key and last timestamp.
 pub const SIGNING_FILE: &str = "signing.key";
 
@@ -47,7 +51,24 @@ pub fn load_signing(dir: &Path) -> Result<Option<SigningKey>, StateError> {
 /// aside as `mission.waypoints.bad` (never overwritten silently) and the
 /// vehicle starts without a mission.
 pub fn load_mission(dir: &Path) -> Option<Vec<MissionItem>> {
-    let path = dir.join(MISSION_FILE);
+    load_list(dir, MISSION_FILE, "mission", wpl::parse)
+}
+
+/// Load the stored fence list, if any (a damaged file is kept aside as
+/// `fence.waypoints.bad`, as the mission's). The vehicle checks its shapes.
+pub fn load_fence(dir: &Path) -> Option<Vec<MissionItem>> {
+    load_list(dir, FENCE_FILE, "fence", wpl::parse_list)
+}
+
+/// Load the stored rally points, if any.
+pub fn load_rally(dir: &Path) -> Option<Vec<MissionItem>> {
+    load_list(dir, RALLY_FILE, "rally points", wpl::parse_list)
+}
+
+type ListParser = fn(&str) -> Result<Vec<MissionItem>, Vec<wpl::WplError>>;
+
+fn load_list(dir: &Path, name: &str, what: &str, parse: ListParser) -> Option<Vec<MissionItem>> {
+    let path = dir.join(name);
     let text = match crate::io::state_file::read_state_file(
         &path,
         crate::io::state_file::MAX_STATE_FILE_BYTES,
@@ -56,26 +77,26 @@ pub fn load_mission(dir: &Path) -> Option<Vec<MissionItem>> {
         Err(e) if e.kind() == std::io::ErrorKind::NotFound => return None,
         Err(e) => {
             tracing::error!(
-                "cannot read {}: {e}; starting without a mission",
+                "cannot read {}: {e}; starting without the {what}",
                 path.display()
             );
             return None;
         }
     };
-    match wpl::parse(&text) {
+    match parse(&text) {
         Ok(items) => Some(items),
         Err(errors) => {
             for e in &errors {
                 tracing::error!("{}: {e}", path.display());
             }
-            let bad = dir.join(format!("{MISSION_FILE}.bad"));
+            let bad = dir.join(format!("{name}.bad"));
             match std::fs::rename(&path, &bad) {
                 Ok(()) => tracing::error!(
-                    "stored mission is invalid: kept as {}; starting without a mission",
+                    "stored {what} is invalid: kept as {}; starting without the {what}",
                     bad.display()
                 ),
                 Err(e) => {
-                    tracing::error!("stored mission is invalid and cannot be moved aside: {e}")
+                    tracing::error!("stored {what} is invalid and cannot be moved aside: {e}")
                 }
             }
             None

@@ -288,9 +288,23 @@ impl VehicleEndpoint {
         self.ap.load_mission(items);
     }
 
+    /// Load the stored fence and rally lists at start (not saved again).
+    pub fn load_fence_and_rally(
+        &mut self,
+        fence: Option<Vec<MissionItem>>,
+        rally: Option<Vec<MissionItem>>,
+    ) {
+        if let Some(items) = fence {
+            self.ap.load_fence(items);
+        }
+        if let Some(items) = rally {
+            self.ap.load_rally(items);
+        }
+    }
+
     /// Replace the mission at start (saved: it came from elsewhere).
     pub fn set_mission(&mut self, items: Vec<MissionItem>) {
-        self.ap.set_mission(items);
+        let _ = self.ap.set_mission(items);
     }
 
     // ----- inputs --------------------------------------------------------
@@ -408,9 +422,20 @@ impl VehicleEndpoint {
                         // The value is in use but will not survive a restart:
                         // the echo goes out with the error above.
                         StateFile::Params | StateFile::Signing => self.out.extend(h.frames),
-                        StateFile::Mission => {
-                            self.gcs
-                                .mission_save_failed(&self.ap, h.link, h.header, &mut self.out)
+                        StateFile::Mission | StateFile::Fence | StateFile::Rally => {
+                            use crate::gcs::mav::MavMissionType as T;
+                            let t = match file {
+                                StateFile::Fence => T::MAV_MISSION_TYPE_FENCE,
+                                StateFile::Rally => T::MAV_MISSION_TYPE_RALLY,
+                                _ => T::MAV_MISSION_TYPE_MISSION,
+                            };
+                            self.gcs.mission_save_failed(
+                                &self.ap,
+                                h.link,
+                                h.header,
+                                t,
+                                &mut self.out,
+                            )
                         }
                     }
                 }
@@ -446,6 +471,8 @@ impl VehicleEndpoint {
                         StateFile::Params => Some(params_bytes(&self.ap)),
                         StateFile::Mission => mission_bytes(&self.ap),
                         StateFile::Signing => self.signing_bytes(),
+                        StateFile::Fence => list_bytes(self.ap.fence_items()),
+                        StateFile::Rally => list_bytes(self.ap.rally_items()),
                     };
                     self.request(f, contents);
                 }
@@ -533,6 +560,8 @@ impl VehicleEndpoint {
     pub fn persist_all(&mut self) {
         self.request(StateFile::Params, Some(params_bytes(&self.ap)));
         self.request(StateFile::Mission, mission_bytes(&self.ap));
+        self.request(StateFile::Fence, list_bytes(self.ap.fence_items()));
+        self.request(StateFile::Rally, list_bytes(self.ap.rally_items()));
         if self.gcs.signing.enabled() {
             let bytes = self.signing_bytes();
             self.request(StateFile::Signing, bytes);
@@ -684,6 +713,14 @@ impl VehicleEndpoint {
             let bytes = mission_bytes(&self.ap);
             changed.push(self.request(StateFile::Mission, bytes));
         }
+        if self.ap.take_fence_dirty() {
+            let bytes = list_bytes(self.ap.fence_items());
+            changed.push(self.request(StateFile::Fence, bytes));
+        }
+        if self.ap.take_rally_dirty() {
+            let bytes = list_bytes(self.ap.rally_items());
+            changed.push(self.request(StateFile::Rally, bytes));
+        }
         if let (Some((link, header, first)), Some(last)) = (replies, changed.last()) {
             let frames: Vec<Outgoing> = self.out.drain(first.min(self.out.len())..).collect();
             if !frames.is_empty() {
@@ -739,6 +776,11 @@ fn params_bytes(ap: &Autopilot) -> Vec<u8> {
 /// empty file would not parse back.
 fn mission_bytes(ap: &Autopilot) -> Option<Vec<u8>> {
     (ap.mission().len() > 1).then(|| wpl::render(ap.mission(), 0).into_bytes())
+}
+
+/// A stored fence or rally list, or `None` (remove the file) when empty.
+fn list_bytes(items: &[MissionItem]) -> Option<Vec<u8>> {
+    (!items.is_empty()).then(|| wpl::render_list(items).into_bytes())
 }
 
 /// One control tick at `now_s`: the link's health goes to the autopilot,

@@ -1,12 +1,16 @@
 #![allow(deprecated)]
 
-//! The MAVLink mission microservice (mission type MISSION), sans-IO.
+//! The MAVLink mission microservice, sans-IO, for the three lists a
+//! ground station keeps on the vehicle: the mission, the fence
+//! (MAV_MISSION_TYPE_FENCE) and the rally points (MAV_MISSION_TYPE_RALLY).
+//! One transfer state machine serves them all, as in ArduPilot.
 //!
-//! Uploads are atomic: items are collected into a new list and the running
-//! mission is replaced only when every item has arrived and passed
-//! validation. A failed, cancelled or abandoned upload changes nothing.
-//! Item 0 is home, as in ArduPilot: on upload it is stored as sent, on
-//! download it carries the current home position.
+//! Uploads are atomic: items are collected into a new list and the stored
+//! list is replaced only when every item has arrived and the vehicle
+//! accepted the whole (a fence's shapes are checked then). A failed,
+//! cancelled or abandoned upload changes nothing. Mission item 0 is home,
+//! as in ArduPilot: on upload it is stored as sent, on download it carries
+//! the current home position; fence and rally lists have no home item.
 //!
 //! [`MissionService`] owns the transfers' state and answers with messages
 //! and where they go ([`Reply`]); the server encodes and sends them, and
@@ -21,10 +25,11 @@ use super::frame::Frame;
 use super::link::{Dest, LinkId};
 use super::mav::*;
 use super::texts::EdgeTexts;
+use crate::mission::fence::{FenceProblem, MAX_FENCE_ITEMS, MAX_RALLY_POINTS};
 use crate::mission::{ItemError, MissionItem, MAX_ITEMS};
 use crate::navigation::geo::GeoPoint;
 use crate::vehicle::nav::NavEvent;
-use crate::vehicle::{Autopilot, Mode, Severity, VehicleCommand};
+use crate::vehicle::{Autopilot, Mode, RefusalReason, Severity, VehicleCommand};
 use mavlink::MavHeader;
 use num_traits::FromPrimitive;
 
@@ -134,6 +139,54 @@ pub fn result_for(e: ItemError) -> MavMissionResult {
     }
 }
 
+/// MAV_MISSION_RESULT for a fence or rally item the vehicle refused.
+pub fn result_for_fence(p: FenceProblem) -> MavMissionResult {
+    use MavMissionResult::*;
+    match p {
+        FenceProblem::NotFence(_) | FenceProblem::NotRally(_) => MAV_MISSION_UNSUPPORTED,
+        FenceProblem::BadPosition => MAV_MISSION_INVALID_PARAM5_X,
+        FenceProblem::BadVertexCount(_)
+        | FenceProblem::CountMismatch { .. }
+        | FenceProblem::Shape(crate::navigation::fence::ShapeError::TooFewVertices(_))
+        | FenceProblem::Shape(crate::navigation::fence::ShapeError::BadRadius(_)) => {
+            MAV_MISSION_INVALID_PARAM1
+        }
+        FenceProblem::TooMany(_) => MAV_MISSION_NO_SPACE,
+        FenceProblem::Shape(_) | FenceProblem::SecondReturnPoint | FenceProblem::NotFinite => {
+            MAV_MISSION_INVALID
+        }
+    }
+}
+
+/// A 32-bit FNV-1a digest of a fence or rally list, its `opaque_id`.
+pub fn list_id(items: &[MissionItem]) -> u32 {
+    if items.is_empty() {
+        return 0;
+    }
+    digest(items.iter()).max(1)
+}
+
+fn digest<'a>(items: impl Iterator<Item = &'a MissionItem>) -> u32 {
+    let mut h: u32 = 0x811c_9dc5;
+    let mut eat = |bytes: &[u8]| {
+        for b in bytes {
+            h ^= *b as u32;
+            h = h.wrapping_mul(0x0100_0193);
+        }
+    };
+    for it in items {
+        eat(&it.command.to_le_bytes());
+        eat(&[it.frame, it.autocontinue as u8]);
+        for p in it.params {
+            eat(&p.to_le_bytes());
+        }
+        eat(&it.x.to_le_bytes());
+        eat(&it.y.to_le_bytes());
+        eat(&it.z.to_le_bytes());
+    }
+    h
+}
+
 /// A 32-bit FNV-1a digest of the mission, sent as its `opaque_id` so that a
 /// ground station can tell whether its cached copy is current.
 pub fn mission_id(items: &[MissionItem]) -> u32 {
@@ -166,6 +219,8 @@ pub use super::link::Reply;
 /// An upload in progress.
 #[derive(Debug, Clone)]
 struct Upload {
+    /// Which list (MAV_MISSION_TYPE).
+    mtype: u8,
     partner: (u8, u8),
     link: LinkId,
     count: usize,
@@ -191,7 +246,100 @@ fn mission_type_of(v: MavMissionType) -> u8 {
 }
 
 const TYPE_MISSION: u8 = 0;
+const TYPE_FENCE: u8 = 1;
+const TYPE_RALLY: u8 = 2;
 const TYPE_ALL: u8 = 255;
+
+/// The stored list of a mission type, as it goes on the wire (`None`:
+/// a type the vehicle does not keep).
+fn stored_list(ap: &Autopilot, mtype: u8) -> Option<&[MissionItem]> {
+    match mtype {
+        TYPE_MISSION => Some(ap.mission()),
+        TYPE_FENCE => Some(ap.fence_items()),
+        TYPE_RALLY => Some(ap.rally_items()),
+        _ => None,
+    }
+}
+
+/// The `opaque_id` of a stored list.
+fn stored_id(ap: &Autopilot, mtype: u8) -> u32 {
+    match mtype {
+        TYPE_MISSION => mission_id(ap.mission()),
+        TYPE_FENCE => list_id(ap.fence_items()),
+        TYPE_RALLY => list_id(ap.rally_items()),
+        _ => 0,
+    }
+}
+
+/// Items a download reports (a mission has at least home).
+fn stored_count(ap: &Autopilot, mtype: u8) -> usize {
+    match mtype {
+        TYPE_MISSION => ap.mission().len().max(1),
+        t => stored_list(ap, t).map_or(0, |l| l.len()),
+    }
+}
+
+/// The most items an upload of the type may have.
+fn max_items(mtype: u8) -> usize {
+    match mtype {
+        TYPE_FENCE => MAX_FENCE_ITEMS,
+        TYPE_RALLY => MAX_RALLY_POINTS,
+        _ => MAX_ITEMS,
+    }
+}
+
+/// The list's name in the operator's messages ("Mission", "Fence", "Rally").
+fn list_name(mtype: u8) -> &'static str {
+    match mtype {
+        TYPE_FENCE => "Fence",
+        TYPE_RALLY => "Rally",
+        _ => "Mission",
+    }
+}
+
+/// The vehicle command that installs a list of the type.
+fn replace(mtype: u8, items: Vec<MissionItem>) -> VehicleCommand {
+    match mtype {
+        TYPE_FENCE => VehicleCommand::ReplaceFence(items),
+        TYPE_RALLY => VehicleCommand::ReplaceRally(items),
+        _ => VehicleCommand::ReplaceMission(items),
+    }
+}
+
+/// The upload's result when the vehicle refused the whole list.
+fn result_for_refusal(r: &crate::vehicle::Refusal) -> MavMissionResult {
+    match r.reason() {
+        RefusalReason::FenceItem { error, .. } => result_for_fence(error.problem),
+        _ => MavMissionResult::MAV_MISSION_INVALID,
+    }
+}
+
+/// Check a fence or rally item as it arrives: a command of the list,
+/// finite parameters, a position on the globe (shapes are checked once
+/// the list is complete).
+fn check_list_item(mtype: u8, it: &MissionItem) -> Result<(), MavMissionResult> {
+    use MavMissionResult::*;
+    let known = match mtype {
+        TYPE_FENCE => (5000..=5004).contains(&it.command),
+        _ => it.command == crate::mission::fence::CMD_RALLY_POINT,
+    };
+    if !known {
+        return Err(MAV_MISSION_UNSUPPORTED);
+    }
+    if let Some(i) = it.params.iter().position(|p| !p.is_finite()) {
+        return Err(result_for(ItemError::InvalidParam(i as u8 + 1)));
+    }
+    if !it.z.is_finite() {
+        return Err(MAV_MISSION_INVALID_PARAM7);
+    }
+    if it.lat_deg().abs() > 90.0 {
+        return Err(MAV_MISSION_INVALID_PARAM5_X);
+    }
+    if it.lon_deg().abs() > 180.0 {
+        return Err(MAV_MISSION_INVALID_PARAM6_Y);
+    }
+    Ok(())
+}
 
 fn partner_of(header: MavHeader) -> (u8, u8) {
     (header.system_id as u8, header.component_id)
@@ -210,7 +358,7 @@ fn mission_ack(
         mavtype: result,
         mission_type: MavMissionType::from_u8(mission_type).unwrap_or_default(),
         opaque_id: if result == MavMissionResult::MAV_MISSION_ACCEPTED {
-            mission_id(ap.mission())
+            stored_id(ap, mission_type)
         } else {
             0
         },
@@ -223,21 +371,22 @@ impl MissionService {
         self.upload.is_some()
     }
 
-    /// The mission an upload delivered could not be saved: the uploader
-    /// gets MISSION_ACK ERROR instead of ACCEPTED (the new mission runs, but
-    /// would be gone after a restart).
+    /// The list (`mission_type`) an upload delivered could not be saved:
+    /// the uploader gets MISSION_ACK ERROR instead of ACCEPTED (the new
+    /// list is in use, but would be gone after a restart).
     pub fn save_failed(
         &mut self,
         ap: &Autopilot,
         link: LinkId,
         from: MavHeader,
+        mission_type: MavMissionType,
         out: &mut Vec<Reply>,
     ) {
         out.push(mission_ack(
             ap,
             Dest::Link(link),
             partner_of(from),
-            TYPE_MISSION,
+            mission_type_of(mission_type),
             MavMissionResult::MAV_MISSION_ERROR,
         ));
     }
@@ -248,19 +397,20 @@ impl MissionService {
         };
         let seq = u.items.len() as u16;
         let to = u.partner;
+        let mission_type = MavMissionType::from_u8(u.mtype).unwrap_or_default();
         let msg = if u.use_int {
             MavMessage::MISSION_REQUEST_INT(MISSION_REQUEST_INT_DATA {
                 seq,
                 target_system: to.0,
                 target_component: to.1,
-                mission_type: MavMissionType::MAV_MISSION_TYPE_MISSION,
+                mission_type,
             })
         } else {
             MavMessage::MISSION_REQUEST(MISSION_REQUEST_DATA {
                 seq,
                 target_system: to.0,
                 target_component: to.1,
-                mission_type: MavMissionType::MAV_MISSION_TYPE_MISSION,
+                mission_type,
             })
         };
         out.push((Dest::Link(u.link), msg));
@@ -281,7 +431,7 @@ impl MissionService {
         let from = partner_of(header);
         let reply = Dest::Link(link);
         let mtype = mission_type_of(m.mission_type);
-        if mtype != TYPE_MISSION {
+        if stored_list(ap, mtype).is_none() {
             out.push(mission_ack(ap, reply, from, mtype, MAV_MISSION_UNSUPPORTED));
             return;
         }
@@ -293,24 +443,32 @@ impl MissionService {
             }
         }
         let count = m.count as usize;
-        if count > MAX_ITEMS {
+        let max = max_items(mtype);
+        if count > max {
             self.upload = None;
             texts.say(
                 ap,
                 Severity::Warning,
-                format!("Mission upload refused: {count} items, at most {MAX_ITEMS}"),
+                format!(
+                    "{} upload refused: {count} items, at most {max}",
+                    list_name(mtype)
+                ),
             );
             out.push(mission_ack(ap, reply, from, mtype, MAV_MISSION_NO_SPACE));
             return;
         }
         if count == 0 {
-            // An empty upload clears the mission (keeping home).
+            // An empty upload clears the list (a mission keeps home).
             self.upload = None;
-            let _ = ap.apply(VehicleCommand::ReplaceMission(Vec::new()));
-            out.push(mission_ack(ap, reply, from, mtype, MAV_MISSION_ACCEPTED));
+            let result = match ap.apply(replace(mtype, Vec::new())) {
+                Ok(_) => MAV_MISSION_ACCEPTED,
+                Err(r) => result_for_refusal(&r),
+            };
+            out.push(mission_ack(ap, reply, from, mtype, result));
             return;
         }
         self.upload = Some(Upload {
+            mtype,
             partner: from,
             link,
             count,
@@ -337,11 +495,11 @@ impl MissionService {
         use MavMissionResult::*;
         let from = partner_of(header);
         let reply = Dest::Link(link);
-        if w.current == 2 {
+        if w.current == 2 && w.mission_type == TYPE_MISSION {
             out.push(guided_item(reply, from, w, ap, texts));
             return;
         }
-        if w.mission_type != TYPE_MISSION {
+        let Some(stored_len) = stored_list(ap, w.mission_type).map(|l| l.len()) else {
             out.push(mission_ack(
                 ap,
                 reply,
@@ -350,29 +508,24 @@ impl MissionService {
                 MAV_MISSION_UNSUPPORTED,
             ));
             return;
-        }
-        let Some(u) = self.upload.as_mut() else {
-            // Not uploading: a late duplicate after the final ACK is ignored,
-            // anything else is out of sequence.
-            if w.seq as usize + 1 != ap.mission().len() {
+        };
+        let Some(u) = self.upload.as_mut().filter(|u| u.mtype == w.mission_type) else {
+            // Not uploading this list: a late duplicate after the final ACK
+            // is ignored, anything else is out of sequence.
+            if w.seq as usize + 1 != stored_len {
                 out.push(mission_ack(
                     ap,
                     reply,
                     from,
-                    TYPE_MISSION,
+                    w.mission_type,
                     MAV_MISSION_INVALID_SEQUENCE,
                 ));
             }
             return;
         };
+        let mtype = u.mtype;
         if u.partner != from {
-            out.push(mission_ack(
-                ap,
-                reply,
-                from,
-                TYPE_MISSION,
-                MAV_MISSION_DENIED,
-            ));
+            out.push(mission_ack(ap, reply, from, mtype, MAV_MISSION_DENIED));
             return;
         }
         let expected = u.items.len();
@@ -397,8 +550,27 @@ impl MissionService {
             }
         }
         let item = w.item();
-        // Item 0 is home and is not checked as a command.
-        if expected > 0 {
+        if mtype != TYPE_MISSION {
+            if let Err(result) = check_list_item(mtype, &item) {
+                texts.say(
+                    ap,
+                    Severity::Warning,
+                    format!(
+                        "{} item {expected} refused: command {} {}",
+                        list_name(mtype),
+                        item.command,
+                        if result == MAV_MISSION_UNSUPPORTED {
+                            "is not supported in this list"
+                        } else {
+                            "has an invalid parameter or position"
+                        }
+                    ),
+                );
+                self.abort_upload(ap, result, out);
+                return;
+            }
+        } else if expected > 0 {
+            // Mission item 0 is home and is not checked as a command.
             if let Err(e) = item.validate(u.count) {
                 texts.say(
                     ap,
@@ -420,18 +592,26 @@ impl MissionService {
             return;
         };
         let n = done.count;
-        let _ = ap.apply(VehicleCommand::ReplaceMission(done.items));
-        texts.say(
-            ap,
-            Severity::Info,
-            format!("Mission received: {} items", n.saturating_sub(1)),
-        );
+        // The vehicle checks the whole list (a fence's shapes, a mission's
+        // legs against the fence) and says why it refuses one.
+        let result = match ap.apply(replace(mtype, done.items)) {
+            Ok(_) => {
+                let text = match mtype {
+                    TYPE_MISSION => format!("Mission received: {} items", n.saturating_sub(1)),
+                    TYPE_FENCE => format!("Fence received: {n} items"),
+                    _ => format!("Rally points received: {n}"),
+                };
+                texts.say(ap, Severity::Info, text);
+                MAV_MISSION_ACCEPTED
+            }
+            Err(r) => result_for_refusal(&r),
+        };
         out.push(mission_ack(
             ap,
             Dest::Link(done.link),
             done.partner,
-            TYPE_MISSION,
-            MAV_MISSION_ACCEPTED,
+            mtype,
+            result,
         ));
         self.last_current = None;
     }
@@ -442,7 +622,7 @@ impl MissionService {
                 ap,
                 Dest::Link(u.link),
                 u.partner,
-                TYPE_MISSION,
+                u.mtype,
                 result,
             ));
         }
@@ -458,21 +638,12 @@ impl MissionService {
         out: &mut Vec<Reply>,
     ) {
         let mtype = mission_type_of(mission_type);
-        let count = if mtype == TYPE_MISSION {
-            ap.mission().len().max(1) as u16
-        } else {
-            0 // no fence or rally points
-        };
         let msg = MavMessage::MISSION_COUNT(MISSION_COUNT_DATA {
-            count,
+            count: stored_count(ap, mtype) as u16,
             target_system: header.system_id as u8,
             target_component: header.component_id,
             mission_type,
-            opaque_id: if mtype == TYPE_MISSION {
-                mission_id(ap.mission())
-            } else {
-                0
-            },
+            opaque_id: stored_id(ap, mtype),
         });
         out.push((Dest::Link(link), msg));
     }
@@ -493,11 +664,17 @@ impl MissionService {
         let from = partner_of(header);
         let reply = Dest::Link(link);
         let mtype = mission_type_of(mission_type);
-        if mtype != TYPE_MISSION {
-            out.push(mission_ack(ap, reply, from, mtype, MAV_MISSION_UNSUPPORTED));
-            return;
-        }
-        let Some(it) = stored_item(ap, seq as usize) else {
+        let stored = match mtype {
+            TYPE_MISSION => stored_item(ap, seq as usize),
+            t => match stored_list(ap, t) {
+                Some(list) => list.get(seq as usize).copied(),
+                None => {
+                    out.push(mission_ack(ap, reply, from, mtype, MAV_MISSION_UNSUPPORTED));
+                    return;
+                }
+            },
+        };
+        let Some(it) = stored else {
             out.push(mission_ack(
                 ap,
                 reply,
@@ -507,7 +684,8 @@ impl MissionService {
             ));
             return;
         };
-        let current = u8::from(seq as usize == ap.mission_current() && seq != 0);
+        let current =
+            u8::from(mtype == TYPE_MISSION && seq as usize == ap.mission_current() && seq != 0);
         let command = MavCmd::from_u16(it.command).unwrap_or(MavCmd::MAV_CMD_NAV_WAYPOINT);
         let frame = MavFrame::from_u8(it.frame).unwrap_or(MavFrame::MAV_FRAME_GLOBAL);
         let msg = if as_int {
@@ -562,29 +740,57 @@ impl MissionService {
     ) {
         let from = partner_of(header);
         let mtype = mission_type_of(mission_type);
-        if mtype == TYPE_MISSION || mtype == TYPE_ALL {
-            if self.upload.as_ref().is_some_and(|u| u.partner != from) {
-                out.push(mission_ack(
-                    ap,
-                    Dest::Link(link),
-                    from,
-                    mtype,
-                    MavMissionResult::MAV_MISSION_DENIED,
-                ));
-                return;
-            }
-            self.upload = None;
-            let _ = ap.apply(VehicleCommand::ReplaceMission(Vec::new()));
-            texts.say(ap, Severity::Info, "Mission cleared");
+        let types: &[u8] = match mtype {
+            TYPE_ALL => &[TYPE_MISSION, TYPE_FENCE, TYPE_RALLY],
+            TYPE_MISSION => &[TYPE_MISSION],
+            TYPE_FENCE => &[TYPE_FENCE],
+            TYPE_RALLY => &[TYPE_RALLY],
+            _ => &[],
+        };
+        if types.is_empty() {
+            out.push(mission_ack(
+                ap,
+                Dest::Link(link),
+                from,
+                mtype,
+                MavMissionResult::MAV_MISSION_UNSUPPORTED,
+            ));
+            return;
         }
-        // Fence and rally: there is nothing to clear.
-        out.push(mission_ack(
-            ap,
-            Dest::Link(link),
-            from,
-            mtype,
-            MavMissionResult::MAV_MISSION_ACCEPTED,
-        ));
+        if self
+            .upload
+            .as_ref()
+            .is_some_and(|u| u.partner != from && types.contains(&u.mtype))
+        {
+            out.push(mission_ack(
+                ap,
+                Dest::Link(link),
+                from,
+                mtype,
+                MavMissionResult::MAV_MISSION_DENIED,
+            ));
+            return;
+        }
+        let mut result = MavMissionResult::MAV_MISSION_ACCEPTED;
+        for &t in types {
+            if self.upload.as_ref().is_some_and(|u| u.mtype == t) {
+                self.upload = None;
+            }
+            match ap.apply(replace(t, Vec::new())) {
+                Ok(_) => {
+                    let text = match t {
+                        TYPE_MISSION => "Mission cleared",
+                        TYPE_FENCE => "Fence cleared",
+                        _ => "Rally points cleared",
+                    };
+                    if t == TYPE_MISSION || mtype == t {
+                        texts.say(ap, Severity::Info, text);
+                    }
+                }
+                Err(r) => result = result_for_refusal(&r),
+            }
+        }
+        out.push(mission_ack(ap, Dest::Link(link), from, mtype, result));
     }
 
     /// MISSION_SET_CURRENT (and DO_SET_MISSION_CURRENT): every link hears
@@ -628,10 +834,14 @@ impl MissionService {
         if let Some(u) = self.upload.as_mut() {
             if now_s - u.last_progress_s > UPLOAD_TIMEOUT_S {
                 let n = u.items.len();
+                let name = list_name(u.mtype);
                 texts.say(
                     ap,
                     Severity::Warning,
-                    format!("Mission upload timed out at item {n}; mission unchanged"),
+                    format!(
+                        "{name} upload timed out at item {n}; {} unchanged",
+                        name.to_lowercase()
+                    ),
                 );
                 self.abort_upload(ap, MavMissionResult::MAV_MISSION_OPERATION_CANCELLED, out);
             } else if now_s - u.last_request_s > ITEM_RETRY_S {
@@ -723,8 +933,8 @@ pub fn current_msg(ap: &Autopilot) -> MavMessage {
         mission_state: state,
         mission_mode: u8::from(ap.mode() == Mode::Auto),
         mission_id: mission_id(items),
-        fence_id: 0,
-        rally_points_id: 0,
+        fence_id: list_id(ap.fence_items()),
+        rally_points_id: list_id(ap.rally_items()),
     })
 }
 

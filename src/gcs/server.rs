@@ -1058,17 +1058,19 @@ impl GcsServer {
         });
     }
 
-    /// The mission an upload delivered could not be saved: its uploader
-    /// hears MISSION_ACK ERROR.
+    /// The list (mission, fence or rally points) an upload delivered could
+    /// not be saved: its uploader hears MISSION_ACK ERROR.
     pub fn mission_save_failed(
         &mut self,
         ap: &Autopilot,
         link: LinkId,
         from: MavHeader,
+        mission_type: MavMissionType,
         out: &mut Vec<Outgoing>,
     ) {
         let mut replies = Vec::new();
-        self.mission.save_failed(ap, link, from, &mut replies);
+        self.mission
+            .save_failed(ap, link, from, mission_type, &mut replies);
         self.send_replies(ap, replies, out);
     }
 

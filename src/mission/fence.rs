@@ -51,6 +51,8 @@ pub enum FenceProblem {
     SecondReturnPoint,
     #[error("parameters must be finite numbers")]
     NotFinite,
+    #[error("more than {0} items")]
+    TooMany(usize),
 }
 
 /// A refused item, by its index in the list.

@@ -62,8 +62,44 @@ const NAMES: [&str; 12] = [
     "autocontinue",
 ];
 
+/// Parse a fence or rally list in the WPL layout (no home item; items are
+/// checked as a whole by `mission::fence`, not as mission commands).
+pub fn parse_list(text: &str) -> Result<Vec<MissionItem>, Vec<WplError>> {
+    read(text, false)
+}
+
+/// A fence or rally list in the WPL layout, at full precision, for the
+/// state directory.
+pub fn render_list(items: &[MissionItem]) -> String {
+    let mut out = String::from("QGC WPL 110\n");
+    for (i, it) in items.iter().enumerate() {
+        let _ = writeln!(
+            out,
+            "{}\t0\t{}\t{}\t{}\t{}\t{}\t{}\t{}\t{}\t{}\t{}",
+            i,
+            it.frame,
+            it.command,
+            f(it.params[0]),
+            f(it.params[1]),
+            f(it.params[2]),
+            f(it.params[3]),
+            deg(it.lat_deg()),
+            deg(it.lon_deg()),
+            f(it.z),
+            u8::from(it.autocontinue)
+        );
+    }
+    out
+}
+
 /// Parse a WPL file. Every item is validated with its line number.
 pub fn parse(text: &str) -> Result<Vec<MissionItem>, Vec<WplError>> {
+    read(text, true)
+}
+
+/// Read the items; `mission`: item 0 is home and the rest are validated
+/// as mission commands.
+fn read(text: &str, mission: bool) -> Result<Vec<MissionItem>, Vec<WplError>> {
     let mut errors = Vec::new();
     let mut items = Vec::new();
     // Windows editors write a byte-order mark (and CRLF, which `lines` takes).
@@ -130,7 +166,7 @@ pub fn parse(text: &str) -> Result<Vec<MissionItem>, Vec<WplError>> {
         }
         let deg_to_e7 = |d: f64| (d * 1e7).round().clamp(i32::MIN as f64, i32::MAX as f64) as i32;
         let mut command = nums[3].clamp(0.0, u16::MAX as f64) as u16;
-        if parsed.is_empty() && command == 0 {
+        if mission && parsed.is_empty() && command == 0 {
             // Mission Planner writes home as command 0; MAVProxy reads it as a waypoint.
             command = 16;
         }
@@ -160,7 +196,7 @@ pub fn parse(text: &str) -> Result<Vec<MissionItem>, Vec<WplError>> {
             errors.push(WplError::TooManyErrors);
             break;
         }
-        if idx > 0 {
+        if mission && idx > 0 {
             if let Err(e) = item.validate(count) {
                 errors.push(WplError::Item {
                     line,

@@ -21,7 +21,7 @@ use std::f64::consts::PI;
 
 /// How late the speed loop follows a braking demand (s): the plant's dead
 /// time (0.3 s) and the loop's rise.
-const STOP_LAG_S: f64 = 0.45;
+pub const STOP_LAG_S: f64 = 0.45;
 
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct FollowerConfig {

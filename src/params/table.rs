@@ -160,10 +160,13 @@ param_table! {
     BATT_CRT_VOLT: Float = 0.0, [0, 100], "V", NONE, "Critical battery threshold on the bus voltage (0: off)";
     BATT_FS_LOW_ACT: Int = 1, [0, 5], "", NONE, "Low battery action: 0 none, 1 RTL, 2 HOLD, 5 disarm";
     BATT_FS_CRT_ACT: Int = 2, [0, 5], "", NONE, "Critical battery action: 0 none, 1 RTL, 2 HOLD, 5 disarm";
-    FENCE_ENABLE: Int = 0, [0, 1], "", NONE, "Geofence: 1 enforces the circle of FENCE_RADIUS around home (MAV_CMD_DO_FENCE_ENABLE sets it too)";
-    FENCE_TYPE: Int = 2, [0, 7], "", NONE, "Geofence types, ArduPilot's bits: 2 circle around home (enforced); 4 polygon (not supported: arming is refused while it is set with FENCE_ENABLE); 1 altitude (ignored on a rover)";
+    FENCE_ENABLE: Int = 0, [0, 1], "", NONE, "Geofence: 1 enforces the circle around home and the uploaded zones that FENCE_TYPE selects (MAV_CMD_DO_FENCE_ENABLE sets it too)";
+    FENCE_TYPE: Int = 6, [0, 7], "", NONE, "Geofence types, ArduPilot's bits: 2 circle of FENCE_RADIUS around home; 4 the inclusion and exclusion zones uploaded as the FENCE list (polygons and circles); 1 altitude (ignored on a rover)";
     FENCE_RADIUS: Float = 300.0, [1, 100000], "m", NONE, "Geofence circle radius around home";
-    FENCE_ACTION: Int = 1, [0, 2], "", NONE, "Geofence breach action: 0 report only, 1 RTL (HOLD if RTL is impossible), 2 HOLD";
+    FENCE_ACTION: Int = 1, [0, 4], "", NONE, "Geofence breach action, ArduPilot Rover's numbers: 0 report only, 1 RTL (HOLD if RTL is impossible), 2 HOLD, 3 SmartRTL (not available: RTL, then HOLD), 4 SmartRTL or HOLD (HOLD)";
+    FENCE_MARGIN: Float = 2.0, [0, 100], "m", NONE, "Geofence margin: a breach is declared when the rover, braking now from its speed, would stop closer than this to a boundary; mission legs and GUIDED targets must keep this far from every boundary";
+    RALLY_LIMIT_KM: Float = 0.3, [0, 100], "km", NONE, "RTL drives to the nearest rally point unless it is further than this (then home; 0: no limit)";
+    RALLY_INCL_HOME: Int = 1, [0, 1], "", NONE, "1: home counts as a rally point, RTL goes there when it is nearer than every rally point";
     BATT_LOW_TIMER: Float = 10.0, [0, 120], "s", NONE, "How long the voltage must stay below a threshold to trigger";
     // --- open-loop experiments (MAV_CMD_USER_1) ------------------------
     EXP_SPEED_MAX: Float = 3.0, [0.1, 10], "m/s", NONE, "Open-loop experiment: a measured speed above this aborts it to HOLD";

@@ -15,6 +15,8 @@ pub enum StateFile {
     Params,
     Mission,
     Signing,
+    Fence,
+    Rally,
 }
 
 impl StateFile {
@@ -24,6 +26,8 @@ impl StateFile {
             StateFile::Params => "params.parm",
             StateFile::Mission => "mission.waypoints",
             StateFile::Signing => "signing.key",
+            StateFile::Fence => "fence.waypoints",
+            StateFile::Rally => "rally.waypoints",
         }
     }
 }
@@ -65,6 +69,12 @@ pub enum Announcement {
     FenceSet {
         enabled: bool,
     },
+    /// RTL drives to rally point `rally_point` (index in the rally list;
+    /// `None`: home), `distance_m` away.
+    ReturnTarget {
+        rally_point: Option<usize>,
+        distance_m: f64,
+    },
     Failsafe {
         kind: FailsafeKind,
         reason: FailsafeReason,
@@ -87,6 +97,12 @@ pub enum Announcement {
     },
     /// Loading the stored state found a problem (the loader's words).
     StateLoadProblem(String),
+    /// The stored fence (or rally list) no longer checks: the vehicle
+    /// starts without it.
+    StoredListRefused {
+        rally: bool,
+        error: crate::mission::fence::FenceError,
+    },
     /// A state file that could not be saved is saved again.
     StateSaved(StateFile),
     /// A state file could not be saved (the writer's error).
@@ -108,6 +124,7 @@ impl Announcement {
             | A::Failsafe { .. }
             | A::LeftCorridor { .. }
             | A::StateLoadProblem(_)
+            | A::StoredListRefused { .. }
             | A::StateNotSaved { .. } => Severity::Critical,
             A::ExperimentStopped | A::WaypointPassed { .. } => Severity::Warning,
             A::StateSaved(_) => Severity::Notice,
@@ -122,6 +139,7 @@ impl Announcement {
             | A::SpeedSet { .. }
             | A::HomeSet
             | A::FenceSet { .. }
+            | A::ReturnTarget { .. }
             | A::FailsafeCleared(_)
             | A::WaypointReached(_)
             | A::MissionComplete => Severity::Info,
@@ -166,6 +184,14 @@ impl fmt::Display for Announcement {
             A::HomeSet => f.write_str("Home position set"),
             A::FenceSet { enabled: true } => f.write_str("Fence enabled"),
             A::FenceSet { enabled: false } => f.write_str("Fence disabled"),
+            A::ReturnTarget {
+                rally_point: Some(i),
+                distance_m,
+            } => write!(f, "RTL to rally point {i}, {distance_m:.0} m away"),
+            A::ReturnTarget {
+                rally_point: None,
+                distance_m,
+            } => write!(f, "RTL to home, {distance_m:.0} m away"),
             A::Failsafe { kind, reason } => write!(f, "Failsafe: {}: {reason}", kind.name()),
             A::FailsafeCleared(kind) => write!(f, "Failsafe cleared: {}", kind.name()),
             A::WaypointReached(n) => write!(f, "Reached waypoint #{n}"),
@@ -192,6 +218,12 @@ impl fmt::Display for Announcement {
                 )
             }
             A::StateLoadProblem(why) => f.write_str(why),
+            A::StoredListRefused { rally, error } => write!(
+                f,
+                "Stored {} refused: {error}; starting without {}",
+                if *rally { "rally points" } else { "fence" },
+                if *rally { "them" } else { "it" }
+            ),
             A::StateSaved(file) => write!(f, "{} saved again", file.file_name()),
             A::StateNotSaved { file, why } => write!(f, "Cannot save {}: {why}", file.file_name()),
         }
@@ -290,6 +322,33 @@ mod tests {
             (A::FenceSet { enabled: true }, Info, "Fence enabled"),
             (A::FenceSet { enabled: false }, Info, "Fence disabled"),
             (
+                A::ReturnTarget {
+                    rally_point: Some(1),
+                    distance_m: 34.6,
+                },
+                Info,
+                "RTL to rally point 1, 35 m away",
+            ),
+            (
+                A::StoredListRefused {
+                    rally: false,
+                    error: crate::mission::fence::FenceError {
+                        item: 3,
+                        problem: crate::mission::fence::FenceProblem::SecondReturnPoint,
+                    },
+                },
+                Critical,
+                "Stored fence refused: item 3: a second return point; starting without it",
+            ),
+            (
+                A::ReturnTarget {
+                    rally_point: None,
+                    distance_m: 12.0,
+                },
+                Info,
+                "RTL to home, 12 m away",
+            ),
+            (
                 A::Failsafe {
                     kind: FailsafeKind::Gcs,
                     reason: FailsafeReason::GcsSilent { timeout_s: 5.0 },
@@ -375,13 +434,15 @@ mod tests {
             A::StateSaved(_) => 22,
             A::StateNotSaved { .. } => 23,
             A::LeftCorridor { .. } => 24,
+            A::ReturnTarget { .. } => 25,
+            A::StoredListRefused { .. } => 26,
         }
     }
 
     #[test]
     fn every_announcement_reads_as_the_operator_sees_it() {
         let cases = every_variant();
-        let mut seen = [false; 25];
+        let mut seen = [false; 27];
         for (a, severity, text) in &cases {
             seen[index(a)] = true;
             assert_eq!(a.to_string(), *text, "{a:?}");
@@ -395,5 +456,7 @@ mod tests {
         assert_eq!(StateFile::Params.file_name(), "params.parm");
         assert_eq!(StateFile::Mission.file_name(), "mission.waypoints");
         assert_eq!(StateFile::Signing.file_name(), "signing.key");
+        assert_eq!(StateFile::Fence.file_name(), "fence.waypoints");
+        assert_eq!(StateFile::Rally.file_name(), "rally.waypoints");
     }
 }

@@ -19,6 +19,7 @@ use crate::board::link::{BoardInfo, LinkProblem, LostReason};
 use crate::estimation::{Ekf, EkfConfig};
 use crate::interfaces::GnssFix;
 use crate::interfaces::{Actuation, SensorSample};
+use crate::mission::fence::{Fence, FenceError};
 use crate::mission::MissionItem;
 use crate::navigation::geo::{GeoPoint, LocalFrame};
 use crate::params::file::ValueError;
@@ -174,6 +175,13 @@ pub struct Autopilot {
     /// Why the vehicle's state cannot be saved (a full or read-only disk):
     /// arming is refused until a save succeeds.
     state_save_problem: Option<String>,
+    /// The uploaded fence (MAV_MISSION_TYPE_FENCE), its zones in the local frame.
+    fence: Fence,
+    /// The uploaded rally list (MAV_MISSION_TYPE_RALLY) and its points.
+    rally_items: Vec<MissionItem>,
+    rally: Vec<GeoPoint>,
+    fence_dirty: bool,
+    rally_dirty: bool,
 }
 
 impl Autopilot {
@@ -224,6 +232,11 @@ impl Autopilot {
             truth: None,
             corridor_stops: 0,
             state_save_problem: None,
+            fence: Fence::default(),
+            rally_items: Vec::new(),
+            rally: Vec::new(),
+            fence_dirty: false,
+            rally_dirty: false,
         }
     }
 
@@ -419,16 +432,21 @@ impl Autopilot {
         if self.failsafes.is_active(FsKind::BatteryCritical) {
             out.push(F::BatteryCritical);
         }
-        let fence = self.cfg.failsafe;
-        if fence.fence_polygon() {
-            out.push(F::PolygonFence);
-        }
-        if let Some(d) = self.home_distance_m().filter(|_| fence.fence_circle()) {
-            let r = fence.fence_radius_m;
-            if d > r {
+        if let Some(c) = self.enforced_fence().and_then(|e| {
+            let (x, y) = self.pose().pos;
+            e.check((x, y), (x, y), 0.0)
+        }) {
+            let margin_m = self.cfg.failsafe.fence_margin_m;
+            if c.room_m < 0.0 {
                 out.push(F::OutsideFence {
-                    distance_m: d,
-                    radius_m: r,
+                    boundary: c.boundary,
+                    room_m: c.room_m,
+                });
+            } else if c.room_m < margin_m {
+                out.push(F::NearFence {
+                    boundary: c.boundary,
+                    room_m: c.room_m,
+                    margin_m,
                 });
             }
         }
@@ -534,7 +552,7 @@ impl Autopilot {
     pub fn fence_status(&self) -> super::report::FenceStatus {
         let (breaches, last_breach_s) = self.failsafes.fence_breaches();
         super::report::FenceStatus {
-            enforced: self.cfg.failsafe.fence_circle(),
+            enforced: self.enforced_fence().is_some(),
             breached: self.failsafes.is_active(FsKind::Fence),
             breaches,
             last_breach_s,
@@ -659,6 +677,12 @@ impl Autopilot {
                         why: ModeBlock::NearPole(leg),
                     }));
                 }
+                if let Some(c) = self.mission_fence_conflict(self.mission()) {
+                    return Err(self.refuse(RefusalReason::ModeChange {
+                        mode,
+                        why: ModeBlock::Fence(c),
+                    }));
+                }
                 let from = if self.nav.mission_complete() { 1 } else { 0 };
                 self.nav.start_auto(self.time_s, &pose, from);
             }
@@ -669,7 +693,18 @@ impl Autopilot {
                         why: ModeBlock::NoHome,
                     }));
                 }
-                self.nav.start_rtl(&pose);
+                let target = self.rtl_destination();
+                if !self.rally.is_empty() {
+                    let (rally_point, distance_m) = match target {
+                        Some((i, d, _)) => (i, d),
+                        None => (None, 0.0),
+                    };
+                    self.announce(Announcement::ReturnTarget {
+                        rally_point,
+                        distance_m,
+                    });
+                }
+                self.nav.start_rtl(&pose, target.map(|t| t.2));
             }
             Mode::Guided => self.nav.start_guided(&pose),
             _ => self.nav.stop(),
@@ -766,14 +801,20 @@ impl Autopilot {
         &self.nav.mission
     }
 
-    /// Install a complete, validated mission (item 0 = home).
-    pub fn set_mission(&mut self, items: Vec<MissionItem>) {
+    /// Install a complete, validated mission (item 0 = home); refused if
+    /// a leg crosses the enforced fence or comes closer to it than
+    /// `FENCE_MARGIN`.
+    pub fn set_mission(&mut self, items: Vec<MissionItem>) -> Result<(), Refusal> {
+        if let Some(c) = self.mission_fence_conflict(&items) {
+            return Err(self.refuse(RefusalReason::MissionFence(c)));
+        }
         let pose = self.pose();
         self.nav.set_mission(items, self.time_s, &pose);
         self.mission_dirty = true;
         if self.mode == Mode::Auto && !self.nav.has_mission() {
             let _ = self.set_mode(Mode::Hold);
         }
+        Ok(())
     }
 
     /// Load a mission at start-up (not marked for saving).
@@ -784,6 +825,179 @@ impl Autopilot {
 
     pub fn take_mission_dirty(&mut self) -> bool {
         std::mem::take(&mut self.mission_dirty)
+    }
+
+    // ----- fence and rally points ------------------------------------------
+
+    /// The fence list as uploaded.
+    pub fn fence_items(&self) -> &[MissionItem] {
+        &self.fence.items
+    }
+
+    /// The uploaded fence's zones in the local frame (x East, y North).
+    pub fn fence(&self) -> &Fence {
+        &self.fence
+    }
+
+    /// The rally list as uploaded.
+    pub fn rally_items(&self) -> &[MissionItem] {
+        &self.rally_items
+    }
+
+    fn checked_fence(&self, items: Vec<MissionItem>) -> Result<Fence, FenceError> {
+        if items.len() > crate::mission::fence::MAX_FENCE_ITEMS {
+            return Err(FenceError {
+                item: crate::mission::fence::MAX_FENCE_ITEMS,
+                problem: crate::mission::fence::FenceProblem::TooMany(
+                    crate::mission::fence::MAX_FENCE_ITEMS,
+                ),
+            });
+        }
+        Fence::from_items(items, &self.frame)
+    }
+
+    /// Install an uploaded fence list (empty: no fence), refused with the
+    /// item that makes it unusable.
+    pub fn set_fence(&mut self, items: Vec<MissionItem>) -> Result<(), Refusal> {
+        match self.checked_fence(items) {
+            Ok(f) => {
+                self.fence = f;
+                self.fence_dirty = true;
+                Ok(())
+            }
+            Err(error) => Err(self.refuse(RefusalReason::FenceItem {
+                rally: false,
+                error,
+            })),
+        }
+    }
+
+    /// Load the stored fence at start-up (not marked for saving); a stored
+    /// list that no longer checks is reported and left out.
+    pub fn load_fence(&mut self, items: Vec<MissionItem>) {
+        match self.checked_fence(items) {
+            Ok(f) => self.fence = f,
+            Err(error) => self.announce(Announcement::StoredListRefused {
+                rally: false,
+                error,
+            }),
+        }
+    }
+
+    /// Install an uploaded rally list (empty: none).
+    pub fn set_rally(&mut self, items: Vec<MissionItem>) -> Result<(), Refusal> {
+        let checked = if items.len() > crate::mission::fence::MAX_RALLY_POINTS {
+            Err(FenceError {
+                item: crate::mission::fence::MAX_RALLY_POINTS,
+                problem: crate::mission::fence::FenceProblem::TooMany(
+                    crate::mission::fence::MAX_RALLY_POINTS,
+                ),
+            })
+        } else {
+            crate::mission::fence::rally_points(&items)
+        };
+        match checked {
+            Ok(points) => {
+                self.rally = points;
+                self.rally_items = items;
+                self.rally_dirty = true;
+                Ok(())
+            }
+            Err(error) => Err(self.refuse(RefusalReason::FenceItem { rally: true, error })),
+        }
+    }
+
+    /// Load the stored rally points at start-up (not marked for saving).
+    pub fn load_rally(&mut self, items: Vec<MissionItem>) {
+        match crate::mission::fence::rally_points(&items) {
+            Ok(points) => {
+                self.rally = points;
+                self.rally_items = items;
+            }
+            Err(error) => self.announce(Announcement::StoredListRefused { rally: true, error }),
+        }
+    }
+
+    pub fn take_fence_dirty(&mut self) -> bool {
+        std::mem::take(&mut self.fence_dirty)
+    }
+
+    pub fn take_rally_dirty(&mut self) -> bool {
+        std::mem::take(&mut self.rally_dirty)
+    }
+
+    /// What the fence holds the rover to now (`None`: nothing enforced).
+    fn enforced_fence(&self) -> Option<super::geofence::Enforced<'_>> {
+        let home_xy = self.home_ne_m.map(|(n, e)| (e, n));
+        super::geofence::Enforced::new(&self.cfg.failsafe, &self.fence, home_xy)
+    }
+
+    /// The fence at the position now and on the way to where the rover
+    /// would stop if it braked now.
+    fn fence_check(&self) -> Option<super::failsafe::FenceCheck> {
+        let e = self.enforced_fence()?;
+        let pose = self.pose();
+        let stop_m = super::geofence::stopping_distance_m(pose.speed_mps, self.nav.config());
+        let dir = pose.speed_mps.signum() * stop_m;
+        let (x, y) = pose.pos;
+        let ahead = (
+            x + dir * pose.heading_ccw.cos(),
+            y + dir * pose.heading_ccw.sin(),
+        );
+        e.check(pose.pos, ahead, stop_m)
+    }
+
+    /// The first leg of `items` (between consecutive positions, a return
+    /// to launch going home) that crosses the enforced fence or comes
+    /// closer to it than `FENCE_MARGIN`.
+    fn mission_fence_conflict(&self, items: &[MissionItem]) -> Option<super::refusal::LegConflict> {
+        use crate::mission::Command;
+        let e = self.enforced_fence()?;
+        let margin_m = self.cfg.failsafe.fence_margin_m;
+        let mut last: Option<crate::navigation::path::Vec2> = None;
+        for (seq, it) in items.iter().enumerate().skip(1) {
+            let to = match it.kind() {
+                Some(Command::ReturnToLaunch) => self.home.map(|h| self.nav.local(&h)),
+                Some(c) if c.is_nav() && c.has_position() && !(it.x == 0 && it.y == 0) => Some(
+                    self.nav
+                        .local(&GeoPoint::new(it.lat_deg(), it.lon_deg(), 0.0)),
+                ),
+                _ => None,
+            };
+            let Some(to) = to else {
+                continue;
+            };
+            let from = last.unwrap_or(to);
+            if let Some((room_m, boundary)) = e.leg_conflict(from, to, margin_m) {
+                return Some(super::refusal::LegConflict {
+                    seq: Some(seq),
+                    room_m,
+                    margin_m,
+                    boundary,
+                });
+            }
+            last = Some(to);
+        }
+        None
+    }
+
+    /// Where RTL goes now: the nearest rally point or home, as ArduPilot
+    /// chooses (`RALLY_LIMIT_KM`, `RALLY_INCL_HOME`); the rally point's
+    /// index (`None`: home), its distance and position.
+    fn rtl_destination(&self) -> Option<(Option<usize>, f64, GeoPoint)> {
+        let here = self.position();
+        let limit_m = self.params.get(P::RALLY_LIMIT_KM) * 1000.0;
+        let include_home = self.params.get(P::RALLY_INCL_HOME) != 0.0;
+        let to = crate::mission::fence::rtl_destination(
+            &here,
+            &self.rally,
+            self.home,
+            limit_m,
+            include_home,
+        )?;
+        let (n, e) = here.ne_to(&to);
+        let index = self.rally.iter().position(|p| *p == to);
+        Some((index, n.hypot(e), to))
     }
 
     pub fn mission_current(&self) -> usize {
@@ -837,6 +1051,19 @@ impl Autopilot {
             return Err(self.refuse(RefusalReason::NotGuided));
         }
         let pose = self.pose();
+        if let Some(e) = self.enforced_fence() {
+            let margin_m = self.cfg.failsafe.fence_margin_m;
+            let to = self.nav.local(&target);
+            if let Some((room_m, boundary)) = e.leg_conflict(pose.pos, to, margin_m) {
+                let c = super::refusal::LegConflict {
+                    seq: None,
+                    room_m,
+                    margin_m,
+                    boundary,
+                };
+                return Err(self.refuse(RefusalReason::GuidedFence(c)));
+            }
+        }
         self.nav.set_guided(GuidedTarget::Position(target), &pose);
         Ok(())
     }
@@ -1000,7 +1227,7 @@ impl Autopilot {
             steer_rad: self.last_steer_rad,
             duty_cmd: self.cascade.last().actuation.duty,
             bus_voltage_v: self.board.bus_voltage_v,
-            home_distance_m: self.home_distance_m(),
+            fence: self.fence_check(),
             estimate_usable: self.ekf.usable(),
         };
         let events = self.failsafes.update(&cfg, &inputs);

@@ -76,6 +76,10 @@ pub enum VehicleCommand {
     /// A completed mission upload (or a clear: empty) replaces the
     /// mission; item 0 is home.
     ReplaceMission(Vec<MissionItem>),
+    /// A completed fence upload (or a clear: empty) replaces the fence.
+    ReplaceFence(Vec<MissionItem>),
+    /// A completed rally upload (or a clear: empty) replaces the rally points.
+    ReplaceRally(Vec<MissionItem>),
     /// The operator's ground station is alive at vehicle time `now_s`
     /// (feeds the GCS failsafe).
     GroundStationHeartbeat {
@@ -143,10 +147,9 @@ impl Autopilot {
                     RefusalReason::ParamValue(ParamValueRefused { index, value, why }).into(),
                 )),
             },
-            C::ReplaceMission(items) => {
-                self.set_mission(items);
-                Ok(Applied::Done)
-            }
+            C::ReplaceMission(items) => self.set_mission(items).map(|()| Applied::Done),
+            C::ReplaceFence(items) => self.set_fence(items).map(|()| Applied::Done),
+            C::ReplaceRally(items) => self.set_rally(items).map(|()| Applied::Done),
             C::GroundStationHeartbeat { now_s } => {
                 self.gcs_heartbeat(now_s);
                 Ok(Applied::Done)

@@ -103,7 +103,8 @@ fn failsafe_config(p: &ParamStore) -> FsConfig {
         fence_enable: p.get(P::FENCE_ENABLE) != 0.0,
         fence_type: p.get(P::FENCE_TYPE) as u8,
         fence_radius_m: p.get(P::FENCE_RADIUS),
-        fence_action: FsAction::from_param(p.get(P::FENCE_ACTION)),
+        fence_margin_m: p.get(P::FENCE_MARGIN),
+        fence_action: fence_action(p.get(P::FENCE_ACTION)),
         ekf_enable: p.get(P::EK3_ENABLE) != 0.0 && p.get(P::FS_EKF_ACTION) != 0.0,
         // FS_EKF_ACTION: ArduPilot Rover's numbers, 1 HOLD, 2 report only.
         ekf_action: if p.get(P::FS_EKF_ACTION) == 1.0 {
@@ -160,5 +161,17 @@ mod tests {
         assert!(!VehicleConfig::from_params(&p).follower.pure_pursuit);
         p.set(P::NAV_ALGO, 1.0).unwrap();
         assert!(VehicleConfig::from_params(&p).follower.pure_pursuit);
+    }
+}
+
+/// `FENCE_ACTION` with ArduPilot Rover's numbers: 0 report only, 1 RTL,
+/// 2 HOLD, 3 SmartRTL, 4 SmartRTL or HOLD. There is no SmartRTL yet: 3
+/// returns by RTL (HOLD if RTL is impossible), as ArduPilot falls back
+/// when SmartRTL has no path, and 4 holds.
+pub fn fence_action(v: f64) -> FsAction {
+    match v as i64 {
+        1 | 3 => FsAction::Rtl,
+        2 | 4 => FsAction::Hold,
+        _ => FsAction::None,
     }
 }

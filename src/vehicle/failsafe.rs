@@ -39,7 +39,8 @@ pub enum Kind {
     BatteryLow,
     BatteryCritical,
     OperatorInput,
-    /// Beyond the circular geofence around home.
+    /// About to leave the allowed area (the circle around home, the
+    /// inclusion zones) or to enter an exclusion zone.
     Fence,
     /// The position estimate is no longer usable (GNSS lost too long, or
     /// its error too large) while navigating on it.
@@ -88,8 +89,8 @@ pub enum Reason {
         timeout_s: f64,
     },
     FenceBreach {
-        distance_m: f64,
-        radius_m: f64,
+        check: FenceCheck,
+        margin_m: f64,
     },
     EstimateLost,
     /// The board link's own account of the loss.
@@ -133,17 +134,89 @@ impl std::fmt::Display for Reason {
             Reason::OperatorSilent { timeout_s } => {
                 write!(f, "no MANUAL_CONTROL / RC override for {timeout_s:.1} s")
             }
-            Reason::FenceBreach {
-                distance_m,
-                radius_m,
-            } => write!(
-                f,
-                "{distance_m:.1} m from home, FENCE_RADIUS {radius_m:.1} m"
-            ),
+            Reason::FenceBreach { check, margin_m } => {
+                f.write_str(&check.boundary.where_text(check.room_m))?;
+                if check.room_m >= 0.0 {
+                    write!(
+                        f,
+                        ", stopping takes {:.1} m, FENCE_MARGIN {margin_m:.1} m",
+                        check.stop_m
+                    )?;
+                }
+                Ok(())
+            }
             Reason::EstimateLost => f.write_str("GNSS lost or position error too large"),
             Reason::Board(why) => write!(f, "{why}"),
         }
     }
+}
+
+/// Which fence boundary a check is about.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum FenceBoundary {
+    /// The circle of `FENCE_RADIUS` around home; the rover is
+    /// `distance_m` from home.
+    HomeCircle { distance_m: f64, radius_m: f64 },
+    /// An uploaded zone, by its first item in the fence list.
+    Zone {
+        item: usize,
+        inclusion: bool,
+        polygon: bool,
+    },
+}
+
+impl FenceBoundary {
+    /// "inclusion polygon (fence item 0)".
+    pub fn zone_name(&self) -> String {
+        match *self {
+            FenceBoundary::HomeCircle { radius_m, .. } => {
+                format!("circle around home (FENCE_RADIUS {radius_m:.1} m)")
+            }
+            FenceBoundary::Zone {
+                item,
+                inclusion,
+                polygon,
+            } => format!(
+                "{} {} (fence item {item})",
+                if inclusion { "inclusion" } else { "exclusion" },
+                if polygon { "polygon" } else { "circle" }
+            ),
+        }
+    }
+
+    /// Where the rover is relative to the boundary, `room_m` from leaving
+    /// the allowed side (negative: beyond it).
+    pub fn where_text(&self, room_m: f64) -> String {
+        match *self {
+            FenceBoundary::HomeCircle {
+                distance_m,
+                radius_m,
+            } => format!("{distance_m:.1} m from home, FENCE_RADIUS {radius_m:.1} m"),
+            FenceBoundary::Zone { inclusion, .. } if room_m < 0.0 => format!(
+                "{:.1} m {} the {}",
+                -room_m,
+                if inclusion { "outside" } else { "inside" },
+                self.zone_name()
+            ),
+            FenceBoundary::Zone { .. } => {
+                format!("{room_m:.1} m from the edge of the {}", self.zone_name())
+            }
+        }
+    }
+}
+
+/// The fence as the vehicle measured it in one tick, against the boundary
+/// with the least room ahead.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FenceCheck {
+    /// Least room at the position now (m; negative: beyond a boundary).
+    pub room_m: f64,
+    /// Least room on the way to where the rover would stop if it braked
+    /// now (m; 0 if that way meets a boundary).
+    pub room_ahead_m: f64,
+    /// The stopping distance at the current speed (m).
+    pub stop_m: f64,
+    pub boundary: FenceBoundary,
 }
 
 /// A failsafe changed state.
@@ -203,9 +276,12 @@ pub struct Config {
     pub track_m: f64,
     pub wheelbase_m: f64,
     pub fence_enable: bool,
-    /// ArduPilot's `FENCE_TYPE` bits; [`FENCE_CIRCLE`] is the one enforced.
+    /// ArduPilot's `FENCE_TYPE` bits: [`FENCE_CIRCLE`] and [`FENCE_POLYGON`].
     pub fence_type: u8,
     pub fence_radius_m: f64,
+    /// A breach is declared when the rover would stop closer than this to
+    /// a boundary (m).
+    pub fence_margin_m: f64,
     pub fence_action: Action,
     /// The estimate-lost monitor is on (`EK3_ENABLE` 1, `FS_EKF_ACTION` not 0).
     pub ekf_enable: bool,
@@ -264,11 +340,11 @@ impl std::fmt::Display for EncoderFault {
 
 /// `FENCE_TYPE` bit of the circle around home (ArduPilot's numbering).
 pub const FENCE_CIRCLE: u8 = 2;
-/// `FENCE_TYPE` bit of polygon fences, which are not supported.
+/// `FENCE_TYPE` bit of the uploaded inclusion and exclusion zones.
 pub const FENCE_POLYGON: u8 = 4;
-/// A breach clears this far back inside the circle (m; at most a tenth of
-/// the radius), so a rover driving along the edge does not flap.
-const FENCE_HYSTERESIS_M: f64 = 2.0;
+/// A breach clears once the rover is this much further from the boundary
+/// than `FENCE_MARGIN` (m), so a rover driving along the edge does not flap.
+pub const FENCE_HYSTERESIS_M: f64 = 1.0;
 
 impl Config {
     /// The circle around home is enforced (on, with its bit, a radius).
@@ -276,7 +352,7 @@ impl Config {
         self.fence_enable && self.fence_type & FENCE_CIRCLE != 0 && self.fence_radius_m > 0.0
     }
 
-    /// On, but asking for the polygons that are not supported.
+    /// The uploaded zones are enforced (on, with the polygon bit).
     pub fn fence_polygon(&self) -> bool {
         self.fence_enable && self.fence_type & FENCE_POLYGON != 0
     }
@@ -299,8 +375,8 @@ pub struct Inputs {
     /// Duty commanded on the previous tick, in [−1, 1].
     pub duty_cmd: f64,
     pub bus_voltage_v: Option<f64>,
-    /// Horizontal distance from home (m; `None` without a home).
-    pub home_distance_m: Option<f64>,
+    /// The fence measured this tick (`None`: nothing is enforced).
+    pub fence: Option<FenceCheck>,
     /// The position estimate is usable (aligned, recent GNSS, small error).
     pub estimate_usable: bool,
 }
@@ -478,30 +554,33 @@ impl Failsafes {
         );
     }
 
-    /// The circle of `fence_radius_m` around home. The action is taken once,
-    /// when the rover crosses out (the autopilot acts on the trigger): the
-    /// operator can then take over and drive back in, and a new breach
-    /// counts only after the rover has come back inside (ArduPilot's manual
-    /// recovery).
+    /// The fence: a breach is declared when the way to where the rover
+    /// would stop, braking now, comes within `fence_margin_m` of a boundary,
+    /// so that the action (a stop, a return) starts before the line. The
+    /// action is taken once, on the trigger: the operator can then take
+    /// over and drive back, and a new breach counts only after the rover is
+    /// clear of the boundary again (ArduPilot's manual recovery).
     fn fence(&mut self, cfg: &Config, i: &Inputs, ev: &mut Vec<Event>) {
-        let on = cfg.fence_circle();
-        let Some(d) = i.home_distance_m.filter(|d| d.is_finite()).filter(|_| on) else {
+        let Some(c) = i
+            .fence
+            .filter(|c| !c.room_m.is_nan() && !c.room_ahead_m.is_nan())
+        else {
             self.clear(Kind::Fence, ev);
             return;
         };
-        let r = cfg.fence_radius_m;
+        let margin = cfg.fence_margin_m.max(0.0);
         let breached = if self.is_active(Kind::Fence) {
-            d > r - FENCE_HYSTERESIS_M.min(0.1 * r)
+            c.room_ahead_m < margin + FENCE_HYSTERESIS_M
         } else {
-            d > r
+            c.room_ahead_m < margin
         };
         if breached && !self.is_active(Kind::Fence) {
             self.fence_breaches = self.fence_breaches.saturating_add(1);
             self.fence_breach_s = Some(i.now_s);
         }
         let reason = || Reason::FenceBreach {
-            distance_m: d,
-            radius_m: r,
+            check: c,
+            margin_m: margin,
         };
         self.set(Kind::Fence, breached, cfg.fence_action, reason, ev);
     }
@@ -724,10 +803,43 @@ mod tests {
             ),
             (
                 Reason::FenceBreach {
-                    distance_m: 51.26,
-                    radius_m: 50.0,
+                    check: circle_at(51.26, 0.0),
+                    margin_m: 2.0,
                 },
                 "51.3 m from home, FENCE_RADIUS 50.0 m",
+            ),
+            (
+                Reason::FenceBreach {
+                    check: FenceCheck {
+                        room_m: 3.04,
+                        room_ahead_m: 1.5,
+                        stop_m: 1.54,
+                        boundary: FenceBoundary::Zone {
+                            item: 4,
+                            inclusion: false,
+                            polygon: true,
+                        },
+                    },
+                    margin_m: 2.0,
+                },
+                "3.0 m from the edge of the exclusion polygon (fence item 4), \
+                 stopping takes 1.5 m, FENCE_MARGIN 2.0 m",
+            ),
+            (
+                Reason::FenceBreach {
+                    check: FenceCheck {
+                        room_m: -0.5,
+                        room_ahead_m: -0.5,
+                        stop_m: 0.0,
+                        boundary: FenceBoundary::Zone {
+                            item: 0,
+                            inclusion: true,
+                            polygon: false,
+                        },
+                    },
+                    margin_m: 2.0,
+                },
+                "0.5 m outside the inclusion circle (fence item 0)",
             ),
             (
                 Reason::EstimateLost,
@@ -781,6 +893,7 @@ mod tests {
             fence_enable: false,
             fence_type: FENCE_CIRCLE,
             fence_radius_m: 50.0,
+            fence_margin_m: 2.0,
             fence_action: Action::Rtl,
             ekf_enable: false,
             ekf_action: Action::Hold,
@@ -800,8 +913,22 @@ mod tests {
             steer_rad: 0.0,
             duty_cmd: 0.3,
             bus_voltage_v: Some(48.0),
-            home_distance_m: Some(0.0),
+            fence: None,
             estimate_usable: true,
+        }
+    }
+
+    /// The circle of 50 m around home, `distance_m` from home, stopping
+    /// in `stop_m` heading straight out.
+    fn circle_at(distance_m: f64, stop_m: f64) -> FenceCheck {
+        FenceCheck {
+            room_m: 50.0 - distance_m,
+            room_ahead_m: 50.0 - distance_m - stop_m,
+            stop_m,
+            boundary: FenceBoundary::HomeCircle {
+                distance_m,
+                radius_m: 50.0,
+            },
         }
     }
 
@@ -1107,15 +1234,17 @@ mod tests {
     }
 
     #[test]
-    fn fence_breach_triggers_once_and_clears_back_inside() {
+    fn fence_breach_triggers_before_the_line_once_and_clears_back_inside() {
         let c = Config {
             fence_enable: true,
             ..cfg()
         };
         let mut f = Failsafes::new();
-        // Driving out at 1 m/s from 40 m: the breach comes past 50 m.
+        // Driving out at 1 m/s from 40 m, stopping taking 1.5 m: the breach
+        // comes when the stop would end within FENCE_MARGIN (2 m) of the
+        // 50 m line, at 46.5 m.
         let ev = run(&mut f, &c, 0.0, 20.0, |t| Inputs {
-            home_distance_m: Some(40.0 + t),
+            fence: Some(circle_at(40.0 + t, 1.5)),
             ..inputs(t)
         });
         let trig: Vec<_> = ev
@@ -1138,53 +1267,68 @@ mod tests {
                     reason.to_string().contains("FENCE_RADIUS 50.0 m"),
                     "{reason}"
                 );
+                assert!(
+                    reason.to_string().contains("stopping takes 1.5 m"),
+                    "{reason}"
+                );
             }
             _ => unreachable!(),
         }
         let (n, at) = f.fence_breaches();
         assert_eq!(n, 1);
-        assert!(at.is_some_and(|t| (10.0..10.2).contains(&t)), "{at:?}");
-        // Back at 49 m: still inside the 2 m hysteresis, so still breached.
+        assert!(at.is_some_and(|t| (6.5..6.7).contains(&t)), "{at:?}");
+        // Back at 47.5 m, stopped: within margin and hysteresis, still breached.
         let ev = run(&mut f, &c, 20.0, 21.0, |t| Inputs {
-            home_distance_m: Some(49.0),
+            fence: Some(circle_at(47.5, 0.0)),
             ..inputs(t)
         });
         assert!(ev.is_empty() && f.is_active(Kind::Fence), "{ev:?}");
         let ev = run(&mut f, &c, 21.0, 22.0, |t| Inputs {
-            home_distance_m: Some(47.5),
+            fence: Some(circle_at(46.5, 0.0)),
             ..inputs(t)
         });
         assert_eq!(ev, vec![Event::Cleared { kind: Kind::Fence }]);
         // A second excursion is a second breach.
         run(&mut f, &c, 22.0, 23.0, |t| Inputs {
-            home_distance_m: Some(60.0),
+            fence: Some(circle_at(60.0, 0.0)),
             ..inputs(t)
         });
         assert_eq!(f.fence_breaches().0, 2);
-        // Off, or without the circle bit, or without a home: nothing.
-        for c2 in [
-            Config {
-                fence_enable: false,
-                ..c
-            },
-            Config {
-                fence_type: FENCE_POLYGON,
-                ..c
-            },
-        ] {
-            let mut g = Failsafes::new();
-            let ev = run(&mut g, &c2, 0.0, 2.0, |t| Inputs {
-                home_distance_m: Some(100.0),
-                ..inputs(t)
-            });
-            assert!(ev.is_empty(), "{ev:?}");
-        }
+        // Nothing measured (off, nothing enforced, no home): nothing.
         let mut g = Failsafes::new();
         let ev = run(&mut g, &c, 0.0, 2.0, |t| Inputs {
-            home_distance_m: None,
+            fence: None,
             ..inputs(t)
         });
         assert!(ev.is_empty(), "{ev:?}");
+        // Parked 1 m from an exclusion zone: a breach at once (within the
+        // margin), never for a rover 3 m away driving along it.
+        let along = FenceCheck {
+            room_m: 3.0,
+            room_ahead_m: 3.0,
+            stop_m: 2.0,
+            boundary: FenceBoundary::Zone {
+                item: 4,
+                inclusion: false,
+                polygon: true,
+            },
+        };
+        let mut g = Failsafes::new();
+        assert!(run(&mut g, &c, 0.0, 2.0, |t| Inputs {
+            fence: Some(along),
+            ..inputs(t)
+        })
+        .is_empty());
+        let near = FenceCheck {
+            room_m: 1.0,
+            room_ahead_m: 1.0,
+            ..along
+        };
+        let ev = run(&mut g, &c, 2.0, 2.1, |t| Inputs {
+            fence: Some(near),
+            ..inputs(t)
+        });
+        assert!(g.is_active(Kind::Fence), "{ev:?}");
     }
 
     #[test]

@@ -8,6 +8,7 @@ pub mod command;
 pub mod config;
 pub mod experiment;
 pub mod failsafe;
+pub mod geofence;
 pub mod modes;
 pub mod nav;
 pub mod refusal;

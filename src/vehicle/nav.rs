@@ -81,6 +81,8 @@ pub struct Navigator {
     pub home_events: Vec<GeoPoint>,
     mission_complete: bool,
     corridor: CorridorGuard,
+    /// Where RTL drives (a rally point), chosen when it starts.
+    rtl_target: Option<GeoPoint>,
 }
 
 impl Navigator {
@@ -100,6 +102,7 @@ impl Navigator {
             home_events: Vec::new(),
             mission_complete: false,
             corridor: CorridorGuard::new(CorridorConfig::off()),
+            rtl_target: None,
         }
     }
 
@@ -188,7 +191,9 @@ impl Navigator {
         self.take_seq_events(ev, pose);
     }
 
-    pub fn start_rtl(&mut self, pose: &Pose) {
+    /// RTL to `target` (`None`: home, as the caller passes it each step).
+    pub fn start_rtl(&mut self, pose: &Pose, target: Option<GeoPoint>) {
+        self.rtl_target = target;
         self.active = Active::Rtl;
         self.leg_key = None;
         self.last_point = Some(pose.pos);
@@ -307,7 +312,7 @@ impl Navigator {
     ) -> (f64, f64) {
         let out = match self.active {
             Active::None => NavOutput::default(),
-            Active::Rtl => match home {
+            Active::Rtl => match self.rtl_target.or(home) {
                 Some(h) => self.drive_to_and_stop(usize::MAX, &h, pose, rtl_speed, wp_radius),
                 None => self.stop_output(),
             },

@@ -41,10 +41,20 @@ pub enum PrearmFailure {
     EncoderFault,
     #[error("battery critical")]
     BatteryCritical,
-    #[error("FENCE_TYPE asks for a polygon fence, which is not supported")]
-    PolygonFence,
-    #[error("outside the geofence ({distance_m:.1} m from home, FENCE_RADIUS {radius_m:.1} m)")]
-    OutsideFence { distance_m: f64, radius_m: f64 },
+    /// Outside an inclusion zone (or the circle around home), or inside an
+    /// exclusion zone.
+    #[error("vehicle outside fence ({})", .boundary.where_text(*.room_m))]
+    OutsideFence {
+        boundary: super::failsafe::FenceBoundary,
+        room_m: f64,
+    },
+    /// Closer to a boundary than `FENCE_MARGIN`: it would breach at once.
+    #[error("vehicle within {room_m:.1} m of the {}, FENCE_MARGIN {margin_m:.1} m", .boundary.zone_name())]
+    NearFence {
+        boundary: super::failsafe::FenceBoundary,
+        room_m: f64,
+        margin_m: f64,
+    },
     #[error("AUTO with no mission")]
     AutoWithoutMission,
     #[error("{0}")]
@@ -78,6 +88,53 @@ pub enum ModeBlock {
     /// The mission passes too close to a pole to be driven in the local plane.
     #[error("{0}")]
     NearPole(crate::mission::PolarLeg),
+    /// A leg of the mission comes too close to a fence boundary.
+    #[error("{0}")]
+    Fence(LegConflict),
+}
+
+/// A leg (to mission item `seq`, or to a GUIDED target) that crosses a
+/// fence boundary or comes closer to it than `FENCE_MARGIN`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LegConflict {
+    /// Mission item the leg leads to (`None`: a GUIDED target).
+    pub seq: Option<usize>,
+    /// Least room along the leg (m; 0: it meets the boundary).
+    pub room_m: f64,
+    pub margin_m: f64,
+    pub boundary: super::failsafe::FenceBoundary,
+}
+
+impl std::fmt::Display for LegConflict {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "{} {}{}",
+            self.leg_name(),
+            self.crossing_text(),
+            self.boundary.zone_name()
+        )
+    }
+}
+
+impl LegConflict {
+    fn leg_name(&self) -> String {
+        match self.seq {
+            Some(seq) => format!("the leg to item {seq}"),
+            None => "the way there".into(),
+        }
+    }
+
+    fn crossing_text(&self) -> String {
+        if self.room_m <= 0.0 {
+            "crosses the ".into()
+        } else {
+            format!(
+                "comes within {:.1} m (FENCE_MARGIN {:.1} m) of the ",
+                self.room_m, self.margin_m
+            )
+        }
+    }
 }
 
 /// Why an open-loop experiment cannot start.
@@ -109,6 +166,16 @@ pub enum RefusalReason {
     GuidedInvalidPosition,
     #[error("Guided target refused: not in GUIDED")]
     NotGuided,
+    #[error("Guided target refused: {0}")]
+    GuidedFence(LegConflict),
+    #[error("Mission refused: {0}")]
+    MissionFence(LegConflict),
+    /// An uploaded fence or rally list has an item that cannot be used.
+    #[error("{} item {} refused: {}", if *.rally { "Rally" } else { "Fence" }, .error.item, .error.problem)]
+    FenceItem {
+        rally: bool,
+        error: crate::mission::fence::FenceError,
+    },
     #[error("Guided velocity refused: not a number")]
     GuidedVelocityNotANumber,
     #[error("Reposition refused: not in GUIDED")]
@@ -235,11 +302,55 @@ mod tests {
             ),
             (
                 PrearmFailure::OutsideFence {
-                    distance_m: 50.04,
-                    radius_m: 10.0,
+                    boundary: super::super::failsafe::FenceBoundary::HomeCircle {
+                        distance_m: 50.04,
+                        radius_m: 10.0,
+                    },
+                    room_m: -40.04,
                 }
                 .to_string(),
-                "outside the geofence (50.0 m from home, FENCE_RADIUS 10.0 m)",
+                "vehicle outside fence (50.0 m from home, FENCE_RADIUS 10.0 m)",
+            ),
+            (
+                PrearmFailure::OutsideFence {
+                    boundary: super::super::failsafe::FenceBoundary::Zone {
+                        item: 4,
+                        inclusion: false,
+                        polygon: true,
+                    },
+                    room_m: -3.0,
+                }
+                .to_string(),
+                "vehicle outside fence (3.0 m inside the exclusion polygon (fence item 4))",
+            ),
+            (
+                RefusalReason::MissionFence(LegConflict {
+                    seq: Some(3),
+                    room_m: 0.0,
+                    margin_m: 2.0,
+                    boundary: super::super::failsafe::FenceBoundary::Zone {
+                        item: 4,
+                        inclusion: false,
+                        polygon: true,
+                    },
+                })
+                .to_string(),
+                "Mission refused: the leg to item 3 crosses the exclusion polygon (fence item 4)",
+            ),
+            (
+                RefusalReason::GuidedFence(LegConflict {
+                    seq: None,
+                    room_m: 1.25,
+                    margin_m: 2.0,
+                    boundary: super::super::failsafe::FenceBoundary::Zone {
+                        item: 0,
+                        inclusion: true,
+                        polygon: true,
+                    },
+                })
+                .to_string(),
+                "Guided target refused: the way there comes within 1.2 m (FENCE_MARGIN 2.0 m) \
+                 of the inclusion polygon (fence item 0)",
             ),
             (
                 PrearmFailure::Estimate(EstimateProblem::NotUsable { pos_sd_m: 3.26 }).to_string(),
