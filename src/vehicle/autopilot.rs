@@ -373,6 +373,7 @@ impl Autopilot {
             // copy (`VehicleEndpoint::gnss_driver`).
             gnss: self.cfg.gnss,
             gps_type_unsupported: self.cfg.gps_type_unsupported,
+            rally: self.cfg.rally,
         }
     }
 
@@ -986,14 +987,13 @@ impl Autopilot {
     /// index (`None`: home), its distance and position.
     fn rtl_destination(&self) -> Option<(Option<usize>, f64, GeoPoint)> {
         let here = self.position();
-        let limit_m = self.params.get(P::RALLY_LIMIT_KM) * 1000.0;
-        let include_home = self.params.get(P::RALLY_INCL_HOME) != 0.0;
+        let r = self.cfg.rally;
         let to = crate::mission::fence::rtl_destination(
             &here,
             &self.rally,
             self.home,
-            limit_m,
-            include_home,
+            r.limit_m,
+            r.include_home,
         )?;
         let (n, e) = here.ne_to(&to);
         let index = self.rally.iter().position(|p| *p == to);

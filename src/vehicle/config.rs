@@ -25,6 +25,17 @@ pub struct VehicleConfig {
     pub gnss: crate::gnss::DriverConfig,
     /// A `GPS_TYPE` this autopilot has no driver for (refuses arming).
     pub gps_type_unsupported: Option<i64>,
+    /// Where RTL may go instead of home.
+    pub rally: RallyConfig,
+}
+
+/// How RTL chooses among the rally points (ArduPilot's `RALLY_*`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RallyConfig {
+    /// A rally point further than this is not used (m; 0: no limit).
+    pub limit_m: f64,
+    /// Home counts as a rally point.
+    pub include_home: bool,
 }
 
 impl VehicleConfig {
@@ -42,6 +53,10 @@ impl VehicleConfig {
             ekf: crate::estimation::EkfConfig::from_params(p),
             gnss: crate::gnss::DriverConfig::from_params(p, None).unwrap_or_default(),
             gps_type_unsupported: crate::gnss::DriverConfig::from_params(p, None).err(),
+            rally: RallyConfig {
+                limit_m: p.get(P::RALLY_LIMIT_KM) * 1000.0,
+                include_home: p.get(P::RALLY_INCL_HOME) != 0.0,
+            },
             cascade,
         }
     }
