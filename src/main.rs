@@ -465,14 +465,44 @@ enum LogCommand {
 
 #[derive(Subcommand)]
 enum MissionCommand {
-    /// Validate a QGC WPL 110 mission file, with line-numbered errors.
-    Check { file: PathBuf },
-    /// Convert a QGroundControl .plan (JSON) mission into a QGC WPL 110 file,
-    /// written exactly as MAVProxy's `wp save` writes it.
+    /// Validate a QGC WPL 110 mission file, with line-numbered errors; with
+    /// `--fence`, also the fence and every leg against its zones.
+    Check {
+        file: PathBuf,
+        /// A fence list (QGC WPL 110 layout, as `mission import --fence`
+        /// and MAVProxy's `fence save` write it).
+        #[arg(long)]
+        fence: Option<PathBuf>,
+        /// How far every leg must keep from a boundary (m; FENCE_MARGIN).
+        #[arg(long, default_value_t = 2.0)]
+        margin: f64,
+    },
+    /// Convert a QGroundControl .plan (JSON) into a QGC WPL 110 mission,
+    /// written exactly as MAVProxy's `wp save` writes it, and its geofence
+    /// and rally points into fence and rally lists (`--fence`, `--rally`).
     Import {
         /// The .plan file.
         file: PathBuf,
         /// Where to write the mission (default: standard output).
+        #[arg(short, long)]
+        output: Option<PathBuf>,
+        /// Where to write the plan's geofence (polygons, circles, return point).
+        #[arg(long)]
+        fence: Option<PathBuf>,
+        /// Where to write the plan's rally points.
+        #[arg(long)]
+        rally: Option<PathBuf>,
+    },
+    /// Write a QGroundControl .plan from a mission file and, optionally, a
+    /// fence and a rally list.
+    Export {
+        /// The mission (QGC WPL 110).
+        file: PathBuf,
+        #[arg(long)]
+        fence: Option<PathBuf>,
+        #[arg(long)]
+        rally: Option<PathBuf>,
+        /// Where to write the plan (default: standard output).
         #[arg(short, long)]
         output: Option<PathBuf>,
     },
@@ -731,6 +761,48 @@ fn read_mission(path: &PathBuf) -> Result<Vec<trikepilot::mission::MissionItem>>
             bail!("{}: {} error(s)", path.display(), errors.len())
         }
     }
+}
+
+/// A fence or rally list (QGC WPL 110 layout, no home item).
+fn read_list(path: &PathBuf) -> Result<Vec<trikepilot::mission::MissionItem>> {
+    let text = read_input(path)?;
+    match trikepilot::mission::wpl::parse_list(&text) {
+        Ok(items) => Ok(items),
+        Err(errors) => {
+            for e in &errors {
+                eprintln!("{}: {e}", path.display());
+            }
+            bail!("{}: {} error(s)", path.display(), errors.len())
+        }
+    }
+}
+
+/// `mission check --fence`: the fence's shapes, then every leg of the
+/// mission against its zones, as the vehicle checks an upload.
+fn check_against_fence(
+    items: &[trikepilot::mission::MissionItem],
+    path: &PathBuf,
+    margin_m: f64,
+) -> Result<()> {
+    use trikepilot::vehicle::geofence::{mission_conflict, Enforced};
+    let list = read_list(path)?;
+    let home = items
+        .first()
+        .map(|h| trikepilot::navigation::geo::GeoPoint::new(h.lat_deg(), h.lon_deg(), 0.0))
+        .context("the mission has no home item")?;
+    let frame = trikepilot::navigation::geo::LocalFrame::new(home);
+    let fence = trikepilot::mission::fence::Fence::from_items(list, &frame)
+        .map_err(|e| anyhow::anyhow!("{}: fence {e}", path.display()))?;
+    let zones = Enforced::zones_only(&fence);
+    if let Some(c) = mission_conflict(items, &zones, &frame, Some(home), margin_m) {
+        bail!("{c}; the vehicle refuses this mission with this fence");
+    }
+    println!(
+        "{}: {} zone(s), every leg keeps {margin_m:.1} m from them",
+        path.display(),
+        fence.zones.len()
+    );
+    Ok(())
 }
 
 fn opt(v: Option<f64>) -> String {
@@ -1225,10 +1297,17 @@ fn main() -> Result<()> {
                 }
             }
         }
-        Command::Mission(MissionCommand::Check { file }) => {
+        Command::Mission(MissionCommand::Check {
+            file,
+            fence,
+            margin,
+        }) => {
             let items = read_mission(&file)?;
             if let Some(leg) = trikepilot::mission::leg_near_pole(&items) {
                 bail!("{}: {leg}; AUTO refuses this mission", file.display());
+            }
+            if let Some(f) = &fence {
+                check_against_fence(&items, f, margin)?;
             }
             println!(
                 "{}: {} item(s) after home, all valid",
@@ -1239,12 +1318,61 @@ fn main() -> Result<()> {
                 println!("warning: {w}");
             }
         }
-        Command::Mission(MissionCommand::Import { file, output }) => {
+        Command::Mission(MissionCommand::Export {
+            file,
+            fence,
+            rally,
+            output,
+        }) => {
+            let items = read_mission(&file)?;
+            let fence = fence
+                .as_ref()
+                .map(read_list)
+                .transpose()?
+                .unwrap_or_default();
+            let rally = rally
+                .as_ref()
+                .map(read_list)
+                .transpose()?
+                .unwrap_or_default();
+            let plan = trikepilot::mission::plan::render(&items, &fence, &rally);
+            write_or_print(output.as_ref(), &plan)?;
+        }
+        Command::Mission(MissionCommand::Import {
+            file,
+            output,
+            fence,
+            rally,
+        }) => {
             let text = read_input(&file)?;
             let imported = trikepilot::mission::plan::parse(&text)
                 .with_context(|| format!("importing {}", file.display()))?;
             for w in &imported.warnings {
                 eprintln!("{}: warning: {w}", file.display());
+            }
+            for (list, path, what, flag) in [
+                (&imported.fence, &fence, "geofence item(s)", "--fence"),
+                (&imported.rally, &rally, "rally point(s)", "--rally"),
+            ] {
+                match path {
+                    Some(p) => {
+                        let text = trikepilot::mission::wpl::render_list(list);
+                        std::fs::write(p, text)
+                            .with_context(|| format!("writing {}", p.display()))?;
+                        eprintln!(
+                            "{}: {} {what} written to {}",
+                            file.display(),
+                            list.len(),
+                            p.display()
+                        );
+                    }
+                    None if !list.is_empty() => eprintln!(
+                        "{}: warning: {} {what} not written (give {flag} FILE)",
+                        file.display(),
+                        list.len()
+                    ),
+                    None => {}
+                }
             }
             let wpl = trikepilot::mission::wpl::render_mavproxy(&imported.items, 0);
             write_or_print(output.as_ref(), &wpl)?;

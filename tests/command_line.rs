@@ -242,3 +242,72 @@ fn commands_refuse_inputs_that_are_not_regular_files() {
         assert!(err.contains("not a regular file"), "{args:?}: {err}");
     }
 }
+
+/// The field with a pond, as QGroundControl saves it: `mission import`
+/// writes the mission, the fence and the rally points, `mission check`
+/// checks the legs against the fence, `mission export` writes them back
+/// into a plan that imports to the same files.
+#[test]
+fn a_plans_fence_and_rally_points_import_check_and_export() {
+    let dir = tempfile::tempdir().expect("temp dir");
+    let p = |name: &str| dir.path().join(name).to_str().expect("utf-8").to_string();
+    let plan = concat!(env!("CARGO_MANIFEST_DIR"), "/missions/field_with_pond.plan");
+    let run = |args: &[&str]| {
+        let out = Command::new(env!("CARGO_BIN_EXE_trikepilot"))
+            .args(args)
+            .output()
+            .expect("run trikepilot");
+        (
+            out.status.code(),
+            String::from_utf8_lossy(&out.stdout).to_string()
+                + &String::from_utf8_lossy(&out.stderr),
+        )
+    };
+    let (m, f, r) = (p("m.waypoints"), p("f.waypoints"), p("r.waypoints"));
+    let (code, text) = run(&[
+        "mission", "import", plan, "-o", &m, "--fence", &f, "--rally", &r,
+    ]);
+    assert_eq!(code, Some(0), "{text}");
+    assert!(text.contains("10 geofence item(s) written"), "{text}");
+    assert!(text.contains("2 rally point(s) written"), "{text}");
+    let (code, text) = run(&["mission", "check", &m, "--fence", &f]);
+    assert_eq!(code, Some(0), "{text}");
+    assert!(text.contains("3 zone(s), every leg keeps 2.0 m"), "{text}");
+    // Without --fence the plan's fence is reported, not silently dropped.
+    let (code, text) = run(&["mission", "import", plan, "-o", &p("alone.waypoints")]);
+    assert_eq!(code, Some(0), "{text}");
+    assert!(
+        text.contains("10 geofence item(s) not written (give --fence FILE)"),
+        "{text}"
+    );
+    // Export and import again: the same three files.
+    let back = p("back.plan");
+    let (code, text) = run(&[
+        "mission", "export", &m, "--fence", &f, "--rally", &r, "-o", &back,
+    ]);
+    assert_eq!(code, Some(0), "{text}");
+    let (m2, f2, r2) = (p("m2.waypoints"), p("f2.waypoints"), p("r2.waypoints"));
+    let (code, text) = run(&[
+        "mission", "import", &back, "-o", &m2, "--fence", &f2, "--rally", &r2,
+    ]);
+    assert_eq!(code, Some(0), "{text}");
+    for (a, b) in [(&m, &m2), (&f, &f2), (&r, &r2)] {
+        assert_eq!(
+            std::fs::read_to_string(a).expect("read"),
+            std::fs::read_to_string(b).expect("read"),
+            "{a} and {b} differ"
+        );
+    }
+    // A mission straight through the pond is refused by `mission check`.
+    let text = std::fs::read_to_string(&m).expect("read");
+    let through = text.replace("87.308850", "87.309100");
+    assert_ne!(text, through);
+    let bad = p("through.waypoints");
+    std::fs::write(&bad, through).expect("write");
+    let (code, text) = run(&["mission", "check", &bad, "--fence", &f]);
+    assert_ne!(code, Some(0), "{text}");
+    assert!(
+        text.contains("the leg to item 2 crosses the exclusion polygon (fence item 4)"),
+        "{text}"
+    );
+}

@@ -948,38 +948,17 @@ impl Autopilot {
         e.check(pose.pos, ahead, stop_m)
     }
 
-    /// The first leg of `items` (between consecutive positions, a return
-    /// to launch going home) that crosses the enforced fence or comes
+    /// The first leg of `items` that crosses the enforced fence or comes
     /// closer to it than `FENCE_MARGIN`.
     fn mission_fence_conflict(&self, items: &[MissionItem]) -> Option<super::refusal::LegConflict> {
-        use crate::mission::Command;
         let e = self.enforced_fence()?;
-        let margin_m = self.cfg.failsafe.fence_margin_m;
-        let mut last: Option<crate::navigation::path::Vec2> = None;
-        for (seq, it) in items.iter().enumerate().skip(1) {
-            let to = match it.kind() {
-                Some(Command::ReturnToLaunch) => self.home.map(|h| self.nav.local(&h)),
-                Some(c) if c.is_nav() && c.has_position() && !(it.x == 0 && it.y == 0) => Some(
-                    self.nav
-                        .local(&GeoPoint::new(it.lat_deg(), it.lon_deg(), 0.0)),
-                ),
-                _ => None,
-            };
-            let Some(to) = to else {
-                continue;
-            };
-            let from = last.unwrap_or(to);
-            if let Some((room_m, boundary)) = e.leg_conflict(from, to, margin_m) {
-                return Some(super::refusal::LegConflict {
-                    seq: Some(seq),
-                    room_m,
-                    margin_m,
-                    boundary,
-                });
-            }
-            last = Some(to);
-        }
-        None
+        super::geofence::mission_conflict(
+            items,
+            &e,
+            &self.frame,
+            self.home,
+            self.cfg.failsafe.fence_margin_m,
+        )
     }
 
     /// Where RTL goes now: the nearest rally point or home, as ArduPilot

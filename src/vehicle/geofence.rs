@@ -6,9 +6,12 @@
 //! them and the failsafe monitor decides on what they measure.
 
 use super::failsafe::{Config, FenceBoundary, FenceCheck};
+use super::refusal::LegConflict;
 use crate::mission::fence::{Fence, Zone};
+use crate::mission::{Command, MissionItem};
 use crate::navigation::fence::{Circle, Shape};
 use crate::navigation::follower::{FollowerConfig, STOP_LAG_S};
+use crate::navigation::geo::{GeoPoint, LocalFrame};
 use crate::navigation::path::Vec2;
 
 /// What the fence holds the rover to this tick: the home circle (if its
@@ -33,6 +36,14 @@ impl<'a> Enforced<'a> {
             &[]
         };
         (circle.is_some() || !zones.is_empty()).then_some(Enforced { circle, zones })
+    }
+
+    /// The uploaded zones, whatever the parameters say (`mission check`).
+    pub fn zones_only(fence: &'a Fence) -> Enforced<'a> {
+        Enforced {
+            circle: None,
+            zones: &fence.zones,
+        }
     }
 
     /// Every boundary with its room along `a`–`b` (a point when equal).
@@ -100,6 +111,47 @@ fn boundary_of(z: &Zone) -> FenceBoundary {
     }
 }
 
+/// The first leg of a mission (`items`, item 0 home; between consecutive
+/// positions, a return to launch going `home`) that crosses one of the
+/// zones or comes closer to it than `margin_m`. `frame` is the local frame
+/// the zones are in.
+pub fn mission_conflict(
+    items: &[MissionItem],
+    fence: &Enforced<'_>,
+    frame: &LocalFrame,
+    home: Option<GeoPoint>,
+    margin_m: f64,
+) -> Option<LegConflict> {
+    let local = |p: &GeoPoint| {
+        let (n, e) = frame.ne_to(p);
+        (e, n)
+    };
+    let mut last: Option<Vec2> = None;
+    for (seq, it) in items.iter().enumerate().skip(1) {
+        let to = match it.kind() {
+            Some(Command::ReturnToLaunch) => home.map(|h| local(&h)),
+            Some(c) if c.is_nav() && c.has_position() && !(it.x == 0 && it.y == 0) => {
+                Some(local(&GeoPoint::new(it.lat_deg(), it.lon_deg(), 0.0)))
+            }
+            _ => None,
+        };
+        let Some(to) = to else {
+            continue;
+        };
+        let from = last.unwrap_or(to);
+        if let Some((room_m, boundary)) = fence.leg_conflict(from, to, margin_m) {
+            return Some(LegConflict {
+                seq: Some(seq),
+                room_m,
+                margin_m,
+                boundary,
+            });
+        }
+        last = Some(to);
+    }
+    None
+}
+
 /// How far the rover travels before it stands still if it starts braking
 /// now at `speed_mps` (m): the speed loop's lag at full speed, then the
 /// planned deceleration where the board can brake, or the coasting slope
@@ -121,8 +173,6 @@ pub fn stopping_distance_m(speed_mps: f64, cfg: &FollowerConfig) -> f64 {
 mod tests {
     use super::*;
     use crate::mission::fence::{CMD_FENCE_POLYGON_EXCLUSION, CMD_FENCE_POLYGON_INCLUSION};
-    use crate::mission::MissionItem;
-    use crate::navigation::geo::{GeoPoint, LocalFrame};
 
     const O: GeoPoint = GeoPoint {
         lat_deg: 22.319,
