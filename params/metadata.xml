@@ -280,6 +280,10 @@
 <field name="Range">0.1 100</field>
 <field name="Units">m</field>
 </param>
+<param humanName="LOITER: the rover stands still within this distance of its point and drives back when pushed further out" name="Rover:LOIT_RADIUS" documentation="LOITER: the rover stands still within this distance of its point and drives back when pushed further out" user="Standard">
+<field name="Range">0 20</field>
+<field name="Units">m</field>
+</param>
 <param humanName="Minimum look-ahead distance of the path follower" name="Rover:NAV_LOOKAHEAD" documentation="Minimum look-ahead distance of the path follower" user="Standard">
 <field name="Range">0.2 20</field>
 <field name="Units">m</field>

@@ -68,6 +68,7 @@ use MavResult::*;
 const MANUAL: u32 = 0;
 const STEERING: u32 = 3;
 const HOLD: u32 = 4;
+const LOITER: u32 = 5;
 const AUTO: u32 = 10;
 const RTL: u32 = 11;
 const GUIDED: u32 = 15;
@@ -755,7 +756,7 @@ fn available_modes_all() {
     assert!(
         customs
             .keys()
-            .all(|m| [MANUAL, STEERING, HOLD, AUTO, RTL, GUIDED].contains(m)),
+            .all(|m| [MANUAL, STEERING, HOLD, LOITER, AUTO, RTL, GUIDED].contains(m)),
         "unexpected custom modes {customs:?}"
     );
     assert_eq!(

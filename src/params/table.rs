@@ -137,6 +137,7 @@ param_table! {
     WP_SPEED: Float = 0.0, [0, 10], "m/s", NONE, "Waypoint speed (0: use CRUISE_SPEED)";
     RTL_SPEED: Float = 0.0, [0, 10], "m/s", NONE, "Return speed (0: use WP_SPEED or CRUISE_SPEED)";
     WP_RADIUS: Float = 1.0, [0.1, 100], "m", NONE, "Waypoint acceptance radius";
+    LOIT_RADIUS: Float = 2.0, [0, 20], "m", NONE, "LOITER: the rover stands still within this distance of its point and drives back when pushed further out";
     NAV_LOOKAHEAD: Float = 1.5, [0.2, 20], "m", NONE, "Minimum look-ahead distance of the path follower";
     NAV_LOOK_TIME: Float = 0.6, [0, 5], "s", NONE, "Look-ahead time: look-ahead grows by speed × this";
     NAV_STOP_TIME: Float = 2.5, [0.1, 20], "s", NONE, "Stopping slope: speed falls 1 m/s per this many metres before a stop (a rover without brakes coasts with the motor's slow time constant)";

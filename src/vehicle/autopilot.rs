@@ -182,6 +182,8 @@ pub struct Autopilot {
     rally: Vec<GeoPoint>,
     fence_dirty: bool,
     rally_dirty: bool,
+    /// LOITER's point, while in LOITER.
+    loiter: Option<super::modes::Loiter>,
 }
 
 impl Autopilot {
@@ -237,6 +239,7 @@ impl Autopilot {
             rally: Vec::new(),
             fence_dirty: false,
             rally_dirty: false,
+            loiter: None,
         }
     }
 
@@ -374,6 +377,7 @@ impl Autopilot {
             gnss: self.cfg.gnss,
             gps_type_unsupported: self.cfg.gps_type_unsupported,
             rally: self.cfg.rally,
+            loiter_radius_m: self.cfg.loiter_radius_m,
         }
     }
 
@@ -708,7 +712,26 @@ impl Autopilot {
                 self.nav.start_rtl(&pose, target.map(|t| t.2));
             }
             Mode::Guided => self.nav.start_guided(&pose),
+            Mode::Loiter => {
+                // ArduPilot's loiter point: where the rover would stop.
+                let stop_m =
+                    super::geofence::stopping_distance_m(pose.speed_mps, self.nav.config());
+                let ahead = pose.speed_mps.signum() * stop_m;
+                let (n, e, _) = self.local_pose();
+                let target = self.frame.offset(
+                    n + ahead * pose.heading_ccw.sin(),
+                    e + ahead * pose.heading_ccw.cos(),
+                );
+                self.nav.restart_from(&pose);
+                self.loiter = Some(super::modes::Loiter {
+                    target,
+                    returning: false,
+                });
+            }
             _ => self.nav.stop(),
+        }
+        if mode != Mode::Loiter {
+            self.loiter = None;
         }
         self.mode = mode;
         // As ArduPilot: every mode change drops a DO_CHANGE_SPEED, so the new
@@ -1267,57 +1290,35 @@ impl Autopilot {
             return d;
         }
         let timeout = self.params.get(P::FS_THR_TIMEOUT);
-        let op = self.operator.filter(|o| self.time_s - o.time_s <= timeout);
-        match self.mode {
-            Mode::Manual => match op {
-                Some(o) => Demand::Direct {
-                    duty: o.throttle,
-                    steer_cmd: o.steering,
-                },
-                None => Demand::Off,
-            },
-            Mode::Steering => match op {
-                Some(o) => {
-                    let max_speed = self.params.get(P::CRUISE_SPEED).max(0.1);
-                    let speed = o.throttle * max_speed;
-                    let k_max = self.cascade.config().curvature.max_curvature(speed);
-                    Demand::Track {
-                        speed_mps: speed,
-                        curvature_1pm: o.steering * k_max,
-                    }
-                }
-                None => Demand::Track {
-                    speed_mps: 0.0,
-                    curvature_1pm: 0.0,
-                },
-            },
-            Mode::Hold => Demand::Track {
-                speed_mps: 0.0,
-                curvature_1pm: 0.0,
-            },
-            Mode::Auto | Mode::Rtl | Mode::Guided => {
-                let pose = self.pose();
-                let cruise = self.cruise_speed();
-                let rtl = if self.params.get(P::RTL_SPEED) > 0.0 {
-                    self.params.get(P::RTL_SPEED)
-                } else {
-                    cruise
-                };
-                let (speed, curvature) = self.nav.update(
-                    self.time_s,
-                    &pose,
-                    self.home,
-                    cruise,
-                    rtl,
-                    self.params.get(P::WP_RADIUS),
-                );
-                self.after_nav();
-                Demand::Track {
-                    speed_mps: speed,
-                    curvature_1pm: curvature,
-                }
-            }
+        let operator = self.operator.filter(|o| self.time_s - o.time_s <= timeout);
+        let cruise_mps = self.cruise_speed();
+        let rtl_mps = if self.params.get(P::RTL_SPEED) > 0.0 {
+            self.params.get(P::RTL_SPEED)
+        } else {
+            cruise_mps
+        };
+        let speeds = super::modes::Speeds {
+            cruise_mps,
+            rtl_mps,
+            steering_max_mps: self.params.get(P::CRUISE_SPEED),
+            wp_radius_m: self.params.get(P::WP_RADIUS),
+            loiter_radius_m: self.cfg.loiter_radius_m,
+        };
+        let mut ctx = super::modes::ModeContext {
+            time_s: self.time_s,
+            operator,
+            pose: self.pose(),
+            home: self.home,
+            speeds,
+            cascade: self.cascade.config(),
+            nav: &mut self.nav,
+            loiter: &mut self.loiter,
+        };
+        let demand = self.mode.demand(&mut ctx);
+        if self.mode.is_autonomous() {
+            self.after_nav();
         }
+        demand
     }
 
     /// Carry out what navigation asked for, and tell the operator.

@@ -27,6 +27,8 @@ pub struct VehicleConfig {
     pub gps_type_unsupported: Option<i64>,
     /// Where RTL may go instead of home.
     pub rally: RallyConfig,
+    /// LOITER's radius (m).
+    pub loiter_radius_m: f64,
 }
 
 /// How RTL chooses among the rally points (ArduPilot's `RALLY_*`).
@@ -53,6 +55,7 @@ impl VehicleConfig {
             ekf: crate::estimation::EkfConfig::from_params(p),
             gnss: crate::gnss::DriverConfig::from_params(p, None).unwrap_or_default(),
             gps_type_unsupported: crate::gnss::DriverConfig::from_params(p, None).err(),
+            loiter_radius_m: p.get(P::LOIT_RADIUS),
             rally: RallyConfig {
                 limit_m: p.get(P::RALLY_LIMIT_KM) * 1000.0,
                 include_home: p.get(P::RALLY_INCL_HOME) != 0.0,

@@ -542,7 +542,7 @@ impl Failsafes {
     /// (armed in AUTO, GUIDED or RTL). Once raised it stays until the
     /// estimate is usable again, whatever mode its action chose.
     fn estimate(&mut self, cfg: &Config, i: &Inputs, ev: &mut Vec<Event>) {
-        let navigating = i.armed && matches!(i.mode, Mode::Auto | Mode::Guided | Mode::Rtl);
+        let navigating = i.armed && i.mode.is_autonomous();
         let lost =
             cfg.ekf_enable && !i.estimate_usable && (navigating || self.is_active(Kind::Estimate));
         self.set(

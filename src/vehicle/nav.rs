@@ -171,6 +171,12 @@ impl Navigator {
         self.corridor.reset();
     }
 
+    /// Stop following, the next leg starting where the rover is (LOITER).
+    pub fn restart_from(&mut self, pose: &Pose) {
+        self.stop();
+        self.last_point = Some(pose.pos);
+    }
+
     pub fn start_auto(&mut self, now_s: f64, pose: &Pose, from: usize) {
         self.active = Active::Auto;
         self.mission_complete = false;
@@ -280,6 +286,20 @@ impl Navigator {
             stop: true,
         };
         self.follow(key, leg, pose, speed)
+    }
+
+    /// LOITER: a straight leg to `target`, stopping on it (the last output
+    /// is kept for NAV_CONTROLLER_OUTPUT).
+    pub fn drive_to(
+        &mut self,
+        target: &GeoPoint,
+        pose: &Pose,
+        speed: f64,
+        wp_radius: f64,
+    ) -> NavOutput {
+        let out = self.drive_to_and_stop(usize::MAX - 2, target, pose, speed, wp_radius);
+        self.last_output = out;
+        out
     }
 
     fn follow(&mut self, key: (usize, i64, i64), leg: Leg, pose: &Pose, cruise: f64) -> NavOutput {
