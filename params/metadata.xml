@@ -280,6 +280,15 @@
 <field name="Range">0.1 100</field>
 <field name="Units">m</field>
 </param>
+<param humanName="SmartRTL: points of the driven path kept for the way back" name="Rover:SRTL_POINTS" documentation="SmartRTL: points of the driven path kept for the way back (0: SmartRTL off); a path that does not fit after simplification makes SmartRTL unavailable until the next arming" user="Advanced">
+<field name="Range">0 2000</field>
+<field name="RebootRequired">True</field>
+</param>
+<param humanName="SmartRTL: a point is recorded each time the rover has moved this far; simplification and loop pruning keep the way back within this distance of the driven path" name="Rover:SRTL_ACCURACY" documentation="SmartRTL: a point is recorded each time the rover has moved this far; simplification and loop pruning keep the way back within this distance of the driven path" user="Advanced">
+<field name="Range">0.1 10</field>
+<field name="Units">m</field>
+<field name="RebootRequired">True</field>
+</param>
 <param humanName="LOITER: the rover stands still within this distance of its point and drives back when pushed further out" name="Rover:LOIT_RADIUS" documentation="LOITER: the rover stands still within this distance of its point and drives back when pushed further out" user="Standard">
 <field name="Range">0 20</field>
 <field name="Units">m</field>
@@ -329,7 +338,7 @@
 <field name="Range">1 120</field>
 <field name="Units">s</field>
 </param>
-<param humanName="Failsafe action: 0 none, 1 RTL, 2 HOLD, 5 disarm" name="Rover:FS_ACTION" documentation="Failsafe action: 0 none, 1 RTL, 2 HOLD, 5 disarm" user="Standard">
+<param humanName="Failsafe action, ArduPilot Rover&apos;s numbers: 0 none, 1 RTL, 2 HOLD, 3 SmartRTL" name="Rover:FS_ACTION" documentation="Failsafe action, ArduPilot Rover&apos;s numbers: 0 none, 1 RTL, 2 HOLD, 3 SmartRTL (RTL, then HOLD, if its path is unusable), 4 SmartRTL or HOLD, 5 disarm" user="Standard">
 <field name="Range">0 5</field>
 </param>
 <param humanName="Operator input" name="Rover:FS_THR_TIMEOUT" documentation="Operator input (MANUAL_CONTROL / RC override) loss timeout in MANUAL and STEERING" user="Standard">
@@ -358,10 +367,10 @@
 <field name="Range">0 100</field>
 <field name="Units">V</field>
 </param>
-<param humanName="Low battery action: 0 none, 1 RTL, 2 HOLD, 5 disarm" name="Rover:BATT_FS_LOW_ACT" documentation="Low battery action: 0 none, 1 RTL, 2 HOLD, 5 disarm" user="Standard">
+<param humanName="Low battery action: 0 none, 1 RTL, 2 HOLD, 3 SmartRTL" name="Rover:BATT_FS_LOW_ACT" documentation="Low battery action: 0 none, 1 RTL, 2 HOLD, 3 SmartRTL (else RTL, else HOLD), 4 SmartRTL or HOLD, 5 disarm" user="Standard">
 <field name="Range">0 5</field>
 </param>
-<param humanName="Critical battery action: 0 none, 1 RTL, 2 HOLD, 5 disarm" name="Rover:BATT_FS_CRT_ACT" documentation="Critical battery action: 0 none, 1 RTL, 2 HOLD, 5 disarm" user="Standard">
+<param humanName="Critical battery action: 0 none, 1 RTL, 2 HOLD, 3 SmartRTL" name="Rover:BATT_FS_CRT_ACT" documentation="Critical battery action: 0 none, 1 RTL, 2 HOLD, 3 SmartRTL (else RTL, else HOLD), 4 SmartRTL or HOLD, 5 disarm" user="Standard">
 <field name="Range">0 5</field>
 </param>
 <param humanName="Geofence: 1 enforces the circle around home and the uploaded zones that FENCE_TYPE selects" name="Rover:FENCE_ENABLE" documentation="Geofence: 1 enforces the circle around home and the uploaded zones that FENCE_TYPE selects (MAV_CMD_DO_FENCE_ENABLE sets it too)" user="Standard">
@@ -374,7 +383,7 @@
 <field name="Range">1 100000</field>
 <field name="Units">m</field>
 </param>
-<param humanName="Geofence breach action, ArduPilot Rover&apos;s numbers: 0 report only, 1 RTL" name="Rover:FENCE_ACTION" documentation="Geofence breach action, ArduPilot Rover&apos;s numbers: 0 report only, 1 RTL (HOLD if RTL is impossible), 2 HOLD, 3 SmartRTL (not available: RTL, then HOLD), 4 SmartRTL or HOLD (HOLD)" user="Standard">
+<param humanName="Geofence breach action, ArduPilot Rover&apos;s numbers: 0 report only, 1 RTL" name="Rover:FENCE_ACTION" documentation="Geofence breach action, ArduPilot Rover&apos;s numbers: 0 report only, 1 RTL (HOLD if RTL is impossible), 2 HOLD, 3 SmartRTL (RTL, then HOLD, if its path is unusable), 4 SmartRTL or HOLD" user="Standard">
 <field name="Range">0 4</field>
 </param>
 <param humanName="Geofence margin: a breach is declared when the rover, braking now from its speed, would stop closer than this to a boundary; mission legs and GUIDED targets must keep this far from every boundary" name="Rover:FENCE_MARGIN" documentation="Geofence margin: a breach is declared when the rover, braking now from its speed, would stop closer than this to a boundary; mission legs and GUIDED targets must keep this far from every boundary" user="Standard">

@@ -69,6 +69,7 @@ const MANUAL: u32 = 0;
 const STEERING: u32 = 3;
 const HOLD: u32 = 4;
 const LOITER: u32 = 5;
+const SMART_RTL: u32 = 12;
 const AUTO: u32 = 10;
 const RTL: u32 = 11;
 const GUIDED: u32 = 15;
@@ -756,7 +757,7 @@ fn available_modes_all() {
     assert!(
         customs
             .keys()
-            .all(|m| [MANUAL, STEERING, HOLD, LOITER, AUTO, RTL, GUIDED].contains(m)),
+            .all(|m| [MANUAL, STEERING, HOLD, LOITER, AUTO, RTL, SMART_RTL, GUIDED].contains(m)),
         "unexpected custom modes {customs:?}"
     );
     assert_eq!(

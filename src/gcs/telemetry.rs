@@ -30,7 +30,7 @@ pub fn base_mode(mode: Mode, armed: bool) -> MavModeFlag {
                 | MavModeFlag::MAV_MODE_FLAG_GUIDED_ENABLED
                 | MavModeFlag::MAV_MODE_FLAG_STABILIZE_ENABLED
         }
-        Mode::Rtl | Mode::Guided | Mode::Loiter => {
+        Mode::Rtl | Mode::Guided | Mode::Loiter | Mode::SmartRtl => {
             f |= MavModeFlag::MAV_MODE_FLAG_GUIDED_ENABLED
                 | MavModeFlag::MAV_MODE_FLAG_STABILIZE_ENABLED
         }

@@ -5,3 +5,4 @@ pub mod fence;
 pub mod follower;
 pub mod geo;
 pub mod path;
+pub mod srtl;

@@ -137,6 +137,8 @@ param_table! {
     WP_SPEED: Float = 0.0, [0, 10], "m/s", NONE, "Waypoint speed (0: use CRUISE_SPEED)";
     RTL_SPEED: Float = 0.0, [0, 10], "m/s", NONE, "Return speed (0: use WP_SPEED or CRUISE_SPEED)";
     WP_RADIUS: Float = 1.0, [0.1, 100], "m", NONE, "Waypoint acceptance radius";
+    SRTL_POINTS: Int = 300, [0, 2000], "", REBOOT, "SmartRTL: points of the driven path kept for the way back (0: SmartRTL off); a path that does not fit after simplification makes SmartRTL unavailable until the next arming";
+    SRTL_ACCURACY: Float = 2.0, [0.1, 10], "m", REBOOT, "SmartRTL: a point is recorded each time the rover has moved this far; simplification and loop pruning keep the way back within this distance of the driven path";
     LOIT_RADIUS: Float = 2.0, [0, 20], "m", NONE, "LOITER: the rover stands still within this distance of its point and drives back when pushed further out";
     NAV_LOOKAHEAD: Float = 1.5, [0.2, 20], "m", NONE, "Minimum look-ahead distance of the path follower";
     NAV_LOOK_TIME: Float = 0.6, [0, 5], "s", NONE, "Look-ahead time: look-ahead grows by speed × this";
@@ -151,7 +153,7 @@ param_table! {
     // --- failsafes ------------------------------------------------------
     FS_GCS_ENABLE: Int = 0, [0, 2], "", NONE, "GCS failsafe: 0 off, 1 on, 2 on but continue in AUTO";
     FS_GCS_TIMEOUT: Float = 5.0, [1, 120], "s", NONE, "GCS heartbeat loss timeout";
-    FS_ACTION: Int = 2, [0, 5], "", NONE, "Failsafe action: 0 none, 1 RTL, 2 HOLD, 5 disarm";
+    FS_ACTION: Int = 2, [0, 5], "", NONE, "Failsafe action, ArduPilot Rover's numbers: 0 none, 1 RTL, 2 HOLD, 3 SmartRTL (RTL, then HOLD, if its path is unusable), 4 SmartRTL or HOLD, 5 disarm";
     FS_THR_TIMEOUT: Float = 1.5, [0.2, 30], "s", NONE, "Operator input (MANUAL_CONTROL / RC override) loss timeout in MANUAL and STEERING";
     FS_CRASH_CHECK: Int = 1, [0, 1], "", NONE, "Stall check: 1 switches to HOLD when throttle is commanded but the rover does not move";
     FS_CRASH_TIME: Float = 3.0, [0.5, 30], "s", NONE, "How long throttle without motion counts as a stall";
@@ -159,12 +161,12 @@ param_table! {
     ENC_MAX_SPEED: Float = 10.0, [1, 100], "m/s", NONE, "Fastest believable wheel speed; faster counts as an encoder fault";
     BATT_LOW_VOLT: Float = 0.0, [0, 100], "V", NONE, "Low battery threshold on the bus voltage (0: off)";
     BATT_CRT_VOLT: Float = 0.0, [0, 100], "V", NONE, "Critical battery threshold on the bus voltage (0: off)";
-    BATT_FS_LOW_ACT: Int = 1, [0, 5], "", NONE, "Low battery action: 0 none, 1 RTL, 2 HOLD, 5 disarm";
-    BATT_FS_CRT_ACT: Int = 2, [0, 5], "", NONE, "Critical battery action: 0 none, 1 RTL, 2 HOLD, 5 disarm";
+    BATT_FS_LOW_ACT: Int = 1, [0, 5], "", NONE, "Low battery action: 0 none, 1 RTL, 2 HOLD, 3 SmartRTL (else RTL, else HOLD), 4 SmartRTL or HOLD, 5 disarm";
+    BATT_FS_CRT_ACT: Int = 2, [0, 5], "", NONE, "Critical battery action: 0 none, 1 RTL, 2 HOLD, 3 SmartRTL (else RTL, else HOLD), 4 SmartRTL or HOLD, 5 disarm";
     FENCE_ENABLE: Int = 0, [0, 1], "", NONE, "Geofence: 1 enforces the circle around home and the uploaded zones that FENCE_TYPE selects (MAV_CMD_DO_FENCE_ENABLE sets it too)";
     FENCE_TYPE: Int = 6, [0, 7], "", NONE, "Geofence types, ArduPilot's bits: 2 circle of FENCE_RADIUS around home; 4 the inclusion and exclusion zones uploaded as the FENCE list (polygons and circles); 1 altitude (ignored on a rover)";
     FENCE_RADIUS: Float = 300.0, [1, 100000], "m", NONE, "Geofence circle radius around home";
-    FENCE_ACTION: Int = 1, [0, 4], "", NONE, "Geofence breach action, ArduPilot Rover's numbers: 0 report only, 1 RTL (HOLD if RTL is impossible), 2 HOLD, 3 SmartRTL (not available: RTL, then HOLD), 4 SmartRTL or HOLD (HOLD)";
+    FENCE_ACTION: Int = 1, [0, 4], "", NONE, "Geofence breach action, ArduPilot Rover's numbers: 0 report only, 1 RTL (HOLD if RTL is impossible), 2 HOLD, 3 SmartRTL (RTL, then HOLD, if its path is unusable), 4 SmartRTL or HOLD";
     FENCE_MARGIN: Float = 2.0, [0, 100], "m", NONE, "Geofence margin: a breach is declared when the rover, braking now from its speed, would stop closer than this to a boundary; mission legs and GUIDED targets must keep this far from every boundary";
     RALLY_LIMIT_KM: Float = 0.3, [0, 100], "km", NONE, "RTL drives to the nearest rally point unless it is further than this (then home; 0: no limit)";
     RALLY_INCL_HOME: Int = 1, [0, 1], "", NONE, "1: home counts as a rally point, RTL goes there when it is nearer than every rally point";

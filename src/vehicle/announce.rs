@@ -69,6 +69,11 @@ pub enum Announcement {
     FenceSet {
         enabled: bool,
     },
+    /// SmartRTL's path filled its buffer even simplified: SmartRTL is
+    /// unavailable until the next arming.
+    SmartRtlDeactivated {
+        points: usize,
+    },
     /// RTL drives to rally point `rally_point` (index in the rally list;
     /// `None`: home), `distance_m` away.
     ReturnTarget {
@@ -126,6 +131,7 @@ impl Announcement {
             | A::StateLoadProblem(_)
             | A::StoredListRefused { .. }
             | A::StateNotSaved { .. } => Severity::Critical,
+            A::SmartRtlDeactivated { .. } => Severity::Warning,
             A::ExperimentStopped | A::WaypointPassed { .. } => Severity::Warning,
             A::StateSaved(_) => Severity::Notice,
             A::BoardConnected(_)
@@ -184,6 +190,10 @@ impl fmt::Display for Announcement {
             A::HomeSet => f.write_str("Home position set"),
             A::FenceSet { enabled: true } => f.write_str("Fence enabled"),
             A::FenceSet { enabled: false } => f.write_str("Fence disabled"),
+            A::SmartRtlDeactivated { points } => write!(
+                f,
+                "SmartRTL deactivated: path full ({points} points, SRTL_POINTS)"
+            ),
             A::ReturnTarget {
                 rally_point: Some(i),
                 distance_m,
@@ -330,6 +340,11 @@ mod tests {
                 "RTL to rally point 1, 35 m away",
             ),
             (
+                A::SmartRtlDeactivated { points: 300 },
+                Warning,
+                "SmartRTL deactivated: path full (300 points, SRTL_POINTS)",
+            ),
+            (
                 A::StoredListRefused {
                     rally: false,
                     error: crate::mission::fence::FenceError {
@@ -436,13 +451,14 @@ mod tests {
             A::LeftCorridor { .. } => 24,
             A::ReturnTarget { .. } => 25,
             A::StoredListRefused { .. } => 26,
+            A::SmartRtlDeactivated { .. } => 27,
         }
     }
 
     #[test]
     fn every_announcement_reads_as_the_operator_sees_it() {
         let cases = every_variant();
-        let mut seen = [false; 27];
+        let mut seen = [false; 28];
         for (a, severity, text) in &cases {
             seen[index(a)] = true;
             assert_eq!(a.to_string(), *text, "{a:?}");

@@ -184,6 +184,10 @@ pub struct Autopilot {
     rally_dirty: bool,
     /// LOITER's point, while in LOITER.
     loiter: Option<super::modes::Loiter>,
+    /// The path driven since arming, for SmartRTL.
+    srtl: crate::navigation::srtl::SmartRtlPath,
+    /// SmartRTL's way back, while in SmartRTL.
+    way_back: Option<super::modes::WayBack>,
 }
 
 impl Autopilot {
@@ -200,6 +204,10 @@ impl Autopilot {
             cfg.cascade.odometry.track_m,
         );
         cascade.odometry.set_pose(0.0, 0.0, initial_yaw_rad);
+        let srtl = crate::navigation::srtl::SmartRtlPath::new(
+            params.get(P::SRTL_POINTS).max(0.0) as usize,
+            params.get(P::SRTL_ACCURACY),
+        );
         ekf.reset_pose(0.0, 0.0, initial_yaw_rad);
         Autopilot {
             cfg_generation: params.generation(),
@@ -240,6 +248,8 @@ impl Autopilot {
             fence_dirty: false,
             rally_dirty: false,
             loiter: None,
+            srtl,
+            way_back: None,
         }
     }
 
@@ -641,6 +651,7 @@ impl Autopilot {
             }
         }
         self.armed = true;
+        self.srtl.reset(self.pose().pos);
         self.failsafes.on_arm();
         self.state_generation += 1;
         self.cascade
@@ -728,10 +739,23 @@ impl Autopilot {
                     returning: false,
                 });
             }
+            Mode::SmartRtl => {
+                let Some(points) = self.srtl.way_back(pose.pos) else {
+                    return Err(self.refuse(RefusalReason::ModeChange {
+                        mode,
+                        why: ModeBlock::NoSmartRtlPath,
+                    }));
+                };
+                self.nav.restart_from(&pose);
+                self.way_back = Some(super::modes::WayBack { points, next: 0 });
+            }
             _ => self.nav.stop(),
         }
         if mode != Mode::Loiter {
             self.loiter = None;
+        }
+        if mode != Mode::SmartRtl {
+            self.way_back = None;
         }
         self.mode = mode;
         // As ArduPilot: every mode change drops a DO_CHANGE_SPEED, so the new
@@ -1198,6 +1222,11 @@ impl Autopilot {
         let st = self.cascade.state();
         self.ekf
             .predict(now_s, st.left_distance_m, st.right_distance_m);
+        if self.armed && self.mode != Mode::SmartRtl && self.srtl.record(self.pose().pos) {
+            self.announce(Announcement::SmartRtlDeactivated {
+                points: self.srtl.points().len(),
+            });
+        }
         self.check_failsafes(sample.is_some());
         let healthy = self.board_healthy() && !self.failsafes.is_active(FsKind::Encoder);
         let demand = if !self.armed || !healthy {
@@ -1271,6 +1300,19 @@ impl Autopilot {
                         FsAction::Hold => {
                             let _ = self.set_mode(Mode::Hold);
                         }
+                        // As ArduPilot: SmartRTL, else RTL, else HOLD.
+                        FsAction::SmartRtl => {
+                            if self.set_mode(Mode::SmartRtl).is_err()
+                                && self.set_mode(Mode::Rtl).is_err()
+                            {
+                                let _ = self.set_mode(Mode::Hold);
+                            }
+                        }
+                        FsAction::SmartRtlOrHold => {
+                            if self.set_mode(Mode::SmartRtl).is_err() {
+                                let _ = self.set_mode(Mode::Hold);
+                            }
+                        }
                         FsAction::Disarm => {
                             let _ = self.disarm(true);
                         }
@@ -1313,6 +1355,7 @@ impl Autopilot {
             cascade: self.cascade.config(),
             nav: &mut self.nav,
             loiter: &mut self.loiter,
+            way_back: &mut self.way_back,
         };
         let demand = self.mode.demand(&mut ctx);
         if self.mode.is_autonomous() {

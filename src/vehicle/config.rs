@@ -183,13 +183,13 @@ mod tests {
 }
 
 /// `FENCE_ACTION` with ArduPilot Rover's numbers: 0 report only, 1 RTL,
-/// 2 HOLD, 3 SmartRTL, 4 SmartRTL or HOLD. There is no SmartRTL yet: 3
-/// returns by RTL (HOLD if RTL is impossible), as ArduPilot falls back
-/// when SmartRTL has no path, and 4 holds.
+/// 2 HOLD, 3 SmartRTL, 4 SmartRTL or HOLD (there is no 5 for the fence).
 pub fn fence_action(v: f64) -> FsAction {
     match v as i64 {
-        1 | 3 => FsAction::Rtl,
-        2 | 4 => FsAction::Hold,
+        1 => FsAction::Rtl,
+        2 => FsAction::Hold,
+        3 => FsAction::SmartRtl,
+        4 => FsAction::SmartRtlOrHold,
         _ => FsAction::None,
     }
 }

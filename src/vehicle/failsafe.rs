@@ -15,6 +15,10 @@ pub enum Action {
     None,
     Rtl,
     Hold,
+    /// SmartRTL; RTL if its path is unusable, HOLD if RTL is impossible too.
+    SmartRtl,
+    /// SmartRTL; HOLD if its path is unusable.
+    SmartRtlOrHold,
     Disarm,
 }
 
@@ -23,6 +27,8 @@ impl Action {
         match v as i64 {
             1 => Action::Rtl,
             2 => Action::Hold,
+            3 => Action::SmartRtl,
+            4 => Action::SmartRtlOrHold,
             5 => Action::Disarm,
             _ => Action::None,
         }

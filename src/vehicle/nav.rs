@@ -288,6 +288,48 @@ impl Navigator {
         self.follow(key, leg, pose, speed)
     }
 
+    /// SmartRTL (and routes): through the points of `path` in turn
+    /// (local x East, y North), turning onto each next leg as at a
+    /// waypoint, stopping on the last; `next` is the point driven to.
+    pub fn follow_path(
+        &mut self,
+        path: &[Vec2],
+        next: &mut usize,
+        pose: &Pose,
+        speed: f64,
+        wp_radius: f64,
+    ) -> NavOutput {
+        let Some(&to) = path.get(*next) else {
+            let out = self.stop_output();
+            self.last_output = out;
+            return out;
+        };
+        let last = *next + 1 == path.len();
+        let from = if *next == 0 {
+            leg_start(self.last_point, to, pose)
+        } else {
+            path[*next - 1]
+        };
+        let leg = Leg {
+            from,
+            to,
+            next: path.get(*next + 1).copied(),
+            radius_m: wp_radius,
+            stop: last,
+        };
+        let key = (
+            usize::MAX - 3 - *next,
+            (to.0 * 1000.0) as i64,
+            (to.1 * 1000.0) as i64,
+        );
+        let out = self.follow(key, leg, pose, speed);
+        if out.reached && !last {
+            *next += 1;
+        }
+        self.last_output = out;
+        out
+    }
+
     /// LOITER: a straight leg to `target`, stopping on it (the last output
     /// is kept for NAV_CONTROLLER_OUTPUT).
     pub fn drive_to(

@@ -91,6 +91,8 @@ pub enum ModeBlock {
     /// A leg of the mission comes too close to a fence boundary.
     #[error("{0}")]
     Fence(LegConflict),
+    #[error("no usable path back (recorded from arming; SRTL_POINTS full or 0)")]
+    NoSmartRtlPath,
 }
 
 /// A leg (to mission item `seq`, or to a GUIDED target) that crosses a

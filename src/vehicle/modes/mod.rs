@@ -13,9 +13,11 @@ mod hold;
 mod loiter;
 mod manual;
 mod rtl;
+mod smart_rtl;
 mod steering;
 
 pub use loiter::Loiter;
+pub use smart_rtl::WayBack;
 
 use super::autopilot::OperatorInput;
 use super::cascade::{CascadeConfig, Demand};
@@ -40,16 +42,19 @@ pub enum Mode {
     /// Stay within `LOIT_RADIUS` of where the mode started, driving back
     /// when pushed out.
     Loiter,
+    /// Drive back along the path driven since arming, loops cut out.
+    SmartRtl,
 }
 
 impl Mode {
-    pub const ALL: [Mode; 7] = [
+    pub const ALL: [Mode; 8] = [
         Mode::Manual,
         Mode::Steering,
         Mode::Hold,
         Mode::Loiter,
         Mode::Auto,
         Mode::Rtl,
+        Mode::SmartRtl,
         Mode::Guided,
     ];
 
@@ -61,6 +66,7 @@ impl Mode {
             Mode::Loiter => 5,
             Mode::Auto => 10,
             Mode::Rtl => 11,
+            Mode::SmartRtl => 12,
             Mode::Guided => 15,
         }
     }
@@ -77,6 +83,7 @@ impl Mode {
             Mode::Loiter => "LOITER",
             Mode::Auto => "AUTO",
             Mode::Rtl => "RTL",
+            Mode::SmartRtl => "SMART_RTL",
             Mode::Guided => "GUIDED",
         }
     }
@@ -88,7 +95,10 @@ impl Mode {
 
     /// The mode navigates by itself (needs a position estimate and home).
     pub fn is_autonomous(self) -> bool {
-        matches!(self, Mode::Auto | Mode::Rtl | Mode::Guided | Mode::Loiter)
+        matches!(
+            self,
+            Mode::Auto | Mode::Rtl | Mode::Guided | Mode::Loiter | Mode::SmartRtl
+        )
     }
 
     /// The mode's demand on the cascade this tick.
@@ -100,6 +110,7 @@ impl Mode {
             Mode::Loiter => loiter::demand(ctx),
             Mode::Auto => auto::demand(ctx),
             Mode::Rtl => rtl::demand(ctx),
+            Mode::SmartRtl => smart_rtl::demand(ctx),
             Mode::Guided => guided::demand(ctx),
         }
     }
@@ -132,6 +143,8 @@ pub struct ModeContext<'a> {
     pub nav: &'a mut Navigator,
     /// LOITER's state (its point), set when the mode starts.
     pub loiter: &'a mut Option<Loiter>,
+    /// SmartRTL's way back, set when the mode starts.
+    pub way_back: &'a mut Option<WayBack>,
 }
 
 /// Standing still on the closed loops.
@@ -169,6 +182,7 @@ mod tests {
         }
         assert_eq!(Mode::Hold.custom_mode(), 4);
         assert_eq!(Mode::from_custom_mode(5), Some(Mode::Loiter));
+        assert_eq!(Mode::from_custom_mode(12), Some(Mode::SmartRtl));
         assert_eq!(Mode::from_custom_mode(99), None);
     }
 }
