@@ -13,6 +13,7 @@ mod common;
 use common::{whole_texts, Rig, GCS, GUIDED, HOME};
 use trikepilot::gcs::mav::*;
 use trikepilot::mission::MissionItem;
+use trikepilot::params::ParamStore;
 use MavCmd::*;
 use MavMissionResult::*;
 use MavResult::*;
@@ -556,13 +557,28 @@ fn missions_and_guided_targets_across_a_zone_are_refused() {
 /// (20 m north), FENCE_ACTION HOLD: the least true distance to the pond's
 /// edge, the breach count, and the text.
 fn drive_at_the_pond(speed_mps: f32) -> (f64, u16, String) {
-    let mut r = fenced(&field());
-    set(&mut r, "FENCE_ACTION", 2.0);
+    let (closest, count, text, mode, _) = drive_at_the_pond_with(speed_mps, 2.0, ParamStore::new());
+    assert_eq!(mode, trikepilot::vehicle::Mode::Hold);
+    (closest, count, text)
+}
+
+/// As [`drive_at_the_pond`] with FENCE_ACTION `action` and `params`: also
+/// the mode at the end and where the rover ended (m north, east).
+fn drive_at_the_pond_with(
+    speed_mps: f32,
+    action: f32,
+    params: ParamStore,
+) -> (f64, u16, String, trikepilot::vehicle::Mode, (f64, f64)) {
+    let mut r = Rig::connected_with(params);
+    r.disk_always_succeeds = true;
+    set(&mut r, "FENCE_ENABLE", 1.0);
+    assert_eq!(upload(&mut r, FENCE, &field()), MAV_MISSION_ACCEPTED);
+    set(&mut r, "FENCE_ACTION", action);
     assert_eq!(arm(&mut r).result, MAV_RESULT_ACCEPTED);
     assert_eq!(mode(&mut r, GUIDED), MAV_RESULT_ACCEPTED);
     let m0 = r.mark();
     let mut closest = f64::INFINITY;
-    let end = r.t + 25.0;
+    let end = r.t + 40.0;
     let mut next_refresh = r.t;
     while r.t < end {
         if r.t >= next_refresh && r.v.autopilot().mode() == trikepilot::vehicle::Mode::Guided {
@@ -592,7 +608,7 @@ fn drive_at_the_pond(speed_mps: f32) -> (f64, u16, String) {
         };
         closest = closest.min(d);
     }
-    assert_eq!(r.v.autopilot().mode(), trikepilot::vehicle::Mode::Hold);
+    let mode = r.v.autopilot().mode();
     let t = r
         .text_since(m0, "Failsafe: Geofence breach", 0.1)
         .expect("no breach");
@@ -610,7 +626,33 @@ fn drive_at_the_pond(speed_mps: f32) -> (f64, u16, String) {
         .expect("FENCE_STATUS");
     assert_eq!(fs.breach_type, FenceBreach::FENCE_BREACH_BOUNDARY);
     assert!(fs.breach_time > 0);
-    (closest, fs.breach_count, text)
+    (closest, fs.breach_count, text, mode, truth_ne(&r))
+}
+
+#[test]
+fn a_breach_returns_by_smart_rtl_or_falls_back_to_rtl() {
+    use trikepilot::vehicle::Mode;
+    // FENCE_ACTION 3: back along the way it came, to where it armed.
+    let (closest, _, _, mode, end) = drive_at_the_pond_with(2.0, 3.0, ParamStore::new());
+    println!(
+        "FENCE_ACTION 3 at 2 m/s: closest {closest:.2} m, ended {:.2} m from home",
+        end.0.hypot(end.1)
+    );
+    assert_eq!(mode, Mode::SmartRtl);
+    assert!(
+        closest > 0.0 && end.0.hypot(end.1) < 2.0,
+        "{closest} {end:?}"
+    );
+    // SmartRTL off (SRTL_POINTS 0): RTL instead.
+    let mut p = ParamStore::new();
+    p.set(trikepilot::params::P::SRTL_POINTS, 0.0)
+        .expect("SRTL_POINTS");
+    let (closest, _, _, mode, end) = drive_at_the_pond_with(2.0, 3.0, p);
+    assert_eq!(mode, Mode::Rtl);
+    assert!(
+        closest > 0.0 && end.0.hypot(end.1) < 2.0,
+        "{closest} {end:?}"
+    );
 }
 
 #[test]
