@@ -13,6 +13,7 @@ pub mod modes;
 pub mod nav;
 pub mod refusal;
 pub mod report;
+pub mod route;
 
 pub use announce::{Announcement, StateFile};
 pub use autopilot::{Autopilot, BoardStatus, Severity, Snapshot};

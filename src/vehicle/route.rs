@@ -1,0 +1,257 @@
+//! Routes around keep-out zones, as ArduPilot's Dijkstra object avoidance
+//! (`OA_TYPE` 2) plans them: the corners of the exclusion zones grown by
+//! the margin (circles as 16-gons around them) and of the inclusion zones
+//! shrunk by it are the nodes of a visibility graph, two nodes are joined
+//! when the straight leg between them keeps the margin from every
+//! boundary, and Dijkstra's algorithm finds the shortest way. The corners
+//! are placed a little beyond the margin, so that legs along a grown edge
+//! pass the margin check. Corners are driven as waypoints, so the turns are
+//! the follower's (a fillet within the acceptance radius, or a slow turn).
+
+use super::geofence::Enforced;
+use crate::mission::fence::Zone;
+use crate::navigation::fence::Shape;
+use crate::navigation::path::Vec2;
+
+/// Corners sit this much beyond the margin (m).
+const CLEARANCE_M: f64 = 0.25;
+/// Sides of the polygon around an exclusion circle.
+const CIRCLE_SIDES: usize = 16;
+/// More nodes than this (zone corners) are not searched: the fence is too
+/// detailed to plan around in one tick.
+pub const MAX_NODES: usize = 400;
+
+fn corners(z: &Zone, grow_m: f64) -> Vec<Vec2> {
+    match (&z.shape, z.inclusion) {
+        (Shape::Polygon(p), false) => p
+            .inflate(grow_m)
+            .map(|q| q.vertices().to_vec())
+            .unwrap_or_default(),
+        (Shape::Polygon(p), true) => p
+            .inflate(-grow_m)
+            .map(|q| q.vertices().to_vec())
+            .unwrap_or_default(),
+        (Shape::Circle(c), false) => {
+            // A 16-gon around the circle grown by the margin.
+            let step = std::f64::consts::TAU / CIRCLE_SIDES as f64;
+            let r = (c.radius_m + grow_m) / (0.5 * step).cos();
+            (0..CIRCLE_SIDES)
+                .map(|k| {
+                    let a = k as f64 * step;
+                    (c.center.0 + r * a.cos(), c.center.1 + r * a.sin())
+                })
+                .collect()
+        }
+        // Inside a circle every straight leg between allowed points is
+        // allowed: no corners to go round.
+        (Shape::Circle(_), true) => Vec::new(),
+    }
+}
+
+/// The shortest route from `from` to `to` keeping `margin_m` from every
+/// boundary of `fence`'s zones: the points to drive through after `from`,
+/// ending with `to`. `None` when `to` is too near a boundary or no way
+/// exists. A rover already closer than the margin (stopped by a breach)
+/// may leave from there as long as it gets no closer.
+pub fn plan(fence: &Enforced<'_>, from: Vec2, to: Vec2, margin_m: f64) -> Option<Vec<Vec2>> {
+    let room_at = |p: Vec2| {
+        fence
+            .zones
+            .iter()
+            .map(|z| z.room_m(p))
+            .fold(f64::INFINITY, f64::min)
+    };
+    if room_at(to) < margin_m || !(from.0.is_finite() && from.1.is_finite()) {
+        return None;
+    }
+    let start_margin = margin_m.min(room_at(from) - 1e-6);
+    if start_margin < 0.0 {
+        return None;
+    }
+    let clear = |a: Vec2, b: Vec2, m: f64| fence.leg_conflict(a, b, m).is_none();
+    if clear(from, to, start_margin) {
+        return Some(vec![to]);
+    }
+    let mut nodes = vec![from, to];
+    for z in fence.zones {
+        for c in corners(z, margin_m + CLEARANCE_M) {
+            if room_at(c) >= margin_m {
+                nodes.push(c);
+            }
+        }
+    }
+    if nodes.len() > MAX_NODES {
+        return None;
+    }
+    // Dijkstra on the dense visibility graph; edges are checked lazily.
+    let n = nodes.len();
+    let mut dist = vec![f64::INFINITY; n];
+    let mut prev = vec![usize::MAX; n];
+    let mut done = vec![false; n];
+    dist[0] = 0.0;
+    loop {
+        let Some(u) = (0..n)
+            .filter(|i| !done[*i] && dist[*i].is_finite())
+            .min_by(|a, b| dist[*a].total_cmp(&dist[*b]))
+        else {
+            break;
+        };
+        if u == 1 {
+            break;
+        }
+        done[u] = true;
+        let m = if u == 0 { start_margin } else { margin_m };
+        for v in 0..n {
+            if done[v] || v == u {
+                continue;
+            }
+            let d = dist[u] + (nodes[u].0 - nodes[v].0).hypot(nodes[u].1 - nodes[v].1);
+            if d < dist[v] && clear(nodes[u], nodes[v], m) {
+                dist[v] = d;
+                prev[v] = u;
+            }
+        }
+    }
+    if !dist[1].is_finite() {
+        return None;
+    }
+    let mut route = vec![nodes[1]];
+    let mut at = 1;
+    while prev[at] != 0 {
+        at = prev[at];
+        if at == usize::MAX {
+            return None;
+        }
+        route.push(nodes[at]);
+    }
+    route.reverse();
+    Some(route)
+}
+
+/// The length of a route from `from` (m).
+pub fn length_m(from: Vec2, route: &[Vec2]) -> f64 {
+    let mut last = from;
+    let mut sum = 0.0;
+    for p in route {
+        sum += (p.0 - last.0).hypot(p.1 - last.1);
+        last = *p;
+    }
+    sum
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::mission::fence::{Fence, CMD_FENCE_CIRCLE_EXCLUSION, CMD_FENCE_POLYGON_EXCLUSION};
+    use crate::mission::MissionItem;
+    use crate::navigation::geo::{GeoPoint, LocalFrame};
+
+    const O: GeoPoint = GeoPoint {
+        lat_deg: 22.319,
+        lon_deg: 87.3091,
+        alt_m: 0.0,
+    };
+
+    /// Fence items from local (x East, y North) vertices.
+    fn zone(cmd: u16, xy: &[(f64, f64)]) -> Vec<MissionItem> {
+        xy.iter()
+            .map(|(x, y)| {
+                let g = O.offset(*y, *x);
+                let mut it = MissionItem::waypoint(g.lat_deg, g.lon_deg);
+                it.command = cmd;
+                it.params[0] = xy.len() as f32;
+                it
+            })
+            .collect()
+    }
+
+    fn fence(items: Vec<MissionItem>) -> Fence {
+        Fence::from_items(items, &LocalFrame::new(O)).unwrap()
+    }
+
+    #[test]
+    fn a_straight_way_is_kept_and_a_square_is_passed_by_its_corner() {
+        let f = fence(zone(
+            CMD_FENCE_POLYGON_EXCLUSION,
+            &[(-5.0, 10.0), (5.0, 10.0), (5.0, 20.0), (-5.0, 20.0)],
+        ));
+        let e = Enforced::zones_only(&f);
+        // Beside it: straight.
+        assert_eq!(
+            plan(&e, (10.0, 0.0), (10.0, 30.0), 2.0),
+            Some(vec![(10.0, 30.0)])
+        );
+        // Through it: round one side, two corners, 2.25 m out.
+        let r = plan(&e, (0.0, 0.0), (0.0, 30.0), 2.0).unwrap();
+        assert_eq!(r.len(), 3, "{r:?}");
+        assert!(r[0].0.abs() > 7.0 && (r[0].1 - 7.75).abs() < 0.3, "{r:?}");
+        let len = length_m((0.0, 0.0), &r);
+        // Two slanted legs of √(7.25² + 7.75²) and 14.5 m along the side.
+        let expect = 2.0 * 7.25f64.hypot(7.75) + 14.5;
+        assert!((len - expect).abs() < 0.5, "{len} vs {expect}");
+        for w in std::iter::once((0.0, 0.0))
+            .chain(r.iter().copied())
+            .collect::<Vec<_>>()
+            .windows(2)
+        {
+            assert!(e.leg_conflict(w[0], w[1], 2.0).is_none(), "{w:?}");
+        }
+        // A target inside the zone, or within the margin: no route.
+        assert_eq!(plan(&e, (0.0, 0.0), (0.0, 15.0), 2.0), None);
+        assert_eq!(plan(&e, (0.0, 0.0), (0.0, 8.5), 2.0), None);
+    }
+
+    #[test]
+    fn the_route_around_a_u_shaped_zone_goes_round_its_arms() {
+        // A U open to the south; the rover inside its mouth must go out
+        // and round an arm to reach the point north of the U's base.
+        let u = [
+            (-15.0, 0.0),
+            (-5.0, 0.0),
+            (-5.0, 20.0),
+            (5.0, 20.0),
+            (5.0, 0.0),
+            (15.0, 0.0),
+            (15.0, 30.0),
+            (-15.0, 30.0),
+        ];
+        let f = fence(zone(CMD_FENCE_POLYGON_EXCLUSION, &u));
+        let e = Enforced::zones_only(&f);
+        let r = plan(&e, (0.0, 10.0), (0.0, 40.0), 2.0).unwrap();
+        let len = length_m((0.0, 10.0), &r);
+        // Out of the mouth (to y = −2.25), round an arm's outer corners at
+        // x = ±17.25, up and in: about 10 + … ; at least out, across and up.
+        assert!(len > 12.25 + 17.25 + 32.25, "{len}: {r:?}");
+        assert!(len < 90.0, "{len}: {r:?}");
+        assert!(r.iter().any(|p| p.1 < -2.0), "never left the mouth: {r:?}");
+        assert!(
+            r.iter().any(|p| p.0.abs() > 17.0),
+            "not round an arm: {r:?}"
+        );
+        let mut last = (0.0, 10.0);
+        for p in &r {
+            assert!(
+                e.leg_conflict(last, *p, 2.0 - 1e-6).is_none(),
+                "{last:?} → {p:?} of {r:?}"
+            );
+            last = *p;
+        }
+        assert_eq!(r.last(), Some(&(0.0, 40.0)));
+    }
+
+    #[test]
+    fn circles_and_a_start_inside_the_margin() {
+        let mut c = zone(CMD_FENCE_CIRCLE_EXCLUSION, &[(0.0, 15.0)]);
+        c[0].params[0] = 5.0;
+        let f = fence(c);
+        let e = Enforced::zones_only(&f);
+        let r = plan(&e, (0.0, 0.0), (0.0, 30.0), 2.0).unwrap();
+        let len = length_m((0.0, 0.0), &r);
+        // Straight would be 30 m; round a 7 m circle a little more.
+        assert!(len > 30.0 && len < 36.0, "{len}: {r:?}");
+        // Stopped 1 m from its edge (a breach): it may still leave.
+        let r = plan(&e, (0.0, 9.0), (0.0, -10.0), 2.0).unwrap();
+        assert_eq!(r, vec![(0.0, -10.0)]);
+        assert_eq!(plan(&e, (0.0, 15.0), (0.0, -10.0), 2.0), None, "inside");
+    }
+}
