@@ -390,6 +390,9 @@
 <field name="Range">0 100</field>
 <field name="Units">m</field>
 </param>
+<param humanName="Routes around the fence&apos;s exclusion zones" name="Rover:OA_TYPE" documentation="Routes around the fence&apos;s exclusion zones (and inside its inclusion zones): 0 off, a mission leg or GUIDED target that crosses a zone is refused; 2 shortest route over the zones grown by FENCE_MARGIN, as ArduPilot&apos;s Dijkstra (1, BendyRuler, is not available and acts as 0)" user="Standard">
+<field name="Range">0 2</field>
+</param>
 <param humanName="RTL drives to the nearest rally point unless it is further than this" name="Rover:RALLY_LIMIT_KM" documentation="RTL drives to the nearest rally point unless it is further than this (then home; 0: no limit)" user="Standard">
 <field name="Range">0 100</field>
 <field name="Units">km</field>

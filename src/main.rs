@@ -476,6 +476,10 @@ enum MissionCommand {
         /// How far every leg must keep from a boundary (m; FENCE_MARGIN).
         #[arg(long, default_value_t = 2.0)]
         margin: f64,
+        /// Check as with OA_TYPE 0: a leg across a zone is refused rather
+        /// than routed round it.
+        #[arg(long)]
+        no_route: bool,
     },
     /// Convert a QGroundControl .plan (JSON) into a QGC WPL 110 mission,
     /// written exactly as MAVProxy's `wp save` writes it, and its geofence
@@ -783,6 +787,7 @@ fn check_against_fence(
     items: &[trikepilot::mission::MissionItem],
     path: &PathBuf,
     margin_m: f64,
+    routes: bool,
 ) -> Result<()> {
     use trikepilot::vehicle::geofence::{mission_conflict, Enforced};
     let list = read_list(path)?;
@@ -794,13 +799,54 @@ fn check_against_fence(
     let fence = trikepilot::mission::fence::Fence::from_items(list, &frame)
         .map_err(|e| anyhow::anyhow!("{}: fence {e}", path.display()))?;
     let zones = Enforced::zones_only(&fence);
-    if let Some(c) = mission_conflict(items, &zones, &frame, Some(home), margin_m) {
-        bail!("{c}; the vehicle refuses this mission with this fence");
+    if let Some(c) = mission_conflict(items, &zones, &frame, Some(home), margin_m, routes) {
+        let how = if routes {
+            "and no route round it exists"
+        } else {
+            "(OA_TYPE 0)"
+        };
+        bail!("{c} {how}; the vehicle refuses this mission with this fence");
+    }
+    // Which legs the vehicle will route round the zones, and how much longer.
+    let local = |it: &trikepilot::mission::MissionItem| {
+        let (n, e) = frame.ne_to(&trikepilot::navigation::geo::GeoPoint::new(
+            it.lat_deg(),
+            it.lon_deg(),
+            0.0,
+        ));
+        (e, n)
+    };
+    let mut routed = 0;
+    let positions: Vec<(usize, (f64, f64))> = items
+        .iter()
+        .enumerate()
+        .skip(1)
+        .filter(|(_, it)| it.kind().is_some_and(|c| c.is_nav() && c.has_position()))
+        .map(|(seq, it)| (seq, local(it)))
+        .collect();
+    for w in positions.windows(2) {
+        let ((_, a), (seq, b)) = (w[0], w[1]);
+        if zones.leg_conflict(a, b, margin_m).is_some() {
+            if let Some(r) = trikepilot::vehicle::route::plan(&zones, a, b, margin_m) {
+                let straight = (b.0 - a.0).hypot(b.1 - a.1);
+                let around = trikepilot::vehicle::route::length_m(a, &r);
+                println!(
+                    "leg to item {seq}: routed round the zones through {} corner(s), {around:.1} m instead of {straight:.1} m",
+                    r.len() - 1
+                );
+                routed += 1;
+            }
+        }
     }
     println!(
-        "{}: {} zone(s), every leg keeps {margin_m:.1} m from them",
+        "{}: {} zone(s), every leg keeps {margin_m:.1} m from them{}",
         path.display(),
-        fence.zones.len()
+        fence.zones.len(),
+        if routed > 0 {
+            " (routed where it must)"
+        } else {
+            ""
+        }
     );
     Ok(())
 }
@@ -1301,13 +1347,14 @@ fn main() -> Result<()> {
             file,
             fence,
             margin,
+            no_route,
         }) => {
             let items = read_mission(&file)?;
             if let Some(leg) = trikepilot::mission::leg_near_pole(&items) {
                 bail!("{}: {leg}; AUTO refuses this mission", file.display());
             }
             if let Some(f) = &fence {
-                check_against_fence(&items, f, margin)?;
+                check_against_fence(&items, f, margin, !no_route)?;
             }
             println!(
                 "{}: {} item(s) after home, all valid",

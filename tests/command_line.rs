@@ -298,13 +298,20 @@ fn a_plans_fence_and_rally_points_import_check_and_export() {
             "{a} and {b} differ"
         );
     }
-    // A mission straight through the pond is refused by `mission check`.
+    // A mission straight through the pond: routed round it (OA_TYPE 2),
+    // refused without routes.
     let text = std::fs::read_to_string(&m).expect("read");
     let through = text.replace("87.308850", "87.309100");
     assert_ne!(text, through);
     let bad = p("through.waypoints");
     std::fs::write(&bad, through).expect("write");
     let (code, text) = run(&["mission", "check", &bad, "--fence", &f]);
+    assert_eq!(code, Some(0), "{text}");
+    assert!(
+        text.contains("leg to item 2: routed round the zones"),
+        "{text}"
+    );
+    let (code, text) = run(&["mission", "check", &bad, "--fence", &f, "--no-route"]);
     assert_ne!(code, Some(0), "{text}");
     assert!(
         text.contains("the leg to item 2 crosses the exclusion polygon (fence item 4)"),

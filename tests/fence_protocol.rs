@@ -495,6 +495,8 @@ fn arming_is_refused_outside_the_fence_or_too_near_it() {
 #[test]
 fn missions_and_guided_targets_across_a_zone_are_refused() {
     let mut r = fenced(&field());
+    // Without routes (OA_TYPE 0): refused rather than routed.
+    set(&mut r, "OA_TYPE", 0.0);
     // A mission driving straight through the pond (30 m north).
     let m0 = r.mark();
     r.upload_local(&[
@@ -669,6 +671,111 @@ fn a_breach_is_stopped_before_the_line() {
             text.contains("from the edge of the exclusion polygon (fence item 4)"),
             "{text}"
         );
+    }
+}
+
+/// The least true distance to the pond (20…40 m north, −10…10 m east),
+/// negative inside.
+fn pond_distance(n: f64, e: f64) -> f64 {
+    let dn = (20.0 - n).max(n - 40.0).max(0.0);
+    let de = (-10.0 - e).max(e - 10.0).max(0.0);
+    if dn == 0.0 && de == 0.0 {
+        -(n - 20.0).min(40.0 - n).min(e + 10.0).min(10.0 - e)
+    } else {
+        dn.hypot(de)
+    }
+}
+
+#[test]
+fn auto_and_guided_route_around_the_pond() {
+    let mut r = fenced(&field());
+    // A mission straight through the pond: accepted, routed round it;
+    // then west along the field's north edge, 5 m from it.
+    let m0 = r.mark();
+    r.upload_local(&[
+        (MAV_CMD_NAV_WAYPOINT, 0.0, 0.0, [0.0, 0.0]),
+        (MAV_CMD_NAV_WAYPOINT, 10.0, 0.0, [0.0, 0.0]),
+        (MAV_CMD_NAV_WAYPOINT, 45.0, 0.0, [0.0, 0.0]),
+        (MAV_CMD_NAV_WAYPOINT, 45.0, -25.0, [0.0, 0.0]),
+    ]);
+    let a = r
+        .recv_since(m0, 2.0, |m| ack_of(MISSION)(m).is_some())
+        .and_then(|m| ack_of(MISSION)(&m))
+        .expect("MISSION_ACK");
+    assert_eq!(a.mavtype, MAV_MISSION_ACCEPTED);
+    assert_eq!(arm(&mut r).result, MAV_RESULT_ACCEPTED);
+    assert_eq!(mode(&mut r, 10.0), MAV_RESULT_ACCEPTED);
+    let m1 = r.mark();
+    let mut closest = f64::INFINITY;
+    let mut driven = 0.0;
+    let mut last = truth_ne(&r);
+    let end = r.t + 90.0;
+    while r.t < end && !r.v.autopilot().mission_complete() {
+        beat(&mut r);
+        r.tick();
+        let now = truth_ne(&r);
+        driven += (now.0 - last.0).hypot(now.1 - last.1);
+        last = now;
+        closest = closest.min(pond_distance(now.0, now.1));
+    }
+    assert!(r.v.autopilot().mission_complete(), "mission not complete");
+    let miss = (last.0 - 45.0).hypot(last.1 + 25.0);
+    println!(
+        "AUTO across the pond: routed, drove {driven:.1} m (70 m straight), \
+         closest true approach {closest:.2} m, last waypoint missed by {miss:.2} m"
+    );
+    assert!(closest > 1.0, "came within {closest:.2} m of the pond");
+    assert!(miss < 2.0, "{miss:.2} m from the last waypoint");
+    // NAV_CONTROLLER_OUTPUT pointed at the route's corners on the way: a
+    // distance shorter than to the waypoint, to a point beside the pond.
+    let ncos: Vec<NAV_CONTROLLER_OUTPUT_DATA> = r
+        .since(m1)
+        .into_iter()
+        .filter_map(|m| match m {
+            MavMessage::NAV_CONTROLLER_OUTPUT(n) => Some(n),
+            _ => None,
+        })
+        .collect();
+    assert!(
+        ncos.iter().any(|n| n.wp_dist > 0 && (n.target_bearing.abs() > 20 && n.target_bearing.abs() < 160)),
+        "no NAV_CONTROLLER_OUTPUT towards a corner"
+    );
+    // GUIDED back to the start, through the pond: accepted, routed round.
+    assert_eq!(mode(&mut r, GUIDED), MAV_RESULT_ACCEPTED);
+    let (x, y) = e7(5.0, 0.0);
+    let a = r
+        .ack_within(
+            MAV_CMD_DO_REPOSITION,
+            &[-1.0, 0.0, 0.0, 0.0, x as f32 * 1e-7, y as f32 * 1e-7, 0.0],
+            3.0,
+        )
+        .expect("COMMAND_ACK");
+    assert_eq!(a.result, MAV_RESULT_ACCEPTED);
+    let mut closest = f64::INFINITY;
+    let end = r.t + 90.0;
+    r.run(2.0);
+    while r.t < end && !(r.true_speed_mps() < 0.02 && truth_ne(&r).0 < 10.0) {
+        beat(&mut r);
+        r.tick();
+        let now = truth_ne(&r);
+        closest = closest.min(pond_distance(now.0, now.1));
+    }
+    let at = truth_ne(&r);
+    let said = whole_texts(&r.since(m1));
+    assert!(!said.iter().any(|t| t.contains("Failsafe")), "{said:?}");
+    println!(
+        "GUIDED back across the pond: closest {closest:.2} m, ended at ({:.1}, {:.1})",
+        at.0, at.1
+    );
+    assert!(closest > 1.0, "came within {closest:.2} m of the pond");
+    assert!((at.0 - 5.0).hypot(at.1) < 2.0, "{at:?}");
+    assert_eq!(r.v.autopilot().mode(), trikepilot::vehicle::Mode::Guided);
+}
+
+/// A ground station heartbeat each second, so that the GCS failsafe stays quiet.
+fn beat(r: &mut Rig) {
+    if (r.t % 1.0) < r.v.period_s() {
+        r.send_gcs_heartbeat();
     }
 }
 

@@ -168,6 +168,7 @@ param_table! {
     FENCE_RADIUS: Float = 300.0, [1, 100000], "m", NONE, "Geofence circle radius around home";
     FENCE_ACTION: Int = 1, [0, 4], "", NONE, "Geofence breach action, ArduPilot Rover's numbers: 0 report only, 1 RTL (HOLD if RTL is impossible), 2 HOLD, 3 SmartRTL (RTL, then HOLD, if its path is unusable), 4 SmartRTL or HOLD";
     FENCE_MARGIN: Float = 2.0, [0, 100], "m", NONE, "Geofence margin: a breach is declared when the rover, braking now from its speed, would stop closer than this to a boundary; mission legs and GUIDED targets must keep this far from every boundary";
+    OA_TYPE: Int = 2, [0, 2], "", NONE, "Routes around the fence's exclusion zones (and inside its inclusion zones): 0 off, a mission leg or GUIDED target that crosses a zone is refused; 2 shortest route over the zones grown by FENCE_MARGIN, as ArduPilot's Dijkstra (1, BendyRuler, is not available and acts as 0)";
     RALLY_LIMIT_KM: Float = 0.3, [0, 100], "km", NONE, "RTL drives to the nearest rally point unless it is further than this (then home; 0: no limit)";
     RALLY_INCL_HOME: Int = 1, [0, 1], "", NONE, "1: home counts as a rally point, RTL goes there when it is nearer than every rally point";
     BATT_LOW_TIMER: Float = 10.0, [0, 120], "s", NONE, "How long the voltage must stay below a threshold to trigger";

@@ -359,6 +359,16 @@ impl Autopilot {
         }
         self.nav.set_corridor_config(cfg.corridor);
         self.cfg = cfg;
+        self.refresh_avoidance();
+    }
+
+    /// Hand the navigator the zones to route around (`OA_TYPE` 2, the
+    /// uploaded zones enforced), after the fence or a parameter changed.
+    fn refresh_avoidance(&mut self) {
+        let f = &self.cfg.failsafe;
+        let on = self.cfg.avoid_routes && f.fence_polygon() && !self.fence.is_empty();
+        self.nav
+            .set_avoidance(on.then(|| (self.fence.clone(), f.fence_margin_m.max(0.0))));
     }
 
     /// The configuration built from the parameters now.
@@ -388,6 +398,7 @@ impl Autopilot {
             gps_type_unsupported: self.cfg.gps_type_unsupported,
             rally: self.cfg.rally,
             loiter_radius_m: self.cfg.loiter_radius_m,
+            avoid_routes: self.cfg.avoid_routes,
         }
     }
 
@@ -911,6 +922,7 @@ impl Autopilot {
             Ok(f) => {
                 self.fence = f;
                 self.fence_dirty = true;
+                self.refresh_avoidance();
                 Ok(())
             }
             Err(error) => Err(self.refuse(RefusalReason::FenceItem {
@@ -924,7 +936,10 @@ impl Autopilot {
     /// list that no longer checks is reported and left out.
     pub fn load_fence(&mut self, items: Vec<MissionItem>) {
         match self.checked_fence(items) {
-            Ok(f) => self.fence = f,
+            Ok(f) => {
+                self.fence = f;
+                self.refresh_avoidance();
+            }
             Err(error) => self.announce(Announcement::StoredListRefused {
                 rally: false,
                 error,
@@ -1005,6 +1020,7 @@ impl Autopilot {
             &self.frame,
             self.home,
             self.cfg.failsafe.fence_margin_m,
+            self.cfg.avoid_routes,
         )
     }
 
@@ -1080,7 +1096,13 @@ impl Autopilot {
         if let Some(e) = self.enforced_fence() {
             let margin_m = self.cfg.failsafe.fence_margin_m;
             let to = self.nav.local(&target);
-            if let Some((room_m, boundary)) = e.leg_conflict(pose.pos, to, margin_m) {
+            let routed = |to| {
+                self.cfg.avoid_routes && super::route::plan(&e, pose.pos, to, margin_m).is_some()
+            };
+            if let Some((room_m, boundary)) = e
+                .leg_conflict(pose.pos, to, margin_m)
+                .filter(|_| !routed(to))
+            {
                 let c = super::refusal::LegConflict {
                     seq: None,
                     room_m,

@@ -29,6 +29,8 @@ pub struct VehicleConfig {
     pub rally: RallyConfig,
     /// LOITER's radius (m).
     pub loiter_radius_m: f64,
+    /// Route around the fence's zones (`OA_TYPE` 2) instead of refusing.
+    pub avoid_routes: bool,
 }
 
 /// How RTL chooses among the rally points (ArduPilot's `RALLY_*`).
@@ -56,6 +58,7 @@ impl VehicleConfig {
             gnss: crate::gnss::DriverConfig::from_params(p, None).unwrap_or_default(),
             gps_type_unsupported: crate::gnss::DriverConfig::from_params(p, None).err(),
             loiter_radius_m: p.get(P::LOIT_RADIUS),
+            avoid_routes: p.get(P::OA_TYPE) == 2.0,
             rally: RallyConfig {
                 limit_m: p.get(P::RALLY_LIMIT_KM) * 1000.0,
                 include_home: p.get(P::RALLY_INCL_HOME) != 0.0,

@@ -113,14 +113,15 @@ fn boundary_of(z: &Zone) -> FenceBoundary {
 
 /// The first leg of a mission (`items`, item 0 home; between consecutive
 /// positions, a return to launch going `home`) that crosses one of the
-/// zones or comes closer to it than `margin_m`. `frame` is the local frame
-/// the zones are in.
+/// zones or comes closer to it than `margin_m` (with `routes`: and cannot
+/// be routed round them). `frame` is the local frame the zones are in.
 pub fn mission_conflict(
     items: &[MissionItem],
     fence: &Enforced<'_>,
     frame: &LocalFrame,
     home: Option<GeoPoint>,
     margin_m: f64,
+    routes: bool,
 ) -> Option<LegConflict> {
     let local = |p: &GeoPoint| {
         let (n, e) = frame.ne_to(p);
@@ -139,7 +140,9 @@ pub fn mission_conflict(
             continue;
         };
         let from = last.unwrap_or(to);
-        if let Some((room_m, boundary)) = fence.leg_conflict(from, to, margin_m) {
+        let conflict = fence.leg_conflict(from, to, margin_m);
+        let routed = || routes && super::route::plan(fence, from, to, margin_m).is_some();
+        if let Some((room_m, boundary)) = conflict.filter(|_| !routed()) {
             return Some(LegConflict {
                 seq: Some(seq),
                 room_m,

@@ -83,6 +83,20 @@ pub struct Navigator {
     corridor: CorridorGuard,
     /// Where RTL drives (a rally point), chosen when it starts.
     rtl_target: Option<GeoPoint>,
+    /// The zones to route around and the margin to keep (`OA_TYPE` 2 with
+    /// a fence enforced).
+    avoid: Option<(crate::mission::fence::Fence, f64)>,
+    /// The route of the current leg (its key), when it goes round a zone.
+    route: Option<Route>,
+}
+
+/// The points a leg is driven through to go round the zones.
+#[derive(Debug, Clone, PartialEq)]
+struct Route {
+    key: (usize, i64, i64),
+    /// Corners before the leg's own target.
+    via: Vec<Vec2>,
+    next: usize,
 }
 
 impl Navigator {
@@ -103,7 +117,96 @@ impl Navigator {
             mission_complete: false,
             corridor: CorridorGuard::new(CorridorConfig::off()),
             rtl_target: None,
+            avoid: None,
+            route: None,
         }
+    }
+
+    /// Route legs around `fence`'s zones keeping `margin_m` (`None`: drive
+    /// legs straight). A change replans the current leg at the next step.
+    pub fn set_avoidance(&mut self, avoid: Option<(crate::mission::fence::Fence, f64)>) {
+        if avoid != self.avoid {
+            self.avoid = avoid;
+            self.route = None;
+            self.leg_key = None;
+        }
+    }
+
+    /// The next point of the current leg's route round the zones, if it
+    /// goes round one (for NAV_CONTROLLER_OUTPUT and figures).
+    pub fn route_next(&self) -> Option<Vec2> {
+        self.route.as_ref().and_then(|r| r.via.get(r.next).copied())
+    }
+
+    /// The leg to drive instead of `from → to` (key `key`) while its route
+    /// goes round a zone: planned when the leg is new, then one corner
+    /// after the other; `None` once the corners are passed (or there are
+    /// none).
+    fn route_leg(
+        &mut self,
+        key: (usize, i64, i64),
+        from: Vec2,
+        to: Vec2,
+        speed: f64,
+        wp_radius: f64,
+    ) -> Option<(Leg, (usize, i64, i64))> {
+        let (fence, margin) = self.avoid.as_ref()?;
+        if self.route.as_ref().map(|r| r.key) != Some(key) {
+            let e = super::geofence::Enforced::zones_only(fence);
+            // Corners a stopping distance further out, so that aiming at
+            // one never looks like a coming breach; as close as the margin
+            // where there is no room for that.
+            let stop_m = super::geofence::stopping_distance_m(speed, self.follower.config());
+            let mut via = super::route::plan_clear(&e, from, to, *margin, margin + stop_m)
+                .or_else(|| super::route::plan(&e, from, to, *margin))
+                .unwrap_or_default();
+            via.pop(); // the leg's own target
+            self.route = Some(Route { key, via, next: 0 });
+        }
+        let r = self.route.as_ref()?;
+        let corner = *r.via.get(r.next)?;
+        let start = if r.next == 0 { from } else { r.via[r.next - 1] };
+        let after = r.via.get(r.next + 1).copied().unwrap_or(to);
+        let leg = Leg {
+            from: start,
+            to: corner,
+            next: Some(after),
+            radius_m: wp_radius,
+            stop: false,
+        };
+        let vkey = (
+            key.0 ^ (0x5a5a << 16) ^ r.next,
+            (corner.0 * 1000.0) as i64,
+            (corner.1 * 1000.0) as i64,
+        );
+        Some((leg, vkey))
+    }
+
+    /// Drive the current corner of a routed leg; true while there is one.
+    fn follow_route(
+        &mut self,
+        key: (usize, i64, i64),
+        from: Vec2,
+        to: Vec2,
+        pose: &Pose,
+        speed: f64,
+        wp_radius: f64,
+        out: &mut NavOutput,
+    ) -> bool {
+        let Some((leg, vkey)) = self.route_leg(key, from, to, speed, wp_radius) else {
+            return false;
+        };
+        let corner = leg.to;
+        *out = self.follow(vkey, leg, pose, speed);
+        if out.reached {
+            if let Some(r) = self.route.as_mut() {
+                r.next += 1;
+            }
+            self.last_point = Some(corner);
+        }
+        // The rover is not at the leg's target: nothing is "reached" yet.
+        out.reached = false;
+        true
     }
 
     pub fn set_config(&mut self, cfg: FollowerConfig) {
@@ -278,6 +381,11 @@ impl Navigator {
         let to = self.local(target);
         let from = leg_start(self.last_point, to, pose);
         let key = (tag, (to.0 * 1000.0) as i64, (to.1 * 1000.0) as i64);
+        let mut out = NavOutput::default();
+        if self.follow_route(key, from, to, pose, speed, wp_radius, &mut out) {
+            return out;
+        }
+        let from = leg_start(self.last_point, to, pose);
         let leg = Leg {
             from,
             to,
@@ -473,6 +581,11 @@ impl Navigator {
                 };
                 let from = leg_start(self.last_point, to, pose);
                 let key = (seq, (to.0 * 1000.0) as i64, (to.1 * 1000.0) as i64);
+                let mut routed = NavOutput::default();
+                if self.follow_route(key, from, to, pose, cruise, radius, &mut routed) {
+                    return routed;
+                }
+                let from = leg_start(self.last_point, to, pose);
                 let out = self.follow(
                     key,
                     Leg {

@@ -54,6 +54,22 @@ fn corners(z: &Zone, grow_m: f64) -> Vec<Vec2> {
 /// exists. A rover already closer than the margin (stopped by a breach)
 /// may leave from there as long as it gets no closer.
 pub fn plan(fence: &Enforced<'_>, from: Vec2, to: Vec2, margin_m: f64) -> Option<Vec<Vec2>> {
+    plan_clear(fence, from, to, margin_m, margin_m)
+}
+
+/// As [`plan`], the corners and the legs between them keeping `clear_m`
+/// (at least the margin) from the boundaries: room for the breach check,
+/// which looks a stopping distance ahead, on legs that aim at a corner.
+/// The legs from the start and onto the target need only keep what room
+/// those points have (at least the margin, for the target).
+pub fn plan_clear(
+    fence: &Enforced<'_>,
+    from: Vec2,
+    to: Vec2,
+    margin_m: f64,
+    clear_m: f64,
+) -> Option<Vec<Vec2>> {
+    let clear_m = clear_m.max(margin_m);
     let room_at = |p: Vec2| {
         fence
             .zones
@@ -64,18 +80,19 @@ pub fn plan(fence: &Enforced<'_>, from: Vec2, to: Vec2, margin_m: f64) -> Option
     if room_at(to) < margin_m || !(from.0.is_finite() && from.1.is_finite()) {
         return None;
     }
-    let start_margin = margin_m.min(room_at(from) - 1e-6);
+    let start_margin = clear_m.min(room_at(from) - 1e-6);
     if start_margin < 0.0 {
         return None;
     }
+    let goal_margin = clear_m.min(room_at(to) - 1e-6).max(margin_m - 1e-6);
     let clear = |a: Vec2, b: Vec2, m: f64| fence.leg_conflict(a, b, m).is_none();
-    if clear(from, to, start_margin) {
+    if clear(from, to, start_margin.min(goal_margin).min(margin_m)) {
         return Some(vec![to]);
     }
     let mut nodes = vec![from, to];
     for z in fence.zones {
-        for c in corners(z, margin_m + CLEARANCE_M) {
-            if room_at(c) >= margin_m {
+        for c in corners(z, clear_m + CLEARANCE_M) {
+            if room_at(c) >= clear_m {
                 nodes.push(c);
             }
         }
@@ -100,11 +117,16 @@ pub fn plan(fence: &Enforced<'_>, from: Vec2, to: Vec2, margin_m: f64) -> Option
             break;
         }
         done[u] = true;
-        let m = if u == 0 { start_margin } else { margin_m };
         for v in 0..n {
             if done[v] || v == u {
                 continue;
             }
+            let m = match (u, v) {
+                (0, 1) => start_margin.min(goal_margin),
+                (0, _) => start_margin,
+                (_, 1) => goal_margin,
+                _ => clear_m,
+            };
             let d = dist[u] + (nodes[u].0 - nodes[v].0).hypot(nodes[u].1 - nodes[v].1);
             if d < dist[v] && clear(nodes[u], nodes[v], m) {
                 dist[v] = d;

@@ -140,9 +140,10 @@ def test_a_bad_fence_is_refused_and_a_mission_through_the_pond_too(sitl_factory,
     said = texts_after(c, m0)
     assert "Fence item 4 refused: edges 1 and 3 cross" in said, said
     assert download(c, FENCE) == []
-    # The real fence, on: a mission straight through the pond is refused.
+    # The real fence, on, without routes: a mission through the pond is refused.
     assert upload(c, fence, FENCE).type == mavlink.MAV_MISSION_ACCEPTED
     assert param_set(c, "FENCE_ENABLE", 1) is not None
+    assert param_set(c, "OA_TYPE", 0) is not None  # refuse, do not route
     home = (223190000, 873091000)
     through = [home, (223191000, 873091000), (223194500, 873091000)]
     items = [dict(seq=i, frame=mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT, command=mavlink.MAV_CMD_NAV_WAYPOINT,
