@@ -754,7 +754,7 @@ fn read_input(path: &std::path::Path) -> Result<String> {
     .with_context(|| format!("reading {}", path.display()))
 }
 
-fn read_mission(path: &PathBuf) -> Result<Vec<trikepilot::mission::MissionItem>> {
+fn read_mission(path: &Path) -> Result<Vec<trikepilot::mission::MissionItem>> {
     let text = read_input(path)?;
     match trikepilot::mission::wpl::parse(&text) {
         Ok(items) => Ok(items),
@@ -768,7 +768,7 @@ fn read_mission(path: &PathBuf) -> Result<Vec<trikepilot::mission::MissionItem>>
 }
 
 /// A fence or rally list (QGC WPL 110 layout, no home item).
-fn read_list(path: &PathBuf) -> Result<Vec<trikepilot::mission::MissionItem>> {
+fn read_list(path: &Path) -> Result<Vec<trikepilot::mission::MissionItem>> {
     let text = read_input(path)?;
     match trikepilot::mission::wpl::parse_list(&text) {
         Ok(items) => Ok(items),
@@ -785,7 +785,7 @@ fn read_list(path: &PathBuf) -> Result<Vec<trikepilot::mission::MissionItem>> {
 /// mission against its zones, as the vehicle checks an upload.
 fn check_against_fence(
     items: &[trikepilot::mission::MissionItem],
-    path: &PathBuf,
+    path: &Path,
     margin_m: f64,
     routes: bool,
 ) -> Result<()> {
@@ -1373,12 +1373,12 @@ fn main() -> Result<()> {
         }) => {
             let items = read_mission(&file)?;
             let fence = fence
-                .as_ref()
+                .as_deref()
                 .map(read_list)
                 .transpose()?
                 .unwrap_or_default();
             let rally = rally
-                .as_ref()
+                .as_deref()
                 .map(read_list)
                 .transpose()?
                 .unwrap_or_default();

@@ -1,3 +1,4 @@
+#![allow(deprecated)]
 //! Modes over MAVLink on virtual time, on the simulated rover: LOITER
 //! (ArduPilot Rover's mode 5) holds the point where the rover would have
 //! stopped, stands still within LOIT_RADIUS, and drives back when it is

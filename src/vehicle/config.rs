@@ -172,6 +172,18 @@ fn follower_config(p: &ParamStore, c: &CascadeConfig) -> FollowerConfig {
     }
 }
 
+/// `FENCE_ACTION` with ArduPilot Rover's numbers: 0 report only, 1 RTL,
+/// 2 HOLD, 3 SmartRTL, 4 SmartRTL or HOLD (there is no 5 for the fence).
+pub fn fence_action(v: f64) -> FsAction {
+    match v as i64 {
+        1 => FsAction::Rtl,
+        2 => FsAction::Hold,
+        3 => FsAction::SmartRtl,
+        4 => FsAction::SmartRtlOrHold,
+        _ => FsAction::None,
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -182,17 +194,5 @@ mod tests {
         assert!(!VehicleConfig::from_params(&p).follower.pure_pursuit);
         p.set(P::NAV_ALGO, 1.0).unwrap();
         assert!(VehicleConfig::from_params(&p).follower.pure_pursuit);
-    }
-}
-
-/// `FENCE_ACTION` with ArduPilot Rover's numbers: 0 report only, 1 RTL,
-/// 2 HOLD, 3 SmartRTL, 4 SmartRTL or HOLD (there is no 5 for the fence).
-pub fn fence_action(v: f64) -> FsAction {
-    match v as i64 {
-        1 => FsAction::Rtl,
-        2 => FsAction::Hold,
-        3 => FsAction::SmartRtl,
-        4 => FsAction::SmartRtlOrHold,
-        _ => FsAction::None,
     }
 }

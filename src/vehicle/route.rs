@@ -106,13 +106,10 @@ pub fn plan_clear(
     let mut prev = vec![usize::MAX; n];
     let mut done = vec![false; n];
     dist[0] = 0.0;
-    loop {
-        let Some(u) = (0..n)
-            .filter(|i| !done[*i] && dist[*i].is_finite())
-            .min_by(|a, b| dist[*a].total_cmp(&dist[*b]))
-        else {
-            break;
-        };
+    while let Some(u) = (0..n)
+        .filter(|i| !done[*i] && dist[*i].is_finite())
+        .min_by(|a, b| dist[*a].total_cmp(&dist[*b]))
+    {
         if u == 1 {
             break;
         }
