@@ -284,6 +284,19 @@
 <field name="Range">0.1 100</field>
 <field name="Units">m</field>
 </param>
+<param humanName="SmartRTL: points of the driven path kept for the way back" name="Rover:SRTL_POINTS" documentation="SmartRTL: points of the driven path kept for the way back (0: SmartRTL off); a path that does not fit after simplification makes SmartRTL unavailable until the next arming" user="Advanced">
+<field name="Range">0 2000</field>
+<field name="RebootRequired">True</field>
+</param>
+<param humanName="SmartRTL: a point is recorded each time the rover has moved this far; simplification and loop pruning keep the way back within this distance of the driven path" name="Rover:SRTL_ACCURACY" documentation="SmartRTL: a point is recorded each time the rover has moved this far; simplification and loop pruning keep the way back within this distance of the driven path" user="Advanced">
+<field name="Range">0.1 10</field>
+<field name="Units">m</field>
+<field name="RebootRequired">True</field>
+</param>
+<param humanName="LOITER: the rover stands still within this distance of its point and drives back when pushed further out" name="Rover:LOIT_RADIUS" documentation="LOITER: the rover stands still within this distance of its point and drives back when pushed further out" user="Standard">
+<field name="Range">0 20</field>
+<field name="Units">m</field>
+</param>
 <param humanName="Minimum look-ahead distance of the path follower" name="Rover:NAV_LOOKAHEAD" documentation="Minimum look-ahead distance of the path follower" user="Standard">
 <field name="Range">0.2 20</field>
 <field name="Units">m</field>
@@ -329,7 +342,7 @@
 <field name="Range">1 120</field>
 <field name="Units">s</field>
 </param>
-<param humanName="Failsafe action: 0 none, 1 RTL, 2 HOLD, 5 disarm" name="Rover:FS_ACTION" documentation="Failsafe action: 0 none, 1 RTL, 2 HOLD, 5 disarm" user="Standard">
+<param humanName="Failsafe action, ArduPilot Rover&apos;s numbers: 0 none, 1 RTL, 2 HOLD, 3 SmartRTL" name="Rover:FS_ACTION" documentation="Failsafe action, ArduPilot Rover&apos;s numbers: 0 none, 1 RTL, 2 HOLD, 3 SmartRTL (RTL, then HOLD, if its path is unusable), 4 SmartRTL or HOLD, 5 disarm" user="Standard">
 <field name="Range">0 5</field>
 </param>
 <param humanName="Operator input" name="Rover:FS_THR_TIMEOUT" documentation="Operator input (MANUAL_CONTROL / RC override) loss timeout in MANUAL and STEERING" user="Standard">
@@ -358,24 +371,38 @@
 <field name="Range">0 100</field>
 <field name="Units">V</field>
 </param>
-<param humanName="Low battery action: 0 none, 1 RTL, 2 HOLD, 5 disarm" name="Rover:BATT_FS_LOW_ACT" documentation="Low battery action: 0 none, 1 RTL, 2 HOLD, 5 disarm" user="Standard">
+<param humanName="Low battery action: 0 none, 1 RTL, 2 HOLD, 3 SmartRTL" name="Rover:BATT_FS_LOW_ACT" documentation="Low battery action: 0 none, 1 RTL, 2 HOLD, 3 SmartRTL (else RTL, else HOLD), 4 SmartRTL or HOLD, 5 disarm" user="Standard">
 <field name="Range">0 5</field>
 </param>
-<param humanName="Critical battery action: 0 none, 1 RTL, 2 HOLD, 5 disarm" name="Rover:BATT_FS_CRT_ACT" documentation="Critical battery action: 0 none, 1 RTL, 2 HOLD, 5 disarm" user="Standard">
+<param humanName="Critical battery action: 0 none, 1 RTL, 2 HOLD, 3 SmartRTL" name="Rover:BATT_FS_CRT_ACT" documentation="Critical battery action: 0 none, 1 RTL, 2 HOLD, 3 SmartRTL (else RTL, else HOLD), 4 SmartRTL or HOLD, 5 disarm" user="Standard">
 <field name="Range">0 5</field>
 </param>
-<param humanName="Geofence: 1 enforces the circle of FENCE_RADIUS around home" name="Rover:FENCE_ENABLE" documentation="Geofence: 1 enforces the circle of FENCE_RADIUS around home (MAV_CMD_DO_FENCE_ENABLE sets it too)" user="Standard">
+<param humanName="Geofence: 1 enforces the circle around home and the uploaded zones that FENCE_TYPE selects" name="Rover:FENCE_ENABLE" documentation="Geofence: 1 enforces the circle around home and the uploaded zones that FENCE_TYPE selects (MAV_CMD_DO_FENCE_ENABLE sets it too)" user="Standard">
 <field name="Range">0 1</field>
 </param>
-<param humanName="Geofence types, ArduPilot&apos;s bits: 2 circle around home" name="Rover:FENCE_TYPE" documentation="Geofence types, ArduPilot&apos;s bits: 2 circle around home (enforced); 4 polygon (not supported: arming is refused while it is set with FENCE_ENABLE); 1 altitude (ignored on a rover)" user="Standard">
+<param humanName="Geofence types, ArduPilot&apos;s bits: 2 circle of FENCE_RADIUS around home; 4 the inclusion and exclusion zones uploaded as the FENCE list" name="Rover:FENCE_TYPE" documentation="Geofence types, ArduPilot&apos;s bits: 2 circle of FENCE_RADIUS around home; 4 the inclusion and exclusion zones uploaded as the FENCE list (polygons and circles); 1 altitude (ignored on a rover)" user="Standard">
 <field name="Range">0 7</field>
 </param>
 <param humanName="Geofence circle radius around home" name="Rover:FENCE_RADIUS" documentation="Geofence circle radius around home" user="Standard">
 <field name="Range">1 100000</field>
 <field name="Units">m</field>
 </param>
-<param humanName="Geofence breach action: 0 report only, 1 RTL" name="Rover:FENCE_ACTION" documentation="Geofence breach action: 0 report only, 1 RTL (HOLD if RTL is impossible), 2 HOLD" user="Standard">
+<param humanName="Geofence breach action, ArduPilot Rover&apos;s numbers: 0 report only, 1 RTL" name="Rover:FENCE_ACTION" documentation="Geofence breach action, ArduPilot Rover&apos;s numbers: 0 report only, 1 RTL (HOLD if RTL is impossible), 2 HOLD, 3 SmartRTL (RTL, then HOLD, if its path is unusable), 4 SmartRTL or HOLD" user="Standard">
+<field name="Range">0 4</field>
+</param>
+<param humanName="Geofence margin: a breach is declared when the rover, braking now from its speed, would stop closer than this to a boundary; mission legs and GUIDED targets must keep this far from every boundary" name="Rover:FENCE_MARGIN" documentation="Geofence margin: a breach is declared when the rover, braking now from its speed, would stop closer than this to a boundary; mission legs and GUIDED targets must keep this far from every boundary" user="Standard">
+<field name="Range">0 100</field>
+<field name="Units">m</field>
+</param>
+<param humanName="Routes around the fence&apos;s exclusion zones" name="Rover:OA_TYPE" documentation="Routes around the fence&apos;s exclusion zones (and inside its inclusion zones): 0 off, a mission leg or GUIDED target that crosses a zone is refused; 2 shortest route over the zones grown by FENCE_MARGIN, as ArduPilot&apos;s Dijkstra (1, BendyRuler, is not available and acts as 0)" user="Standard">
 <field name="Range">0 2</field>
+</param>
+<param humanName="RTL drives to the nearest rally point unless it is further than this" name="Rover:RALLY_LIMIT_KM" documentation="RTL drives to the nearest rally point unless it is further than this (then home; 0: no limit)" user="Standard">
+<field name="Range">0 100</field>
+<field name="Units">km</field>
+</param>
+<param humanName="1: home counts as a rally point, RTL goes there when it is nearer than every rally point" name="Rover:RALLY_INCL_HOME" documentation="1: home counts as a rally point, RTL goes there when it is nearer than every rally point" user="Standard">
+<field name="Range">0 1</field>
 </param>
 <param humanName="How long the voltage must stay below a threshold to trigger" name="Rover:BATT_LOW_TIMER" documentation="How long the voltage must stay below a threshold to trigger" user="Standard">
 <field name="Range">0 120</field>

@@ -19,6 +19,7 @@ use crate::board::link::{BoardInfo, LinkProblem, LostReason};
 use crate::estimation::{Ekf, EkfConfig};
 use crate::interfaces::GnssFix;
 use crate::interfaces::{Actuation, SensorSample};
+use crate::mission::fence::{Fence, FenceError};
 use crate::mission::MissionItem;
 use crate::navigation::geo::{GeoPoint, LocalFrame};
 use crate::params::file::ValueError;
@@ -179,6 +180,19 @@ pub struct Autopilot {
     state_save_problem: Option<String>,
     /// The GNSS latency last announced (ms).
     delay_announced_ms: Option<f64>,
+    /// The uploaded fence (MAV_MISSION_TYPE_FENCE), its zones in the local frame.
+    fence: Fence,
+    /// The uploaded rally list (MAV_MISSION_TYPE_RALLY) and its points.
+    rally_items: Vec<MissionItem>,
+    rally: Vec<GeoPoint>,
+    fence_dirty: bool,
+    rally_dirty: bool,
+    /// LOITER's point, while in LOITER.
+    loiter: Option<super::modes::Loiter>,
+    /// The path driven since arming, for SmartRTL.
+    srtl: crate::navigation::srtl::SmartRtlPath,
+    /// SmartRTL's way back, while in SmartRTL.
+    way_back: Option<super::modes::WayBack>,
 }
 
 impl Autopilot {
@@ -195,6 +209,10 @@ impl Autopilot {
             cfg.cascade.odometry.track_m,
         );
         cascade.odometry.set_pose(0.0, 0.0, initial_yaw_rad);
+        let srtl = crate::navigation::srtl::SmartRtlPath::new(
+            params.get(P::SRTL_POINTS).max(0.0) as usize,
+            params.get(P::SRTL_ACCURACY),
+        );
         ekf.reset_pose(0.0, 0.0, initial_yaw_rad);
         Autopilot {
             cfg_generation: params.generation(),
@@ -230,6 +248,14 @@ impl Autopilot {
             corridor_stops: 0,
             state_save_problem: None,
             delay_announced_ms: None,
+            fence: Fence::default(),
+            rally_items: Vec::new(),
+            rally: Vec::new(),
+            fence_dirty: false,
+            rally_dirty: false,
+            loiter: None,
+            srtl,
+            way_back: None,
         }
     }
 
@@ -339,6 +365,16 @@ impl Autopilot {
         }
         self.nav.set_corridor_config(cfg.corridor);
         self.cfg = cfg;
+        self.refresh_avoidance();
+    }
+
+    /// Hand the navigator the zones to route around (`OA_TYPE` 2, the
+    /// uploaded zones enforced), after the fence or a parameter changed.
+    fn refresh_avoidance(&mut self) {
+        let f = &self.cfg.failsafe;
+        let on = self.cfg.avoid_routes && f.fence_polygon() && !self.fence.is_empty();
+        self.nav
+            .set_avoidance(on.then(|| (self.fence.clone(), f.fence_margin_m.max(0.0))));
     }
 
     /// The configuration built from the parameters now.
@@ -367,6 +403,9 @@ impl Autopilot {
             gnss: self.cfg.gnss,
             gps_type_unsupported: self.cfg.gps_type_unsupported,
             drive_wheel_radius_m: self.cfg.drive_wheel_radius_m,
+            rally: self.cfg.rally,
+            loiter_radius_m: self.cfg.loiter_radius_m,
+            avoid_routes: self.cfg.avoid_routes,
         }
     }
 
@@ -426,16 +465,21 @@ impl Autopilot {
         if self.failsafes.is_active(FsKind::BatteryCritical) {
             out.push(F::BatteryCritical);
         }
-        let fence = self.cfg.failsafe;
-        if fence.fence_polygon() {
-            out.push(F::PolygonFence);
-        }
-        if let Some(d) = self.home_distance_m().filter(|_| fence.fence_circle()) {
-            let r = fence.fence_radius_m;
-            if d > r {
+        if let Some(c) = self.enforced_fence().and_then(|e| {
+            let (x, y) = self.pose().pos;
+            e.check((x, y), (x, y), 0.0)
+        }) {
+            let margin_m = self.cfg.failsafe.fence_margin_m;
+            if c.room_m < 0.0 {
                 out.push(F::OutsideFence {
-                    distance_m: d,
-                    radius_m: r,
+                    boundary: c.boundary,
+                    room_m: c.room_m,
+                });
+            } else if c.room_m < margin_m {
+                out.push(F::NearFence {
+                    boundary: c.boundary,
+                    room_m: c.room_m,
+                    margin_m,
                 });
             }
         }
@@ -568,7 +612,7 @@ impl Autopilot {
     pub fn fence_status(&self) -> super::report::FenceStatus {
         let (breaches, last_breach_s) = self.failsafes.fence_breaches();
         super::report::FenceStatus {
-            enforced: self.cfg.failsafe.fence_circle(),
+            enforced: self.enforced_fence().is_some(),
             breached: self.failsafes.is_active(FsKind::Fence),
             breaches,
             last_breach_s,
@@ -652,6 +696,7 @@ impl Autopilot {
             }
         }
         self.armed = true;
+        self.srtl.reset(self.pose().pos);
         self.failsafes.on_arm();
         self.state_generation += 1;
         self.cascade
@@ -693,6 +738,12 @@ impl Autopilot {
                         why: ModeBlock::NearPole(leg),
                     }));
                 }
+                if let Some(c) = self.mission_fence_conflict(self.mission()) {
+                    return Err(self.refuse(RefusalReason::ModeChange {
+                        mode,
+                        why: ModeBlock::Fence(c),
+                    }));
+                }
                 let from = if self.nav.mission_complete() { 1 } else { 0 };
                 self.nav.start_auto(self.time_s, &pose, from);
             }
@@ -703,10 +754,53 @@ impl Autopilot {
                         why: ModeBlock::NoHome,
                     }));
                 }
-                self.nav.start_rtl(&pose);
+                let target = self.rtl_destination();
+                if !self.rally.is_empty() {
+                    let (rally_point, distance_m) = match target {
+                        Some((i, d, _)) => (i, d),
+                        None => (None, 0.0),
+                    };
+                    self.announce(Announcement::ReturnTarget {
+                        rally_point,
+                        distance_m,
+                    });
+                }
+                self.nav.start_rtl(&pose, target.map(|t| t.2));
             }
             Mode::Guided => self.nav.start_guided(&pose),
+            Mode::Loiter => {
+                // ArduPilot's loiter point: where the rover would stop.
+                let stop_m =
+                    super::geofence::stopping_distance_m(pose.speed_mps, self.nav.config());
+                let ahead = pose.speed_mps.signum() * stop_m;
+                let (n, e, _) = self.local_pose();
+                let target = self.frame.offset(
+                    n + ahead * pose.heading_ccw.sin(),
+                    e + ahead * pose.heading_ccw.cos(),
+                );
+                self.nav.restart_from(&pose);
+                self.loiter = Some(super::modes::Loiter {
+                    target,
+                    returning: false,
+                });
+            }
+            Mode::SmartRtl => {
+                let Some(points) = self.srtl.way_back(pose.pos) else {
+                    return Err(self.refuse(RefusalReason::ModeChange {
+                        mode,
+                        why: ModeBlock::NoSmartRtlPath,
+                    }));
+                };
+                self.nav.restart_from(&pose);
+                self.way_back = Some(super::modes::WayBack { points, next: 0 });
+            }
             _ => self.nav.stop(),
+        }
+        if mode != Mode::Loiter {
+            self.loiter = None;
+        }
+        if mode != Mode::SmartRtl {
+            self.way_back = None;
         }
         self.mode = mode;
         // As ArduPilot: every mode change drops a DO_CHANGE_SPEED, so the new
@@ -800,14 +894,20 @@ impl Autopilot {
         &self.nav.mission
     }
 
-    /// Install a complete, validated mission (item 0 = home).
-    pub fn set_mission(&mut self, items: Vec<MissionItem>) {
+    /// Install a complete, validated mission (item 0 = home); refused if
+    /// a leg crosses the enforced fence or comes closer to it than
+    /// `FENCE_MARGIN`.
+    pub fn set_mission(&mut self, items: Vec<MissionItem>) -> Result<(), Refusal> {
+        if let Some(c) = self.mission_fence_conflict(&items) {
+            return Err(self.refuse(RefusalReason::MissionFence(c)));
+        }
         let pose = self.pose();
         self.nav.set_mission(items, self.time_s, &pose);
         self.mission_dirty = true;
         if self.mode == Mode::Auto && !self.nav.has_mission() {
             let _ = self.set_mode(Mode::Hold);
         }
+        Ok(())
     }
 
     /// Load a mission at start-up (not marked for saving).
@@ -818,6 +918,162 @@ impl Autopilot {
 
     pub fn take_mission_dirty(&mut self) -> bool {
         std::mem::take(&mut self.mission_dirty)
+    }
+
+    // ----- fence and rally points ------------------------------------------
+
+    /// The fence list as uploaded.
+    pub fn fence_items(&self) -> &[MissionItem] {
+        &self.fence.items
+    }
+
+    /// The uploaded fence's zones in the local frame (x East, y North).
+    pub fn fence(&self) -> &Fence {
+        &self.fence
+    }
+
+    /// The rally list as uploaded.
+    pub fn rally_items(&self) -> &[MissionItem] {
+        &self.rally_items
+    }
+
+    fn checked_fence(&self, items: Vec<MissionItem>) -> Result<Fence, FenceError> {
+        if items.len() > crate::mission::fence::MAX_FENCE_ITEMS {
+            return Err(FenceError {
+                item: crate::mission::fence::MAX_FENCE_ITEMS,
+                problem: crate::mission::fence::FenceProblem::TooMany(
+                    crate::mission::fence::MAX_FENCE_ITEMS,
+                ),
+            });
+        }
+        Fence::from_items(items, &self.frame)
+    }
+
+    /// Install an uploaded fence list (empty: no fence), refused with the
+    /// item that makes it unusable.
+    pub fn set_fence(&mut self, items: Vec<MissionItem>) -> Result<(), Refusal> {
+        match self.checked_fence(items) {
+            Ok(f) => {
+                self.fence = f;
+                self.fence_dirty = true;
+                self.refresh_avoidance();
+                Ok(())
+            }
+            Err(error) => Err(self.refuse(RefusalReason::FenceItem {
+                rally: false,
+                error,
+            })),
+        }
+    }
+
+    /// Load the stored fence at start-up (not marked for saving); a stored
+    /// list that no longer checks is reported and left out.
+    pub fn load_fence(&mut self, items: Vec<MissionItem>) {
+        match self.checked_fence(items) {
+            Ok(f) => {
+                self.fence = f;
+                self.refresh_avoidance();
+            }
+            Err(error) => self.announce(Announcement::StoredListRefused {
+                rally: false,
+                error,
+            }),
+        }
+    }
+
+    /// Install an uploaded rally list (empty: none).
+    pub fn set_rally(&mut self, items: Vec<MissionItem>) -> Result<(), Refusal> {
+        let checked = if items.len() > crate::mission::fence::MAX_RALLY_POINTS {
+            Err(FenceError {
+                item: crate::mission::fence::MAX_RALLY_POINTS,
+                problem: crate::mission::fence::FenceProblem::TooMany(
+                    crate::mission::fence::MAX_RALLY_POINTS,
+                ),
+            })
+        } else {
+            crate::mission::fence::rally_points(&items)
+        };
+        match checked {
+            Ok(points) => {
+                self.rally = points;
+                self.rally_items = items;
+                self.rally_dirty = true;
+                Ok(())
+            }
+            Err(error) => Err(self.refuse(RefusalReason::FenceItem { rally: true, error })),
+        }
+    }
+
+    /// Load the stored rally points at start-up (not marked for saving).
+    pub fn load_rally(&mut self, items: Vec<MissionItem>) {
+        match crate::mission::fence::rally_points(&items) {
+            Ok(points) => {
+                self.rally = points;
+                self.rally_items = items;
+            }
+            Err(error) => self.announce(Announcement::StoredListRefused { rally: true, error }),
+        }
+    }
+
+    pub fn take_fence_dirty(&mut self) -> bool {
+        std::mem::take(&mut self.fence_dirty)
+    }
+
+    pub fn take_rally_dirty(&mut self) -> bool {
+        std::mem::take(&mut self.rally_dirty)
+    }
+
+    /// What the fence holds the rover to now (`None`: nothing enforced).
+    fn enforced_fence(&self) -> Option<super::geofence::Enforced<'_>> {
+        let home_xy = self.home_ne_m.map(|(n, e)| (e, n));
+        super::geofence::Enforced::new(&self.cfg.failsafe, &self.fence, home_xy)
+    }
+
+    /// The fence at the position now and on the way to where the rover
+    /// would stop if it braked now.
+    fn fence_check(&self) -> Option<super::failsafe::FenceCheck> {
+        let e = self.enforced_fence()?;
+        let pose = self.pose();
+        let stop_m = super::geofence::stopping_distance_m(pose.speed_mps, self.nav.config());
+        let dir = pose.speed_mps.signum() * stop_m;
+        let (x, y) = pose.pos;
+        let ahead = (
+            x + dir * pose.heading_ccw.cos(),
+            y + dir * pose.heading_ccw.sin(),
+        );
+        e.check(pose.pos, ahead, stop_m)
+    }
+
+    /// The first leg of `items` that crosses the enforced fence or comes
+    /// closer to it than `FENCE_MARGIN`.
+    fn mission_fence_conflict(&self, items: &[MissionItem]) -> Option<super::refusal::LegConflict> {
+        let e = self.enforced_fence()?;
+        super::geofence::mission_conflict(
+            items,
+            &e,
+            &self.frame,
+            self.home,
+            self.cfg.failsafe.fence_margin_m,
+            self.cfg.avoid_routes,
+        )
+    }
+
+    /// Where RTL goes now: the nearest rally point or home, as ArduPilot
+    /// chooses (`RALLY_LIMIT_KM`, `RALLY_INCL_HOME`); the rally point's
+    /// index (`None`: home), its distance and position.
+    fn rtl_destination(&self) -> Option<(Option<usize>, f64, GeoPoint)> {
+        let here = self.position();
+        let r = self.cfg.rally;
+        let to = crate::mission::fence::rtl_destination(
+            &here,
+            &self.rally,
+            self.home,
+            r.limit_m,
+            r.include_home,
+        )?;
+        let (n, e) = here.ne_to(&to);
+        let index = self.rally.iter().position(|p| *p == to);
+        Some((index, n.hypot(e), to))
     }
 
     pub fn mission_current(&self) -> usize {
@@ -871,6 +1127,25 @@ impl Autopilot {
             return Err(self.refuse(RefusalReason::NotGuided));
         }
         let pose = self.pose();
+        if let Some(e) = self.enforced_fence() {
+            let margin_m = self.cfg.failsafe.fence_margin_m;
+            let to = self.nav.local(&target);
+            let routed = |to| {
+                self.cfg.avoid_routes && super::route::plan(&e, pose.pos, to, margin_m).is_some()
+            };
+            if let Some((room_m, boundary)) = e
+                .leg_conflict(pose.pos, to, margin_m)
+                .filter(|_| !routed(to))
+            {
+                let c = super::refusal::LegConflict {
+                    seq: None,
+                    room_m,
+                    margin_m,
+                    boundary,
+                };
+                return Err(self.refuse(RefusalReason::GuidedFence(c)));
+            }
+        }
         self.nav.set_guided(GuidedTarget::Position(target), &pose);
         Ok(())
     }
@@ -1015,6 +1290,11 @@ impl Autopilot {
         };
         self.ekf
             .predict_with(now_s, st.left_distance_m, st.right_distance_m, extra);
+        if self.armed && self.mode != Mode::SmartRtl && self.srtl.record(self.pose().pos) {
+            self.announce(Announcement::SmartRtlDeactivated {
+                points: self.srtl.points().len(),
+            });
+        }
         self.check_failsafes(sample.is_some());
         let healthy = self.board_healthy() && !self.failsafes.is_active(FsKind::Encoder);
         let demand = if !self.armed || !healthy {
@@ -1047,7 +1327,7 @@ impl Autopilot {
             duty_cmd: self.cascade.last().actuation.duty,
             drive_mps: self.board.drive_mps,
             bus_voltage_v: self.board.bus_voltage_v,
-            home_distance_m: self.home_distance_m(),
+            fence: self.fence_check(),
             estimate_usable: self.ekf.usable(),
         };
         let events = self.failsafes.update(&cfg, &inputs);
@@ -1089,6 +1369,19 @@ impl Autopilot {
                         FsAction::Hold => {
                             let _ = self.set_mode(Mode::Hold);
                         }
+                        // As ArduPilot: SmartRTL, else RTL, else HOLD.
+                        FsAction::SmartRtl => {
+                            if self.set_mode(Mode::SmartRtl).is_err()
+                                && self.set_mode(Mode::Rtl).is_err()
+                            {
+                                let _ = self.set_mode(Mode::Hold);
+                            }
+                        }
+                        FsAction::SmartRtlOrHold => {
+                            if self.set_mode(Mode::SmartRtl).is_err() {
+                                let _ = self.set_mode(Mode::Hold);
+                            }
+                        }
                         FsAction::Disarm => {
                             let _ = self.disarm(true);
                         }
@@ -1108,57 +1401,36 @@ impl Autopilot {
             return d;
         }
         let timeout = self.params.get(P::FS_THR_TIMEOUT);
-        let op = self.operator.filter(|o| self.time_s - o.time_s <= timeout);
-        match self.mode {
-            Mode::Manual => match op {
-                Some(o) => Demand::Direct {
-                    duty: o.throttle,
-                    steer_cmd: o.steering,
-                },
-                None => Demand::Off,
-            },
-            Mode::Steering => match op {
-                Some(o) => {
-                    let max_speed = self.params.get(P::CRUISE_SPEED).max(0.1);
-                    let speed = o.throttle * max_speed;
-                    let k_max = self.cascade.config().curvature.max_curvature(speed);
-                    Demand::Track {
-                        speed_mps: speed,
-                        curvature_1pm: o.steering * k_max,
-                    }
-                }
-                None => Demand::Track {
-                    speed_mps: 0.0,
-                    curvature_1pm: 0.0,
-                },
-            },
-            Mode::Hold => Demand::Track {
-                speed_mps: 0.0,
-                curvature_1pm: 0.0,
-            },
-            Mode::Auto | Mode::Rtl | Mode::Guided => {
-                let pose = self.pose();
-                let cruise = self.cruise_speed();
-                let rtl = if self.params.get(P::RTL_SPEED) > 0.0 {
-                    self.params.get(P::RTL_SPEED)
-                } else {
-                    cruise
-                };
-                let (speed, curvature) = self.nav.update(
-                    self.time_s,
-                    &pose,
-                    self.home,
-                    cruise,
-                    rtl,
-                    self.params.get(P::WP_RADIUS),
-                );
-                self.after_nav();
-                Demand::Track {
-                    speed_mps: speed,
-                    curvature_1pm: curvature,
-                }
-            }
+        let operator = self.operator.filter(|o| self.time_s - o.time_s <= timeout);
+        let cruise_mps = self.cruise_speed();
+        let rtl_mps = if self.params.get(P::RTL_SPEED) > 0.0 {
+            self.params.get(P::RTL_SPEED)
+        } else {
+            cruise_mps
+        };
+        let speeds = super::modes::Speeds {
+            cruise_mps,
+            rtl_mps,
+            steering_max_mps: self.params.get(P::CRUISE_SPEED),
+            wp_radius_m: self.params.get(P::WP_RADIUS),
+            loiter_radius_m: self.cfg.loiter_radius_m,
+        };
+        let mut ctx = super::modes::ModeContext {
+            time_s: self.time_s,
+            operator,
+            pose: self.pose(),
+            home: self.home,
+            speeds,
+            cascade: self.cascade.config(),
+            nav: &mut self.nav,
+            loiter: &mut self.loiter,
+            way_back: &mut self.way_back,
+        };
+        let demand = self.mode.demand(&mut ctx);
+        if self.mode.is_autonomous() {
+            self.after_nav();
         }
+        demand
     }
 
     /// Carry out what navigation asked for, and tell the operator.

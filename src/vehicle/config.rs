@@ -29,6 +29,21 @@ pub struct VehicleConfig {
     /// times it is the rim speed the stall check and the filter compare
     /// with the rear wheels.
     pub drive_wheel_radius_m: f64,
+    /// Where RTL may go instead of home.
+    pub rally: RallyConfig,
+    /// LOITER's radius (m).
+    pub loiter_radius_m: f64,
+    /// Route around the fence's zones (`OA_TYPE` 2) instead of refusing.
+    pub avoid_routes: bool,
+}
+
+/// How RTL chooses among the rally points (ArduPilot's `RALLY_*`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RallyConfig {
+    /// A rally point further than this is not used (m; 0: no limit).
+    pub limit_m: f64,
+    /// Home counts as a rally point.
+    pub include_home: bool,
 }
 
 impl VehicleConfig {
@@ -47,6 +62,12 @@ impl VehicleConfig {
             gnss: crate::gnss::DriverConfig::from_params(p, None).unwrap_or_default(),
             gps_type_unsupported: crate::gnss::DriverConfig::from_params(p, None).err(),
             drive_wheel_radius_m: p.get(P::WHL_DRV_RADIUS),
+            loiter_radius_m: p.get(P::LOIT_RADIUS),
+            avoid_routes: p.get(P::OA_TYPE) == 2.0,
+            rally: RallyConfig {
+                limit_m: p.get(P::RALLY_LIMIT_KM) * 1000.0,
+                include_home: p.get(P::RALLY_INCL_HOME) != 0.0,
+            },
             cascade,
         }
     }
@@ -108,7 +129,8 @@ fn failsafe_config(p: &ParamStore) -> FsConfig {
         fence_enable: p.get(P::FENCE_ENABLE) != 0.0,
         fence_type: p.get(P::FENCE_TYPE) as u8,
         fence_radius_m: p.get(P::FENCE_RADIUS),
-        fence_action: FsAction::from_param(p.get(P::FENCE_ACTION)),
+        fence_margin_m: p.get(P::FENCE_MARGIN),
+        fence_action: fence_action(p.get(P::FENCE_ACTION)),
         ekf_enable: p.get(P::EK3_ENABLE) != 0.0 && p.get(P::FS_EKF_ACTION) != 0.0,
         // FS_EKF_ACTION: ArduPilot Rover's numbers, 1 HOLD, 2 report only.
         ekf_action: if p.get(P::FS_EKF_ACTION) == 1.0 {
@@ -152,6 +174,18 @@ fn follower_config(p: &ParamStore, c: &CascadeConfig) -> FollowerConfig {
         pure_pursuit: NavAlgorithm::from_param(p.get(P::NAV_ALGO)) == NavAlgorithm::PurePursuit,
         wp_radius_m: p.get(P::WP_RADIUS),
         turn_speed_mps: p.get(P::NAV_TURN_SPEED),
+    }
+}
+
+/// `FENCE_ACTION` with ArduPilot Rover's numbers: 0 report only, 1 RTL,
+/// 2 HOLD, 3 SmartRTL, 4 SmartRTL or HOLD (there is no 5 for the fence).
+pub fn fence_action(v: f64) -> FsAction {
+    match v as i64 {
+        1 => FsAction::Rtl,
+        2 => FsAction::Hold,
+        3 => FsAction::SmartRtl,
+        4 => FsAction::SmartRtlOrHold,
+        _ => FsAction::None,
     }
 }
 

@@ -8,10 +8,12 @@ pub mod command;
 pub mod config;
 pub mod experiment;
 pub mod failsafe;
+pub mod geofence;
 pub mod modes;
 pub mod nav;
 pub mod refusal;
 pub mod report;
+pub mod route;
 
 pub use announce::{Announcement, StateFile};
 pub use autopilot::{Autopilot, BoardStatus, Severity, Snapshot};
