@@ -17,9 +17,10 @@ use crate::navigation::path::Vec2;
 const CLEARANCE_M: f64 = 0.25;
 /// Sides of the polygon around an exclusion circle.
 const CIRCLE_SIDES: usize = 16;
-/// More nodes than this (zone corners) are not searched: the fence is too
-/// detailed to plan around in one tick.
-pub const MAX_NODES: usize = 400;
+/// More nodes than this (zone corners) are not searched: the search checks
+/// up to this squared number of legs against every fence edge, in one
+/// control tick (120 nodes and 64 edges: about a million segment tests).
+pub const MAX_NODES: usize = 120;
 
 fn corners(z: &Zone, grow_m: f64) -> Vec<Vec2> {
     match (&z.shape, z.inclusion) {
