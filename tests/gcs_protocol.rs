@@ -278,6 +278,10 @@ fn check_version(msgs: &[MavMessage]) {
         "capabilities {:?} lack MISSION_INT|MAVLINK2|COMMAND_INT",
         v.capabilities
     );
+    // Fence and rally lists are served: ground stations may use them.
+    let lists = MavProtocolCapability::MAV_PROTOCOL_CAPABILITY_MISSION_FENCE
+        | MavProtocolCapability::MAV_PROTOCOL_CAPABILITY_MISSION_RALLY;
+    assert!(v.capabilities.contains(lists), "{:?}", v.capabilities);
 }
 
 #[test]

@@ -1372,7 +1372,10 @@ pub fn autopilot_version() -> MavMessage {
             | C::MAV_PROTOCOL_CAPABILITY_COMMAND_INT
             | C::MAV_PROTOCOL_CAPABILITY_MAVLINK2
             | C::MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_GLOBAL_INT
-            | C::MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED,
+            | C::MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED
+            // The FENCE and RALLY lists over the mission protocol.
+            | C::MAV_PROTOCOL_CAPABILITY_MISSION_FENCE
+            | C::MAV_PROTOCOL_CAPABILITY_MISSION_RALLY,
         uid: 0x7472_696b_6570_696c,
         // ArduPilot's layout: major << 24 | minor << 16 | patch << 8 | type (255 = official).
         flight_sw_version: (ver(0) << 24) | (ver(1) << 16) | (ver(2) << 8) | 255,

@@ -276,3 +276,39 @@ def test_mode_by_name_arm_and_drive_the_mission(mavproxy, vehicle, sitl):
     everything = mavproxy.text()
     assert "fence breach" not in everything
     assert "Arming checks disabled" not in everything
+
+
+def list_rows(text):
+    """A fence or rally file's items as numbers (seq, frame, command, p1–p4, lat, lon, alt)."""
+    rows = []
+    for line in text.splitlines()[1:]:
+        if line.strip():
+            f = line.split()
+            rows.append([float(v) for v in f[:1] + f[2:11]])
+    return rows
+
+
+@pytest.mark.parametrize("kind,count", [("fence", 10), ("rally", 2)])
+def test_fence_and_rally_load_list_and_save(mavproxy, vehicle, kind, count, tmp_path):
+    """MAVProxy's `fence` and `rally` modules load the lists `mission import`
+    writes from the field-with-a-pond plan, list them back and save them."""
+    mavproxy.expect(r"Received \d+ parameters", timeout=30)
+    mission, fence, rally = tmp_path / "m.waypoints", tmp_path / "f.txt", tmp_path / "r.txt"
+    r = subprocess.run([str(BIN), "mission", "import", str(REPO / "missions" / "field_with_pond.plan"),
+                        "-o", str(mission), "--fence", str(fence), "--rally", str(rally)],
+                       capture_output=True, text=True, timeout=30)
+    assert r.returncode == 0, r.stderr
+    path = fence if kind == "fence" else rally
+    m0 = mavproxy.mark()
+    mavproxy.send(f"{kind} load {path}")
+    mavproxy.expect(rf"Loaded {count} {kind} items from", since=m0)
+    mavproxy.expect(rf"MISSION_ACK: TYPE_{kind.upper()}: ACCEPTED", since=m0)
+    mavproxy.command(f"{kind} list", rf"Requesting {count} {kind} items")
+    out = tmp_path / f"saved.{kind}"
+    time.sleep(1.0)
+    mavproxy.command(f"{kind} save {out}", rf"Saved {count} {kind} items to {re.escape(str(out))}")
+    got, want = list_rows(out.read_text()), list_rows(path.read_text())
+    assert len(got) == len(want) == count
+    for g, w in zip(got, want):
+        assert g[:7] == pytest.approx(w[:7], abs=1e-5), (g, w)
+        assert g[7:9] == pytest.approx(w[7:9], abs=2e-7), (g, w)
