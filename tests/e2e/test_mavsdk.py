@@ -213,3 +213,37 @@ def test_the_documented_script_drives_the_mission(sitl_factory, tmp_path):
     assert metres(HOME[0], HOME[1], float(m.group(1)), float(m.group(2))) < 2.5
     # The script ends in HOLD, disarmed.
     assert recv(c, "HEARTBEAT", 5, cond=lambda h: not armed(h) and h.custom_mode == HOLD) is not None
+
+
+def test_geofence_and_rally_points_upload_download_and_clear(system, plugins, vehicle):
+    """MAVSDK's geofence plugin and MissionRaw's rally points: the field with
+    a pond, uploaded, seen on the vehicle, downloaded, cleared."""
+    from mavsdk.plugins.geofence import Circle, FenceType, Geofence, GeofenceData, Point, Polygon
+    from test_fence import FENCE, RALLY, download
+
+    def square(lat0, lon0, dlat, dlon, kind):
+        return Polygon(points=[Point(lat0, lon0), Point(lat0, lon0 + dlon),
+                               Point(lat0 + dlat, lon0 + dlon), Point(lat0 + dlat, lon0)],
+                       fence_type=kind)
+
+    field = square(22.3185, 87.3086, 0.001, 0.001, FenceType.INCLUSION)
+    pond = square(22.3192, 87.3090, 0.0002, 0.0002, FenceType.EXCLUSION)
+    tree = Circle(point=Point(22.3190, 87.3094), radius=5.0, fence_type=FenceType.EXCLUSION)
+    gf = Geofence(system)
+    gf.upload_geofence(GeofenceData(polygons=[field, pond], circles=[tree]))
+    items = download(vehicle, FENCE)
+    assert [i["command"] for i in items] == [5001] * 4 + [5002] * 4 + [5004], items
+    assert items[0]["params"][0] == 4 and items[8]["params"][0] == pytest.approx(5.0)
+    assert (items[4]["x"], items[4]["y"]) == (223192000, 873090000)
+    # MAVSDK reads it back as it sent it.
+    back = plugins["mission_raw"].download_geofence()
+    assert [i.command for i in back] == [5001] * 4 + [5002] * 4 + [5004]
+    rally = [MissionItem(seq=k, frame=mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT, command=5100, current=0,
+                         autocontinue=1, param1=0, param2=0, param3=0, param4=0,
+                         x=round(lat * 1e7), y=round(lon * 1e7), z=0.0, mission_type=2)
+             for k, (lat, lon) in enumerate([(22.3190, 87.3087), (22.3194, 87.3095)])]
+    plugins["mission_raw"].upload_rally_points(rally)
+    got = download(vehicle, RALLY)
+    assert [(i["x"], i["y"]) for i in got] == [(r.x, r.y) for r in rally]
+    gf.clear_geofence()
+    assert download(vehicle, FENCE) == []
