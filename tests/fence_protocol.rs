@@ -779,6 +779,57 @@ fn beat(r: &mut Rig) {
     }
 }
 
+/// A mission along the field's north and east edges, 5 m inside them (the
+/// margin is 2 m, stopping from 2 m/s takes 2.3 m): the true position never
+/// leaves the field, and no breach is declared on the way. (At 3 m inside,
+/// the turn onto the edge came within 2.8 m of it, the stop predicted 0.8 m
+/// further: a breach, and RTL.)
+#[test]
+fn a_mission_along_the_fence_line_stays_inside() {
+    let mut r = fenced(&field());
+    let m0 = r.mark();
+    r.upload_local(&[
+        (MAV_CMD_NAV_WAYPOINT, 0.0, 0.0, [0.0, 0.0]),
+        (MAV_CMD_NAV_WAYPOINT, 45.0, -30.0, [0.0, 0.0]),
+        (MAV_CMD_NAV_WAYPOINT, 45.0, 45.0, [0.0, 0.0]),
+        (MAV_CMD_NAV_WAYPOINT, -30.0, 45.0, [0.0, 0.0]),
+    ]);
+    let a = r
+        .recv_since(m0, 2.0, |m| ack_of(MISSION)(m).is_some())
+        .and_then(|m| ack_of(MISSION)(&m))
+        .expect("MISSION_ACK");
+    assert_eq!(a.mavtype, MAV_MISSION_ACCEPTED);
+    assert_eq!(arm(&mut r).result, MAV_RESULT_ACCEPTED);
+    assert_eq!(mode(&mut r, 10.0), MAV_RESULT_ACCEPTED);
+    let m1 = r.mark();
+    // The field spans ±50 m: the least true distance inside its edges.
+    let mut least_room = f64::INFINITY;
+    let end = r.t + 150.0;
+    while r.t < end && !r.v.autopilot().mission_complete() {
+        beat(&mut r);
+        r.tick();
+        let (n, e) = truth_ne(&r);
+        least_room = least_room.min((50.0 - n.abs()).min(50.0 - e.abs()));
+    }
+    assert!(
+        r.v.autopilot().mission_complete(),
+        "mission not complete at {:?} in {:?}: {:?}",
+        truth_ne(&r),
+        r.v.autopilot().mode(),
+        whole_texts(&r.since(m1))
+    );
+    println!("along the fence line 5 m inside: the true position kept {least_room:.2} m inside the field");
+    assert!(
+        least_room > 1.0,
+        "came within {least_room:.2} m of the field's edge"
+    );
+    let said = whole_texts(&r.since(m1));
+    assert!(
+        !said.iter().any(|t| t.contains("Geofence breach")),
+        "{said:?}"
+    );
+}
+
 #[test]
 fn rtl_drives_to_the_nearest_rally_point() {
     let mut r = vehicle();
