@@ -861,3 +861,47 @@ fn rtl_drives_to_the_nearest_rally_point() {
     assert_eq!(mode(&mut r, RTL), MAV_RESULT_ACCEPTED);
     assert!(said(&mut r, m2, "RTL to home, 40 m away"));
 }
+
+/// MISSION_CLEAR_ALL of every list changes three files: its ACK waits for
+/// all three to be durable, not only the last written.
+#[test]
+fn clearing_every_list_is_acknowledged_once_all_three_are_stored() {
+    let mut r = vehicle();
+    assert_eq!(upload(&mut r, FENCE, &field()), MAV_MISSION_ACCEPTED);
+    assert_eq!(upload(&mut r, RALLY, &rally()), MAV_MISSION_ACCEPTED);
+    r.upload_local(&[
+        (MAV_CMD_NAV_WAYPOINT, 0.0, 0.0, [0.0, 0.0]),
+        (MAV_CMD_NAV_WAYPOINT, 10.0, -15.0, [0.0, 0.0]),
+    ]);
+    r.run(0.5);
+    assert_eq!(r.v.autopilot().mission().len(), 2);
+    // From now on the disk holds the writes back.
+    r.disk_always_succeeds = false;
+    let m0 = r.mark();
+    r.send(MavMessage::MISSION_CLEAR_ALL(MISSION_CLEAR_ALL_DATA {
+        target_system: 1,
+        target_component: 1,
+        mission_type: MavMissionType::MAV_MISSION_TYPE_ALL,
+    }));
+    r.run(0.2);
+    let all = MavMissionType::MAV_MISSION_TYPE_ALL;
+    let files: Vec<_> = r.pending.iter().map(|p| p.file).collect();
+    assert_eq!(files.len(), 3, "{files:?}");
+    // The last two stored, the first (the mission) not yet: no ACK.
+    let mut pending = std::mem::take(&mut r.pending);
+    let last = pending.remove(0);
+    for p in pending {
+        r.v.persist_done(p.id, p.file, Ok(()));
+    }
+    r.run(0.2);
+    assert!(
+        r.since(m0).iter().all(|m| ack_of(all)(m).is_none()),
+        "ACK before every list was stored"
+    );
+    r.v.persist_done(last.id, last.file, Ok(()));
+    let a = r
+        .recv_since(m0, 1.0, |m| ack_of(all)(m).is_some())
+        .and_then(|m| ack_of(all)(&m))
+        .expect("ACK once all are stored");
+    assert_eq!(a.mavtype, MAV_MISSION_ACCEPTED);
+}

@@ -122,8 +122,10 @@ pub struct PersistRequest {
 /// Replies held until a state change is durable.
 #[derive(Debug)]
 struct Held {
-    id: u64,
-    file: StateFile,
+    /// The writes (request id, file) that must be durable first: every
+    /// file the message changed (MISSION_CLEAR_ALL of all lists changes
+    /// three).
+    waiting: Vec<(u64, StateFile)>,
     frames: Vec<Outgoing>,
     /// Who asked (a failed mission save is answered with an error to them).
     link: LinkId,
@@ -390,10 +392,25 @@ impl VehicleEndpoint {
 
     /// The runtime wrote (or failed to write) persist request `id` of `file`.
     pub fn persist_done(&mut self, id: u64, file: StateFile, result: Result<(), String>) {
-        let (done, kept): (Vec<Held>, Vec<Held>) = std::mem::take(&mut self.held)
-            .into_iter()
-            .partition(|h| h.file == file && h.id <= id);
-        self.held = kept;
+        // Replies that waited for this write: on success, released once
+        // every file they wait for is durable; on failure, answered now.
+        let ok = result.is_ok();
+        let mut done = Vec::new();
+        for mut h in std::mem::take(&mut self.held) {
+            let this = |(i, f): &(u64, StateFile)| *f == file && *i <= id;
+            if !h.waiting.iter().any(this) {
+                self.held.push(h);
+            } else if !ok {
+                done.push(h);
+            } else {
+                h.waiting.retain(|w| !this(w));
+                if h.waiting.is_empty() {
+                    done.push(h);
+                } else {
+                    self.held.push(h);
+                }
+            }
+        }
         match result {
             Ok(()) => {
                 let had_error = self.save_errors.iter().any(|(f, _)| *f == file);
@@ -721,12 +738,11 @@ impl VehicleEndpoint {
             let bytes = list_bytes(self.ap.rally_items());
             changed.push(self.request(StateFile::Rally, bytes));
         }
-        if let (Some((link, header, first)), Some(last)) = (replies, changed.last()) {
+        if let (Some((link, header, first)), false) = (replies, changed.is_empty()) {
             let frames: Vec<Outgoing> = self.out.drain(first.min(self.out.len())..).collect();
             if !frames.is_empty() {
                 self.held.push(Held {
-                    id: last.0,
-                    file: last.1,
+                    waiting: changed,
                     frames,
                     link,
                     header,
