@@ -359,3 +359,74 @@ fn a_parameter_given_twice_in_a_file_is_an_error_naming_both_lines() {
         "{e}"
     );
 }
+
+// --- fence lists from anywhere ------------------------------------------------
+
+fn any_f32() -> impl Strategy<Value = f32> {
+    prop_oneof![
+        -1000.0f32..1000.0,
+        Just(f32::NAN),
+        Just(f32::INFINITY),
+        Just(0.0),
+        Just(3.0),
+        Just(4.0),
+    ]
+}
+
+fn fence_item() -> impl Strategy<Value = trikepilot::mission::MissionItem> {
+    (
+        prop_oneof![5000u16..=5004, Just(5100u16), Just(16u16), any::<u16>()],
+        any_f32(),
+        // Near home mostly, sometimes anywhere (or off the globe).
+        prop_oneof![223_180_000i32..223_200_000, any::<i32>()],
+        prop_oneof![873_080_000i32..873_100_000, any::<i32>()],
+        any_f32(),
+    )
+        .prop_map(|(command, p1, x, y, z)| trikepilot::mission::MissionItem {
+            command,
+            frame: 0,
+            params: [p1, 0.0, 0.0, 0.0],
+            x,
+            y,
+            z,
+            autocontinue: true,
+        })
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(256))]
+
+    /// Whatever a ground station uploads as a fence or rally list, checking
+    /// it, measuring against it and routing round it never panics.
+    #[test]
+    fn fence_lists_never_panic(items in proptest::collection::vec(fence_item(), 0..24),
+                               px in -80.0f64..80.0, py in -80.0f64..80.0) {
+        use trikepilot::mission::fence::{rally_points, Fence};
+        use trikepilot::navigation::geo::LocalFrame;
+        let _ = rally_points(&items);
+        let home = trikepilot::navigation::geo::GeoPoint::new(22.319, 87.3091, 40.0);
+        if let Ok(f) = Fence::from_items(items, &LocalFrame::new(home)) {
+            let _ = f.room((px, py));
+            let _ = f.segment_room((0.0, 0.0), (px, py));
+            let e = trikepilot::vehicle::geofence::Enforced::zones_only(&f);
+            let _ = trikepilot::vehicle::route::plan(&e, (0.0, 0.0), (px, py), 2.0);
+            for z in &f.zones {
+                if let trikepilot::navigation::fence::Shape::Polygon(p) = &z.shape {
+                    let _ = p.inflate(2.0);
+                    let _ = p.inflate(-2.0);
+                }
+            }
+        }
+    }
+
+    /// Polygons from arbitrary vertices: refused or usable, never a panic.
+    #[test]
+    fn polygons_never_panic(v in proptest::collection::vec((-1e3f64..1e3, -1e3f64..1e3), 0..12),
+                            m in -5.0f64..5.0) {
+        if let Ok(p) = trikepilot::navigation::fence::Polygon::new(v) {
+            let _ = p.contains((0.0, 0.0));
+            let _ = p.inflate(m);
+            prop_assert!(p.area_m2() > 0.0);
+        }
+    }
+}
