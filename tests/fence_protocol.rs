@@ -779,6 +779,57 @@ fn beat(r: &mut Rig) {
     }
 }
 
+/// A mission along the field's north and east edges, 5 m inside them (the
+/// margin is 2 m, stopping from 2 m/s takes 2.3 m): the true position never
+/// leaves the field, and no breach is declared on the way. (At 3 m inside,
+/// the turn onto the edge came within 2.8 m of it, the stop predicted 0.8 m
+/// further: a breach, and RTL.)
+#[test]
+fn a_mission_along_the_fence_line_stays_inside() {
+    let mut r = fenced(&field());
+    let m0 = r.mark();
+    r.upload_local(&[
+        (MAV_CMD_NAV_WAYPOINT, 0.0, 0.0, [0.0, 0.0]),
+        (MAV_CMD_NAV_WAYPOINT, 45.0, -30.0, [0.0, 0.0]),
+        (MAV_CMD_NAV_WAYPOINT, 45.0, 45.0, [0.0, 0.0]),
+        (MAV_CMD_NAV_WAYPOINT, -30.0, 45.0, [0.0, 0.0]),
+    ]);
+    let a = r
+        .recv_since(m0, 2.0, |m| ack_of(MISSION)(m).is_some())
+        .and_then(|m| ack_of(MISSION)(&m))
+        .expect("MISSION_ACK");
+    assert_eq!(a.mavtype, MAV_MISSION_ACCEPTED);
+    assert_eq!(arm(&mut r).result, MAV_RESULT_ACCEPTED);
+    assert_eq!(mode(&mut r, 10.0), MAV_RESULT_ACCEPTED);
+    let m1 = r.mark();
+    // The field spans ±50 m: the least true distance inside its edges.
+    let mut least_room = f64::INFINITY;
+    let end = r.t + 150.0;
+    while r.t < end && !r.v.autopilot().mission_complete() {
+        beat(&mut r);
+        r.tick();
+        let (n, e) = truth_ne(&r);
+        least_room = least_room.min((50.0 - n.abs()).min(50.0 - e.abs()));
+    }
+    assert!(
+        r.v.autopilot().mission_complete(),
+        "mission not complete at {:?} in {:?}: {:?}",
+        truth_ne(&r),
+        r.v.autopilot().mode(),
+        whole_texts(&r.since(m1))
+    );
+    println!("along the fence line 5 m inside: the true position kept {least_room:.2} m inside the field");
+    assert!(
+        least_room > 1.0,
+        "came within {least_room:.2} m of the field's edge"
+    );
+    let said = whole_texts(&r.since(m1));
+    assert!(
+        !said.iter().any(|t| t.contains("Geofence breach")),
+        "{said:?}"
+    );
+}
+
 #[test]
 fn rtl_drives_to_the_nearest_rally_point() {
     let mut r = vehicle();
@@ -809,4 +860,48 @@ fn rtl_drives_to_the_nearest_rally_point() {
     let m2 = r.mark();
     assert_eq!(mode(&mut r, RTL), MAV_RESULT_ACCEPTED);
     assert!(said(&mut r, m2, "RTL to home, 40 m away"));
+}
+
+/// MISSION_CLEAR_ALL of every list changes three files: its ACK waits for
+/// all three to be durable, not only the last written.
+#[test]
+fn clearing_every_list_is_acknowledged_once_all_three_are_stored() {
+    let mut r = vehicle();
+    assert_eq!(upload(&mut r, FENCE, &field()), MAV_MISSION_ACCEPTED);
+    assert_eq!(upload(&mut r, RALLY, &rally()), MAV_MISSION_ACCEPTED);
+    r.upload_local(&[
+        (MAV_CMD_NAV_WAYPOINT, 0.0, 0.0, [0.0, 0.0]),
+        (MAV_CMD_NAV_WAYPOINT, 10.0, -15.0, [0.0, 0.0]),
+    ]);
+    r.run(0.5);
+    assert_eq!(r.v.autopilot().mission().len(), 2);
+    // From now on the disk holds the writes back.
+    r.disk_always_succeeds = false;
+    let m0 = r.mark();
+    r.send(MavMessage::MISSION_CLEAR_ALL(MISSION_CLEAR_ALL_DATA {
+        target_system: 1,
+        target_component: 1,
+        mission_type: MavMissionType::MAV_MISSION_TYPE_ALL,
+    }));
+    r.run(0.2);
+    let all = MavMissionType::MAV_MISSION_TYPE_ALL;
+    let files: Vec<_> = r.pending.iter().map(|p| p.file).collect();
+    assert_eq!(files.len(), 3, "{files:?}");
+    // The last two stored, the first (the mission) not yet: no ACK.
+    let mut pending = std::mem::take(&mut r.pending);
+    let last = pending.remove(0);
+    for p in pending {
+        r.v.persist_done(p.id, p.file, Ok(()));
+    }
+    r.run(0.2);
+    assert!(
+        r.since(m0).iter().all(|m| ack_of(all)(m).is_none()),
+        "ACK before every list was stored"
+    );
+    r.v.persist_done(last.id, last.file, Ok(()));
+    let a = r
+        .recv_since(m0, 1.0, |m| ack_of(all)(m).is_some())
+        .and_then(|m| ack_of(all)(&m))
+        .expect("ACK once all are stored");
+    assert_eq!(a.mavtype, MAV_MISSION_ACCEPTED);
 }
