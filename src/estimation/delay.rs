@@ -53,7 +53,7 @@ const OUTLIER: f64 = 50.0;
 /// assumed delay; a more precise one at nearly full.
 const TRUST_SD_S: f64 = 0.03;
 /// Windows (one per fix while moving) before the estimate is used.
-const MIN_WINDOWS: f64 = 60.0;
+const MIN_WINDOWS: f64 = 300.0;
 /// Windows over less than this tell nothing (m).
 const MIN_MOVE_M: f64 = 0.2;
 
