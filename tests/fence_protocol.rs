@@ -14,6 +14,7 @@ use common::{whole_texts, Rig, GCS, GUIDED, HOME};
 use trikepilot::gcs::mav::*;
 use trikepilot::mission::MissionItem;
 use trikepilot::params::ParamStore;
+use trikepilot::vehicle::Mode;
 use MavCmd::*;
 use MavMissionResult::*;
 use MavResult::*;
@@ -784,6 +785,44 @@ fn beat(r: &mut Rig) {
 /// leaves the field, and no breach is declared on the way. (At 3 m inside,
 /// the turn onto the edge came within 2.8 m of it, the stop predicted 0.8 m
 /// further: a breach, and RTL.)
+/// The mission corridor watches a routed leg too: crawling round the pond
+/// at 8 cm/s, the rover gains less than 0.5 m on the route's corner in
+/// NAV_CORR_STALL (5 s) and AUTO stops in HOLD with the reason, as on any
+/// other leg (before, a routed leg was not watched at all).
+#[test]
+fn the_corridor_watches_a_routed_leg() {
+    let mut r = fenced(&field());
+    set(&mut r, "NAV_CORR_STALL", 5.0);
+    set(&mut r, "CRUISE_SPEED", 0.08);
+    set(&mut r, "WP_SPEED", 0.08);
+    // Straight through the pond from the start: the first leg is routed.
+    let m0 = r.mark();
+    r.upload_local(&[
+        (MAV_CMD_NAV_WAYPOINT, 0.0, 0.0, [0.0, 0.0]),
+        (MAV_CMD_NAV_WAYPOINT, 45.0, 0.0, [0.0, 0.0]),
+    ]);
+    let a = r
+        .recv_since(m0, 2.0, |m| ack_of(MISSION)(m).is_some())
+        .and_then(|m| ack_of(MISSION)(&m))
+        .expect("MISSION_ACK");
+    assert_eq!(a.mavtype, MAV_MISSION_ACCEPTED);
+    assert_eq!(arm(&mut r).result, MAV_RESULT_ACCEPTED);
+    assert_eq!(mode(&mut r, 10.0), MAV_RESULT_ACCEPTED);
+    let m1 = r.mark();
+    r.run(1.0);
+    assert!(
+        r.v.autopilot().nav_route_next().is_some(),
+        "the leg is routed round the pond"
+    );
+    let end = r.t + 30.0;
+    while r.t < end && r.v.autopilot().mode() == Mode::Auto {
+        beat(&mut r);
+        r.tick();
+    }
+    assert_eq!(r.v.autopilot().mode(), Mode::Hold, "AUTO was not stopped");
+    assert!(said(&mut r, m1, "no progress for 5.0 s"));
+}
+
 #[test]
 fn a_mission_along_the_fence_line_stays_inside() {
     let mut r = fenced(&field());

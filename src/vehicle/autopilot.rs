@@ -274,6 +274,12 @@ impl Autopilot {
         &self.params
     }
 
+    /// The next corner of the route round the fence's zones, when the leg
+    /// being driven is routed (local metres, East and North of home).
+    pub fn nav_route_next(&self) -> Option<(f64, f64)> {
+        self.nav.route_next()
+    }
+
     pub fn mode(&self) -> Mode {
         self.mode
     }

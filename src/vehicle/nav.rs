@@ -182,7 +182,8 @@ impl Navigator {
         Some((leg, vkey))
     }
 
-    /// Drive the current corner of a routed leg; true while there is one.
+    /// Drive the current corner of a routed leg; the corner's leg key
+    /// while there is one.
     fn follow_route(
         &mut self,
         key: (usize, i64, i64),
@@ -192,10 +193,8 @@ impl Navigator {
         speed: f64,
         wp_radius: f64,
         out: &mut NavOutput,
-    ) -> bool {
-        let Some((leg, vkey)) = self.route_leg(key, from, to, speed, wp_radius) else {
-            return false;
-        };
+    ) -> Option<(usize, i64, i64)> {
+        let (leg, vkey) = self.route_leg(key, from, to, speed, wp_radius)?;
         let corner = leg.to;
         *out = self.follow(vkey, leg, pose, speed);
         if out.reached {
@@ -206,7 +205,7 @@ impl Navigator {
         }
         // The rover is not at the leg's target: nothing is "reached" yet.
         out.reached = false;
-        true
+        Some(vkey)
     }
 
     pub fn set_config(&mut self, cfg: FollowerConfig) {
@@ -382,7 +381,10 @@ impl Navigator {
         let from = leg_start(self.last_point, to, pose);
         let key = (tag, (to.0 * 1000.0) as i64, (to.1 * 1000.0) as i64);
         let mut out = NavOutput::default();
-        if self.follow_route(key, from, to, pose, speed, wp_radius, &mut out) {
+        if self
+            .follow_route(key, from, to, pose, speed, wp_radius, &mut out)
+            .is_some()
+        {
             return out;
         }
         let from = leg_start(self.last_point, to, pose);
@@ -582,7 +584,23 @@ impl Navigator {
                 let from = leg_start(self.last_point, to, pose);
                 let key = (seq, (to.0 * 1000.0) as i64, (to.1 * 1000.0) as i64);
                 let mut routed = NavOutput::default();
-                if self.follow_route(key, from, to, pose, cruise, radius, &mut routed) {
+                if let Some(corner_key) =
+                    self.follow_route(key, from, to, pose, cruise, radius, &mut routed)
+                {
+                    // A routed leg is watched like any other: off the
+                    // corner's line, or no progress towards the corner.
+                    if let Some(breach) = self.corridor.update(
+                        now_s,
+                        corner_key,
+                        routed.path_dev_m,
+                        routed.dist_to_wp_m,
+                    ) {
+                        self.events.push(NavEvent::LeftCorridor {
+                            seq,
+                            breach,
+                            at: pose.geo,
+                        });
+                    }
                     return routed;
                 }
                 let from = leg_start(self.last_point, to, pose);
