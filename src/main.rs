@@ -1279,44 +1279,9 @@ fn main() -> Result<()> {
             if a.json {
                 println!("{}", serde_json::to_string(&r)?);
             } else {
-                println!(
-                    "mission {}: {}",
-                    a.file.display(),
-                    if r.completed {
-                        "completed"
-                    } else {
-                        "NOT completed"
-                    }
-                );
-                println!(
-                    "  simulated time       {:.1} s ({:.0}× real time)",
-                    r.sim_time_s, r.speedup
-                );
-                if let Some(why) = &r.stopped {
-                    println!("  stopped              {why}");
-                }
-                println!(
-                    "  path deviation       max {:.3} m (true position against the planned path, whole run)",
-                    r.true_max_path_dev_m
-                );
-                println!(
-                    "  cross-track (straight parts) RMS {:.3} m, max {:.3} m",
-                    r.rms_xtrack_m, r.max_xtrack_m
-                );
-                println!(
-                    "  cross-track 20–80 % of each leg: worst leg RMS {:.3} m, max {:.3} m",
-                    r.true_leg_rms_xtrack_m, r.true_leg_max_xtrack_m
-                );
-                println!(
-                    "  worst waypoint miss  {:.3} m over {} waypoints",
-                    r.max_wp_miss_m, r.waypoints
-                );
-                for (seq, miss_m) in &r.passed {
-                    println!("  passed waypoint #{seq} {miss_m:.2} m away (outside its acceptance radius)");
-                }
-                println!(
-                    "  estimate vs truth    RMS {:.3} m, max {:.3} m ({} GNSS fixes, {} refused)",
-                    r.est_err_rms_m, r.est_err_max_m, r.gnss_fixes, r.gnss_rejected
+                print!(
+                    "{}",
+                    trikepilot::sweep::replay::mission_text(&a.file.display().to_string(), &r)
                 );
             }
         }

@@ -73,21 +73,7 @@ pub fn parse_list(text: &str) -> Result<Vec<MissionItem>, Vec<WplError>> {
 pub fn render_list(items: &[MissionItem]) -> String {
     let mut out = String::from("QGC WPL 110\n");
     for (i, it) in items.iter().enumerate() {
-        let _ = writeln!(
-            out,
-            "{}\t0\t{}\t{}\t{}\t{}\t{}\t{}\t{}\t{}\t{}\t{}",
-            i,
-            it.frame,
-            it.command,
-            f(it.params[0]),
-            f(it.params[1]),
-            f(it.params[2]),
-            f(it.params[3]),
-            deg(it.lat_deg()),
-            deg(it.lon_deg()),
-            f(it.z),
-            u8::from(it.autocontinue)
-        );
+        write_item(&mut out, i, false, it.frame, it);
     }
     out
 }
@@ -229,24 +215,29 @@ pub fn render(items: &[MissionItem], current: usize) -> String {
     let mut out = String::from("QGC WPL 110\n");
     for (i, it) in items.iter().enumerate() {
         let frame = if i == 0 { FRAME_GLOBAL } else { it.frame };
-        let _ = writeln!(
-            out,
-            "{}\t{}\t{}\t{}\t{}\t{}\t{}\t{}\t{}\t{}\t{}\t{}",
-            i,
-            u8::from(i == current),
-            frame,
-            it.command,
-            f(it.params[0]),
-            f(it.params[1]),
-            f(it.params[2]),
-            f(it.params[3]),
-            deg(it.lat_deg()),
-            deg(it.lon_deg()),
-            f(it.z),
-            u8::from(it.autocontinue)
-        );
+        write_item(&mut out, i, i == current, frame, it);
     }
     out
+}
+
+/// One item line at full precision, as both writers above write it.
+fn write_item(out: &mut String, i: usize, current: bool, frame: u8, it: &MissionItem) {
+    let _ = writeln!(
+        out,
+        "{}\t{}\t{}\t{}\t{}\t{}\t{}\t{}\t{}\t{}\t{}\t{}",
+        i,
+        u8::from(current),
+        frame,
+        it.command,
+        f(it.params[0]),
+        f(it.params[1]),
+        f(it.params[2]),
+        f(it.params[3]),
+        deg(it.lat_deg()),
+        deg(it.lon_deg()),
+        f(it.z),
+        u8::from(it.autocontinue)
+    );
 }
 
 /// Render items (item 0 = home) exactly as MAVProxy's `wp save` does:
