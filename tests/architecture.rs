@@ -413,3 +413,52 @@ fn the_check_catches_a_direct_mutation_from_the_mavlink_layer() {
         vec!["src/gcs/mission.rs:2: calls Autopilot::set_mission directly".to_string()]
     );
 }
+
+/// Lines of the autopilot that name one mode's own state or entry: a mode
+/// starts (its checks, its navigation, what it keeps) in its file under
+/// `vehicle/modes/`, so that a new mode touches that file and the mode
+/// table, not the autopilot.
+fn mode_specifics_in_the_autopilot(text: &str) -> Vec<String> {
+    const SPECIFIC: &[&str] = &[
+        "ModeState::Loiter",
+        "ModeState::WayBack",
+        "modes::Loiter",
+        "modes::WayBack",
+        "match mode {",
+        "start_rtl(",
+        "start_auto(self.time_s, &pose, from)",
+        "way_back(",
+    ];
+    code_lines(text)
+        .into_iter()
+        .filter(|(_, code)| SPECIFIC.iter().any(|s| code.contains(s)))
+        .map(|(n, code)| format!("autopilot.rs:{n}: {}", code.trim()))
+        .collect()
+}
+
+#[test]
+fn each_mode_starts_in_its_own_file() {
+    let src = Path::new(env!("CARGO_MANIFEST_DIR")).join("src");
+    let text = std::fs::read_to_string(src.join("vehicle/autopilot.rs")).expect("autopilot.rs");
+    let found = mode_specifics_in_the_autopilot(&text);
+    assert!(
+        found.is_empty(),
+        "mode entry in the autopilot:\n{}",
+        found.join("\n")
+    );
+    // The mode table starts every mode.
+    let table = std::fs::read_to_string(src.join("vehicle/modes/mod.rs")).expect("modes/mod.rs");
+    assert!(
+        table.contains("pub fn enter("),
+        "the mode table has no entry"
+    );
+}
+
+#[test]
+fn the_check_catches_a_mode_started_by_the_autopilot() {
+    let found = mode_specifics_in_the_autopilot(
+        "fn set_mode(&mut self, mode: Mode) {\n    match mode {\n        Mode::Rtl => self.nav.start_rtl(&pose, None),\n        _ => {}\n    }\n    // ModeState::Loiter in a comment\n}\n",
+    );
+    assert_eq!(found.len(), 2, "{found:?}");
+    assert!(found[0].starts_with("autopilot.rs:2:"), "{found:?}");
+}

@@ -187,12 +187,10 @@ pub struct Autopilot {
     rally: Vec<GeoPoint>,
     fence_dirty: bool,
     rally_dirty: bool,
-    /// LOITER's point, while in LOITER.
-    loiter: Option<super::modes::Loiter>,
+    /// What the mode keeps while it runs (LOITER's point, SmartRTL's way).
+    mode_state: super::modes::ModeState,
     /// The path driven since arming, for SmartRTL.
     srtl: crate::navigation::srtl::SmartRtlPath,
-    /// SmartRTL's way back, while in SmartRTL.
-    way_back: Option<super::modes::WayBack>,
 }
 
 impl Autopilot {
@@ -253,9 +251,8 @@ impl Autopilot {
             rally: Vec::new(),
             fence_dirty: false,
             rally_dirty: false,
-            loiter: None,
+            mode_state: super::modes::ModeState::None,
             srtl,
-            way_back: None,
         }
     }
 
@@ -722,7 +719,7 @@ impl Autopilot {
     }
 
     pub fn set_mode(&mut self, mode: Mode) -> Result<(), Refusal> {
-        if mode == self.mode && !(mode == Mode::Auto && self.nav.mission_complete()) {
+        if mode == self.mode && !mode.starts_again(&self.nav) {
             return Ok(());
         }
         if mode.is_autonomous() && self.estimator_on() && !self.ekf.usable() {
@@ -730,84 +727,28 @@ impl Autopilot {
             return Err(self.refuse(RefusalReason::ModeChange { mode, why }));
         }
         let pose = self.pose();
-        match mode {
-            Mode::Auto => {
-                if !self.nav.has_mission() {
-                    return Err(self.refuse(RefusalReason::ModeChange {
-                        mode,
-                        why: ModeBlock::NoMission,
-                    }));
-                }
-                if let Some(leg) = crate::mission::leg_near_pole(self.mission()) {
-                    return Err(self.refuse(RefusalReason::ModeChange {
-                        mode,
-                        why: ModeBlock::NearPole(leg),
-                    }));
-                }
-                if let Some(c) = self.mission_fence_conflict(self.mission()) {
-                    return Err(self.refuse(RefusalReason::ModeChange {
-                        mode,
-                        why: ModeBlock::Fence(c),
-                    }));
-                }
-                let from = if self.nav.mission_complete() { 1 } else { 0 };
-                self.nav.start_auto(self.time_s, &pose, from);
-            }
-            Mode::Rtl => {
-                if self.home.is_none() {
-                    return Err(self.refuse(RefusalReason::ModeChange {
-                        mode,
-                        why: ModeBlock::NoHome,
-                    }));
-                }
-                let target = self.rtl_destination();
-                if !self.rally.is_empty() {
-                    let (rally_point, distance_m) = match target {
-                        Some((i, d, _)) => (i, d),
-                        None => (None, 0.0),
-                    };
-                    self.announce(Announcement::ReturnTarget {
-                        rally_point,
-                        distance_m,
-                    });
-                }
-                self.nav.start_rtl(&pose, target.map(|t| t.2));
-            }
-            Mode::Guided => self.nav.start_guided(&pose),
-            Mode::Loiter => {
-                // ArduPilot's loiter point: where the rover would stop.
-                let stop_m =
-                    super::geofence::stopping_distance_m(pose.speed_mps, self.nav.config());
-                let ahead = pose.speed_mps.signum() * stop_m;
-                let (n, e, _) = self.local_pose();
-                let target = self.frame.offset(
-                    n + ahead * pose.heading_ccw.sin(),
-                    e + ahead * pose.heading_ccw.cos(),
-                );
-                self.nav.restart_from(&pose);
-                self.loiter = Some(super::modes::Loiter {
-                    target,
-                    returning: false,
-                });
-            }
-            Mode::SmartRtl => {
-                let Some(points) = self.srtl.way_back(pose.pos) else {
-                    return Err(self.refuse(RefusalReason::ModeChange {
-                        mode,
-                        why: ModeBlock::NoSmartRtlPath,
-                    }));
-                };
-                self.nav.restart_from(&pose);
-                self.way_back = Some(super::modes::WayBack { points, next: 0 });
-            }
-            _ => self.nav.stop(),
+        let home_xy = self.home_ne_m.map(|(n, e)| (e, n));
+        let mut ctx = super::modes::EntryContext {
+            time_s: self.time_s,
+            pose,
+            home: self.home,
+            frame: &self.frame,
+            nav: &mut self.nav,
+            fence: super::geofence::Enforced::new(&self.cfg.failsafe, &self.fence, home_xy),
+            fence_margin_m: self.cfg.failsafe.fence_margin_m,
+            avoid_routes: self.cfg.avoid_routes,
+            rally: &self.rally,
+            rally_cfg: self.cfg.rally,
+            srtl: &mut self.srtl,
+        };
+        let entry = match mode.enter(&mut ctx) {
+            Ok(entry) => entry,
+            Err(why) => return Err(self.refuse(RefusalReason::ModeChange { mode, why })),
+        };
+        if let Some(say) = entry.say {
+            self.announce(say);
         }
-        if mode != Mode::Loiter {
-            self.loiter = None;
-        }
-        if mode != Mode::SmartRtl {
-            self.way_back = None;
-        }
+        self.mode_state = entry.state;
         self.mode = mode;
         // As ArduPilot: every mode change drops a DO_CHANGE_SPEED, so the new
         // mode drives at its own default (WP_SPEED, else CRUISE_SPEED) and a
@@ -1062,24 +1003,6 @@ impl Autopilot {
             self.cfg.failsafe.fence_margin_m,
             self.cfg.avoid_routes,
         )
-    }
-
-    /// Where RTL goes now: the nearest rally point or home, as ArduPilot
-    /// chooses (`RALLY_LIMIT_KM`, `RALLY_INCL_HOME`); the rally point's
-    /// index (`None`: home), its distance and position.
-    fn rtl_destination(&self) -> Option<(Option<usize>, f64, GeoPoint)> {
-        let here = self.position();
-        let r = self.cfg.rally;
-        let to = crate::mission::fence::rtl_destination(
-            &here,
-            &self.rally,
-            self.home,
-            r.limit_m,
-            r.include_home,
-        )?;
-        let (n, e) = here.ne_to(&to);
-        let index = self.rally.iter().position(|p| *p == to);
-        Some((index, n.hypot(e), to))
     }
 
     pub fn mission_current(&self) -> usize {
@@ -1429,8 +1352,7 @@ impl Autopilot {
             speeds,
             cascade: self.cascade.config(),
             nav: &mut self.nav,
-            loiter: &mut self.loiter,
-            way_back: &mut self.way_back,
+            state: &mut self.mode_state,
         };
         let demand = self.mode.demand(&mut ctx);
         if self.mode.is_autonomous() {

@@ -4,9 +4,11 @@
 //! moving when a GNSS fix corrects it) it drives back to the point and
 //! stops again, so it does not hunt around the edge of the circle.
 
-use super::ModeContext;
+use super::{Entry, EntryContext, ModeContext, ModeState};
 use crate::navigation::geo::GeoPoint;
 use crate::vehicle::cascade::Demand;
+use crate::vehicle::geofence::stopping_distance_m;
+use crate::vehicle::refusal::ModeBlock;
 
 /// LOITER's point and whether the rover is on its way back to it.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -15,8 +17,28 @@ pub struct Loiter {
     pub returning: bool,
 }
 
+/// ArduPilot's loiter point: where the rover would stop if it braked now.
+pub fn enter(ctx: &mut EntryContext<'_>) -> Result<Entry, ModeBlock> {
+    let pose = &ctx.pose;
+    let ahead_m = pose.speed_mps.signum() * stopping_distance_m(pose.speed_mps, ctx.nav.config());
+    let (x, y) = pose.pos;
+    let (n, e) = (
+        y + ahead_m * pose.heading_ccw.sin(),
+        x + ahead_m * pose.heading_ccw.cos(),
+    );
+    let target = ctx.frame.offset(n, e);
+    ctx.nav.restart_from(pose);
+    Ok(Entry {
+        state: ModeState::Loiter(Loiter {
+            target,
+            returning: false,
+        }),
+        say: None,
+    })
+}
+
 pub fn demand(ctx: &mut ModeContext<'_>) -> Demand {
-    let Some(l) = ctx.loiter.as_mut() else {
+    let ModeState::Loiter(l) = ctx.state else {
         return super::stop();
     };
     let to = ctx.nav.local(&l.target);

@@ -4,8 +4,10 @@
 //! Each mode has its own file that turns the vehicle's state (a
 //! [`ModeContext`]) into a demand on the control cascade, as ArduPilot's
 //! `mode_*.cpp` do over its libraries; the autopilot keeps arming, the
-//! failsafes, the estimate and the cascade. A new mode is a file and a line
-//! in each table below.
+//! failsafes, the estimate and the cascade. A mode also starts itself
+//! (`enter`): its own checks (AUTO's mission against the fence, RTL's
+//! destination, SmartRTL's way back) and the state it keeps while it runs
+//! ([`ModeState`]). A new mode is a file and a line in each table below.
 
 mod auto;
 mod guided;
@@ -19,10 +21,15 @@ mod steering;
 pub use loiter::Loiter;
 pub use smart_rtl::WayBack;
 
+use super::announce::Announcement;
 use super::autopilot::OperatorInput;
 use super::cascade::{CascadeConfig, Demand};
+use super::config::RallyConfig;
+use super::geofence::Enforced;
 use super::nav::{Navigator, Pose};
-use crate::navigation::geo::GeoPoint;
+use super::refusal::ModeBlock;
+use crate::navigation::geo::{GeoPoint, LocalFrame};
+use crate::navigation::srtl::SmartRtlPath;
 
 /// The vehicle's modes. `custom_mode` values are ArduPilot Rover's.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
@@ -101,6 +108,31 @@ impl Mode {
         )
     }
 
+    /// Asked for while already in it, the mode starts again (AUTO after
+    /// its mission completed: from the first item).
+    pub fn starts_again(self, nav: &Navigator) -> bool {
+        match self {
+            Mode::Auto => auto::starts_again(nav),
+            _ => false,
+        }
+    }
+
+    /// Start the mode: its own checks, then its navigation and state. On
+    /// a refusal nothing has changed.
+    pub fn enter(self, ctx: &mut EntryContext<'_>) -> Result<Entry, ModeBlock> {
+        match self {
+            Mode::Manual | Mode::Steering | Mode::Hold => {
+                ctx.nav.stop();
+                Ok(Entry::default())
+            }
+            Mode::Loiter => loiter::enter(ctx),
+            Mode::Auto => auto::enter(ctx),
+            Mode::Rtl => rtl::enter(ctx),
+            Mode::SmartRtl => smart_rtl::enter(ctx),
+            Mode::Guided => guided::enter(ctx),
+        }
+    }
+
     /// The mode's demand on the cascade this tick.
     pub fn demand(self, ctx: &mut ModeContext<'_>) -> Demand {
         match self {
@@ -131,6 +163,44 @@ pub struct Speeds {
     pub loiter_radius_m: f64,
 }
 
+/// What a mode keeps while it runs, set when it starts and dropped when
+/// the vehicle leaves it.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub enum ModeState {
+    #[default]
+    None,
+    /// LOITER's point.
+    Loiter(Loiter),
+    /// SmartRTL's way back.
+    WayBack(WayBack),
+}
+
+/// A mode that started: what it keeps, and what to tell the operator.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct Entry {
+    pub state: ModeState,
+    pub say: Option<Announcement>,
+}
+
+/// What a mode sees of the vehicle when it is asked to start.
+pub struct EntryContext<'a> {
+    pub time_s: f64,
+    pub pose: Pose,
+    pub home: Option<GeoPoint>,
+    /// The local frame the vehicle navigates in.
+    pub frame: &'a LocalFrame,
+    pub nav: &'a mut Navigator,
+    /// The fence held to now (`None`: off or empty).
+    pub fence: Option<Enforced<'a>>,
+    pub fence_margin_m: f64,
+    /// Legs across a zone may be routed round it (`OA_TYPE` 2).
+    pub avoid_routes: bool,
+    pub rally: &'a [GeoPoint],
+    pub rally_cfg: RallyConfig,
+    /// The path driven since arming.
+    pub srtl: &'a mut SmartRtlPath,
+}
+
 /// What a mode sees of the vehicle in one tick, and the navigation it drives.
 pub struct ModeContext<'a> {
     pub time_s: f64,
@@ -141,10 +211,8 @@ pub struct ModeContext<'a> {
     pub speeds: Speeds,
     pub cascade: &'a CascadeConfig,
     pub nav: &'a mut Navigator,
-    /// LOITER's state (its point), set when the mode starts.
-    pub loiter: &'a mut Option<Loiter>,
-    /// SmartRTL's way back, set when the mode starts.
-    pub way_back: &'a mut Option<WayBack>,
+    /// What the mode keeps, set when it started.
+    pub state: &'a mut ModeState,
 }
 
 /// Standing still on the closed loops.

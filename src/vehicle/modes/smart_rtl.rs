@@ -4,9 +4,10 @@
 //! taken when the mode starts; the autopilot refuses the mode when the path
 //! is unusable, and a failsafe asking for SmartRTL then falls back to RTL.
 
-use super::ModeContext;
+use super::{Entry, EntryContext, ModeContext, ModeState};
 use crate::navigation::path::Vec2;
 use crate::vehicle::cascade::Demand;
+use crate::vehicle::refusal::ModeBlock;
 
 /// The way back (local x East, y North) and the point being driven to.
 #[derive(Debug, Clone, PartialEq)]
@@ -15,8 +16,22 @@ pub struct WayBack {
     pub next: usize,
 }
 
+/// Refused when the recorded path is unusable (the caller of a failsafe
+/// then falls back to RTL).
+pub fn enter(ctx: &mut EntryContext<'_>) -> Result<Entry, ModeBlock> {
+    let points = ctx
+        .srtl
+        .way_back(ctx.pose.pos)
+        .ok_or(ModeBlock::NoSmartRtlPath)?;
+    ctx.nav.restart_from(&ctx.pose);
+    Ok(Entry {
+        state: ModeState::WayBack(WayBack { points, next: 0 }),
+        say: None,
+    })
+}
+
 pub fn demand(ctx: &mut ModeContext<'_>) -> Demand {
-    let Some(w) = ctx.way_back.as_mut() else {
+    let ModeState::WayBack(w) = ctx.state else {
         return super::stop();
     };
     let out = ctx.nav.follow_path(
