@@ -383,8 +383,14 @@ enum SimCommand {
 
 #[derive(Args)]
 struct MissionArgs {
-    /// Mission file (QGC WPL 110).
+    /// Mission file (QGC WPL 110), or a QGroundControl plan (.plan), whose
+    /// geofence is loaded too.
     file: PathBuf,
+    /// A fence list (QGC WPL 110 layout, as `mission import --fence`
+    /// writes it), loaded and enforced as an upload would be; the true
+    /// path is measured against its zones.
+    #[arg(long)]
+    fence: Option<PathBuf>,
     /// Parameter file applied over the defaults.
     #[arg(long)]
     params: Option<PathBuf>,
@@ -1269,8 +1275,21 @@ fn main() -> Result<()> {
         }
         Command::Sim(SimCommand::Mission(a)) => {
             let p = load_params(a.params.as_ref())?;
-            let items = read_mission(&a.file)?;
-            let r = scenario::run_mission(&p, items, a.max_time)?;
+            let (items, mut fence) = if a.file.extension().is_some_and(|e| e == "plan") {
+                let text = read_input(&a.file)?;
+                let imported = trikepilot::mission::plan::parse(&text)
+                    .with_context(|| format!("importing {}", a.file.display()))?;
+                for w in &imported.warnings {
+                    eprintln!("{}: warning: {w}", a.file.display());
+                }
+                (imported.items, imported.fence)
+            } else {
+                (read_mission(&a.file)?, Vec::new())
+            };
+            if let Some(f) = &a.fence {
+                fence = read_list(f)?;
+            }
+            let r = scenario::run_mission_fenced(&p, items, fence, a.max_time)?;
             if let Some(path) = &a.plot {
                 let title = format!("{}: truth, estimate and GNSS fixes", a.file.display());
                 trikepilot::app::plot::plot_track_svg(path, &r.track, &title)

@@ -944,3 +944,51 @@ fn clearing_every_list_is_acknowledged_once_all_three_are_stored() {
         .expect("ACK once all are stored");
     assert_eq!(a.mavtype, MAV_MISSION_ACCEPTED);
 }
+
+/// The shipped field with a pond (`missions/pond_field.*`), driven headless
+/// in AUTO: the first leg runs straight through the pond, one through the
+/// round zone, one 3 m from the field's edge. With the fence enforced the
+/// true path keeps out of every zone, in the default world and in
+/// randomized ones; with the fence off the same mission drives through
+/// the pond (so the figure can fail).
+#[test]
+fn auto_drives_the_pond_field_round_its_zones_in_the_true_path() {
+    use trikepilot::sim::scenario::run_mission_fenced;
+    let read = |f: &str| {
+        std::fs::read_to_string(format!("{}/missions/{f}", env!("CARGO_MANIFEST_DIR")))
+            .expect("read")
+    };
+    let items = trikepilot::mission::wpl::parse(&read("pond_field.waypoints")).expect("mission");
+    let fence = trikepilot::mission::wpl::parse_list(&read("pond_field.fence")).expect("fence");
+    let run =
+        |p: &ParamStore| run_mission_fenced(p, items.clone(), fence.clone(), 1000.0).expect("runs");
+    let mut p = ParamStore::new();
+    p.set(trikepilot::params::P::FENCE_ENABLE, 1.0).unwrap();
+    let r = run(&p);
+    assert!(r.completed, "{:?}", r.stopped);
+    let room = r.true_fence_room_min_m.expect("a fence figure");
+    assert_eq!(r.true_fence_crossings, Some(0));
+    assert_eq!(r.fence_breaches, Some(0));
+    // Routed with FENCE_MARGIN (2 m) and 1 m more of clearance; the leg
+    // along the edge plans 3 m from it.
+    assert!(room > 2.5, "least true room {room:.2} m");
+    // Ordinary worlds: heavier ground, a slow receiver, an outage.
+    for (slip, patch, lag, out_t) in [(0.04, 0.06, 0.20, 20.0), (0.06, 0.08, 0.08, 60.0)] {
+        let mut q = p.clone();
+        q.set(trikepilot::params::P::SIM_SLIP, slip).unwrap();
+        q.set(trikepilot::params::P::SIM_SLIP_PATCH, patch).unwrap();
+        q.set(trikepilot::params::P::SIM_GPS_LAG, lag).unwrap();
+        q.set(trikepilot::params::P::SIM_GPS_OUT_T, out_t).unwrap();
+        q.set(trikepilot::params::P::SIM_GPS_OUT_LEN, 20.0).unwrap();
+        let r = run(&q);
+        assert!(r.completed, "{:?}", r.stopped);
+        assert_eq!(r.true_fence_crossings, Some(0));
+        let room = r.true_fence_room_min_m.expect("a fence figure");
+        assert!(room > 1.0, "slip {slip}: least true room {room:.2} m");
+    }
+    // Fence off: straight through the pond and the round zone.
+    let r = run(&ParamStore::new());
+    assert!(r.completed);
+    assert!(r.true_fence_crossings.is_some_and(|n| n >= 2), "{r:?}");
+    assert!(r.true_fence_room_min_m.is_some_and(|m| m < -5.0));
+}

@@ -432,3 +432,89 @@ fn absurd_options_are_refused_before_anything_runs() {
         assert!(matches!(e, sweep::SweepError::Options(_)), "{e}");
     }
 }
+
+/// A mission with its fence (`fence = "…"` beside `file`): the shipped
+/// fence sweep draws field-rtk.toml's worlds, each run carries the fence's
+/// truth figures and names the fence file, and a row replays with it to
+/// its own figures. A fence that does not check is the spec's problem.
+#[test]
+fn a_fenced_mission_sweeps_and_replays_with_its_fence() {
+    let spec = sweep::spec::load(&repo("sweeps/fence-rtk.toml")).unwrap();
+    let rtk = sweep::spec::load(&repo("sweeps/field-rtk.toml")).unwrap();
+    let m = &spec.missions[0];
+    assert_eq!(m.name, "pond_field");
+    assert_eq!(m.fence.len(), 10);
+    // The world ranges of field-rtk.toml, its receiver class's included.
+    let names = |s: &sweep::SweepSpec| {
+        let mut v: Vec<String> = s.classes[0]
+            .random
+            .iter()
+            .map(|r| format!("{} {:?}", r.name, r.dist))
+            .collect();
+        v.sort();
+        v
+    };
+    assert_eq!(names(&spec), names(&rtk));
+    let events = |s: &sweep::SweepSpec| {
+        let mut v: Vec<String> = s.classes[0]
+            .events
+            .iter()
+            .map(|e| format!("{e:?}"))
+            .collect();
+        v.sort();
+        v
+    };
+    assert_eq!(events(&spec), events(&rtk));
+    let res = sweep::run::run(
+        &spec,
+        &SweepOptions {
+            worlds: Some(3),
+            threads: Some(1),
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    assert_eq!(res.rows.len(), 3);
+    let d = tempfile::tempdir().unwrap();
+    let rows = d.path().join("runs.jsonl");
+    let text: String = res.rows.iter().map(|r| r.to_line() + "\n").collect();
+    std::fs::write(&rows, text).unwrap();
+    for r in &res.rows {
+        assert!(r
+            .fence_file
+            .as_deref()
+            .is_some_and(|f| f.ends_with("pond_field.fence")));
+        assert_eq!(
+            r.figures["true_fence_crossings"],
+            serde_json::json!(0),
+            "{}",
+            r.run_id
+        );
+        let room = r.figures["true_fence_room_min_m"].as_f64().unwrap();
+        assert!(room > 1.0, "{}: {room}", r.run_id);
+    }
+    let again = sweep::replay::replay(&rows, &res.rows[1].run_id, None).unwrap();
+    assert!(again.differences.is_empty(), "{:?}", again.differences);
+    // A broken fence: named with its line.
+    std::fs::write(
+        d.path().join("m.waypoints"),
+        std::fs::read_to_string(repo("missions/pond_field.waypoints")).unwrap(),
+    )
+    .unwrap();
+    let fence = std::fs::read_to_string(repo("missions/pond_field.fence")).unwrap();
+    let two_vertices: String = fence
+        .lines()
+        .enumerate()
+        .filter(|(i, _)| *i != 3 && *i != 4)
+        .map(|(_, l)| format!("{l}\n"))
+        .collect();
+    std::fs::write(d.path().join("bad.fence"), two_vertices).unwrap();
+    let s = d.path().join("s.toml");
+    std::fs::write(
+        &s,
+        "[[mission]]\nfile = \"m.waypoints\"\nfence = \"bad.fence\"\n",
+    )
+    .unwrap();
+    let e = sweep::spec::load(&s).unwrap_err().to_string();
+    assert!(e.contains("s.toml:3:") && e.contains("fence"), "{e}");
+}

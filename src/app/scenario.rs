@@ -13,8 +13,18 @@ pub fn run_mission(
     items: Vec<MissionItem>,
     max_sim_s: f64,
 ) -> Result<MissionReport, ScenarioError> {
+    run_mission_fenced(params, items, Vec::new(), max_sim_s)
+}
+
+/// [`crate::sim::scenario::run_mission_fenced`], timed as [`run_mission`].
+pub fn run_mission_fenced(
+    params: &ParamStore,
+    items: Vec<MissionItem>,
+    fence: Vec<MissionItem>,
+    max_sim_s: f64,
+) -> Result<MissionReport, ScenarioError> {
     let started = std::time::Instant::now();
-    let mut r = crate::sim::scenario::run_mission(params, items, max_sim_s)?;
+    let mut r = crate::sim::scenario::run_mission_fenced(params, items, fence, max_sim_s)?;
     r.wall_time_s = started.elapsed().as_secs_f64();
     r.speedup = if r.wall_time_s > 0.0 {
         r.sim_time_s / r.wall_time_s

@@ -16,7 +16,7 @@
 //! errors this is `e'' + 2ζω e' + ω² e = 0` in distance travelled, with the
 //! spatial frequency set from the look-ahead distance.
 
-use super::path::{corner, norm, wrap, Segment, Vec2};
+use super::path::{corner, norm, wrap, Corner, Segment, Vec2};
 use std::f64::consts::PI;
 
 /// How late the speed loop follows a braking demand (s): the plant's dead
@@ -163,6 +163,31 @@ impl Follower {
         1.15 / self.cfg.max_curvature_1pm.max(1e-3)
     }
 
+    /// How the rover will drive the corner at `at` between `from → at` and
+    /// `at → next` at `cruise_mps` with acceptance radius `radius_m` (the
+    /// pieces after the incoming line; `None`: driven straight through). Route
+    /// planning checks a route's corners as they will be driven.
+    pub fn corner_at(
+        &self,
+        from: Vec2,
+        at: Vec2,
+        next: Vec2,
+        cruise_mps: f64,
+        radius_m: f64,
+    ) -> Option<Corner> {
+        let l_in = norm((at.0 - from.0, at.1 - from.1));
+        let l_out = norm((next.0 - at.0, next.1 - at.1));
+        corner(
+            from,
+            at,
+            next,
+            self.preferred_radius(cruise_mps),
+            self.turn_radius(),
+            0.9 * radius_m,
+            0.15 * l_in.min(l_out),
+        )
+    }
+
     /// Start following a new leg. If the previous leg ended in a corner
     /// towards this one, the part of it not yet driven is kept at the front
     /// of the path.
@@ -191,7 +216,6 @@ impl Follower {
         let mut turn = None;
         if let (Some(next), false, false) = (leg.next, leg.stop, self.cfg.pure_pursuit) {
             let l_in = norm((leg.to.0 - leg.from.0, leg.to.1 - leg.from.1));
-            let l_out = norm((next.0 - leg.to.0, next.1 - leg.to.1));
             // A leg shorter than the acceptance radius is reached where it
             // starts: its direction means nothing (a waypoint on the point
             // the rover starts from), and a turn planned from it would be a
@@ -199,15 +223,7 @@ impl Follower {
             turn = if l_in <= leg.radius_m {
                 None
             } else {
-                corner(
-                    leg.from,
-                    leg.to,
-                    next,
-                    self.preferred_radius(cruise_mps),
-                    self.turn_radius(),
-                    0.9 * leg.radius_m,
-                    0.15 * l_in.min(l_out),
-                )
+                self.corner_at(leg.from, leg.to, next, cruise_mps, leg.radius_m)
             };
             if let Some(c) = &turn {
                 end = c.entry;

@@ -691,6 +691,13 @@ pub struct MissionReport {
     /// estimate error from its start to 5 s after its end (m); a glitch
     /// taken shows as metres.
     pub glitch_err_max_m: Option<f64>,
+    /// With a fence loaded (`null` without): the least room the true
+    /// position ever had to the allowed side of every zone (m; negative:
+    /// it crossed a boundary), and how many times it crossed one.
+    pub true_fence_room_min_m: Option<f64>,
+    pub true_fence_crossings: Option<u32>,
+    /// Breaches the vehicle declared (FENCE_STATUS's count).
+    pub fence_breaches: Option<u32>,
     /// What the vehicle told the operator (STATUSTEXT), with the time (not
     /// in the JSON).
     #[serde(skip)]
@@ -722,6 +729,18 @@ pub fn run_mission(
     items: Vec<crate::mission::MissionItem>,
     max_sim_s: f64,
 ) -> Result<MissionReport, ScenarioError> {
+    run_mission_fenced(params, items, Vec::new(), max_sim_s)
+}
+
+/// [`run_mission`] with the fence list `fence` loaded (empty: none;
+/// enforced as `FENCE_ENABLE` and `FENCE_TYPE` say, routed round as
+/// `OA_TYPE` says), and the true path measured against its zones.
+pub fn run_mission_fenced(
+    params: &ParamStore,
+    items: Vec<crate::mission::MissionItem>,
+    fence: Vec<crate::mission::MissionItem>,
+    max_sim_s: f64,
+) -> Result<MissionReport, ScenarioError> {
     use crate::mission::Command;
     use crate::navigation::geo::GeoPoint;
     use crate::vehicle::{Autopilot, Mode};
@@ -747,6 +766,19 @@ pub fn run_mission(
         .unwrap_or(0.0);
     sim.set_pose(0.0, 0.0, yaw);
     let mut ap = Autopilot::new(params.clone(), home, yaw);
+    // The truth's own copy of the zones, to measure the true path against.
+    let zones = if fence.is_empty() {
+        None
+    } else {
+        Some(
+            crate::mission::fence::Fence::from_items(fence.clone(), &home_frame)
+                .map_err(|e| ScenarioError::Invalid(format!("fence {e}")))?,
+        )
+    };
+    if zones.is_some() {
+        ap.set_fence(fence)
+            .map_err(|r| ScenarioError::Invalid(r.to_string()))?;
+    }
     ap.load_mission(items.clone());
     // The board as the simulated one introduces itself under SITL: whether
     // it can reverse decides how stops are planned (braking or coasting),
@@ -820,6 +852,7 @@ pub fn run_mission(
     let mut path_now: Vec<crate::navigation::path::Segment> = Vec::new();
     let mut path_before: Vec<crate::navigation::path::Segment> = Vec::new();
     let mut path_dev_max = 0.0f64;
+    let (mut fence_room_min, mut fence_crossings, mut outside) = (f64::INFINITY, 0u32, false);
     while t < max_sim_s {
         let sample = sim.step(&act, period);
         t += period;
@@ -953,6 +986,14 @@ pub fn run_mission(
                 tr.north_m.hypot(tr.east_m)
             };
             path_dev_max = path_dev_max.max(d);
+            if let Some(z) = &zones {
+                let room = z.room(p).room_m;
+                fence_room_min = fence_room_min.min(room);
+                if room < 0.0 && !outside {
+                    fence_crossings += 1;
+                }
+                outside = room < 0.0;
+            }
         }
         for (k, (_, w)) in wps.iter().enumerate() {
             // Squared here, the root taken once at the end.
@@ -1040,6 +1081,11 @@ pub fn run_mission(
         // Under 5 m driven the fraction says nothing.
         outage_end_err_frac: outage.filter(|o| o.0 >= 5.0).map(|o| o.1 / o.0),
         glitch_err_max_m,
+        true_fence_room_min_m: zones.as_ref().map(|_| fence_room_min),
+        true_fence_crossings: zones.as_ref().map(|_| fence_crossings),
+        fence_breaches: zones
+            .as_ref()
+            .map(|_| u32::from(ap.fence_status().breaches)),
         gnss_delay_est_ms: ap.estimator_on().then_some(st.gnss_delay_s * 1000.0),
         nees_mean,
         nees_p95,

@@ -7,7 +7,7 @@ use std::path::{Path, PathBuf};
 use super::rows::{self, Row};
 use super::run::figures;
 use super::SweepError;
-use crate::app::scenario::{run_mission, MissionReport};
+use crate::app::scenario::{run_mission_fenced, MissionReport};
 use crate::params::{table, ParamStore};
 
 /// A replayed run: the row it came from, the report, and the figures that
@@ -56,7 +56,20 @@ pub fn replay(
     let items = crate::mission::wpl::parse(&text).map_err(|errors| {
         SweepError::Mission(format!("{}: {} error(s)", file.display(), errors.len()))
     })?;
-    let report = run_mission(&p, items, row.max_time_s)
+    let fence = match &row.fence_file {
+        None => Vec::new(),
+        Some(stored) => {
+            let ff = found(stored, rows_file)?;
+            let text = std::fs::read_to_string(&ff).map_err(|source| SweepError::Io {
+                path: ff.display().to_string(),
+                source,
+            })?;
+            crate::mission::wpl::parse_list(&text).map_err(|errors| {
+                SweepError::Mission(format!("{}: {} error(s)", ff.display(), errors.len()))
+            })?
+        }
+    };
+    let report = run_mission_fenced(&p, items, fence, row.max_time_s)
         .map_err(|e| SweepError::Mission(format!("{}: {e}", file.display())))?;
     let now = figures(&report);
     let differences = row
@@ -81,7 +94,12 @@ pub fn replay(
 /// The row's mission file: as the sweep found it (relative to the folder
 /// it ran in), else beside the rows file.
 fn mission_file(row: &Row, rows_file: &Path) -> Result<PathBuf, SweepError> {
-    let stored = PathBuf::from(&row.mission_file);
+    found(&row.mission_file, rows_file)
+}
+
+/// A file a row names: as stored, else beside the rows file.
+fn found(stored_name: &str, rows_file: &Path) -> Result<PathBuf, SweepError> {
+    let stored = PathBuf::from(stored_name);
     if stored.exists() {
         return Ok(stored);
     }
@@ -91,8 +109,7 @@ fn mission_file(row: &Row, rows_file: &Path) -> Result<PathBuf, SweepError> {
         }
     }
     Err(SweepError::Mission(format!(
-        "{}: not found here (the sweep ran in another folder?): run the replay from that folder or give --mission FILE",
-        row.mission_file
+        "{stored_name}: not found here (the sweep ran in another folder?): run the replay from that folder or give --mission FILE"
     )))
 }
 
@@ -147,5 +164,15 @@ pub fn mission_text(label: &str, r: &MissionReport) -> String {
         "  estimate vs truth    RMS {:.3} m, max {:.3} m ({} GNSS fixes, {} refused)",
         r.est_err_rms_m, r.est_err_max_m, r.gnss_fixes, r.gnss_rejected
     );
+    if let (Some(room), Some(crossed), Some(breaches)) = (
+        r.true_fence_room_min_m,
+        r.true_fence_crossings,
+        r.fence_breaches,
+    ) {
+        let _ = writeln!(
+            out,
+            "  fence                least true room {room:.2} m, {crossed} crossing(s), {breaches} breach(es) declared"
+        );
+    }
     out
 }

@@ -32,6 +32,9 @@ pub struct Row {
     pub figures: BTreeMap<String, serde_json::Value>,
     /// The mission as found when the sweep ran.
     pub mission_file: String,
+    /// The fence list driven with it, as found (absent: none).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub fence_file: Option<String>,
     pub max_time_s: f64,
     /// Every parameter that differs from its default in this run.
     pub params: BTreeMap<String, f64>,
@@ -250,6 +253,7 @@ mod tests {
             ]
             .into(),
             mission_file: "m.waypoints".into(),
+            fence_file: None,
             max_time_s: 10.0,
             params: BTreeMap::new(),
         }

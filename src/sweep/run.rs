@@ -260,6 +260,7 @@ fn run_one(spec: &SweepSpec, seed: u64, bases: &[ParamStore], r: RunRef) -> (Row
         values,
         figures: BTreeMap::new(),
         mission_file: mission.file.display().to_string(),
+        fence_file: mission.fence_file.as_ref().map(|f| f.display().to_string()),
         max_time_s: mission.max_time_s,
         params: non_defaults(&p),
     };
@@ -267,7 +268,12 @@ fn run_one(spec: &SweepSpec, seed: u64, bases: &[ParamStore], r: RunRef) -> (Row
     match problem {
         Some(e) => row.outcome = format!("error: {e}"),
         None => {
-            match crate::sim::scenario::run_mission(&p, mission.items.clone(), mission.max_time_s) {
+            match crate::sim::scenario::run_mission_fenced(
+                &p,
+                mission.items.clone(),
+                mission.fence.clone(),
+                mission.max_time_s,
+            ) {
                 Ok(rep) => {
                     row.figures = figures(&rep);
                     row.outcome = outcome(&rep, mission.max_time_s);

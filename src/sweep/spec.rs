@@ -76,6 +76,9 @@ pub struct MissionSpec {
     /// The file as found (relative to the spec's folder or the current one).
     pub file: PathBuf,
     pub items: Vec<MissionItem>,
+    /// The fence list driven with it (`fence = "…"`), and its file.
+    pub fence: Vec<MissionItem>,
+    pub fence_file: Option<PathBuf>,
     pub max_time_s: f64,
 }
 
@@ -146,6 +149,8 @@ struct RawSpec {
 #[serde(deny_unknown_fields)]
 struct RawMission {
     file: Spanned<String>,
+    /// A fence list (QGC WPL 110 layout) loaded for this mission.
+    fence: Option<Spanned<String>>,
     max_time_s: Option<Spanned<f64>>,
 }
 
@@ -382,10 +387,47 @@ pub fn parse(text: &str, dir: &Path, stem: &str) -> Result<SweepSpec, Vec<SpecPr
                 }
             },
         };
+        let (fence, fence_file) = match &m.fence {
+            None => (Vec::new(), None),
+            Some(path) => {
+                let ff = resolve(dir, path.get_ref());
+                let list = match read_bounded(&ff, MAX_MISSION_BYTES) {
+                    Err(_) => {
+                        pr.at(&path.span(), format!("fence: cannot read {}", ff.display()));
+                        continue;
+                    }
+                    Ok(t) => match crate::mission::wpl::parse_list(&t) {
+                        Ok(list) => list,
+                        Err(errors) => {
+                            for e in errors {
+                                pr.at(&path.span(), format!("fence {}: {e}", ff.display()));
+                            }
+                            continue;
+                        }
+                    },
+                };
+                // Checked now, in the mission's frame, as the vehicle checks
+                // an upload: a broken fence is the spec's problem, not a
+                // thousand failed runs.
+                let home = crate::navigation::geo::GeoPoint::new(
+                    items[0].lat_deg(),
+                    items[0].lon_deg(),
+                    0.0,
+                );
+                let frame = crate::navigation::geo::LocalFrame::new(home);
+                if let Err(e) = crate::mission::fence::Fence::from_items(list.clone(), &frame) {
+                    pr.at(&path.span(), format!("fence {}: {e}", ff.display()));
+                    continue;
+                }
+                (list, Some(ff))
+            }
+        };
         missions.push(MissionSpec {
             name,
             file: f,
             items,
+            fence,
+            fence_file,
             max_time_s,
         });
     }

@@ -301,15 +301,20 @@ pub fn summarize(
         groups.push(group("class", c, &rs));
     }
     // Worst first: runs that did not complete, then by the figure, larger
-    // worse; ties in run order.
+    // worse (smaller with a leading `-`, as for a room kept); ties in run
+    // order.
+    let (figure, sign) = match worst_by.strip_prefix('-') {
+        Some(name) => (name, -1.0),
+        None => (worst_by, 1.0),
+    };
     let mut ranked: Vec<&Row> = rows.iter().collect();
     let key = |r: &Row| {
         (
             !r.completed(),
             r.figures
-                .get(worst_by)
+                .get(figure)
                 .and_then(figure_value)
-                .unwrap_or(f64::INFINITY),
+                .map_or(f64::INFINITY, |v| sign * v),
         )
     };
     ranked.sort_by(|a, b| {
@@ -325,7 +330,7 @@ pub fn summarize(
         .map(|r| WorstRun {
             run_id: r.run_id.clone(),
             outcome: r.outcome.clone(),
-            value: r.figures.get(worst_by).and_then(figure_value),
+            value: r.figures.get(figure).and_then(figure_value),
             replay: format!("trikepilot sweep replay {replay_file} {}", r.run_id),
         })
         .collect();
@@ -478,5 +483,43 @@ mod tests {
         assert!("completed.p42 >= 1.0".parse::<Threshold>().is_err());
         assert!("completed.rate >= x".parse::<Threshold>().is_err());
         assert!("completed >= 1".parse::<Threshold>().is_err());
+    }
+
+    #[test]
+    fn worst_runs_rank_a_leading_minus_smaller_first() {
+        let row = |i: u64, room: f64| crate::sweep::rows::Row {
+            run_id: format!("c-{i}-m"),
+            run_index: i,
+            class: "c".into(),
+            world: i,
+            mission: "m".into(),
+            world_seed: i,
+            outcome: "completed".into(),
+            values: Default::default(),
+            figures: [
+                ("completed".to_string(), serde_json::json!(true)),
+                ("room_m".to_string(), serde_json::json!(room)),
+            ]
+            .into_iter()
+            .collect(),
+            mission_file: "m.waypoints".into(),
+            fence_file: None,
+            max_time_s: 10.0,
+            params: Default::default(),
+        };
+        let rows = vec![row(0, 3.0), row(1, 1.5), row(2, 2.0)];
+        let ids = |by: &str| {
+            summarize(&rows, &[], &[], by, "r.jsonl")
+                .worst
+                .iter()
+                .map(|w| w.run_id.clone())
+                .collect::<Vec<_>>()
+        };
+        assert_eq!(ids("-room_m"), ["c-1-m", "c-2-m", "c-0-m"]);
+        assert_eq!(ids("room_m"), ["c-0-m", "c-2-m", "c-1-m"]);
+        assert_eq!(
+            summarize(&rows, &[], &[], "-room_m", "r").worst[0].value,
+            Some(1.5)
+        );
     }
 }

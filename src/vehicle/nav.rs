@@ -157,7 +157,14 @@ impl Navigator {
             // one never looks like a coming breach; as close as the margin
             // where there is no room for that.
             let stop_m = super::geofence::stopping_distance_m(speed, self.follower.config());
-            let mut via = super::route::plan_clear(&e, from, to, *margin, margin + stop_m)
+            // Its corners checked as the follower will turn them; where the
+            // turns cannot be made to fit, the straight legs alone (the
+            // breach check still stops the rover before a boundary).
+            let follower = &self.follower;
+            let turn = |a: Vec2, at: Vec2, b: Vec2| follower.corner_at(a, at, b, speed, wp_radius);
+            let clear_m = margin + stop_m;
+            let mut via = super::route::plan_driven(&e, from, to, *margin, clear_m, &turn)
+                .or_else(|| super::route::plan_clear(&e, from, to, *margin, clear_m))
                 .or_else(|| super::route::plan(&e, from, to, *margin))
                 .unwrap_or_default();
             via.pop(); // the leg's own target

@@ -11,7 +11,7 @@
 use super::geofence::Enforced;
 use crate::mission::fence::Zone;
 use crate::navigation::fence::Shape;
-use crate::navigation::path::Vec2;
+use crate::navigation::path::{Corner, Vec2};
 
 /// Corners sit this much beyond the margin (m).
 const CLEARANCE_M: f64 = 0.25;
@@ -22,8 +22,12 @@ const CIRCLE_SIDES: usize = 16;
 /// control tick (120 nodes and 64 edges: about a million segment tests).
 pub const MAX_NODES: usize = 120;
 
-fn corners(z: &Zone, grow_m: f64) -> Vec<Vec2> {
-    match (&z.shape, z.inclusion) {
+/// The corners of `z` grown (exclusion) or shrunk (inclusion) by `grow_m`,
+/// each with the unit direction away from its two edges (the outward
+/// bisector at a corner the free space wraps round), along which a corner
+/// is pushed to make room for the turn driven at it.
+fn corners(z: &Zone, grow_m: f64) -> Vec<(Vec2, Vec2)> {
+    let points: Vec<Vec2> = match (&z.shape, z.inclusion) {
         (Shape::Polygon(p), false) => p
             .inflate(grow_m)
             .map(|q| q.vertices().to_vec())
@@ -46,7 +50,24 @@ fn corners(z: &Zone, grow_m: f64) -> Vec<Vec2> {
         // Inside a circle every straight leg between allowed points is
         // allowed: no corners to go round.
         (Shape::Circle(_), true) => Vec::new(),
-    }
+    };
+    let n = points.len();
+    let unit = |v: Vec2| {
+        let l = v.0.hypot(v.1);
+        if l > 1e-12 {
+            (v.0 / l, v.1 / l)
+        } else {
+            (0.0, 0.0)
+        }
+    };
+    (0..n)
+        .map(|k| {
+            let (p, c, q) = (points[(k + n - 1) % n], points[k], points[(k + 1) % n]);
+            let e1 = unit((c.0 - p.0, c.1 - p.1));
+            let e2 = unit((q.0 - c.0, q.1 - c.1));
+            (c, unit((e1.0 - e2.0, e1.1 - e2.1)))
+        })
+        .collect()
 }
 
 /// The shortest route from `from` to `to` keeping `margin_m` from every
@@ -71,31 +92,126 @@ pub fn plan_clear(
     clear_m: f64,
 ) -> Option<Vec<Vec2>> {
     let clear_m = clear_m.max(margin_m);
-    let room_at = |p: Vec2| {
-        fence
-            .zones
-            .iter()
-            .map(|z| z.room_m(p))
-            .fold(f64::INFINITY, f64::min)
-    };
-    if room_at(to) < margin_m || !(from.0.is_finite() && from.1.is_finite()) {
+    let nodes = corner_nodes(fence, clear_m);
+    search(
+        fence,
+        from,
+        to,
+        margin_m,
+        clear_m,
+        &nodes,
+        &vec![0.0; nodes.len()],
+    )
+    .map(|(r, _)| r)
+}
+
+/// Rounds of pushing corners out for their turns before giving up.
+const TURN_ROUNDS: usize = 6;
+/// Spacing of the points checked along a corner's turn (m).
+const TURN_SAMPLE_M: f64 = 0.05;
+
+/// As [`plan_clear`], with every corner of the route checked as the rover
+/// will drive it (`turn(from, at, next)`: the follower's corner, a fillet
+/// inside the corner or a turn at the steering limit round it): a corner
+/// whose turn comes closer than `clear_m` to a boundary is pushed out
+/// along its bisector by what it lacks and the route searched again, so
+/// the turning radius is respected, not only the straight legs. `None`
+/// when no route is found or the turns cannot be made to fit.
+pub fn plan_driven(
+    fence: &Enforced<'_>,
+    from: Vec2,
+    to: Vec2,
+    margin_m: f64,
+    clear_m: f64,
+    turn: &dyn Fn(Vec2, Vec2, Vec2) -> Option<Corner>,
+) -> Option<Vec<Vec2>> {
+    let clear_m = clear_m.max(margin_m);
+    let nodes = corner_nodes(fence, clear_m);
+    let mut push = vec![0.0; nodes.len()];
+    for _ in 0..TURN_ROUNDS {
+        let (route, ids) = search(fence, from, to, margin_m, clear_m, &nodes, &push)?;
+        let mut fits = true;
+        let mut prev = from;
+        for (k, at) in route.iter().enumerate() {
+            let Some(next) = route.get(k + 1) else { break };
+            let lack_m = turn(prev, *at, *next).map_or(0.0, |c| clear_m - least_room_m(fence, &c));
+            if lack_m > 1e-6 {
+                fits = false;
+                push[ids[k]] += lack_m + CLEARANCE_M;
+            }
+            prev = *at;
+        }
+        if fits {
+            return Some(route);
+        }
+    }
+    None
+}
+
+/// The least room to a boundary along a corner's pieces.
+fn least_room_m(fence: &Enforced<'_>, c: &Corner) -> f64 {
+    let mut least = f64::INFINITY;
+    for seg in c.pieces.as_slice() {
+        let len = seg.length();
+        let n = (len / TURN_SAMPLE_M).ceil().max(1.0) as usize;
+        for i in 0..=n {
+            let p = seg.point_at(len * i as f64 / n as f64);
+            least = least.min(room_at(fence, p));
+        }
+    }
+    least
+}
+
+fn room_at(fence: &Enforced<'_>, p: Vec2) -> f64 {
+    fence
+        .zones
+        .iter()
+        .map(|z| z.room_m(p))
+        .fold(f64::INFINITY, f64::min)
+}
+
+/// Every zone corner a route may bend at, placed beyond `clear_m`, with
+/// the direction it is pushed in for a turn.
+fn corner_nodes(fence: &Enforced<'_>, clear_m: f64) -> Vec<(Vec2, Vec2)> {
+    fence
+        .zones
+        .iter()
+        .flat_map(|z| corners(z, clear_m + CLEARANCE_M))
+        .collect()
+}
+
+/// Dijkstra over `from`, `to` and the corners (each pushed by `push`
+/// along its direction) that keep `clear_m`: the route after `from` and,
+/// for each of its points before `to`, the corner it is.
+fn search(
+    fence: &Enforced<'_>,
+    from: Vec2,
+    to: Vec2,
+    margin_m: f64,
+    clear_m: f64,
+    corners: &[(Vec2, Vec2)],
+    push: &[f64],
+) -> Option<(Vec<Vec2>, Vec<usize>)> {
+    let room = |p: Vec2| room_at(fence, p);
+    if room(to) < margin_m || !(from.0.is_finite() && from.1.is_finite()) {
         return None;
     }
-    let start_margin = clear_m.min(room_at(from) - 1e-6);
+    let start_margin = clear_m.min(room(from) - 1e-6);
     if start_margin < 0.0 {
         return None;
     }
-    let goal_margin = clear_m.min(room_at(to) - 1e-6).max(margin_m - 1e-6);
+    let goal_margin = clear_m.min(room(to) - 1e-6).max(margin_m - 1e-6);
     let clear = |a: Vec2, b: Vec2, m: f64| fence.leg_conflict(a, b, m).is_none();
     if clear(from, to, start_margin.min(goal_margin).min(margin_m)) {
-        return Some(vec![to]);
+        return Some((vec![to], Vec::new()));
     }
     let mut nodes = vec![from, to];
-    for z in fence.zones {
-        for c in corners(z, clear_m + CLEARANCE_M) {
-            if room_at(c) >= clear_m {
-                nodes.push(c);
-            }
+    let mut ids = vec![usize::MAX, usize::MAX];
+    for (k, ((c, dir), d)) in corners.iter().zip(push).enumerate() {
+        let c = (c.0 + d * dir.0, c.1 + d * dir.1);
+        if room(c) >= clear_m {
+            nodes.push(c);
+            ids.push(k);
         }
     }
     if nodes.len() > MAX_NODES {
@@ -136,6 +252,7 @@ pub fn plan_clear(
         return None;
     }
     let mut route = vec![nodes[1]];
+    let mut route_ids = Vec::new();
     let mut at = 1;
     while prev[at] != 0 {
         at = prev[at];
@@ -143,9 +260,11 @@ pub fn plan_clear(
             return None;
         }
         route.push(nodes[at]);
+        route_ids.push(ids[at]);
     }
     route.reverse();
-    Some(route)
+    route_ids.reverse();
+    Some((route, route_ids))
 }
 
 /// The length of a route from `from` (m).
@@ -273,5 +392,59 @@ mod tests {
         let r = plan(&e, (0.0, 9.0), (0.0, -10.0), 2.0).unwrap();
         assert_eq!(r, vec![(0.0, -10.0)]);
         assert_eq!(plan(&e, (0.0, 15.0), (0.0, -10.0), 2.0), None, "inside");
+    }
+
+    #[test]
+    fn corners_are_pushed_out_for_the_turn_the_rover_drives() {
+        // A wall 40 m wide just ahead: the route turns almost 90° at each
+        // of its corners. At 3 m/s with a 3 m acceptance radius the
+        // follower's fillet (radius 3.06 m, the lateral-acceleration
+        // limit) cuts 1.27 m inside a 90° corner, more than the 1 m kept
+        // gains at a mitred corner ((√2 − 1) × 1.5 m = 0.62 m).
+        let f = fence(zone(
+            CMD_FENCE_POLYGON_EXCLUSION,
+            &[(-20.0, 10.0), (20.0, 10.0), (20.0, 16.0), (-20.0, 16.0)],
+        ));
+        let e = Enforced::zones_only(&f);
+        let follower =
+            crate::navigation::follower::Follower::new(crate::navigation::follower::test_config());
+        let turn = |a: Vec2, at: Vec2, b: Vec2| follower.corner_at(a, at, b, 3.0, 3.0);
+        let (from, to, margin, clear) = ((0.0, 8.0), (0.0, 18.0), 0.5, 1.0);
+        let worst = |r: &[Vec2]| {
+            let mut prev = from;
+            let mut least = f64::INFINITY;
+            for (k, at) in r.iter().enumerate() {
+                if let Some(next) = r.get(k + 1) {
+                    if let Some(c) = turn(prev, *at, *next) {
+                        least = least.min(least_room_m(&e, &c));
+                    }
+                }
+                prev = *at;
+            }
+            least
+        };
+        // Straight legs only: the turns cut into the room kept.
+        let straight = plan_clear(&e, from, to, margin, clear).unwrap();
+        assert!(straight.len() >= 3, "{straight:?}");
+        let cut = worst(&straight);
+        assert!(cut < clear - 0.3, "straight legs' turns keep {cut:.2} m");
+        // Corners pushed out: every turn keeps the room.
+        let driven = plan_driven(&e, from, to, margin, clear, &turn).unwrap();
+        let kept = worst(&driven);
+        assert!(
+            kept >= clear - 1e-6,
+            "driven turns keep {kept:.2} m: {driven:?}"
+        );
+        // And no more than the turn needs: a little longer, not a detour.
+        let (l0, l1) = (length_m(from, &straight), length_m(from, &driven));
+        assert!(l1 > l0 && l1 < l0 + 4.0, "{l0:.2} → {l1:.2} m");
+        let mut last = from;
+        for p in &driven {
+            assert!(
+                e.leg_conflict(last, *p, margin).is_none(),
+                "{last:?} → {p:?}"
+            );
+            last = *p;
+        }
     }
 }
