@@ -514,8 +514,8 @@
 <field name="Range">0 1000</field>
 <field name="Units">ms</field>
 </param>
-<param humanName="Estimate-lost failsafe" name="Rover:FS_EKF_ACTION" documentation="Estimate-lost failsafe (EK3_ENABLE 1, in AUTO, GUIDED and RTL): 0 off, 1 HOLD, 2 report only" user="Standard">
-<field name="Range">0 2</field>
+<param humanName="Estimate-lost failsafe" name="Rover:FS_EKF_ACTION" documentation="Estimate-lost failsafe (EK3_ENABLE 1, in AUTO, GUIDED and RTL): 0 off, 1 HOLD, 2 report only, 3 HOLD until the estimate is usable again, then the interrupted mode goes on (unless the operator changed mode meanwhile)" user="Standard">
+<field name="Range">0 3</field>
 </param>
 <param humanName="Arming checks: 1 all enabled" name="Rover:ARMING_CHECK" documentation="Arming checks: 1 all enabled (ArduPilot&apos;s meaning; they cannot be disabled)" user="Advanced">
 <field name="Range">1 1</field>

@@ -234,3 +234,54 @@ fn generated_missions_complete_in_the_rtk_world() {
 fn generated_missions_complete_in_the_3d_fix_world() {
     generated_missions_hold(World::Gnss, 3, 6.0);
 }
+
+/// A rover without a gyro loses its estimate in a 29 s outage 6 s into the
+/// slalom (a world of field-rtk.toml's rtk-wheels class). With
+/// FS_EKF_ACTION 1 (HOLD, ArduPilot's) the mission stops there for good;
+/// with 3 it holds, standing still, until the estimate is usable again
+/// and then AUTO goes on to the end, saying so.
+#[test]
+fn a_lost_estimate_holds_then_the_mission_goes_on_with_fs_ekf_action_3() {
+    let world = world_file("wheels_lost_in_outage.parm");
+    let run = |action: f64| {
+        let mut p = world.clone();
+        p.set(P::FS_EKF_ACTION, action).expect("in range");
+        run_mission(&p, mission("slalom.waypoints"), 500.0).expect("runs")
+    };
+    let held = run(1.0);
+    assert!(!held.completed);
+    assert!(
+        held.stopped
+            .as_deref()
+            .is_some_and(|s| s.contains("Position estimate lost")),
+        "{:?}",
+        held.stopped
+    );
+    let r = run(3.0);
+    assert!(r.completed, "{:?}", r.stopped);
+    assert_eq!(r.pauses, 1);
+    // Lost about 31 s in, the fixes back at 35.1 s: held till then.
+    assert!(r.paused_time_s > 2.0, "held {:.1} s", r.paused_time_s);
+    let said = |what: &str| r.texts.iter().any(|(_, t)| t.contains(what));
+    assert!(said("Failsafe: Position estimate lost"), "{:?}", r.texts);
+    assert!(said("Resuming AUTO"), "{:?}", r.texts);
+    // Held means standing: the rover rolled less than 0.5 m from 2 s after
+    // the failsafe (its stop) to the resume.
+    let at = |what: &str| {
+        r.texts
+            .iter()
+            .find(|(_, t)| t.contains(what))
+            .map(|(t, _)| *t)
+            .expect("said")
+    };
+    let (lost_s, back_s) = (at("Position estimate lost"), at("Resuming AUTO"));
+    let rolled = |t: f64| {
+        r.track
+            .iter()
+            .find(|p| p.time_s >= t)
+            .map(|p| p.path_m)
+            .expect("in the track")
+    };
+    let moved = rolled(back_s) - rolled(lost_s + 2.0);
+    assert!(moved < 0.5, "rolled {moved:.2} m while held");
+}

@@ -205,7 +205,7 @@ param_table! {
     GPS_AUTO_CONFIG: Int = 1, [0, 1], "", NONE, "1: configure a u-blox receiver at start (CFG-VALSET: rate and NAV-PVT output); 0: use it as it is configured";
     GPS_RATE_MS: Int = 200, [50, 1000], "ms", NONE, "Navigation rate asked of a u-blox receiver (200: 5 Hz; RTK receivers do 100: 10 Hz)";
     GPS_DELAY_MS: Int = 0, [0, 1000], "ms", NONE, "Time from the receiver's measurement to its message arriving, compensated by the estimator (0: the protocol's typical delay, 120 ms UBX, 200 ms NMEA)";
-    FS_EKF_ACTION: Int = 1, [0, 2], "", NONE, "Estimate-lost failsafe (EK3_ENABLE 1, in AUTO, GUIDED and RTL): 0 off, 1 HOLD, 2 report only";
+    FS_EKF_ACTION: Int = 1, [0, 3], "", NONE, "Estimate-lost failsafe (EK3_ENABLE 1, in AUTO, GUIDED and RTL): 0 off, 1 HOLD, 2 report only, 3 HOLD until the estimate is usable again, then the interrupted mode goes on (unless the operator changed mode meanwhile)";
     // --- arming ---------------------------------------------------------
     ARMING_CHECK: Int = 1, [1, 1], "", RO, "Arming checks: 1 all enabled (ArduPilot's meaning; they cannot be disabled)";
     // --- simulator (SITL plant) -----------------------------------------

@@ -657,6 +657,10 @@ pub struct MissionReport {
     pub stopped: Option<String>,
     /// Simulated time with a failsafe active (s).
     pub failsafe_time_s: f64,
+    /// Stops AUTO came back from (FS_EKF_ACTION 3: held while the estimate
+    /// was lost, then on), and the time spent held in them (s).
+    pub pauses: u32,
+    pub paused_time_s: f64,
     /// The receiver latency the estimator measured by the end (ms; the
     /// one it assumed when it could not tell, `null` without GNSS fusion).
     pub gnss_delay_est_ms: Option<f64>,
@@ -853,6 +857,7 @@ pub fn run_mission_fenced(
     let mut path_before: Vec<crate::navigation::path::Segment> = Vec::new();
     let mut path_dev_max = 0.0f64;
     let (mut fence_room_min, mut fence_crossings, mut outside) = (f64::INFINITY, 0u32, false);
+    let (mut pauses, mut paused_s) = (0u32, 0.0f64);
     while t < max_sim_s {
         let sample = sim.step(&act, period);
         t += period;
@@ -959,9 +964,17 @@ pub fn run_mission_fenced(
             }
         }
         // Stopped: AUTO left by the corridor or a failsafe (one that lets
-        // AUTO go on, reporting only, stops nothing).
+        // AUTO go on, reporting only, stops nothing). A stop that AUTO
+        // comes back from (FS_EKF_ACTION 3) is a pause: counted, not kept.
         if armed && !completed && stopped.is_none() && ap.mode() != Mode::Auto {
             stopped = stop_reason.take();
+        }
+        if stopped.is_some() && ap.mode() == Mode::Auto {
+            stopped = None;
+            pauses += 1;
+        }
+        if ap.resume_pending() {
+            paused_s += period;
         }
         if !ap.failsafes_active().is_empty() {
             failsafe_s += period;
@@ -1025,7 +1038,7 @@ pub fn run_mission_fenced(
                 }
             }
         }
-        if (completed || stopped.is_some()) && tr.speed_mps.abs() < 0.02 {
+        if (completed || (stopped.is_some() && !ap.resume_pending())) && tr.speed_mps.abs() < 0.02 {
             break;
         }
     }
@@ -1130,5 +1143,7 @@ pub fn run_mission_fenced(
         true_max_path_dev_m: path_dev_max,
         stopped,
         failsafe_time_s: failsafe_s,
+        pauses,
+        paused_time_s: paused_s,
     })
 }

@@ -133,6 +133,13 @@ pub fn mission_text(label: &str, r: &MissionReport) -> String {
     if let Some(why) = &r.stopped {
         let _ = writeln!(out, "  stopped              {why}");
     }
+    if r.pauses > 0 {
+        let _ = writeln!(
+            out,
+            "  paused               {} time(s), {:.1} s held until the estimate was usable again",
+            r.pauses, r.paused_time_s
+        );
+    }
     let _ = writeln!(
         out,
         "  path deviation       max {:.3} m (true position against the planned path, whole run)",

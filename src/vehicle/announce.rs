@@ -85,6 +85,8 @@ pub enum Announcement {
         reason: FailsafeReason,
     },
     FailsafeCleared(FailsafeKind),
+    /// The mode a failsafe had stopped goes on (FS_EKF_ACTION 3).
+    Resumed(Mode),
     WaypointReached(usize),
     /// Counted as reached on crossing the line through it, this far away.
     WaypointPassed {
@@ -162,6 +164,7 @@ impl Announcement {
             | A::FenceSet { .. }
             | A::ReturnTarget { .. }
             | A::FailsafeCleared(_)
+            | A::Resumed(_)
             | A::WaypointReached(_)
             | A::MissionComplete => Severity::Info,
         }
@@ -219,6 +222,7 @@ impl fmt::Display for Announcement {
             } => write!(f, "RTL to home, {distance_m:.0} m away"),
             A::Failsafe { kind, reason } => write!(f, "Failsafe: {}: {reason}", kind.name()),
             A::FailsafeCleared(kind) => write!(f, "Failsafe cleared: {}", kind.name()),
+            A::Resumed(mode) => write!(f, "Resuming {}", mode.name()),
             A::WaypointReached(n) => write!(f, "Reached waypoint #{n}"),
             A::WaypointPassed { seq, miss_m } => {
                 write!(f, "Passed waypoint #{seq} {miss_m:.2} m away")
@@ -317,6 +321,7 @@ mod tests {
             (A::Armed, Info, "Arming motors"),
             (A::Disarmed, Info, "Disarming motors"),
             (A::ModeChanged(Mode::Guided), Info, "Mode GUIDED"),
+            (A::Resumed(Mode::Auto), Info, "Resuming AUTO"),
             (
                 A::Refused(RefusalReason::InvalidHome.into()),
                 Warning,
@@ -492,13 +497,14 @@ mod tests {
             A::SmartRtlDeactivated { .. } => 27,
             A::EstimateReset { .. } => 28,
             A::GnssDelayMeasured { .. } => 29,
+            A::Resumed(_) => 30,
         }
     }
 
     #[test]
     fn every_announcement_reads_as_the_operator_sees_it() {
         let cases = every_variant();
-        let mut seen = [false; 30];
+        let mut seen = [false; 31];
         for (a, severity, text) in &cases {
             seen[index(a)] = true;
             assert_eq!(a.to_string(), *text, "{a:?}");

@@ -189,6 +189,9 @@ pub struct Autopilot {
     rally_dirty: bool,
     /// What the mode keeps while it runs (LOITER's point, SmartRTL's way).
     mode_state: super::modes::ModeState,
+    /// The mode a failsafe stopped with `HoldThenResume`, to go on in when
+    /// that failsafe clears.
+    resume_after: Option<(FsKind, Mode)>,
     /// The path driven since arming, for SmartRTL.
     srtl: crate::navigation::srtl::SmartRtlPath,
 }
@@ -252,6 +255,7 @@ impl Autopilot {
             fence_dirty: false,
             rally_dirty: false,
             mode_state: super::modes::ModeState::None,
+            resume_after: None,
             srtl,
         }
     }
@@ -719,6 +723,9 @@ impl Autopilot {
     }
 
     pub fn set_mode(&mut self, mode: Mode) -> Result<(), Refusal> {
+        // Any change of mode, the operator's or a failsafe's, is the last
+        // word: a pending resume is dropped.
+        self.resume_after = None;
         if mode == self.mode && !mode.starts_again(&self.nav) {
             return Ok(());
         }
@@ -855,6 +862,12 @@ impl Autopilot {
             let _ = self.set_mode(Mode::Hold);
         }
         Ok(())
+    }
+
+    /// A failsafe has stopped an autonomous mode that goes on when it
+    /// clears (FS_EKF_ACTION 3).
+    pub fn resume_pending(&self) -> bool {
+        self.resume_after.is_some()
     }
 
     /// Load a mission at start-up (not marked for saving).
@@ -1298,6 +1311,12 @@ impl Autopilot {
                         FsAction::Hold => {
                             let _ = self.set_mode(Mode::Hold);
                         }
+                        FsAction::HoldThenResume => {
+                            let stopped = self.mode;
+                            if self.set_mode(Mode::Hold).is_ok() && stopped.is_autonomous() {
+                                self.resume_after = Some((kind, stopped));
+                            }
+                        }
                         // As ArduPilot: SmartRTL, else RTL, else HOLD.
                         FsAction::SmartRtl => {
                             if self.set_mode(Mode::SmartRtl).is_err()
@@ -1319,6 +1338,18 @@ impl Autopilot {
                 FsEvent::Cleared { kind } => {
                     self.announce(Announcement::FailsafeCleared(kind));
                     self.state_generation += 1;
+                    if let Some((k, mode)) = self.resume_after {
+                        if k == kind && self.armed && self.mode == Mode::Hold {
+                            // Entered as the operator would enter it: its
+                            // checks hold, the leg starts from here.
+                            if self.set_mode(mode).is_ok() {
+                                self.announce(Announcement::Resumed(mode));
+                            }
+                        }
+                        if k == kind {
+                            self.resume_after = None;
+                        }
+                    }
                 }
             }
         }
@@ -1459,6 +1490,52 @@ mod tests {
         // Forced arming overrides.
         ap.arm(true).unwrap();
         assert!(ap.armed());
+    }
+
+    /// FS_EKF_ACTION 3: the failsafe holds, its clearing resumes the mode
+    /// it stopped; an operator's mode change in between is the last word.
+    #[test]
+    fn hold_then_resume_goes_on_unless_the_operator_changed_mode() {
+        use crate::vehicle::failsafe::{Event, Reason};
+        let lost = || Event::Triggered {
+            kind: FsKind::Estimate,
+            action: FsAction::HoldThenResume,
+            reason: Reason::EstimateLost,
+        };
+        let back = || Event::Cleared {
+            kind: FsKind::Estimate,
+        };
+        let mut ap = Autopilot::new(
+            crate::params::World::Ideal.params(),
+            GeoPoint::new(0.0, 0.0, 0.0),
+            0.0,
+        );
+        ap.step(0.0, Some(&sample(0.0)));
+        ap.arm(false).unwrap();
+        ap.set_mode(Mode::Guided).unwrap();
+        ap.act_on_failsafes(vec![lost()]);
+        assert_eq!(ap.mode(), Mode::Hold);
+        assert!(ap.resume_pending());
+        let _ = ap.drain_announcements().count();
+        ap.act_on_failsafes(vec![back()]);
+        assert_eq!(ap.mode(), Mode::Guided);
+        assert!(!ap.resume_pending());
+        assert!(ap
+            .drain_announcements()
+            .any(|a| a.to_string() == "Resuming GUIDED"));
+        // The operator takes MANUAL while it holds: it stays MANUAL.
+        ap.act_on_failsafes(vec![lost()]);
+        assert!(ap.resume_pending());
+        ap.set_mode(Mode::Manual).unwrap();
+        assert!(!ap.resume_pending());
+        ap.act_on_failsafes(vec![back()]);
+        assert_eq!(ap.mode(), Mode::Manual);
+        // Disarmed while it holds: nothing resumes.
+        ap.set_mode(Mode::Guided).unwrap();
+        ap.act_on_failsafes(vec![lost()]);
+        ap.disarm(true).unwrap();
+        ap.act_on_failsafes(vec![back()]);
+        assert_eq!(ap.mode(), Mode::Hold);
     }
 
     /// Issue 15 item 1: a speed set in GUIDED carried into AUTO.

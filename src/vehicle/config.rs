@@ -132,11 +132,12 @@ fn failsafe_config(p: &ParamStore) -> FsConfig {
         fence_margin_m: p.get(P::FENCE_MARGIN),
         fence_action: fence_action(p.get(P::FENCE_ACTION)),
         ekf_enable: p.get(P::EK3_ENABLE) != 0.0 && p.get(P::FS_EKF_ACTION) != 0.0,
-        // FS_EKF_ACTION: ArduPilot Rover's numbers, 1 HOLD, 2 report only.
-        ekf_action: if p.get(P::FS_EKF_ACTION) == 1.0 {
-            FsAction::Hold
-        } else {
-            FsAction::None
+        // FS_EKF_ACTION: ArduPilot Rover's numbers, 1 HOLD, 2 report
+        // only; 3 (trikepilot's) HOLD, then on again once usable.
+        ekf_action: match p.get(P::FS_EKF_ACTION) as i64 {
+            1 => FsAction::Hold,
+            3 => FsAction::HoldThenResume,
+            _ => FsAction::None,
         },
     }
 }

@@ -20,6 +20,10 @@ pub enum Action {
     /// SmartRTL; HOLD if its path is unusable.
     SmartRtlOrHold,
     Disarm,
+    /// HOLD, and once the failsafe clears the autonomous mode it stopped
+    /// goes on (unless the operator changed mode meanwhile): a rover that
+    /// loses its position under trees waits for it instead of giving up.
+    HoldThenResume,
 }
 
 impl Action {
