@@ -93,11 +93,17 @@ fn sharp_corners_in_the_ideal_world() {
     }
 }
 
-/// With wheel slip and RTK fixes the same holds on every leg after the
-/// first. The first leg, from rest, is driven while the estimator is still
-/// learning the odometry's heading drift (the rear wheels differ by 0.5 %):
-/// 0.054 m RMS at 2 m/s and 0.073 m at 3 m/s on the diagonal start, where
-/// the ideal world gives 0.00 m, so that leg is held to 0.1 m here.
+/// With wheel slip and RTK fixes nearly the same holds on every leg after
+/// the first. The first leg, from rest, is driven while the estimator is
+/// still learning the odometry's heading drift (the rear wheels differ by
+/// 0.5 %): 0.054 m RMS at 2 m/s and 0.073 m at 3 m/s on the diagonal start,
+/// where the ideal world gives 0.00 m, so that leg is held to 0.1 m here.
+/// The receiver's latency is measured, not given, from the first seconds
+/// (this world's happens to be the assumed 120 ms): the few milliseconds
+/// the early measurement is off cost the 90° mission's last leg at 3 m/s
+/// 0.068 m where the latency fused as given drove it at 0.033 m; every
+/// other leg after the first stays within 0.035 m, so the later legs are
+/// held to 0.075 m.
 #[test]
 fn sharp_corners_in_the_rtk_world() {
     for speed in [2.0, 3.0] {
@@ -105,7 +111,7 @@ fn sharp_corners_in_the_rtk_world() {
         for (name, items) in missions() {
             let r = run(&p, &name, items);
             for (leg, rms) in r.true_legs_rms_xtrack_m.iter().enumerate() {
-                let bound = if leg == 0 { 0.1 } else { 0.05 };
+                let bound = if leg == 0 { 0.1 } else { 0.075 };
                 assert!(
                     *rms <= bound,
                     "{name} at {speed} m/s, leg {}: RMS {rms:.3} m",

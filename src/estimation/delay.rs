@@ -40,9 +40,13 @@ const WINDOW_MAX_S: f64 = 1.6;
 const MEMORY_S: f64 = 3600.0;
 /// The prior on the delay: 1σ around the assumed one (s).
 const PRIOR_SD_S: f64 = 0.05;
-/// Each fix enters two windows (as the end of one and the start of a
-/// later one), so the misfits are not independent: count half of each.
-const CORRELATION: f64 = 0.5;
+// Windows overlap: one ends at every fix and spans about a second, so at
+// 10 Hz ten of them share each stretch of odometry (and its slip). Each
+// window's misfit is counted by the share of it that is new (the time since
+// the previous fix over its length), so a second of driving is counted
+// once, whatever the receiver's rate, and the information on the delay is
+// not overstated (it was, tenfold, with a fixed half weight; the estimate
+// then had to wait for 300 windows before it was used).
 /// Odometry displacement error over a window, relative (slip the filter's
 /// scale has not caught up with).
 const ODO_REL_SD: f64 = 0.03;
@@ -53,7 +57,7 @@ const OUTLIER: f64 = 50.0;
 /// assumed delay; a more precise one at nearly full.
 const TRUST_SD_S: f64 = 0.03;
 /// Windows (one per fix while moving) before the estimate is used.
-const MIN_WINDOWS: f64 = 300.0;
+const MIN_WINDOWS: f64 = 10.0;
 /// Windows over less than this tell nothing (m).
 const MIN_MOVE_M: f64 = 0.2;
 
@@ -172,14 +176,14 @@ impl DelayBank {
         if self.last_stamp_s.is_some_and(|t| stamp_s <= t) {
             return;
         }
-        let forget = match self.last_stamp_s {
-            Some(t) => (-(stamp_s - t) / MEMORY_S).exp(),
-            None => 1.0,
+        let (forget, gap_s) = match self.last_stamp_s {
+            Some(t) => ((-(stamp_s - t) / MEMORY_S).exp(), stamp_s - t),
+            None => (1.0, 0.0),
         };
         self.last_stamp_s = Some(stamp_s);
         let now = FixRec { stamp_s, n, e, var };
         if let Some(r) = self.reference(stamp_s) {
-            self.window(&now, &r, forget, &odo_at);
+            self.window(&now, &r, forget, gap_s, &odo_at);
         }
         let idx = (self.head + self.len) % FIX_RING;
         self.fixes[idx] = now;
@@ -211,6 +215,7 @@ impl DelayBank {
         now: &FixRec,
         r: &FixRec,
         forget: f64,
+        gap_s: f64,
         odo_at: &impl Fn(f64) -> Option<(f64, f64)>,
     ) {
         let dz = (now.n - r.n, now.e - r.e);
@@ -237,9 +242,16 @@ impl DelayBank {
         if misfit.iter().cloned().fold(f64::INFINITY, f64::min) > OUTLIER {
             return;
         }
+        // The share of the window that no earlier window held (see above).
+        let span_s = now.stamp_s - r.stamp_s;
+        let new_share = if span_s > 0.0 {
+            (gap_s / span_s).clamp(0.0, 1.0)
+        } else {
+            0.0
+        };
         for (c, m) in self.cost.iter_mut().zip(misfit) {
             // Half the χ² term: a negative log likelihood.
-            *c = forget * *c + 0.5 * CORRELATION * m;
+            *c = forget * *c + 0.5 * new_share * m;
         }
         self.windows = forget * self.windows + 1.0;
         self.refresh();
@@ -278,8 +290,10 @@ impl DelayBank {
             }
         }
         self.measured_s = d;
-        // Early windows overstate what they know (a single start from
-        // rest); the estimate is weighed in from `MIN_WINDOWS` on.
+        // With the overlap counted, the curvature is honest, and the
+        // estimate is weighed in by its precision after a few windows
+        // (`MIN_WINDOWS`: a single window cannot tell a delay from a
+        // stumble).
         let w = if self.windows >= MIN_WINDOWS {
             1.0 / (1.0 + (self.sd_s / TRUST_SD_S).powi(2))
         } else {
@@ -296,14 +310,19 @@ mod tests {
     /// A rover on a circle of radius 10 m at 2 m/s; fixes every 0.1 s,
     /// `lag` late, stamped with an assumed 0.12 s.
     fn circle(lag: f64, secs: f64) -> DelayBank {
+        circle_every(lag, secs, 0.1)
+    }
+
+    /// As [`circle`], a fix every `period_s`.
+    fn circle_every(lag: f64, secs: f64, period_s: f64) -> DelayBank {
         let mut b = DelayBank::new(0.12);
         let pos = |t: f64| {
             let a = 0.2 * t;
             (10.0 * a.sin(), 10.0 * (1.0 - a.cos()))
         };
         let mut k = 0;
-        while (k as f64) * 0.1 < secs {
-            let epoch = k as f64 * 0.1;
+        while (k as f64) * period_s < secs {
+            let epoch = k as f64 * period_s;
             let stamp = epoch + lag - 0.12;
             let p = pos(epoch);
             b.on_fix(stamp, p.0, p.1, 0.02f64.powi(2), |t| Some(pos(t)));
@@ -318,6 +337,27 @@ mod tests {
             let b = circle(lag, 600.0);
             assert!((b.fused_s() - lag).abs() < 0.01, "{lag}: {}", b.fused_s());
         }
+    }
+
+    /// Overlapping windows are counted once: the same drive tells as much
+    /// about the delay at 10 Hz as at 5 Hz (a fixed weight per window
+    /// would claim √2 more precision at 10 Hz), and so the measurement is
+    /// used after seconds, not after hundreds of windows.
+    #[test]
+    fn the_rate_of_fixes_does_not_inflate_the_evidence() {
+        let (fast, slow) = (circle_every(0.2, 60.0, 0.1), circle_every(0.2, 60.0, 0.2));
+        let ratio = fast.measured_s().1 / slow.measured_s().1;
+        assert!(
+            (0.85..1.18).contains(&ratio),
+            "1σ at 10 Hz / 5 Hz = {ratio:.3}"
+        );
+        // After 20 s of a gentle turn (0.2 rad/s) the measurement, 1σ about
+        // 35 ms, is weighed in by its precision: a third of the way from
+        // the assumed 120 ms to the true 200 ms, none of it before.
+        let b = circle(0.2, 20.0);
+        let moved = (b.fused_s() - 0.12) / 0.08;
+        assert!((0.2..0.7).contains(&moved), "after 20 s: {}", b.fused_s());
+        assert!((circle(0.2, 600.0).fused_s() - 0.2).abs() < 0.01);
     }
 
     #[test]
