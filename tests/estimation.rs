@@ -457,3 +457,33 @@ fn issue27_a_permanent_shift_is_taken_once_and_announced() {
     let off = (last.est_ne_m.0 - last.true_ne_m.0 - 3.0).hypot(last.est_ne_m.1 - last.true_ne_m.1);
     assert!(off < 0.1, "{off}");
 }
+
+/// A glitch right after an outage (`tests/worlds/glitch_after_outage.parm`,
+/// a world of the field sweep): when the fixes come back the filter is
+/// still unsure, and its gate alone let the 18.5 m glitch pull the estimate
+/// 1.7–1.9 m north, after refusing the good fixes before it as too far
+/// (the filter sure of the wrong side) until a reset. Now the first fixes
+/// after a gap are tested with a doubt of at least 3 % of the way rolled,
+/// and a fix that jumps from the last one fused by more than the odometry
+/// explains is refused whatever the filter's doubt.
+#[test]
+fn a_glitch_after_an_outage_is_not_taken() {
+    let mut p = ParamStore::new();
+    let text =
+        std::fs::read_to_string(repo("tests/worlds/glitch_after_outage.parm")).expect("world file");
+    assert!(p.apply_text(&text).is_empty());
+    for (m, max_s) in [("slalom", 500.0), ("lawnmower_survey", 1500.0)] {
+        let r = run(&p, m, max_s);
+        assert!(r.completed, "{m}: {:?}", r.stopped);
+        let pull = r.glitch_pull_m.expect("drove through the glitch");
+        assert!(
+            pull <= 0.3,
+            "{m}: the glitch pulled the estimate {pull:.2} m"
+        );
+        let err = r.glitch_err_max_m.expect("drove through the glitch");
+        assert!(err <= 0.5, "{m}: {err:.2} m off around the glitch");
+        // The good fixes after the outage were taken without a reset.
+        assert_eq!(r.ekf_resets, 0, "{m}");
+        assert!(r.gnss_rejected <= 10, "{m}: {} refused", r.gnss_rejected);
+    }
+}

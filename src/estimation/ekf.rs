@@ -241,6 +241,9 @@ pub struct Ekf {
     last_distances: Option<(f64, f64)>,
     now_s: f64,
     first_reject_s: Option<f64>,
+    /// The last fix fused: its epoch (s), position (N, E), variance (m²)
+    /// and the odometry chain there, which no later fix moves.
+    last_fix: Option<LastFix>,
     status: EkfStatus,
     /// Cumulative odometry dead reckoning (N, E) (m), see `Entry::odo_ne`,
     /// and its heading (rad).
@@ -279,6 +282,41 @@ const SLIP_MIN_SPEED_MPS: f64 = 0.3;
 /// initial doubt.
 const DELAY_STEP_S: f64 = 0.02;
 const DELAY_STEP_GYRO_BIAS: f64 = 0.002;
+
+/// A fix is checked against the last one fused while that is this recent
+/// (s): longer than any glitch the receiver makes and as long as the
+/// default `EK_RESET_TIME`, so that a glitch is refused whatever the
+/// filter's own doubt (after an outage it can be metres) and a real shift
+/// still resets after `EK_RESET_TIME`.
+const JUMP_WINDOW_S: f64 = 5.0;
+/// The odometry's error over that window, relative to its length, and at
+/// least (m): slip and heading drift over a few seconds.
+const JUMP_ODO_REL: f64 = 0.05;
+const JUMP_ODO_MIN_M: f64 = 0.1;
+/// How many σ of the two fixes and the odometry a jump must be.
+const JUMP_SIGMA: f64 = 5.0;
+
+/// After a gap in the fixes longer than this (s), the position doubt is at
+/// least `GAP_DRIFT_FRAC` of the way rolled since the last fix, in every
+/// direction: the odometry's own covariance follows its modelled errors,
+/// and the unmodelled ones (a gyro bias learned wrong, slip that turns the
+/// heading) grow sideways where it is most sure, which refused the first
+/// fixes after an outage as glitches until `EK_RESET_TIME`.
+/// Only for fixes more precise than this (m², 0.2 m 1σ): an imprecise fix's
+/// own variance already widens its gate past what the odometry drifted,
+/// and widening more let glitches that come at an outage's end through.
+const GAP_S: f64 = 2.0;
+const GAP_DRIFT_FRAC: f64 = 0.03;
+const GAP_FIX_MAX_VAR: f64 = 0.04;
+
+/// See `Ekf::last_fix`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct LastFix {
+    epoch_s: f64,
+    ne: (f64, f64),
+    var: f64,
+    odo_ne: (f64, f64),
+}
 
 /// How far past the newest tick the odometry is extrapolated (s).
 const MAX_EXTRAPOLATE_S: f64 = 0.1;
@@ -332,6 +370,7 @@ impl Ekf {
             last_distances: None,
             now_s: 0.0,
             first_reject_s: None,
+            last_fix: None,
             status: EkfStatus {
                 aligned: false,
                 usable: false,
@@ -411,6 +450,7 @@ impl Ekf {
         self.len = 0;
         self.delay.break_chain();
         self.first_reject_s = None;
+        self.last_fix = None;
         self.status.aligned = false;
         self.status.last_pos_fused_s = None;
         self.refresh_status();
@@ -831,9 +871,43 @@ impl Ekf {
                 ((0.0, 0.0), v)
             }
         };
+        let var = fix
+            .h_acc_m
+            .unwrap_or(self.cfg.pos_noise_m)
+            .max(0.005)
+            .powi(2);
+        let odo_here = odo_at(&self.history, self.head, self.len, epoch);
+        let jumped = self.jumped(epoch, (n, e), var, odo_here);
         let before = self.x;
         let (mut x, mut p) = (entry.x, entry.p);
-        let accepted = self.update(&mut x, &mut p, fix, n - offset.0, e - offset.1, speed)?;
+        if let (Some(last), Some(odo)) = (self.last_fix, odo_here) {
+            if epoch - last.epoch_s > GAP_S && var <= GAP_FIX_MAX_VAR {
+                let rolled = (odo.0 - last.odo_ne.0).hypot(odo.1 - last.odo_ne.1);
+                widen_position(&mut p, GAP_DRIFT_FRAC * rolled);
+            }
+        }
+        let accepted = self.update(
+            &mut x,
+            &mut p,
+            fix,
+            n - offset.0,
+            e - offset.1,
+            speed,
+            jumped,
+        )?;
+        if !accepted {
+            // The doubt was widened to test this fix, not because of it: a
+            // refused fix leaves the filter as it was.
+            p = entry.p;
+        }
+        if accepted {
+            self.last_fix = odo_here.map(|odo_ne| LastFix {
+                epoch_s: epoch,
+                ne: (n, e),
+                var,
+                odo_ne,
+            });
+        }
         // Replay the ticks after the epoch on the corrected state.
         let idx = (self.head + j) % self.history.len();
         if let Some(slot) = self.history.get_mut(idx) {
@@ -852,11 +926,6 @@ impl Ekf {
             }
         }
         if accepted && self.cfg.delay_est {
-            let var = fix
-                .h_acc_m
-                .unwrap_or(self.cfg.pos_noise_m)
-                .max(0.005)
-                .powi(2);
             let (hist, head, len) = (&self.history, self.head, self.len);
             self.delay
                 .on_fix(fix.time_s, n, e, var, |t| odo_at(hist, head, len, t));
@@ -906,7 +975,7 @@ impl Ekf {
     fn fuse_at_current(&mut self, fix: &GnssFix, n: f64, e: f64) -> Result<(), FixRejection> {
         let before = self.x;
         let (mut x, mut p) = (self.x, self.p);
-        let accepted = self.update(&mut x, &mut p, fix, n, e, 0.0)?;
+        let accepted = self.update(&mut x, &mut p, fix, n, e, 0.0, false)?;
         self.commit(x, p, &before, accepted)
     }
 
@@ -935,6 +1004,27 @@ impl Ekf {
     /// Position then velocity update on `(x, p)`; `Ok(true)` when the
     /// position was accepted. A position rejected for longer than
     /// `EK_RESET_TIME` resets the position onto the fix.
+    /// Whether the fix jumped away from the last one fused (within
+    /// `JUMP_WINDOW_S`) by more than the odometry rolled between their
+    /// epochs explains: a glitch, told by the receiver's own consistency
+    /// rather than by the filter's doubt, which after an outage is wide
+    /// enough to let a 20 m glitch through its gate.
+    fn jumped(&self, epoch_s: f64, ne: (f64, f64), var: f64, odo: Option<(f64, f64)>) -> bool {
+        let (Some(last), Some(odo)) = (self.last_fix, odo) else {
+            return false;
+        };
+        let age_s = epoch_s - last.epoch_s;
+        if !(age_s > 0.0 && age_s <= JUMP_WINDOW_S) {
+            return false;
+        }
+        let d_odo = (odo.0 - last.odo_ne.0, odo.1 - last.odo_ne.1);
+        let miss = (ne.0 - last.ne.0 - d_odo.0).hypot(ne.1 - last.ne.1 - d_odo.1);
+        let odo_sd = (JUMP_ODO_REL * d_odo.0.hypot(d_odo.1)).max(JUMP_ODO_MIN_M);
+        let sd = (var + last.var + odo_sd * odo_sd).sqrt();
+        miss > JUMP_SIGMA * sd
+    }
+
+    #[allow(clippy::too_many_arguments)]
     fn update(
         &mut self,
         x: &mut VX,
@@ -943,6 +1033,7 @@ impl Ekf {
         n: f64,
         e: f64,
         odo_speed_mps: f64,
+        jumped: bool,
     ) -> Result<bool, FixRejection> {
         let sd = fix.h_acc_m.unwrap_or(self.cfg.pos_noise_m).max(0.005);
         let r = Matrix2::identity() * (sd * sd);
@@ -950,11 +1041,22 @@ impl Ekf {
         h[(0, IN)] = 1.0;
         h[(1, IE)] = 1.0;
         let y = Vector2::new(n - x[IN], e - x[IE]);
-        let (ok, ratio) = kalman(x, p, &h, &y, &r, self.cfg.pos_gate_sd);
+        let (ok, ratio) = if jumped {
+            // Refused as a gated fix, but teaching the noises nothing: the
+            // jump is the receiver's, not the odometry's. Its test ratio
+            // is still the filter's (on copies: nothing is fused).
+            let (mut xc, mut pc) = (*x, *p);
+            let (_, ratio) = kalman(&mut xc, &mut pc, &h, &y, &r, self.cfg.pos_gate_sd);
+            (false, ratio.max(1.0 + 1e-9))
+        } else {
+            let (ok, ratio) = kalman(x, p, &h, &y, &r, self.cfg.pos_gate_sd);
+            // A refused fix counts as at the gate: far enough to raise the
+            // noises, bounded so that a glitch cannot loosen them without
+            // limit.
+            self.adapt_noise(ratio.min(1.0) * self.cfg.pos_gate_sd);
+            (ok, ratio)
+        };
         self.status.pos_test_ratio = ratio;
-        // A refused fix counts as at the gate: far enough to raise the
-        // noises, bounded so that a glitch cannot loosen them without limit.
-        self.adapt_noise(ratio.min(1.0) * self.cfg.pos_gate_sd);
         if ok {
             self.first_reject_s = None;
             self.status.aligned = true;
@@ -1241,6 +1343,19 @@ fn standstill_bias_update(x: &mut VX, p: &mut MX, rate_rps: f64, arw: f64, dt_s:
 /// The Joseph form `(I − KH) P (I − KH)ᵀ + K R Kᵀ` is evaluated expanded,
 /// `P − K Aᵀ − A Kᵀ + K S Kᵀ` with `A = P Hᵀ` and `S = H P Hᵀ + R`: the
 /// same for any gain `K`, with 5 × 2 products in place of 5 × 5 ones.
+/// Raise the position block of `p` so that its smaller axis is at least
+/// `sd_m`, adding a multiple of the identity (so `p` stays positive).
+fn widen_position(p: &mut MX, sd_m: f64) {
+    let (a, b, c) = (p[(IN, IN)], p[(IN, IE)], p[(IE, IE)]);
+    let least = 0.5 * (a + c) - (0.25 * (a - c) * (a - c) + b * b).sqrt();
+    let want = sd_m * sd_m;
+    if want.is_finite() && least < want {
+        let add = want - least;
+        p[(IN, IN)] += add;
+        p[(IE, IE)] += add;
+    }
+}
+
 fn kalman(
     x: &mut VX,
     p: &mut MX,
@@ -1449,6 +1564,31 @@ mod tests {
         }
         // EK_RESET_TIME 5 s: the filter now believes the receiver.
         assert!((f.filter_pose().0 - (truth + 10.0)).abs() < 0.1);
+    }
+
+    /// The widening lifts the narrow axis to the floor and no less; an
+    /// already wide enough doubt is left alone; P stays symmetric.
+    #[test]
+    fn widen_position_lifts_the_narrow_axis() {
+        let mut p = MX::zeros();
+        p[(IN, IN)] = 4.0;
+        p[(IE, IE)] = 0.01;
+        widen_position(&mut p, 1.0);
+        assert!((p[(IN, IN)] - 4.99).abs() < 1e-12 && (p[(IE, IE)] - 1.0).abs() < 1e-12);
+        // A tilted ellipse: axes 4 and 0.01 at 45°.
+        let mut q = MX::zeros();
+        q[(IN, IN)] = 2.005;
+        q[(IE, IE)] = 2.005;
+        q[(IN, IE)] = 1.995;
+        q[(IE, IN)] = 1.995;
+        widen_position(&mut q, 0.5);
+        let (a, b, c) = (q[(IN, IN)], q[(IN, IE)], q[(IE, IE)]);
+        let least = 0.5 * (a + c) - (0.25 * (a - c) * (a - c) + b * b).sqrt();
+        assert!((least - 0.25).abs() < 1e-12, "{least}");
+        assert_eq!(q[(IN, IE)], q[(IE, IN)]);
+        let before = q;
+        widen_position(&mut q, 0.1);
+        assert_eq!(q, before);
     }
 
     #[test]

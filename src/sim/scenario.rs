@@ -695,6 +695,12 @@ pub struct MissionReport {
     /// estimate error from its start to 5 s after its end (m); a glitch
     /// taken shows as metres.
     pub glitch_err_max_m: Option<f64>,
+    /// The same window: how far the glitch pulled the estimate, the
+    /// largest growth of its error towards the glitch (North, as the
+    /// simulator jumps it) from the glitch's start (m). An estimate still
+    /// settling after an outage shows in the figure above, not in this one:
+    /// this is "was the glitch taken".
+    pub glitch_pull_m: Option<f64>,
     /// With a fence loaded (`null` without): the least room the true
     /// position ever had to the allowed side of every zone (m; negative:
     /// it crossed a boundary), and how many times it crossed one.
@@ -1071,6 +1077,20 @@ pub fn run_mission_fenced(
             _ => None,
         }
     };
+    let glitch_pull_m = glitch.and_then(|(a, b)| {
+        let last = track.last()?;
+        let start = at(a)?;
+        let north = |tp: &TrackPoint| tp.est_ne_m.0 - tp.true_ne_m.0;
+        let sign = params.get(P::SIM_GPS_GLT_M).signum();
+        let n0 = north(start);
+        (last.time_s >= b + 5.0).then(|| {
+            track
+                .iter()
+                .filter(|tp| tp.time_s >= a && tp.time_s <= b + 5.0)
+                .map(|tp| sign * (north(tp) - n0))
+                .fold(0.0, f64::max)
+        })
+    });
     let glitch_err_max_m = glitch.and_then(|(a, b)| {
         let last = track.last()?;
         (last.time_s >= b + 5.0).then(|| {
@@ -1094,6 +1114,7 @@ pub fn run_mission_fenced(
         // Under 5 m driven the fraction says nothing.
         outage_end_err_frac: outage.filter(|o| o.0 >= 5.0).map(|o| o.1 / o.0),
         glitch_err_max_m,
+        glitch_pull_m,
         true_fence_room_min_m: zones.as_ref().map(|_| fence_room_min),
         true_fence_crossings: zones.as_ref().map(|_| fence_crossings),
         fence_breaches: zones
