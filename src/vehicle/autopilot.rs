@@ -1492,6 +1492,19 @@ mod tests {
         assert!(ap.armed());
     }
 
+    /// An autopilot in the ideal world, armed, in GUIDED.
+    fn armed_in_guided() -> Autopilot {
+        let mut ap = Autopilot::new(
+            crate::params::World::Ideal.params(),
+            GeoPoint::new(0.0, 0.0, 0.0),
+            0.0,
+        );
+        ap.step(0.0, Some(&sample(0.0)));
+        ap.arm(false).unwrap();
+        ap.set_mode(Mode::Guided).unwrap();
+        ap
+    }
+
     /// FS_EKF_ACTION 3: the failsafe holds, its clearing resumes the mode
     /// it stopped; an operator's mode change in between is the last word.
     #[test]
@@ -1505,14 +1518,7 @@ mod tests {
         let back = || Event::Cleared {
             kind: FsKind::Estimate,
         };
-        let mut ap = Autopilot::new(
-            crate::params::World::Ideal.params(),
-            GeoPoint::new(0.0, 0.0, 0.0),
-            0.0,
-        );
-        ap.step(0.0, Some(&sample(0.0)));
-        ap.arm(false).unwrap();
-        ap.set_mode(Mode::Guided).unwrap();
+        let mut ap = armed_in_guided();
         ap.act_on_failsafes(vec![lost()]);
         assert_eq!(ap.mode(), Mode::Hold);
         assert!(ap.resume_pending());
@@ -1541,14 +1547,7 @@ mod tests {
     /// Issue 15 item 1: a speed set in GUIDED carried into AUTO.
     #[test]
     fn a_mode_change_drops_the_speed_override() {
-        let mut ap = Autopilot::new(
-            crate::params::World::Ideal.params(),
-            GeoPoint::new(0.0, 0.0, 0.0),
-            0.0,
-        );
-        ap.step(0.0, Some(&sample(0.0)));
-        ap.arm(false).unwrap();
-        ap.set_mode(Mode::Guided).unwrap();
+        let mut ap = armed_in_guided();
         ap.change_speed(3.0).unwrap();
         assert_eq!(ap.speed_override_mps(), Some(3.0));
         assert_eq!(ap.cruise_speed(), 3.0);
