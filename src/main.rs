@@ -773,6 +773,18 @@ fn read_mission(path: &Path) -> Result<Vec<trikepilot::mission::MissionItem>> {
     }
 }
 
+/// A QGroundControl plan: mission, geofence and rally points, its warnings
+/// printed.
+fn read_plan(path: &Path) -> Result<trikepilot::mission::plan::Imported> {
+    let text = read_input(path)?;
+    let imported = trikepilot::mission::plan::parse(&text)
+        .with_context(|| format!("importing {}", path.display()))?;
+    for w in &imported.warnings {
+        eprintln!("{}: warning: {w}", path.display());
+    }
+    Ok(imported)
+}
+
 /// A fence or rally list (QGC WPL 110 layout, no home item).
 fn read_list(path: &Path) -> Result<Vec<trikepilot::mission::MissionItem>> {
     let text = read_input(path)?;
@@ -1276,12 +1288,7 @@ fn main() -> Result<()> {
         Command::Sim(SimCommand::Mission(a)) => {
             let p = load_params(a.params.as_ref())?;
             let (items, mut fence) = if a.file.extension().is_some_and(|e| e == "plan") {
-                let text = read_input(&a.file)?;
-                let imported = trikepilot::mission::plan::parse(&text)
-                    .with_context(|| format!("importing {}", a.file.display()))?;
-                for w in &imported.warnings {
-                    eprintln!("{}: warning: {w}", a.file.display());
-                }
+                let imported = read_plan(&a.file)?;
                 (imported.items, imported.fence)
             } else {
                 (read_mission(&a.file)?, Vec::new())
@@ -1375,12 +1382,7 @@ fn main() -> Result<()> {
             fence,
             rally,
         }) => {
-            let text = read_input(&file)?;
-            let imported = trikepilot::mission::plan::parse(&text)
-                .with_context(|| format!("importing {}", file.display()))?;
-            for w in &imported.warnings {
-                eprintln!("{}: warning: {w}", file.display());
-            }
+            let imported = read_plan(&file)?;
             for (list, path, what, flag) in [
                 (&imported.fence, &fence, "geofence item(s)", "--fence"),
                 (&imported.rally, &rally, "rally point(s)", "--rally"),

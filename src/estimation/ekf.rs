@@ -302,11 +302,12 @@ const JUMP_SIGMA: f64 = 5.0;
 /// and the unmodelled ones (a gyro bias learned wrong, slip that turns the
 /// heading) grow sideways where it is most sure, which refused the first
 /// fixes after an outage as glitches until `EK_RESET_TIME`.
-/// Only for fixes more precise than this (m², 0.2 m 1σ): an imprecise fix's
-/// own variance already widens its gate past what the odometry drifted,
-/// and widening more let glitches that come at an outage's end through.
 const GAP_S: f64 = 2.0;
 const GAP_DRIFT_FRAC: f64 = 0.03;
+/// The widening is only for fixes more precise than this (m², 0.2 m 1σ):
+/// an imprecise fix's own variance already widens its gate past what the
+/// odometry drifted, and widening more let glitches that come at an
+/// outage's end through.
 const GAP_FIX_MAX_VAR: f64 = 0.04;
 
 /// See `Ekf::last_fix`.
@@ -871,11 +872,7 @@ impl Ekf {
                 ((0.0, 0.0), v)
             }
         };
-        let var = fix
-            .h_acc_m
-            .unwrap_or(self.cfg.pos_noise_m)
-            .max(0.005)
-            .powi(2);
+        let var = self.fix_sd_m(fix).powi(2);
         let odo_here = odo_at(&self.history, self.head, self.len, epoch);
         let jumped = self.jumped(epoch, (n, e), var, odo_here);
         let before = self.x;
@@ -895,11 +892,6 @@ impl Ekf {
             speed,
             jumped,
         )?;
-        if !accepted {
-            // The doubt was widened to test this fix, not because of it: a
-            // refused fix leaves the filter as it was.
-            p = entry.p;
-        }
         if accepted {
             self.last_fix = odo_here.map(|odo_ne| LastFix {
                 epoch_s: epoch,
@@ -907,6 +899,10 @@ impl Ekf {
                 var,
                 odo_ne,
             });
+        } else {
+            // The doubt was widened to test this fix, not because of it: a
+            // refused fix leaves the filter as it was.
+            p = entry.p;
         }
         // Replay the ticks after the epoch on the corrected state.
         let idx = (self.head + j) % self.history.len();
@@ -1001,9 +997,12 @@ impl Ekf {
         o.2 = wrap_pi(o.2 - wrap_pi(self.x[IPSI] - before[IPSI]));
     }
 
-    /// Position then velocity update on `(x, p)`; `Ok(true)` when the
-    /// position was accepted. A position rejected for longer than
-    /// `EK_RESET_TIME` resets the position onto the fix.
+    /// A fix's horizontal 1σ (m): the receiver's own accuracy, else
+    /// `EK3_POSNE_M_NSE`, never under 5 mm.
+    fn fix_sd_m(&self, fix: &GnssFix) -> f64 {
+        fix.h_acc_m.unwrap_or(self.cfg.pos_noise_m).max(0.005)
+    }
+
     /// Whether the fix jumped away from the last one fused (within
     /// `JUMP_WINDOW_S`) by more than the odometry rolled between their
     /// epochs explains: a glitch, told by the receiver's own consistency
@@ -1024,6 +1023,10 @@ impl Ekf {
         miss > JUMP_SIGMA * sd
     }
 
+    /// Position then velocity update on `(x, p)`; `Ok(true)` when the
+    /// position was accepted. A position rejected for longer than
+    /// `EK_RESET_TIME` resets the position onto the fix. `jumped`: refused
+    /// by [`Self::jumped`] whatever the gate says.
     #[allow(clippy::too_many_arguments)]
     fn update(
         &mut self,
@@ -1035,7 +1038,7 @@ impl Ekf {
         odo_speed_mps: f64,
         jumped: bool,
     ) -> Result<bool, FixRejection> {
-        let sd = fix.h_acc_m.unwrap_or(self.cfg.pos_noise_m).max(0.005);
+        let sd = self.fix_sd_m(fix);
         let r = Matrix2::identity() * (sd * sd);
         let mut h = MatHx::zeros();
         h[(0, IN)] = 1.0;
@@ -1337,12 +1340,6 @@ fn standstill_bias_update(x: &mut VX, p: &mut MX, rate_rps: f64, arw: f64, dt_s:
     *p = 0.5 * (pn + pn.transpose());
 }
 
-/// A gated Kalman update with a 2-D measurement, Joseph form. Returns
-/// (accepted, test ratio √(yᵀS⁻¹y)/gate).
-///
-/// The Joseph form `(I − KH) P (I − KH)ᵀ + K R Kᵀ` is evaluated expanded,
-/// `P − K Aᵀ − A Kᵀ + K S Kᵀ` with `A = P Hᵀ` and `S = H P Hᵀ + R`: the
-/// same for any gain `K`, with 5 × 2 products in place of 5 × 5 ones.
 /// Raise the position block of `p` so that its smaller axis is at least
 /// `sd_m`, adding a multiple of the identity (so `p` stays positive).
 fn widen_position(p: &mut MX, sd_m: f64) {
@@ -1356,6 +1353,12 @@ fn widen_position(p: &mut MX, sd_m: f64) {
     }
 }
 
+/// A gated Kalman update with a 2-D measurement, Joseph form. Returns
+/// (accepted, test ratio √(yᵀS⁻¹y)/gate).
+///
+/// The Joseph form `(I − KH) P (I − KH)ᵀ + K R Kᵀ` is evaluated expanded,
+/// `P − K Aᵀ − A Kᵀ + K S Kᵀ` with `A = P Hᵀ` and `S = H P Hᵀ + R`: the
+/// same for any gain `K`, with 5 × 2 products in place of 5 × 5 ones.
 fn kalman(
     x: &mut VX,
     p: &mut MX,

@@ -164,7 +164,6 @@ impl Navigator {
             let turn = |a: Vec2, at: Vec2, b: Vec2| follower.corner_at(a, at, b, speed, wp_radius);
             let clear_m = margin + stop_m;
             let mut via = super::route::plan_driven(&e, from, to, *margin, clear_m, &turn)
-                .or_else(|| super::route::plan_clear(&e, from, to, *margin, clear_m))
                 .or_else(|| super::route::plan(&e, from, to, *margin))
                 .unwrap_or_default();
             via.pop(); // the leg's own target

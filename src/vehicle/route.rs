@@ -115,8 +115,9 @@ const TURN_SAMPLE_M: f64 = 0.05;
 /// inside the corner or a turn at the steering limit round it): a corner
 /// whose turn comes closer than `clear_m` to a boundary is pushed out
 /// along its bisector by what it lacks and the route searched again, so
-/// the turning radius is respected, not only the straight legs. `None`
-/// when no route is found or the turns cannot be made to fit.
+/// the turning radius is respected, not only the straight legs. Where the
+/// turns cannot be made to fit in `TURN_ROUNDS`, the straight legs'
+/// route ([`plan_clear`]'s); `None` when there is no route.
 pub fn plan_driven(
     fence: &Enforced<'_>,
     from: Vec2,
@@ -128,24 +129,48 @@ pub fn plan_driven(
     let clear_m = clear_m.max(margin_m);
     let nodes = corner_nodes(fence, clear_m);
     let mut push = vec![0.0; nodes.len()];
+    let mut straight = None;
     for _ in 0..TURN_ROUNDS {
-        let (route, ids) = search(fence, from, to, margin_m, clear_m, &nodes, &push)?;
+        let Some((route, ids)) = search(fence, from, to, margin_m, clear_m, &nodes, &push) else {
+            break;
+        };
         let mut fits = true;
-        let mut prev = from;
-        for (k, at) in route.iter().enumerate() {
-            let Some(next) = route.get(k + 1) else { break };
-            let lack_m = turn(prev, *at, *next).map_or(0.0, |c| clear_m - least_room_m(fence, &c));
+        for (k, room_m) in turn_rooms(fence, from, &route, turn)
+            .into_iter()
+            .enumerate()
+        {
+            let lack_m = clear_m - room_m;
             if lack_m > 1e-6 {
                 fits = false;
                 push[ids[k]] += lack_m + CLEARANCE_M;
             }
-            prev = *at;
         }
         if fits {
             return Some(route);
         }
+        straight.get_or_insert(route);
     }
-    None
+    straight
+}
+
+/// For each corner of `route` (driven from `from`) but its end, the least
+/// room to a boundary along the turn the rover drives there (infinite
+/// where it drives straight through).
+fn turn_rooms(
+    fence: &Enforced<'_>,
+    from: Vec2,
+    route: &[Vec2],
+    turn: &dyn Fn(Vec2, Vec2, Vec2) -> Option<Corner>,
+) -> Vec<f64> {
+    let mut prev = from;
+    route
+        .windows(2)
+        .map(|w| {
+            let room_m = turn(prev, w[0], w[1]).map_or(f64::INFINITY, |c| least_room_m(fence, &c));
+            prev = w[0];
+            room_m
+        })
+        .collect()
 }
 
 /// The least room to a boundary along a corner's pieces.
@@ -411,17 +436,9 @@ mod tests {
         let turn = |a: Vec2, at: Vec2, b: Vec2| follower.corner_at(a, at, b, 3.0, 3.0);
         let (from, to, margin, clear) = ((0.0, 8.0), (0.0, 18.0), 0.5, 1.0);
         let worst = |r: &[Vec2]| {
-            let mut prev = from;
-            let mut least = f64::INFINITY;
-            for (k, at) in r.iter().enumerate() {
-                if let Some(next) = r.get(k + 1) {
-                    if let Some(c) = turn(prev, *at, *next) {
-                        least = least.min(least_room_m(&e, &c));
-                    }
-                }
-                prev = *at;
-            }
-            least
+            turn_rooms(&e, from, r, &turn)
+                .into_iter()
+                .fold(f64::INFINITY, f64::min)
         };
         // Straight legs only: the turns cut into the room kept.
         let straight = plan_clear(&e, from, to, margin, clear).unwrap();
