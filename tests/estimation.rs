@@ -487,3 +487,30 @@ fn a_glitch_after_an_outage_is_not_taken() {
         assert!(r.gnss_rejected <= 10, "{m}: {} refused", r.gnss_rejected);
     }
 }
+
+/// A glitch that outlasts an outage: the first fixes after 27 s without
+/// GNSS are 9 m off for 0.4 s. With the doubt after a gap at 3 % of the
+/// way rolled (1.6 m here) the first of them was inside the gate and the
+/// mission ended 8.7 m from where the estimate put it; at 1 % of it, with
+/// the latency in the filter's state and its covariance consistent, the
+/// glitch is refused and the good fixes after it taken. (The mission ends
+/// 3 s after the glitch, too soon for `glitch_pull_m`.)
+#[test]
+fn a_glitch_at_an_outages_end_is_not_taken() {
+    let mut p = ParamStore::new();
+    let text = std::fs::read_to_string(repo("tests/worlds/glitch_at_outage_end.parm"))
+        .expect("world file");
+    assert!(p.apply_text(&text).is_empty());
+    let r = run(&p, "square_20m", 300.0);
+    assert!(r.completed, "{:?}", r.stopped);
+    // What is left is the outage's own drift (2–3 % of the 55 m driven
+    // in it), and at the last waypoint the estimate is back on the truth.
+    assert!(r.est_err_max_m <= 2.0, "{}", summary(&r));
+    let last = r.track.last().expect("a track");
+    assert!(
+        err(last) <= 0.5,
+        "{:.2} m off at the end; {}",
+        err(last),
+        summary(&r)
+    );
+}

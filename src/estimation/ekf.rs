@@ -1,6 +1,6 @@
-//! GNSS + wheel-odometry fusion: a five-state extended Kalman filter.
+//! GNSS + wheel-odometry fusion: an eight-state extended Kalman filter.
 //!
-//! State `x = [N, E, ψ, k, c, b, g]`: the rear-axle midpoint North and East of
+//! State `x = [N, E, ψ, k, c, b, g, τ]`: the rear-axle midpoint North and East of
 //! the origin (m), the heading clockwise from North (rad), the odometry
 //! scale `k` (true distance and turn per distance and turn the encoders
 //! report: 1/(1 − slip))
@@ -9,7 +9,9 @@
 //! distance, not time), and the yaw gyro's bias `b` (rad/s,
 //! counter-clockwise) and scale-factor error `g` (the gyro reads
 //! `(1 + g)` times the true rate: a loop driven one way round turns that
-//! error into a steady heading drift). With a gyro on the motor board the heading turns
+//! error into a steady heading drift), and the receiver's latency `τ` (s:
+//! a fix is fused at the epoch it gives, and what is left of its error
+//! moves the fix along the velocity). With a gyro on the motor board the heading turns
 //! with the gyro (its bias estimated: from the fixes, and at every
 //! standstill, where the true rate is zero), and the wheels give the
 //! distance only; without one, the wheels give both. Slipping wheels err
@@ -25,7 +27,6 @@
 //!
 //! No allocation after construction: the buffer is a fixed ring.
 
-use super::delay::DelayBank;
 use super::odometry::wrap_pi;
 use crate::interfaces::{FixType, GnssFix};
 use crate::navigation::geo::{GeoPoint, LocalFrame};
@@ -33,7 +34,7 @@ use crate::params::{ParamStore, P};
 use nalgebra::{Matrix2, SMatrix, SVector, Vector2};
 
 /// The number of states.
-const NX: usize = 7;
+const NX: usize = 8;
 type VX = SVector<f64, NX>;
 type MX = SMatrix<f64, NX, NX>;
 type MatHx = SMatrix<f64, 2, NX>;
@@ -46,6 +47,7 @@ const IK: usize = 3;
 const IC: usize = 4;
 const IB: usize = 5;
 const IS: usize = 6;
+const ID: usize = 7;
 
 /// Past ticks kept for fusing late fixes: 12.8 s at the default 0.05 s
 /// loop, 1.28 s at the fastest 0.005 s one, either above any receiver's
@@ -179,8 +181,10 @@ struct Entry {
     p: MX,
     /// The odometry's own dead reckoning (N, E) at this tick (m): the sum
     /// of the predicted position increments, which no fix moves; the
-    /// latency estimate compares GNSS displacements with it.
+    /// glitch check compares GNSS displacements with it.
     odo_ne: (f64, f64),
+    /// The distance rolled so far by that chain (m).
+    odo_path_m: f64,
 }
 
 /// What the filter tells the rest of the vehicle.
@@ -205,10 +209,10 @@ pub struct EkfStatus {
     pub fused: u32,
     pub rejected: u32,
     /// The receiver's latency as estimated (s): measurement epoch to the
-    /// fix's arrival (the assumed one while the evidence is weak, or with
-    /// `EK_DELAY_EST` 0).
+    /// fix's arrival (the assumed one with `EK_DELAY_EST` 0).
     pub gnss_delay_s: f64,
-    /// The measurement alone and its 1σ (s; infinite before evidence).
+    /// The same, as measured (s), and its 1σ (s; its prior's before any
+    /// motion, infinite when not estimated).
     pub gnss_delay_measured_s: f64,
     pub gnss_delay_sd_s: f64,
     /// The factor the innovations raised the odometry noises by (≥ 1).
@@ -248,11 +252,11 @@ pub struct Ekf {
     /// Cumulative odometry dead reckoning (N, E) (m), see `Entry::odo_ne`,
     /// and its heading (rad).
     odo_ne: (f64, f64),
+    odo_path_m: f64,
     odo_yaw: f64,
     odo_k: f64,
     /// The scale averaged over the last `SCALE_MEAN_M` rolled with fixes.
     k_mean: f64,
-    delay: DelayBank,
     /// The latency the driver stamps fixes with, once it said (s).
     stamp_delay_s: Option<f64>,
     /// Smoothed position NIS per degree of freedom (1 when consistent).
@@ -277,11 +281,13 @@ const MAX_GYRO_RPS: f64 = 10.0;
 const STANDSTILL_GATE_SD: f64 = 5.0;
 /// Slower than this (m/s) the Hall speed's few edges tell no slip.
 const SLIP_MIN_SPEED_MPS: f64 = 0.3;
-/// A change of the latency fused at larger than this (s) loosens the
-/// gyro's bias to at least this 1σ (rad/s) and its scale to half its
-/// initial doubt.
-const DELAY_STEP_S: f64 = 0.02;
-const DELAY_STEP_GYRO_BIAS: f64 = 0.002;
+/// The receiver's latency: its 1σ before any evidence, around the assumed
+/// one (s; receivers are 50–250 ms), how fast it may wander (s/√s), and
+/// the range it is kept in (s).
+const DELAY_P0_S: f64 = 0.06;
+const DELAY_RW_S_PER_SQRT_S: f64 = 3e-4;
+const DELAY_MIN_S: f64 = 0.0;
+const DELAY_MAX_S: f64 = 0.5;
 
 /// A fix is checked against the last one fused while that is this recent
 /// (s): longer than any glitch the receiver makes and as long as the
@@ -301,14 +307,44 @@ const JUMP_SIGMA: f64 = 5.0;
 /// direction: the odometry's own covariance follows its modelled errors,
 /// and the unmodelled ones (a gyro bias learned wrong, slip that turns the
 /// heading) grow sideways where it is most sure, which refused the first
-/// fixes after an outage as glitches until `EK_RESET_TIME`.
+/// fixes after an outage as glitches until `EK_RESET_TIME`. 1 % of the
+/// distance: with the latency in the state the covariance is consistent
+/// (NEES about 2), and 3 % let a 9 m glitch at an outage's end through
+/// (`tests/estimation.rs::a_glitch_at_an_outages_end_is_not_taken`).
 const GAP_S: f64 = 2.0;
-const GAP_DRIFT_FRAC: f64 = 0.03;
+const GAP_DRIFT_FRAC: f64 = 0.01;
 /// The widening is only for fixes more precise than this (m², 0.2 m 1σ):
 /// an imprecise fix's own variance already widens its gate past what the
 /// odometry drifted, and widening more let glitches that come at an
 /// outage's end through.
 const GAP_FIX_MAX_VAR: f64 = 0.04;
+
+/// How the rover moved at a fix's epoch, by the odometry, for the
+/// latency's part in the fix.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+struct EpochMotion {
+    /// Speed (m/s) and its rate of change (m/s²), before the scale.
+    speed_mps: f64,
+    accel_mps2: f64,
+    /// The heading's rate (rad/s, clockwise as the heading).
+    yaw_rate_rps: f64,
+}
+
+impl EpochMotion {
+    /// From the increments of the ticks either side of the epoch.
+    fn between(before: &Input, after: &Input) -> Self {
+        let rate = |d: f64, dt: f64| if dt > 0.0 { d / dt } else { 0.0 };
+        let speed_mps = rate(after.ds_m, after.dt_s);
+        let span_s = 0.5 * (before.dt_s + after.dt_s);
+        let accel_mps2 = rate(speed_mps - rate(before.ds_m, before.dt_s), span_s);
+        let turn = after.gyro_dtheta_rad.unwrap_or(after.dtheta_rad);
+        EpochMotion {
+            speed_mps,
+            accel_mps2,
+            yaw_rate_rps: -rate(turn, after.dt_s),
+        }
+    }
+}
 
 /// See `Ekf::last_fix`.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -317,6 +353,7 @@ struct LastFix {
     ne: (f64, f64),
     var: f64,
     odo_ne: (f64, f64),
+    odo_path_m: f64,
 }
 
 /// How far past the newest tick the odometry is extrapolated (s).
@@ -355,6 +392,7 @@ impl Ekf {
             x: VX::zeros(),
             p: MX::zeros(),
             odo_ne: (0.0, 0.0),
+            odo_path_m: 0.0,
         };
         let mut e = Ekf {
             cfg,
@@ -392,10 +430,10 @@ impl Ekf {
                 last_reset_m: 0.0,
             },
             odo_ne: (0.0, 0.0),
+            odo_path_m: 0.0,
             odo_yaw: 0.0,
             odo_k: 1.0,
             k_mean: 1.0,
-            delay: DelayBank::new(cfg.gnss_delay_assumed_s),
             stamp_delay_s: None,
             nis_avg: 1.0,
             slip_mean: None,
@@ -412,13 +450,39 @@ impl Ekf {
         if let Some(d) = self.stamp_delay_s {
             cfg.gnss_delay_assumed_s = d;
         }
-        self.delay.set_assumed_s(cfg.gnss_delay_assumed_s);
         self.status.noise_scale = self.status.noise_scale.min(cfg.noise_adapt_max).max(1.0);
+        let was_estimating = self.cfg.delay_est;
         self.cfg = cfg;
+        if !cfg.delay_est || !self.status.aligned {
+            // Trusted as configured, or no evidence yet: the latency is the
+            // assumed one (with its prior doubt when it is to be measured).
+            self.set_delay_state(cfg.gnss_delay_assumed_s, self.delay_prior_var());
+        } else if !was_estimating {
+            self.set_delay_state(self.x[ID], self.delay_prior_var());
+        }
         self.out_decay = (f64::NAN, 1.0);
         if track_m > 0.0 {
             self.track_m = track_m;
         }
+    }
+
+    /// The latency's variance before evidence (s²; none when not estimated).
+    fn delay_prior_var(&self) -> f64 {
+        if self.cfg.delay_est {
+            DELAY_P0_S * DELAY_P0_S
+        } else {
+            0.0
+        }
+    }
+
+    /// Set the latency state and its variance, uncorrelated with the rest.
+    fn set_delay_state(&mut self, delay_s: f64, var: f64) {
+        self.x[ID] = delay_s;
+        for i in 0..NX {
+            self.p[(ID, i)] = 0.0;
+            self.p[(i, ID)] = 0.0;
+        }
+        self.p[(ID, ID)] = var;
     }
 
     /// Start over at a pose (North, East of the origin; heading clockwise
@@ -436,7 +500,15 @@ impl Ekf {
             v if v > 0.0 && v.is_finite() => v,
             _ => self.cfg.gyro_scale_sd.max(1e-4).powi(2),
         };
-        self.x = VX::from([north_m, east_m, wrap_pi(yaw_rad), 1.0, 0.0, bias, gscale]);
+        // The receiver's latency is the receiver's: kept too.
+        let (delay, delay_var) = match self.p[(ID, ID)] {
+            v if v > 0.0 && v.is_finite() => (self.x[ID], v),
+            _ => (self.cfg.gnss_delay_assumed_s, self.delay_prior_var()),
+        };
+        let mut x = [0.0; NX];
+        x[..7].copy_from_slice(&[north_m, east_m, wrap_pi(yaw_rad), 1.0, 0.0, bias, gscale]);
+        x[ID] = delay;
+        self.x = VX::from(x);
         self.odo_yaw = wrap_pi(yaw_rad);
         self.p = MX::from_diagonal(&VX::from([
             P0_POS_M * P0_POS_M,
@@ -446,10 +518,10 @@ impl Ekf {
             P0_CRV * P0_CRV,
             bias_var,
             gscale_var,
+            delay_var,
         ]));
         self.out_offset = (0.0, 0.0, 0.0);
         self.len = 0;
-        self.delay.break_chain();
         self.first_reject_s = None;
         self.last_fix = None;
         self.status.aligned = false;
@@ -505,13 +577,6 @@ impl Ekf {
             .filter(|w| self.cfg.gyro_use && w.is_finite() && w.abs() < MAX_GYRO_RPS)
             .filter(|_| dt_s > 0.0);
         let ds_m = ok(0.5 * (dl + dr));
-        let input = Input {
-            ds_m,
-            dtheta_rad: ok((dr - dl) / self.track_m),
-            dt_s,
-            gyro_dtheta_rad: gyro.map(|w| w * dt_s),
-            slip_excess: self.slip_excess(ds_m, dt_s, &extra),
-        };
         // Without fixes the scale learned on the last stretch of ground
         // says little about the next: it returns towards the long-run
         // scale over `SCALE_RETURN_M` rolled (the grip of patches does
@@ -520,6 +585,14 @@ impl Ekf {
             .status
             .last_pos_fused_s
             .is_some_and(|t| now_s - t > SCALE_RETURN_AFTER_S);
+        let slip_excess = self.slip_excess(ds_m, dt_s, &extra);
+        let input = Input {
+            ds_m,
+            dtheta_rad: ok((dr - dl) / self.track_m),
+            dt_s,
+            gyro_dtheta_rad: gyro.map(|w| w * dt_s),
+            slip_excess,
+        };
         let a = (input.ds_m.abs() / SCALE_RETURN_M).min(1.0);
         if outage {
             // The scale is then a first-order Markov process about the
@@ -555,11 +628,11 @@ impl Ekf {
         let (x0, p0) = (self.x, self.p);
         let (x, p) = self.propagate(&x0, &p0, &input);
         // The odometry's own dead reckoning, on a heading of its own that
-        // follows the filter's only over `ODO_YAW_TC_S`: the filter's heading
-        // is corrected by every fix, at the delay it assumes, and a chain
-        // on it would agree with the fixes at whatever delay they are fused.
-        // The same holds for the scale, which fixes at a wrong delay bend
-        // at every change of speed: the chain's follows the filter's slowly.
+        // follows the filter's only over `ODO_YAW_TC_S`: the glitch check
+        // compares the fixes' displacement with it, so no fix may move it
+        // (a chain on the filter's heading would follow a glitch taken).
+        // The same holds for the scale: the chain's follows the filter's
+        // slowly.
         let pull = (dt_s / ODO_YAW_TC_S).min(1.0);
         self.odo_k += pull * (x0[IK] - self.odo_k);
         let moving = input.ds_m != 0.0 || input.dtheta_rad != 0.0;
@@ -571,6 +644,7 @@ impl Ekf {
         let step = self.odo_k * input.ds_m;
         self.odo_ne.0 += step * c;
         self.odo_ne.1 += step * s;
+        self.odo_path_m += step.abs();
         let yaw = self.odo_yaw - dth;
         // The heading is taken from the filter on straight ground only,
         // where a wrong delay does not bend the filter's heading (in a turn
@@ -607,6 +681,7 @@ impl Ekf {
             x,
             p,
             odo_ne: self.odo_ne,
+            odo_path_m: self.odo_path_m,
         });
         self.refresh_status();
     }
@@ -722,6 +797,9 @@ impl Ekf {
             }
         }
         q[(IK, IK)] += c.scale_rw_per_sqrt_m.powi(2) * d;
+        if c.delay_est {
+            q[(ID, ID)] += DELAY_RW_S_PER_SQRT_S * DELAY_RW_S_PER_SQRT_S * u.dt_s;
+        }
         match turn_gyro {
             Some(_) => {
                 // The gyro's white noise over the tick; its bias walks with
@@ -736,6 +814,7 @@ impl Ekf {
                     0.0,
                     0.0,
                     0.0,
+                    0.0,
                 ]);
                 q += th * th.transpose() * q_th;
                 q[(IB, IB)] += c.gyro_bias_rw_rps_per_sqrt_s.powi(2) * u.dt_s;
@@ -746,6 +825,7 @@ impl Ekf {
                     0.5 * k * k * ds * s,
                     -0.5 * k * k * ds * co,
                     -k,
+                    0.0,
                     0.0,
                     0.0,
                     0.0,
@@ -832,7 +912,7 @@ impl Ekf {
         // The epoch the fix describes: its stamp, corrected by the latency
         // measured so far.
         let epoch = if self.cfg.delay_est {
-            fix.time_s - self.delay.stamp_correction_s()
+            fix.time_s - (self.x[ID] - self.cfg.gnss_delay_assumed_s)
         } else {
             fix.time_s
         };
@@ -856,30 +936,20 @@ impl Ekf {
                     f * (nx.odo_ne.0 - entry.odo_ne.0),
                     f * (nx.odo_ne.1 - entry.odo_ne.1),
                 );
-                let v = if nx.input.dt_s > 0.0 {
-                    nx.input.ds_m / nx.input.dt_s
-                } else {
-                    0.0
-                };
-                (off, v)
+                (off, EpochMotion::between(&entry.input, &nx.input))
             }
-            _ => {
-                let v = if entry.input.dt_s > 0.0 {
-                    entry.input.ds_m / entry.input.dt_s
-                } else {
-                    0.0
-                };
-                ((0.0, 0.0), v)
-            }
+            _ => ((0.0, 0.0), EpochMotion::between(&entry.input, &entry.input)),
         };
         let var = self.fix_sd_m(fix).powi(2);
         let odo_here = odo_at(&self.history, self.head, self.len, epoch);
         let jumped = self.jumped(epoch, (n, e), var, odo_here);
         let before = self.x;
         let (mut x, mut p) = (entry.x, entry.p);
-        if let (Some(last), Some(odo)) = (self.last_fix, odo_here) {
+        if let Some(last) = self.last_fix {
             if epoch - last.epoch_s > GAP_S && var <= GAP_FIX_MAX_VAR {
-                let rolled = (odo.0 - last.odo_ne.0).hypot(odo.1 - last.odo_ne.1);
+                // The way rolled, not the displacement: an outage over a
+                // lawnmower's legs drifts with every metre of them.
+                let rolled = (entry.odo_path_m - last.odo_path_m).max(0.0);
                 widen_position(&mut p, GAP_DRIFT_FRAC * rolled);
             }
         }
@@ -892,12 +962,14 @@ impl Ekf {
             speed,
             jumped,
         )?;
+        x[ID] = x[ID].clamp(DELAY_MIN_S, DELAY_MAX_S);
         if accepted {
             self.last_fix = odo_here.map(|odo_ne| LastFix {
                 epoch_s: epoch,
                 ne: (n, e),
                 var,
                 odo_ne,
+                odo_path_m: entry.odo_path_m,
             });
         } else {
             // The doubt was widened to test this fix, not because of it: a
@@ -920,32 +992,6 @@ impl Ekf {
                 slot.x = x;
                 slot.p = p;
             }
-        }
-        if accepted && self.cfg.delay_est {
-            let (hist, head, len) = (&self.history, self.head, self.len);
-            self.delay
-                .on_fix(fix.time_s, n, e, var, |t| odo_at(hist, head, len, t));
-            let fused_s = self.delay.fused_s();
-            if (fused_s - self.status.gnss_delay_s).abs() > DELAY_STEP_S {
-                // Fixes fused at the wrong epoch taught the gyro's bias
-                // and scale a turn that was the latency's: doubt them again.
-                let (sb, sg) = (DELAY_STEP_GYRO_BIAS, 0.5 * self.cfg.gyro_scale_sd);
-                for (i, sd) in [(IB, sb), (IS, sg)] {
-                    if p[(i, i)] < sd * sd {
-                        // Scaled with its correlations, so P stays positive.
-                        let grow = sd / p[(i, i)].max(1e-18).sqrt();
-                        for j in 0..NX {
-                            p[(i, j)] *= grow;
-                            p[(j, i)] *= grow;
-                        }
-                    }
-                }
-            }
-            self.status.gnss_delay_s = fused_s;
-            (
-                self.status.gnss_delay_measured_s,
-                self.status.gnss_delay_sd_s,
-            ) = self.delay.measured_s();
         }
         self.commit(x, p, &before, accepted)
     }
@@ -971,7 +1017,7 @@ impl Ekf {
     fn fuse_at_current(&mut self, fix: &GnssFix, n: f64, e: f64) -> Result<(), FixRejection> {
         let before = self.x;
         let (mut x, mut p) = (self.x, self.p);
-        let accepted = self.update(&mut x, &mut p, fix, n, e, 0.0, false)?;
+        let accepted = self.update(&mut x, &mut p, fix, n, e, EpochMotion::default(), false)?;
         self.commit(x, p, &before, accepted)
     }
 
@@ -1035,14 +1081,24 @@ impl Ekf {
         fix: &GnssFix,
         n: f64,
         e: f64,
-        odo_speed_mps: f64,
+        motion: EpochMotion,
         jumped: bool,
     ) -> Result<bool, FixRejection> {
+        let odo_speed_mps = motion.speed_mps;
         let sd = self.fix_sd_m(fix);
         let r = Matrix2::identity() * (sd * sd);
         let mut h = MatHx::zeros();
         h[(0, IN)] = 1.0;
         h[(1, IE)] = 1.0;
+        if self.cfg.delay_est {
+            // The fix was taken one latency before its arrival: a latency
+            // longer than the one it is fused at puts it behind, by the
+            // velocity times the difference.
+            let (s, co) = x[IPSI].sin_cos();
+            let v = x[IK] * odo_speed_mps;
+            h[(0, ID)] = -v * co;
+            h[(1, ID)] = -v * s;
+        }
         let y = Vector2::new(n - x[IN], e - x[IE]);
         let (ok, ratio) = if jumped {
             // Refused as a gated fix, but teaching the noises nothing: the
@@ -1090,7 +1146,6 @@ impl Ekf {
                 self.status.noise_scale =
                     RESET_NOISE_SCALE.clamp(1.0, self.cfg.noise_adapt_max.max(1.0));
                 self.nis_avg = 1.0;
-                self.delay.break_chain();
                 self.first_reject_s = None;
                 self.status.last_pos_fused_s = Some(fix.time_s);
                 return Ok(true);
@@ -1111,6 +1166,14 @@ impl Ekf {
             hv[(0, IK)] = v * co;
             hv[(1, IPSI)] = k * v * co;
             hv[(1, IK)] = v * s;
+            if self.cfg.delay_est {
+                // A velocity taken one latency earlier differs by the
+                // acceleration (along the track and round a turn) times
+                // the latency's error.
+                let (a, w) = (motion.accel_mps2, motion.yaw_rate_rps);
+                hv[(0, ID)] = -k * (a * co - v * w * s);
+                hv[(1, ID)] = -k * (a * s + v * w * co);
+            }
             let yv = Vector2::new(vn - k * v * co, ve - k * v * s);
             let (_, vratio) = kalman(x, p, &hv, &yv, &rv, self.cfg.vel_gate_sd);
             self.status.vel_test_ratio = vratio;
@@ -1147,6 +1210,16 @@ impl Ekf {
         s.yaw_sd_rad = self.p[(IPSI, IPSI)].max(0.0).sqrt();
         s.scale = self.x[IK];
         s.curvature_bias_rad_per_m = self.x[IC];
+        s.gnss_delay_s = if self.cfg.delay_est {
+            self.x[ID]
+        } else {
+            self.cfg.gnss_delay_assumed_s
+        };
+        s.gnss_delay_measured_s = s.gnss_delay_s;
+        s.gnss_delay_sd_s = match self.p[(ID, ID)] {
+            v if self.cfg.delay_est && v > 0.0 => v.sqrt(),
+            _ => f64::INFINITY,
+        };
         let recent = s
             .last_pos_fused_s
             .is_some_and(|t| self.now_s - t <= self.cfg.gnss_timeout_s);
@@ -1186,7 +1259,7 @@ impl Ekf {
         self.speed_mps
     }
 
-    /// Variances (N, E, ψ, k, c, b, g).
+    /// Variances (N, E, ψ, k, c, b, g, τ).
     pub fn variances(&self) -> [f64; NX] {
         std::array::from_fn(|i| self.p[(i, i)])
     }
@@ -1218,13 +1291,11 @@ impl Ekf {
         }
         self.stamp_delay_s = Some(delay_s);
         self.cfg.gnss_delay_assumed_s = delay_s;
-        self.delay.set_assumed_s(delay_s);
-        self.status.gnss_delay_s = self.delay.fused_s();
-    }
-
-    /// The receiver latency estimate: its evidence, in windows counted.
-    pub fn gnss_delay_windows(&self) -> f64 {
-        self.delay.windows()
+        if !self.status.aligned {
+            // No evidence yet: the latency starts from the driver's.
+            self.x[ID] = delay_s;
+        }
+        self.refresh_status();
     }
 
     pub fn origin(&self) -> GeoPoint {
@@ -1625,6 +1696,92 @@ mod tests {
         let (mut g, ..) = mk();
         g.fuse_gnss(&fix_at(1.5, 0.0, 0.0, 0.02)).unwrap();
         assert!(g.filter_pose().0 < 0.05, "{:?}", g.filter_pose());
+    }
+
+    /// Stand 1 s, speed up to 2 m/s over 1 s, then weave (±0.3 rad/s every
+    /// 5 s) for `secs`, with fixes every 0.1 s of a receiver `latency_s`
+    /// late, stamped as if it were the assumed 120 ms. Returns the filter
+    /// and the true (N, E) at the end.
+    fn weave_with_late_fixes(latency_s: f64, estimate: bool, secs: f64) -> (Ekf, (f64, f64)) {
+        let cfg = EkfConfig {
+            delay_est: estimate,
+            gnss_delay_assumed_s: 0.12,
+            ..EkfConfig::default()
+        };
+        let track = 0.7;
+        let mut f = Ekf::new(cfg, ORIGIN, track);
+        let dt = 0.05;
+        let (mut n, mut e, mut psi, mut left, mut right) = (0.0, 0.0, 0.0, 0.0, 0.0);
+        let mut in_flight: std::collections::VecDeque<(f64, GnssFix)> = Default::default();
+        f.predict(0.0, 0.0, 0.0);
+        for k in 1..=(secs / dt).round() as usize {
+            let t = k as f64 * dt;
+            let v = (t - 1.0).clamp(0.0, 1.0) * 2.0;
+            let w = if t < 4.0 {
+                0.0
+            } else if ((t / 5.0) as i64) % 2 == 0 {
+                0.3
+            } else {
+                -0.3
+            };
+            let ds = v * dt;
+            let mid = psi - 0.5 * w * dt;
+            n += ds * mid.cos();
+            e += ds * mid.sin();
+            psi -= w * dt;
+            left += ds - 0.5 * w * dt * track;
+            right += ds + 0.5 * w * dt * track;
+            f.predict(t, left, right);
+            if k % 2 == 0 {
+                let mut fix = fix_at(t + latency_s - 0.12, n, e, 0.02);
+                fix.vel_ne_mps = Some((v * psi.cos(), v * psi.sin()));
+                fix.speed_acc_mps = Some(0.05);
+                in_flight.push_back((t + latency_s, fix));
+            }
+            while in_flight
+                .front()
+                .is_some_and(|(arrive, _)| *arrive <= t + 1e-9)
+            {
+                if let Some((_, fix)) = in_flight.pop_front() {
+                    let _ = f.fuse_gnss(&fix);
+                }
+            }
+        }
+        (f, (n, e))
+    }
+
+    #[test]
+    fn learns_the_receivers_latency_from_speeding_up_and_turning() {
+        // A 200 ms receiver taken for a 120 ms one: fused where the fixes
+        // say, 80 ms at 2 m/s puts the estimate 0.16 m behind.
+        let (f, truth) = weave_with_late_fixes(0.2, true, 30.0);
+        let st = f.status();
+        assert!((st.gnss_delay_s - 0.2).abs() < 0.005, "{st:?}");
+        assert!(st.gnss_delay_sd_s < 0.005, "{st:?}");
+        let (n, e, _) = f.filter_pose();
+        let err = (n - truth.0).hypot(e - truth.1);
+        assert!(err < 0.03, "{err}");
+        // Told not to estimate it, the filter keeps the assumed latency and
+        // its error.
+        let (g, truth) = weave_with_late_fixes(0.2, false, 30.0);
+        assert_eq!(g.status().gnss_delay_s, 0.12);
+        let (n, e, _) = g.filter_pose();
+        let err = (n - truth.0).hypot(e - truth.1);
+        assert!(err > 0.1, "{err}");
+        // Most of it is learned from the start alone, before the first turn.
+        let (early, _) = weave_with_late_fixes(0.2, true, 4.0);
+        assert!(
+            (early.status().gnss_delay_s - 0.2).abs() < 0.02,
+            "{:?}",
+            early.status()
+        );
+        // A receiver as fast as assumed stays where it is.
+        let (h, _) = weave_with_late_fixes(0.12, true, 30.0);
+        assert!(
+            (h.status().gnss_delay_s - 0.12).abs() < 0.005,
+            "{:?}",
+            h.status()
+        );
     }
 
     #[test]

@@ -1,6 +1,5 @@
 //! State estimation from the rover's own sensors.
 
-pub mod delay;
 pub mod ekf;
 pub mod health;
 pub mod odometry;

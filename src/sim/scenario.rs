@@ -726,6 +726,10 @@ pub struct TrackPoint {
     pub path_m: f64,
     /// The filter's own horizontal position error, 1σ (m; NaN without it).
     pub pos_sd_m: f64,
+    /// The receiver latency the filter fuses fixes at (s; NaN without it).
+    pub gnss_delay_s: f64,
+    /// The filter's own position, before the output's smoothing (N, E).
+    pub filter_ne_m: (f64, f64),
 }
 
 /// How long a mission run waits for a usable estimate before arming anyway
@@ -939,6 +943,15 @@ pub fn run_mission_fenced(
                     ap.ekf().status().pos_sd_m
                 } else {
                     f64::NAN
+                },
+                gnss_delay_s: if ap.estimator_on() {
+                    ap.ekf().status().gnss_delay_s
+                } else {
+                    f64::NAN
+                },
+                filter_ne_m: {
+                    let (n, e, _) = ap.ekf().filter_pose();
+                    (n, e)
                 },
             });
         }
