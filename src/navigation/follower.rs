@@ -20,8 +20,12 @@ use super::path::{corner, norm, wrap, Corner, Segment, Vec2};
 use std::f64::consts::PI;
 
 /// How late the speed loop follows a braking demand (s): the plant's dead
-/// time (0.3 s) and the loop's rise.
-pub const STOP_LAG_S: f64 = 0.45;
+/// time (0.3 s identified, up to 0.4 s on other rovers and grounds) and the
+/// loop's rise, slower with a weaker motor. At 0.45 s (the identified
+/// plant's own) a rover with 25 % less gain came to rest 0.8 m past the
+/// mission's last waypoint; planning the stop this much earlier costs
+/// nothing at the end, where the approach slows down in proportion.
+pub const STOP_LAG_S: f64 = 0.8;
 
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct FollowerConfig {
@@ -407,10 +411,17 @@ impl Follower {
             };
             let v_stop = if self.cfg.stop_decel_mps2 > 0.0 {
                 // The speed loop answers a braking demand after its dead
-                // time and lag: plan the stop that much earlier, or the
-                // rover comes to rest about a metre past the point.
-                let d_planned = (d_stop - v_abs * STOP_LAG_S).max(0.0);
-                (2.0 * self.cfg.stop_decel_mps2 * d_planned).sqrt()
+                // time and lag: plan the stop that much earlier. The speed from which the rover stops on the point, lag
+                // included (`v² = 2 a (d − v lag)`), and the same from the
+                // speed it has now if that is faster (it is behind the
+                // plan). Not from the speed it has if that is slower: the
+                // demand would jump up whenever the rover slowed early, and
+                // it then rolled onto the point at speed.
+                let (a, lag) = (self.cfg.stop_decel_mps2, STOP_LAG_S);
+                let d_planned = (d_stop - v_abs * lag).max(0.0);
+                let v_now = (2.0 * a * d_planned).sqrt();
+                let v_fix = -a * lag + (a * a * lag * lag + 2.0 * a * d_stop).sqrt();
+                v_now.min(v_fix)
             } else {
                 d_stop / tau
             };
@@ -652,8 +663,8 @@ mod tests {
     }
 
     /// A rover that can brake stops along `√(2 a d)`, d shortened by the
-    /// speed loop's lag (0.45 s × speed): 1 m before the stop at 1 m/s with
-    /// a = 1.5 m/s², √(3 × 0.55) = 1.28 m/s instead of the coasting 0.4 m/s.
+    /// speed loop's lag (0.8 s × speed): 1 m before the stop at 1 m/s with
+    /// a = 1.5 m/s², √(3 × 0.2) = 0.77 m/s instead of the coasting 0.4 m/s.
     #[test]
     fn a_braking_rover_stops_at_constant_deceleration() {
         let mut f = Follower::new(FollowerConfig {
@@ -670,8 +681,14 @@ mod tests {
             },
             2.0,
         );
+        // Faster than the plan: from the speed it has.
         let v = f.update((19.0, 0.0), 0.0, 1.0, 2.0).speed_mps;
-        assert!((v - (3.0f64 * 0.55).sqrt()).abs() < 1e-9, "{v}");
+        assert!((v - (3.0f64 * 0.2).sqrt()).abs() < 1e-9, "{v}");
+        // Slower than the plan: no more than the speed from which it stops
+        // on the point, −a·lag + √((a·lag)² + 2 a d) = 0.907 m/s, however
+        // slow it rolls (not √(2 a (d − v lag)) = 1.59 m/s at 0.2 m/s).
+        let v = f.update((19.0, 0.0), 0.0, 0.2, 2.0).speed_mps;
+        assert!((v - (-1.2 + (1.44f64 + 3.0).sqrt())).abs() < 1e-9, "{v}");
         assert_eq!(f.update((12.0, 0.0), 0.0, 2.0, 2.0).speed_mps, 2.0);
     }
 

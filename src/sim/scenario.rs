@@ -691,6 +691,9 @@ pub struct MissionReport {
     /// (m), the figures the estimator's promise for clear skies is on.
     pub clean_fixes_refused_fraction: Option<f64>,
     pub clean_est_err_max_m: Option<f64>,
+    /// [`Self::true_max_path_dev_m`] in such a world: how well the rover
+    /// follows its path when the estimate is as good as it gets.
+    pub clean_true_max_path_dev_m: Option<f64>,
     /// The world's glitch, when the run drove through it: the largest
     /// estimate error from its start to 5 s after its end (m); a glitch
     /// taken shows as metres.
@@ -730,7 +733,17 @@ pub struct TrackPoint {
     pub gnss_delay_s: f64,
     /// The filter's own position, before the output's smoothing (N, E).
     pub filter_ne_m: (f64, f64),
+    /// The true position's distance from the path navigation plans (m;
+    /// see [`MissionReport::true_max_path_dev_m`]).
+    pub true_path_dev_m: f64,
+    /// The speed loop's reference after its limits (m/s) and the voltage
+    /// it asked of the motor (V).
+    pub speed_ref_mps: f64,
+    pub voltage_v: f64,
 }
+
+/// How long the rover must stay at rest after the mission for a run to end (s).
+const REST_AT_END_S: f64 = 1.0;
 
 /// How long a mission run waits for a usable estimate before arming anyway
 /// (and being refused with the reason) (s).
@@ -857,6 +870,8 @@ pub fn run_mission_fenced(
     let mut t = 0.0;
     let mut armed = false;
     let mut completed = false;
+    // How long the rover has been at rest with the mission over (s).
+    let mut rested_s = 0.0;
     // Where the leg being driven starts: home, then each waypoint as it is
     // reached (so that legs after a DO_JUMP are measured as driven).
     let mut leg_start = (0.0, 0.0);
@@ -953,6 +968,9 @@ pub fn run_mission_fenced(
                     let (n, e, _) = ap.ekf().filter_pose();
                     (n, e)
                 },
+                true_path_dev_m: f64::NAN,
+                speed_ref_mps: snap.output.velocity.speed_ref_mps,
+                voltage_v: snap.output.velocity.voltage_v,
             });
         }
         for e in ap.drain_nav_events() {
@@ -1018,6 +1036,9 @@ pub fn run_mission_fenced(
                 tr.north_m.hypot(tr.east_m)
             };
             path_dev_max = path_dev_max.max(d);
+            if let Some(last) = track.last_mut() {
+                last.true_path_dev_m = d;
+            }
             if let Some(z) = &zones {
                 let room = z.room(p).room_m;
                 fence_room_min = fence_room_min.min(room);
@@ -1057,8 +1078,16 @@ pub fn run_mission_fenced(
                 }
             }
         }
+        // The run ends once the rover has stayed at rest for a while with the
+        // mission over: at the first still tick it may only be pausing
+        // before it creeps the last centimetres onto the final waypoint.
         if (completed || (stopped.is_some() && !ap.resume_pending())) && tr.speed_mps.abs() < 0.02 {
-            break;
+            rested_s += period;
+            if rested_s >= REST_AT_END_S {
+                break;
+            }
+        } else {
+            rested_s = 0.0;
         }
     }
     for m in miss.iter_mut() {
@@ -1122,6 +1151,7 @@ pub fn run_mission_fenced(
         good_fixes_refused_fraction: good_refused_fraction,
         clean_fixes_refused_fraction: good_refused_fraction.filter(|_| clean),
         clean_est_err_max_m: (clean && ap.estimator_on()).then_some(err_max),
+        clean_true_max_path_dev_m: clean.then_some(path_dev_max),
         outage_driven_m: outage.map(|o| o.0),
         outage_end_err_m: outage.map(|o| o.1),
         // Under 5 m driven the fraction says nothing.
