@@ -493,8 +493,7 @@ fn a_glitch_after_an_outage_is_not_taken() {
 /// way rolled (1.6 m here) the first of them was inside the gate and the
 /// mission ended 8.7 m from where the estimate put it; at 1 % of it, with
 /// the latency in the filter's state and its covariance consistent, the
-/// glitch is refused and the good fixes after it taken. (The mission ends
-/// 3 s after the glitch, too soon for `glitch_pull_m`.)
+/// glitch is refused and the good fixes after it taken.
 #[test]
 fn a_glitch_at_an_outages_end_is_not_taken() {
     let mut p = ParamStore::new();
@@ -503,6 +502,8 @@ fn a_glitch_at_an_outages_end_is_not_taken() {
     assert!(p.apply_text(&text).is_empty());
     let r = run(&p, "square_20m", 300.0);
     assert!(r.completed, "{:?}", r.stopped);
+    let pull = r.glitch_pull_m.expect("drove through the glitch");
+    assert!(pull <= 0.3, "the glitch pulled the estimate {pull:.2} m");
     // What is left is the outage's own drift (2–3 % of the 55 m driven
     // in it), and at the last waypoint the estimate is back on the truth.
     assert!(r.est_err_max_m <= 2.0, "{}", summary(&r));
@@ -513,4 +514,24 @@ fn a_glitch_at_an_outages_end_is_not_taken() {
         err(last),
         summary(&r)
     );
+}
+
+/// A glitch's positions are refused, its velocities (the receiver's
+/// Doppler, which multipath does not move) are not: an 11.7 m glitch of
+/// 2.9 s on slipping ground. Refusing both, the filter dead-reckoned on the
+/// rear wheels through a slip patch and drifted 0.50 m along the leg
+/// towards the glitch; with the velocities 0.17 m.
+#[test]
+fn a_glitch_leaves_the_receivers_velocity_in_use() {
+    let mut p = ParamStore::new();
+    let text = std::fs::read_to_string(repo("tests/worlds/glitch_on_slipping_ground.parm"))
+        .expect("world file");
+    assert!(p.apply_text(&text).is_empty());
+    let r = run(&p, "lawnmower_survey", 1500.0);
+    assert!(r.completed, "{:?}", r.stopped);
+    let pull = r.glitch_pull_m.expect("drove through the glitch");
+    let err = r.glitch_err_max_m.expect("drove through the glitch");
+    eprintln!("pull {pull:.3} m, error {err:.3} m");
+    assert!(pull <= 0.25, "the glitch pulled the estimate {pull:.2} m");
+    assert!(err <= 0.25, "{err:.2} m off around the glitch");
 }

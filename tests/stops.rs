@@ -38,7 +38,11 @@ fn a_weaker_motor_stops_on_the_last_waypoint() {
         r.true_max_path_dev_m, r.sim_time_s
     );
     assert!(from_home <= 0.25, "came to rest {from_home:.3} m from it");
-    assert!(r.true_max_path_dev_m <= 0.3, "{:.3} m", r.true_max_path_dev_m);
+    assert!(
+        r.true_max_path_dev_m <= 0.3,
+        "{:.3} m",
+        r.true_max_path_dev_m
+    );
 }
 
 /// The same square in the default world: the earlier stop costs no time

@@ -976,6 +976,7 @@ impl Ekf {
             // refused fix leaves the filter as it was.
             p = entry.p;
         }
+        self.fuse_velocity(&mut x, &mut p, fix, speed);
         // Replay the ticks after the epoch on the corrected state.
         let idx = (self.head + j) % self.history.len();
         if let Some(slot) = self.history.get_mut(idx) {
@@ -1018,6 +1019,7 @@ impl Ekf {
         let before = self.x;
         let (mut x, mut p) = (self.x, self.p);
         let accepted = self.update(&mut x, &mut p, fix, n, e, EpochMotion::default(), false)?;
+        self.fuse_velocity(&mut x, &mut p, fix, EpochMotion::default());
         self.commit(x, p, &before, accepted)
     }
 
@@ -1152,6 +1154,17 @@ impl Ekf {
             }
             return Ok(false);
         }
+        Ok(true)
+    }
+
+    /// The fix's velocity (the receiver's Doppler, independent of its
+    /// position's multipath): fused behind its own gate whether the
+    /// position was taken or not, as a glitch or a doubtful position says
+    /// nothing about it. Without it the scale and heading were left to
+    /// the odometry for a glitch's seconds, and a slip patch then drifted
+    /// the estimate 0.5 m along the track in 3 s.
+    fn fuse_velocity(&mut self, x: &mut VX, p: &mut MX, fix: &GnssFix, motion: EpochMotion) {
+        let odo_speed_mps = motion.speed_mps;
         if let Some((vn, ve)) = fix.vel_ne_mps {
             let vsd = fix
                 .speed_acc_mps
@@ -1178,7 +1191,6 @@ impl Ekf {
             let (_, vratio) = kalman(x, p, &hv, &yv, &rv, self.cfg.vel_gate_sd);
             self.status.vel_test_ratio = vratio;
         }
-        Ok(true)
     }
 
     /// Covariance matching on the position innovations: their normalised

@@ -695,14 +695,17 @@ pub struct MissionReport {
     /// follows its path when the estimate is as good as it gets.
     pub clean_true_max_path_dev_m: Option<f64>,
     /// The world's glitch, when the run drove through it: the largest
-    /// estimate error from its start to 5 s after its end (m); a glitch
-    /// taken shows as metres.
+    /// estimate error from its start to 5 s after its end, or to the run's
+    /// end if sooner (m); a glitch taken shows as metres.
     pub glitch_err_max_m: Option<f64>,
     /// The same window: how far the glitch pulled the estimate, the
     /// largest growth of its error towards the glitch (North, as the
-    /// simulator jumps it) from the glitch's start (m). An estimate still
-    /// settling after an outage shows in the figure above, not in this one:
-    /// this is "was the glitch taken".
+    /// simulator jumps it) past where it was at the glitch's start, or past
+    /// the truth when it was on the other side then (m). An estimate still
+    /// settling after an outage shows in the figure above, not in this one
+    /// (its correction by the good fixes after a glitch that started in the
+    /// outage moved it towards the glitch's side, and was counted as the
+    /// glitch's pull of up to 0.75 m): this is "was the glitch taken".
     pub glitch_pull_m: Option<f64>,
     /// With a fence loaded (`null` without): the least room the true
     /// position ever had to the allowed side of every zone (m; negative:
@@ -837,6 +840,9 @@ pub fn run_mission_fenced(
             (t0, t0 + params.get(P::SIM_GPS_GLT_LEN))
         });
     let (mut good_fixes, mut good_refused) = (0u32, 0u32);
+    // The tick before the first of the glitch's fixes reached the
+    // estimator (an outage may hide some or all of them).
+    let mut first_glitched_s: Option<f64> = None;
     let mut nees: Vec<f64> = Vec::new();
     let mut texts = Vec::new();
     let mut act = Actuation::default();
@@ -903,6 +909,17 @@ pub fn run_mission_fenced(
                 // The fix's epoch, within a second: the glitch's window
                 // widened by the largest latency.
                 let in_glitch = glitch.is_some_and(|(a, b)| f.time_s >= a && f.time_s <= b + 1.0);
+                if in_glitch && first_glitched_s.is_none() {
+                    // One of the glitch's, not a good fix of its last second:
+                    // further from the truth than half the jump.
+                    let off = home_frame.ne_to(&f.position);
+                    let tr = sim.truth();
+                    let miss = (off.0 - tr.north_m).hypot(off.1 - tr.east_m);
+                    if miss > 0.5 * params.get(P::SIM_GPS_GLT_M).abs() {
+                        // The tick before it: the estimate it found.
+                        first_glitched_s = Some(t - period);
+                    }
+                }
                 if !in_glitch && ap.estimator_on() {
                     good_fixes += 1;
                     if ap.ekf().status().rejected > refused_before {
@@ -1119,23 +1136,26 @@ pub fn run_mission_fenced(
             _ => None,
         }
     };
-    let glitch_pull_m = glitch.and_then(|(a, b)| {
+    // From the first of the glitch's fixes the estimator saw: before it
+    // (in an outage) the estimate drifts on the odometry alone.
+    let glitch_seen = glitch.and_then(|(_, b)| first_glitched_s.map(|a| (a, b)));
+    let glitch_pull_m = glitch_seen.and_then(|(a, b)| {
         let last = track.last()?;
         let start = at(a)?;
         let north = |tp: &TrackPoint| tp.est_ne_m.0 - tp.true_ne_m.0;
         let sign = params.get(P::SIM_GPS_GLT_M).signum();
-        let n0 = north(start);
-        (last.time_s >= b + 5.0).then(|| {
+        let from = (sign * north(start)).max(0.0);
+        (last.time_s > b).then(|| {
             track
                 .iter()
                 .filter(|tp| tp.time_s >= a && tp.time_s <= b + 5.0)
-                .map(|tp| sign * (north(tp) - n0))
+                .map(|tp| sign * north(tp) - from)
                 .fold(0.0, f64::max)
         })
     });
-    let glitch_err_max_m = glitch.and_then(|(a, b)| {
+    let glitch_err_max_m = glitch_seen.and_then(|(a, b)| {
         let last = track.last()?;
-        (last.time_s >= b + 5.0).then(|| {
+        (last.time_s > b).then(|| {
             track
                 .iter()
                 .filter(|tp| tp.time_s >= a && tp.time_s <= b + 5.0)
