@@ -43,7 +43,8 @@ fn cross(a: Vec2, b: Vec2) -> f64 {
 }
 
 fn len(a: Vec2) -> f64 {
-    a.0.hypot(a.1)
+    // Not `hypot`: metres do not overflow, and this runs every tick.
+    (a.0 * a.0 + a.1 * a.1).sqrt()
 }
 
 /// Distance from `p` to the segment `a`–`b`.

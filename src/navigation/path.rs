@@ -107,6 +107,40 @@ impl Segment {
         }
     }
 
+    /// The distance from `p` to the nearest point of the segment (m):
+    /// [`Self::project`]'s `distance_m` without the rest, for a line
+    /// without its heading's `atan2` (the mission runs measure every tick
+    /// against the whole planned path).
+    pub fn distance_m(&self, p: Vec2) -> f64 {
+        match *self {
+            Segment::Line { a, b } => super::fence::point_segment_distance(p, a, b),
+            Segment::Arc { .. } => self.project(p).distance_m,
+        }
+    }
+
+    /// The distance from `p` to the nearest of `segments` (m; infinite
+    /// without any). The lines first, then only the arcs that may be
+    /// nearer than they: an arc is no nearer than `p` is to its circle.
+    pub fn nearest_distance_m<'a>(
+        segments: impl Iterator<Item = &'a Segment> + Clone,
+        p: Vec2,
+    ) -> f64 {
+        let mut best = f64::INFINITY;
+        for s in segments.clone() {
+            if let Segment::Line { .. } = s {
+                best = best.min(s.distance_m(p));
+            }
+        }
+        for s in segments {
+            if let Segment::Arc { center, radius, .. } = *s {
+                if (norm(sub(p, center)) - radius).abs() < best {
+                    best = best.min(s.distance_m(p));
+                }
+            }
+        }
+        best
+    }
+
     pub fn project(&self, p: Vec2) -> Projection {
         match *self {
             Segment::Line { a, b } => {
@@ -497,6 +531,61 @@ mod tests {
         assert_eq!(p.along_m, 3.0);
         assert_eq!(p.left_m, 2.0, "y>0 is left of an eastbound leg");
         assert_eq!(p.heading_rad, 0.0);
+    }
+
+    /// The cheap distance agrees with the projection's, beside, before and
+    /// past a line (and on a point-long one), and on an arc.
+    #[test]
+    fn distance_matches_the_projection() {
+        let segs = [
+            Segment::Line {
+                a: (0.0, 0.0),
+                b: (10.0, 0.0),
+            },
+            Segment::Line {
+                a: (1.0, 1.0),
+                b: (1.0, 1.0),
+            },
+            Segment::Line {
+                a: (-2.0, 3.0),
+                b: (4.0, -5.0),
+            },
+            Segment::Arc {
+                center: (0.0, 0.0),
+                radius: 2.0,
+                start: 0.0,
+                sweep: 1.5,
+            },
+        ];
+        for s in segs {
+            for p in [
+                (3.0, 2.0),
+                (-4.0, 1.0),
+                (13.0, -2.0),
+                (1.0, 1.0),
+                (0.5, 0.2),
+            ] {
+                let (a, b) = (s.distance_m(p), s.project(p).distance_m);
+                assert!((a - b).abs() < 1e-12, "{s:?} {p:?}: {a} vs {b}");
+            }
+        }
+        for p in [
+            (3.0, 2.0),
+            (-4.0, 1.0),
+            (13.0, -2.0),
+            (1.0, 1.0),
+            (0.5, 0.2),
+        ] {
+            let all = segs
+                .iter()
+                .map(|s| s.distance_m(p))
+                .fold(f64::INFINITY, f64::min);
+            assert_eq!(Segment::nearest_distance_m(segs.iter(), p), all, "{p:?}");
+        }
+        assert!(Segment::nearest_distance_m([].iter(), (0.0, 0.0)).is_infinite());
+        let line = segs[0];
+        assert_eq!(line.distance_m((3.0, 2.0)), 2.0);
+        assert_eq!(line.distance_m((13.0, 4.0)), 5.0);
     }
 
     #[test]

@@ -22,7 +22,9 @@ pub struct SmartRtlPath {
 }
 
 fn dist(a: Vec2, b: Vec2) -> f64 {
-    (a.0 - b.0).hypot(a.1 - b.1)
+    // Not `hypot`: metres do not overflow, and this runs every tick.
+    let (dx, dy) = (a.0 - b.0, a.1 - b.1);
+    (dx * dx + dy * dy).sqrt()
 }
 
 /// The closest points of segments `a`–`b` and `c`–`d` (the first on

@@ -1042,11 +1042,10 @@ pub fn run_mission_fenced(
         }
         {
             let p = (tr.east_m, tr.north_m);
-            let d = path_now
-                .iter()
-                .chain(path_before.iter())
-                .map(|s| s.project(p).distance_m)
-                .fold(f64::INFINITY, f64::min);
+            let d = crate::navigation::path::Segment::nearest_distance_m(
+                path_now.iter().chain(path_before.iter()),
+                p,
+            );
             let d = if d.is_finite() {
                 d
             } else {
