@@ -464,7 +464,7 @@
 <field name="Range">0 0.1</field>
 <field name="Units">rad/m/√m</field>
 </param>
-<param humanName="Time constant over which a GNSS correction reaches the pose navigation uses, so that fixes never make it jump" name="Rover:EK_OUT_TC" documentation="Time constant over which a GNSS correction reaches the pose navigation uses, so that fixes never make it jump (0: at once)" user="Standard">
+<param humanName="Time constant over which a GNSS correction reaches the pose navigation uses, so that fixes never make it jump" name="Rover:EK_OUT_TC" documentation="Time constant over which a GNSS correction reaches the pose navigation uses, so that fixes never make it jump (0: at once; ArduPilot&apos;s EK3_TAU_OUTPUT is 0.25 s too)" user="Standard">
 <field name="Range">0 10</field>
 <field name="Units">s</field>
 </param>

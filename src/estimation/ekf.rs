@@ -302,6 +302,12 @@ const JUMP_ODO_MIN_M: f64 = 0.1;
 /// How many σ of the two fixes and the odometry a jump must be.
 const JUMP_SIGMA: f64 = 5.0;
 
+/// The fastest the output slides over to the filter (m/s): a correction of
+/// metres (a 3D fix's, or the first fixes after an outage) moves the pose
+/// navigation uses by at most 2 cm a tick, however short `EK_OUT_TC`, and
+/// centimetre RTK corrections are taken in at `EK_OUT_TC`'s pace.
+const OUTPUT_SLEW_MPS: f64 = 0.8;
+
 /// After a gap in the fixes longer than this (s), the position doubt is at
 /// least `GAP_DRIFT_FRAC` of the way rolled since the last fix, in every
 /// direction: the odometry's own covariance follows its modelled errors,
@@ -671,7 +677,14 @@ impl Ekf {
             }
             let a = self.out_decay.1;
             let o = &mut self.out_offset;
-            *o = (o.0 * a, o.1 * a, o.2 * a);
+            // Exponentially, but never faster than OUTPUT_SLEW_MPS.
+            let m = (o.0 * o.0 + o.1 * o.1).sqrt();
+            let keep = if m > 0.0 {
+                a.max(1.0 - OUTPUT_SLEW_MPS * dt_s / m)
+            } else {
+                a
+            };
+            *o = (o.0 * keep, o.1 * keep, o.2 * a);
         } else {
             self.out_offset = (0.0, 0.0, 0.0);
         }
@@ -1834,11 +1847,15 @@ mod tests {
         f.fuse_gnss(&fix_at(0.0, 0.5, 0.0, 0.02)).unwrap();
         assert!((f.filter_pose().0 - 0.5).abs() < 0.01);
         assert!(f.output().0.abs() < 1e-9);
+        let tc = EkfConfig::default().output_tc_s;
         let mut last = 0.0;
         for k in 1..=100 {
             f.predict(k as f64 * 0.05, 0.0, 0.0);
             let now = f.output().0;
-            assert!(now - last <= 0.5 * 0.05 + 1e-9);
+            // dt/τ of what is left, and never more than the slew limit.
+            let step = now - last;
+            assert!(step <= (0.5 - last) * 0.05 / tc + 1e-9, "{k}: {step}");
+            assert!(step <= OUTPUT_SLEW_MPS * 0.05 + 1e-9, "{k}: {step}");
             last = now;
         }
         assert!((last - f.filter_pose().0).abs() < 0.01);
