@@ -801,56 +801,52 @@ impl Ekf {
         // added to its noise.
         let q_ds = c.odo_rw_m_per_sqrt_m.powi(2) * d + (u.slip_excess * ds).powi(2);
         let q_lat = c.lat_rw_m_per_sqrt_m.powi(2) * d;
-        let mut q = MX::zeros();
-        let along = Vector2::new(co, s) * k;
-        let across = Vector2::new(-s, co);
-        for i in 0..2 {
-            for j in 0..2 {
-                q[(i, j)] += q_ds * along[i] * along[j] + q_lat * across[i] * across[j];
-            }
-        }
-        q[(IK, IK)] += c.scale_rw_per_sqrt_m.powi(2) * d;
+        // F P Fᵀ, then the noise added where it is not zero: the along- and
+        // across-track noises on N/E, the heading's (and its share of the
+        // mid-tick position) on N/E/ψ, and the random walks on the
+        // diagonal. (An 8 × 8 Q built whole and added cost as much as the
+        // transition itself, on every tick and every replayed one.)
+        let mut pn = transition_covariance(p, &g);
+        let along = (k * co, k * s);
+        let across = (-s, co);
+        pn[(IN, IN)] += q_ds * along.0 * along.0 + q_lat * across.0 * across.0;
+        pn[(IE, IE)] += q_ds * along.1 * along.1 + q_lat * across.1 * across.1;
+        let q_ne = q_ds * along.0 * along.1 + q_lat * across.0 * across.1;
+        pn[(IN, IE)] += q_ne;
+        pn[(IE, IN)] += q_ne;
+        pn[(IK, IK)] += c.scale_rw_per_sqrt_m.powi(2) * d;
         if c.delay_est {
-            q[(ID, ID)] += DELAY_RW_S_PER_SQRT_S * DELAY_RW_S_PER_SQRT_S * u.dt_s;
+            pn[(ID, ID)] += DELAY_RW_S_PER_SQRT_S * DELAY_RW_S_PER_SQRT_S * u.dt_s;
         }
-        match turn_gyro {
+        // The heading noise's column: its effect on N, E (half of it, at
+        // the mid-tick heading) and ψ.
+        let (th, q_th) = match turn_gyro {
             Some(_) => {
                 // The gyro's white noise over the tick; its bias walks with
                 // time (temperature). The curvature bias is not used, so it
                 // is left as it was.
-                let q_th = c.gyro_arw_rad_per_sqrt_s.powi(2) * u.dt_s;
-                let th = VX::from([
-                    0.5 * k * ds * s,
-                    -0.5 * k * ds * co,
-                    -1.0,
-                    0.0,
-                    0.0,
-                    0.0,
-                    0.0,
-                    0.0,
-                ]);
-                q += th * th.transpose() * q_th;
-                q[(IB, IB)] += c.gyro_bias_rw_rps_per_sqrt_s.powi(2) * u.dt_s;
+                pn[(IB, IB)] += c.gyro_bias_rw_rps_per_sqrt_s.powi(2) * u.dt_s;
+                (
+                    [0.5 * k * ds * s, -0.5 * k * ds * co, -1.0],
+                    c.gyro_arw_rad_per_sqrt_s.powi(2) * u.dt_s,
+                )
             }
             None => {
-                let q_th = c.yaw_rw_rad_per_sqrt_m.powi(2) * d;
-                let th = VX::from([
-                    0.5 * k * k * ds * s,
-                    -0.5 * k * k * ds * co,
-                    -k,
-                    0.0,
-                    0.0,
-                    0.0,
-                    0.0,
-                    0.0,
-                ]);
-                q += th * th.transpose() * q_th;
-                q[(IC, IC)] += c.crv_rw_per_sqrt_m.powi(2) * d;
+                pn[(IC, IC)] += c.crv_rw_per_sqrt_m.powi(2) * d;
                 // The bias of a gyro not in use still wanders.
-                q[(IB, IB)] += c.gyro_bias_rw_rps_per_sqrt_s.powi(2) * u.dt_s;
+                pn[(IB, IB)] += c.gyro_bias_rw_rps_per_sqrt_s.powi(2) * u.dt_s;
+                (
+                    [0.5 * k * k * ds * s, -0.5 * k * k * ds * co, -k],
+                    c.yaw_rw_rad_per_sqrt_m.powi(2) * d,
+                )
+            }
+        };
+        const TH: [usize; 3] = [IN, IE, IPSI];
+        for (a, &i) in TH.iter().enumerate() {
+            for (b, &j) in TH.iter().enumerate() {
+                pn[(i, j)] += th[a] * th[b] * q_th;
             }
         }
-        let mut pn = transition_covariance(p, &g) + q;
         pn = 0.5 * (pn + pn.transpose());
         if let Some(gyro) = u.gyro_dtheta_rad {
             if standstill && u.dt_s > 0.0 {
@@ -941,15 +937,18 @@ impl Ekf {
         };
         // Between ticks: the position moves on by the share of the next
         // tick's increment up to the epoch.
-        let next = self.at(j + 1).copied().filter(|_| j + 1 < self.len);
+        let next = self
+            .at(j + 1)
+            .filter(|_| j + 1 < self.len)
+            .map(|nx| (nx.time_s, nx.odo_ne, nx.input));
         let (offset, speed) = match next {
-            Some(nx) if nx.time_s > entry.time_s => {
-                let f = ((epoch - entry.time_s) / (nx.time_s - entry.time_s)).clamp(0.0, 1.0);
+            Some((nx_time_s, nx_odo_ne, nx_input)) if nx_time_s > entry.time_s => {
+                let f = ((epoch - entry.time_s) / (nx_time_s - entry.time_s)).clamp(0.0, 1.0);
                 let off = (
-                    f * (nx.odo_ne.0 - entry.odo_ne.0),
-                    f * (nx.odo_ne.1 - entry.odo_ne.1),
+                    f * (nx_odo_ne.0 - entry.odo_ne.0),
+                    f * (nx_odo_ne.1 - entry.odo_ne.1),
                 );
-                (off, EpochMotion::between(&entry.input, &nx.input))
+                (off, EpochMotion::between(&entry.input, &nx_input))
             }
             _ => ((0.0, 0.0), EpochMotion::between(&entry.input, &entry.input)),
         };
@@ -997,8 +996,12 @@ impl Ekf {
             slot.p = p;
         }
         for i in (j + 1)..self.len {
-            let Some(en) = self.at(i).copied() else { break };
-            let (xn, pn) = self.propagate(&x, &p, &en.input);
+            // The tick's input only: its old state and covariance are what
+            // is being replaced (copying them cost more than the replay).
+            let Some(input) = self.at(i).map(|en| en.input) else {
+                break;
+            };
+            let (xn, pn) = self.propagate(&x, &p, &input);
             x = xn;
             p = pn;
             let idx = (self.head + i) % self.history.len();
