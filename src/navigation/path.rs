@@ -557,25 +557,20 @@ mod tests {
                 sweep: 1.5,
             },
         ];
-        for s in segs {
-            for p in [
-                (3.0, 2.0),
-                (-4.0, 1.0),
-                (13.0, -2.0),
-                (1.0, 1.0),
-                (0.5, 0.2),
-            ] {
-                let (a, b) = (s.distance_m(p), s.project(p).distance_m);
-                assert!((a - b).abs() < 1e-12, "{s:?} {p:?}: {a} vs {b}");
-            }
-        }
-        for p in [
+        let points = [
             (3.0, 2.0),
             (-4.0, 1.0),
             (13.0, -2.0),
             (1.0, 1.0),
             (0.5, 0.2),
-        ] {
+        ];
+        for s in segs {
+            for p in points {
+                let (a, b) = (s.distance_m(p), s.project(p).distance_m);
+                assert!((a - b).abs() < 1e-12, "{s:?} {p:?}: {a} vs {b}");
+            }
+        }
+        for p in points {
             let all = segs
                 .iter()
                 .map(|s| s.distance_m(p))
