@@ -847,7 +847,7 @@ impl Ekf {
                 pn[(i, j)] += th[a] * th[b] * q_th;
             }
         }
-        pn = 0.5 * (pn + pn.transpose());
+        symmetrise(&mut pn);
         if let Some(gyro) = u.gyro_dtheta_rad {
             if standstill && u.dt_s > 0.0 {
                 standstill_bias_update(
@@ -1389,6 +1389,18 @@ fn odo_at(hist: &[Entry], head: usize, len: usize, t: f64) -> Option<(f64, f64)>
 /// non-zero entries, rows N, E, ψ by columns ψ, k, c, b, g: the rows, then the
 /// columns, of those three states are mixed; the rest is copied. A fraction
 /// of the work of two dense 7 × 7 products, run for every tick.
+/// `P ← (P + Pᵀ)/2` in place: the upper and lower triangles averaged,
+/// without the two 8 × 8 temporaries of the expression.
+fn symmetrise(p: &mut MX) {
+    for i in 0..NX {
+        for j in (i + 1)..NX {
+            let m = 0.5 * (p[(i, j)] + p[(j, i)]);
+            p[(i, j)] = m;
+            p[(j, i)] = m;
+        }
+    }
+}
+
 fn transition_covariance(p: &MX, g: &[[f64; 5]; 3]) -> MX {
     const ROWS: [usize; 3] = [IN, IE, IPSI];
     const COLS: [usize; 5] = [IPSI, IK, IC, IB, IS];
