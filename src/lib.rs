@@ -26,6 +26,7 @@ pub mod gnss;
 pub mod ident;
 pub mod interfaces;
 pub mod io;
+pub mod maths;
 pub mod mission;
 pub mod navigation;
 pub mod params;

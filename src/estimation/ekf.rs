@@ -27,8 +27,8 @@
 //!
 //! No allocation after construction: the buffer is a fixed ring.
 
-use super::odometry::wrap_pi;
 use crate::interfaces::{FixType, GnssFix};
+use crate::maths::wrap_pi;
 use crate::navigation::geo::{GeoPoint, LocalFrame};
 use crate::params::{ParamStore, P};
 use nalgebra::{Matrix2, SMatrix, SVector, Vector2};

@@ -9,6 +9,8 @@
 //! local North-East frame with yaw measured clockwise from North (as MAVLink
 //! reports it), so `yaw` decreases while turning left.
 
+use crate::maths::wrap_pi;
+
 /// Geometry and encoder constants.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct OdometryConfig {
@@ -50,21 +52,6 @@ pub struct Odometry {
     cfg: OdometryConfig,
     last_counts: Option<(i32, i32)>,
     state: OdometryState,
-}
-
-/// Wrap an angle to (−π, π].
-pub fn wrap_pi(a: f64) -> f64 {
-    // Nearly every call is already in range: skip the division then (it is
-    // called for every simulator sub-step and every estimator tick).
-    if a > -std::f64::consts::PI && a <= std::f64::consts::PI {
-        return a;
-    }
-    let two_pi = std::f64::consts::TAU;
-    let mut x = (a + std::f64::consts::PI).rem_euclid(two_pi) - std::f64::consts::PI;
-    if x <= -std::f64::consts::PI {
-        x += two_pi;
-    }
-    x
 }
 
 impl Odometry {
@@ -241,12 +228,5 @@ mod tests {
             "{s:?}"
         );
         assert!((s.yaw_rad + PI / 2.0).abs() < 0.01);
-    }
-
-    #[test]
-    fn wrap_pi_range() {
-        assert!((wrap_pi(3.0 * PI) - PI).abs() < 1e-12);
-        assert!((wrap_pi(-PI) - PI).abs() < 1e-12);
-        assert!((wrap_pi(0.5)).abs() - 0.5 < 1e-12);
     }
 }

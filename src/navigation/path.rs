@@ -30,7 +30,7 @@ pub fn norm(a: Vec2) -> f64 {
 
 /// Wrap to (−π, π].
 pub fn wrap(a: f64) -> f64 {
-    crate::estimation::odometry::wrap_pi(a)
+    crate::maths::wrap_pi(a)
 }
 
 /// A path piece.

@@ -522,7 +522,7 @@ impl RoverSim {
             let (sin_mid, cos_mid) = turn(yaw_sc, -0.5 * omega * h);
             t.north_m += (vx * cos_mid - v_out * sin_mid) * h;
             t.east_m += (vx * sin_mid + v_out * cos_mid) * h;
-            t.yaw_rad = crate::estimation::odometry::wrap_pi(t.yaw_rad - omega * h);
+            t.yaw_rad = crate::maths::wrap_pi(t.yaw_rad - omega * h);
             turned_rad += omega * h;
             yaw_sc = turn(yaw_sc, -omega * h);
             if undulating {
