@@ -452,6 +452,19 @@ fn issue27_a_permanent_shift_is_taken_once_and_announced() {
     assert!((moved - 3.0).abs() < 0.3, "{reset:?}");
     // Only the fixes of EK_RESET_TIME were refused (5 s at 10 Hz).
     assert!(r.gnss_rejected <= 55, "{}", summary(&r));
+    // Navigation has the new position within 1.5 s (EK_OUT_TC, not the
+    // slew limit of ordinary corrections: 3 m at 0.8 m/s takes 3.75 s).
+    let after = r
+        .track
+        .iter()
+        .find(|tp| tp.time_s >= reset.0 + 1.5)
+        .expect("a track after the reset");
+    let off_after =
+        (after.est_ne_m.0 - after.true_ne_m.0 - 3.0).hypot(after.est_ne_m.1 - after.true_ne_m.1);
+    assert!(
+        off_after < 0.3,
+        "{off_after:.2} m off 1.5 s after the reset"
+    );
     // The estimate follows the receiver's new reference: 3 m North of the truth.
     let last = r.track.last().expect("a track");
     let off = (last.est_ne_m.0 - last.true_ne_m.0 - 3.0).hypot(last.est_ne_m.1 - last.true_ne_m.1);

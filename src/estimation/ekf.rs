@@ -237,6 +237,10 @@ pub struct Ekf {
     /// The output's decay factor for the last tick length: (dt, e^(−dt/τ)),
     /// so that a steady loop takes no exponential per tick.
     out_decay: (f64, f64),
+    /// A reset onto GNSS is being taken in: at `EK_OUT_TC` alone, not held
+    /// to `OUTPUT_SLEW_MPS` (the estimate was wrong by metres, and a 20 m
+    /// reset would otherwise take 25 s to reach navigation).
+    out_resetting: bool,
     speed_mps: f64,
     history: Vec<Entry>,
     /// Index of the oldest entry and the number held.
@@ -307,6 +311,9 @@ const JUMP_SIGMA: f64 = 5.0;
 /// navigation uses by at most 2 cm a tick, however short `EK_OUT_TC`, and
 /// centimetre RTK corrections are taken in at `EK_OUT_TC`'s pace.
 const OUTPUT_SLEW_MPS: f64 = 0.8;
+/// What is left of a reset's correction when the output is back under the
+/// slew limit (m).
+const RESET_TAKEN_IN_M: f64 = 0.05;
 
 /// After a gap in the fixes longer than this (s), the position doubt is at
 /// least `GAP_DRIFT_FRAC` of the way rolled since the last fix, in every
@@ -408,6 +415,7 @@ impl Ekf {
             p: MX::zeros(),
             out_offset: (0.0, 0.0, 0.0),
             out_decay: (f64::NAN, 1.0),
+            out_resetting: false,
             speed_mps: 0.0,
             history: vec![blank; HISTORY],
             head: 0,
@@ -677,9 +685,13 @@ impl Ekf {
             }
             let a = self.out_decay.1;
             let o = &mut self.out_offset;
-            // Exponentially, but never faster than OUTPUT_SLEW_MPS.
+            // Exponentially, but never faster than OUTPUT_SLEW_MPS (unless
+            // a reset is being taken in, until it is).
             let m = (o.0 * o.0 + o.1 * o.1).sqrt();
-            let keep = if m > 0.0 {
+            if m < RESET_TAKEN_IN_M {
+                self.out_resetting = false;
+            }
+            let keep = if m > 0.0 && !self.out_resetting {
                 a.max(1.0 - OUTPUT_SLEW_MPS * dt_s / m)
             } else {
                 a
@@ -1148,6 +1160,7 @@ impl Ekf {
                 // heading and the scale may be as wrong as the position,
                 // and the noises were too small.
                 self.status.resets = self.status.resets.saturating_add(1);
+                self.out_resetting = true;
                 self.status.last_reset_m = y.norm();
                 x[IN] = n;
                 x[IE] = e;
