@@ -20,6 +20,17 @@ fn world(name: &str) -> ParamStore {
     p
 }
 
+/// A world of the field sweeps kept as a regression
+/// (`tests/worlds/NAME.parm`).
+fn regression_world(name: &str) -> ParamStore {
+    let mut p = ParamStore::new();
+    let text =
+        std::fs::read_to_string(repo(&format!("tests/worlds/{name}.parm"))).expect("world file");
+    let errors = p.apply_text(&text);
+    assert!(errors.is_empty(), "{errors:?}");
+    p
+}
+
 fn mission(name: &str) -> Vec<trikepilot::mission::MissionItem> {
     let text =
         std::fs::read_to_string(repo(&format!("missions/{name}.waypoints"))).expect("mission");
@@ -481,10 +492,7 @@ fn issue27_a_permanent_shift_is_taken_once_and_announced() {
 /// explains is refused whatever the filter's doubt.
 #[test]
 fn a_glitch_after_an_outage_is_not_taken() {
-    let mut p = ParamStore::new();
-    let text =
-        std::fs::read_to_string(repo("tests/worlds/glitch_after_outage.parm")).expect("world file");
-    assert!(p.apply_text(&text).is_empty());
+    let p = regression_world("glitch_after_outage");
     for (m, max_s) in [("slalom", 500.0), ("lawnmower_survey", 1500.0)] {
         let r = run(&p, m, max_s);
         assert!(r.completed, "{m}: {:?}", r.stopped);
@@ -509,10 +517,7 @@ fn a_glitch_after_an_outage_is_not_taken() {
 /// glitch is refused and the good fixes after it taken.
 #[test]
 fn a_glitch_at_an_outages_end_is_not_taken() {
-    let mut p = ParamStore::new();
-    let text = std::fs::read_to_string(repo("tests/worlds/glitch_at_outage_end.parm"))
-        .expect("world file");
-    assert!(p.apply_text(&text).is_empty());
+    let p = regression_world("glitch_at_outage_end");
     let r = run(&p, "square_20m", 300.0);
     assert!(r.completed, "{:?}", r.stopped);
     let pull = r.glitch_pull_m.expect("drove through the glitch");
@@ -536,10 +541,7 @@ fn a_glitch_at_an_outages_end_is_not_taken() {
 /// towards the glitch; with the velocities 0.17 m.
 #[test]
 fn a_glitch_leaves_the_receivers_velocity_in_use() {
-    let mut p = ParamStore::new();
-    let text = std::fs::read_to_string(repo("tests/worlds/glitch_on_slipping_ground.parm"))
-        .expect("world file");
-    assert!(p.apply_text(&text).is_empty());
+    let p = regression_world("glitch_on_slipping_ground");
     let r = run(&p, "lawnmower_survey", 1500.0);
     assert!(r.completed, "{:?}", r.stopped);
     let pull = r.glitch_pull_m.expect("drove through the glitch");

@@ -308,7 +308,7 @@ const JUMP_SIGMA: f64 = 5.0;
 
 /// The fastest the output slides over to the filter (m/s): a correction of
 /// metres (a 3D fix's, or the first fixes after an outage) moves the pose
-/// navigation uses by at most 2 cm a tick, however short `EK_OUT_TC`, and
+/// navigation uses by at most 4 cm a 50 ms tick, however short `EK_OUT_TC`, and
 /// centimetre RTK corrections are taken in at `EK_OUT_TC`'s pace.
 const OUTPUT_SLEW_MPS: f64 = 0.8;
 /// What is left of a reset's correction when the output is back under the
@@ -1398,10 +1398,6 @@ fn odo_at(hist: &[Entry], head: usize, len: usize, t: f64) -> Option<(f64, f64)>
     ))
 }
 
-/// `F P Fᵀ` for `F = I + G`, where `G` (3 × 5 here) holds the only
-/// non-zero entries, rows N, E, ψ by columns ψ, k, c, b, g: the rows, then the
-/// columns, of those three states are mixed; the rest is copied. A fraction
-/// of the work of two dense 7 × 7 products, run for every tick.
 /// `P ← (P + Pᵀ)/2` in place: the upper and lower triangles averaged,
 /// without the two 8 × 8 temporaries of the expression.
 fn symmetrise(p: &mut MX) {
@@ -1414,6 +1410,10 @@ fn symmetrise(p: &mut MX) {
     }
 }
 
+/// `F P Fᵀ` for `F = I + G`, where `G` (3 × 5 here) holds the only
+/// non-zero entries, rows N, E, ψ by columns ψ, k, c, b, g: the rows, then the
+/// columns, of those three states are mixed; the rest is copied. A fraction
+/// of the work of two dense 8 × 8 products, run for every tick.
 fn transition_covariance(p: &MX, g: &[[f64; 5]; 3]) -> MX {
     const ROWS: [usize; 3] = [IN, IE, IPSI];
     const COLS: [usize; 5] = [IPSI, IK, IC, IB, IS];
@@ -1482,7 +1482,7 @@ fn widen_position(p: &mut MX, sd_m: f64) {
 ///
 /// The Joseph form `(I − KH) P (I − KH)ᵀ + K R Kᵀ` is evaluated expanded,
 /// `P − K Aᵀ − A Kᵀ + K S Kᵀ` with `A = P Hᵀ` and `S = H P Hᵀ + R`: the
-/// same for any gain `K`, with 5 × 2 products in place of 5 × 5 ones.
+/// same for any gain `K`, with 8 × 2 products in place of 8 × 8 ones.
 fn kalman(
     x: &mut VX,
     p: &mut MX,
