@@ -468,6 +468,10 @@
 <field name="Range">0 10</field>
 <field name="Units">s</field>
 </param>
+<param humanName="Time over which the error of a fix without fixed RTK ambiguities" name="Rover:EK_FIX_DECORR" documentation="Time over which the error of a fix without fixed RTK ambiguities (3D, DGPS, RTK float) decorrelates: fixes closer together are fused as one independent fix per this time, so that a receiver&apos;s wandering error is not averaged away as if white (0: every fix independent; RTK fixed always is)" user="Standard">
+<field name="Range">0 600</field>
+<field name="Units">s</field>
+</param>
 <param humanName="GNSS positions rejected by the gate for this long: the estimate is reset onto them" name="Rover:EK_RESET_TIME" documentation="GNSS positions rejected by the gate for this long: the estimate is reset onto them (a real divergence rather than a glitch)" user="Standard">
 <field name="Range">1 120</field>
 <field name="Units">s</field>

@@ -550,3 +550,54 @@ fn a_glitch_leaves_the_receivers_velocity_in_use() {
     assert!(pull <= 0.25, "the glitch pulled the estimate {pull:.2} m");
     assert!(err <= 0.25, "{err:.2} m off around the glitch");
 }
+
+/// A glitch inside a 3D receiver's own noise (a world of the 3D-fix
+/// sweep): fused as independent fixes, its 39 fixes at 10 Hz pulled the
+/// estimate 2.7 m; fused as the correlated fixes they are, each moves the
+/// estimate a tenth as much and the glitch is over before it adds up.
+#[test]
+fn a_glitch_in_a_3d_receivers_noise_is_not_taken() {
+    let p = regression_world("glitch_in_3d_fix_noise");
+    let r = run(&p, "slalom", 500.0);
+    assert!(r.completed, "{:?}", r.stopped);
+    let pull = r.glitch_pull_m.expect("drove through the glitch");
+    eprintln!("pull {pull:.3} m, error max {:.3} m", r.est_err_max_m);
+    assert!(pull <= 1.2, "the glitch pulled the estimate {pull:.2} m");
+    let mut white = p.clone();
+    white.set(P::EK_FIX_DECORR, 0.0).unwrap();
+    let w = run(&white, "slalom", 500.0);
+    let w_pull = w.glitch_pull_m.expect("drove through the glitch");
+    assert!(
+        w_pull > 2.0 * pull,
+        "fixes fused as white: pull {w_pull:.2} m"
+    );
+}
+
+/// A 3D receiver whose error is mostly a bias wandering over a minute
+/// (a world of the 3D-fix sweep): the filter must know it is metres off,
+/// not believe itself ten times better than it is.
+#[test]
+fn a_wandering_3d_fix_keeps_the_filter_honest() {
+    let p = regression_world("wandering_3d_fix_bias");
+    let r = run(&p, "lawnmower_survey", 1500.0);
+    assert!(r.completed, "{:?}", r.stopped);
+    let nees = r.nees_mean.expect("aligned");
+    eprintln!("NEES mean {nees:.1}, error max {:.2} m", r.est_err_max_m);
+    // χ² with two degrees of freedom has mean 2; the bias's minute-long
+    // excursions keep it above that, not at the hundreds of white fixes.
+    assert!(nees <= 40.0, "NEES mean {nees:.1}");
+    assert!(r.est_err_max_m <= 3.2, "{:.2} m", r.est_err_max_m);
+    let mut white = p.clone();
+    white.set(P::EK_FIX_DECORR, 0.0).unwrap();
+    let w = run(&white, "lawnmower_survey", 1500.0);
+    let w_nees = w.nees_mean.expect("aligned");
+    assert!(
+        w_nees > 100.0,
+        "fixes fused as white: NEES mean {w_nees:.1}"
+    );
+    assert!(
+        w.est_err_max_m > r.est_err_max_m,
+        "{:.2} m",
+        w.est_err_max_m
+    );
+}

@@ -75,6 +75,9 @@ pub struct EkfConfig {
     pub scale_rw_per_sqrt_m: f64,
     pub crv_rw_per_sqrt_m: f64,
     pub output_tc_s: f64,
+    /// Decorrelation time of a code or float fix's error (s), see
+    /// `Ekf::fused_variance`.
+    pub fix_decorr_s: f64,
     pub reset_time_s: f64,
     pub usable_pos_sd_m: f64,
     pub gnss_timeout_s: f64,
@@ -108,6 +111,7 @@ impl EkfConfig {
             scale_rw_per_sqrt_m: p.get(P::EK_SCALE_NSE),
             crv_rw_per_sqrt_m: p.get(P::EK_CRV_NSE),
             output_tc_s: p.get(P::EK_OUT_TC),
+            fix_decorr_s: p.get(P::EK_FIX_DECORR),
             reset_time_s: p.get(P::EK_RESET_TIME),
             usable_pos_sd_m: p.get(P::EK_POS_MAX),
             gnss_timeout_s: p.get(P::EK_GPS_TIMEOUT),
@@ -252,6 +256,9 @@ pub struct Ekf {
     /// The last fix fused: its epoch (s), position (N, E), variance (m²)
     /// and the odometry chain there, which no later fix moves.
     last_fix: Option<LastFix>,
+    /// Stamp of the last fix that passed the checks, fused or not (s):
+    /// the receiver's interval, for `fused_variance`.
+    last_fix_seen_s: Option<f64>,
     status: EkfStatus,
     /// Cumulative odometry dead reckoning (N, E) (m), see `Entry::odo_ne`,
     /// and its heading (rad).
@@ -424,6 +431,7 @@ impl Ekf {
             now_s: 0.0,
             first_reject_s: None,
             last_fix: None,
+            last_fix_seen_s: None,
             status: EkfStatus {
                 aligned: false,
                 usable: false,
@@ -538,6 +546,7 @@ impl Ekf {
         self.len = 0;
         self.first_reject_s = None;
         self.last_fix = None;
+        self.last_fix_seen_s = None;
         self.status.aligned = false;
         self.status.last_pos_fused_s = None;
         self.refresh_status();
@@ -1079,6 +1088,32 @@ impl Ekf {
         fix.h_acc_m.unwrap_or(self.cfg.pos_noise_m).max(0.005)
     }
 
+    /// The variance a fix's position is fused at (m²). A code or float
+    /// fix's error is mostly multipath and atmosphere, which wander over
+    /// seconds: fused as white at 10 Hz, ten fixes a second were taken
+    /// for ten independent ones, the filter followed the receiver's error
+    /// and believed itself 2.6 times better than it was (NEES 7 where 2
+    /// is exact). Each fix closer than `EK_FIX_DECORR` to the one before
+    /// counts for its share of one independent fix (the variance of a
+    /// mean of correlated samples, to first order). A fixed RTK
+    /// solution's centimetres are taken as white: the odometry drifts
+    /// more than they do between fixes, and inflating them made the
+    /// estimate worse (clear-sky p95 0.117 → 0.138 m).
+    fn fused_variance(&mut self, fix: &GnssFix, sd_m: f64) -> f64 {
+        let interval_s = self
+            .last_fix_seen_s
+            .map(|t| fix.time_s - t)
+            .filter(|dt| *dt > 0.0)
+            .unwrap_or(f64::INFINITY);
+        self.last_fix_seen_s = Some(fix.time_s);
+        let share = if fix.fix_type == FixType::RtkFixed {
+            1.0
+        } else {
+            (self.cfg.fix_decorr_s / interval_s).max(1.0)
+        };
+        sd_m * sd_m * share
+    }
+
     /// Whether the fix jumped away from the last one fused (within
     /// `JUMP_WINDOW_S`) by more than the odometry rolled between their
     /// epochs explains: a glitch, told by the receiver's own consistency
@@ -1116,7 +1151,11 @@ impl Ekf {
     ) -> Result<bool, FixRejection> {
         let odo_speed_mps = motion.speed_mps;
         let sd = self.fix_sd_m(fix);
-        let r = Matrix2::identity() * (sd * sd);
+        // Gated on the receiver's own accuracy (a glitch is a jump from
+        // the error it has just had), fused at the variance its
+        // correlation leaves it.
+        let r_gate = Matrix2::identity() * (sd * sd);
+        let r = Matrix2::identity() * self.fused_variance(fix, sd);
         let mut h = MatHx::zeros();
         h[(0, IN)] = 1.0;
         h[(1, IE)] = 1.0;
@@ -1135,10 +1174,11 @@ impl Ekf {
             // jump is the receiver's, not the odometry's. Its test ratio
             // is still the filter's (on copies: nothing is fused).
             let (mut xc, mut pc) = (*x, *p);
-            let (_, ratio) = kalman(&mut xc, &mut pc, &h, &y, &r, self.cfg.pos_gate_sd);
+            let (_, ratio) =
+                kalman_gated(&mut xc, &mut pc, &h, &y, &r, &r_gate, self.cfg.pos_gate_sd);
             (false, ratio.max(1.0 + 1e-9))
         } else {
-            let (ok, ratio) = kalman(x, p, &h, &y, &r, self.cfg.pos_gate_sd);
+            let (ok, ratio) = kalman_gated(x, p, &h, &y, &r, &r_gate, self.cfg.pos_gate_sd);
             // A refused fix counts as at the gate: far enough to raise the
             // noises, bounded so that a glitch cannot loosen them without
             // limit.
@@ -1491,12 +1531,35 @@ fn kalman(
     r: &Matrix2<f64>,
     gate_sd: f64,
 ) -> (bool, f64) {
+    kalman_gated(x, p, h, y, r, r, gate_sd)
+}
+
+/// [`kalman`] with the gate's test on `H P Hᵀ + r_gate` and the update on
+/// `H P Hᵀ + r`: a measurement whose noise is fused larger than it is
+/// (see `Ekf::fused_variance`) is still judged by what it is.
+fn kalman_gated(
+    x: &mut VX,
+    p: &mut MX,
+    h: &MatHx,
+    y: &Vector2<f64>,
+    r: &Matrix2<f64>,
+    r_gate: &Matrix2<f64>,
+    gate_sd: f64,
+) -> (bool, f64) {
     let a: MatXh = *p * h.transpose();
-    let s = h * a + r;
+    let hph = h * a;
+    let s = hph + r;
     let Some(si) = s.try_inverse() else {
         return (false, f64::INFINITY);
     };
-    let nis = (y.transpose() * si * y)[(0, 0)];
+    let nis = if r_gate == r {
+        (y.transpose() * si * y)[(0, 0)]
+    } else {
+        let Some(gi) = (hph + r_gate).try_inverse() else {
+            return (false, f64::INFINITY);
+        };
+        (y.transpose() * gi * y)[(0, 0)]
+    };
     let ratio = if gate_sd > 0.0 {
         nis.max(0.0).sqrt() / gate_sd
     } else {
@@ -1675,6 +1738,43 @@ mod tests {
         assert!(worst < 0.05, "{worst}");
         assert!(f.status().pos_test_ratio > 1.0);
         assert!(f.fuse_gnss(&fix_at(t, truth, 0.0, 0.02)).is_ok());
+    }
+
+    /// 20 s standing still under 10 Hz fixes of 2 m: 200 independent
+    /// fixes would leave 2 / √200 = 0.14 m; correlated over 2.5 s they
+    /// count as about ten (the first, which follows no other, in full),
+    /// 0.56 m. A fixed RTK solution is still
+    /// taken as white. The gate judges a fix by the receiver's 2 m, not by
+    /// the variance it would be fused at.
+    #[test]
+    fn code_fixes_are_fused_as_correlated_and_gated_as_reported() {
+        let stand = |fix_type: FixType| {
+            let mut f = Ekf::new(EkfConfig::default(), ORIGIN, 0.3);
+            let mut t = 0.0;
+            for k in 0..400 {
+                t += 0.05;
+                f.predict(t, 0.0, 0.0);
+                if k % 2 == 0 {
+                    let mut fix = fix_at(t, 0.0, 0.0, 2.0);
+                    fix.fix_type = fix_type;
+                    assert!(f.fuse_gnss(&fix).is_ok());
+                }
+            }
+            (f, t)
+        };
+        let (mut code, t) = stand(FixType::Fix3d);
+        let sd = code.position_covariance()[0][0].sqrt();
+        assert!((sd - 0.56).abs() < 0.03, "{sd}");
+        let (rtk, _) = stand(FixType::RtkFixed);
+        let sd = rtk.position_covariance()[0][0].sqrt();
+        assert!((sd - 0.14).abs() < 0.01, "{sd}");
+        // 11 m off: 5.3σ of √(0.56² + 2²), refused; judged at the fused
+        // 2 m · √25 it would have been 1.1σ.
+        let t = t + 0.05;
+        code.predict(t, 0.0, 0.0);
+        let mut glitch = fix_at(t, 11.0, 0.0, 2.0);
+        glitch.fix_type = FixType::Fix3d;
+        assert_eq!(code.fuse_gnss(&glitch), Err(FixRejection::Gated));
     }
 
     #[test]

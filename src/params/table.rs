@@ -191,6 +191,7 @@ param_table! {
     EK_SCALE_NSE: Float = 0.003, [0, 0.1], "1/√m", NONE, "Random walk of the odometry scale (grip changing along the ground: patches of lower grip), per √metre rolled";
     EK_CRV_NSE: Float = 0.0001, [0, 0.1], "rad/m/√m", NONE, "Random walk of the odometry heading drift (curvature bias, e.g. a wheel-radius mismatch), per √metre rolled";
     EK_OUT_TC: Float = 0.25, [0, 10], "s", NONE, "Time constant over which a GNSS correction reaches the pose navigation uses, so that fixes never make it jump (0: at once; ArduPilot's EK3_TAU_OUTPUT is 0.25 s too)";
+    EK_FIX_DECORR: Float = 2.5, [0, 600], "s", NONE, "Time over which the error of a fix without fixed RTK ambiguities (3D, DGPS, RTK float) decorrelates: fixes closer together are fused as one independent fix per this time, so that a receiver's wandering error is not averaged away as if white (0: every fix independent; RTK fixed always is)";
     EK_RESET_TIME: Float = 5.0, [1, 120], "s", NONE, "GNSS positions rejected by the gate for this long: the estimate is reset onto them (a real divergence rather than a glitch)";
     EK_POS_MAX: Float = 2.0, [0.05, 100], "m", NONE, "The estimate is usable while its horizontal position error, 1σ, is below this";
     EK_GPS_TIMEOUT: Float = 90.0, [1, 3600], "s", NONE, "The estimate is usable while a GNSS position was fused within this time (dead reckoning bridges outages up to it)";
