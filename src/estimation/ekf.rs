@@ -215,9 +215,8 @@ pub struct EkfStatus {
     /// The receiver's latency as estimated (s): measurement epoch to the
     /// fix's arrival (the assumed one with `EK_DELAY_EST` 0).
     pub gnss_delay_s: f64,
-    /// The same, as measured (s), and its 1σ (s; its prior's before any
-    /// motion, infinite when not estimated).
-    pub gnss_delay_measured_s: f64,
+    /// Its 1σ (s; its prior's before any motion, infinite when not
+    /// estimated).
     pub gnss_delay_sd_s: f64,
     /// The factor the innovations raised the odometry noises by (≥ 1).
     pub noise_scale: f64,
@@ -445,7 +444,6 @@ impl Ekf {
                 fused: 0,
                 rejected: 0,
                 gnss_delay_s: cfg.gnss_delay_assumed_s,
-                gnss_delay_measured_s: cfg.gnss_delay_assumed_s,
                 gnss_delay_sd_s: f64::INFINITY,
                 noise_scale: 1.0,
                 resets: 0,
@@ -1296,7 +1294,6 @@ impl Ekf {
         } else {
             self.cfg.gnss_delay_assumed_s
         };
-        s.gnss_delay_measured_s = s.gnss_delay_s;
         s.gnss_delay_sd_s = match self.p[(ID, ID)] {
             v if self.cfg.delay_est && v > 0.0 => v.sqrt(),
             _ => f64::INFINITY,

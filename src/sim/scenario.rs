@@ -671,9 +671,7 @@ pub struct MissionReport {
     /// without GNSS fusion).
     pub nees_mean: Option<f64>,
     pub nees_p95: Option<f64>,
-    /// The latency measurement alone and its 1σ (ms), before it is weighed
-    /// against the assumed one (`null` before any evidence).
-    pub gnss_delay_measured_ms: Option<f64>,
+    /// The latency estimate's 1σ (ms; `null` when it is not estimated).
     pub gnss_delay_sd_ms: Option<f64>,
     /// Resets of the estimate onto GNSS after `EK_RESET_TIME` of refusals.
     pub ekf_resets: u32,
@@ -1185,8 +1183,6 @@ pub fn run_mission_fenced(
         gnss_delay_est_ms: ap.estimator_on().then_some(st.gnss_delay_s * 1000.0),
         nees_mean,
         nees_p95,
-        gnss_delay_measured_ms: (ap.estimator_on() && st.gnss_delay_sd_s.is_finite())
-            .then_some(st.gnss_delay_measured_s * 1000.0),
         gnss_delay_sd_ms: (ap.estimator_on() && st.gnss_delay_sd_s.is_finite())
             .then_some(st.gnss_delay_sd_s * 1000.0),
         ekf_resets: st.resets,
