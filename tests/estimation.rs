@@ -551,6 +551,14 @@ fn a_glitch_leaves_the_receivers_velocity_in_use() {
     assert!(err <= 0.25, "{err:.2} m off around the glitch");
 }
 
+/// The same world with every fix fused as white noise (as before
+/// `EK_FIX_DECORR`).
+fn fixes_as_white(p: &ParamStore) -> ParamStore {
+    let mut white = p.clone();
+    white.set(P::EK_FIX_DECORR, 0.0).unwrap();
+    white
+}
+
 /// A glitch inside a 3D receiver's own noise (a world of the 3D-fix
 /// sweep): fused as independent fixes, its 39 fixes at 10 Hz pulled the
 /// estimate 2.7 m; fused as the correlated fixes they are, each moves the
@@ -563,9 +571,7 @@ fn a_glitch_in_a_3d_receivers_noise_is_not_taken() {
     let pull = r.glitch_pull_m.expect("drove through the glitch");
     eprintln!("pull {pull:.3} m, error max {:.3} m", r.est_err_max_m);
     assert!(pull <= 1.2, "the glitch pulled the estimate {pull:.2} m");
-    let mut white = p.clone();
-    white.set(P::EK_FIX_DECORR, 0.0).unwrap();
-    let w = run(&white, "slalom", 500.0);
+    let w = run(&fixes_as_white(&p), "slalom", 500.0);
     let w_pull = w.glitch_pull_m.expect("drove through the glitch");
     assert!(
         w_pull > 2.0 * pull,
@@ -587,9 +593,7 @@ fn a_wandering_3d_fix_keeps_the_filter_honest() {
     // excursions keep it above that, not at the hundreds of white fixes.
     assert!(nees <= 40.0, "NEES mean {nees:.1}");
     assert!(r.est_err_max_m <= 3.2, "{:.2} m", r.est_err_max_m);
-    let mut white = p.clone();
-    white.set(P::EK_FIX_DECORR, 0.0).unwrap();
-    let w = run(&white, "lawnmower_survey", 1500.0);
+    let w = run(&fixes_as_white(&p), "lawnmower_survey", 1500.0);
     let w_nees = w.nees_mean.expect("aligned");
     assert!(
         w_nees > 100.0,

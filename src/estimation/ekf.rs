@@ -1514,12 +1514,7 @@ fn widen_position(p: &mut MX, sd_m: f64) {
     }
 }
 
-/// A gated Kalman update with a 2-D measurement, Joseph form. Returns
-/// (accepted, test ratio √(yᵀS⁻¹y)/gate).
-///
-/// The Joseph form `(I − KH) P (I − KH)ᵀ + K R Kᵀ` is evaluated expanded,
-/// `P − K Aᵀ − A Kᵀ + K S Kᵀ` with `A = P Hᵀ` and `S = H P Hᵀ + R`: the
-/// same for any gain `K`, with 8 × 2 products in place of 8 × 8 ones.
+/// [`kalman_gated`] with the gate's test on the noise the update uses.
 fn kalman(
     x: &mut VX,
     p: &mut MX,
@@ -1531,9 +1526,15 @@ fn kalman(
     kalman_gated(x, p, h, y, r, r, gate_sd)
 }
 
-/// [`kalman`] with the gate's test on `H P Hᵀ + r_gate` and the update on
-/// `H P Hᵀ + r`: a measurement whose noise is fused larger than it is
-/// (see `Ekf::fused_variance`) is still judged by what it is.
+/// A gated Kalman update with a 2-D measurement, Joseph form. Returns
+/// (accepted, test ratio √(yᵀS⁻¹y)/gate). The gate tests
+/// `S = H P Hᵀ + r_gate`, the update uses `r`: a measurement fused with a
+/// larger noise than it has (see `Ekf::fused_variance`) is still judged by
+/// the one it has.
+///
+/// The Joseph form `(I − KH) P (I − KH)ᵀ + K R Kᵀ` is evaluated expanded,
+/// `P − K Aᵀ − A Kᵀ + K S Kᵀ` with `A = P Hᵀ` and `S = H P Hᵀ + R`: the
+/// same for any gain `K`, with 8 × 2 products in place of 8 × 8 ones.
 fn kalman_gated(
     x: &mut VX,
     p: &mut MX,
