@@ -295,6 +295,8 @@ const SLIP_MIN_SPEED_MPS: f64 = 0.3;
 /// one (s; receivers are 50–250 ms), how fast it may wander (s/√s), and
 /// the range it is kept in (s).
 const DELAY_P0_S: f64 = 0.06;
+/// The shortest interval `fused_variance` counts between two fixes (s).
+const MIN_FIX_INTERVAL_S: f64 = 0.01;
 const DELAY_RW_S_PER_SQRT_S: f64 = 3e-4;
 const DELAY_MIN_S: f64 = 0.0;
 const DELAY_MAX_S: f64 = 0.5;
@@ -1097,11 +1099,14 @@ impl Ekf {
     /// solution's centimetres are taken as white: the odometry drifts
     /// more than they do between fixes, and inflating them made the
     /// estimate worse (clear-sky p95 0.117 → 0.138 m).
+    ///
+    /// A fix stamped with the previous one's time (a receiver repeating
+    /// itself, two protocols from one receiver) adds nothing: it counts as
+    /// one 10 ms after it, not as the first after a gap.
     fn fused_variance(&mut self, fix: &GnssFix, sd_m: f64) -> f64 {
         let interval_s = self
             .last_fix_seen_s
-            .map(|t| fix.time_s - t)
-            .filter(|dt| *dt > 0.0)
+            .map(|t| (fix.time_s - t).max(MIN_FIX_INTERVAL_S))
             .unwrap_or(f64::INFINITY);
         self.last_fix_seen_s = Some(fix.time_s);
         let share = if fix.fix_type == FixType::RtkFixed {
@@ -1741,9 +1746,9 @@ mod tests {
     /// 20 s standing still under 10 Hz fixes of 2 m: 200 independent
     /// fixes would leave 2 / √200 = 0.14 m; correlated over 2.5 s they
     /// count as about ten (the first, which follows no other, in full),
-    /// 0.56 m. A fixed RTK solution is still
-    /// taken as white. The gate judges a fix by the receiver's 2 m, not by
-    /// the variance it would be fused at.
+    /// 0.56 m. A fixed RTK solution is still taken as white. The gate
+    /// judges a fix by the receiver's 2 m, not by the variance it would be
+    /// fused at; a fix repeated with the same stamp adds next to nothing.
     #[test]
     fn code_fixes_are_fused_as_correlated_and_gated_as_reported() {
         let stand = |fix_type: FixType| {
@@ -1773,6 +1778,18 @@ mod tests {
         let mut glitch = fix_at(t, 11.0, 0.0, 2.0);
         glitch.fix_type = FixType::Fix3d;
         assert_eq!(code.fuse_gnss(&glitch), Err(FixRejection::Gated));
+        // The same fix twice: the second counts as one 10 ms later (its
+        // variance 250 times), not as the first after a gap (in full).
+        let mut fix = fix_at(t, 3.0, 0.0, 2.0);
+        fix.fix_type = FixType::Fix3d;
+        assert!(code.fuse_gnss(&fix).is_ok());
+        let after_one = code.filter_pose().0;
+        assert!(code.fuse_gnss(&fix).is_ok());
+        let moved = code.filter_pose().0 - after_one;
+        assert!(
+            moved.abs() < 0.01,
+            "the repeat moved the estimate {moved} m"
+        );
     }
 
     #[test]
