@@ -1768,6 +1768,10 @@ mod tests {
         let (mut code, t) = stand(FixType::Fix3d);
         let sd = code.position_covariance()[0][0].sqrt();
         assert!((sd - 0.56).abs() < 0.03, "{sd}");
+        // A float RTK solution's error wanders too.
+        let (float, _) = stand(FixType::RtkFloat);
+        let float_sd = float.position_covariance()[0][0].sqrt();
+        assert!((float_sd - sd).abs() < 1e-9, "{float_sd}");
         let (rtk, _) = stand(FixType::RtkFixed);
         let sd = rtk.position_covariance()[0][0].sqrt();
         assert!((sd - 0.14).abs() < 0.01, "{sd}");
