@@ -605,3 +605,17 @@ fn a_wandering_3d_fix_keeps_the_filter_honest() {
         w.est_err_max_m
     );
 }
+
+/// A glitch that begins as an outage ends, with a 3D receiver (a world of
+/// the 3D-fix sweep): the filter's doubt is metres and every glitched fix
+/// is inside the gate, so what is left is how much each may move it. The
+/// first fix after the gap counts as any other of the receiver's.
+#[test]
+fn a_glitch_at_a_3d_outages_end_is_taken_as_one_fix_of_many() {
+    let p = regression_world("glitch_at_3d_outage_end");
+    let r = run(&p, "slalom", 500.0);
+    assert!(r.completed, "{:?}", r.stopped);
+    let pull = r.glitch_pull_m.expect("drove through the glitch");
+    eprintln!("pull {pull:.3} m, error max {:.3} m", r.est_err_max_m);
+    assert!(pull <= 1.2, "the glitch pulled the estimate {pull:.2} m");
+}

@@ -258,6 +258,9 @@ pub struct Ekf {
     /// Stamp of the last fix that passed the checks, fused or not (s):
     /// the receiver's interval, for `fused_variance`.
     last_fix_seen_s: Option<f64>,
+    /// The receiver's usual interval between fixes (s), averaged over the
+    /// intervals without a gap, for `fused_variance`.
+    usual_fix_interval_s: Option<f64>,
     status: EkfStatus,
     /// Cumulative odometry dead reckoning (N, E) (m), see `Entry::odo_ne`,
     /// and its heading (rad).
@@ -295,8 +298,10 @@ const SLIP_MIN_SPEED_MPS: f64 = 0.3;
 /// one (s; receivers are 50–250 ms), how fast it may wander (s/√s), and
 /// the range it is kept in (s).
 const DELAY_P0_S: f64 = 0.06;
-/// The shortest interval `fused_variance` counts between two fixes (s).
+/// The shortest interval `fused_variance` counts between two fixes (s),
+/// and the weight of each interval in the usual one's average.
 const MIN_FIX_INTERVAL_S: f64 = 0.01;
+const USUAL_INTERVAL_GAIN: f64 = 0.1;
 const DELAY_RW_S_PER_SQRT_S: f64 = 3e-4;
 const DELAY_MIN_S: f64 = 0.0;
 const DELAY_MAX_S: f64 = 0.5;
@@ -433,6 +438,7 @@ impl Ekf {
             first_reject_s: None,
             last_fix: None,
             last_fix_seen_s: None,
+            usual_fix_interval_s: None,
             status: EkfStatus {
                 aligned: false,
                 usable: false,
@@ -1100,15 +1106,29 @@ impl Ekf {
     /// more than they do between fixes, and inflating them made the
     /// estimate worse (clear-sky p95 0.117 → 0.138 m).
     ///
-    /// A fix stamped with the previous one's time (a receiver repeating
-    /// itself, two protocols from one receiver) adds nothing: it counts as
-    /// one 10 ms after it, not as the first after a gap.
+    /// The first fix after a gap (an outage) counts as any other of the
+    /// receiver's, at its usual interval: it is independent of the fixes
+    /// before the gap but not of the next ones, and an outage's end, where
+    /// the filter's doubt is metres, is where a glitch is taken most (in
+    /// full, a 10 m glitched first fix moved the estimate 1 m at once; the
+    /// 3D class's worst pull 2.01 → 1.38 m). A fix stamped with the
+    /// previous one's time (a receiver repeating itself, two protocols
+    /// from one receiver) adds nothing: it counts as one 10 ms after it.
     fn fused_variance(&mut self, fix: &GnssFix, sd_m: f64) -> f64 {
-        let interval_s = self
+        let since_last_s = self
             .last_fix_seen_s
-            .map(|t| (fix.time_s - t).max(MIN_FIX_INTERVAL_S))
-            .unwrap_or(f64::INFINITY);
+            .map(|t| (fix.time_s - t).max(MIN_FIX_INTERVAL_S));
         self.last_fix_seen_s = Some(fix.time_s);
+        let interval_s = match (since_last_s, self.usual_fix_interval_s) {
+            (Some(dt), usual) if dt <= GAP_S => {
+                let u = usual.unwrap_or(dt);
+                self.usual_fix_interval_s = Some(u + USUAL_INTERVAL_GAIN * (dt - u));
+                dt
+            }
+            (Some(dt), Some(usual)) => dt.min(usual),
+            (Some(dt), None) => dt,
+            (None, _) => f64::INFINITY,
+        };
         let share = if fix.fix_type == FixType::RtkFixed {
             1.0
         } else {
