@@ -482,6 +482,15 @@ fn issue27_a_permanent_shift_is_taken_once_and_announced() {
     assert!(off < 0.1, "{off}");
 }
 
+/// Drive a mission through a world's glitch: the report (the mission
+/// completed) and how far the glitch pulled the estimate (m).
+fn run_through_glitch(p: &ParamStore, m: &str, max_s: f64) -> (MissionReport, f64) {
+    let r = run(p, m, max_s);
+    assert!(r.completed, "{m}: {:?}", r.stopped);
+    let pull = r.glitch_pull_m.expect("drove through the glitch");
+    (r, pull)
+}
+
 /// A glitch right after an outage (`tests/worlds/glitch_after_outage.parm`,
 /// a world of the field sweep): when the fixes come back the filter is
 /// still unsure, and its gate alone let the 18.5 m glitch pull the estimate
@@ -494,9 +503,7 @@ fn issue27_a_permanent_shift_is_taken_once_and_announced() {
 fn a_glitch_after_an_outage_is_not_taken() {
     let p = regression_world("glitch_after_outage");
     for (m, max_s) in [("slalom", 500.0), ("lawnmower_survey", 1500.0)] {
-        let r = run(&p, m, max_s);
-        assert!(r.completed, "{m}: {:?}", r.stopped);
-        let pull = r.glitch_pull_m.expect("drove through the glitch");
+        let (r, pull) = run_through_glitch(&p, m, max_s);
         assert!(
             pull <= 0.3,
             "{m}: the glitch pulled the estimate {pull:.2} m"
@@ -518,9 +525,7 @@ fn a_glitch_after_an_outage_is_not_taken() {
 #[test]
 fn a_glitch_at_an_outages_end_is_not_taken() {
     let p = regression_world("glitch_at_outage_end");
-    let r = run(&p, "square_20m", 300.0);
-    assert!(r.completed, "{:?}", r.stopped);
-    let pull = r.glitch_pull_m.expect("drove through the glitch");
+    let (r, pull) = run_through_glitch(&p, "square_20m", 300.0);
     assert!(pull <= 0.3, "the glitch pulled the estimate {pull:.2} m");
     // What is left is the outage's own drift (2–3 % of the 55 m driven
     // in it), and at the last waypoint the estimate is back on the truth.
@@ -542,9 +547,7 @@ fn a_glitch_at_an_outages_end_is_not_taken() {
 #[test]
 fn a_glitch_leaves_the_receivers_velocity_in_use() {
     let p = regression_world("glitch_on_slipping_ground");
-    let r = run(&p, "lawnmower_survey", 1500.0);
-    assert!(r.completed, "{:?}", r.stopped);
-    let pull = r.glitch_pull_m.expect("drove through the glitch");
+    let (r, pull) = run_through_glitch(&p, "lawnmower_survey", 1500.0);
     let err = r.glitch_err_max_m.expect("drove through the glitch");
     eprintln!("pull {pull:.3} m, error {err:.3} m");
     assert!(pull <= 0.25, "the glitch pulled the estimate {pull:.2} m");
@@ -566,9 +569,7 @@ fn fixes_as_white(p: &ParamStore) -> ParamStore {
 #[test]
 fn a_glitch_in_a_3d_receivers_noise_is_not_taken() {
     let p = regression_world("glitch_in_3d_fix_noise");
-    let r = run(&p, "slalom", 500.0);
-    assert!(r.completed, "{:?}", r.stopped);
-    let pull = r.glitch_pull_m.expect("drove through the glitch");
+    let (r, pull) = run_through_glitch(&p, "slalom", 500.0);
     eprintln!("pull {pull:.3} m, error max {:.3} m", r.est_err_max_m);
     assert!(pull <= 1.2, "the glitch pulled the estimate {pull:.2} m");
     let w = run(&fixes_as_white(&p), "slalom", 500.0);
@@ -613,9 +614,7 @@ fn a_wandering_3d_fix_keeps_the_filter_honest() {
 #[test]
 fn a_glitch_at_a_3d_outages_end_is_taken_as_one_fix_of_many() {
     let p = regression_world("glitch_at_3d_outage_end");
-    let r = run(&p, "slalom", 500.0);
-    assert!(r.completed, "{:?}", r.stopped);
-    let pull = r.glitch_pull_m.expect("drove through the glitch");
+    let (r, pull) = run_through_glitch(&p, "slalom", 500.0);
     eprintln!("pull {pull:.3} m, error max {:.3} m", r.est_err_max_m);
     assert!(pull <= 1.2, "the glitch pulled the estimate {pull:.2} m");
 }

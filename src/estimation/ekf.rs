@@ -1115,26 +1115,29 @@ impl Ekf {
     /// previous one's time (a receiver repeating itself, two protocols
     /// from one receiver) adds nothing: it counts as one 10 ms after it.
     fn fused_variance(&mut self, fix: &GnssFix, sd_m: f64) -> f64 {
-        let since_last_s = self
-            .last_fix_seen_s
-            .map(|t| (fix.time_s - t).max(MIN_FIX_INTERVAL_S));
-        self.last_fix_seen_s = Some(fix.time_s);
-        let interval_s = match (since_last_s, self.usual_fix_interval_s) {
-            (Some(dt), usual) if dt <= GAP_S => {
-                let u = usual.unwrap_or(dt);
-                self.usual_fix_interval_s = Some(u + USUAL_INTERVAL_GAIN * (dt - u));
-                dt
-            }
-            (Some(dt), Some(usual)) => dt.min(usual),
-            (Some(dt), None) => dt,
-            (None, _) => f64::INFINITY,
-        };
+        let interval_s = self.counted_interval_s(fix);
         let share = if fix.fix_type == FixType::RtkFixed {
             1.0
         } else {
             (self.cfg.fix_decorr_s / interval_s).max(1.0)
         };
         sd_m * sd_m * share
+    }
+
+    /// The interval a fix is counted at (s) since the last one seen, which
+    /// it becomes: at least `MIN_FIX_INTERVAL_S`, after a gap the usual
+    /// one, and infinite for the first fix of all.
+    fn counted_interval_s(&mut self, fix: &GnssFix) -> f64 {
+        let Some(last_s) = self.last_fix_seen_s.replace(fix.time_s) else {
+            return f64::INFINITY;
+        };
+        let dt = (fix.time_s - last_s).max(MIN_FIX_INTERVAL_S);
+        if dt > GAP_S {
+            return self.usual_fix_interval_s.map_or(dt, |u| dt.min(u));
+        }
+        let u = self.usual_fix_interval_s.unwrap_or(dt);
+        self.usual_fix_interval_s = Some(u + USUAL_INTERVAL_GAIN * (dt - u));
+        dt
     }
 
     /// Whether the fix jumped away from the last one fused (within
