@@ -345,8 +345,8 @@ const GAP_DRIFT_FRAC: f64 = 0.01;
 /// outage's end through.
 const GAP_FIX_MAX_VAR: f64 = 0.04;
 
-/// How the rover moved at a fix's epoch, by the odometry, for the
-/// latency's part in the fix.
+/// How the rover moved at a fix's epoch, by the odometry: what the fix's
+/// velocity is compared with, and the latency's part in the fix.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 struct EpochMotion {
     /// Speed (m/s) and its rate of change (m/s²), before the scale.
@@ -354,11 +354,22 @@ struct EpochMotion {
     accel_mps2: f64,
     /// The heading's rate (rad/s, clockwise as the heading).
     yaw_rate_rps: f64,
+    /// How far the heading turned from the tick before the epoch to the
+    /// epoch (rad, clockwise as the heading).
+    heading_advance_rad: f64,
 }
 
 impl EpochMotion {
-    /// From the increments of the ticks either side of the epoch.
-    fn between(before: &Input, after: &Input) -> Self {
+    /// From the increments of the ticks either side of the epoch, which
+    /// lies `share` (0–1) of the way through the second. A fix is fused on
+    /// the state of the tick before its epoch, up to a tick earlier: its
+    /// position is moved back by that share of the tick's increment, and
+    /// its velocity is compared along the heading turned on by that share
+    /// too. (Along the tick's heading, a turn at 1 rad/s put the
+    /// receiver's velocity up to 0.05 rad off the filter's, 0.1 m/s across
+    /// the track at 2 m/s, whenever the epoch fell just before a tick: the
+    /// filter turned its heading after it.)
+    fn between(before: &Input, after: &Input, share: f64) -> Self {
         let rate = |d: f64, dt: f64| if dt > 0.0 { d / dt } else { 0.0 };
         let speed_mps = rate(after.ds_m, after.dt_s);
         let span_s = 0.5 * (before.dt_s + after.dt_s);
@@ -368,6 +379,7 @@ impl EpochMotion {
             speed_mps,
             accel_mps2,
             yaw_rate_rps: -rate(turn, after.dt_s),
+            heading_advance_rad: -share.clamp(0.0, 1.0) * turn,
         }
     }
 }
@@ -975,9 +987,12 @@ impl Ekf {
                     f * (nx_odo_ne.0 - entry.odo_ne.0),
                     f * (nx_odo_ne.1 - entry.odo_ne.1),
                 );
-                (off, EpochMotion::between(&entry.input, &nx_input))
+                (off, EpochMotion::between(&entry.input, &nx_input, f))
             }
-            _ => ((0.0, 0.0), EpochMotion::between(&entry.input, &entry.input)),
+            _ => (
+                (0.0, 0.0),
+                EpochMotion::between(&entry.input, &entry.input, 0.0),
+            ),
         };
         let var = self.fix_sd_m(fix).powi(2);
         let odo_here = odo_at(&self.history, self.head, self.len, epoch);
@@ -1189,7 +1204,7 @@ impl Ekf {
             // The fix was taken one latency before its arrival: a latency
             // longer than the one it is fused at puts it behind, by the
             // velocity times the difference.
-            let (s, co) = x[IPSI].sin_cos();
+            let (s, co) = (x[IPSI] + motion.heading_advance_rad).sin_cos();
             let v = x[IK] * odo_speed_mps;
             h[(0, ID)] = -v * co;
             h[(1, ID)] = -v * s;
@@ -1266,7 +1281,8 @@ impl Ekf {
                 .unwrap_or(self.cfg.vel_noise_mps)
                 .max(0.01);
             let rv = Matrix2::identity() * (vsd * vsd);
-            let (s, co) = x[IPSI].sin_cos();
+            // At the epoch's heading (see `EpochMotion::between`).
+            let (s, co) = (x[IPSI] + motion.heading_advance_rad).sin_cos();
             let k = x[IK];
             let v = odo_speed_mps;
             let mut hv = MatHx::zeros();
@@ -1858,6 +1874,64 @@ mod tests {
         let before = q;
         widen_position(&mut q, 0.1);
         assert_eq!(q, before);
+    }
+
+    /// Round a circle at 2 m/s and 1 rad/s (counter-clockwise), with exact
+    /// position and velocity fixes every 0.2 s whose epochs fall `early_s`
+    /// before a tick. Returns the largest heading error over the last 10 s.
+    fn circle_heading_error(early_s: f64) -> f64 {
+        let cfg = EkfConfig {
+            delay_est: false,
+            ..EkfConfig::default()
+        };
+        let track = 0.7;
+        let (v, w, dt) = (2.0, 1.0, 0.05);
+        let mut f = Ekf::new(cfg, ORIGIN, track);
+        f.predict(0.0, 0.0, 0.0);
+        // Heading clockwise from North: ψ = −ω t.
+        let pose = |t: f64| {
+            (
+                (v / w) * (w * t).sin(),
+                (v / w) * ((w * t).cos() - 1.0),
+                -w * t,
+            )
+        };
+        let (mut left, mut right) = (0.0, 0.0);
+        let mut worst = 0.0f64;
+        for k in 1..=400 {
+            let t = k as f64 * dt;
+            left += (v - 0.5 * w * track) * dt;
+            right += (v + 0.5 * w * track) * dt;
+            f.predict(t, left, right);
+            if k % 4 == 0 {
+                let te = t - early_s;
+                let (n, e, psi) = pose(te);
+                let fix = GnssFix {
+                    vel_ne_mps: Some((v * psi.cos(), v * psi.sin())),
+                    speed_acc_mps: Some(0.01),
+                    ..fix_at(te, n, e, 0.01)
+                };
+                f.fuse_gnss(&fix).unwrap();
+            }
+            if t > 10.0 {
+                let err = wrap_pi(f.filter_pose().2 - pose(t).2);
+                worst = worst.max(err.abs());
+            }
+        }
+        worst
+    }
+
+    #[test]
+    fn a_fixs_velocity_is_compared_at_its_epochs_heading() {
+        // Epochs 1 ms before a tick are fused on the state of the tick
+        // before, 49 ms earlier: 0.049 rad of turn at 1 rad/s. Compared
+        // along that tick's heading, the exact velocities held the heading
+        // 0.049 rad off (measured); along the epoch's, it is within 1e-6
+        // rad, as with epochs on the ticks.
+        let early = circle_heading_error(0.001);
+        let on_tick = circle_heading_error(0.0);
+        assert!(early < 0.005, "{early} rad (on the ticks: {on_tick} rad)");
+        assert!(on_tick < 0.005, "{on_tick} rad");
     }
 
     #[test]
