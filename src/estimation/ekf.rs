@@ -360,26 +360,51 @@ struct EpochMotion {
 }
 
 impl EpochMotion {
-    /// From the increments of the ticks either side of the epoch, which
-    /// lies `share` (0–1) of the way through the second. A fix is fused on
-    /// the state of the tick before its epoch, up to a tick earlier: its
-    /// position is moved back by that share of the tick's increment, and
-    /// its velocity is compared along the heading turned on by that share
-    /// too. (Along the tick's heading, a turn at 1 rad/s put the
-    /// receiver's velocity up to 0.05 rad off the filter's, 0.1 m/s across
-    /// the track at 2 m/s, whenever the epoch fell just before a tick: the
-    /// filter turned its heading after it.)
-    fn between(before: &Input, after: &Input, share: f64) -> Self {
+    /// From the increments of the ticks about the epoch: `before` ends at
+    /// the tick before it, `after` spans it (the epoch `share`, 0–1, of
+    /// the way through) and `later`, if there is one yet, follows (without
+    /// it the speed goes on from `after`'s middle at the acceleration). A fix
+    /// is fused on the state of the tick before its epoch, up to a tick
+    /// earlier: its position is moved back by that share of the tick's
+    /// increment, and its velocity is compared with the speed and heading
+    /// at the epoch itself.
+    ///
+    /// - The heading is turned on by the same share. Along the tick's own
+    ///   heading, a turn at 1 rad/s put the receiver's velocity up to
+    ///   0.05 rad off the filter's, 0.1 m/s across the track at 2 m/s,
+    ///   whenever the epoch fell just before a tick: the filter turned its
+    ///   heading after it.
+    /// - Each increment gives the mean speed over its tick, the speed at
+    ///   its middle: the speed at the epoch is interpolated between the two
+    ///   middles either side. The spanning tick's mean alone was the speed
+    ///   half a tick away, 4 cm/s speeding up at 1.5 m/s²: with exact
+    ///   velocities the scale swung 8 % in the first acceleration.
+    ///   (Extrapolated from the acceleration instead, it biased the
+    ///   latency by 3–4 ms.)
+    fn between(before: &Input, after: &Input, later: Option<&Input>, share: f64) -> Self {
         let rate = |d: f64, dt: f64| if dt > 0.0 { d / dt } else { 0.0 };
-        let speed_mps = rate(after.ds_m, after.dt_s);
+        let share = share.clamp(0.0, 1.0);
+        let (v_before, v_after) = (rate(before.ds_m, before.dt_s), rate(after.ds_m, after.dt_s));
         let span_s = 0.5 * (before.dt_s + after.dt_s);
-        let accel_mps2 = rate(speed_mps - rate(before.ds_m, before.dt_s), span_s);
+        let accel_mps2 = rate(v_after - v_before, span_s);
+        // From the middle of the tick before, or of the spanning tick, to
+        // the epoch.
+        let speed_mps = match later {
+            _ if share <= 0.5 => v_before + accel_mps2 * (0.5 * before.dt_s + share * after.dt_s),
+            Some(l) if l.dt_s > 0.0 => {
+                let span_later_s = 0.5 * (after.dt_s + l.dt_s);
+                let slope = rate(rate(l.ds_m, l.dt_s) - v_after, span_later_s);
+                v_after + slope * (share - 0.5) * after.dt_s
+            }
+            // The newest tick: on from its middle at the last acceleration.
+            _ => v_after + accel_mps2 * (share - 0.5) * after.dt_s,
+        };
         let turn = after.gyro_dtheta_rad.unwrap_or(after.dtheta_rad);
         EpochMotion {
             speed_mps,
             accel_mps2,
             yaw_rate_rps: -rate(turn, after.dt_s),
-            heading_advance_rad: -share.clamp(0.0, 1.0) * turn,
+            heading_advance_rad: -share * turn,
         }
     }
 }
@@ -987,12 +1012,20 @@ impl Ekf {
                     f * (nx_odo_ne.0 - entry.odo_ne.0),
                     f * (nx_odo_ne.1 - entry.odo_ne.1),
                 );
-                (off, EpochMotion::between(&entry.input, &nx_input, f))
+                let later = self.at(j + 2).filter(|_| j + 2 < self.len).map(|l| l.input);
+                let motion = EpochMotion::between(&entry.input, &nx_input, later.as_ref(), f);
+                (off, motion)
             }
-            _ => (
-                (0.0, 0.0),
-                EpochMotion::between(&entry.input, &entry.input, 0.0),
-            ),
+            // At or past the newest tick: the speed at its end, the
+            // heading its state has.
+            _ => {
+                let before = j.checked_sub(1).and_then(|i| self.at(i)).map(|b| b.input);
+                let motion = EpochMotion {
+                    heading_advance_rad: 0.0,
+                    ..EpochMotion::between(&before.unwrap_or(entry.input), &entry.input, None, 1.0)
+                };
+                ((0.0, 0.0), motion)
+            }
         };
         let var = self.fix_sd_m(fix).powi(2);
         let odo_here = odo_at(&self.history, self.head, self.len, epoch);
@@ -1919,6 +1952,66 @@ mod tests {
             }
         }
         worst
+    }
+
+    /// Speed up North from rest at 1.5 m/s² to 2 m/s and cruise, with exact
+    /// position and velocity fixes every 0.2 s, each fused `late_s` after
+    /// its epoch, which falls `early_s` before a tick; the encoders exact.
+    /// Returns the scale's largest departure from 1 over the run.
+    fn speeding_up_scale_error(early_s: f64, late_s: f64) -> f64 {
+        let cfg = EkfConfig {
+            delay_est: false,
+            ..EkfConfig::default()
+        };
+        let mut f = Ekf::new(cfg, ORIGIN, 0.7);
+        f.predict(0.0, 0.0, 0.0);
+        let (accel, top, dt) = (1.5, 2.0, 0.05);
+        let start = 1.0;
+        // Distance and speed at time t.
+        let motion = |t: f64| {
+            let tm = (t - start).max(0.0);
+            let t_top = top / accel;
+            if tm < t_top {
+                (0.5 * accel * tm * tm, accel * tm)
+            } else {
+                (0.5 * accel * t_top * t_top + top * (tm - t_top), top)
+            }
+        };
+        let mut worst = 0.0f64;
+        for k in 1..=160 {
+            let t = k as f64 * dt;
+            let (d, _) = motion(t);
+            f.predict(t, d, d);
+            if k % 4 == 0 {
+                let te = t - late_s - early_s;
+                let (n, v) = motion(te);
+                let fix = GnssFix {
+                    vel_ne_mps: Some((v, 0.0)),
+                    speed_acc_mps: Some(0.01),
+                    ..fix_at(te, n, 0.0, 0.01)
+                };
+                f.fuse_gnss(&fix).unwrap();
+            }
+            worst = worst.max((f.status().scale - 1.0).abs());
+        }
+        worst
+    }
+
+    #[test]
+    fn a_fixs_velocity_is_compared_with_the_speed_at_its_epoch() {
+        // Each tick's increment is its mean speed, the speed half a tick
+        // from an epoch on a tick: compared with it, exact velocities
+        // while speeding up are 4 cm/s off, and the scale learned a slip
+        // the encoders do not have (9 % at most, measured).
+        for late in [0.0, 0.1] {
+            for early in [0.0, 0.001, 0.025] {
+                let worst = speeding_up_scale_error(early, late);
+                assert!(
+                    worst < 0.005,
+                    "epochs {early} s before a tick, fused {late} s late: the scale {worst} off"
+                );
+            }
+        }
     }
 
     #[test]
