@@ -378,7 +378,7 @@ impl EpochMotion {
     ///   its middle: the speed at the epoch is interpolated between the two
     ///   middles either side. The spanning tick's mean alone was the speed
     ///   half a tick away, 4 cm/s speeding up at 1.5 m/s²: with exact
-    ///   velocities the scale swung 8 % in the first acceleration.
+    ///   velocities the scale swung 9 % in the first acceleration.
     ///   (Extrapolated from the acceleration instead, it biased the
     ///   latency by 3–4 ms.)
     fn between(before: &Input, after: &Input, later: Option<&Input>, share: f64) -> Self {
