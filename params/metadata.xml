@@ -504,6 +504,9 @@
 <param humanName="Gyro scale-factor error, 1σ before it is learned" name="Rover:EK_GYR_SCL" documentation="Gyro scale-factor error, 1σ before it is learned (fraction: the gyro reads 1 + this times the true rate); the filter estimates it from the fixes in turns" user="Standard">
 <field name="Range">0.0001 0.2</field>
 </param>
+<param humanName="1: correct the odometry scale with the motor board&apos;s Hall speed when it has one" name="Rover:EK_HALL_USE" documentation="1: correct the odometry scale with the motor board&apos;s Hall speed when it has one (HAS_DRIVE_SPEED): the driven wheel&apos;s spin over the rear wheels tells the slip, in the share learned from the receiver&apos;s velocity; 0: it only raises the distance noise where the slip changes" user="Standard">
+<field name="Range">0 1</field>
+</param>
 <param humanName="GNSS receiver" name="Rover:GPS_TYPE" documentation="GNSS receiver (ArduPilot&apos;s numbers): 0 none, 1 auto-detect UBX or NMEA and the baud, 2 u-blox UBX, 5 NMEA 0183, 14 MAVLink GPS_INPUT from a companion computer" user="Standard">
 <field name="Range">0 14</field>
 </param>
@@ -703,6 +706,14 @@
 </param>
 <param humanName="Simulated Hall speed: white noise, 1σ as a fraction of the speed" name="SIM_HALL_NSE" documentation="Simulated Hall speed: white noise, 1σ as a fraction of the speed (the few Hall edges per sample)" user="Advanced">
 <field name="Range">0 0.5</field>
+<field name="RebootRequired">True</field>
+</param>
+<param humanName="Simulated ground: the driven front wheel spins on it by this many times the slip the rear wheels under-read it by" name="SIM_SPIN_RATIO" documentation="Simulated ground: the driven front wheel spins on it by this many times the slip the rear wheels under-read it by (1: as much)" user="Advanced">
+<field name="Range">0 5</field>
+<field name="RebootRequired">True</field>
+</param>
+<param humanName="Simulated driven front wheel: its radius is larger than WHL_DRV_RADIUS by this fraction" name="SIM_DRV_R_ERR" documentation="Simulated driven front wheel: its radius is larger than WHL_DRV_RADIUS by this fraction (its Hall speed reads that much slow)" user="Advanced">
+<field name="Range">-0.05 0.05</field>
 <field name="RebootRequired">True</field>
 </param>
 <param humanName="Simulated GNSS receiver fix type: 0 none, 3 3D fix, 5 RTK float, 6 RTK fixed" name="SIM_GPS_TYPE" documentation="Simulated GNSS receiver fix type: 0 none, 3 3D fix, 5 RTK float, 6 RTK fixed (MAVLink GPS_FIX_TYPE)" user="Advanced">

@@ -618,3 +618,52 @@ fn a_glitch_at_a_3d_outages_end_is_taken_as_one_fix_of_many() {
     eprintln!("pull {pull:.3} m, error max {:.3} m", r.est_err_max_m);
     assert!(pull <= 1.2, "the glitch pulled the estimate {pull:.2} m");
 }
+
+/// The Hall speed corrects the scale (`EK_HALL_USE`): on patchy ground
+/// (up to 10 % more slip over 4 m stretches), with the front wheel
+/// spinning 0.5–2 times the rear wheels' slip (a share the filter is not
+/// told) and a driven wheel 1.5 % larger than `WHL_DRV_RADIUS`, twelve
+/// worlds of the slalom, each with a 20 s outage: dead-reckoned on the
+/// slip the Hall speed measures, not on the ground's average.
+#[test]
+fn the_hall_speed_keeps_the_scale_on_patchy_ground() {
+    let worlds = |hall_use: f64| -> (Vec<f64>, Vec<f64>) {
+        (0..12)
+            .map(|i| {
+                let p = rtk_with(&[
+                    (P::EK_HALL_USE, hall_use),
+                    (P::SIM_SEED, f64::from(100 + i)),
+                    (P::SIM_SLIP, 0.02),
+                    (P::SIM_SLIP_PATCH, 0.10),
+                    (P::SIM_PATCH_LEN, 4.0),
+                    (P::SIM_SPIN_RATIO, 0.5 + 1.5 * f64::from(i) / 11.0),
+                    (P::SIM_DRV_R_ERR, 0.015),
+                    (P::SIM_HALL_NSE, 0.03),
+                    (P::SIM_GPS_OUT_T, 30.0),
+                    (P::SIM_GPS_OUT_LEN, 20.0),
+                ]);
+                let r = run(&p, "slalom", 600.0);
+                assert!(r.completed, "{}", summary(&r));
+                (r.outage_end_err_m.expect("an outage"), r.est_err_rms_m)
+            })
+            .unzip()
+    };
+    let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
+    let (end_with, rms_with) = worlds(1.0);
+    let (end_without, rms_without) = worlds(0.0);
+    eprintln!(
+        "outage end mean {:.3} / {:.3} m, worst {:.3} / {:.3} m; RMS {:.3} / {:.3} m (with / without)",
+        mean(&end_with),
+        mean(&end_without),
+        end_with.iter().fold(0.0f64, |a, &b| a.max(b)),
+        end_without.iter().fold(0.0f64, |a, &b| a.max(b)),
+        mean(&rms_with),
+        mean(&rms_without)
+    );
+    assert!(mean(&end_with) <= 0.10, "with the Hall speed: {end_with:?}");
+    assert!(mean(&rms_with) <= 0.06, "with the Hall speed: {rms_with:?}");
+    assert!(
+        mean(&end_without) >= 2.0 * mean(&end_with),
+        "without: {end_without:?}"
+    );
+}

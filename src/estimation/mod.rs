@@ -1,5 +1,6 @@
 //! State estimation from the rover's own sensors.
 
+pub mod drive_scale;
 pub mod ekf;
 pub mod health;
 pub mod odometry;

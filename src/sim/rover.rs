@@ -62,6 +62,10 @@ pub struct SimConfig {
     /// The Hall speed's noise (fraction of the speed), if the board
     /// measures the drive motor's speed.
     pub hall_noise: Option<f64>,
+    /// How many times the rear wheels' slip the driven wheel spins by.
+    pub spin_ratio: f64,
+    /// The driven wheel's radius error (fraction, larger than assumed).
+    pub drive_radius_err: f64,
 }
 
 /// A MEMS yaw-rate gyro's errors: what the estimator has to live with.
@@ -151,6 +155,8 @@ impl SimConfig {
                 temp_drift_rps_per_c: p.get(P::SIM_GYR_TDRIFT),
             }),
             hall_noise: (p.get(P::SIM_HALL) != 0.0).then(|| p.get(P::SIM_HALL_NSE)),
+            spin_ratio: p.get(P::SIM_SPIN_RATIO),
+            drive_radius_err: p.get(P::SIM_DRV_R_ERR),
         }
     }
 }
@@ -567,9 +573,10 @@ impl RoverSim {
 
 impl RoverSim {
     /// The gyro's mean rate over the last call, and the driven wheel's
-    /// speed: the front wheel spins on the ground as much faster as the
-    /// rear wheels under-read it (the same grip), seen through the Hall
-    /// sensors' few edges per sample.
+    /// speed: the front wheel spins on the ground `spin_ratio` times the
+    /// slip the rear wheels under-read it by (the same grip, shared as the
+    /// tyres share it), seen through the Hall sensors' few edges per sample
+    /// and a radius known only roughly.
     fn read_board_sensors(&mut self) {
         let (turned, dt) = self.last_turn;
         let unit = |rng: &mut SmallRng| -> f64 { rand_distr::StandardNormal.sample(rng) };
@@ -584,8 +591,8 @@ impl RoverSim {
             None => None,
         };
         self.hall_rad_s = self.cfg.hall_noise.map(|sd| {
-            let v = self.truth.front_speed_mps * (1.0 + self.last_slip);
-            let r = self.cfg.wheel_radius_m.max(1e-3);
+            let v = self.truth.front_speed_mps * (1.0 + self.cfg.spin_ratio * self.last_slip);
+            let r = self.cfg.wheel_radius_m.max(1e-3) * (1.0 + self.cfg.drive_radius_err);
             v / r * (1.0 + sd * unit(&mut self.sensor_rng))
         });
     }
