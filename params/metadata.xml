@@ -507,6 +507,10 @@
 <param humanName="1: correct the odometry scale with the motor board&apos;s Hall speed when it has one" name="Rover:EK_HALL_USE" documentation="1: correct the odometry scale with the motor board&apos;s Hall speed when it has one (HAS_DRIVE_SPEED): the driven wheel&apos;s spin over the rear wheels tells the slip, in the share learned from the receiver&apos;s velocity; 0: it only raises the distance noise where the slip changes" user="Standard">
 <field name="Range">0 1</field>
 </param>
+<param humanName="Random walk of the odometry scale while the Hall speed corrects it" name="Rover:EK_HALL_SCL_NSE" documentation="Random walk of the odometry scale while the Hall speed corrects it (EK_HALL_USE): the grip&apos;s changes are measured tick by tick, so the scale may follow them as fast as the ground changes (EK_SCALE_NSE otherwise)" user="Standard">
+<field name="Range">0 0.1</field>
+<field name="Units">1/√m</field>
+</param>
 <param humanName="GNSS receiver" name="Rover:GPS_TYPE" documentation="GNSS receiver (ArduPilot&apos;s numbers): 0 none, 1 auto-detect UBX or NMEA and the baud, 2 u-blox UBX, 5 NMEA 0183, 14 MAVLink GPS_INPUT from a companion computer" user="Standard">
 <field name="Range">0 14</field>
 </param>

@@ -74,6 +74,10 @@ pub struct EkfConfig {
     pub yaw_rw_rad_per_sqrt_m: f64,
     pub lat_rw_m_per_sqrt_m: f64,
     pub scale_rw_per_sqrt_m: f64,
+    /// The same while the Hall speed corrects the scale
+    /// (`EK_HALL_SCL_NSE`): the grip's changes are then measured tick by
+    /// tick, so the scale may follow them as fast as the ground changes.
+    pub hall_scale_rw_per_sqrt_m: f64,
     pub crv_rw_per_sqrt_m: f64,
     pub output_tc_s: f64,
     /// Decorrelation time of a code or float fix's error (s), see
@@ -103,6 +107,18 @@ pub struct EkfConfig {
 }
 
 impl EkfConfig {
+    /// The scale's random walk over a tick (1/√m). Without the Hall speed
+    /// a quicker one lets the fixes' noise into the scale, and through it
+    /// into the heading, and widens an outage's doubt (at 0.01 one field
+    /// run in 6,000 lost its estimate in an outage and did not complete).
+    fn scale_rw(&self, u: &Input) -> f64 {
+        if u.hall_corrects {
+            self.hall_scale_rw_per_sqrt_m
+        } else {
+            self.scale_rw_per_sqrt_m
+        }
+    }
+
     pub fn from_params(p: &ParamStore) -> Self {
         EkfConfig {
             pos_noise_m: p.get(P::EK3_POSNE_M_NSE),
@@ -113,6 +129,7 @@ impl EkfConfig {
             yaw_rw_rad_per_sqrt_m: p.get(P::EK_YAW_NSE),
             lat_rw_m_per_sqrt_m: p.get(P::EK_LAT_NSE),
             scale_rw_per_sqrt_m: p.get(P::EK_SCALE_NSE),
+            hall_scale_rw_per_sqrt_m: p.get(P::EK_HALL_SCL_NSE),
             crv_rw_per_sqrt_m: p.get(P::EK_CRV_NSE),
             output_tc_s: p.get(P::EK_OUT_TC),
             fix_decorr_s: p.get(P::EK_FIX_DECORR),
@@ -172,6 +189,10 @@ struct Input {
     /// The scale the driven wheel's speed tells, and its variance: fused
     /// after the tick's motion (see `Ekf::drive_scale`).
     drive_scale: Option<(f64, f64)>,
+    /// The board reports the Hall speed and the filter corrects the scale
+    /// with it (this tick's measurement may still be missing: too slow,
+    /// its noise not yet known).
+    hall_corrects: bool,
 }
 
 /// What the motor board measures besides the encoders, one tick.
@@ -687,6 +708,7 @@ impl Ekf {
                 slip_excess
             },
             drive_scale,
+            hall_corrects: self.cfg.hall_use && drive_along.is_some_and(f64::is_finite),
         };
         let a = (input.ds_m.abs() / SCALE_RETURN_M).min(1.0);
         if outage {
@@ -709,10 +731,8 @@ impl Ekf {
                     self.p[(i, IK)] *= keep;
                 }
             }
-            let spread = self.cfg.scale_rw_per_sqrt_m.powi(2)
-                * self.status.noise_scale
-                * SCALE_RETURN_M
-                * 0.5;
+            let spread =
+                self.cfg.scale_rw(&input).powi(2) * self.status.noise_scale * SCALE_RETURN_M * 0.5;
             self.p[(IK, IK)] = keep * keep * self.p[(IK, IK)] + (1.0 - keep * keep) * spread;
         } else if self.status.aligned {
             let b = (input.ds_m.abs() / SCALE_MEAN_M).min(1.0);
@@ -916,7 +936,7 @@ impl Ekf {
         let q_ne = q_ds * along.0 * along.1 + q_lat * across.0 * across.1;
         pn[(IN, IE)] += q_ne;
         pn[(IE, IN)] += q_ne;
-        pn[(IK, IK)] += c.scale_rw_per_sqrt_m.powi(2) * d;
+        pn[(IK, IK)] += c.scale_rw(u).powi(2) * d;
         if c.delay_est {
             pn[(ID, ID)] += DELAY_RW_S_PER_SQRT_S * DELAY_RW_S_PER_SQRT_S * u.dt_s;
         }
@@ -1826,9 +1846,8 @@ mod tests {
         );
         assert!((f.output().0 - truth).abs() < 0.05);
         // Its uncertainty shrank from the initial 5 % (to what its random
-        // walk, EK_SCALE_NSE, lets it keep: 1.5 % at 0.01/√m with these
-        // fixes alone).
-        assert!(f.variances()[3].sqrt() < 0.02, "{:?}", f.variances());
+        // walk, EK_SCALE_NSE, lets it keep).
+        assert!(f.variances()[3].sqrt() < 0.01, "{:?}", f.variances());
     }
 
     #[test]

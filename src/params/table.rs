@@ -188,7 +188,7 @@ param_table! {
     EK_ODO_NSE: Float = 0.02, [0, 1], "m/√m", NONE, "Odometry distance noise: the 1σ error of the distance rolled grows by this per √metre (slip the scale state does not explain)";
     EK_YAW_NSE: Float = 0.001, [0, 1], "rad/√m", NONE, "Odometry heading noise: the 1σ heading error grows by this per √metre rolled";
     EK_LAT_NSE: Float = 0.005, [0, 1], "m/√m", NONE, "Sideways position noise: the 1σ grows by this per √metre rolled (lateral slip the wheels do not see)";
-    EK_SCALE_NSE: Float = 0.01, [0, 0.1], "1/√m", NONE, "Random walk of the odometry scale (grip changing along the ground: patches of lower grip), per √metre rolled";
+    EK_SCALE_NSE: Float = 0.003, [0, 0.1], "1/√m", NONE, "Random walk of the odometry scale (grip changing along the ground: patches of lower grip), per √metre rolled";
     EK_CRV_NSE: Float = 0.0001, [0, 0.1], "rad/m/√m", NONE, "Random walk of the odometry heading drift (curvature bias, e.g. a wheel-radius mismatch), per √metre rolled";
     EK_OUT_TC: Float = 0.25, [0, 10], "s", NONE, "Time constant over which a GNSS correction reaches the pose navigation uses, so that fixes never make it jump (0: at once; ArduPilot's EK3_TAU_OUTPUT is 0.25 s too)";
     EK_FIX_DECORR: Float = 2.5, [0, 600], "s", NONE, "Time over which the error of a fix without fixed RTK ambiguities (3D, DGPS, RTK float) decorrelates: fixes closer together are fused as one independent fix per this time, so that a receiver's wandering error is not averaged away as if white (0: every fix independent; RTK fixed always is)";
@@ -202,6 +202,7 @@ param_table! {
     EK_GYR_BNSE: Float = 0.00002, [0, 0.01], "rad/s/√s", NONE, "Gyro bias random walk (the bias drifting with temperature), per √second";
     EK_GYR_SCL: Float = 0.01, [0.0001, 0.2], "", NONE, "Gyro scale-factor error, 1σ before it is learned (fraction: the gyro reads 1 + this times the true rate); the filter estimates it from the fixes in turns";
     EK_HALL_USE: Int = 1, [0, 1], "", NONE, "1: correct the odometry scale with the motor board's Hall speed when it has one (HAS_DRIVE_SPEED): the driven wheel's spin over the rear wheels tells the slip, in the share learned from the receiver's velocity; 0: it only raises the distance noise where the slip changes";
+    EK_HALL_SCL_NSE: Float = 0.01, [0, 0.1], "1/√m", NONE, "Random walk of the odometry scale while the Hall speed corrects it (EK_HALL_USE): the grip's changes are measured tick by tick, so the scale may follow them as fast as the ground changes (EK_SCALE_NSE otherwise)";
     // --- GNSS receiver ----------------------------------------------------
     GPS_TYPE: Int = 1, [0, 14], "", NONE, "GNSS receiver (ArduPilot's numbers): 0 none, 1 auto-detect UBX or NMEA and the baud, 2 u-blox UBX, 5 NMEA 0183, 14 MAVLink GPS_INPUT from a companion computer";
     GPS_AUTO_CONFIG: Int = 1, [0, 1], "", NONE, "1: configure a u-blox receiver at start (CFG-VALSET: rate and NAV-PVT output); 0: use it as it is configured";
