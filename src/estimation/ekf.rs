@@ -16,7 +16,9 @@
 //! standstill, where the true rate is zero), and the wheels give the
 //! distance only; without one, the wheels give both. Slipping wheels err
 //! in distance by a few per cent but in heading by the angle of every
-//! turn, which over an outage is what moves the estimate most. The
+//! turn, which over an outage is what moves the estimate most. With the
+//! board's Hall speed each tick also measures the scale (the driven
+//! wheel's spin over the rear wheels' is the slip, `drive_scale`). The
 //! wheels drive the prediction every tick; GNSS
 //! positions (and velocities) correct it at their measurement epoch through
 //! a buffer of past states, so the receiver's latency costs no accuracy.
@@ -187,7 +189,7 @@ struct Input {
     /// from its usual value this tick (fraction; 0 without a Hall speed).
     slip_excess: f64,
     /// The scale the driven wheel's speed tells, and its variance: fused
-    /// after the tick's motion (see `Ekf::drive_scale`).
+    /// after the tick's motion (`DriveScale::measurement`).
     drive_scale: Option<(f64, f64)>,
     /// The board reports the Hall speed and the filter corrects the scale
     /// with it (this tick's measurement may still be missing: too slow,
@@ -308,8 +310,8 @@ pub struct Ekf {
     /// The usual slip of the driven wheel against the rear wheels (its
     /// radius error included), averaged over `SCALE_MEAN_M` rolled.
     slip_mean: Option<f64>,
-    /// The scale the Hall speed tells (see `drive_scale`), and the
-    /// running sums it learns from.
+    /// The scale the Hall speed tells (`estimation/drive_scale.rs`), and
+    /// the running sums its regression learns from.
     drive: DriveScale,
     sums: Sums,
 }
@@ -984,7 +986,8 @@ impl Ekf {
         (xn, pn)
     }
 
-    /// Fuse the scale the Hall speed told this tick (see `drive_scale`).
+    /// Fuse the scale the Hall speed told this tick, gated at
+    /// `drive_scale::GATE_SD`.
     fn fuse_drive_scale(x: &mut VX, p: &mut MX, u: &Input) {
         let Some((z, r)) = u.drive_scale else {
             return;
@@ -992,11 +995,16 @@ impl Ekf {
         let s = p[(IK, IK)] + r;
         let y = z - x[IK];
         if s > 0.0 && y * y < drive_scale::GATE_SD * drive_scale::GATE_SD * s {
-            let col = p.column(IK).clone_owned() / s;
-            *x += col * y;
-            let row = p.row(IK).clone_owned();
-            *p -= col * row;
-            symmetrise(p);
+            // P ← P − P·ₖ P·ₖᵀ / s, each element's product taken in the
+            // same order as its mirror's, so P stays exactly symmetric.
+            let pk = p.column(IK).clone_owned();
+            let inv_s = 1.0 / s;
+            *x += pk * (y * inv_s);
+            for j in 0..NX {
+                for i in 0..NX {
+                    p[(i, j)] -= pk[i] * pk[j] * inv_s;
+                }
+            }
         }
     }
 

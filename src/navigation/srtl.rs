@@ -15,6 +15,9 @@ use super::path::Vec2;
 #[derive(Debug, Clone, PartialEq)]
 pub struct SmartRtlPath {
     points: Vec<Vec2>,
+    /// Working space of the clean-up, kept with the path so that cleaning
+    /// up allocates nothing (it runs on the control loop's thread).
+    scratch: Scratch,
     max_points: usize,
     accuracy_m: f64,
     /// The buffer overflowed: the path cannot be trusted to lead home.
@@ -63,17 +66,47 @@ fn closest_points(a: Vec2, b: Vec2, c: Vec2, d: Vec2) -> (Vec2, Vec2) {
         .unwrap_or((a, c))
 }
 
+/// The clean-up's working space.
+#[derive(Debug, Clone, Default, PartialEq)]
+struct Scratch {
+    out: Vec<Vec2>,
+    keep: Vec<bool>,
+    stack: Vec<(usize, usize)>,
+}
+
+impl Scratch {
+    fn with_capacity(n: usize) -> Self {
+        Scratch {
+            out: Vec::with_capacity(n),
+            keep: Vec::with_capacity(n),
+            stack: Vec::with_capacity(n),
+        }
+    }
+}
+
 /// Ramer–Douglas–Peucker: the points of `pts` needed to stay within
 /// `eps_m` of it (the first and last always kept).
 pub fn simplify(pts: &[Vec2], eps_m: f64) -> Vec<Vec2> {
+    let mut scratch = Scratch::default();
+    simplify_into(pts, eps_m, &mut scratch);
+    scratch.out
+}
+
+/// [`simplify`] into `scratch.out`, with the scratch's buffers.
+fn simplify_into(pts: &[Vec2], eps_m: f64, scratch: &mut Scratch) {
+    let Scratch { out, keep, stack } = scratch;
+    out.clear();
     if pts.len() < 3 {
-        return pts.to_vec();
+        out.extend_from_slice(pts);
+        return;
     }
-    let mut keep = vec![false; pts.len()];
+    keep.clear();
+    keep.resize(pts.len(), false);
     keep[0] = true;
     keep[pts.len() - 1] = true;
     // An explicit stack: a long path must not recurse deeply.
-    let mut stack = vec![(0usize, pts.len() - 1)];
+    stack.clear();
+    stack.push((0usize, pts.len() - 1));
     while let Some((first, last)) = stack.pop() {
         if last <= first + 1 {
             continue;
@@ -92,10 +125,11 @@ pub fn simplify(pts: &[Vec2], eps_m: f64) -> Vec<Vec2> {
             stack.push((worst, last));
         }
     }
-    pts.iter()
-        .zip(keep)
-        .filter_map(|(p, k)| k.then_some(*p))
-        .collect()
+    out.extend(
+        pts.iter()
+            .zip(keep.iter())
+            .filter_map(|(p, k)| k.then_some(*p)),
+    );
 }
 
 /// Cut the loops out of `pts`: wherever leg `i` comes within `eps_m` of a
@@ -105,6 +139,12 @@ pub fn simplify(pts: &[Vec2], eps_m: f64) -> Vec<Vec2> {
 /// goes with it.
 pub fn prune_loops(pts: &[Vec2], eps_m: f64) -> Vec<Vec2> {
     let mut p = pts.to_vec();
+    prune_loops_in_place(&mut p, eps_m);
+    p
+}
+
+/// [`prune_loops`] on `p` itself (a join only shortens it).
+fn prune_loops_in_place(p: &mut Vec<Vec2>, eps_m: f64) {
     let mut i = 0;
     while i + 3 < p.len() {
         let mut joined = false;
@@ -125,7 +165,6 @@ pub fn prune_loops(pts: &[Vec2], eps_m: f64) -> Vec<Vec2> {
             i += 1;
         }
     }
-    p
 }
 
 impl SmartRtlPath {
@@ -133,6 +172,7 @@ impl SmartRtlPath {
     pub fn new(max_points: usize, accuracy_m: f64) -> Self {
         SmartRtlPath {
             points: Vec::with_capacity(max_points.min(1000)),
+            scratch: Scratch::with_capacity(max_points.min(1000)),
             max_points,
             accuracy_m: accuracy_m.max(0.01),
             unusable: max_points == 0,
@@ -179,8 +219,9 @@ impl SmartRtlPath {
 
     /// Simplify and prune loops now.
     pub fn clean_up(&mut self) {
-        let pruned = prune_loops(&self.points, self.accuracy_m);
-        self.points = simplify(&pruned, self.accuracy_m);
+        prune_loops_in_place(&mut self.points, self.accuracy_m);
+        simplify_into(&self.points, self.accuracy_m, &mut self.scratch);
+        std::mem::swap(&mut self.points, &mut self.scratch.out);
     }
 
     /// The way back from `pos`: the cleaned-up path driven backwards, its
@@ -284,5 +325,39 @@ mod tests {
         q.record((f64::NAN, 0.0));
         assert_eq!(q.points(), &[(0.0, 0.0)]);
         assert!(!SmartRtlPath::new(0, 2.0).usable(), "SRTL_POINTS 0: off");
+    }
+
+    /// The clean-up runs on the control loop's thread when the buffer
+    /// fills: it works in the path's own buffers, so the path neither
+    /// allocates then nor grows its buffer again afterwards (it replaced
+    /// the buffer with one of the cleaned-up size, and the next points
+    /// reallocated it as it doubled: 142 allocations in the steady hour
+    /// of `benches/alloc_per_step.rs`).
+    #[test]
+    fn cleaning_up_keeps_the_buffers() {
+        let mut p = SmartRtlPath::new(40, 1.0);
+        p.reset((0.0, 0.0));
+        let cap = p.points.capacity();
+        let mut cleaned = 0;
+        // Laps of a 10 m square: each lap prunes to a few points.
+        for lap in 0..10 {
+            for k in 0..40 {
+                let t = f64::from(k) * 1.0;
+                let (x, y) = match k / 10 {
+                    0 => (t, 0.0),
+                    1 => (10.0, t - 10.0),
+                    2 => (30.0 - t, 10.0),
+                    _ => (0.0, 40.0 - t),
+                };
+                let before = p.points().len();
+                assert!(!p.record((x, y + 0.01 * f64::from(lap))));
+                if p.points().len() < before {
+                    cleaned += 1;
+                }
+                assert_eq!(p.points.capacity(), cap, "lap {lap}, point {k}");
+            }
+        }
+        assert!(cleaned >= 5, "{cleaned}");
+        assert!(p.usable());
     }
 }
