@@ -193,10 +193,19 @@ impl DriveScale {
         (self.theta[1], self.windows)
     }
 
-    fn regression_var(&self, phi: &[f64; 2]) -> f64 {
+    /// The regression's covariance times `phi`.
+    fn cov_times(&self, phi: &[f64; 2]) -> [f64; 2] {
         let c = &self.cov;
-        phi[0] * (c[0][0] * phi[0] + c[0][1] * phi[1])
-            + phi[1] * (c[1][0] * phi[0] + c[1][1] * phi[1])
+        [
+            c[0][0] * phi[0] + c[0][1] * phi[1],
+            c[1][0] * phi[0] + c[1][1] * phi[1],
+        ]
+    }
+
+    /// The variance of the regression's `c₀ + β e` at `phi = [1, e]`.
+    fn regression_var(&self, phi: &[f64; 2]) -> f64 {
+        let cp = self.cov_times(phi);
+        phi[0] * cp[0] + phi[1] * cp[1]
     }
 
     /// A velocity fix fused: extend the window, and count it once it is
@@ -248,10 +257,7 @@ impl DriveScale {
             return;
         }
         let c = self.cov;
-        let pphi = [
-            c[0][0] * phi[0] + c[0][1] * phi[1],
-            c[1][0] * phi[0] + c[1][1] * phi[1],
-        ];
+        let pphi = self.cov_times(&phi);
         let gain = [pphi[0] / s, pphi[1] / s];
         for i in 0..2 {
             self.theta[i] += gain[i] * y;

@@ -746,12 +746,9 @@ impl Ekf {
         let (mut x, mut p) = self.propagate(&x0, &p0, &input);
         let moved = x;
         Self::fuse_drive_scale(&mut x, &mut p, &input);
-        {
-            let o = &mut self.out_offset;
-            o.0 -= x[IN] - moved[IN];
-            o.1 -= x[IE] - moved[IE];
-            o.2 = wrap_pi(o.2 - wrap_pi(x[IPSI] - moved[IPSI]));
-        }
+        // The position's share of that correction reaches the output as a
+        // fix's does.
+        keep_output_in_place(&mut self.out_offset, &x, &moved);
         // The odometry's own dead reckoning, on a heading of its own that
         // follows the filter's only over `ODO_YAW_TC_S`: the glitch check
         // compares the fixes' displacement with it, so no fix may move it
@@ -1207,25 +1204,16 @@ impl Ekf {
     }
 
     /// Take the corrected state, the output keeping its place (see
-    /// `absorb_jump`); a gated fix is reported as refused.
+    /// `keep_output_in_place`); a gated fix is reported as refused.
     fn commit(&mut self, x: VX, p: MX, before: &VX, accepted: bool) -> Result<(), FixRejection> {
         self.x = x;
         self.p = p;
-        self.absorb_jump(before);
+        keep_output_in_place(&mut self.out_offset, &self.x, before);
         if accepted {
             Ok(())
         } else {
             Err(FixRejection::Gated)
         }
-    }
-
-    /// A correction moves the filter; the output keeps its place and is
-    /// pulled over to it in `predict`.
-    fn absorb_jump(&mut self, before: &VX) {
-        let o = &mut self.out_offset;
-        o.0 -= self.x[IN] - before[IN];
-        o.1 -= self.x[IE] - before[IE];
-        o.2 = wrap_pi(o.2 - wrap_pi(self.x[IPSI] - before[IPSI]));
     }
 
     /// A fix's horizontal 1σ (m): the receiver's own accuracy, else
@@ -1612,6 +1600,15 @@ fn odo_at(hist: &[Entry], head: usize, len: usize, t: f64) -> Option<(f64, f64)>
         a.odo_ne.0 + f * (b.odo_ne.0 - a.odo_ne.0),
         a.odo_ne.1 + f * (b.odo_ne.1 - a.odo_ne.1),
     ))
+}
+
+/// A correction moves the filter from `before` to `after`; the output
+/// keeps its place (its offset takes the difference) and is pulled over
+/// to it in `predict`.
+fn keep_output_in_place(o: &mut (f64, f64, f64), after: &VX, before: &VX) {
+    o.0 -= after[IN] - before[IN];
+    o.1 -= after[IE] - before[IE];
+    o.2 = wrap_pi(o.2 - wrap_pi(after[IPSI] - before[IPSI]));
 }
 
 /// `P ← (P + Pᵀ)/2` in place: the upper and lower triangles averaged,
